@@ -1,0 +1,57 @@
+"""Why a control loop stopped, and the one way coils are switched off on every stop path."""
+
+from __future__ import annotations
+
+import enum
+import logging
+
+log = logging.getLogger(__name__)
+
+
+class StopReason(str, enum.Enum):
+    """Every way a run ends. Anything but DONE is a safe stop after a fault."""
+
+    DONE = "done"                        # the schedule or the duration ended
+    SIGNAL = "signal"                    # SIGINT / SIGTERM
+    BALL_LOST = "ball_lost"              # no detection for N frames
+    OUT_OF_WORKSPACE = "out_of_workspace"
+    POLICY_NAN = "policy_nan"            # the controller returned NaN/inf
+    SERIAL_ERROR = "serial_error"        # link lost and not recovered in time
+    FIRMWARE_FAULT = "firmware_fault"    # the board reported a latched fault
+    CAMERA_ERROR = "camera_error"        # the camera stopped giving frames
+
+    @property
+    def is_fault(self) -> bool:
+        return self not in (StopReason.DONE, StopReason.SIGNAL)
+
+
+MESSAGES: dict[StopReason, str] = {
+    StopReason.DONE: "run complete",
+    StopReason.SIGNAL: "stopped by signal",
+    StopReason.BALL_LOST: "ball lost: no detection for {n} consecutive frames (check lighting, camera and calibration)",
+    StopReason.OUT_OF_WORKSPACE: "ball left the workspace at {pos_mm} mm",
+    StopReason.POLICY_NAN: "controller returned a non-finite action {action}: refusing to send it",
+    StopReason.SERIAL_ERROR: "serial link lost and not recovered: {detail}",
+    StopReason.FIRMWARE_FAULT: "board reported fault(s): {detail}",
+    StopReason.CAMERA_ERROR: "camera error: {detail}",
+}
+
+
+def coils_off(link: object) -> bool:
+    """Switch every coil off through the link, never raising: returns True if the board acknowledged.
+
+    The firmware's communication watchdog switches the coils off by itself when commands
+    stop; this makes it immediate instead of after the timeout.
+    """
+    if link is None:
+        return False
+    for method in ("emergency_stop", "stop"):
+        fn = getattr(link, method, None)
+        if fn is None:
+            continue
+        try:
+            fn()
+            return True
+        except Exception as exc:  # the link may be the thing that failed
+            log.warning("coils_off via %s failed: %s (the firmware watchdog will switch them off)", method, exc)
+    return False

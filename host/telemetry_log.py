@@ -1,0 +1,112 @@
+"""Crash-safe per-cycle telemetry log of the control loop, as CSV plus a JSON header file.
+
+Why CSV: every person and tool opens it (pandas, a spreadsheet, Foxglove via CSV import).
+Crash safety: each row is written with one `os.write` on an unbuffered descriptor opened
+with O_APPEND, so after `kill -9` the file holds every completed cycle and at most no
+partial line (the kernel keeps what was written even if the process dies). `fsync_every`
+adds durability against power loss at a cost per fsync.
+
+Layout: `<log>.csv` with a header row naming every column (units in the names), and
+`<log>.meta.json` with the resolved run configuration, written before the first cycle.
+Events (start, faults, stop reason) are rows with the `event` column set.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+from pathlib import Path
+from typing import Any, Iterable, Sequence
+
+from pentabot.errors import UsageError
+
+
+class TelemetryLog:
+    """Append-only CSV log; one row per control cycle or event."""
+
+    def __init__(self, path: str | Path, columns: Sequence[str], meta: dict[str, Any] | None = None,
+                 fsync_every: int = 0) -> None:
+        self.path = Path(path)
+        if self.path.suffix != ".csv":
+            self.path = self.path.with_suffix(".csv")
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.columns = ["event", *columns] if "event" not in columns else list(columns)
+        self._index = {c: i for i, c in enumerate(self.columns)}
+        self._fsync_every = fsync_every
+        self._rows = 0
+        meta_path = self.meta_path(self.path)
+        meta_path.write_text(json.dumps({"columns": self.columns, **(meta or {})}, indent=2, default=str))
+        self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_APPEND, 0o644)
+        self._write_line(self.columns)
+
+    @staticmethod
+    def meta_path(csv_path: str | Path) -> Path:
+        """Path of the JSON header file that goes with a log CSV."""
+        p = Path(csv_path)
+        return p.with_name(p.stem + ".meta.json")
+
+    def _write_line(self, values: Iterable[Any]) -> None:
+        buf = io.StringIO()
+        csv.writer(buf, lineterminator="\n").writerow(values)
+        os.write(self._fd, buf.getvalue().encode())
+        self._rows += 1
+        if self._fsync_every and self._rows % self._fsync_every == 0:
+            os.fsync(self._fd)
+
+    def row(self, values: dict[str, Any]) -> None:
+        """Write one cycle; unknown keys are an error (a typo would silently lose data)."""
+        out: list[Any] = [""] * len(self.columns)
+        for key, value in values.items():
+            try:
+                out[self._index[key]] = _fmt(value)
+            except KeyError:
+                raise KeyError(f"telemetry column {key!r} is not in the log's header") from None
+        self._write_line(out)
+
+    def event(self, name: str, **values: Any) -> None:
+        """Write an event row (start, fault, stop reason...)."""
+        self.row({"event": name, **values})
+
+    def close(self) -> None:
+        """Flush to disk and close; safe to call twice."""
+        if self._fd >= 0:
+            os.fsync(self._fd)
+            os.close(self._fd)
+            self._fd = -1
+
+    def __enter__(self) -> "TelemetryLog":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _fmt(value: Any) -> Any:
+    if isinstance(value, float):
+        return "nan" if math.isnan(value) else repr(value)
+    return value
+
+
+def read_log(path: str | Path) -> tuple[dict[str, Any], list[dict[str, str]]]:
+    """Read a telemetry log back: (meta, rows). A truncated last line (power loss) is skipped."""
+    p = Path(path)
+    if not p.is_file():
+        raise UsageError(f"telemetry log not found: {p}")
+    meta_file = TelemetryLog.meta_path(p)
+    meta: dict[str, Any] = {}
+    if meta_file.is_file():
+        try:
+            meta = json.loads(meta_file.read_text())
+        except json.JSONDecodeError as exc:
+            raise UsageError(f"{meta_file}: corrupt log header ({exc}); the CSV itself is still readable") from None
+    with p.open(newline="") as fh:
+        reader = csv.reader(fh)
+        try:
+            header = next(reader)
+        except StopIteration:
+            raise UsageError(f"{p}: empty log (no header row)") from None
+        rows = [dict(zip(header, r)) for r in reader if len(r) == len(header)]
+    return meta, rows

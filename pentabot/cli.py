@@ -1,0 +1,102 @@
+"""The one command-line tool, `pentabot`, with subcommands.
+
+Each subcommand lives in `pentabot/commands/<module>.py` and exposes
+`add_arguments(parser)` (cheap: no heavy imports) and `run(args) -> int`.
+Modules are imported when their command is parsed, so `pentabot --help` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from pentabot.errors import PentabotError
+
+# name -> (module under pentabot.commands, one-line help). Order is the order in --help.
+COMMANDS: dict[str, tuple[str, str]] = {
+    "demo": ("demo", "the whole stack closed in software: sim + camera + vision + policy + emulated firmware"),
+    "run": ("run", "the control loop on a rig (or on the emulator): camera -> vision -> policy -> board"),
+    "board": ("board", "bring-up of a wired rig: info, duty, watch, stop"),
+    "flash": ("flash", "build and upload the Arduino Mega firmware"),
+    "emulate": ("emulate", "run the firmware's portable core on this PC behind a pseudo-terminal"),
+    "calibrate": ("calibrate", "fit the camera's pixel-to-workspace mapping and save it"),
+    "plot": ("plot", "draw trajectory and error figures from a telemetry log"),
+    "area": ("area", "controllable-region analysis (paper Fig. 3)"),
+    "scale": ("scale", "the scaling-law calculator (control radius ~ moment^(2/7))"),
+    "bench": ("bench", "benchmarks: control accuracy, env throughput, codec, link latency"),
+    "train": ("train", "train a policy (PPO for 2D, SAC for 3D) with the three-phase curriculum"),
+    "export": ("export", "export a trained run to ONNX with normalization inside the graph"),
+    "experiments": ("experiments", "run the paper's experiments and write a report with figures"),
+}
+
+EPILOG = """\
+typical session:
+  pentabot demo                         # simulated closed loop, out of the box
+  pentabot area --out out/area          # controllable region, paper Fig. 3
+  pentabot bench control --scenario 2d --controller model
+  pentabot train --scenario 2d --algo ppo --steps-per-phase 200000
+  pentabot export runs/<run> --out policies/my2d.onnx
+  pentabot emulate                      # prints a /dev/pts/N to open like a board
+  pentabot board info --port /dev/ttyACM0
+
+Run `pentabot <command> --help` for each command's options.
+"""
+
+
+def first_positional(argv: list[str]) -> str | None:
+    """The first word of argv that is not an option: the (sub)command a user asked for."""
+    return next((a for a in argv if not a.startswith("-")), None)
+
+
+def build_parser(argv: list[str]) -> argparse.ArgumentParser:
+    """Build the parser; only the subcommand named in argv has its module imported.
+
+    A command module whose own subcommands import modules lazily (bench, board) gets the
+    words after its name through `add_arguments(parser, rest)` when it accepts two arguments.
+    """
+    parser = argparse.ArgumentParser(
+        prog="pentabot",
+        description="Maglev-Pentabot: firmware, host, simulator and RL training for a magnetic levitation rig.",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    from pentabot import __version__
+
+    parser.add_argument("--version", action="version", version=f"pentabot {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    wanted = first_positional(argv)
+    for name, (module, help_text) in COMMANDS.items():
+        p = sub.add_parser(
+            name, help=help_text, description=help_text, formatter_class=argparse.RawDescriptionHelpFormatter
+        )
+        if name == wanted:
+            mod = importlib.import_module(f"pentabot.commands.{module}")
+            if mod.add_arguments.__code__.co_argcount >= 2:
+                mod.add_arguments(p, argv[argv.index(name) + 1 :])
+            else:
+                mod.add_arguments(p)
+            p.set_defaults(_run=mod.run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of `pentabot`; returns the process exit code."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(argv)
+    args = parser.parse_args(argv)
+    if not getattr(args, "_run", None):
+        parser.print_help()
+        return 0 if args.command is None else 2
+    try:
+        return int(args._run(args) or 0)
+    except PentabotError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Subcommands of the `pentabot` CLI, one module each."""

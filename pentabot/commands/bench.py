@@ -1,0 +1,37 @@
+"""`pentabot bench`: benchmarks that print figures, one sub-benchmark per part of the stack."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+
+from pentabot.cli import first_positional
+
+# sub-benchmark -> (module, help). Each module has add_arguments(parser) and run(args).
+BENCHES: dict[str, tuple[str, str]] = {
+    "control": ("pentabot.sim.bench_control", "control accuracy on a seeded target sequence (paper's metrics)"),
+    "env": ("pentabot.sim.bench_env", "simulator throughput: env-steps/s, single and batched"),
+    "codec": ("pentabot.protocol.bench_codec", "protocol encode/decode time per frame, Python and C++"),
+    "link": ("pentabot.host.bench_link", "round trip set-duties -> telemetry through the emulator"),
+    "latency": ("pentabot.host.bench_latency", "per-cycle latency budget of the host control loop"),
+}
+
+
+def add_arguments(parser: argparse.ArgumentParser, rest: list[str]) -> None:
+    """Add the sub-benchmarks; only the one named in `rest` has its module imported."""
+    sub = parser.add_subparsers(dest="bench", metavar="BENCH")
+    wanted = first_positional(rest)
+    for name, (module, help_text) in BENCHES.items():
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        if name == wanted:
+            mod = importlib.import_module(module)
+            mod.add_arguments(p)
+            p.set_defaults(_bench_run=mod.run)
+
+
+def run(args: argparse.Namespace) -> int:
+    runner = getattr(args, "_bench_run", None)
+    if runner is None:
+        print("choose a benchmark: " + ", ".join(BENCHES) + "  (pentabot bench --help)")
+        return 2
+    return int(runner(args) or 0)
