@@ -1,0 +1,79 @@
+// Arduino Mega 2560 entry points: wires the portable core to the board (PWM, UART0, clock)
+// and runs the non-blocking main loop under the AVR hardware watchdog.
+#include <Arduino.h>
+#include <avr/wdt.h>
+
+#include "boot.h"
+#include "core.h"
+#include "hal.h"
+#include "pins.h"
+#include "pwm.h"
+#include "serial0.h"
+
+static_assert(pentabot::kChannels == 5, "the board wires exactly five channels (pins.h)");
+static_assert(pentabot::kPwmTop == 1999, "pwm.cpp programs ICR = 1999 (1 kHz at 16 MHz / 8)");
+
+namespace {
+
+// The hardware watchdog: a hung loop resets the board (coils off at boot). 60 ms sits
+// above the worst healthy pass by orders of magnitude and below the default 100 ms
+// communication timeout.
+constexpr uint8_t kHardwareWatchdog = WDTO_60MS;
+
+// Bytes handed to the core per pass, so one burst cannot stretch a pass.
+constexpr uint8_t kMaxBytesPerPass = 64;
+
+class AvrHal final : public pentabot::Hal {
+ public:
+  void set_channel(uint8_t ch, uint16_t counts, bool reverse) override {
+    pentabot::board::pwm_set(ch, counts, reverse);
+  }
+  uint32_t micros() override { return ::micros(); }
+  uint8_t tx_write(const uint8_t* data, uint8_t len) override {
+    return pentabot::board::serial_write(data, len);
+  }
+  uint8_t tx_free() override { return pentabot::board::serial_tx_free(); }
+};
+
+AvrHal g_hal;
+pentabot::Core g_core(g_hal);
+uint32_t g_last_pass_us;
+bool g_first_pass = true;
+
+}  // namespace
+
+void setup() {
+  pentabot::board::pwm_begin();
+  pentabot::board::serial_begin();
+  // A lone delimiter first: the host drops whatever half frame a reset cut off, instead of
+  // losing the first frame of this boot to a CRC error.
+  const uint8_t delimiter = 0;
+  pentabot::board::serial_write(&delimiter, 1);
+  g_core.begin(static_cast<uint8_t>(pentabot_reset_cause_at_boot & 0x1F));
+  DDRB |= pentabot::pins::kLoopPinMask;
+  wdt_enable(kHardwareWatchdog);
+}
+
+void loop() {
+  const uint32_t now_us = ::micros();
+  if (!g_first_pass) g_core.note_loop_time_us(now_us - g_last_pass_us);
+  g_first_pass = false;
+  g_last_pass_us = now_us;
+  PINB = pentabot::pins::kLoopPinMask;  // writing 1 to PINx toggles: loop heartbeat on D13
+
+  for (uint8_t lost = pentabot::board::serial_take_overruns(); lost != 0; --lost) {
+    g_core.note_rx_overrun();
+  }
+  uint8_t b;
+  for (uint8_t n = 0; n < kMaxBytesPerPass && pentabot::board::serial_read(&b); ++n) {
+    g_core.feed_byte(b);
+  }
+  g_core.poll();
+
+  if (g_core.healthy()) {
+    wdt_reset();
+  } else {
+    // Coils off now; the starved watchdog then resets the board into a clean boot.
+    pentabot::board::pwm_all_off();
+  }
+}

@@ -1,0 +1,71 @@
+// The Arduino Mega 2560 pin map of the five H-bridge channels, with the wiring documented.
+#pragma once
+
+#include <avr/io.h>
+#include <stdint.h>
+
+// Wiring: one L298N-style full bridge per coil (two L298N boards = four channels, a third
+// board for the fifth; or any driver with EN/PWM + IN1/IN2 inputs, e.g. L6203, VNH5019's
+// INA/INB + PWM):
+//
+//   Mega pin        bridge input   role
+//   PWM pin (below) -> ENA/ENB     1 kHz PWM, high = bridge conducts
+//   IN1 pin         -> IN1/IN3     high for forward current (duty > 0)
+//   IN2 pin         -> IN2/IN4     high for reverse current (duty < 0)
+//   GND             -> GND         common ground with the 60 V supply's return
+//
+// Remove the ENA/ENB jumpers of an L298N board so EN is driven by the Mega. Off means PWM
+// low AND IN1 = IN2 = low: the bridge's outputs float and the coil's current decays through
+// the bridge's flyback diodes. Every pin here is an output driven low from the first
+// instructions after reset (see boot.cpp), before the Arduino core starts, so the coils are
+// off through the whole boot. Between reset and those instructions (and while a bootloader
+// runs) the pins are high-impedance inputs: fit 10 kOhm pull-downs on EN, IN1 and IN2.
+//
+// A BTS7960 (IBT-2) board takes RPWM/LPWM instead of IN1/IN2: wire the PWM pin to both
+// R_EN and L_EN, IN1 to RPWM and IN2 to LPWM. The logic levels are the same.
+//
+//   channel  PWM pin  timer output  port bit   IN1 pin (port)  IN2 pin (port)
+//   0        D5       OC3A          PE3        D22 (PA0)       D23 (PA1)
+//   1        D2       OC3B          PE4        D24 (PA2)       D25 (PA3)
+//   2        D3       OC3C          PE5        D26 (PA4)       D27 (PA5)
+//   3        D6       OC4A          PH3        D28 (PA6)       D29 (PA7)
+//   4        D7       OC4B          PH4        D30 (PC7)       D31 (PC6)
+//
+// D13 (PB7, the on-board LED) toggles once per main-loop pass: a scope on it shows the loop
+// time, and the simavr harness measures the loop in cycles from it.
+
+namespace pentabot {
+namespace pins {
+
+// One channel's registers: the PWM output's port bit and its timer's compare register and
+// COM bits, and the two direction outputs.
+struct Channel {
+  volatile uint8_t* pwm_port;
+  volatile uint8_t* pwm_ddr;
+  uint8_t pwm_bit;
+  volatile uint16_t* ocr;      // OCRnx: high for `ocr + 1` of kPwmTop + 1 timer ticks
+  volatile uint8_t* tccr_a;    // TCCRnA: holds the COMnx1 bit that connects the pin
+  uint8_t com_bit;             // COMnx1 position in TCCRnA
+  volatile uint8_t* in1_port;
+  volatile uint8_t* in1_ddr;
+  uint8_t in1_bit;
+  volatile uint8_t* in2_port;
+  volatile uint8_t* in2_ddr;
+  uint8_t in2_bit;
+};
+
+// Arduino pin numbers, for documentation and for tools that speak in them.
+constexpr uint8_t kPwmArduinoPin[5] = {5, 2, 3, 6, 7};
+constexpr uint8_t kIn1ArduinoPin[5] = {22, 24, 26, 28, 30};
+constexpr uint8_t kIn2ArduinoPin[5] = {23, 25, 27, 29, 31};
+constexpr uint8_t kLoopPinArduino = 13;
+
+// Raw port masks used by the boot code, which runs before any C++ object exists.
+constexpr uint8_t kPortEPwmMask = _BV(PE3) | _BV(PE4) | _BV(PE5);
+constexpr uint8_t kPortHPwmMask = _BV(PH3) | _BV(PH4);
+constexpr uint8_t kPortADirMask = 0xFF;                  // PA0..PA7: IN1/IN2 of channels 0..3
+constexpr uint8_t kPortCDirMask = _BV(PC7) | _BV(PC6);   // IN1/IN2 of channel 4
+constexpr uint8_t kLoopPinMask = _BV(PB7);
+
+}  // namespace pins
+}  // namespace pentabot

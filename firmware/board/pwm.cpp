@@ -1,0 +1,121 @@
+// Timer3/Timer4 fast-PWM setup and the per-channel duty and direction writes.
+#include "pwm.h"
+
+#include <avr/io.h>
+#include <util/atomic.h>
+
+#include "pins.h"
+
+namespace pentabot {
+namespace board {
+namespace {
+
+constexpr uint16_t kTop = 1999;  // == pentabot::kPwmTop (core/hal.h); checked in main.cpp
+
+const pins::Channel kChannel[5] = {
+    {&PORTE, &DDRE, PE3, &OCR3A, &TCCR3A, COM3A1, &PORTA, &DDRA, PA0, &PORTA, &DDRA, PA1},
+    {&PORTE, &DDRE, PE4, &OCR3B, &TCCR3A, COM3B1, &PORTA, &DDRA, PA2, &PORTA, &DDRA, PA3},
+    {&PORTE, &DDRE, PE5, &OCR3C, &TCCR3A, COM3C1, &PORTA, &DDRA, PA4, &PORTA, &DDRA, PA5},
+    {&PORTH, &DDRH, PH3, &OCR4A, &TCCR4A, COM4A1, &PORTA, &DDRA, PA6, &PORTA, &DDRA, PA7},
+    {&PORTH, &DDRH, PH4, &OCR4B, &TCCR4A, COM4B1, &PORTC, &DDRC, PC7, &PORTC, &DDRC, PC6},
+};
+
+// What each channel shows now, so repeated commands cost no register writes.
+uint16_t g_counts[5];
+bool g_reverse[5];
+
+inline void set_bit(volatile uint8_t* reg, uint8_t bit, bool on) {
+  if (on) {
+    *reg |= _BV(bit);
+  } else {
+    *reg &= static_cast<uint8_t>(~_BV(bit));
+  }
+}
+
+}  // namespace
+
+void pwm_all_off() {
+  ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
+    // Disconnect every compare output first: the pins fall back to PORT, which is low.
+    TCCR3A &= static_cast<uint8_t>(~(_BV(COM3A1) | _BV(COM3A0) | _BV(COM3B1) | _BV(COM3B0) |
+                                     _BV(COM3C1) | _BV(COM3C0)));
+    TCCR4A &= static_cast<uint8_t>(~(_BV(COM4A1) | _BV(COM4A0) | _BV(COM4B1) | _BV(COM4B0)));
+    PORTE &= static_cast<uint8_t>(~pins::kPortEPwmMask);
+    PORTH &= static_cast<uint8_t>(~pins::kPortHPwmMask);
+    PORTA &= static_cast<uint8_t>(~pins::kPortADirMask);
+    PORTC &= static_cast<uint8_t>(~pins::kPortCDirMask);
+  }
+  for (uint8_t ch = 0; ch < 5; ++ch) {
+    g_counts[ch] = 0;
+    g_reverse[ch] = false;
+  }
+}
+
+void pwm_begin() {
+  ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
+    for (uint8_t ch = 0; ch < 5; ++ch) {
+      const pins::Channel& c = kChannel[ch];
+      set_bit(c.pwm_port, c.pwm_bit, false);
+      set_bit(c.pwm_ddr, c.pwm_bit, true);
+      set_bit(c.in1_port, c.in1_bit, false);
+      set_bit(c.in1_ddr, c.in1_bit, true);
+      set_bit(c.in2_port, c.in2_bit, false);
+      set_bit(c.in2_ddr, c.in2_bit, true);
+    }
+    // Stop the timers while they are reprogrammed (the Arduino core's init() set them to
+    // 8-bit phase-correct PWM).
+    TCCR3B = 0;
+    TCCR4B = 0;
+    // Mode 14 (WGM 1110): WGMn1 in TCCRnA, WGMn3|WGMn2 in TCCRnB. COM bits 0: outputs off.
+    TCCR3A = _BV(WGM31);
+    TCCR4A = _BV(WGM41);
+    ICR3 = kTop;
+    ICR4 = kTop;
+    OCR3A = 0;
+    OCR3B = 0;
+    OCR3C = 0;
+    OCR4A = 0;
+    OCR4B = 0;
+    TCNT3 = 0;
+    TCNT4 = 0;
+    // Prescaler 8 (CSn1). Both timers start in the same instruction pair, nearly in phase.
+    TCCR3B = _BV(WGM33) | _BV(WGM32) | _BV(CS31);
+    TCCR4B = _BV(WGM43) | _BV(WGM42) | _BV(CS41);
+  }
+  for (uint8_t ch = 0; ch < 5; ++ch) {
+    g_counts[ch] = 0;
+    g_reverse[ch] = false;
+  }
+}
+
+void pwm_set(uint8_t ch, uint16_t counts, bool reverse) {
+  if (ch >= 5) return;
+  if (counts > kTop) counts = kTop;
+  if (counts == 0) reverse = false;  // off is off: both direction pins low
+  if (counts == g_counts[ch] && reverse == g_reverse[ch]) return;
+  const pins::Channel& c = kChannel[ch];
+  ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
+    if (counts == 0 || reverse != g_reverse[ch]) {
+      // Off, or a reversal: cut the drive before the direction pins change. The compare
+      // value in use is only replaced at the next BOTTOM, so a reversal can show the old
+      // duty, in the new direction, for the rest of the current period (< 1 ms, < tau).
+      *c.tccr_a &= static_cast<uint8_t>(~_BV(c.com_bit));
+      set_bit(c.pwm_port, c.pwm_bit, false);
+      // Park the compare at 0 so a later start from off begins with a clean low.
+      *c.ocr = 0;
+    }
+    set_bit(c.in1_port, c.in1_bit, counts != 0 && !reverse);
+    set_bit(c.in2_port, c.in2_bit, counts != 0 && reverse);
+    if (counts != 0) {
+      // Non-inverting fast PWM is high for OCR + 1 ticks; OCR is double-buffered and takes
+      // effect at the next BOTTOM, so a duty change never produces a runt pulse.
+      *c.ocr = static_cast<uint16_t>(counts - 1);
+      *c.tccr_a |= _BV(c.com_bit);
+    }
+  }
+  g_counts[ch] = counts;
+  g_reverse[ch] = reverse;
+}
+
+}  // namespace board
+}  // namespace pentabot

@@ -1,0 +1,244 @@
+// Portable core implementation: every state change that can energize a coil goes through apply().
+#include "core.h"
+
+#include "version.h"
+
+namespace pentabot {
+
+Core::Core(Hal& hal) : hal_(hal) {
+  for (uint8_t ch = 0; ch < kChannels; ++ch) applied_[ch] = 0;
+}
+
+void Core::begin(uint8_t reset_cause_flags) {
+  // Coils off before anything else, unconditionally (the HAL may hold stale register values).
+  for (uint8_t ch = 0; ch < kChannels; ++ch) {
+    applied_[ch] = 0;
+    hal_.set_channel(ch, 0, false);
+  }
+  decoder_ = FrameDecoder();
+  faults_ = 0;
+  reset_cause_ = reset_cause_flags;
+  watchdog_timeout_ms_ = proto::kDefaultWatchdogTimeoutMs;
+  telemetry_period_ms_ = proto::kDefaultTelemetryPeriodMs;
+  duty_limit_ = kPwmTop;
+  armed_ = false;
+  const uint32_t now = hal_.micros();
+  last_command_us_ = last_telemetry_us_ = last_clock_us_ = now;
+  uptime_ms_ = uptime_rem_us_ = worst_loop_us_ = 0;
+  unknown_messages_ = overruns_ = clamped_ = tx_dropped_ = 0;
+  last_seq_ = tx_seq_ = 0;
+}
+
+void Core::apply(uint8_t ch, int16_t duty) {
+  if (applied_[ch] == duty) return;
+  applied_[ch] = duty;
+  const bool reverse = duty < 0;
+  hal_.set_channel(ch, (uint16_t)(reverse ? -duty : duty), reverse);
+}
+
+void Core::all_off() {
+  for (uint8_t ch = 0; ch < kChannels; ++ch) apply(ch, 0);
+}
+
+void Core::trip(uint16_t fault_flag) {
+  all_off();
+  faults_ |= fault_flag;
+  armed_ = false;
+}
+
+void Core::update_clock(uint32_t now_us) {
+  // Accumulate in pieces so uptime survives the 71-minute wrap of micros().
+  uptime_rem_us_ += now_us - last_clock_us_;
+  last_clock_us_ = now_us;
+  uptime_ms_ += uptime_rem_us_ / 1000;
+  uptime_rem_us_ %= 1000;
+}
+
+void Core::feed_byte(uint8_t b) {
+  if (decoder_.feed(b)) dispatch();
+}
+
+void Core::poll() {
+  const uint32_t now = hal_.micros();
+  update_clock(now);
+  if (armed_ && now - last_command_us_ >= (uint32_t)watchdog_timeout_ms_ * 1000UL) trip(proto::fault_flags::kCommTimeout);
+  if (telemetry_period_ms_ != 0 && now - last_telemetry_us_ >= (uint32_t)telemetry_period_ms_ * 1000UL) send_telemetry();
+}
+
+void Core::note_loop_time_us(uint32_t us) {
+  if (us > worst_loop_us_) worst_loop_us_ = us;
+  // A pass this long means the watchdog could not have switched the coils off in time.
+  if (armed_ && us >= (uint32_t)watchdog_timeout_ms_ * 1000UL) trip(proto::fault_flags::kLoopOverrun);
+}
+
+void Core::note_rx_overrun() { ++overruns_; }
+
+bool Core::healthy() const {
+  for (uint8_t ch = 0; ch < kChannels; ++ch) {
+    const int16_t d = applied_[ch];
+    if (d > (int16_t)duty_limit_ || d < -(int16_t)duty_limit_) return false;
+    if (faults_ != 0 && d != 0) return false;
+  }
+  return (faults_ & proto::fault_flags::kInternal) == 0;
+}
+
+void Core::dispatch() {
+  const uint8_t id = decoder_.id(), seq = decoder_.seq(), len = decoder_.payload_len();
+  const uint8_t* p = decoder_.payload();
+  last_seq_ = seq;
+  const int16_t expected = (id < 0x80) ? proto::payload_size(id) : -1;
+  if (expected < 0) {
+    ++unknown_messages_;
+    send_nak(proto::nak_code::kUnknownMessage, id, seq);
+    return;
+  }
+  if (expected != len) {
+    ++unknown_messages_;
+    send_nak(proto::nak_code::kBadLength, id, seq);
+    return;
+  }
+  switch (id) {
+    case proto::Identify::kId: {
+      proto::IdentifyReply r;
+      r.protocol_major = proto::kVersionMajor;
+      r.protocol_minor = proto::kVersionMinor;
+      r.spec_hash = proto::kSpecHash;
+      r.firmware_major = PENTABOT_FW_MAJOR;
+      r.firmware_minor = PENTABOT_FW_MINOR;
+      r.firmware_patch = PENTABOT_FW_PATCH;
+      r.build_id = (uint32_t)(PENTABOT_BUILD_ID);
+      r.channels = kChannels;
+      r.pwm_frequency_hz = proto::kPwmFrequencyHz;
+      r.pwm_top = kPwmTop;
+      r.watchdog_timeout_ms = watchdog_timeout_ms_;
+      r.telemetry_period_ms = telemetry_period_ms_;
+      r.duty_limit = duty_limit_;
+      r.reset_cause = reset_cause_;
+      send(r);
+      break;
+    }
+    case proto::SetDuties::kId: {
+      proto::SetDuties m;
+      proto::decode_payload(p, len, m);
+      on_set_duties(m, seq);
+      break;
+    }
+    case proto::RequestTelemetry::kId:
+      send_telemetry();
+      break;
+    case proto::Configure::kId: {
+      proto::Configure m;
+      proto::decode_payload(p, len, m);
+      on_configure(m, seq);
+      break;
+    }
+    case proto::EmergencyStop::kId:
+    case proto::ClearFault::kId: {
+      if (id == proto::EmergencyStop::kId) {
+        trip(proto::fault_flags::kEmergencyStop);
+      } else {
+        faults_ = 0;
+        armed_ = false;  // coils are already off; the next set_duties re-arms
+      }
+      proto::Ack a;
+      a.acked_id = id;
+      a.acked_seq = seq;
+      a.faults = faults_;
+      send(a);
+      break;
+    }
+    default:  // a host->board id listed in the spec but not handled here: refuse, never ignore
+      ++unknown_messages_;
+      send_nak(proto::nak_code::kUnknownMessage, id, seq);
+      break;
+  }
+}
+
+void Core::on_set_duties(const proto::SetDuties& m, uint8_t seq) {
+  if (faults_ != 0) {
+    send_nak(proto::nak_code::kInFault, proto::SetDuties::kId, seq);
+    return;
+  }
+  const int16_t lim = (int16_t)duty_limit_;
+  for (uint8_t ch = 0; ch < kChannels; ++ch) {
+    int16_t d = m.duties[ch];
+    if (d > lim) {
+      d = lim;
+      ++clamped_;
+    } else if (d < -lim) {
+      d = (int16_t)-lim;
+      ++clamped_;
+    }
+    apply(ch, d);
+  }
+  armed_ = true;
+  last_command_us_ = hal_.micros();
+  send_telemetry();
+}
+
+void Core::on_configure(const proto::Configure& m, uint8_t seq) {
+  if (m.watchdog_timeout_ms < proto::kMinWatchdogTimeoutMs || m.watchdog_timeout_ms > proto::kMaxWatchdogTimeoutMs ||
+      m.telemetry_period_ms > proto::kMaxTelemetryPeriodMs || m.duty_limit > kPwmTop) {
+    send_nak(proto::nak_code::kBadValue, proto::Configure::kId, seq);
+    return;
+  }
+  watchdog_timeout_ms_ = m.watchdog_timeout_ms;
+  telemetry_period_ms_ = m.telemetry_period_ms;
+  duty_limit_ = m.duty_limit;
+  const int16_t lim = (int16_t)duty_limit_;
+  for (uint8_t ch = 0; ch < kChannels; ++ch) {  // a lower limit takes effect at once
+    if (applied_[ch] > lim) apply(ch, lim);
+    if (applied_[ch] < -lim) apply(ch, (int16_t)-lim);
+  }
+  proto::ConfigureAck a;
+  a.watchdog_timeout_ms = watchdog_timeout_ms_;
+  a.telemetry_period_ms = telemetry_period_ms_;
+  a.duty_limit = duty_limit_;
+  send(a);
+}
+
+proto::Telemetry Core::telemetry() const {
+  proto::Telemetry t;
+  for (uint8_t ch = 0; ch < kChannels; ++ch) t.applied[ch] = applied_[ch];
+  const FrameCounters& fc = decoder_.counters();
+  t.faults = faults_;
+  t.good_frames = fc.good_frames;
+  t.crc_errors = fc.crc_errors;
+  t.framing_errors = fc.framing_errors;
+  t.unknown_messages = unknown_messages_;
+  t.overruns = overruns_;
+  t.clamped = clamped_;
+  t.tx_dropped = tx_dropped_;
+  t.last_seq = last_seq_;
+  t.uptime_ms = uptime_ms_;
+  t.worst_loop_us = worst_loop_us_;
+  return t;
+}
+
+void Core::send_telemetry() {
+  update_clock(hal_.micros());
+  last_telemetry_us_ = last_clock_us_;
+  send(telemetry());
+}
+
+void Core::send_nak(uint8_t code, uint8_t id, uint8_t seq) {
+  proto::Nak n;
+  n.code = code;
+  n.refers_id = id;
+  n.refers_seq = seq;
+  send(n);
+}
+
+template <class M>
+void Core::send(const M& m) {
+  uint8_t buf[proto::kMaxFrameBytes];
+  const uint8_t n = encode_message(m, tx_seq_, buf, sizeof buf);
+  if (n == 0 || hal_.tx_free() < n) {
+    ++tx_dropped_;
+    return;
+  }
+  ++tx_seq_;
+  if (hal_.tx_write(buf, n) != n) ++tx_dropped_;  // a partial frame dies at the receiver's CRC
+}
+
+}  // namespace pentabot

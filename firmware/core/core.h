@@ -1,0 +1,82 @@
+// The portable firmware core: protocol dispatch, duty clamping, communication watchdog, telemetry.
+// No Arduino.h, no registers, no heap: the same code runs on the AVR, in the emulator and in tests.
+#pragma once
+#include <stdint.h>
+
+#include "frame.h"
+#include "hal.h"
+#include "protocol_gen.h"
+
+namespace pentabot {
+
+static_assert(kChannels == proto::kChannels, "hal.h and spec.yaml disagree on the channel count");
+static_assert(kPwmTop == proto::kPwmTop, "hal.h and spec.yaml disagree on PWM TOP");
+
+// Behaviour (spec.yaml has the wire details):
+//  - begin(): every coil off before anything else; defaults from the spec.
+//  - set_duties: clamped to the duty limit (each clamped value counted), applied, answered by
+//    telemetry; arms the communication watchdog. Refused with nak(in_fault) while a fault is latched.
+//  - watchdog: armed by the first accepted set_duties; if no valid set_duties follows within
+//    the timeout, every coil goes off and comm_timeout is latched until clear_fault.
+//  - emergency_stop: coils off, emergency_stop latched. clear_fault: faults cleared, coils stay
+//    off and the watchdog disarmed until the next set_duties.
+//  - telemetry: after every set_duties, on request_telemetry, and whenever telemetry_period_ms
+//    passed since the last telemetry frame (0 = never on its own).
+//  - TX never blocks: a frame without room is dropped and counted (tx_dropped).
+class Core {
+ public:
+  explicit Core(Hal& hal);
+  void begin(uint8_t reset_cause_flags);  // all coils off first, state init
+  void feed_byte(uint8_t b);              // main loop drains the RX ring into this
+  void poll();                            // comm watchdog, telemetry schedule; every loop
+  void note_loop_time_us(uint32_t us);    // board reports each loop's duration
+  void note_rx_overrun();                 // board's RX ring overflowed (one call per lost byte)
+  bool healthy() const;                   // main loop feeds the hardware WDT only when true
+
+  // accessors for tests/emulator
+  int16_t applied(uint8_t ch) const { return ch < kChannels ? applied_[ch] : 0; }
+  uint16_t faults() const { return faults_; }
+  uint16_t watchdog_timeout_ms() const { return watchdog_timeout_ms_; }
+  uint16_t telemetry_period_ms() const { return telemetry_period_ms_; }
+  uint16_t duty_limit() const { return duty_limit_; }
+  bool armed() const { return armed_; }
+  proto::Telemetry telemetry() const;  // the telemetry frame's content as of now
+  const FrameCounters& frame_counters() const { return decoder_.counters(); }
+
+ private:
+  void dispatch();
+  void on_set_duties(const proto::SetDuties& m, uint8_t seq);
+  void on_configure(const proto::Configure& m, uint8_t seq);
+  void trip(uint16_t fault_flag);
+  void all_off();
+  void apply(uint8_t ch, int16_t duty);
+  void send_telemetry();
+  void send_nak(uint8_t code, uint8_t id, uint8_t seq);
+  template <class M>
+  void send(const M& m);
+  void update_clock(uint32_t now_us);
+
+  Hal& hal_;
+  FrameDecoder decoder_;
+  int16_t applied_[kChannels];
+  uint16_t faults_ = 0;
+  uint8_t reset_cause_ = 0;
+  uint16_t watchdog_timeout_ms_ = proto::kDefaultWatchdogTimeoutMs;
+  uint16_t telemetry_period_ms_ = proto::kDefaultTelemetryPeriodMs;
+  uint16_t duty_limit_ = kPwmTop;
+  bool armed_ = false;
+  uint32_t last_command_us_ = 0;
+  uint32_t last_telemetry_us_ = 0;
+  uint32_t last_clock_us_ = 0;
+  uint32_t uptime_ms_ = 0;
+  uint32_t uptime_rem_us_ = 0;
+  uint32_t worst_loop_us_ = 0;
+  uint32_t unknown_messages_ = 0;
+  uint32_t overruns_ = 0;
+  uint32_t clamped_ = 0;
+  uint32_t tx_dropped_ = 0;
+  uint8_t last_seq_ = 0;
+  uint8_t tx_seq_ = 0;
+};
+
+}  // namespace pentabot

@@ -1,0 +1,340 @@
+/* Runs the real AVR firmware image in simavr: UART0 on a pseudo-terminal, pins to VCD, events
+ * (UART bytes, PWM register writes) with cycle stamps to a log, loop-time statistics.
+ *
+ *   harness [--vcd PATH] [--events PATH] [--summary PATH] [--duration-ms N]
+ *           [--no-realtime] [--mcu NAME] [--freq HZ]
+ *           [--hang-at-ms T --hang-pc ADDR] ELF
+ *
+ * --hang-at-ms/--hang-pc inject a hung main loop: at simulated time T the CPU jumps to ADDR
+ * (e.g. avr-libc's _exit: cli, then a jump to itself), so only the hardware watchdog can
+ * bring the board back. Resets are logged as 'reset' events.
+ *
+ * First stdout line: the pty path (open it like a board's serial port). Everything simavr
+ * prints afterwards goes to stderr. SIGINT/SIGTERM (or the end of --duration-ms) stop the
+ * run cleanly: VCD closed, events flushed, summary written, exit 0.
+ *
+ * Time: simavr runs a busy loop faster than real time, so by default the simulation is paced
+ * to the wall clock (it sleeps whenever simulated time is ahead), which keeps the host's
+ * serial timing meaningful. Every measurement is in simulated time: cycle stamps (16 MHz)
+ * in the events log and the summary, simulated nanoseconds in the VCD.
+ */
+#define _GNU_SOURCE
+#include <errno.h>
+#include <inttypes.h>
+#include <signal.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include <unistd.h>
+
+#include "avr_ioport.h"
+#include "avr_uart.h"
+#include "sim_avr.h"
+#include "sim_elf.h"
+#include "sim_interrupts.h"
+#include "sim_io.h"
+#include "sim_irq.h"
+#include "sim_vcd_file.h"
+#include "uart_pty.h"
+
+/* ATmega2560 data-space addresses and vectors (datasheet register summary). */
+#define ADDR_TCCR3A 0x90
+#define ADDR_OCR3AL 0x98
+#define ADDR_OCR3BL 0x9A
+#define ADDR_OCR3CL 0x9C
+#define ADDR_TCCR4A 0xA0
+#define ADDR_OCR4AL 0xA8
+#define ADDR_OCR4BL 0xAA
+#define VECTOR_USART0_RX 25
+
+typedef struct pin_t {
+  char port;
+  int bit;
+  const char *name;
+} pin_t;
+
+/* The board's pin map (firmware/board/pins.h): PWM outputs, then IN1/IN2 per channel. */
+static const pin_t kTracedPins[] = {
+    {'E', 3, "pwm0"}, {'E', 4, "pwm1"}, {'E', 5, "pwm2"}, {'H', 3, "pwm3"}, {'H', 4, "pwm4"},
+    {'A', 0, "in1_0"}, {'A', 1, "in2_0"}, {'A', 2, "in1_1"}, {'A', 3, "in2_1"},
+    {'A', 4, "in1_2"}, {'A', 5, "in2_2"}, {'A', 6, "in1_3"}, {'A', 7, "in2_3"},
+    {'C', 7, "in1_4"}, {'C', 6, "in2_4"},
+};
+#define N_TRACED (sizeof(kTracedPins) / sizeof(kTracedPins[0]))
+
+static const uint16_t kOcrAddr[5] = {ADDR_OCR3AL, ADDR_OCR3BL, ADDR_OCR3CL, ADDR_OCR4AL, ADDR_OCR4BL};
+
+static volatile sig_atomic_t g_stop;
+static avr_t *g_avr;
+static FILE *g_events;
+
+/* Bytes the pty pushed into the UART, waiting for their receive-complete time. */
+static uint8_t g_rx_pending[1024];
+static unsigned g_rx_head, g_rx_tail;
+
+/* Main-loop passes: D13 (PB7) toggles once per pass. */
+static uint64_t g_loop_last, g_loop_count, g_loop_max, g_loop_max_at, g_loop_sum;
+static uint64_t g_rx_bytes, g_tx_bytes;
+
+static void (*g_mcu_reset)(struct avr_t *avr);
+
+static void on_reset(struct avr_t *avr) {
+  if (g_events) fprintf(g_events, "%" PRIu64 " reset %u\n", avr->cycle, avr->data[0x54] /* MCUSR */);
+  g_loop_last = 0;  /* a pass never spans a reset */
+  if (g_mcu_reset) g_mcu_reset(avr);
+}
+
+static void on_signal(int sig) {
+  (void)sig;
+  g_stop = 1;
+}
+
+static void on_uart_input(struct avr_irq_t *irq, uint32_t value, void *param) {
+  (void)irq;
+  (void)param;
+  if (g_rx_head - g_rx_tail < sizeof(g_rx_pending)) {
+    g_rx_pending[g_rx_head++ % sizeof(g_rx_pending)] = (uint8_t)value;
+  }
+}
+
+static void on_rx_pending(struct avr_irq_t *irq, uint32_t value, void *param) {
+  (void)irq;
+  (void)param;
+  if (!value) return;
+  int byte = -1;
+  if (g_rx_tail != g_rx_head) byte = g_rx_pending[g_rx_tail++ % sizeof(g_rx_pending)];
+  ++g_rx_bytes;
+  if (g_events) fprintf(g_events, "%" PRIu64 " rx %d\n", g_avr->cycle, byte);
+}
+
+static void on_uart_output(struct avr_irq_t *irq, uint32_t value, void *param) {
+  (void)irq;
+  (void)param;
+  ++g_tx_bytes;
+  if (g_events) fprintf(g_events, "%" PRIu64 " tx %u\n", g_avr->cycle, value & 0xFF);
+}
+
+static void on_ocr_write(struct avr_irq_t *irq, uint32_t value, void *param) {
+  (void)irq;
+  const int ch = (int)(intptr_t)param;
+  /* avr-gcc writes the high byte first; this fires on the low byte, completing the write. */
+  const unsigned ocr = (value & 0xFF) | ((unsigned)g_avr->data[kOcrAddr[ch] + 1] << 8);
+  if (g_events) fprintf(g_events, "%" PRIu64 " ocr %d %u\n", g_avr->cycle, ch, ocr);
+}
+
+static void on_tccra_write(struct avr_irq_t *irq, uint32_t value, void *param) {
+  (void)irq;
+  const int timer = (int)(intptr_t)param;
+  if (g_events) fprintf(g_events, "%" PRIu64 " tccra %d %u\n", g_avr->cycle, timer, value & 0xFF);
+}
+
+static void on_loop_pin(struct avr_irq_t *irq, uint32_t value, void *param) {
+  (void)irq;
+  (void)value;
+  (void)param;
+  const uint64_t now = g_avr->cycle;
+  if (g_loop_last != 0) {
+    const uint64_t pass = now - g_loop_last;
+    ++g_loop_count;
+    g_loop_sum += pass;
+    if (pass > g_loop_max) {
+      g_loop_max = pass;
+      g_loop_max_at = now;
+    }
+  }
+  g_loop_last = now;
+}
+
+static double wall_s(void) {
+  struct timespec ts;
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+static void usage(const char *argv0) {
+  fprintf(stderr,
+          "usage: %s [--vcd PATH] [--events PATH] [--summary PATH] [--duration-ms N]\n"
+          "          [--no-realtime] [--mcu NAME] [--freq HZ] [--hang-at-ms T --hang-pc ADDR] ELF\n",
+          argv0);
+}
+
+static void write_summary(const char *path, double sim_s, double wall_elapsed_s) {
+  FILE *f = fopen(path, "w");
+  if (!f) {
+    fprintf(stderr, "harness: cannot write %s: %s\n", path, strerror(errno));
+    return;
+  }
+  fprintf(f,
+          "{\"frequency_hz\": %" PRIu32 ", \"cycles\": %" PRIu64 ", \"sim_s\": %.6f, \"wall_s\": %.6f,\n"
+          " \"loop_passes\": %" PRIu64 ", \"loop_max_cycles\": %" PRIu64 ", \"loop_max_at_cycle\": %" PRIu64
+          ", \"loop_mean_cycles\": %.1f,\n"
+          " \"rx_bytes\": %" PRIu64 ", \"tx_bytes\": %" PRIu64 ", \"state\": %d}\n",
+          g_avr->frequency, g_avr->cycle, sim_s, wall_elapsed_s, g_loop_count, g_loop_max, g_loop_max_at,
+          g_loop_count ? (double)g_loop_sum / (double)g_loop_count : 0.0, g_rx_bytes, g_tx_bytes,
+          g_avr->state);
+  fclose(f);
+}
+
+int main(int argc, char **argv) {
+  const char *vcd_path = NULL, *events_path = NULL, *summary_path = NULL, *elf_path = NULL;
+  const char *mcu = "atmega2560";
+  uint32_t freq = 16000000;
+  double duration_ms = 0;
+  int realtime = 1;
+  double hang_at_ms = -1;
+  long hang_pc = -1;
+
+  for (int i = 1; i < argc; ++i) {
+    const char *a = argv[i];
+    const int has_value = i + 1 < argc;
+    if (!strcmp(a, "--vcd") && has_value) vcd_path = argv[++i];
+    else if (!strcmp(a, "--events") && has_value) events_path = argv[++i];
+    else if (!strcmp(a, "--summary") && has_value) summary_path = argv[++i];
+    else if (!strcmp(a, "--duration-ms") && has_value) duration_ms = atof(argv[++i]);
+    else if (!strcmp(a, "--mcu") && has_value) mcu = argv[++i];
+    else if (!strcmp(a, "--freq") && has_value) freq = (uint32_t)strtoul(argv[++i], NULL, 0);
+    else if (!strcmp(a, "--hang-at-ms") && has_value) hang_at_ms = atof(argv[++i]);
+    else if (!strcmp(a, "--hang-pc") && has_value) hang_pc = strtol(argv[++i], NULL, 0);
+    else if (!strcmp(a, "--no-realtime")) realtime = 0;
+    else if (!strcmp(a, "--realtime")) realtime = 1;
+    else if (!strcmp(a, "-h") || !strcmp(a, "--help")) {
+      usage(argv[0]);
+      return 0;
+    } else if (a[0] != '-' && !elf_path) elf_path = a;
+    else {
+      fprintf(stderr, "harness: unknown or incomplete option %s\n", a);
+      usage(argv[0]);
+      return 2;
+    }
+  }
+  if (!elf_path) {
+    usage(argv[0]);
+    return 2;
+  }
+  if ((hang_at_ms >= 0) != (hang_pc >= 0)) {
+    fprintf(stderr, "harness: --hang-at-ms and --hang-pc go together\n");
+    return 2;
+  }
+  if (access(elf_path, R_OK) != 0) {
+    fprintf(stderr, "harness: cannot read the firmware image %s: %s (build it: make -C firmware avr)\n",
+            elf_path, strerror(errno));
+    return 2;
+  }
+
+  /* simavr prints banners on stdout (firmware loading, uart_pty): stdout is for our one
+   * line, so everything else goes to stderr from here on. */
+  fflush(stdout);
+  const int path_fd = dup(STDOUT_FILENO);
+  dup2(STDERR_FILENO, STDOUT_FILENO);
+
+  elf_firmware_t fw;
+  memset(&fw, 0, sizeof(fw));
+  if (elf_read_firmware(elf_path, &fw) != 0) {
+    fprintf(stderr, "harness: %s is not a readable AVR ELF image\n", elf_path);
+    return 2;
+  }
+  strncpy(fw.mmcu, mcu, sizeof(fw.mmcu) - 1);
+  fw.frequency = freq;
+
+  g_avr = avr_make_mcu_by_name(fw.mmcu);
+  if (!g_avr) {
+    fprintf(stderr, "harness: simavr does not know the MCU %s\n", fw.mmcu);
+    return 2;
+  }
+  avr_init(g_avr);
+  avr_load_firmware(g_avr, &fw);
+  g_avr->frequency = freq;
+  g_mcu_reset = g_avr->reset;
+  g_avr->reset = on_reset;
+
+  static uart_pty_t pty;
+  uart_pty_init(g_avr, &pty);
+  uart_pty_connect(&pty, '0');
+  fflush(stdout);
+  if (pty.pty.slavename[0] == 0) {
+    fprintf(stderr, "harness: could not create a pseudo-terminal\n");
+    return 1;
+  }
+
+  if (events_path) {
+    g_events = fopen(events_path, "w");
+    if (!g_events) {
+      fprintf(stderr, "harness: cannot write %s: %s\n", events_path, strerror(errno));
+      return 2;
+    }
+    fprintf(g_events, "# cycle event args  (frequency_hz %" PRIu32 ")\n", freq);
+  }
+
+  avr_irq_register_notify(avr_io_getirq(g_avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_INPUT), on_uart_input, NULL);
+  avr_irq_register_notify(avr_io_getirq(g_avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT), on_uart_output, NULL);
+  avr_irq_register_notify(avr_get_interrupt_irq(g_avr, VECTOR_USART0_RX) + AVR_INT_IRQ_PENDING, on_rx_pending, NULL);
+  for (int ch = 0; ch < 5; ++ch) {
+    avr_irq_register_notify(avr_iomem_getirq(g_avr, kOcrAddr[ch], NULL, AVR_IOMEM_IRQ_ALL), on_ocr_write,
+                            (void *)(intptr_t)ch);
+  }
+  avr_irq_register_notify(avr_iomem_getirq(g_avr, ADDR_TCCR3A, NULL, AVR_IOMEM_IRQ_ALL), on_tccra_write, (void *)3);
+  avr_irq_register_notify(avr_iomem_getirq(g_avr, ADDR_TCCR4A, NULL, AVR_IOMEM_IRQ_ALL), on_tccra_write, (void *)4);
+  avr_irq_register_notify(avr_io_getirq(g_avr, AVR_IOCTL_IOPORT_GETIRQ('B'), 7), on_loop_pin, NULL);
+
+  static avr_vcd_t vcd;
+  if (vcd_path) {
+    if (avr_vcd_init(g_avr, vcd_path, &vcd, 1000 /* flush period, us */) != 0) {
+      fprintf(stderr, "harness: cannot write %s\n", vcd_path);
+      return 2;
+    }
+    for (size_t i = 0; i < N_TRACED; ++i) {
+      avr_vcd_add_signal(&vcd, avr_io_getirq(g_avr, AVR_IOCTL_IOPORT_GETIRQ(kTracedPins[i].port), kTracedPins[i].bit),
+                         1, kTracedPins[i].name);
+    }
+    avr_vcd_start(&vcd);
+  }
+
+  /* The path line comes last, once everything is wired: a reader may open it at once. */
+  dprintf(path_fd, "%s\n", pty.pty.slavename);
+  close(path_fd);
+
+  signal(SIGINT, on_signal);
+  signal(SIGTERM, on_signal);
+  signal(SIGPIPE, SIG_IGN);
+
+  const uint64_t end_cycle = duration_ms > 0 ? (uint64_t)(duration_ms * 1e-3 * freq) : UINT64_MAX;
+  const uint64_t pace_every = freq / 2000; /* check the wall clock every 0.5 ms simulated */
+  const double t0 = wall_s();
+  uint64_t next_pace = pace_every;
+  const uint64_t hang_cycle = hang_at_ms >= 0 ? (uint64_t)(hang_at_ms * 1e-3 * freq) : UINT64_MAX;
+  int state = cpu_Running;
+  while (!g_stop && g_avr->cycle < end_cycle) {
+    if (g_avr->cycle >= hang_cycle && hang_pc >= 0) {
+      if (g_events) fprintf(g_events, "%" PRIu64 " hang %ld\n", g_avr->cycle, hang_pc);
+      g_avr->pc = (avr_flashaddr_t)hang_pc;
+      hang_pc = -1;
+    }
+    state = avr_run(g_avr);
+    if (state == cpu_Done || state == cpu_Crashed) break;
+    if (g_avr->cycle >= next_pace) {
+      next_pace = g_avr->cycle + pace_every;
+      if (realtime) {
+        const double ahead_s = (double)g_avr->cycle / freq - (wall_s() - t0);
+        if (ahead_s > 0.0005) {
+          struct timespec ts = {(time_t)ahead_s, (long)((ahead_s - (time_t)ahead_s) * 1e9)};
+          nanosleep(&ts, NULL);
+        }
+      }
+    }
+  }
+  const double sim_s = (double)g_avr->cycle / freq;
+  const double wall_elapsed = wall_s() - t0;
+
+  if (vcd_path) avr_vcd_close(&vcd);
+  if (g_events) fclose(g_events);
+  if (summary_path) write_summary(summary_path, sim_s, wall_elapsed);
+  /* No uart_pty_stop(): in simavr 1.6 its pty thread never leaves its loop, so the join
+   * hangs. Returning from main ends that thread with the process. */
+  if (state == cpu_Crashed) {
+    fprintf(stderr, "harness: the AVR crashed at pc 0x%06x after %.6f s simulated\n", g_avr->pc, sim_s);
+    return 1;
+  }
+  fprintf(stderr, "harness: stopped after %.6f s simulated (%.3f s wall)\n", sim_s, wall_elapsed);
+  return 0;
+}

@@ -1,0 +1,1 @@
+"""pentabot.host"""

@@ -1,0 +1,778 @@
+"""The host's serial link to a Pentabot board (or the emulator / simavr behind a pty).
+
+`BoardLink` opens the port with pyserial, handshakes (identify -> identify_reply, refusing a
+firmware built from another protocol spec), sends set_duties, reads telemetry, acks and NAKs
+in a background thread, keeps link statistics, and reconnects with exponential backoff after
+an unplug. Used as a context manager it always leaves the coils off on exit.
+
+    with BoardLink("/dev/ttyACM0") as link:        # connect() + handshake
+        link.set_duties([0.2, -0.2, 0, 0, 0])      # feed the board's watchdog every period
+        sample = link.wait_telemetry(0.5)
+    # coils off here, whatever happened inside
+
+Threads: the caller's thread writes (set_duties, configure, ...); one reader thread owns the
+reads, and while the link is down it also runs the reconnection (open + handshake), so there
+is never more than one reader of the port.
+"""
+
+from __future__ import annotations
+
+import errno
+import logging
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import serial
+import serial.tools.list_ports
+
+from pentabot import protocol as proto
+from pentabot.host.link_errors import (
+    BoardFaultError,
+    CommandRefusedError,
+    LinkError,
+    LinkLostError,
+    NoAnswerError,
+    PortBusyError,
+    PortNotFoundError,
+    VersionMismatchError,
+)
+from pentabot.host.link_stats import LinkStats, LinkStatsSnapshot
+
+log = logging.getLogger(__name__)
+
+PortSpec = str | Callable[[], str]
+
+DEFAULT_BAUD = 115200
+# An Arduino Mega resets when the port opens (DTR) and its bootloader waits ~1 s first.
+DEFAULT_HANDSHAKE_TIMEOUT_S = 3.0
+IDENTIFY_RETRY_S = 0.25
+READ_TIMEOUT_S = 0.05  # the reader wakes this often to notice close()
+WRITE_TIMEOUT_S = 0.5  # a port that cannot take 64 bytes in this long is treated as lost
+
+
+def fault_names(flags: int) -> list[str]:
+    """The names (spec.yaml fault_flags) of the bits set in `flags`; unknown bits as bit<N>."""
+    names = [f.name.lower() for f in proto.FaultFlags if flags & f.value]
+    known = 0
+    for f in proto.FaultFlags:
+        known |= f.value
+    names += [f"bit{b}" for b in range(16) if flags & ~known & (1 << b)]
+    return names
+
+
+def reset_cause_names(flags: int) -> list[str]:
+    """The names (spec.yaml reset_cause) of the bits set in `flags`."""
+    return [f.name.lower() for f in proto.ResetCause if flags & f.value]
+
+
+def nak_name(code: int) -> str:
+    """The spec.yaml nak_code name of `code`, or `code<N>` for one this host does not know."""
+    try:
+        return proto.NakCode(code).name.lower()
+    except ValueError:
+        return f"code{code}"
+
+
+def duties_to_counts(duties: Sequence[float], channels: int, pwm_top: int) -> tuple[tuple[int, ...], int]:
+    """Signed duties in [-1, 1] (up to `channels` of them; missing channels are 0) -> PWM counts.
+
+    Returns (counts, n_clamped): values outside [-1, 1] are clipped and counted; NaN or inf
+    raises ValueError, since no sane duty can be made of it.
+    """
+    d = np.asarray(duties, dtype=float).reshape(-1)
+    if d.size == 0 or d.size > channels:
+        raise ValueError(f"expected 1..{channels} duties (one per channel), got {d.size}")
+    if not np.all(np.isfinite(d)):
+        raise ValueError(f"duties must be finite numbers in [-1, 1], got {d.tolist()}")
+    n_clamped = int(np.count_nonzero(np.abs(d) > 1.0))
+    counts = np.rint(np.clip(d, -1.0, 1.0) * pwm_top).astype(int)
+    out = [0] * channels
+    out[: d.size] = counts.tolist()
+    return tuple(out), n_clamped
+
+
+@dataclass(frozen=True)
+class TelemetrySample:
+    """One telemetry frame and when the host received it (time.perf_counter() seconds)."""
+
+    msg: proto.Telemetry
+    t_host_s: float
+    pwm_top: int = proto.PWM_TOP
+
+    @property
+    def faults(self) -> int:
+        return self.msg.faults
+
+    def fault_names(self) -> list[str]:
+        return fault_names(self.msg.faults)
+
+    @property
+    def applied_duty(self) -> np.ndarray:
+        """Applied duty per channel in [-1, 1] (sign = direction)."""
+        return np.asarray(self.msg.applied, dtype=float) / self.pwm_top
+
+    @property
+    def coils_off(self) -> bool:
+        return not any(self.msg.applied)
+
+    def line(self) -> str:
+        """One human-readable line (for `pentabot board watch`)."""
+        m = self.msg
+        duty = " ".join(f"{d:+.3f}" for d in self.applied_duty)
+        faults = ",".join(self.fault_names()) or "-"
+        return (
+            f"t={m.uptime_ms / 1e3:9.3f}s duty[{duty}] faults={faults} good={m.good_frames} "
+            f"crc={m.crc_errors} framing={m.framing_errors} unknown={m.unknown_messages} "
+            f"overruns={m.overruns} clamped={m.clamped} txdrop={m.tx_dropped} "
+            f"seq={m.last_seq} loop_max={m.worst_loop_us}us"
+        )
+
+
+class _Waiter:
+    """One outstanding request: set by the reader when its answer (or a NAK) arrives."""
+
+    def __init__(self, kind: str, seq: int):
+        self.kind = kind
+        self.seq = seq
+        self.event = threading.Event()
+        self.reply: proto.Message | None = None
+
+    def resolve(self, reply: proto.Message) -> None:
+        self.reply = reply
+        self.event.set()
+
+
+class BoardLink:
+    """A serial link to one Pentabot board; see the module docstring for the threading model.
+
+    port: a device path, or a callable returning one (called at every (re)connect, so an
+        emulator restarted on a new pty can be found again).
+    baud: serial baud rate (ignored by ptys).
+    handshake_timeout_s: how long connect() waits for identify_reply (covers the Arduino's
+        reset-on-open bootloader delay).
+    auto_reconnect: after a serial error, reopen + handshake in the background with backoff
+        (backoff_initial_s doubling up to backoff_max_s) for at most reconnect_timeout_s.
+    host_version / host_spec_hash: the protocol this host speaks (defaults: the generated
+        module's); only a test of the refusal passes others.
+    """
+
+    def __init__(
+        self,
+        port: PortSpec,
+        baud: int = DEFAULT_BAUD,
+        *,
+        handshake_timeout_s: float = DEFAULT_HANDSHAKE_TIMEOUT_S,
+        auto_reconnect: bool = True,
+        reconnect_timeout_s: float = 10.0,
+        backoff_initial_s: float = 0.05,
+        backoff_max_s: float = 1.0,
+        host_version: tuple[int, int] | None = None,
+        host_spec_hash: int | None = None,
+    ):
+        self._port_spec = port
+        self.port = port if isinstance(port, str) else "<port from callback>"
+        self.baud = int(baud)
+        self.handshake_timeout_s = float(handshake_timeout_s)
+        self.auto_reconnect = auto_reconnect
+        self.reconnect_timeout_s = float(reconnect_timeout_s)
+        self.backoff_initial_s = float(backoff_initial_s)
+        self.backoff_max_s = float(backoff_max_s)
+        self.host_version = tuple(host_version) if host_version else tuple(proto.PROTOCOL_VERSION)
+        self.host_spec_hash = proto.SPEC_HASH if host_spec_hash is None else int(host_spec_hash)
+
+        self.stats = LinkStats()
+        self.identity: proto.IdentifyReply | None = None
+        self._ser: serial.Serial | None = None
+        self._decoder = proto.FrameDecoder()
+        self._seq = 0
+        self._write_lock = threading.RLock()  # _request holds it across _send
+        self._cv = threading.Condition()  # guards the fields below and signals changes
+        self._state = "closed"  # closed | up | down (reconnecting) | lost
+        self._lost_reason = ""
+        self._closing = False
+        self._io_failed = False
+        self._latest: TelemetrySample | None = None
+        self._telemetry_count = 0
+        self._last_nak: proto.Nak | None = None
+        self._board_faults = 0
+        self._waiters: list[_Waiter] = []
+        self._rtt_pending: dict[int, float] = {}
+        self._reader: threading.Thread | None = None
+        self._on_telemetry: list[Callable[[TelemetrySample], None]] = []
+
+    # ---- lifecycle --------------------------------------------------------------------
+    def connect(self) -> proto.IdentifyReply:
+        """Open the port and handshake; returns the board's identify_reply.
+
+        Raises PortNotFoundError, PortBusyError, NoAnswerError or VersionMismatchError.
+        """
+        if self._state == "up":
+            assert self.identity is not None
+            return self.identity
+        with self._cv:
+            self._closing = False
+        self._open_and_handshake(time.monotonic() + self.handshake_timeout_s)
+        self._start_reader()
+        assert self.identity is not None
+        return self.identity
+
+    def close(self) -> None:
+        """Stop the reader and close the port (does not touch the coils: see stop())."""
+        with self._cv:
+            self._closing = True
+            self._state = "closed"
+            for w in self._waiters:
+                w.event.set()
+            self._cv.notify_all()
+        ser = self._ser
+        if ser is not None:
+            try:
+                ser.cancel_read()
+            except Exception:
+                pass
+        reader = self._reader
+        if reader is not None and reader is not threading.current_thread():
+            reader.join(timeout=2.0)
+        self._reader = None
+        self._close_port()
+
+    def __enter__(self) -> BoardLink:
+        self.connect()
+        return self
+
+    def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
+        try:
+            if self._state == "up":
+                try:
+                    self.stop()
+                    if exc_type is not None and exc_type is not KeyboardInterrupt:
+                        # an error inside the block: latch a fault so nothing re-applies duties
+                        # until someone clears it on purpose
+                        self.emergency_stop()
+                except LinkError as err:
+                    log.warning("could not switch the coils off on exit (%s); the board's "
+                                "watchdog switches them off", err)
+        finally:
+            self.close()
+
+    @property
+    def connected(self) -> bool:
+        return self._state == "up"
+
+    @property
+    def state(self) -> str:
+        """closed, up, down (reconnecting) or lost (gave up reconnecting)."""
+        return self._state
+
+    @property
+    def pwm_top(self) -> int:
+        return self.identity.pwm_top if self.identity and self.identity.pwm_top else proto.PWM_TOP
+
+    @property
+    def channels(self) -> int:
+        return self.identity.channels if self.identity and self.identity.channels else proto.CHANNELS
+
+    # ---- commands ---------------------------------------------------------------------
+    def set_duties(self, duties: Sequence[float]) -> int:
+        """Command every channel: signed duty in [-1, 1] per channel (fewer than 5: rest 0).
+
+        Non-blocking (one frame written); the board answers with telemetry, or a NAK
+        in_fault while a fault is latched (see latest_telemetry().fault_names()). Feeds the
+        board's communication watchdog, so call it at least every watchdog timeout.
+        Returns the frame's sequence number. Raises LinkLostError while the link is down.
+        """
+        counts, n_clamped = duties_to_counts(duties, self.channels, self.pwm_top)
+        if n_clamped:
+            self.stats.add(duties_clamped=n_clamped)
+        return self._send(proto.SetDuties(duties=counts), rtt=True)
+
+    def set_duties_and_wait(self, duties: Sequence[float], timeout_s: float = 0.5) -> TelemetrySample:
+        """set_duties, then block until the telemetry answering that very frame arrives.
+
+        The synchronous round trip (what `pentabot bench link` times). Raises
+        CommandRefusedError if the board NAKs it (e.g. in_fault), NoAnswerError on timeout.
+        """
+        counts, n_clamped = duties_to_counts(duties, self.channels, self.pwm_top)
+        if n_clamped:
+            self.stats.add(duties_clamped=n_clamped)
+        reply = self._request(proto.SetDuties(duties=counts), "telemetry", timeout_s, rtt=True)
+        assert isinstance(reply, proto.Telemetry)
+        latest = self._latest
+        if latest is not None and latest.msg is reply:
+            return latest
+        return TelemetrySample(reply, time.perf_counter(), self.pwm_top)
+
+    def set_counts(self, counts: Sequence[int]) -> int:
+        """Like set_duties, in raw PWM counts (the board clamps them to its duty limit)."""
+        c = [int(x) for x in counts] + [0] * (self.channels - len(counts))
+        return self._send(proto.SetDuties(duties=tuple(c)), rtt=True)
+
+    def identify(self, timeout_s: float = 1.0) -> proto.IdentifyReply:
+        """Ask the board who it is again (the handshake already did once: see `identity`)."""
+        reply = self._request(proto.Identify(), "identify", timeout_s)
+        assert isinstance(reply, proto.IdentifyReply)
+        return reply
+
+    def configure(
+        self,
+        watchdog_timeout_ms: int | None = None,
+        telemetry_period_ms: int | None = None,
+        duty_limit: float | None = None,
+        timeout_s: float = 1.0,
+    ) -> proto.ConfigureAck:
+        """Change the board's settings; None keeps the value in effect (from identify).
+
+        duty_limit is a fraction of full drive in [0, 1]. Returns the settings in effect.
+        Raises CommandRefusedError (NAK bad_value) if a value is out of range: nothing changed.
+        """
+        cur = self.identity or proto.IdentifyReply(
+            watchdog_timeout_ms=proto.DEFAULT_WATCHDOG_TIMEOUT_MS,
+            telemetry_period_ms=proto.DEFAULT_TELEMETRY_PERIOD_MS,
+            duty_limit=proto.PWM_TOP,
+        )
+        limit = cur.duty_limit if duty_limit is None else int(round(float(duty_limit) * self.pwm_top))
+        msg = proto.Configure(
+            watchdog_timeout_ms=cur.watchdog_timeout_ms if watchdog_timeout_ms is None else int(watchdog_timeout_ms),
+            telemetry_period_ms=cur.telemetry_period_ms if telemetry_period_ms is None else int(telemetry_period_ms),
+            duty_limit=limit,
+        )
+        for f in msg.FIELDS:  # say what is wrong here instead of a bare NAK from the board
+            value = getattr(msg, f.name)
+            if f.range and not f.range[0] <= value <= f.range[1]:
+                raise ValueError(f"configure: {f.name}={value} {f.unit} is outside {f.range[0]}..{f.range[1]}")
+        reply = self._request(msg, "configure", timeout_s)
+        assert isinstance(reply, proto.ConfigureAck)
+        if self.identity is not None:
+            from dataclasses import replace
+
+            self.identity = replace(
+                self.identity,
+                watchdog_timeout_ms=reply.watchdog_timeout_ms,
+                telemetry_period_ms=reply.telemetry_period_ms,
+                duty_limit=reply.duty_limit,
+            )
+        return reply
+
+    def emergency_stop(self, timeout_s: float = 0.5) -> proto.Ack:
+        """Every coil off at once and latch the emergency_stop fault (clear_fault to resume)."""
+        reply = self._request(proto.EmergencyStop(), "ack", timeout_s)
+        assert isinstance(reply, proto.Ack)
+        return reply
+
+    def clear_fault(self, timeout_s: float = 0.5) -> proto.Ack:
+        """Clear the latched faults; coils stay off until the next set_duties."""
+        reply = self._request(proto.ClearFault(), "ack", timeout_s)
+        assert isinstance(reply, proto.Ack)
+        return reply
+
+    def request_telemetry(self) -> int:
+        """Ask for one telemetry frame now (does not feed the watchdog); returns its seq."""
+        return self._send(proto.RequestTelemetry())
+
+    def write_raw(self, data: bytes) -> None:
+        """Write bytes as they are (bring-up and tests: garbage injection, hand-made frames)."""
+        if self._state != "up" or self._ser is None:
+            raise LinkLostError(self.port, self._lost_reason or f"link is {self._state}")
+        with self._write_lock:
+            try:
+                self._ser.write(bytes(data))
+            except (serial.SerialException, OSError) as exc:
+                raise LinkLostError(self.port, f"write failed: {exc}") from None
+        self.stats.add(bytes_sent=len(data))
+
+    def stop(self, timeout_s: float = 0.5) -> bool:
+        """Coils off: zero duties, then wait for telemetry showing every applied duty at 0.
+
+        Returns True once the board confirmed; False if no confirmation came (then the
+        board's watchdog switches them off within its timeout). Latches no fault.
+        """
+        self.set_duties([0.0] * self.channels)
+        deadline = time.monotonic() + timeout_s
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return False
+            try:
+                sample = self.wait_telemetry(left)
+            except LinkError:
+                return False
+            if sample.coils_off:
+                return True
+
+    @property
+    def faults(self) -> int:
+        """The board's latched fault bits as last reported (telemetry or ack), 0 if none."""
+        return self._board_faults
+
+    def check_fault(self, context: str = "") -> None:
+        """Raise BoardFaultError if the board last reported a latched fault."""
+        flags = self._board_faults
+        if flags:
+            raise BoardFaultError(flags, fault_names(flags), context)
+
+    # ---- telemetry and statistics -----------------------------------------------------
+    def latest_telemetry(self) -> TelemetrySample | None:
+        """The last telemetry received (None before the first); never blocks."""
+        return self._latest
+
+    def wait_telemetry(self, timeout_s: float = 1.0, request: bool = False) -> TelemetrySample:
+        """Block until a telemetry frame newer than the call arrives (optionally asking for
+        one first); raises LinkLostError if none comes within timeout_s."""
+        with self._cv:
+            n0 = self._telemetry_count
+        if request:
+            self.request_telemetry()
+        deadline = time.monotonic() + timeout_s
+        with self._cv:
+            while self._telemetry_count == n0:
+                left = deadline - time.monotonic()
+                if left <= 0 or self._state in ("closed", "lost"):
+                    break
+                self._cv.wait(left)
+            if self._telemetry_count == n0:
+                raise LinkLostError(self.port, self._lost_reason or f"no telemetry within {timeout_s:.2f} s")
+            assert self._latest is not None
+            return self._latest
+
+    def on_telemetry(self, callback: Callable[[TelemetrySample], None]) -> None:
+        """Call `callback(sample)` from the reader thread for every telemetry frame."""
+        self._on_telemetry.append(callback)
+
+    @property
+    def last_nak(self) -> proto.Nak | None:
+        return self._last_nak
+
+    def link_stats(self) -> LinkStatsSnapshot:
+        """Host-side counters and round-trip percentiles (see LinkStatsSnapshot)."""
+        return self.stats.snapshot()
+
+    # ---- reconnection -----------------------------------------------------------------
+    def reconnect(self, timeout_s: float | None = None) -> proto.IdentifyReply:
+        """Make sure the link is up again, waiting for (or running) the reconnection.
+
+        Raises LinkLostError if it is not back within timeout_s (default reconnect_timeout_s).
+        """
+        timeout_s = self.reconnect_timeout_s if timeout_s is None else timeout_s
+        deadline = time.monotonic() + timeout_s
+        with self._cv:
+            while self._state == "down" and self._reader is not None and self._reader.is_alive():
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise LinkLostError(self.port, f"not reconnected within {timeout_s:.1f} s")
+                self._cv.wait(left)
+            if self._state == "up":
+                assert self.identity is not None
+                return self.identity
+            if self._closing:
+                raise LinkLostError(self.port, "the link was closed")
+        # nobody is reconnecting (auto_reconnect off, or it gave up): do it here
+        self._join_reader()
+        self._reconnect_with_backoff(deadline)
+        if self._state != "up":
+            raise LinkLostError(self.port, self._lost_reason)
+        self._start_reader()
+        assert self.identity is not None
+        return self.identity
+
+    # ---- internals: port, handshake ---------------------------------------------------
+    def _resolve_port(self) -> str:
+        port = self._port_spec() if callable(self._port_spec) else self._port_spec
+        self.port = str(port)
+        return self.port
+
+    def _open(self) -> serial.Serial:
+        port = self._resolve_port()
+        try:
+            ser = serial.Serial(
+                port, self.baud, timeout=READ_TIMEOUT_S, write_timeout=WRITE_TIMEOUT_S, exclusive=True
+            )
+        except serial.SerialException as exc:
+            if getattr(exc, "errno", None) in (errno.ENOENT, errno.ENODEV, errno.ENXIO):
+                raise PortNotFoundError(port, list_serial_ports()) from None
+            raise PortBusyError(port, str(exc)) from None
+        except (OSError, ValueError) as exc:
+            raise PortBusyError(port, str(exc)) from None
+        return ser
+
+    def _close_port(self) -> None:
+        ser, self._ser = self._ser, None
+        if ser is not None:
+            try:
+                ser.close()
+            except Exception:
+                pass
+
+    def _open_and_handshake(self, deadline: float) -> None:
+        """Open the port and run identify -> identify_reply in this thread (no reader runs)."""
+        self._close_port()
+        ser = self._open()
+        self._ser = ser
+        self._decoder.reset()
+        with self._cv:
+            self._io_failed = False
+            self._rtt_pending.clear()
+        try:
+            try:
+                ser.reset_input_buffer()
+            except Exception:
+                pass
+            reply = self._handshake(ser, deadline)
+            self._check_version(reply)
+        except BaseException:
+            self._close_port()
+            raise
+        self.identity = reply
+        with self._cv:
+            self._state = "up"
+            self._lost_reason = ""
+            self._cv.notify_all()
+
+    def _handshake(self, ser: serial.Serial, deadline: float) -> proto.IdentifyReply:
+        got: list[proto.IdentifyReply] = []
+        next_ask = 0.0
+        t_start = time.monotonic()
+        while True:
+            now = time.monotonic()
+            if now >= deadline:
+                raise NoAnswerError(self.port, now - t_start, self.baud, self._silence_detail())
+            if now >= next_ask:
+                # a leading 0x00 ends any half-received frame on the board side
+                self._write_frame(ser, proto.Identify(), prefix=b"\x00")
+                next_ask = now + IDENTIFY_RETRY_S
+            try:
+                data = ser.read(max(1, ser.in_waiting))
+            except (serial.SerialException, OSError) as exc:
+                raise NoAnswerError(self.port, time.monotonic() - t_start, self.baud, f"read failed: {exc}") from None
+            if data:
+                for _seq, msg in self._feed(data):
+                    if isinstance(msg, proto.IdentifyReply):
+                        got.append(msg)
+                    else:
+                        self._dispatch(msg)
+                if got:
+                    return got[-1]
+
+    def _silence_detail(self) -> str:
+        s = self.stats.snapshot()
+        if s.bytes_received == 0:
+            return "not one byte came back"
+        return (f"{s.bytes_received} bytes came back but no valid identify_reply "
+                f"({s.crc_errors} CRC errors, {s.framing_errors} framing errors: wrong baud rate?)")
+
+    def _check_version(self, reply: proto.IdentifyReply) -> None:
+        board_v = (reply.protocol_major, reply.protocol_minor)
+        host_v = self.host_version
+        if board_v[0] != host_v[0]:
+            reason = "the major versions differ (incompatible message layouts)"
+        elif reply.spec_hash != self.host_spec_hash:
+            if board_v == host_v:
+                reason = "same version number but the spec content differs (one side was built from an edited spec)"
+            else:
+                reason = "the minor versions differ and this host only drives firmware built from its own spec"
+        else:
+            return
+        raise VersionMismatchError(board_v, reply.spec_hash, host_v, self.host_spec_hash, reason)
+
+    # ---- internals: reader thread, reconnection ---------------------------------------
+    def _start_reader(self) -> None:
+        self._reader = threading.Thread(target=self._reader_main, name=f"BoardLink-reader({self.port})", daemon=True)
+        self._reader.start()
+
+    def _join_reader(self) -> None:
+        reader = self._reader
+        if reader is not None and reader is not threading.current_thread():
+            reader.join(timeout=2.0)
+        self._reader = None
+
+    def _reader_main(self) -> None:
+        while not self._closing:
+            ser = self._ser
+            try:
+                if ser is None or self._io_failed:
+                    raise serial.SerialException("port closed after a write error")
+                data = ser.read(max(1, ser.in_waiting))
+            except (serial.SerialException, OSError, TypeError, AttributeError) as exc:
+                # TypeError/AttributeError: pyserial racing a close() on its fd
+                if self._closing:
+                    break
+                self._link_down(f"serial error: {exc}")
+                if not self.auto_reconnect:
+                    with self._cv:
+                        self._state = "lost"
+                        self._cv.notify_all()
+                    return
+                self._reconnect_with_backoff(time.monotonic() + self.reconnect_timeout_s)
+                if self._state != "up":
+                    return
+                self.stats.add(reconnects=1)
+                continue
+            if data:
+                for _seq, msg in self._feed(data):
+                    self._dispatch(msg)
+
+    def _link_down(self, reason: str) -> None:
+        log.warning("link to %s down: %s", self.port, reason)
+        with self._cv:
+            if self._state == "up":
+                self._state = "down"
+            self._lost_reason = reason
+            for w in self._waiters:
+                w.event.set()  # their requests will not be answered now
+            self._cv.notify_all()
+        self._close_port()
+
+    def _reconnect_with_backoff(self, deadline: float) -> None:
+        """Reopen + handshake until it works, the deadline passes, or close() is called.
+
+        The coils are off meanwhile: the board's watchdog tripped when the host went quiet.
+        """
+        with self._cv:
+            if self._state != "up":
+                self._state = "down"
+                self._cv.notify_all()
+        delay = self.backoff_initial_s
+        last = self._lost_reason
+        while not self._closing:
+            try:
+                self._open_and_handshake(min(deadline, time.monotonic() + self.handshake_timeout_s))
+                log.info("link to %s back up", self.port)
+                return
+            except VersionMismatchError as exc:  # someone flashed other firmware: retrying cannot help
+                last = str(exc)
+                break
+            except LinkError as exc:
+                last = str(exc)
+            left = deadline - time.monotonic()
+            if left <= 0:
+                break
+            time.sleep(min(delay, left))
+            delay = min(delay * 2.0, self.backoff_max_s)
+        with self._cv:
+            self._state = "closed" if self._closing else "lost"
+            self._lost_reason = f"gave up reconnecting ({last})"
+            self._cv.notify_all()
+
+    # ---- internals: frames ------------------------------------------------------------
+    def _feed(self, data: bytes) -> list[tuple[int, proto.Message]]:
+        frames = self._decoder.feed(data)
+        c = self._decoder.counters
+        self.stats.add(bytes_received=len(data), frames_received=len(frames))
+        self.stats.set_decoder_errors(c.crc_errors, c.framing_errors + c.length_errors, c.unknown_messages)
+        return frames
+
+    def _dispatch(self, msg: proto.Message) -> None:
+        now = time.perf_counter()
+        if isinstance(msg, proto.Telemetry):
+            sample = TelemetrySample(msg, now, self.pwm_top)
+            with self._cv:
+                t_sent = self._rtt_pending.pop(msg.last_seq, None)
+                self._latest = sample
+                self._board_faults = msg.faults
+                self._telemetry_count += 1
+                self._cv.notify_all()
+            if t_sent is not None:
+                self.stats.add_rtt(now - t_sent)
+            self._resolve(lambda w: w.kind == "telemetry" and w.seq == msg.last_seq, msg)
+            for cb in self._on_telemetry:
+                try:
+                    cb(sample)
+                except Exception:  # a bad callback must not kill the reader
+                    log.exception("telemetry callback failed")
+            return
+        if isinstance(msg, proto.Nak):
+            self.stats.add_nak(nak_name(msg.code))
+            self._last_nak = msg
+            self._resolve(lambda w: w.seq == msg.refers_seq, msg)
+        elif isinstance(msg, proto.Ack):
+            self._board_faults = msg.faults
+            self._resolve(lambda w: w.kind == "ack" and w.seq == msg.acked_seq, msg)
+        elif isinstance(msg, proto.ConfigureAck):
+            self._resolve(lambda w: w.kind == "configure", msg)
+        elif isinstance(msg, proto.IdentifyReply):
+            self._resolve(lambda w: w.kind == "identify", msg)
+        else:
+            log.debug("ignoring unexpected %s from the board", msg.NAME)
+
+    def _resolve(self, match: Callable[[_Waiter], bool], msg: proto.Message) -> None:
+        with self._cv:
+            for w in self._waiters:
+                if not w.event.is_set() and match(w):
+                    w.resolve(msg)
+                    break
+
+    def _send(self, msg: proto.Message, rtt: bool = False) -> int:
+        if self._state != "up" or self._ser is None:
+            self.stats.add(sends_dropped=1)
+            raise LinkLostError(self.port, self._lost_reason or f"link is {self._state}")
+        return self._write_frame(self._ser, msg, rtt=rtt)
+
+    def _write_frame(self, ser: serial.Serial, msg: proto.Message, rtt: bool = False, prefix: bytes = b"") -> int:
+        with self._write_lock:
+            seq = self._seq
+            self._seq = (self._seq + 1) & 0xFF
+            frame = prefix + proto.encode(msg, seq)
+            if rtt:
+                with self._cv:
+                    self._rtt_pending[seq] = time.perf_counter()
+            else:
+                with self._cv:
+                    self._rtt_pending.pop(seq, None)  # an old set_duties with this seq is stale now
+            try:
+                ser.write(frame)
+            except (serial.SerialException, OSError, TypeError, AttributeError) as exc:
+                with self._cv:
+                    self._io_failed = True
+                try:
+                    ser.cancel_read()  # wake the reader, which handles the reconnection
+                except Exception:
+                    pass
+                raise LinkLostError(self.port, f"write failed: {exc}") from None
+        self.stats.add(frames_sent=1, bytes_sent=len(frame))
+        return seq
+
+    def _request(self, msg: proto.Message, kind: str, timeout_s: float, rtt: bool = False) -> proto.Message:
+        """Send `msg` and wait for its answer of `kind` (or a NAK naming its seq)."""
+        with self._write_lock:  # reserve the seq the frame will carry
+            seq = self._seq
+            waiter = _Waiter(kind, seq)
+            with self._cv:
+                self._waiters.append(waiter)
+            try:
+                self._send(msg, rtt=rtt)
+            except BaseException:
+                with self._cv:
+                    self._waiters.remove(waiter)
+                raise
+        try:
+            if not waiter.event.wait(timeout_s):
+                raise NoAnswerError(self.port, timeout_s, self.baud, f"no answer to {msg.NAME}")
+        finally:
+            with self._cv:
+                if waiter in self._waiters:
+                    self._waiters.remove(waiter)
+        reply = waiter.reply
+        if reply is None:
+            raise LinkLostError(self.port, self._lost_reason or "link closed while waiting for an answer")
+        if isinstance(reply, proto.Nak):
+            raise CommandRefusedError(msg.NAME, reply.code, nak_name(reply.code))
+        return reply
+
+
+def list_serial_ports() -> list[str]:
+    """Device paths of the serial ports pyserial finds on this machine (for error messages)."""
+    try:
+        return sorted(p.device for p in serial.tools.list_ports.comports())
+    except Exception:
+        return []
+
+
+def connect(port: PortSpec, baud: int = DEFAULT_BAUD, **kw: Any) -> BoardLink:
+    """Open and handshake a BoardLink in one call (the caller closes it, or uses `with`)."""
+    link = BoardLink(port, baud, **kw)
+    link.connect()
+    return link
+

@@ -1,0 +1,116 @@
+"""`pentabot calibrate`: fit the camera's pixel-to-workspace mapping and save it to a file."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--camera", default="sim",
+                   help="'sim' (the simulated camera), a device index (0), a video file or a URL (default sim)")
+    p.add_argument("--scenario", default="2d", help="2d, 3d, transport or a scenario .toml (default 2d)")
+    p.add_argument("--out", default="calib.json", help="calibration file to write (JSON; default calib.json)")
+    p.add_argument("--method", choices=("balls", "marker", "points"), default=None,
+                   help="balls: render the ball at known grid positions (sim only); marker: a printed circle grid "
+                        "in the plane of motion (2D); points: hand-measured pixel/world pairs from --points "
+                        "(default: balls for sim, marker otherwise)")
+    p.add_argument("--points", help="JSON file of {\"points\": [{\"view\": 0, \"pixel\": [u, v], \"world_m\": [...]}]}")
+    p.add_argument("--marker-rows", type=int, default=5, help="circle grid rows (default 5)")
+    p.add_argument("--marker-cols", type=int, default=7, help="circle grid columns (default 7)")
+    p.add_argument("--marker-spacing-mm", type=float, default=8.0, help="centre-to-centre dot spacing, mm (default 8)")
+    p.add_argument("--marker-frames", type=int, default=60, help="frames to try before giving up on the marker")
+    p.add_argument("--camera-size", default="640x480", help="frame size WxH (default 640x480)")
+    p.add_argument("--grid", type=int, default=5, help="balls method: positions per axis (default 5)")
+    p.add_argument("--check", type=int, default=200,
+                   help="sim camera: verify on this many random positions and print the error (0: skip)")
+    p.add_argument("--noise", type=float, default=3.0, help="sim camera: sensor noise, gray levels (default 3)")
+    p.add_argument("--blur", type=float, default=0.8, help="sim camera: defocus blur sigma, px (default 0.8)")
+    p.add_argument("--lighting", type=float, default=1.0, help="sim camera: brightness gain (default 1)")
+    p.add_argument("--seed", type=int, default=0, help="sim camera noise seed")
+
+
+def _marker_image(camera, args, scenario):  # type: ignore[no-untyped-def]
+    from pentabot.host.calibration import find_marker, marker_points
+    from pentabot.host.camera import SimCamera
+
+    if isinstance(camera, SimCamera):
+        pts = marker_points(scenario, args.marker_rows, args.marker_cols, args.marker_spacing_mm * 1e-3)
+        return camera.render_marker(pts, 0.2 * args.marker_spacing_mm * 1e-3)
+    last = None
+    for _ in range(max(1, args.marker_frames)):
+        last = camera.read().image
+        if find_marker(last, args.marker_rows, args.marker_cols) is not None:
+            return last
+    return last
+
+
+def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from pentabot.errors import UsageError
+    from pentabot.host.calibration import (calibrate_with_balls, calibrate_with_marker, fit_calibration,
+                                           load_points, save_calibration)
+    from pentabot.host.camera import SimCamera, open_camera, parse_size
+    from pentabot.sim.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    size = parse_size(args.camera_size)
+    is_sim = args.camera == "sim"
+    method = args.method or ("balls" if is_sim else "marker")
+    if method == "balls" and not is_sim:
+        raise UsageError("--method balls needs --camera sim (it places the ball itself); "
+                         "on a rig use --method marker (2D) or --method points")
+    if method == "points" and not args.points:
+        raise UsageError("--method points needs --points FILE with measured pixel/world pairs")
+    if args.marker_rows < 2 or args.marker_cols < 2 or args.marker_rows == args.marker_cols:
+        raise UsageError("--marker-rows and --marker-cols must be >= 2 and differ (so the grid has an orientation)")
+    kw = dict(noise=args.noise, blur=args.blur, lighting=args.lighting) if is_sim else {}
+    camera = open_camera(args.camera, scenario, size=size, seed=args.seed, **kw)
+    camera.open()
+    try:
+        if method == "balls":
+            cal = calibrate_with_balls(camera, scenario, per_axis=args.grid)
+        elif method == "marker":
+            image = _marker_image(camera, args, scenario)
+            cal = calibrate_with_marker(image, scenario, args.marker_rows, args.marker_cols,
+                                        args.marker_spacing_mm * 1e-3)
+        else:
+            cal = fit_calibration(scenario, size, load_points(args.points, int(scenario.dim)), method="points")
+        path = save_calibration(cal, args.out)
+        print(f"calibration ({method}, {scenario.dim}D, {size[0]}x{size[1]}) written to {path}")
+        for v in cal.views:
+            x, y, w, h = v.search_region
+            print(f"  view {v.name}: fit residual {v.rms_px:.3f} px, ball radius {v.ball_radius_px:.1f} px, "
+                  f"search region {w}x{h} at ({x}, {y})")
+        if is_sim and args.check > 0:
+            err = _check(camera, cal, scenario, args.check, args.seed)
+            rms = np.sqrt((err ** 2).mean(axis=0))
+            axes = ", ".join(f"{a} {r:.4f}" for a, r in zip("xyz" if scenario.dim == 3 else "xy", rms))
+            print(f"  check on {len(err)} random positions: rms error {axes} mm; max {np.abs(err).max():.4f} mm")
+    finally:
+        camera.close()
+    return 0
+
+
+def _check(camera, cal, scenario, n: int, seed: int):  # type: ignore[no-untyped-def]
+    """Position errors (n, D) in mm of detect + calibration at random workspace positions."""
+    import numpy as np
+
+    from pentabot.errors import PentabotError
+    from pentabot.host.detector import FrameDetector
+    from pentabot.host.estimator import StateEstimator
+
+    det = FrameDetector.from_calibration(cal)
+    est = StateEstimator(scenario, cal)
+    rng = np.random.default_rng(seed + 7)
+    c, s = np.asarray(scenario.workspace_center_m), np.asarray(scenario.workspace_size_m)
+    errs = []
+    for k in range(n):
+        pos = c + (rng.random(len(c)) - 0.5) * s
+        frame = camera.grab(pos, k * 0.01)
+        det.reset()
+        e = est.update(det.detect(frame.image), frame.t_capture_s)
+        if not e.valid:
+            raise PentabotError(f"check failed: the ball at {np.round(pos * 1e3, 1).tolist()} mm was not found")
+        errs.append((e.pos_m - pos) * 1e3)
+    return np.asarray(errs)

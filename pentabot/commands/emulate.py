@@ -1,0 +1,48 @@
+"""`pentabot emulate`: run the firmware's portable core on this PC behind a pseudo-terminal.
+
+The first line printed is the device path; open it like a board, e.g.
+`pentabot board info --port /dev/pts/7`. Ctrl-C stops it (coils off).
+"""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of the emulated board (pacing, fault injection, side channels)."""
+    parser.add_argument("--baud", type=int, default=0, help="pace bytes at this baud rate, both directions (0 = unpaced; default)")
+    parser.add_argument("--drop-rate", type=float, default=0.0, metavar="P", help="drop each received byte with probability P")
+    parser.add_argument("--corrupt-rate", type=float, default=0.0, metavar="P", help="flip one bit of each received byte with probability P")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the fault injection (default 0)")
+    parser.add_argument("--stall-at-ms", type=int, default=None, metavar="T", help="stall the main loop once, T ms after start")
+    parser.add_argument("--stall-ms", type=int, default=0, metavar="M", help="length of that stall in ms (the watchdog trips if M > its timeout)")
+    parser.add_argument("--hw-watchdog-ms", type=int, default=0, metavar="N", help="emulate the AVR hardware watchdog: reset after a loop pass of N ms (0 = off)")
+    parser.add_argument("--duty-log", default=None, metavar="PATH", help="write a CSV of every change of applied duty (t_s, counts per channel, faults)")
+    parser.add_argument("--control", default=None, metavar="PATH", help="UNIX socket answering 'duties', 'stall MS', 'quit'")
+    parser.add_argument("--link", default=None, metavar="PATH", help="also make PATH a symlink to the pty (a stable name)")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Build the emulator if needed and run it in the foreground."""
+    import subprocess
+
+    from pentabot.host.emulator import EmulatorError, build_emulator, emulator_args
+    from pentabot.errors import UsageError
+
+    try:
+        argv = emulator_args(
+            baud=args.baud, drop_rate=args.drop_rate, corrupt_rate=args.corrupt_rate, seed=args.seed,
+            stall_ms=args.stall_ms, stall_at_ms=args.stall_at_ms, duty_log=args.duty_log, control=args.control,
+            hw_watchdog_ms=args.hw_watchdog_ms, link=args.link,
+        )
+    except EmulatorError as exc:
+        raise UsageError(str(exc)) from None
+    binary = build_emulator()
+    proc = subprocess.Popen([str(binary), *argv])
+    try:
+        return proc.wait()
+    except KeyboardInterrupt:
+        proc.terminate()
+        proc.wait()
+        return 0

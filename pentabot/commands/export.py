@@ -1,0 +1,47 @@
+"""`pentabot export`: a trained run's policy to ONNX (normalization and action scaling in the graph, metadata attached)."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("run_dir", metavar="RUN", help="run folder made by `pentabot train`")
+    parser.add_argument("--out", required=True, help="output POLICY.onnx")
+    parser.add_argument("--model", choices=("best", "final", "latest"), default="best", help="which saved model (default best)")
+    parser.add_argument("--no-check", action="store_true", help="skip the onnxruntime parity check after export")
+    parser.add_argument(
+        "--card", metavar="CARD.md", default=None, help="also run `pentabot bench control` on the policy and write its model card here"
+    )
+    parser.add_argument("--card-notes", metavar="TEXT", default="", help="a Notes section for the model card")
+
+
+def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from pentabot.training.export import export_run, load_run_model, max_parity_error
+    from pentabot.training.policy_graph import build_policy_graph
+    from pentabot.training.run_folder import open_run
+
+    out, meta = export_run(args.run_dir, args.out, args.model)
+    print(f"wrote {out}")
+    for k, v in meta.items():
+        print(f"  {k} = {v}")
+    if not args.no_check:
+        run_folder = open_run(args.run_dir)
+        model, vecnorm = load_run_model(run_folder, args.model)
+        graph = build_policy_graph(model, vecnorm)
+        obs_dim = int(np.prod(model.observation_space.shape))
+        obs = np.random.default_rng(0).normal(0.0, 1.0, (10_000, obs_dim)).astype(np.float32)
+        err = max_parity_error(graph, out, obs)
+        print(f"parity torch vs onnxruntime over 10000 observations: max abs diff {err:.2e}")
+        if err > 1e-5:
+            from pentabot.errors import PentabotError
+
+            raise PentabotError(f"exported graph differs from the torch policy by {err:.2e} (> 1e-5); do not ship it")
+    if args.card:
+        from pentabot.training.model_card import write_model_card
+
+        card = write_model_card(args.run_dir, out, args.card, notes=args.card_notes)
+        print(f"wrote {card}")
+    return 0

@@ -1,0 +1,83 @@
+"""`pentabot train`: train a policy (PPO 2D, SAC 3D) with the three-phase curriculum into a run folder."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def _steps(text: str) -> int:
+    """Accept 5e6, 5000000 or 5_000_000."""
+    try:
+        value = float(text.replace("_", ""))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number of steps: {text!r}") from None
+    if value != int(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"steps must be a positive whole number, got {text!r}")
+    return int(value)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--scenario", default="2d", help="2d, 3d, transport or a scenario TOML path (default 2d)")
+    parser.add_argument("--algo", default=None, help="ppo or sac (default: ppo for 2D, sac for 3D)")
+    parser.add_argument("--config", default=None, help="hyperparameter YAML (default training/hyperparams/<algo>_<scenario>.yaml)")
+    parser.add_argument(
+        "--steps-per-phase", type=_steps, default=5_000_000, help="env steps per curriculum phase, 3 phases (default 5e6, the paper's)"
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed of the envs, the networks and the sampling (default 0)")
+    parser.add_argument("--no-remap", action="store_true", help="turn action remapping off (the ablation)")
+    parser.add_argument("--runs-dir", default="runs", help="where run folders are made (default runs/)")
+    parser.add_argument("--name", default=None, help="run folder suffix (default a timestamp)")
+    parser.add_argument("--resume", metavar="RUN", default=None, help="continue RUN from its latest checkpoint with its own settings")
+    parser.add_argument("--n-envs", type=int, default=None, help="override the number of parallel envs")
+    parser.add_argument("--eval-every", type=_steps, default=None, help="override env steps between bench evaluations")
+    parser.add_argument("--threads", type=int, default=None, help="override torch threads")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar (for logs)")
+    parser.add_argument("-v", "--verbose", action="count", default=0, help="print curriculum switches and evaluations")
+
+
+def _command_line(args: argparse.Namespace, algo: str | None) -> list[str]:
+    """The canonical `pentabot train` command line of these arguments (recorded in the run folder)."""
+    if args.resume:
+        return ["pentabot", "train", "--resume", str(args.resume)]
+    argv = ["pentabot", "train", "--scenario", str(args.scenario), "--algo", str(algo)]
+    argv += ["--steps-per-phase", str(args.steps_per_phase), "--seed", str(args.seed)]
+    for flag, value in (("--config", args.config), ("--n-envs", args.n_envs), ("--eval-every", args.eval_every), ("--threads", args.threads), ("--name", args.name)):
+        if value is not None:
+            argv += [flag, str(value)]
+    if args.runs_dir != "runs":
+        argv += ["--runs-dir", str(args.runs_dir)]
+    if args.no_remap:
+        argv.append("--no-remap")
+    return argv
+
+
+def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from pentabot.training.train import TrainOptions, train
+
+    algo = args.algo
+    if algo is None and not args.resume:
+        algo = "sac" if str(args.scenario).lower().startswith("3d") else "ppo"
+    opts = TrainOptions(
+        scenario=args.scenario,
+        algo=(algo or "ppo").lower(),
+        config=args.config,
+        steps_per_phase=args.steps_per_phase,
+        seed=args.seed,
+        remap=not args.no_remap,
+        runs_dir=Path(args.runs_dir),
+        name=args.name,
+        resume=args.resume,
+        n_envs=args.n_envs,
+        eval_every=args.eval_every,
+        torch_threads=args.threads,
+        progress=not args.no_progress,
+        verbose=args.verbose,
+        argv=_command_line(args, algo),
+    )
+    res = train(opts)
+    print(f"run: {res.run.path}")
+    print(f"steps: {res.total_steps}  wall: {res.wall_s:.1f} s  speed: {res.env_steps_per_s:,.0f} env steps/s  best score: {res.best_score:.4f}")
+    print(f"export: pentabot export {res.run.path} --out policies/<name>.onnx")
+    return 0

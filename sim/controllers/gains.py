@@ -1,0 +1,102 @@
+"""Loading the classical baselines' gains from gains.toml (or a user file), validated per key."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pentabot.config import Field, load_file, validate
+from pentabot.errors import ConfigError
+
+GAINS_PATH = Path(__file__).resolve().parent / "gains.toml"
+
+
+def _axes_list(value: Any) -> str | None:
+    if not all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and x >= 0 for x in value):
+        return "must be a list of finite non-negative numbers, one per axis"
+    if len(value) not in (2, 3):
+        return f"must have 2 or 3 entries (one per axis), got {len(value)}"
+    return None
+
+
+PID_SCHEMA = {
+    "kp_1_s2": Field(list, required=True, doc="proportional gain per axis, 1/s^2", check=_axes_list),
+    "ki_1_s3": Field(list, required=True, doc="integral gain per axis, 1/s^3", check=_axes_list),
+    "kd_1_s": Field(list, required=True, doc="derivative gain per axis, 1/s", check=_axes_list),
+    "integral_limit_m_s": Field(float, default=0.01, min=0.0, max=10.0, doc="anti-windup cap of the error integral, m s"),
+    "accel_limit_m_s2": Field(float, default=40.0, min=0.1, max=1e4, doc="cap of the commanded acceleration per axis, m/s^2"),
+    "damping": Field(float, default=0.05, min=0.0, max=1e6, doc="weight of |I - I_prev|^2, 1/A^2"),
+    "reg": Field(float, default=1e-3, min=0.0, max=1e6, doc="weight of |I|^2, 1/A^2"),
+    "integral_zone_m": Field(float, default=0.005, min=0.0, max=1.0, doc="integrate only while |e| is below this, m"),
+    "restart_tol_rel": Field(float, default=0.05, min=0.0, max=10.0, doc="restart the allocation from the candidate starts above this force residual / weight"),
+}
+
+MODEL_SCHEMA = {
+    "kp_1_s2": Field(list, required=True, doc="proportional gain per axis, 1/s^2", check=_axes_list),
+    "kd_1_s": Field(list, required=True, doc="derivative gain per axis, 1/s", check=_axes_list),
+    "accel_limit_m_s2": Field(float, default=40.0, min=0.1, max=1e4, doc="cap of the commanded acceleration per axis, m/s^2"),
+    "predict_latency": Field(bool, default=True, doc="extrapolate the measured position over the camera latency"),
+    "drag_feedforward": Field(bool, default=True, doc="add the modelled fluid drag to the wanted force"),
+    "damping": Field(float, default=0.01, min=0.0, max=1e6, doc="Gauss-Newton damping, 1/A^2"),
+    "reg": Field(float, default=1e-4, min=0.0, max=1e6, doc="weight of |I|^2, 1/A^2"),
+    "iterations": Field(int, default=6, min=1, max=100, doc="Gauss-Newton iterations per control period"),
+    "tol_rel": Field(float, default=1e-3, min=0.0, max=1.0, doc="stop when |F(I) - F_w| < tol_rel * weight"),
+    "restart_tol_rel": Field(float, default=0.05, min=0.0, max=10.0, doc="restart the allocation from the candidate starts above this force residual / weight"),
+}
+
+SCHEMAS = {"pid": PID_SCHEMA, "model": MODEL_SCHEMA}
+
+
+@dataclass(frozen=True)
+class Gains:
+    """One controller's resolved gains for one scenario (arrays per axis)."""
+
+    kind: str  # "pid" or "model"
+    table: str  # which table of the file they came from, e.g. "pid.2d"
+    kp_1_s2: np.ndarray
+    kd_1_s: np.ndarray
+    ki_1_s3: np.ndarray  # zeros for "model"
+    values: dict[str, Any]  # every validated key of the table
+
+    def __getitem__(self, key: str) -> Any:
+        return self.values[key]
+
+
+def load_gains(kind: str, scenario, path: str | Path | None = None) -> Gains:
+    """Gains of controller `kind` ("pid"/"model") for `scenario` from `path` (default gains.toml).
+
+    The table `[kind.<scenario name>]` is used when present, else `[kind.<dim>d]`.
+    """
+    if kind not in SCHEMAS:
+        raise ConfigError(f"unknown controller kind {kind!r} for gains; use one of {sorted(SCHEMAS)}")
+    p = Path(path) if path is not None else GAINS_PATH
+    data = load_file(p)
+    unknown = set(data) - set(SCHEMAS)
+    if unknown:
+        raise ConfigError(f"{p}: unknown table '{sorted(unknown)[0]}' (known: {', '.join(sorted(SCHEMAS))})")
+    tables = data.get(kind, {})
+    if not isinstance(tables, dict):
+        raise ConfigError(f"{p}: '{kind}' must be a table of per-scenario tables")
+    name = scenario.name if scenario.name in tables else f"{scenario.dim}d"
+    if name not in tables:
+        raise ConfigError(f"{p}: no gains for controller '{kind}' and scenario '{scenario.name}': add a [{kind}.{name}] table")
+    where = str(p)
+    values = validate(tables[name], SCHEMAS[kind], where=where, prefix=f"{kind}.{name}.")
+    for key in ("kp_1_s2", "kd_1_s", "ki_1_s3"):
+        if key in values and len(values[key]) != scenario.dim:
+            raise ConfigError(
+                f"{where}: '{kind}.{name}.{key}' has {len(values[key])} entries, scenario '{scenario.name}' has {scenario.dim} axes"
+            )
+    dim = scenario.dim
+    return Gains(
+        kind=kind,
+        table=f"{kind}.{name}",
+        kp_1_s2=np.asarray(values["kp_1_s2"], float),
+        kd_1_s=np.asarray(values["kd_1_s"], float),
+        ki_1_s3=np.asarray(values.get("ki_1_s3", [0.0] * dim), float),
+        values=values,
+    )

@@ -1,0 +1,55 @@
+"""The one velocity estimator, shared by the simulator's sensor model and the host: a finite
+difference of successive camera positions, optionally smoothed by an exponential moving
+average. Vectorized over N tracks (the host uses N = 1)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class VelocityEstimator:
+    """v_k = s v_{k-1} + (1 - s) (p_k - p_{k-1}) / (t_k - t_{k-1}), updated on new frames only.
+
+    `smoothing` s in [0, 1): 0 is the plain finite difference. Positions in m, times in s.
+    """
+
+    def __init__(self, n: int, dim: int, smoothing: float = 0.0, dtype: type = np.float64):
+        if not 0.0 <= smoothing < 1.0:
+            raise ValueError(f"smoothing must be in [0, 1), got {smoothing}")
+        self.smoothing = float(smoothing)
+        self.prev_pos = np.zeros((n, dim), dtype=dtype)
+        self.prev_t = np.zeros(n)
+        self.vel = np.zeros((n, dim), dtype=dtype)
+        self._fd = np.zeros((n, dim), dtype=dtype)
+
+    def reset(self, idx: np.ndarray | slice | None, pos_m: np.ndarray, t_s: float | np.ndarray = 0.0,
+              vel_m_s: np.ndarray | float = 0.0) -> None:
+        """Start tracks `idx` (all if None) at `pos_m` seen at `t_s` with velocity `vel_m_s`."""
+        sel = slice(None) if idx is None else idx
+        self.prev_pos[sel] = pos_m
+        self.prev_t[sel] = t_s
+        self.vel[sel] = vel_m_s
+
+    def update(self, pos_m: np.ndarray, t_s: np.ndarray | float, new: np.ndarray | None = None) -> np.ndarray:
+        """Feed positions (N, D) taken at `t_s`; `new` (N,) marks tracks with a new frame
+        (default all). Returns the velocity estimate (N, D), m/s (a buffer reused per call)."""
+        t = np.broadcast_to(np.asarray(t_s, dtype=float), self.prev_t.shape)
+        dt = t - self.prev_t
+        fresh = dt > 0 if new is None else (np.asarray(new, dtype=bool) & (dt > 0))
+        if fresh.all():
+            np.subtract(pos_m, self.prev_pos, out=self._fd)
+            self._fd /= dt[:, None].astype(self._fd.dtype)
+            if self.smoothing:
+                self.vel *= self.smoothing
+                self._fd *= 1.0 - self.smoothing
+                self.vel += self._fd
+            else:
+                self.vel[...] = self._fd
+            self.prev_pos[...] = pos_m
+            self.prev_t[...] = t
+        elif fresh.any():
+            fd = (pos_m[fresh] - self.prev_pos[fresh]) / dt[fresh, None]
+            self.vel[fresh] = self.smoothing * self.vel[fresh] + (1.0 - self.smoothing) * fd
+            self.prev_pos[fresh] = pos_m[fresh]
+            self.prev_t[fresh] = t[fresh]
+        return self.vel

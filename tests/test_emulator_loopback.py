@@ -1,0 +1,214 @@
+"""The firmware emulator over its pseudo-terminal: handshake, duties, watchdog, stalls, fault
+injection, pacing, the duty side channel and the `pentabot emulate` command."""
+
+from __future__ import annotations
+
+import statistics
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import serial
+
+from pentabot import protocol as p
+from pentabot.host import emulator as emu_mod
+from pentabot.host.emulator import EmulatorError, EmulatorProcess
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _built(build_target):
+    build_target("native")
+
+
+class Board:
+    """A minimal raw client: pyserial + the protocol codec (the real host link is tested elsewhere)."""
+
+    def __init__(self, port: str, baud: int = 115200) -> None:
+        self.ser = serial.Serial(port, baud, timeout=0.01)
+        self.dec = p.FrameDecoder()
+        self.seq = 0
+        self.inbox: list[tuple[int, p.Message]] = []
+
+    def send(self, msg: p.Message) -> int:
+        self.seq = (self.seq + 1) & 0xFF
+        self.ser.write(p.encode(msg, self.seq))
+        return self.seq
+
+    def pump(self) -> None:
+        self.inbox += self.dec.feed(self.ser.read(max(1, self.ser.in_waiting)))
+
+    def wait_for(self, cls, timeout_s: float = 1.0, pred=lambda m: True):
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            for i, (_, m) in enumerate(self.inbox):
+                if isinstance(m, cls) and pred(m):
+                    del self.inbox[: i + 1]
+                    return m
+            self.pump()
+        raise AssertionError(f"no {cls.__name__} within {timeout_s} s; got {[type(m).__name__ for _, m in self.inbox]}")
+
+    def close(self) -> None:
+        self.ser.close()
+
+    def __enter__(self) -> "Board":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def test_pwm_top_of_the_side_channel_matches_the_spec():
+    assert emu_mod.PWM_TOP == p.PWM_TOP
+
+
+def test_identify_and_set_duties_over_the_pty():
+    with EmulatorProcess() as emu:
+        with Board(emu.port) as b:
+            b.send(p.Identify())
+            reply = b.wait_for(p.IdentifyReply)
+            assert (reply.protocol_major, reply.protocol_minor) == p.PROTOCOL_VERSION
+            assert reply.spec_hash == p.SPEC_HASH
+            assert reply.channels == 5 and reply.pwm_top == 1999 and reply.pwm_frequency_hz == 1000
+            assert reply.reset_cause == p.ResetCause.POWER_ON
+            seq = b.send(p.SetDuties(duties=(1999, -1000, 0, 500, -1)))
+            t = b.wait_for(p.Telemetry, pred=lambda m: m.last_seq == seq)
+            assert t.applied == (1999, -1000, 0, 500, -1) and t.faults == 0
+            t_s, duty = emu.applied_duties()
+            assert t_s > 0
+            np.testing.assert_allclose(duty, [1.0, -1000 / 1999, 0.0, 500 / 1999, -1 / 1999])
+            times, hist = emu.duty_history()
+            assert hist.shape[1] == 5 and times.shape[0] == hist.shape[0]
+            np.testing.assert_allclose(hist[-1], duty)
+
+
+def test_watchdog_turns_coils_off_on_time_and_latches():
+    with EmulatorProcess() as emu:
+        with Board(emu.port) as b:
+            b.send(p.SetDuties(duties=(800, 800, 0, 0, 0)))
+            b.wait_for(p.Telemetry, pred=lambda m: m.applied[0] == 800)
+            time.sleep(0.3)
+            _, counts, faults = emu.applied_counts()
+            assert not counts.any()
+            assert faults & p.FaultFlags.COMM_TIMEOUT
+            times, hist = emu.duty_history()
+            on = times[np.flatnonzero(hist[:, 0] > 0)[0]]
+            off = times[np.flatnonzero((hist[:, 0] == 0) & (times > on))[0]]
+            assert 0.100 <= off - on < 0.100 + 0.030  # timeout, plus scheduling slack of a loaded PC
+            seq = b.send(p.SetDuties(duties=(800, 0, 0, 0, 0)))
+            nak = b.wait_for(p.Nak)
+            assert nak.code == p.NakCode.IN_FAULT and nak.refers_seq == seq
+            b.send(p.ClearFault())
+            assert b.wait_for(p.Ack).faults == 0
+            seq = b.send(p.SetDuties(duties=(300, 0, 0, 0, 0)))
+            assert b.wait_for(p.Telemetry, pred=lambda m: m.last_seq == seq).applied[0] == 300
+
+
+def test_runtime_stall_trips_the_watchdog_even_while_commands_flow():
+    with EmulatorProcess() as emu:
+        with Board(emu.port) as b:
+            b.send(p.SetDuties(duties=(500, 0, 0, 0, 0)))
+            b.wait_for(p.Telemetry, pred=lambda m: m.applied[0] == 500)
+            emu.stall(250)
+            for _ in range(15):  # the host keeps commanding during the stall: bytes queue up unseen
+                b.send(p.SetDuties(duties=(500, 0, 0, 0, 0)))
+                time.sleep(0.02)
+            t = b.wait_for(p.Telemetry, timeout_s=2.0, pred=lambda m: m.faults != 0)
+            assert t.faults & p.FaultFlags.LOOP_OVERRUN
+            assert t.worst_loop_us >= 250_000
+            _, counts, _ = emu.applied_counts()
+            assert not counts.any()
+
+
+def test_scheduled_stall_from_the_command_line():
+    with EmulatorProcess(stall_at_ms=300, stall_ms=200) as emu:
+        with Board(emu.port) as b:
+            deadline = time.monotonic() + 1.5
+            while time.monotonic() < deadline:
+                b.send(p.SetDuties(duties=(100, 0, 0, 0, 0)))
+                time.sleep(0.02)
+            b.send(p.RequestTelemetry())
+            t = b.wait_for(p.Telemetry, pred=lambda m: m.faults != 0)
+            assert t.faults & (p.FaultFlags.COMM_TIMEOUT | p.FaultFlags.LOOP_OVERRUN)
+            assert t.applied == (0, 0, 0, 0, 0)
+
+
+@pytest.mark.parametrize("kind", ["corrupt_rate", "drop_rate"])
+def test_injected_faults_never_apply_a_duty_that_was_not_sent(kind):
+    sent = {(0, 0, 0, 0, 0)}
+    with EmulatorProcess(seed=7, **{kind: 0.01}) as emu:
+        with Board(emu.port) as b:
+            for i in range(200):  # seq 1..200: no wrap, so last_seq identifies the final request
+                d = (i * 13 % 1999, -(i * 7 % 1999), i % 50, 0, 1999 - i)
+                sent.add(d)
+                b.send(p.SetDuties(duties=d))
+                if i % 10 == 0:
+                    time.sleep(0.002)
+            t = None
+            for _ in range(10):  # the request itself may be hit by the injection: ask again
+                seq = b.send(p.RequestTelemetry())
+                try:
+                    t = b.wait_for(p.Telemetry, timeout_s=0.3, pred=lambda m: m.last_seq == seq)
+                    break
+                except AssertionError:
+                    continue
+            assert t is not None
+            _, hist = emu.duty_history()
+    applied = {tuple(int(round(v)) for v in row * p.PWM_TOP) for row in hist}
+    assert applied <= sent
+    assert t.crc_errors + t.framing_errors + t.unknown_messages > 0  # the injection did happen
+    assert t.good_frames > 150  # and the stream resynchronized after every hit
+
+
+def _round_trip_ms(port: str, baud: int, n: int) -> list[float]:
+    with Board(port, baud) as b:
+        b.send(p.Configure(watchdog_timeout_ms=500, telemetry_period_ms=0, duty_limit=1999))
+        b.wait_for(p.ConfigureAck)
+        out = []
+        for i in range(n):
+            t0 = time.perf_counter()
+            seq = b.send(p.SetDuties(duties=(i, 0, 0, 0, 0)))
+            b.wait_for(p.Telemetry, pred=lambda m: m.last_seq == seq)
+            out.append((time.perf_counter() - t0) * 1e3)
+    return out
+
+
+def test_baud_pacing_slows_the_round_trip_as_a_uart_would():
+    with EmulatorProcess(baud=115200) as emu:
+        paced = statistics.median(_round_trip_ms(emu.port, 115200, 15))
+    with EmulatorProcess(baud=0) as emu:
+        unpaced = statistics.median(_round_trip_ms(emu.port, 115200, 15))
+    wire_ms = (16 + 55) * 10 / 115200 * 1e3  # set_duties + telemetry frames, 10 bits per byte
+    assert paced >= wire_ms * 0.95
+    assert unpaced < paced
+
+
+def test_host_can_close_and_reopen_the_port():
+    with EmulatorProcess() as emu:
+        for _ in range(2):
+            with Board(emu.port) as b:
+                b.send(p.Identify())
+                assert b.wait_for(p.IdentifyReply).spec_hash == p.SPEC_HASH
+
+
+def test_bad_settings_raise_clear_errors():
+    with pytest.raises(EmulatorError, match="drop_rate"):
+        EmulatorProcess(drop_rate=1.5)
+    with pytest.raises(EmulatorError, match="baud"):
+        EmulatorProcess(baud=-1)
+
+
+def test_pentabot_emulate_prints_the_device_path_first():
+    proc = subprocess.Popen([sys.executable, "-m", "pentabot.cli", "emulate", "--baud", "1000000"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        line = proc.stdout.readline().decode().strip()
+        assert line.startswith("/dev/pts/")
+        with Board(line, 1000000) as b:
+            b.send(p.Identify())
+            assert b.wait_for(p.IdentifyReply).protocol_major == p.PROTOCOL_VERSION[0]
+    finally:
+        proc.terminate()
+        proc.wait(timeout=5)
+    bad = subprocess.run([sys.executable, "-m", "pentabot.cli", "emulate", "--drop-rate", "2"], capture_output=True, text=True)
+    assert bad.returncode == 2 and "drop_rate" in bad.stderr and "Traceback" not in bad.stderr

@@ -1,0 +1,96 @@
+"""Camera model, velocity estimator, observation builder, remapping and reward."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pentabot.sim.estimator import VelocityEstimator
+from pentabot.sim.observation import OBS_LAYOUT_VERSION, VEL_SCALE_M_S, ObservationBuilder, observation_layout
+from pentabot.sim.remap import apply_remap, remap_weight
+from pentabot.sim.reward import reward
+from pentabot.sim.scenario import load_scenario
+from pentabot.sim.sensor import CameraModel
+
+
+@pytest.fixture(scope="module")
+def s2():
+    return load_scenario("2d")
+
+
+def test_camera_delivers_one_frame_late_with_stated_noise(s2):
+    quiet = s2.with_overrides(camera__noise_m=0.0)
+    cam = CameraModel(quiet, 1, seed=0)
+    cam.reset(None, np.array([[0.0, -0.075]]))
+    track = [np.array([[0.001 * k, -0.075]]) for k in range(1, 6)]
+    seen = [cam.observe(p, 0.01 * k)[0].copy() for k, p in enumerate(track, 1)]
+    np.testing.assert_allclose(seen[1:], track[:-1])  # latency: 1 frame at 100 fps, 10 ms
+    noisy = CameraModel(s2, 4000, seed=1)
+    noisy.reset(None, np.zeros((4000, 2)))
+    meas, _, _ = noisy.observe(np.zeros((4000, 2)), 0.01)
+    assert meas.std() == pytest.approx(s2.camera.noise_m, rel=0.05)
+
+
+def test_camera_at_lower_frame_rate_holds_measurements(s2):
+    slow = s2.with_overrides(camera__fps=50.0, camera__noise_m=0.0, camera__latency_frames=0)
+    cam = CameraModel(slow, 1)
+    cam.reset(None, np.zeros((1, 2)))
+    news = [bool(cam.observe(np.full((1, 2), k * 1e-3), 0.01 * k)[2][0]) for k in range(1, 7)]
+    assert news == [False, True, False, True, False, True]
+
+
+def test_velocity_estimator_recovers_constant_velocity():
+    est = VelocityEstimator(2, 2)
+    est.reset(None, np.zeros((2, 2)), 0.0)
+    v = np.array([[0.05, -0.02], [0.0, 0.1]])
+    for k in range(1, 4):
+        out = est.update(v * 0.01 * k, 0.01 * k)
+    np.testing.assert_allclose(out, v)
+    smooth = VelocityEstimator(1, 2, smoothing=0.5)
+    smooth.reset(None, np.zeros((1, 2)), 0.0)
+    first = smooth.update(v[:1] * 0.01, 0.01).copy()
+    np.testing.assert_allclose(first, 0.5 * v[:1])  # EMA lags the jump
+
+
+def test_observation_layout_and_normalization(s2):
+    b = ObservationBuilder(s2)
+    assert OBS_LAYOUT_VERSION == 1
+    assert b.obs_dim == len(observation_layout(s2)) == 23
+    assert b.obs_dim == len(observation_layout(load_scenario("3d"))) - 16
+    b.reset(1)
+    corner = s2.workspace_hi_m[None]
+    obs = b.push(corner, np.array([[VEL_SCALE_M_S, 0.0]]), 0.0, np.array([[0.3, -0.4]]), s2.workspace_center_m[None])
+    named = dict(zip(b.layout, obs[0]))
+    assert named["f0.pos_x"] == pytest.approx(1.0) and named["f0.pos_y"] == pytest.approx(1.0)
+    assert named["f0.vel_x"] == pytest.approx(1.0)
+    assert named["f0.act_1"] == pytest.approx(-0.4)
+    assert named["err_x"] == pytest.approx(-1.0) and named["err_y"] == pytest.approx(-1.0)
+    assert named["f2.pos_x"] == pytest.approx(1.0)  # first push fills all frames
+    assert [named["f0.age"], named["f1.age"], named["f2.age"]] == pytest.approx([0.0, -1.0, -2.0])
+    obs2 = b.push(s2.workspace_center_m[None], np.zeros((1, 2)), 0.01, np.zeros((1, 2)), s2.workspace_center_m[None])
+    named2 = dict(zip(b.layout, obs2[0]))
+    assert named2["f0.pos_x"] == pytest.approx(0.0) and named2["f1.pos_x"] == pytest.approx(1.0)
+    assert named2["f1.act_0"] == pytest.approx(0.3)
+    assert obs2.dtype == np.float32
+
+
+def test_remap_weight_is_one_at_centre_and_smaller_near_a_coil(s2):
+    near = s2.coil_centers_m[0] + s2.coil_axes[0] * 0.05
+    w = remap_weight(np.vstack([s2.workspace_center_m, near]), s2)
+    np.testing.assert_allclose(w[0], [1.0, 1.0])
+    ref = np.linalg.norm(s2.workspace_center_m - s2.coil_centers_m[0])
+    assert w[1, 0] == pytest.approx((0.05 / ref) ** 2)
+    assert w[1, 1] == 1.0
+    act = np.array([[0.8, 0.8]])
+    np.testing.assert_allclose(apply_remap(act, near[None], s2), act * w[1])
+    np.testing.assert_allclose(apply_remap(act, near[None], s2, enabled=False), act)
+
+
+def test_reward_units(s2):
+    tgt = s2.workspace_center_m[None]
+    assert reward(tgt, np.zeros((1, 2)), tgt, s2)[0] == pytest.approx(1.0)
+    off = tgt + [[s2.workspace_size_m[0] * 0.15, 0.0]]  # e_p = sigma_p (relative to extent)
+    assert reward(off, np.zeros((1, 2)), tgt, s2, sigma_p=0.15)[0] == pytest.approx(np.exp(-0.5))
+    fast = np.array([[0.05, 0.0]])  # 50 mm/s = sigma_v
+    assert reward(tgt, fast, tgt, s2, sigma_v_mm_s=50.0)[0] == pytest.approx(np.exp(-0.5))
+    assert reward(off, fast, tgt, s2, 0.05, 10.0)[0] < reward(off, fast, tgt, s2, 0.15, 50.0)[0]

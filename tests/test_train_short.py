@@ -1,0 +1,128 @@
+"""A few-thousand-step PPO 2D and SAC 3D run through `pentabot train`, resumed, exported and loaded as a controller."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from pentabot.cli import main
+from pentabot.training.hyperparams import HYPERPARAMS_DIR
+
+pytestmark = pytest.mark.slow
+
+SMALL = {
+    # Sizes that keep each run to seconds; the rest of each shipped file is used as is.
+    "ppo": {"n_envs": 8, "ppo": {"n_steps": 64, "batch_size": 256, "n_epochs": 2}},
+    "sac": {"n_envs": 4, "sac": {"learning_starts": 200, "batch_size": 64, "gradient_steps": 1, "buffer_size": 5000}},
+}
+
+
+def _small_config(tmp_path: Path, algo: str, scenario: str) -> Path:
+    data = yaml.safe_load((HYPERPARAMS_DIR / f"{algo}_{scenario}.yaml").read_text())
+    for key, value in SMALL[algo].items():
+        if isinstance(value, dict):
+            data[key].update(value)
+        else:
+            data[key] = value
+    data["eval"].update({"every_steps": 1000, "n_targets": 2, "dwell_s": 0.5})
+    data["checkpoint_every_steps"] = 1000
+    p = tmp_path / f"{algo}_{scenario}.yaml"
+    p.write_text(yaml.safe_dump(data), encoding="utf-8")
+    return p
+
+
+def _train(tmp_path: Path, scenario: str, algo: str, steps_per_phase: int) -> Path:
+    cfg = _small_config(tmp_path, algo, scenario)
+    code = main(
+        ["train", "--scenario", scenario, "--algo", algo, "--config", str(cfg), "--steps-per-phase", str(steps_per_phase),
+         "--seed", "3", "--runs-dir", str(tmp_path / "runs"), "--name", "t", "--no-progress"]
+    )
+    assert code == 0
+    return tmp_path / "runs" / f"{scenario}-{algo}-t"
+
+
+def _rows(path: Path) -> list[dict[str, str]]:
+    import csv
+
+    with open(path, encoding="utf-8") as f:
+        return list(csv.DictReader(f))
+
+
+def test_ppo_2d_run_folder_resume_and_export(tmp_path, capsys):
+    run = _train(tmp_path, "2d", "ppo", 1000)
+    meta = json.loads((run / "meta.json").read_text())
+    assert meta["algo"] == "ppo" and meta["scenario"] == "2d" and meta["seed"] == 3 and meta["remap"] is True
+    assert meta["git_rev"] and meta["pentabot_version"]
+    assert yaml.safe_load((run / "config.yaml").read_text())["n_envs"] == 8
+    assert "--steps-per-phase 1000" in (run / "command.txt").read_text()
+    assert any((run / "tb").rglob("events.out.tfevents.*"))
+    for kind in ("best", "final", "latest"):
+        assert (run / kind / "model.zip").is_file(), kind
+    assert (run / "best" / "best.json").is_file()
+    evals = _rows(run / "evals.csv")
+    assert len(evals) >= 3 and all(np.isfinite(float(r["rel_error_x"])) for r in evals)
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["total_steps"] >= 3000 and summary["env_steps_per_s"] > 0
+    # The curriculum reached its last phase: the env's reward widths were narrowed to (0.05, 10).
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    acc = EventAccumulator(str(next((run / "tb").iterdir())))
+    acc.Reload()
+    sigma_p = [e.value for e in acc.Scalars("curriculum/sigma_p")]
+    assert sigma_p[0] == pytest.approx(0.15) and sigma_p[-1] == pytest.approx(0.05)
+
+    # Resume from an earlier checkpoint as after a crash: training continues to the planned total.
+    first = sorted((run / "checkpoints").iterdir(), key=lambda p: int(p.name.split("_")[1]))[0]
+    shutil.rmtree(run / "latest")
+    shutil.copytree(first, run / "latest")
+    (run / "latest" / "state.json").write_text(json.dumps({"num_timesteps": int(first.name.split("_")[1]), "train_wall_s": 1.0}))
+    n_evals = len(evals)
+    assert main(["train", "--resume", str(run), "--no-progress"]) == 0
+    assert json.loads((run / "summary.json").read_text())["total_steps"] >= 3000
+    assert len(_rows(run / "evals.csv")) > n_evals
+    assert len((run / "command.txt").read_text().splitlines()) == 2
+
+    # Export through the CLI, then run it behind the project's ONNX controller.
+    out = tmp_path / "p2d.onnx"
+    capsys.readouterr()
+    assert main(["export", str(run), "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "max abs diff" in printed
+    from pentabot.sim.controllers.onnx_policy import OnnxPolicy
+    from pentabot.sim.scenario import load_scenario
+    from pentabot.training.export import read_metadata
+
+    meta = read_metadata(out)
+    assert meta["pentabot.scenario"] == "2d" and meta["pentabot.remap"] == "1" and meta["pentabot.n_coils"] == "2"
+    OnnxPolicy(out, load_scenario("2d"))
+
+
+def test_sac_3d_short_run(tmp_path):
+    run = _train(tmp_path, "3d", "sac", 400)
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["total_steps"] >= 1200
+    assert (run / "latest" / "replay_buffer.pkl").is_file()
+    assert (run / "best" / "model.zip").is_file()
+    from pentabot.training.export import export_run, read_metadata
+
+    out, meta = export_run(run, tmp_path / "p3d.onnx")
+    assert meta["pentabot.algo"] == "sac" and meta["pentabot.n_coils"] == "5"
+    assert read_metadata(out)["pentabot.scenario"] == "3d"
+
+
+def test_no_remap_is_recorded_and_exported(tmp_path):
+    cfg = _small_config(tmp_path, "ppo", "2d")
+    code = main(["train", "--scenario", "2d", "--algo", "ppo", "--config", str(cfg), "--steps-per-phase", "200",
+                 "--no-remap", "--runs-dir", str(tmp_path / "runs"), "--name", "nr", "--no-progress"])
+    assert code == 0
+    run = tmp_path / "runs" / "2d-ppo-nr"
+    assert json.loads((run / "meta.json").read_text())["remap"] is False
+    from pentabot.training.export import export_run
+
+    _, meta = export_run(run, tmp_path / "nr.onnx")
+    assert meta["pentabot.remap"] == "0"

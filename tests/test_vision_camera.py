@@ -1,0 +1,140 @@
+"""Camera sources: OpenCV on a real video file, clear errors for bad cameras, and the simulated
+camera's rendering, latency and arguments."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from pentabot.errors import PentabotError
+from pentabot.host.camera import OpenCvCamera, SimCamera, open_camera, parse_size
+from pentabot.sim.scenario import load_scenario
+
+
+def write_video(path, frames, fps=25.0):
+    h, w = frames[0].shape[:2]
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), fps, (w, h))
+    assert writer.isOpened()
+    for f in frames:
+        writer.write(f)
+    writer.release()
+
+
+@pytest.fixture(scope="module")
+def scen2d():
+    return load_scenario("2d")
+
+
+@pytest.fixture
+def ball_video(tmp_path, scen2d):
+    """A 6-frame video of the simulated ball moving right, written with cv2.VideoWriter."""
+    cam = SimCamera(scen2d, seed=0)
+    c = scen2d.workspace_center_m
+    xs = c[0] + np.linspace(-0.02, 0.02, 6)
+    frames = [cam.grab(np.array([x, c[1]]), 0.0).image for x in xs]
+    path = tmp_path / "ball.avi"
+    write_video(path, frames)
+    return path, cam, xs
+
+
+def test_opencv_camera_reads_a_video_file_frame_by_frame(ball_video):
+    path, sim, xs = ball_video
+    with OpenCvCamera(str(path)) as cam:
+        frames = [cam.read() for _ in range(6)]
+        with pytest.raises(PentabotError, match="gave no frame .end of the file"):
+            cam.read()
+    assert [f.index for f in frames] == list(range(6))
+    assert all(f.image.shape == (480, 640, 3) and f.image.dtype == np.uint8 for f in frames)
+    # stamped with the video's clock (25 fps)
+    assert np.allclose([f.t_capture_s for f in frames], np.arange(6) / 25.0)
+    # the ball is where it was drawn: darkest column near the projected centre, moving right
+    us = []
+    for f, x in zip(frames, xs):
+        u, v, _ = sim.renderer.ball_pixels(np.array([x, -0.075]))[0]
+        gray = cv2.cvtColor(f.image, cv2.COLOR_BGR2GRAY).astype(float)
+        cols = np.flatnonzero(gray[int(round(v))] < 120)   # the dark ball's chord on its row
+        us.append(float(cols.mean()))
+        assert abs(us[-1] - u) < 1.0
+    assert us == sorted(us)
+
+
+def test_opencv_camera_loops_a_file_when_asked(ball_video):
+    path, _, _ = ball_video
+    with OpenCvCamera(str(path), loop=True) as cam:
+        idx = [cam.read().index for _ in range(9)]
+    assert idx == list(range(9))
+
+
+def test_wrong_frame_size_is_a_clear_error(ball_video):
+    path, _, _ = ball_video
+    with OpenCvCamera(str(path), size=(320, 240)) as cam:
+        with pytest.raises(PentabotError, match=r"640x480 frames .* expected 320x240"):
+            cam.read()
+
+
+def test_missing_cameras_are_clear_errors(tmp_path):
+    with pytest.raises(PentabotError, match="not found"):
+        OpenCvCamera(str(tmp_path / "none.avi")).open()
+    with pytest.raises(PentabotError, match="camera device 97 cannot be opened"):
+        OpenCvCamera("97").open()
+    junk = tmp_path / "junk.avi"
+    junk.write_bytes(b"this is not a video" * 10)
+    with pytest.raises(PentabotError, match="cannot be opened|gave no frame"):
+        cam = OpenCvCamera(str(junk))
+        cam.open()
+        cam.read()
+    with pytest.raises(PentabotError, match="not open"):
+        OpenCvCamera("0").read()
+
+
+def test_sim_camera_latency_delivers_older_frames_with_their_stamps(scen2d):
+    cam = SimCamera(scen2d, seed=1, latency_frames=2)
+    c = scen2d.workspace_center_m
+    got = [cam.grab(c + [0.001 * k, 0.0], 0.01 * k) for k in range(5)]
+    assert [f.t_capture_s for f in got] == pytest.approx([0.0, 0.0, 0.0, 0.01, 0.02])
+    assert got[4].truth_m[0] == pytest.approx(c[0] + 0.002)
+
+
+def test_sim_camera_renders_3d_front_and_mirror_views(scen2d):
+    s3 = load_scenario("3d")
+    cam = SimCamera(s3, seed=2, noise=0.0)
+    pos = s3.workspace_center_m + [0.01, -0.01, 0.005]
+    img = cam.grab(pos, 0.0).image
+    gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
+    (u0, v0, _), (u1, v1, _) = cam.renderer.ball_pixels(pos)
+    assert u0 < 320 <= u1          # front view left half, mirror view right half
+    assert gray[int(v0), int(u0)] < 90 and gray[int(v1), int(u1)] < 90
+    assert np.median(gray) > 150   # the backdrop is light
+    empty = cv2.cvtColor(cam.grab(None, 0.0).image, cv2.COLOR_BGR2GRAY)
+    assert empty[int(v0), int(u0)] > 150
+
+
+def test_sim_camera_rejects_bad_settings_and_state(scen2d):
+    for kw in ({"noise": -1.0}, {"blur": float("nan")}, {"lighting": 0.0}, {"latency_frames": -1}):
+        with pytest.raises(PentabotError):
+            SimCamera(scen2d, **kw)
+    cam = SimCamera(scen2d)
+    with pytest.raises(PentabotError, match="shape"):
+        cam.grab(np.zeros(3), 0.0)
+    with pytest.raises(PentabotError, match="state_fn"):
+        cam.read()
+    cam = open_camera("sim", scen2d, state_fn=lambda: (scen2d.workspace_center_m, 0.5))
+    assert cam.read().t_capture_s == 0.5
+    assert parse_size("320x240") == (320, 240)
+    with pytest.raises(PentabotError, match="640x480"):
+        parse_size("big")
+
+
+def test_sim_camera_exposes_at_its_frame_rate_when_the_loop_is_faster(scen2d):
+    cam = SimCamera.for_scenario(scen2d, seed=3)           # 100 fps, 1 frame late (scenario file)
+    assert (cam.fps, cam.latency_frames) == (scen2d.camera.fps, scen2d.camera.latency_frames) == (100.0, 1)
+    c = scen2d.workspace_center_m
+    frames = [cam.grab(c + [1e-4 * k, 0.0], 0.001 * k) for k in range(35)]   # a 1 ms loop
+    idx = [f.index for f in frames]
+    # a new frame every 10 ms; each arrives one frame late, stamped with its exposure time
+    assert idx[:10] == [0] * 10 and idx[10:20] == [0] * 10 and idx[20:30] == [1] * 10 and idx[30:] == [2] * 5
+    assert frames[25].t_capture_s == pytest.approx(0.010)
+    assert frames[25].truth_m[0] == pytest.approx(c[0] + 1e-3)
+    with pytest.raises(PentabotError, match="fps"):
+        SimCamera(scen2d, fps=0.0)

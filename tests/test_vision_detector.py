@@ -1,0 +1,121 @@
+"""Ball detector: accuracy against the simulator's truth (mm RMS, after calibration), the
+tracking window, lost ball, distractors, background model, bright ball, frame size."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from pentabot.errors import PentabotError
+from pentabot.host.calibration import calibrate_with_balls
+from pentabot.host.camera import SimCamera
+from pentabot.host.detector import BallDetector, DetectorSettings, FrameDetector
+from pentabot.host.vision_bench import bench_one
+from pentabot.sim.scenario import load_scenario
+
+# The stated accuracy bound (mm RMS of the 3-D/2-D position error) the vision must meet.
+ACCURACY_BOUND_MM = 0.3
+
+
+@pytest.mark.parametrize("rig", ["2d", "3d"])
+@pytest.mark.parametrize("condition", ["default", "harsh"])
+def test_position_accuracy_against_ground_truth(rig, condition):
+    r = bench_one(rig, condition, frames=120, seed=3)
+    assert r.lost == 0
+    assert r.rms_total_mm < ACCURACY_BOUND_MM
+    assert r.max_mm < 3 * ACCURACY_BOUND_MM
+
+
+@pytest.fixture(scope="module")
+def rig2d():
+    s = load_scenario("2d")
+    cam = SimCamera(s, seed=4)
+    return s, cam, calibrate_with_balls(cam, s)
+
+
+def test_subpixel_centre_matches_the_rendered_ball(rig2d):
+    s, cam, cal = rig2d
+    det = FrameDetector.from_calibration(cal)
+    rng = np.random.default_rng(0)
+    errs = []
+    for _ in range(40):
+        pos = s.workspace_center_m + (rng.random(2) - 0.5) * s.workspace_size_m
+        u, v, _ = cam.renderer.ball_pixels(pos)[0]
+        det.reset()
+        d = det.detect(cam.grab(pos, 0.0).image)[0]
+        errs.append([d.u_px - u, d.v_px - v])
+    assert np.sqrt(np.mean(np.square(errs))) < 0.1   # pixels: well below one
+
+
+def test_tracking_window_follows_and_reacquires_after_a_jump(rig2d):
+    s, cam, cal = rig2d
+    det = FrameDetector.from_calibration(cal)
+    c = s.workspace_center_m
+    first = det.detect(cam.grab(c, 0.0).image)[0]
+    assert first.found and not first.tracked
+    moved = det.detect(cam.grab(c + [0.001, 0.0005], 0.01).image)[0]
+    assert moved.found and moved.tracked
+    # a jump far outside the window: the tracker misses, the full-view search finds it again
+    far = c + [-0.025, -0.015]
+    jumped = det.detect(cam.grab(far, 0.02).image)[0]
+    u, v, _ = cam.renderer.ball_pixels(far)[0]
+    assert jumped.found and not jumped.tracked
+    assert abs(jumped.u_px - u) < 0.2 and abs(jumped.v_px - v) < 0.2
+
+
+def test_no_ball_is_reported_lost(rig2d):
+    s, cam, cal = rig2d
+    det = FrameDetector.from_calibration(cal)
+    assert det.detect(cam.grab(s.workspace_center_m, 0.0).image)[0].found
+    d = det.detect(cam.grab(None, 0.01).image)[0]
+    assert not d.found and np.isnan(d.u_px)
+
+
+def test_dark_distractors_are_not_taken_for_the_ball(rig2d):
+    s, cam, cal = rig2d
+    det = FrameDetector.from_calibration(cal)
+    img = cam.grab(None, 0.0).image.copy()
+    cv2.line(img, (150, 200), (500, 210), (30, 30, 30), 4)          # a cable / an edge
+    cv2.rectangle(img, (200, 100), (320, 180), (30, 30, 30), -1)     # a big dark patch
+    cv2.circle(img, (450, 300), 3, (30, 30, 30), -1)                 # a speck
+    assert not det.detect(img)[0].found
+    # the ball is still picked among them
+    pos = s.workspace_center_m + [0.015, -0.01]
+    img2 = cam.grab(pos, 0.0).image.copy()
+    cv2.line(img2, (150, 120), (500, 130), (30, 30, 30), 4)
+    det.reset()
+    d = det.detect(img2)[0]
+    u, v, _ = cam.renderer.ball_pixels(pos)[0]
+    assert d.found and abs(d.u_px - u) < 0.3 and abs(d.v_px - v) < 0.3
+
+
+def test_background_model_and_bright_ball():
+    s = load_scenario("2d")
+    pos = s.workspace_center_m + [-0.01, 0.008]
+    # background difference ignores a dark object that is part of the scene
+    cam = SimCamera(s, seed=5)
+    bg = cam.grab(None, 0.0).image.copy()
+    cv2.circle(bg, (320, 260), 16, (30, 30, 30), -1)          # a ball-sized dark mark on the box
+    frame = cam.grab(pos, 0.0).image.copy()
+    cv2.circle(frame, (320, 260), 16, (30, 30, 30), -1)
+    u, v, r = cam.renderer.ball_pixels(pos)[0]
+    plain = BallDetector((0, 0, 640, 480), DetectorSettings(radius_px=r))
+    with_bg = BallDetector((0, 0, 640, 480), DetectorSettings(radius_px=r), background=bg)
+    d = with_bg.detect(frame)
+    assert d.found and abs(d.u_px - u) < 0.3 and abs(d.v_px - v) < 0.3
+    assert plain.detect(frame).found   # (it finds one of the two; the model removes the doubt)
+    # a bright ball on a dark backdrop
+    bright = SimCamera(s, seed=6, bright_ball=True)
+    det = BallDetector((0, 0, 640, 480), DetectorSettings(radius_px=r, dark_ball=False))
+    d = det.detect(bright.grab(pos, 0.0).image)
+    assert d.found and abs(d.u_px - u) < 0.3 and abs(d.v_px - v) < 0.3
+
+
+def test_wrong_frame_size_is_a_clear_error(rig2d):
+    _, _, cal = rig2d
+    det = FrameDetector.from_calibration(cal)
+    with pytest.raises(PentabotError, match="320x240 but the calibration is for 640x480"):
+        det.detect(np.zeros((240, 320, 3), np.uint8))
+    with pytest.raises(PentabotError, match="empty"):
+        BallDetector((0, 0, 0, 10))

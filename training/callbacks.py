@@ -1,0 +1,111 @@
+"""Training callbacks for bookkeeping: a tqdm progress bar with env steps/s, and checkpoints that make a run resumable."""
+
+from __future__ import annotations
+
+import json
+import time
+from typing import Any, Callable
+
+from stable_baselines3.common.callbacks import BaseCallback
+
+from pentabot.training.curriculum import phase_at
+
+PROGRESS_ROW_EVERY_S = 30.0
+
+
+class ProgressCallback(BaseCallback):
+    """A tqdm bar over the whole run (all phases), TensorBoard `time/env_steps_per_s`, and progress.csv rows.
+
+    `train_wall_s()` is the run's training wall time so far, resumes included.
+    """
+
+    def __init__(self, run: Any, total_steps: int, steps_per_phase: int, prior_wall_s: float = 0.0, enabled: bool = True) -> None:
+        super().__init__(0)
+        self.run = run
+        self.total = int(total_steps)
+        self.steps_per_phase = int(steps_per_phase)
+        self.prior_wall_s = float(prior_wall_s)
+        self.enabled = enabled
+        self.bar: Any = None
+        self.t_start: float | None = None
+        self.last_row_t = 0.0
+        self.last_row_steps = 0
+        self.start_steps = 0
+        self.shown = 0
+
+    def train_wall_s(self) -> float:
+        if self.t_start is None:
+            return self.prior_wall_s
+        return self.prior_wall_s + time.perf_counter() - self.t_start
+
+    def _on_training_start(self) -> None:
+        from tqdm import tqdm
+
+        self.t_start = time.perf_counter()
+        self.last_row_t = self.t_start
+        self.start_steps = self.last_row_steps = self.shown = int(self.num_timesteps)
+        if self.enabled:
+            self.bar = tqdm(total=self.total, initial=self.shown, unit="step", unit_scale=True, dynamic_ncols=True, smoothing=0.05)
+
+    def _on_step(self) -> bool:
+        now = time.perf_counter()
+        steps = int(self.num_timesteps)
+        if self.bar is not None and steps - self.shown >= 1000:
+            self.bar.update(steps - self.shown)
+            self.shown = steps
+            phase = phase_at(steps, self.steps_per_phase) + 1
+            rate = (steps - self.start_steps) / max(now - (self.t_start or now), 1e-9)
+            self.bar.set_postfix_str(f"phase {phase}/3, {rate:,.0f} env steps/s", refresh=False)
+        if now - self.last_row_t >= PROGRESS_ROW_EVERY_S:
+            self._row(now, steps)
+        return True
+
+    def _row(self, now: float, steps: int) -> None:
+        rate = (steps - self.last_row_steps) / max(now - self.last_row_t, 1e-9)
+        self.logger.record("time/env_steps_per_s", rate)
+        self.run.append_csv(
+            "progress.csv",
+            {"step": steps, "train_wall_s": self.train_wall_s(), "env_steps_per_s": rate, "phase": phase_at(steps, self.steps_per_phase) + 1},
+        )
+        self.last_row_t, self.last_row_steps = now, steps
+
+    def _on_training_end(self) -> None:
+        if self.t_start is not None:
+            self._row(time.perf_counter(), int(self.num_timesteps))
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.update(max(int(self.num_timesteps) - self.shown, 0))
+            self.bar.close()
+            self.bar = None
+
+
+class CheckpointCallback(BaseCallback):
+    """Every `every_steps` env steps: a snapshot in checkpoints/ and the resumable state in latest/."""
+
+    def __init__(self, run: Any, save: Callable[..., None], every_steps: int, progress: ProgressCallback) -> None:
+        super().__init__(0)
+        self.run = run
+        self.save = save
+        self.every = int(every_steps)
+        self.progress = progress
+        self.next_save: int | None = None
+
+    def _on_training_start(self) -> None:
+        self.next_save = (self.num_timesteps // self.every + 1) * self.every
+
+    def _on_step(self) -> bool:
+        if self.next_save is not None and self.num_timesteps >= self.next_save:
+            steps = int(self.num_timesteps)
+            snap = self.run.checkpoints_dir / f"step_{steps}"
+            self.save(snap)
+            self.save_latest(steps)
+            self.next_save = (steps // self.every + 1) * self.every
+        return True
+
+    def save_latest(self, steps: int) -> None:
+        """Write latest/ (model, statistics, replay buffer for off-policy) and its state.json."""
+        folder = self.run.model_dir("latest")
+        self.save(folder, replay=True)
+        state = {"num_timesteps": int(steps), "train_wall_s": self.progress.train_wall_s(), "saved": time.strftime("%Y-%m-%dT%H:%M:%S")}
+        (folder / "state.json").write_text(json.dumps(state, indent=2) + "\n", encoding="utf-8")

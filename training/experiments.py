@@ -1,0 +1,350 @@
+"""The paper's experiments (SPEC section 6) in one call: controller comparison, transport, 3D, training comparisons, robustness.
+
+`run_experiments(...)` writes out_dir/report.md with tables and PNG figures:
+  1. 2D multi-target, 2D transport (1 g payload never seen in training) and 3D multi-target:
+     the shipped policies against both classical baselines (PID, model-based) on the same bench.
+  2. Training comparisons read from run folders (evals.csv): PPO vs SAC in 3D, remapping on vs off,
+     learning curves against env steps and wall time, time to the paper's 2D accuracy.
+  3. Robustness: the plant is perturbed (camera noise, latency, coil R and L, k off by +-20%, oil
+     viscosity) while every controller keeps its nominal model / training.
+Every number comes from `pentabot.sim.bench_control.run_bench`, so `pentabot bench control`
+reproduces any row.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pentabot.errors import UsageError
+
+AXES = ("x", "y", "z")
+PAPER_2D = {"rel_error": (0.05, 0.0608), "speed_mm_s": 62.0}
+PAPER_3D_SPEED_MM_S = 96.0
+
+
+@dataclass
+class Row:
+    """One bench run in a table."""
+
+    scenario: str
+    controller: str
+    setting: str
+    figures: dict[str, float]
+
+
+def _controllers(policy: Path | None, scenario: Any) -> list[tuple[str, Any]]:
+    """(label, controller) for the policy (if given) and both baselines, built for the nominal scenario."""
+    from pentabot.sim.controllers.factory import make_controller
+
+    out: list[tuple[str, Any]] = []
+    if policy is not None:
+        out.append((f"policy ({policy.name})", make_controller(str(policy), scenario)))
+    out.append(("PID", make_controller("pid", scenario)))
+    out.append(("model-based", make_controller("model", scenario)))
+    return out
+
+
+def _bench(scenario: Any, controller: Any, seed: int, switches: int, dwell_s: float) -> Any:
+    from pentabot.sim.bench_control import run_bench
+
+    try:
+        return run_bench(scenario, controller, seed=seed, switches=switches, dwell_s=dwell_s)
+    except Exception as exc:  # one failing controller must not lose the whole report
+        return exc
+
+
+def _figures(res: Any) -> dict[str, float]:
+    if isinstance(res, Exception):
+        return {"error": float("nan")}
+    return res.summary()
+
+
+def _fmt(x: Any, spec: str = ".4f") -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "n/a"
+    return format(x, spec)
+
+
+def _table(rows: list[Row], dim: int, with_setting: bool = False) -> list[str]:
+    head = "| " + ("setting | " if with_setting else "") + "controller | " + " | ".join(f"rel. err {AXES[i]}" for i in range(dim))
+    head += " | speed mm/s | success | in 5% band | wall contacts |"
+    sep = "|" + "---|" * (head.count("|") - 1)
+    lines = [head, sep]
+    for r in rows:
+        f = r.figures
+        cells = [r.setting] if with_setting else []
+        cells.append(r.controller)
+        if "error" in f:
+            cells += ["failed"] + ["" for _ in range(dim + 3)]
+        else:
+            cells += [_fmt(f.get(f"rel_error_{AXES[i]}")) for i in range(dim)]
+            cells += [
+                _fmt(f.get("mean_speed_mm_s"), ".1f"),
+                _fmt(f.get("success_rate"), ".2f"),
+                _fmt(100 * f.get("time_in_band", float("nan")), ".1f") + "%",
+                _fmt(f.get("contact_steps"), ".0f"),
+            ]
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
+# ---------------------------------------------------------------- 1. controller comparison
+
+def compare_controllers(policy_2d: Path | None, policy_3d: Path | None, out: Path, seed: int, switches: int) -> tuple[list[str], dict[str, list[Row]]]:
+    from pentabot.sim.scenario import load_scenario
+
+    lines: list[str] = ["## 1. Policies against the classical baselines", ""]
+    tables: dict[str, list[Row]] = {}
+    for scen_name, policy, dwell in (("2d", policy_2d, 3.0), ("transport", policy_2d, 3.0), ("3d", policy_3d, 3.0)):
+        scn = load_scenario(scen_name)
+        rows: list[Row] = []
+        for label, ctl in _controllers(policy, scn):
+            res = _bench(scn, ctl, seed, switches, dwell)
+            rows.append(Row(scen_name, label, "nominal", _figures(res)))
+            if not isinstance(res, Exception):
+                tag = "policy" if label.startswith("policy") else label.replace(" ", "_").replace("-", "_")
+                fig = out / f"{scen_name}_{tag}.png"
+                res.plot(fig)
+            else:
+                rows[-1].controller += f" (error: {res})"
+        tables[scen_name] = rows
+        what = {"2d": "2D multi-target", "transport": "2D transport, 1 g payload never seen in training", "3d": "3D multi-target"}[scen_name]
+        mode = "continuous reference path (2 laps)" if scen_name == "transport" else f"{switches} switches x {dwell:g} s"
+        lines += [f"### {what}", "", f"`pentabot bench control --scenario {scen_name} --controller <...> --seed {seed}"
+                  + (f" --switches {switches}`" if scen_name != "transport" else "`") + f"; {mode}.", ""]
+        lines += _table(rows, scn.dim)
+        lines += [""] + [f"![{scen_name} {r.controller}]({scen_name}_{'policy' if r.controller.startswith('policy') else r.controller.replace(' ', '_').replace('-', '_')}.png)"
+                         for r in rows[:1] if "error" not in r.figures] + [""]
+    return lines, tables
+
+
+def findings(tables: dict[str, list[Row]]) -> list[str]:
+    """Plain statements comparing the measured figures with the paper's claims."""
+    out = ["## Findings against the paper", ""]
+    two = tables.get("2d", [])
+    pol = [r for r in two if r.controller.startswith("policy") and "error" not in r.figures]
+    if pol:
+        f = pol[0].figures
+        ex, ey, sp = f["rel_error_x"], f["rel_error_y"], f["mean_speed_mm_s"]
+        ok = ex <= PAPER_2D["rel_error"][0] and ey <= PAPER_2D["rel_error"][1]
+        out.append(
+            f"- 2D multi-target: the policy's relative mean error is {ex:.4f} (x) / {ey:.4f} (y) against the paper's "
+            f"0.05 / 0.0608: {'meets' if ok else 'does not meet'} the paper's accuracy; mean speed {_fmt(sp, '.1f')} mm/s "
+            f"against 62 mm/s ({'at or above' if math.isfinite(sp) and sp >= 62 else 'below'})."
+        )
+        best_base = min((r for r in two if not r.controller.startswith("policy") and "error" not in r.figures),
+                        key=lambda r: r.figures["rel_error_x"] + r.figures["rel_error_y"], default=None)
+        if best_base is not None:
+            b = best_base.figures
+            better = ex + ey < b["rel_error_x"] + b["rel_error_y"]
+            out.append(
+                f"- Policy vs classical control (2D): the best baseline ({best_base.controller}) has {b['rel_error_x']:.4f} / "
+                f"{b['rel_error_y']:.4f}; the policy is {'more' if better else 'less'} accurate than it here, so the paper's "
+                f"claim that DRL beats classical control {'holds' if better else 'does not hold'} on this simulated rig."
+            )
+    tr = [r for r in tables.get("transport", []) if r.controller.startswith("policy") and "error" not in r.figures]
+    if tr:
+        f = tr[0].figures
+        out.append(
+            f"- Transport with the 1 g payload (never seen in training): relative mean error {f['rel_error_x']:.4f} / "
+            f"{f['rel_error_y']:.4f}, {100 * f['time_in_band']:.1f}% of the time inside the 5% band, {f['contact_steps']:.0f} steps with wall contact."
+        )
+    three = [r for r in tables.get("3d", []) if r.controller.startswith("policy") and "error" not in r.figures]
+    if three:
+        f = three[0].figures
+        sp = f["mean_speed_mm_s"]
+        out.append(
+            f"- 3D multi-target: mean speed {_fmt(sp, '.1f')} mm/s against the paper's ~96 mm/s; relative error "
+            + " / ".join(f"{f[f'rel_error_{a}']:.4f}" for a in AXES)
+            + f" (x/y/z): z is {'noisier' if f['rel_error_z'] > max(f['rel_error_x'], f['rel_error_y']) else 'not noisier'} than x, y."
+        )
+    out.append("")
+    return out
+
+
+# ---------------------------------------------------------------- 2. training comparisons
+
+def _read_evals(run: Path) -> dict[str, np.ndarray]:
+    p = run / "evals.csv"
+    if not p.is_file():
+        return {}
+    with open(p, encoding="utf-8") as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        return {}
+    return {k: np.array([float(r[k]) for r in rows]) for k in rows[0] if k}
+
+
+def compare_runs(runs: list[Path], out: Path) -> list[str]:
+    """Learning curves and a table of training runs (PPO vs SAC, remap on vs off, ...)."""
+    lines = ["## 2. Training comparisons (from run folders)", ""]
+    if not runs:
+        return lines + ["No run folders were given (`--runs`): PPO vs SAC in 3D and remapping on vs off were not compared in this report.", ""]
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axs = plt.subplots(1, 2, figsize=(11, 4))
+    lines += ["| run | scenario | algo | remap | seed | env steps | wall time | env steps/s | best mean rel. err | time to paper 2D accuracy |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
+    for run in runs:
+        meta_p = run / "meta.json"
+        if not meta_p.is_file():
+            raise UsageError(f"{run} is not a run folder (no meta.json)")
+        meta = json.loads(meta_p.read_text())
+        summary = json.loads((run / "summary.json").read_text()) if (run / "summary.json").is_file() else {}
+        ev = _read_evals(run)
+        label = f"{meta['scenario']} {meta['algo'].upper()} remap {'on' if meta.get('remap', True) else 'off'} (seed {meta.get('seed')})"
+        best = float("nan")
+        if ev:
+            errs = np.mean([ev[k] for k in ev if k.startswith("rel_error_")], axis=0)
+            best = float(np.min(errs))
+            axs[0].plot(ev["step"], errs, label=label)
+            axs[1].plot(ev["train_wall_s"] / 60.0, errs, label=label)
+        t_paper = summary.get("time_to_paper_2d_accuracy_s")
+        lines.append(
+            f"| {run.name} | {meta['scenario']} | {meta['algo']} | {'on' if meta.get('remap', True) else 'off'} | {meta.get('seed')} | "
+            f"{summary.get('total_steps', 'n/a')} | {_fmt(summary.get('train_wall_s', float('nan')) / 60, '.1f')} min | "
+            f"{_fmt(summary.get('env_steps_per_s', float('nan')), ',.0f')} | {_fmt(best)} | "
+            f"{'n/a' if meta['scenario'] != '2d' else (_fmt(t_paper / 60, '.1f') + ' min' if t_paper else 'not reached')} |"
+        )
+    for ax, xl in zip(axs, ("env steps", "training wall time (min)")):
+        ax.set_xlabel(xl)
+        ax.set_ylabel("mean relative error (bench evaluation)")
+        ax.set_yscale("log")
+        ax.axhline(np.mean(PAPER_2D["rel_error"]), color="k", ls="--", lw=0.8, label="paper 2D (mean of x, y)")
+        ax.grid(alpha=0.3)
+    axs[0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "learning_curves.png", dpi=110)
+    plt.close(fig)
+    lines += ["", "![learning curves](learning_curves.png)", ""]
+    return lines
+
+
+# ---------------------------------------------------------------- 3. robustness
+
+def perturbations(scn: Any) -> list[tuple[str, dict[str, Any]]]:
+    """(label, scenario overrides) of the robustness sweep; the first is nominal."""
+    visc = scn.fluid.viscosity_pa_s
+    return [
+        ("nominal", {}),
+        ("noise 0 mm", {"camera__noise_m": 0.0}),
+        ("noise 0.5 mm", {"camera__noise_m": 5e-4}),
+        ("noise 1 mm", {"camera__noise_m": 1e-3}),
+        ("latency 0 frames", {"camera__latency_frames": 0}),
+        ("latency 2 frames", {"camera__latency_frames": 2}),
+        ("latency 3 frames", {"camera__latency_frames": 3}),
+        ("coil R -20%", {"coil_r_ohm": scn.coil_r_ohm * 0.8}),
+        ("coil R +20%", {"coil_r_ohm": scn.coil_r_ohm * 1.2}),
+        ("coil L -20%", {"coil_l_h": scn.coil_l_h * 0.8}),
+        ("coil L +20%", {"coil_l_h": scn.coil_l_h * 1.2}),
+        ("k -20%", {"k": scn.k * 0.8}),
+        ("k +20%", {"k": scn.k * 1.2}),
+        ("viscosity x0.5", {"fluid__viscosity_pa_s": visc * 0.5}),
+        ("viscosity x2", {"fluid__viscosity_pa_s": visc * 2.0}),
+    ]
+
+
+def robustness(scen_name: str, policy: Path | None, out: Path, seed: int, switches: int) -> list[str]:
+    from tqdm import tqdm
+
+    from pentabot.sim.scenario import load_scenario
+
+    nominal = load_scenario(scen_name)
+    ctls = _controllers(policy, nominal)  # built once, for the nominal rig: the plant changes, the controller does not
+    rows: list[Row] = []
+    points = perturbations(nominal)
+    for label, over in tqdm(points, desc=f"robustness {scen_name}", leave=False):
+        try:
+            plant = nominal.with_overrides(**over) if over else nominal
+        except Exception as exc:
+            rows.append(Row(scen_name, "all", label, {"error": float("nan")}))
+            rows[-1].controller = f"(setting refused: {exc})"
+            continue
+        for clabel, ctl in ctls:
+            rows.append(Row(scen_name, clabel, label, _figures(_bench(plant, ctl, seed, switches, 3.0))))
+    lines = [f"### Robustness, {scen_name} ({switches} switches, seed {seed}; the controllers keep their nominal model)", ""]
+    lines += _table(rows, nominal.dim, with_setting=True)
+    # Figure: mean relative error per setting and controller.
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    labels = [p[0] for p in points]
+    fig, ax = plt.subplots(figsize=(11, 4))
+    width = 0.8 / max(len(ctls), 1)
+    for j, (clabel, _) in enumerate(ctls):
+        vals = []
+        for lab in labels:
+            r = next((r for r in rows if r.setting == lab and r.controller == clabel), None)
+            f = r.figures if r else {}
+            e = [f.get(f"rel_error_{a}", float("nan")) for a in AXES[: nominal.dim]]
+            vals.append(float(np.mean(e)) if "error" not in f else float("nan"))
+        ax.bar(np.arange(len(labels)) + j * width, vals, width, label=clabel)
+    ax.set_xticks(np.arange(len(labels)) + 0.4 - width / 2)
+    ax.set_xticklabels(labels, rotation=45, ha="right", fontsize=8)
+    ax.set_ylabel("mean relative error")
+    ax.set_yscale("log")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3, axis="y")
+    fig.tight_layout()
+    fig.savefig(out / f"robustness_{scen_name}.png", dpi=110)
+    plt.close(fig)
+    return lines + ["", f"![robustness {scen_name}](robustness_{scen_name}.png)", ""]
+
+
+# ---------------------------------------------------------------- all
+
+def run_experiments(
+    policy_2d: str | Path | None,
+    policy_3d: str | Path | None,
+    runs: list[str | Path],
+    out_dir: str | Path,
+    seed: int = 0,
+    switches: int = 20,
+    robust_switches: int = 8,
+    skip_robustness: bool = False,
+) -> Path:
+    """Run everything and write out_dir/report.md; returns its path."""
+    p2 = Path(policy_2d) if policy_2d else None
+    p3 = Path(policy_3d) if policy_3d else None
+    for p in (p2, p3):
+        if p is not None and not p.is_file():
+            raise UsageError(f"policy file not found: {p}")
+    run_paths = [Path(r) for r in runs]
+    for r in run_paths:
+        if not (r / "meta.json").is_file():
+            raise UsageError(f"{r} is not a run folder (no meta.json)")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    lines = [
+        "# Maglev-Pentabot experiments report",
+        "",
+        f"Generated {time.strftime('%Y-%m-%d %H:%M')} by `pentabot experiments`; policies: 2D `{p2}`, 3D `{p3}`; seed {seed}.",
+        "All runs are in the simulator (point-dipole field, mineral oil, camera model with noise and one frame of latency).",
+        "",
+    ]
+    comp, tables = compare_controllers(p2, p3, out, seed, switches)
+    body = comp + compare_runs(run_paths, out)
+    if not skip_robustness:
+        body += ["## 3. Robustness", ""]
+        body += robustness("2d", p2, out, seed, robust_switches)
+        if p3 is not None:
+            body += robustness("3d", p3, out, seed, robust_switches)
+    lines += findings(tables) + body
+    lines += [f"_Report computed in {time.perf_counter() - t0:.0f} s._", ""]
+    report = out / "report.md"
+    report.write_text("\n".join(lines), encoding="utf-8")
+    return report

@@ -1,0 +1,126 @@
+"""Hyperparameter files (training/hyperparams/<algo>_<scenario>.yaml): schema, loading, validation.
+
+A file holds the settings common to both algorithms at the top level and the algorithm's own
+settings in a table named after it (`ppo:` or `sac:`); an unknown key anywhere is an error that
+names it.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from pentabot.config import Field, load_file, validate
+from pentabot.errors import ConfigError, UsageError
+
+ALGOS = ("ppo", "sac")
+HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
+
+
+def _positive_int_list(value: Any) -> str | None:
+    if not isinstance(value, list) or not value or not all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in value):
+        return "must be a non-empty list of positive integers (layer widths)"
+    return None
+
+
+def _ent_coef(value: Any) -> str | None:
+    if isinstance(value, str):
+        if value == "auto" or (value.startswith("auto_") and _is_float(value[5:])):
+            return None
+        return "must be a number, 'auto' or 'auto_<initial value>'"
+    if value < 0:
+        return "must be >= 0"
+    return None
+
+
+def _is_float(s: str) -> bool:
+    try:
+        float(s)
+    except ValueError:
+        return False
+    return True
+
+
+COMMON_SCHEMA: dict[str, Any] = {
+    "algo": Field(str, required=True, choices=ALGOS, doc="ppo or sac"),
+    "scenario": Field(str, required=True, doc="scenario the file is tuned for: 2d, 3d, transport or a path"),
+    "n_envs": Field(int, default=64, min=1, max=4096, doc="parallel environments in the batched VecEnv"),
+    "torch_threads": Field(int, default=1, min=1, max=64, doc="torch.set_num_threads during training"),
+    "normalize_obs": Field(bool, default=False, doc="wrap the env in VecNormalize (statistics are exported in the graph)"),
+    "net_arch": Field(list, default=[64, 64], check=_positive_int_list, doc="hidden layer widths of actor and critic"),
+    "activation": Field(str, default="tanh", choices=("tanh", "relu", "elu"), doc="hidden-layer activation"),
+    "checkpoint_every_steps": Field(int, default=500_000, min=1, doc="env steps between checkpoints"),
+    "eval": {
+        "every_steps": Field(int, default=250_000, min=1, doc="env steps between bench evaluations"),
+        "n_targets": Field(int, default=4, min=1, max=100, doc="targets in the evaluation's target sequence"),
+        "dwell_s": Field(float, default=2.0, min=0.05, doc="seconds each evaluation target is held"),
+        "seed": Field(int, default=12345, min=0, doc="seed of the evaluation's target sequence (fixed across evaluations)"),
+        "success_weight": Field(float, default=0.05, min=0.0, doc="score = mean relative error - success_weight * success fraction"),
+    },
+}
+
+ALGO_SCHEMAS: dict[str, dict[str, Any]] = {
+    "ppo": {
+        "learning_rate": Field(float, default=3e-4, min=0.0, doc="Adam step size"),
+        "n_steps": Field(int, default=128, min=1, doc="rollout length per env between updates"),
+        "batch_size": Field(int, default=4096, min=2, doc="minibatch size"),
+        "n_epochs": Field(int, default=5, min=1, doc="passes over each rollout"),
+        "gamma": Field(float, default=0.98, min=0.0, max=1.0, doc="discount"),
+        "gae_lambda": Field(float, default=0.95, min=0.0, max=1.0, doc="GAE lambda"),
+        "clip_range": Field(float, default=0.2, min=0.0, doc="PPO clip range"),
+        "ent_coef": Field(float, default=0.0, min=0.0, doc="entropy bonus"),
+        "vf_coef": Field(float, default=0.5, min=0.0, doc="value-loss weight"),
+        "max_grad_norm": Field(float, default=0.5, min=0.0, doc="gradient clipping"),
+        "target_kl": Field(float, default=0.0, min=0.0, doc="early-stop KL per update; 0 turns it off"),
+        "log_std_init": Field(float, default=-0.5, doc="initial log standard deviation of the Gaussian policy"),
+    },
+    "sac": {
+        "learning_rate": Field(float, default=3e-4, min=0.0, doc="Adam step size"),
+        "buffer_size": Field(int, default=300_000, min=1, doc="replay buffer transitions"),
+        "learning_starts": Field(int, default=10_000, min=0, doc="env steps before the first update"),
+        "batch_size": Field(int, default=256, min=1, doc="minibatch size"),
+        "tau": Field(float, default=0.005, min=0.0, max=1.0, doc="target network soft-update rate"),
+        "gamma": Field(float, default=0.98, min=0.0, max=1.0, doc="discount"),
+        "train_freq": Field(int, default=1, min=1, doc="VecEnv steps between updates"),
+        "gradient_steps": Field(int, default=4, min=-1, doc="gradient steps per update (-1: as many as env steps)"),
+        "ent_coef": Field((str, float), default="auto", check=_ent_coef, doc="entropy coefficient or 'auto'"),
+        "log_std_init": Field(float, default=-3.0, doc="initial log standard deviation of the actor"),
+    },
+}
+
+
+def schema_for(algo: str) -> dict[str, Any]:
+    """The full schema of a hyperparameter file for `algo`."""
+    if algo not in ALGOS:
+        raise UsageError(f"unknown algorithm {algo!r}; choose one of {', '.join(ALGOS)}")
+    return {**COMMON_SCHEMA, algo: ALGO_SCHEMAS[algo]}
+
+
+def default_path(scenario: str, algo: str) -> Path:
+    """The shipped hyperparameter file for a scenario name and algorithm."""
+    return HYPERPARAMS_DIR / f"{algo}_{scenario}.yaml"
+
+
+def load_hyperparams(path: str | Path, algo: str) -> dict[str, Any]:
+    """Load and validate a hyperparameter file for `algo`; returns it with defaults filled in."""
+    data = load_file(path)
+    return validate_hyperparams(data, algo, where=str(path))
+
+
+def validate_hyperparams(data: dict[str, Any], algo: str, where: str = "") -> dict[str, Any]:
+    """Validate a hyperparameter dict (e.g. a run folder's saved config) for `algo`."""
+    if algo not in ALGOS:
+        raise UsageError(f"unknown algorithm {algo!r}; choose one of {', '.join(ALGOS)}")
+    other = [a for a in ALGOS if a != algo and a in data]
+    if other:
+        raise ConfigError(f"{where}: has a '{other[0]}:' table but the algorithm is {algo}; use the {algo} file")
+    cfg = validate(data, schema_for(algo), where=where)
+    if cfg["algo"] != algo:
+        raise ConfigError(f"{where}: 'algo' is {cfg['algo']!r} but training asked for {algo!r}")
+    if algo == "ppo":
+        rollout = cfg["n_envs"] * cfg["ppo"]["n_steps"]
+        if cfg["ppo"]["batch_size"] > rollout:
+            raise ConfigError(
+                f"{where}: 'ppo.batch_size' = {cfg['ppo']['batch_size']} exceeds the rollout n_envs*n_steps = {rollout}"
+            )
+    return cfg

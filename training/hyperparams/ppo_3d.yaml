@@ -1,0 +1,28 @@
+# PPO on the 3D Pentabot: the paper reports it does not converge; kept for the PPO-vs-SAC experiment.
+algo: ppo
+scenario: 3d
+n_envs: 128
+torch_threads: 1
+normalize_obs: false
+net_arch: [64, 64]
+activation: tanh
+checkpoint_every_steps: 1000000
+eval:
+  every_steps: 500000
+  n_targets: 8
+  dwell_s: 2.0
+  seed: 12345
+  success_weight: 0.05
+ppo:
+  learning_rate: 3.0e-4
+  n_steps: 64
+  batch_size: 2048
+  n_epochs: 5
+  gamma: 0.98
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  target_kl: 0.0
+  log_std_init: -1.0

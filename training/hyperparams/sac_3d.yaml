@@ -1,0 +1,26 @@
+# SAC on the 3D Pentabot (the paper's 3D controller). Keys: training/hyperparams.py (COMMON_SCHEMA, ALGO_SCHEMAS["sac"]).
+algo: sac
+scenario: 3d
+n_envs: 16               # off-policy: few envs, gradient steps matched to the data rate
+torch_threads: 1
+normalize_obs: false
+net_arch: [128, 128]
+activation: relu
+checkpoint_every_steps: 250000
+eval:
+  every_steps: 100000
+  n_targets: 8
+  dwell_s: 2.0
+  seed: 12345
+  success_weight: 0.05
+sac:
+  learning_rate: 3.0e-4
+  buffer_size: 300000
+  learning_starts: 10000
+  batch_size: 256
+  tau: 0.005
+  gamma: 0.98
+  train_freq: 1          # every VecEnv step (16 env steps) ...
+  gradient_steps: 4      # ... 4 gradient steps: one per 4 env steps
+  ent_coef: auto
+  log_std_init: -3.0

@@ -1,0 +1,126 @@
+"""Model cards for shipped policies (policies/<name>.md): how the policy was made and what the control bench measures.
+
+The bench section is the verbatim output of `pentabot bench control --controller <policy>`,
+run by `write_model_card`, so anyone can rerun the printed command and compare.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from pentabot.training.run_folder import open_run
+
+
+def bench_command(scenario: str, onnx_path: Path, extra: list[str] | None = None) -> list[str]:
+    """The `pentabot bench control` command line for a policy (as a user types it)."""
+    return ["pentabot", "bench", "control", "--scenario", scenario, "--controller", str(onnx_path), *(extra or [])]
+
+
+def run_bench_command(argv: list[str], timeout_s: float = 900.0) -> str:
+    """Run a `pentabot ...` command line in this Python and return what it printed."""
+    proc = subprocess.run(
+        [sys.executable, "-m", "pentabot.cli", *argv[1:]], capture_output=True, text=True, timeout=timeout_s
+    )
+    text = proc.stdout.strip()
+    if proc.returncode != 0:
+        text += f"\n[exit {proc.returncode}] {proc.stderr.strip()[-2000:]}"
+    return text
+
+
+def _fmt_s(seconds: float | None) -> str:
+    if seconds is None:
+        return "not reached"
+    return f"{seconds:.0f} s ({seconds / 60:.1f} min)"
+
+
+def card_text(run_path: Path, onnx_path: Path, benches: list[tuple[list[str], str]], notes: str = "") -> str:
+    """The markdown of a model card."""
+    from pentabot.training.export import read_metadata
+
+    run = open_run(run_path, check_versions=False)
+    meta = run.meta
+    summary: dict[str, Any] = {}
+    if (run.path / "summary.json").is_file():
+        summary = json.loads((run.path / "summary.json").read_text())
+    best: dict[str, Any] = {}
+    if (run.path / "best" / "best.json").is_file():
+        best = json.loads((run.path / "best" / "best.json").read_text())
+    commands = (run.path / "command.txt").read_text().strip() if (run.path / "command.txt").is_file() else ""
+    config = run.config_path.read_text().strip() if run.config_path.is_file() else ""
+    onnx_meta = read_metadata(onnx_path)
+    lines = [
+        f"# {onnx_path.name}: {meta['algo'].upper()} policy for scenario `{meta['scenario']}`",
+        "",
+        f"Made {time.strftime('%Y-%m-%d')} by `pentabot train` + `pentabot export` from run `{run.path.name}`.",
+        "",
+        "## How it was trained",
+        "",
+        "| | |",
+        "|---|---|",
+        f"| scenario | `{meta['scenario']}` (obs layout version {meta['obs_layout_version']}) |",
+        f"| algorithm | {meta['algo'].upper()} (stable-baselines3) |",
+        f"| action remapping | {'on' if meta.get('remap', True) else 'off'} |",
+        f"| seed | {meta.get('seed')} |",
+        f"| curriculum | (sigma_p, sigma_v) = {', '.join(str(tuple(p)) for p in meta.get('phases', []))}, "
+        f"{meta.get('steps_per_phase')} steps per phase (sigma_p: error / workspace extent; sigma_v: mm/s) |",
+        f"| env steps trained | {summary.get('total_steps', onnx_meta.get('pentabot.steps'))} |",
+        f"| best model | step {best.get('step')} (bench score {best.get('score', float('nan')):.4f} on the training-time evaluation) |",
+        f"| wall time | {_fmt_s(summary.get('train_wall_s'))} |",
+        f"| training speed | {summary.get('env_steps_per_s', 0.0):,.0f} env steps/s (whole loop: simulation + learning) |",
+        f"| time to the paper's 2D accuracy (0.05 x, 0.0608 y) | "
+        f"{_fmt_s(summary.get('time_to_paper_2d_accuracy_s')) if meta['scenario'] == '2d' else 'n/a'} |",
+        f"| machine | {meta.get('machine')} |",
+        f"| git revision | `{meta.get('git_rev')}` |",
+        f"| package version | {meta.get('pentabot_version')} |",
+        "",
+        "Command(s):",
+        "",
+        "```",
+        commands,
+        f"pentabot export {run.path} --out {onnx_path}",
+        "```",
+        "",
+        "Resolved hyperparameters (`config.yaml` of the run):",
+        "",
+        "```yaml",
+        config,
+        "```",
+        "",
+        "ONNX metadata:",
+        "",
+        "```",
+        *[f"{k} = {v}" for k, v in onnx_meta.items()],
+        "```",
+        "",
+        "## Bench results",
+        "",
+    ]
+    for argv, output in benches:
+        lines += ["```", "$ " + " ".join(argv), output, "```", ""]
+    if notes:
+        lines += ["## Notes", "", notes.strip(), ""]
+    return "\n".join(lines)
+
+
+def write_model_card(
+    run_path: str | Path, onnx_path: str | Path, card_path: str | Path, bench_extra: list[list[str]] | None = None, notes: str = ""
+) -> Path:
+    """Run the bench on the exported policy and write its model card."""
+    run = open_run(run_path, check_versions=False)
+    onnx_path = Path(onnx_path)
+    runs = []
+    scenarios = [run.meta["scenario"]]
+    if run.meta["scenario"] == "2d":
+        scenarios.append("transport")  # the paper's generalization test: the 2D policy carries a payload it never saw
+    for scenario in scenarios:
+        for extra in bench_extra or [[]]:
+            argv = bench_command(scenario, onnx_path, extra)
+            runs.append((argv, run_bench_command(argv)))
+    out = Path(card_path)
+    out.write_text(card_text(run.path, onnx_path, runs, notes), encoding="utf-8")
+    return out
