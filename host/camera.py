@@ -114,10 +114,13 @@ class OpenCvCamera:
             cap = cv2.VideoCapture(str(self.source), cv2.CAP_ANY, params) if params else cv2.VideoCapture(str(self.source))
         if not cap.isOpened():
             cap.release()
-            raise PentabotError(
-                f"{self.description} cannot be opened (no such device, or no codec for it); "
-                "check the index with `ls /dev/video*`, or the file/URL"
-            )
+            if isinstance(self.source, int):
+                hint = "no such device or it is busy; list the devices with `ls /dev/video*`"
+            elif self._is_file:
+                hint = "not a video OpenCV can decode; try an .avi (MJPG) or .mp4 file"
+            else:
+                hint = "check the URL and that the stream is up"
+            raise PentabotError(f"{self.description} cannot be opened: {hint}")
         self._cap = cap
         self._fps = float(cap.get(cv2.CAP_PROP_FPS) or 0.0)
         self._index = 0

@@ -63,6 +63,8 @@ class LoopConfig:
     realtime: bool = True             # pace to the wall clock (rig); False: lock step with `world`
     reconnect_timeout_s: float = 2.0  # how long a lost serial link may take to come back
     workspace_margin_m: float = 0.002  # tolerance outside the box before OUT_OF_WORKSPACE
+    lockstep: bool = False            # wait for the board's answer to each command (closed sim loop)
+    lockstep_timeout_s: float = 0.5
 
 
 @dataclass
@@ -195,13 +197,17 @@ class ControlLoop:
                 duties5 = np.zeros(5)
                 duties5[:C] = duty
                 try:
-                    self.link.set_duties(duties5)
+                    telem = self._send(duties5)
                 except Exception as exc:
+                    flags = int(getattr(self.link, "faults", 0) or 0)
+                    if flags:
+                        reason, detail = StopReason.FIRMWARE_FAULT, {"detail": ", ".join(self._decode(flags))}
+                        break
                     if not self._recover_link(exc):
                         reason, detail = StopReason.SERIAL_ERROR, {"detail": str(exc)}
                         break
+                    telem = None
                 t_send = time.perf_counter()
-                telem = self._telemetry()
                 faults = self._fault_names(telem)
                 if faults:
                     reason, detail = StopReason.FIRMWARE_FAULT, {"detail": ", ".join(faults)}
@@ -257,9 +263,20 @@ class ControlLoop:
             self.log.event("reconnected")
         return True
 
-    def _telemetry(self) -> Any:
+    def _send(self, duties5: np.ndarray) -> Any:
+        """Send the duties; in lock step wait for the board's telemetry answering them, so the
+        simulated world steps with what the firmware applied. Returns the latest telemetry."""
+        if self.config.lockstep:
+            return self.link.set_duties_and_wait(duties5, timeout_s=self.config.lockstep_timeout_s)
+        self.link.set_duties(duties5)
         getter = getattr(self.link, "latest_telemetry", None)
         return getter() if getter else None
+
+    @staticmethod
+    def _decode(flags: int) -> list[str]:
+        from pentabot.host.link import fault_names
+
+        return fault_names(flags) or [f"0x{flags:04x}"]
 
     @staticmethod
     def _fault_names(telem: Any) -> list[str]:
@@ -268,8 +285,8 @@ class ControlLoop:
         names = getattr(telem, "fault_names", None)
         if callable(names):
             return list(names())
-        flags = getattr(telem, "faults", 0) or getattr(telem, "fault_flags", 0)
-        return [f"0x{int(flags):04x}"] if flags else []
+        flags = int(getattr(telem, "faults", 0) or 0)
+        return ControlLoop._decode(flags) if flags else []
 
     def _log_cycle(self, k: int, t_s: float, m: Measurement, target: np.ndarray, obs: np.ndarray,
                    action: np.ndarray, duties5: np.ndarray, telem: Any, true_pos: np.ndarray,
@@ -290,8 +307,9 @@ class ControlLoop:
         for i, v in enumerate(duties5):
             row[f"duty_{i}"] = float(v)
         if telem is not None:
+            src = getattr(telem, "msg", telem)  # a link TelemetrySample wraps the decoded message
             for f in self.telemetry_fields:
-                v = getattr(telem, f, "")
+                v = getattr(src, f, "")
                 row[f"fw_{f}"] = v if not isinstance(v, (list, tuple)) else " ".join(map(str, v))
         self.log.row(row)
 

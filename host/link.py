@@ -213,6 +213,8 @@ class BoardLink:
         if self._state == "up":
             assert self.identity is not None
             return self.identity
+        if self._reader is not None and self._reader.is_alive():
+            return self.reconnect()  # the reader is already reconnecting: never open twice
         with self._cv:
             self._closing = False
         self._open_and_handshake(time.monotonic() + self.handshake_timeout_s)
@@ -248,11 +250,12 @@ class BoardLink:
         try:
             if self._state == "up":
                 try:
-                    self.stop()
                     if exc_type is not None and exc_type is not KeyboardInterrupt:
                         # an error inside the block: latch a fault so nothing re-applies duties
                         # until someone clears it on purpose
                         self.emergency_stop()
+                    else:
+                        self.stop()
                 except LinkError as err:
                     log.warning("could not switch the coils off on exit (%s); the board's "
                                 "watchdog switches them off", err)
@@ -527,6 +530,9 @@ class BoardLink:
             raise
         self.identity = reply
         with self._cv:
+            if self._closing:  # close() was called while this thread was handshaking
+                self._close_port()
+                raise LinkLostError(self.port, "the link was closed")
             self._state = "up"
             self._lost_reason = ""
             self._cv.notify_all()
@@ -537,6 +543,8 @@ class BoardLink:
         t_start = time.monotonic()
         while True:
             now = time.monotonic()
+            if self._closing:
+                raise LinkLostError(self.port, "the link was closed")
             if now >= deadline:
                 raise NoAnswerError(self.port, now - t_start, self.baud, self._silence_detail())
             if now >= next_ask:

@@ -112,10 +112,13 @@ def run(args: argparse.Namespace) -> int:
 
     if args.frames < 10:
         raise UsageError("--frames must be at least 10")
+    import cv2
+
+    cv2.setNumThreads(1)   # the budget is for one core: no OpenCV worker threads
     scenarios = ("2d", "3d") if args.scenario == "both" else (args.scenario,)
     conditions = tuple(CONDITIONS) if args.condition == "all" else (args.condition,)
     print(f"vision bench: 640x480 frames, ball on a random path at <= 100 mm/s, {args.frames} frames, seed {args.seed}")
-    print("accuracy: estimated position vs the simulator's truth after calibration; time: one core, this machine")
+    print("accuracy: estimated position vs the simulator's truth after calibration; time: one core (cv2 1 thread)")
     head = (f"{'rig':4} {'images':8} {'rms mm (per axis)':26} {'rms mm':>7} {'max mm':>7} {'lost':>4} "
             f"{'full p50/p99 us':>16} {'track p50/p99 us':>17} {'estim p50/p99 us':>17}")
     print(head)

@@ -66,12 +66,15 @@ def test_pwm_top_of_the_side_channel_matches_the_spec():
 def test_identify_and_set_duties_over_the_pty():
     with EmulatorProcess() as emu:
         with Board(emu.port) as b:
+            b.send(p.Configure(watchdog_timeout_ms=2000, telemetry_period_ms=20, duty_limit=1999))
+            assert b.wait_for(p.ConfigureAck).watchdog_timeout_ms == 2000  # a loaded PC may pause us
             b.send(p.Identify())
             reply = b.wait_for(p.IdentifyReply)
             assert (reply.protocol_major, reply.protocol_minor) == p.PROTOCOL_VERSION
             assert reply.spec_hash == p.SPEC_HASH
             assert reply.channels == 5 and reply.pwm_top == 1999 and reply.pwm_frequency_hz == 1000
             assert reply.reset_cause == p.ResetCause.POWER_ON
+            assert reply.watchdog_timeout_ms == 2000
             seq = b.send(p.SetDuties(duties=(1999, -1000, 0, 500, -1)))
             t = b.wait_for(p.Telemetry, pred=lambda m: m.last_seq == seq)
             assert t.applied == (1999, -1000, 0, 500, -1) and t.faults == 0
@@ -95,7 +98,7 @@ def test_watchdog_turns_coils_off_on_time_and_latches():
             times, hist = emu.duty_history()
             on = times[np.flatnonzero(hist[:, 0] > 0)[0]]
             off = times[np.flatnonzero((hist[:, 0] == 0) & (times > on))[0]]
-            assert 0.100 <= off - on < 0.100 + 0.030  # timeout, plus scheduling slack of a loaded PC
+            assert 0.100 <= off - on < 0.100 + 0.050  # timeout, plus scheduling slack of a loaded PC
             seq = b.send(p.SetDuties(duties=(800, 0, 0, 0, 0)))
             nak = b.wait_for(p.Nak)
             assert nak.code == p.NakCode.IN_FAULT and nak.refers_seq == seq

@@ -15,6 +15,7 @@ from pentabot.host.link_errors import (
     CommandRefusedError,
     LinkLostError,
     NoAnswerError,
+    PortBusyError,
     VersionMismatchError,
 )
 
@@ -295,3 +296,10 @@ def test_link_at_115200_baud_pacing(build_target):
         stats = link.link_stats()
     # two frames of 66 bytes at 10 bits per byte cannot cross a 115200 baud line faster
     assert stats.rtt_p50_ms >= 5.0
+
+
+def test_a_second_host_on_the_same_port_is_refused(emu, link):
+    """Two hosts feeding one board would fight over the coils: the port is opened exclusively."""
+    with pytest.raises(PortBusyError, match="another pentabot"):
+        BoardLink(emu.port, handshake_timeout_s=0.5).connect()
+    assert link.set_duties_and_wait([0.1]).faults == 0  # the first host is undisturbed

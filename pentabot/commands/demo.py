@@ -1,0 +1,60 @@
+"""`pentabot demo`: the whole stack closed in software (simulator, camera, vision, controller,
+protocol, firmware emulator or simavr); prints the bench metrics and writes a figure and a log."""
+
+from __future__ import annotations
+
+import argparse
+
+DESCRIPTION = """\
+Runs the paper's Fig. 2 loop with the rig replaced by the simulator: the simulated ball is
+rendered into camera frames, the host's vision finds it, the controller (the shipped policy
+for the scenario, or the model-based baseline until one ships) decides the duties, which go
+through the real protocol to the firmware's portable core on a pseudo-terminal (or to the real
+AVR image in simavr), and the duties the firmware applied drive the simulated coils.
+
+examples:
+  pentabot demo                                   # 2D, default controller, emulator
+  pentabot demo --scenario 3d --controller pid
+  pentabot demo --firmware simavr --switches 3    # the real AVR firmware in simavr
+  pentabot demo --period-ms 1                     # a 10x faster loop than the paper's
+"""
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.description = DESCRIPTION
+    p.add_argument("--scenario", default="2d", help="2d, 3d, transport or a scenario .toml (default 2d)")
+    p.add_argument("--controller", default=None,
+                   help="pid, model or a policy .onnx (default: the shipped policy of the scenario, else model)")
+    p.add_argument("--firmware", choices=("emulator", "simavr"), default="emulator",
+                   help="the board: the firmware core in the emulator, or the AVR image in simavr (default emulator)")
+    p.add_argument("--switches", type=int, default=6, help="number of target switches (default 6)")
+    p.add_argument("--dwell-s", type=float, default=3.0, help="time at each target, s (default 3)")
+    p.add_argument("--period-ms", type=float, default=None, help="control period, ms (default: the scenario's, 10)")
+    p.add_argument("--seed", type=int, default=0, help="seed of targets, physics and camera noise (default 0)")
+    p.add_argument("--baud", type=int, default=0, help="emulator byte pacing, baud (default 0: unpaced)")
+    p.add_argument("--out", default="out/demo", help="folder for the figure, CSV and telemetry log (default out/demo)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from pentabot.host.demo import run_demo
+    from pentabot.host.session import latency_table
+    from pentabot.sim.bench_control import report
+    from pentabot.sim.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    period_s = args.period_ms * 1e-3 if args.period_ms else None
+    res = run_demo(scenario, args.controller, args.firmware, seed=args.seed, switches=args.switches,
+                   dwell_s=args.dwell_s, period_s=period_s, log_path=out / "telemetry.csv", baud=args.baud)
+    print(f"demo: scenario {scenario.name}, controller {res.controller}, firmware {res.firmware}")
+    print(f"stop: {res.loop.reason.value}: {res.loop.message} after {res.loop.cycles} cycles")
+    print(report(res.bench))
+    print("latency per cycle (host side):")
+    print(latency_table(res.loop))
+    fig = res.bench.plot(out / "demo.png")
+    csv = res.bench.to_csv(out / "demo_trajectory.csv")
+    print(f"wrote {fig}, {csv}, {res.log_path}")
+    return 0 if res.loop.ok else 1
