@@ -59,7 +59,7 @@ class LoopConfig:
 
     period_s: float = 0.010           # control period (the paper's 10 ms)
     duration_s: float = 10.0          # stop after this much loop time
-    lost_frames_limit: int = 10       # consecutive frames without a ball -> safe stop
+    lost_frames_limit: int = 10       # consecutive camera frames without a ball -> safe stop
     realtime: bool = True             # pace to the wall clock (rig); False: lock step with `world`
     reconnect_timeout_s: float = 2.0  # how long a lost serial link may take to come back
     workspace_margin_m: float = 0.002  # tolerance outside the box before OUT_OF_WORKSPACE
@@ -155,7 +155,7 @@ class ControlLoop:
         self.builder.reset(1)
         self.controller.reset()
         prev_action = np.zeros(C)
-        lost = 0
+        lost, last_frame_t = 0, float("nan")
         reason, detail = StopReason.DONE, {}
         old_handlers = self._install_signals()
         if self.log:
@@ -175,7 +175,10 @@ class ControlLoop:
                 t_s = k * cfg.period_s if not cfg.realtime else m.t_s
                 target = np.asarray(self.target_at(t_s), dtype=float)
                 if not m.valid:
-                    lost += 1
+                    # count camera frames, not cycles: a loop faster than the camera sees a frame twice
+                    if m.t_s != last_frame_t:
+                        lost += 1
+                        last_frame_t = m.t_s
                     if lost >= cfg.lost_frames_limit:
                         reason, detail = StopReason.BALL_LOST, {"n": lost}
                         break

@@ -65,11 +65,10 @@ def run_demo(scenario: Any, controller_spec: str | None = None, firmware: str = 
     from pentabot.host.camera import SimCamera
     from pentabot.host.estimator import VisionPipeline
     from pentabot.host.link import BoardLink
-    from pentabot.host.session import open_log, schedule, telemetry_fields
+    from pentabot.host.session import open_log, schedule, score_trace, telemetry_fields
     from pentabot.host.sim_world import SimWorld
-    from pentabot.sim.bench_control import BenchResult, reference
+    from pentabot.sim.bench_control import reference
     from pentabot.sim.controllers.factory import make_controller
-    from pentabot.sim.metrics import evaluate_run
     from pentabot.sim.observation import ObservationBuilder
 
     scn = scenario
@@ -77,7 +76,7 @@ def run_demo(scenario: Any, controller_spec: str | None = None, firmware: str = 
         scn = scn.with_overrides(control_period_s=float(period_s))
     spec = controller_spec or default_controller(scn.name)
     controller = make_controller(spec, scn)
-    mode, ref, starts, start_pos = reference(scn, seed, switches, dwell_s, path_laps)
+    _, ref, _, start_pos = reference(scn, seed, switches, dwell_s, path_laps)
     period = scn.control_period_s
     # Calibrate the simulated camera the way a user calibrates a rig (`pentabot calibrate`):
     # the ball shown at known positions, the mapping fitted from the detections.
@@ -105,16 +104,10 @@ def run_demo(scenario: Any, controller_spec: str | None = None, firmware: str = 
     finally:
         if log is not None:
             log.close()
-    n = result.cycles
-    truth = result.true_pos_m if n else np.zeros((0, scn.dim))
-    metrics = evaluate_run(result.t_s, truth, result.target_m, scn.workspace_size_m,
-                           starts=starts[starts < n], initial_target_m=start_pos)
-    bench = BenchResult(
-        scenario=scn.name, controller=f"{controller.name} via {firmware}, rendered camera", seed=seed, mode=mode, dwell_s=dwell_s,
-        noise_m=0.0, latency_frames=int(scn.camera.latency_frames),
-        extent_m=np.asarray(scn.workspace_size_m, float), t_s=result.t_s, pos_m=truth, meas_m=result.pos_m,
-        target_m=result.target_m, duty=result.duty, current_a=np.zeros_like(result.duty),
-        contact=np.zeros(n, bool), metrics=metrics, wall_s=float(np.nansum(result.timings_s.get("total", []))),
-    )
+    truth = result.true_pos_m if result.cycles else np.zeros((0, scn.dim))
+    bench = score_trace(scn.name, scn.workspace_size_m, result.t_s, truth, result.pos_m, result.target_m,
+                        result.duty, f"{controller.name} via {firmware}, rendered camera", seed=seed,
+                        latency_frames=int(scn.camera.latency_frames), dwell_s=dwell_s)
+    bench.wall_s = float(np.nansum(result.timings_s.get("total", [])))
     return DemoResult(loop=result, bench=bench, log_path=Path(log.path) if log else None, controller=spec,
                       firmware=firmware)

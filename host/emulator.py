@@ -169,7 +169,11 @@ class EmulatorProcess:
         return self.start()
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None) -> None:
+        died = self._proc is not None and self._proc.poll() is not None
+        detail = f"exit status {self._proc.returncode}: {self._stderr_tail()}" if died and self._proc else ""
         self.stop()
+        if exc is not None and died:  # say why the port went away, not just that it did
+            raise EmulatorError(f"the emulator exited while in use ({detail.strip()})") from exc
 
     def __del__(self) -> None:  # a forgotten emulator must not outlive its owner
         try:

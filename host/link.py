@@ -22,7 +22,7 @@ import logging
 import threading
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -350,8 +350,6 @@ class BoardLink:
         reply = self._request(msg, "configure", timeout_s)
         assert isinstance(reply, proto.ConfigureAck)
         if self.identity is not None:
-            from dataclasses import replace
-
             self.identity = replace(
                 self.identity,
                 watchdog_timeout_ms=reply.watchdog_timeout_ms,
@@ -388,23 +386,22 @@ class BoardLink:
         self.stats.add(bytes_sent=len(data))
 
     def stop(self, timeout_s: float = 0.5) -> bool:
-        """Coils off: zero duties, then wait for telemetry showing every applied duty at 0.
+        """Coils off: zero duties, and confirm from telemetry that every applied duty is 0.
 
         Returns True once the board confirmed; False if no confirmation came (then the
-        board's watchdog switches them off within its timeout). Latches no fault.
+        board's watchdog switches them off within its timeout). Latches no fault; a board
+        already in fault refuses the command, and its coils are off anyway (confirmed too).
         """
-        self.set_duties([0.0] * self.channels)
-        deadline = time.monotonic() + timeout_s
-        while True:
-            left = deadline - time.monotonic()
-            if left <= 0:
-                return False
-            try:
-                sample = self.wait_telemetry(left)
-            except LinkError:
-                return False
-            if sample.coils_off:
-                return True
+        try:
+            return self.set_duties_and_wait([0.0] * self.channels, timeout_s).coils_off
+        except CommandRefusedError:
+            pass
+        except NoAnswerError:
+            return False
+        try:
+            return self.wait_telemetry(timeout_s, request=True).coils_off
+        except LinkError:
+            return False
 
     @property
     def faults(self) -> int:
@@ -477,6 +474,7 @@ class BoardLink:
         self._reconnect_with_backoff(deadline)
         if self._state != "up":
             raise LinkLostError(self.port, self._lost_reason)
+        self.stats.add(reconnects=1)
         self._start_reader()
         assert self.identity is not None
         return self.identity

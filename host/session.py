@@ -67,3 +67,29 @@ def latency_table(result: LoopResult, skip: int = 5) -> str:
             continue
         lines.append(f"  {label:<22}{np.percentile(v, 50):>10.0f}{np.percentile(v, 99):>10.0f}{v.max():>10.0f}")
     return "\n".join(lines)
+
+
+def score_trace(scenario_name: str, extent_m: np.ndarray, t_s: np.ndarray, pos_m: np.ndarray,
+                meas_m: np.ndarray, target_m: np.ndarray, duty: np.ndarray, controller: str,
+                seed: int = 0, latency_frames: int = 0, dwell_s: float = float("nan")) -> Any:
+    """Score a closed-loop trace with the bench's metrics; a BenchResult (its report and figure).
+
+    pos_m is what is scored (the simulator's truth when there is one, else the estimate).
+    Switch starts are where the target changes, so any schedule (bench, file, path) works.
+    """
+    from pentabot.sim.bench_control import BenchResult
+    from pentabot.sim.metrics import evaluate_run, segment_starts
+
+    t_s, pos_m, target_m = np.asarray(t_s, float), np.asarray(pos_m, float), np.asarray(target_m, float)
+    starts = segment_starts(target_m) if len(target_m) else np.zeros(0, int)
+    moving = len(starts) > max(10, len(target_m) // 20)  # a continuous path changes target every cycle
+    mode = "path" if moving else "switch"
+    metrics = evaluate_run(t_s, pos_m, target_m, np.asarray(extent_m, float),
+                           starts=np.zeros(0, int) if moving else starts)
+    n = len(t_s)
+    return BenchResult(
+        scenario=scenario_name, controller=controller, seed=seed, mode=mode, dwell_s=dwell_s, noise_m=0.0,
+        latency_frames=latency_frames, extent_m=np.asarray(extent_m, float), t_s=t_s, pos_m=pos_m, meas_m=meas_m,
+        target_m=target_m, duty=np.asarray(duty, float), current_a=np.zeros_like(np.asarray(duty, float)),
+        contact=np.zeros(n, bool), metrics=metrics, wall_s=0.0,
+    )

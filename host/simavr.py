@@ -50,6 +50,10 @@ class SimavrProcess:
     realtime: pace the simulation to the wall clock (the default: simavr runs a busy loop
     faster than real time, which would make the host's timeouts meaningless). It cannot make a
     slow machine faster: all measurements use the simulated-time stamps of the outputs.
+
+    hang_at_ms / hang_pc: fault injection. At that simulated time the CPU jumps to byte
+    address hang_pc (e.g. avr-libc's `_exit`: interrupts off, a jump to itself), a hung main
+    loop that only the hardware watchdog can end.
     """
 
     def __init__(
@@ -63,6 +67,8 @@ class SimavrProcess:
         log_path: str | Path | None = None,
         duration_ms: float | None = None,
         realtime: bool = True,
+        hang_at_ms: float | None = None,
+        hang_pc: int | None = None,
     ) -> None:
         self.elf = Path(elf) if elf else DEFAULT_ELF
         self.harness = Path(harness) if harness else DEFAULT_HARNESS
@@ -72,6 +78,10 @@ class SimavrProcess:
         self.log_path = Path(log_path) if log_path else None
         self.duration_ms = duration_ms
         self.realtime = realtime
+        if (hang_at_ms is None) != (hang_pc is None):
+            raise ValueError("hang_at_ms and hang_pc go together")
+        self.hang_at_ms = hang_at_ms
+        self.hang_pc = hang_pc
         self.port: str | None = None
         self._proc: subprocess.Popen | None = None
         self._log = None
@@ -89,6 +99,8 @@ class SimavrProcess:
             cmd += ["--duration-ms", f"{self.duration_ms:g}"]
         if not self.realtime:
             cmd.append("--no-realtime")
+        if self.hang_at_ms is not None:
+            cmd += ["--hang-at-ms", f"{self.hang_at_ms:g}", "--hang-pc", hex(self.hang_pc)]
         cmd.append(str(self.elf))
         return cmd
 

@@ -231,16 +231,19 @@ def test_corrupted_bytes_never_apply_a_wrong_duty(build_target):
     assert not np.any(duty[:, 1:])  # no corruption ever drove another channel
 
 
-def test_reconnects_after_the_emulator_is_killed_and_restarted(build_target):
-    """An unplug: the board goes away, a new one appears (maybe on another pty); the link comes back."""
+@pytest.mark.parametrize("auto", [True, False], ids=["background", "on-demand"])
+def test_reconnects_after_the_emulator_is_killed_and_restarted(build_target, auto):
+    """An unplug: the board goes away, a new one appears (maybe on another pty); the link comes back,
+    either by itself (auto_reconnect) or when the caller asks (reconnect(), as the control loop does)."""
     build_target("native")
     current = {"emu": EmulatorProcess().start()}
     try:
-        link = BoardLink(lambda: current["emu"].port, reconnect_timeout_s=5.0, backoff_initial_s=0.02)
+        link = BoardLink(lambda: current["emu"].port, auto_reconnect=auto, reconnect_timeout_s=5.0,
+                         backoff_initial_s=0.02)
         with link:
             link.set_duties_and_wait([0.5, 0, 0, 0, 0])
             current["emu"].stop()  # unplugged
-            assert wait_until(lambda: link.state != "up", timeout_s=2.0)
+            assert wait_until(lambda: link.state == ("down" if auto else "lost"), timeout_s=2.0)
             with pytest.raises(LinkLostError):
                 link.set_duties([0.5, 0, 0, 0, 0])
             current["emu"] = EmulatorProcess().start()  # plugged back in (fresh boot)

@@ -47,9 +47,13 @@ def wait_for(ser, dec, pred, what):
 def hung_run(build_target, tmp_path_factory):
     build_target("simavr")
     out = tmp_path_factory.mktemp("simavr_wdt")
-    sim = SimavrProcess(vcd_path=out / "pins.vcd", events_path=out / "events.txt", log_path=out / "harness.log")
-    cmd_extra = ["--hang-at-ms", str(HANG_AT_MS), "--hang-pc", hex(symbol_address(DEFAULT_ELF, "_exit"))]
-    sim.command = (lambda base=sim.command: base()[:-1] + cmd_extra + base()[-1:])  # type: ignore[method-assign]
+    sim = SimavrProcess(
+        vcd_path=out / "pins.vcd",
+        events_path=out / "events.txt",
+        log_path=out / "harness.log",
+        hang_at_ms=HANG_AT_MS,
+        hang_pc=symbol_address(DEFAULT_ELF, "_exit"),
+    )
     sim.start()
     replies = {}
     try:

@@ -33,7 +33,7 @@ using namespace pentabot;
 namespace {
 
 volatile sig_atomic_t g_stop = 0;
-void on_signal(int) { g_stop = 1; }
+void on_signal(int sig) { g_stop = sig; }
 
 uint64_t now_ns() {
   timespec ts;
@@ -368,6 +368,7 @@ int main(int argc, char** argv) {
     }
   }
   for (uint8_t ch = 0; ch < kChannels; ++ch) hal.set_channel(ch, 0, false);
+  if (g_stop > 1) fprintf(stderr, "pentabot-emulator: stopped by signal %d, coils off\n", (int)g_stop);
   if (log) fclose(log);
   for (Client& cl : clients) close(cl.fd);
   if (ctl >= 0) {

@@ -13,6 +13,7 @@ BENCHES: dict[str, tuple[str, str]] = {
     "env": ("pentabot.sim.bench_env", "simulator throughput: env-steps/s, single and batched"),
     "codec": ("pentabot.protocol.bench_codec", "protocol encode/decode time per frame, Python and C++"),
     "link": ("pentabot.host.bench_link", "round trip set-duties -> telemetry through the emulator"),
+    "vision": ("pentabot.host.vision_bench", "detector accuracy (mm RMS vs simulator truth) and time per frame"),
     "latency": ("pentabot.host.bench_latency", "per-cycle latency budget of the host control loop"),
 }
 

@@ -155,8 +155,9 @@ def allocate_gauss_newton(
     iterations: int,
     tol_n: float,
     restart_tol_n: float = np.inf,
-) -> tuple[np.ndarray, float]:
-    """Damped Gauss-Newton on F(I) = F_w within the bounds; returns (currents_a, |residual| in N).
+) -> tuple[np.ndarray, float, bool]:
+    """Damped Gauss-Newton on F(I) = F_w within the bounds; returns (currents_a, |residual| in N,
+    whether it restarted).
 
     F(I) = J(I) I exactly (homogeneity), so one Jacobian per iterate gives both the residual
     and the next linearization. When the warm start ends with a residual above
@@ -178,13 +179,14 @@ def allocate_gauss_newton(
 
     cur = np.asarray(currents_init_a, float)
     best = solve(cur, iterations) if np.abs(cur).max() >= 1e-6 else (cur, np.inf)
-    if best[1] > restart_tol_n:
+    restarted = best[1] > restart_tol_n
+    if restarted:
         # Stuck (or no warm start): try every candidate start, keep the best.
         for d in candidate_starts(scenario):
             trial = solve(initial_currents(pos_m, want, scenario, lower, upper, d), max(iterations, 8))
             if trial[1] < best[1]:
                 best = trial
-    return best
+    return best[0], best[1], restarted
 
 
 class Allocator:
@@ -209,11 +211,10 @@ class Allocator:
     def solve(self, pos_m: np.ndarray, force_n: np.ndarray, iterations: int, tol_n: float) -> np.ndarray:
         """Currents (C,) for the wanted magnetic force `force_n` (D,) at `pos_m` (D,), warm-started."""
         may_restart = self._since_restart >= self.restart_every
-        self.currents_a, self.residual_n = allocate_gauss_newton(
+        self.currents_a, self.residual_n, restarted = allocate_gauss_newton(
             pos_m, force_n, self.currents_a, self.scenario, self.lower_a, self.upper_a, self.force_scale_n,
             self.damping, self.reg, iterations, tol_n, self.restart_tol_n if may_restart else np.inf,
         )
-        restarted = may_restart and self.residual_n > self.restart_tol_n
         self._since_restart = 0 if restarted else self._since_restart + 1
         return self.currents_a
 

@@ -1,0 +1,143 @@
+"""`pentabot bench avr`: figures of the real AVR firmware: flash and RAM of the build, and, in
+simavr, the worst main-loop pass and the time from a set_duties frame's last byte to the PWM
+registers, in CPU cycles (16 MHz) of simulated time.
+
+The host streams set_duties frames with changing duties; the harness stamps the cycle at which
+each frame's delimiter finished arriving (USART0 receive-complete) and every OCR write, and
+the D13 loop heartbeat's toggles give the pass lengths.
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+from pentabot.errors import PentabotError
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options: how many frames, their spacing, the UART baud rate of the build."""
+    parser.add_argument("--frames", type=int, default=100, help="set_duties frames to send (default 100)")
+    parser.add_argument("--period-ms", type=float, default=10.0, help="host send period in wall ms (default 10, the control period)")
+    parser.add_argument("--baud", type=int, default=115200, choices=(115200, 1000000), help="UART0 baud rate of the build (default 115200)")
+    parser.add_argument("--no-build", action="store_true", help="use the images already built")
+
+
+def image_size(elf: Path) -> dict[str, int]:
+    """Flash (.text + .data) and RAM (.data + .bss + .noinit) of an AVR ELF image, in bytes."""
+    out = subprocess.run(["avr-size", "-A", str(elf)], capture_output=True, text=True)
+    if out.returncode != 0:
+        raise PentabotError(f"avr-size failed on {elf}: {out.stderr.strip()} (install binutils-avr)")
+    sec = {}
+    for line in out.stdout.splitlines():
+        parts = line.split()
+        if len(parts) >= 2 and parts[0].startswith(".") and parts[1].isdigit():
+            sec[parts[0]] = int(parts[1])
+    return {
+        "flash_bytes": sec.get(".text", 0) + sec.get(".data", 0),
+        "ram_bytes": sec.get(".data", 0) + sec.get(".bss", 0) + sec.get(".noinit", 0),
+    }
+
+
+def _percentile(values: list[int], q: float) -> float:
+    s = sorted(values)
+    if not s:
+        return float("nan")
+    k = (len(s) - 1) * q
+    lo = int(k)
+    hi = min(lo + 1, len(s) - 1)
+    return s[lo] + (s[hi] - s[lo]) * (k - lo)
+
+
+def latencies(events, frames) -> tuple[list[int], list[int]]:
+    """Cycles from each set_duties frame's last byte to its first and to its last OCR write."""
+    from pentabot import protocol as proto
+
+    ocr = [e for e in events if e.kind == "ocr"]
+    first, last = [], []
+    sd = [f for f in frames if isinstance(f[2], proto.SetDuties)]
+    j = 0
+    for i, (cycle, _seq, _msg) in enumerate(sd):
+        end = sd[i + 1][0] if i + 1 < len(sd) else float("inf")
+        while j < len(ocr) and ocr[j].cycle <= cycle:
+            j += 1
+        writes = []
+        k = j
+        while k < len(ocr) and ocr[k].cycle < end:
+            writes.append(ocr[k].cycle)
+            k += 1
+        if writes:
+            first.append(writes[0] - cycle)
+            last.append(writes[-1] - cycle)
+    return first, last
+
+
+def run(args: argparse.Namespace) -> int:
+    """Build, measure, print the figures."""
+    import serial
+
+    from pentabot import protocol as proto
+    from pentabot.host.simavr import BUILD, CPU_HZ, SimavrProcess, frames_received, read_events
+
+    avr_dir = BUILD / ("avr" if args.baud == 115200 else f"avr-{args.baud}")
+    if not args.no_build:
+        for target in ("avr", "simavr"):
+            proc = subprocess.run(
+                ["make", "-C", str(ROOT / "firmware"), f"BUILD={BUILD}", f"PENTABOT_BAUD={args.baud}", target],
+                capture_output=True, text=True,
+            )
+            if proc.returncode != 0:
+                raise PentabotError(f"make {target} failed:\n{proc.stdout[-2000:]}{proc.stderr[-2000:]}")
+    elf = avr_dir / "pentabot.elf"
+    size = image_size(elf)
+    print(f"AVR image {elf.relative_to(ROOT) if elf.is_relative_to(ROOT) else elf}")
+    print(f"  flash  {size['flash_bytes']:7d} bytes  ({100 * size['flash_bytes'] / 253952:.1f}% of 248 KiB usable)")
+    print(f"  RAM    {size['ram_bytes']:7d} bytes  ({100 * size['ram_bytes'] / 8192:.1f}% of 8 KiB; stack not counted)")
+
+    with tempfile.TemporaryDirectory() as tmp:
+        sim = SimavrProcess(elf, events_path=Path(tmp) / "events.txt", summary_path=Path(tmp) / "summary.json")
+        sim.start()
+        worst_fw_us = 0
+        try:
+            ser = serial.Serial(sim.port, args.baud, timeout=0.01)
+            dec = proto.FrameDecoder()
+            deadline = time.monotonic() + 30
+            while not any(isinstance(m, proto.Telemetry) for _s, m in dec.feed(ser.read(256))):
+                if time.monotonic() > deadline:
+                    raise PentabotError("the simavr firmware sent no telemetry within 30 s")
+            for i in range(args.frames):
+                duty = 100 + (i * 37) % 1800
+                ser.write(proto.encode(proto.SetDuties(duties=(duty, -duty, duty // 2, 0, 1999 - duty)), i & 0xFF))
+                t_next = time.monotonic() + args.period_ms / 1000
+                while time.monotonic() < t_next:
+                    for _s, m in dec.feed(ser.read(256)):
+                        if isinstance(m, proto.Telemetry):
+                            worst_fw_us = max(worst_fw_us, m.worst_loop_us)
+            time.sleep(0.2)
+            for _s, m in dec.feed(ser.read(4096)):
+                if isinstance(m, proto.Telemetry):
+                    worst_fw_us = max(worst_fw_us, m.worst_loop_us)
+            ser.close()
+        finally:
+            summary = sim.stop()
+        events = read_events(Path(tmp) / "events.txt")
+    frames = frames_received(events)
+    first, last = latencies(events, frames)
+    n_sd = sum(isinstance(f[2], proto.SetDuties) for f in frames)
+    if summary is None or not first:
+        raise PentabotError("the simavr run produced no measurements")
+    us = 1e6 / CPU_HZ
+    print(f"simavr run: {summary['sim_s']:.3f} s simulated in {summary['wall_s']:.3f} s wall "
+          f"({summary['sim_s'] / summary['wall_s']:.2f}x real time), {n_sd}/{args.frames} set_duties frames received at {args.baud} baud")
+    print(f"  main loop  passes {summary['loop_passes']}, mean {summary['loop_mean_cycles']:.0f} cycles "
+          f"({summary['loop_mean_cycles'] * us:.1f} us), worst {summary['loop_max_cycles']} cycles "
+          f"({summary['loop_max_cycles'] * us:.1f} us); firmware's own worst_loop_us {worst_fw_us}")
+    for name, vals in (("first OCR write", first), ("last OCR write ", last)):
+        print(f"  frame last byte -> {name}: p50 {_percentile(vals, 0.5):.0f}  p99 {_percentile(vals, 0.99):.0f}  "
+              f"max {max(vals)} cycles  (p50 {_percentile(vals, 0.5) * us:.1f} us)  over {len(vals)} frames")
+    return 0

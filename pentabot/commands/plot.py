@@ -1,0 +1,51 @@
+"""`pentabot plot LOG`: trajectory and error figures (like the paper's Fig. 8) from a telemetry log."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("log", help="telemetry log CSV written by `pentabot run` or `pentabot demo`")
+    p.add_argument("--out", default=None, help="figure path (default: next to the log, .png)")
+    p.add_argument("--truth", action="store_true",
+                   help="score the simulator's true position (software loop) instead of the camera estimate")
+
+
+def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    import numpy as np
+
+    from pentabot.errors import UsageError
+    from pentabot.host.session import score_trace
+    from pentabot.host.telemetry_log import read_log
+    from pentabot.sim.bench_control import report
+
+    meta, rows = read_log(args.log)
+    cycles = [r for r in rows if not r.get("event")]
+    if not cycles:
+        raise UsageError(f"{args.log}: no control cycles in the log (did the run stop before its first cycle?)")
+    dim = int(meta.get("dim", 3 if "pos_z_m" in cycles[0] else 2))
+    axes = "xyz"[:dim] if dim == 3 else "xy"
+    which = "true_pos" if args.truth else "pos"
+
+    def col(name: str) -> np.ndarray:
+        return np.array([float(r[name]) if r.get(name, "") != "" else np.nan for r in cycles])
+
+    t = col("t_s")
+    pos = np.column_stack([col(f"{which}_{a}_m") for a in axes])
+    meas = np.column_stack([col(f"pos_{a}_m") for a in axes])
+    target = np.column_stack([col(f"target_{a}_m") for a in axes])
+    n_coils = int(meta.get("n_coils", sum(1 for k in cycles[0] if k.startswith("action_"))))
+    duty = np.column_stack([col(f"duty_{i}") for i in range(n_coils)])
+    extent = np.asarray(meta.get("workspace_size_m") or np.ptp(target, axis=0) + 1e-3, float)
+    res = score_trace(str(meta.get("scenario", "?")), extent, t, pos, meas, target, duty,
+                      str(meta.get("controller", "?")))
+    stops = [r for r in rows if r.get("event") == "stop"]
+    print(f"{args.log}: {len(cycles)} cycles, {t[-1] - t[0]:.2f} s; stop: {stops[-1]['detail'] if stops else 'none logged (crashed?)'}")
+    print(report(res))
+    out = Path(args.out) if args.out else Path(args.log).with_suffix(".png")
+    res.plot(out)
+    print(f"wrote {out}")
+    return 0

@@ -1,0 +1,117 @@
+"""`pentabot run`: the control loop on a rig: camera -> vision -> controller -> board, with a
+crash-safe telemetry log and a safe stop (coils off) on any fault."""
+
+from __future__ import annotations
+
+import argparse
+
+DESCRIPTION = """\
+Drives a rig: every control period a camera frame is read, the ball is found and its state
+estimated, the controller (an exported policy, or a classical baseline) decides the duties,
+and they go to the board. Everything is checked before a coil is energized: the camera gives
+frames of the right size, the calibration file matches the scenario, the policy is for this
+scenario and observation layout, the firmware speaks this protocol version.
+
+Safe stop, coils off, then a message, on: ball lost for --lost-frames frames, ball outside the
+workspace, a non-finite action, a serial error not recovered within --reconnect-s, a firmware
+fault, SIGINT or SIGTERM. Every cycle is logged (CSV, readable after kill -9).
+
+examples:
+  pentabot calibrate --camera 0 --scenario 2d --out calib.json
+  pentabot run --port /dev/ttyACM0 --camera 0 --calibration calib.json \\
+               --policy policies/pentabot2d_ppo.onnx --targets targets.toml
+  pentabot emulate &    # then, against the emulator with the simulated camera and ball:
+  pentabot run --port /dev/pts/7 --camera sim --controller model --duration-s 5
+"""
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.description = DESCRIPTION
+    p.add_argument("--port", required=True, help="serial port of the board (or an emulator's /dev/pts/N)")
+    p.add_argument("--baud", type=int, default=115200, help="serial baud rate (default 115200)")
+    p.add_argument("--camera", default="0",
+                   help="camera: a device index, a video file, a URL, or 'sim' (simulated ball and camera)")
+    p.add_argument("--camera-size", default="640x480", help="frame size WxH the calibration was made at")
+    p.add_argument("--calibration", help="calibration file from `pentabot calibrate` (not needed with --camera sim)")
+    who = p.add_mutually_exclusive_group()
+    who.add_argument("--policy", help="exported policy (.onnx)")
+    who.add_argument("--controller", choices=("pid", "model"), help="a classical baseline instead of a policy")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--targets", help="TOML/YAML: targets_m = [[x, y], ...], dwell_s = 3")
+    where.add_argument("--path", help="TOML/YAML: waypoints_m = [[x, y], ...], leg_s = 3, laps = 1")
+    p.add_argument("--scenario", default="2d", help="2d, 3d, transport or a scenario .toml (default 2d)")
+    p.add_argument("--period-ms", type=float, default=None, help="control period, ms (default: the scenario's)")
+    p.add_argument("--duration-s", type=float, default=None,
+                   help="stop after this long (default: the targets' or path's length, else 30 s)")
+    p.add_argument("--lost-frames", type=int, default=10, help="frames without a ball before a safe stop (default 10)")
+    p.add_argument("--reconnect-s", type=float, default=2.0, help="time a lost link may take to come back (default 2)")
+    p.add_argument("--log", default="out/run/telemetry.csv", help="telemetry log (CSV) path")
+    p.add_argument("--seed", type=int, default=0, help="seed of the simulated camera/ball (--camera sim)")
+
+
+def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from pentabot.errors import UsageError
+    from pentabot.host.calibration import calibrate_with_balls, load_calibration
+    from pentabot.host.camera import SimCamera, open_camera, parse_size
+    from pentabot.host.control_loop import ControlLoop, LoopConfig
+    from pentabot.host.estimator import VisionPipeline
+    from pentabot.host.link import BoardLink
+    from pentabot.host.session import open_log, telemetry_fields
+    from pentabot.host.sim_world import SimWorld
+    from pentabot.host.targets_file import load_path, load_targets
+    from pentabot.sim.controllers.factory import make_controller
+    from pentabot.sim.observation import ObservationBuilder
+    from pentabot.sim.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    if args.period_ms:
+        scenario = scenario.with_overrides(control_period_s=args.period_ms * 1e-3)
+    controller = make_controller(args.policy or args.controller or "model", scenario)
+    if args.targets:
+        target_at, length_s = load_targets(args.targets, scenario)
+    elif args.path:
+        target_at, length_s = load_path(args.path, scenario)
+    else:
+        center = np.asarray(scenario.workspace_center_m, float)
+        target_at, length_s = (lambda t: center), 30.0
+    duration = args.duration_s or length_s
+    if not duration > 0:
+        raise UsageError(f"--duration-s must be > 0, got {duration}")
+    size = parse_size(args.camera_size)
+    sim = args.camera == "sim"
+    if sim:
+        calibration = calibrate_with_balls(SimCamera(scenario, seed=args.seed + 1, size=size), scenario)
+    elif not args.calibration:
+        raise UsageError("--calibration FILE is needed with a real camera: make one with `pentabot calibrate`")
+    else:
+        calibration = load_calibration(args.calibration)
+    with BoardLink(args.port, baud=args.baud, reconnect_timeout_s=args.reconnect_s) as link:
+        world = None
+        if sim:
+            def applied() -> np.ndarray:
+                s = link.latest_telemetry()
+                return s.applied_duty if s is not None else np.zeros(5)
+
+            world = SimWorld(scenario, applied, seed=args.seed)
+            camera = SimCamera.for_scenario(scenario, seed=args.seed, size=size, state_fn=world.camera_state)
+        else:
+            camera = open_camera(args.camera, scenario, size=size)
+        camera.open()
+        try:
+            vision = VisionPipeline(camera, calibration, scenario)
+            vision.measure()  # a camera that gives no frame or the wrong size fails here, coils still off
+            log = open_log(args.log, scenario, controller, ObservationBuilder(scenario).obs_dim,
+                           port=args.port, camera=args.camera, firmware=str(link.identity))
+            config = LoopConfig(period_s=scenario.control_period_s, duration_s=duration,
+                                lost_frames_limit=args.lost_frames, realtime=not sim, lockstep=sim,
+                                reconnect_timeout_s=args.reconnect_s)
+            with log:
+                loop = ControlLoop(scenario, vision, controller, link, target_at, config, log=log, world=world,
+                                   telemetry_fields=telemetry_fields())
+                result = loop.run()
+        finally:
+            camera.close()
+    print(f"{result.reason.value}: {result.message} after {result.cycles} cycles; coils off; log {log.path}")
+    return 1 if result.reason.is_fault else 0
