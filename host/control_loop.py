@@ -108,8 +108,10 @@ class ControlLoop:
     def __init__(self, scenario: Any, vision: Vision, controller: Controller, link: Any,
                  target_at: Callable[[float], np.ndarray], config: LoopConfig,
                  log: TelemetryLog | None = None, world: World | None = None,
-                 telemetry_fields: list[str] | None = None) -> None:
+                 telemetry_fields: list[str] | None = None,
+                 on_cycle: Callable[[int, float], None] | None = None) -> None:
         self.scenario = scenario
+        self.on_cycle = on_cycle  # called at the start of every cycle with (k, t_s): fault injection
         self.vision = vision
         self.controller = controller
         self.link = link
@@ -164,6 +166,8 @@ class ControlLoop:
         t_next = time.perf_counter()
         try:
             for k in range(n_max):
+                if self.on_cycle is not None:
+                    self.on_cycle(k, k * cfg.period_s)
                 if self._stop_signal.is_set():
                     reason = StopReason.SIGNAL
                     break

@@ -4,11 +4,14 @@ simavr) -> applied duties -> simulated coils -> ball.
 
 Every piece but the physical rig is the real one: the same ControlLoop, vision pipeline,
 BoardLink and firmware core as on a rig. Metrics are those of `pentabot bench control`.
+Faults can be injected (`inject=`) to watch each safe-stop path end with the coils off.
 """
 
 from __future__ import annotations
 
 import contextlib
+import os
+import signal
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterator
@@ -21,16 +24,28 @@ from pentabot.host.control_loop import ControlLoop, LoopConfig, LoopResult
 POLICY_DIR = Path(__file__).resolve().parents[1] / "policies"
 SHIPPED = {"2d": "pentabot2d_ppo.onnx", "3d": "pentabot3d_sac.onnx", "transport": "pentabot2d_ppo.onnx"}
 
+# fault -> what happens at inject_at_s (and the stop reason it must lead to)
+FAULTS = {
+    "ball-lost": "the ball disappears from the camera's view (ball_lost)",
+    "fall": "the controller outputs zero and the box has no floor: the ball drops (out_of_workspace)",
+    "nan": "the controller returns NaN (policy_nan)",
+    "stall": "the firmware's main loop hangs 300 ms: its watchdog trips (firmware_fault; emulator only)",
+    "unplug": "the board disappears: the emulator process is killed (serial_error; emulator only)",
+    "sigterm": "the host receives SIGTERM (signal)",
+}
+
 
 @dataclass
 class DemoResult:
-    """A demo run: the loop's result, the bench-style scores, the log path, the controller used."""
+    """A demo run: the loop's result, the bench-style scores, the log path, what was used, and
+    the duties the firmware applied after the loop ended (all zero: coils off)."""
 
     loop: LoopResult
     bench: Any               # pentabot.sim.bench_control.BenchResult built from the loop's trace
     log_path: Path | None
     controller: str
     firmware: str
+    final_applied: np.ndarray | None
 
 
 def default_controller(scenario_name: str) -> str:
@@ -42,24 +57,41 @@ def default_controller(scenario_name: str) -> str:
 
 @contextlib.contextmanager
 def firmware_board(kind: str, baud: int = 0) -> Iterator[tuple[str, Any]]:
-    """Start the firmware ('emulator' or 'simavr'); yields (pty path, applied-duty source or None)."""
+    """Start the firmware ('emulator' or 'simavr'); yields (pty path, its process object)."""
     if kind == "emulator":
         from pentabot.host.emulator import EmulatorProcess
 
         with EmulatorProcess(baud=baud) as emu:
-            yield emu.port, (lambda: emu.applied_duties()[1])
+            yield emu.port, emu
     elif kind == "simavr":
         from pentabot.host.simavr import SimavrProcess
 
         with SimavrProcess() as sim:
-            yield sim.port, None
+            yield sim.port, sim
     else:
         raise UsageError(f"unknown firmware {kind!r}: use 'emulator' or 'simavr'")
 
 
+class _Injected:
+    """Wraps a controller; after `at_s` it answers NaN or zero (fault injection)."""
+
+    def __init__(self, inner: Any, mode: str, at_s: float) -> None:
+        self.inner, self.mode, self.at_s = inner, mode, at_s
+        self.name = inner.name
+
+    def reset(self) -> None:
+        self.inner.reset()
+
+    def act(self, inp: Any) -> np.ndarray:
+        out = np.asarray(self.inner.act(inp), float)
+        if inp.t_s >= self.at_s:
+            return np.full_like(out, np.nan) if self.mode == "nan" else np.zeros_like(out)
+        return out
+
+
 def run_demo(scenario: Any, controller_spec: str | None = None, firmware: str = "emulator", seed: int = 0,
              switches: int = 6, dwell_s: float = 3.0, period_s: float | None = None, log_path: str | Path | None = None,
-             baud: int = 0, path_laps: float = 1.0) -> DemoResult:
+             baud: int = 0, path_laps: float = 1.0, inject: str | None = None, inject_at_s: float = 1.0) -> DemoResult:
     """Run the software-closed loop once and score it; the coils are off when it returns."""
     from pentabot.host.calibration import calibrate_with_balls
     from pentabot.host.camera import SimCamera
@@ -71,36 +103,69 @@ def run_demo(scenario: Any, controller_spec: str | None = None, firmware: str = 
     from pentabot.sim.controllers.factory import make_controller
     from pentabot.sim.observation import ObservationBuilder
 
+    if inject is not None and inject not in FAULTS:
+        raise UsageError(f"unknown fault {inject!r}; choose one of: {', '.join(FAULTS)}")
+    if inject in ("stall", "unplug") and firmware != "emulator":
+        raise UsageError(f"--inject {inject} needs --firmware emulator")
     scn = scenario
     if period_s is not None and period_s != scn.control_period_s:
         scn = scn.with_overrides(control_period_s=float(period_s))
+    if inject == "fall":
+        scn = scn.with_overrides(walls=False)
     spec = controller_spec or default_controller(scn.name)
-    controller = make_controller(spec, scn)
+    controller = make_controller(spec, scn) if isinstance(spec, str) else spec
+    if inject in ("nan", "fall"):
+        controller = _Injected(controller, inject, inject_at_s)
     _, ref, _, start_pos = reference(scn, seed, switches, dwell_s, path_laps)
     period = scn.control_period_s
     # Calibrate the simulated camera the way a user calibrates a rig (`pentabot calibrate`):
     # the ball shown at known positions, the mapping fitted from the detections.
     calibration = calibrate_with_balls(SimCamera(scn, seed=seed + 1), scn)
     obs_dim = ObservationBuilder(scn).obs_dim
-    log = open_log(log_path, scn, controller, obs_dim, firmware=firmware, seed=seed,
+    log = open_log(log_path, scn, controller, obs_dim, firmware=firmware, seed=seed, inject=inject,
                    calibration_rms_px=[v.rms_px for v in calibration.views]) if log_path else None
+    final_applied = None
     try:
-        with firmware_board(firmware, baud) as (port, duty_source), BoardLink(port) as link:
-            last = {"duty": np.zeros(5)}
-
+        with firmware_board(firmware, baud) as (port, board), BoardLink(port, reconnect_timeout_s=0.5) as link:
             def applied() -> np.ndarray:
-                if duty_source is not None:
-                    return duty_source()
-                sample = link.latest_telemetry()
-                return sample.applied_duty if sample is not None else last["duty"]
+                if firmware == "emulator":
+                    return board.applied_duties()[1]  # the emulated H-bridges' registers
+                sample = link.latest_telemetry()  # simavr: what the AVR reports it applied
+                return sample.applied_duty if sample is not None else np.zeros(5)
 
             world = SimWorld(scn, applied, start_pos_m=start_pos, seed=seed)
-            camera = SimCamera.for_scenario(scn, seed=seed, state_fn=world.camera_state)
+            hidden = {"on": False}
+
+            def camera_state() -> tuple[np.ndarray | None, float]:
+                pos, t = world.camera_state()
+                return (None if hidden["on"] else pos), t
+
+            camera = SimCamera.for_scenario(scn, seed=seed, state_fn=camera_state)
             vision = VisionPipeline(camera, calibration, scn)
+            fired = {"done": False}
+
+            def on_cycle(k: int, t_s: float) -> None:
+                if inject is None or fired["done"] or t_s < inject_at_s:
+                    return
+                fired["done"] = inject not in ("ball-lost",)
+                if inject == "ball-lost":
+                    hidden["on"] = True
+                elif inject == "stall":
+                    board.stall(300)
+                elif inject == "unplug":
+                    board.stop()
+                elif inject == "sigterm":
+                    os.kill(os.getpid(), signal.SIGTERM)
+
             config = LoopConfig(period_s=period, duration_s=len(ref) * period, realtime=False, lockstep=True)
             loop = ControlLoop(scn, vision, controller, link, schedule(ref, period), config, log=log, world=world,
-                               telemetry_fields=telemetry_fields())
+                               telemetry_fields=telemetry_fields(), on_cycle=on_cycle)
             result = loop.run()
+            if inject != "unplug":
+                try:
+                    final_applied = applied()
+                except Exception:
+                    final_applied = None
     finally:
         if log is not None:
             log.close()
@@ -109,5 +174,6 @@ def run_demo(scenario: Any, controller_spec: str | None = None, firmware: str = 
                         result.duty, f"{controller.name} via {firmware}, rendered camera", seed=seed,
                         latency_frames=int(scn.camera.latency_frames), dwell_s=dwell_s)
     bench.wall_s = float(np.nansum(result.timings_s.get("total", [])))
-    return DemoResult(loop=result, bench=bench, log_path=Path(log.path) if log else None, controller=spec,
-                      firmware=firmware)
+    return DemoResult(loop=result, bench=bench, log_path=Path(log.path) if log else None,
+                      controller=spec if isinstance(spec, str) else controller.name, firmware=firmware,
+                      final_applied=final_applied)

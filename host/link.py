@@ -403,6 +403,24 @@ class BoardLink:
         except LinkError:
             return False
 
+    def prepare_to_drive(self, clear_any: bool = False, timeout_s: float = 1.0) -> list[str]:
+        """Make the board ready for set_duties; returns the names of the faults it cleared.
+
+        A lone comm_timeout is what every earlier session leaves behind (its host went quiet,
+        the watchdog tripped), so it is cleared. Any other latched fault (emergency_stop,
+        loop_overrun, internal) raises BoardFaultError unless clear_any is set: someone
+        should look at it first.
+        """
+        flags = self.wait_telemetry(timeout_s, request=True).faults
+        if not flags:
+            return []
+        if flags != proto.FaultFlags.COMM_TIMEOUT and not clear_any:
+            raise BoardFaultError(flags, fault_names(flags), "not driving")
+        ack = self.clear_fault(timeout_s)
+        if ack.faults:
+            raise BoardFaultError(ack.faults, fault_names(ack.faults), "clear_fault left")
+        return fault_names(flags)
+
     @property
     def faults(self) -> int:
         """The board's latched fault bits as last reported (telemetry or ack), 0 if none."""

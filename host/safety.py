@@ -45,6 +45,9 @@ def coils_off(link: object) -> bool:
     """
     if link is None:
         return False
+    if getattr(link, "connected", True) is False:
+        log.info("link is down: the firmware watchdog switches the coils off by itself")
+        return False
     for method in ("emergency_stop", "stop"):
         fn = getattr(link, method, None)
         if fn is None:

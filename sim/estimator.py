@@ -35,21 +35,17 @@ class VelocityEstimator:
         (default all). Returns the velocity estimate (N, D), m/s (a buffer reused per call)."""
         t = np.broadcast_to(np.asarray(t_s, dtype=float), self.prev_t.shape)
         dt = t - self.prev_t
-        fresh = dt > 0 if new is None else (np.asarray(new, dtype=bool) & (dt > 0))
-        if fresh.all():
-            np.subtract(pos_m, self.prev_pos, out=self._fd)
-            self._fd /= dt[:, None].astype(self._fd.dtype)
-            if self.smoothing:
-                self.vel *= self.smoothing
-                self._fd *= 1.0 - self.smoothing
-                self.vel += self._fd
-            else:
-                self.vel[...] = self._fd
-            self.prev_pos[...] = pos_m
-            self.prev_t[...] = t
-        elif fresh.any():
-            fd = (pos_m[fresh] - self.prev_pos[fresh]) / dt[fresh, None]
-            self.vel[fresh] = self.smoothing * self.vel[fresh] + (1.0 - self.smoothing) * fd
-            self.prev_pos[fresh] = pos_m[fresh]
-            self.prev_t[fresh] = t[fresh]
+        fresh = dt > 0
+        if new is not None:
+            fresh &= np.asarray(new, dtype=bool)
+        np.subtract(pos_m, self.prev_pos, out=self._fd)
+        # tracks without a new frame (or with a repeated timestamp) keep their estimate
+        self._fd /= np.where(fresh, dt, 1.0)[:, None].astype(self._fd.dtype)
+        if self.smoothing:
+            self._fd *= 1.0 - self.smoothing
+            self._fd += self.smoothing * self.vel
+        mask = fresh[:, None]
+        np.copyto(self.vel, self._fd, where=mask)
+        np.copyto(self.prev_pos, pos_m, where=mask, casting="same_kind")
+        np.copyto(self.prev_t, t, where=fresh)
         return self.vel

@@ -198,11 +198,11 @@ class BallPhysics:
 
     def _walls(self) -> None:
         pos, vel, mask = self._pos, self._vel, self._mask
-        for bound, cmp in ((self._lo, np.less), (self._hi, np.greater)):
+        for bound, cmp, clamp in ((self._lo, np.less, np.maximum), (self._hi, np.greater, np.minimum)):
             cmp(pos, bound, out=mask)
             if mask.any():
-                np.copyto(pos, np.broadcast_to(bound, pos.shape), where=mask)
-                vel[mask] = 0.0
+                clamp(pos, bound, out=pos)
+                np.copyto(vel, 0.0, where=mask)
                 self.contact |= mask.any(axis=0)
 
     def _keepout(self) -> None:

@@ -4,7 +4,8 @@
 from __future__ import annotations
 
 from time import perf_counter
-from typing import Any, Iterable, Sequence
+from types import MappingProxyType
+from typing import Any, Iterable, Mapping, Sequence
 
 import gymnasium as gym
 import numpy as np
@@ -15,14 +16,17 @@ from pentabot.sim.observation import OBS_ABS_MAX
 from pentabot.sim.scenario import Scenario, load_scenario
 
 MAX_RENDERED = 16
+# Envs that are not done share one read-only empty info (building thousands of dicts per step
+# costs ~5 % of a step); SB3 only reads them. Writing to it raises TypeError instead of leaking.
+_NO_INFO: Mapping[str, Any] = MappingProxyType({})
 OBS_BOUND = OBS_ABS_MAX
 
 
 class PentabotVecEnv(VecEnv):
     """N envs of one scenario. `dtype` float32 (default, faster) or float64 for the physics.
 
-    infos: a fresh dict per env per step; done envs carry "terminal_observation" and
-    "TimeLimit.truncated" (truncated and not terminated). get_attr/set_attr/env_method act
+    infos: done envs get a dict with "terminal_observation" and "TimeLimit.truncated"
+    (truncated and not terminated); the others share one read-only empty mapping. get_attr/set_attr/env_method act
     on this object (every env shares the settings), returning one entry per index.
     """
 
@@ -75,12 +79,13 @@ class PentabotVecEnv(VecEnv):
         obs, rew, term, trunc = self.sim.step(self._actions)
         t0 = perf_counter() if self.sim.profile is not None else 0.0
         done = term | trunc
-        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        infos: list[Mapping[str, Any]] = [_NO_INFO] * self.num_envs
         if done.any():
             idx = np.flatnonzero(done)
-            for i in idx:
-                infos[i]["terminal_observation"] = obs[i].copy()
-                infos[i]["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
+            last = obs[idx]  # one copy; each info gets a row of it
+            timeout = trunc[idx] & ~term[idx]
+            for j, i in enumerate(idx.tolist()):
+                infos[i] = {"terminal_observation": last[j], "TimeLimit.truncated": bool(timeout[j])}
             obs[idx] = self.sim.reset_envs(idx)
         if self.sim.profile is not None:
             self.sim.profile["resets+infos"] = self.sim.profile.get("resets+infos", 0.0) + perf_counter() - t0

@@ -184,6 +184,7 @@ struct Client {
 int main(int argc, char** argv) {
   const Options opt = parse(argc, argv);
   prctl(PR_SET_PDEATHSIG, SIGTERM);  // never outlive the process that started us
+  prctl(PR_SET_TIMERSLACK, 1UL);      // byte pacing sleeps ~10-90 us: the default 50 us slack would add up
   signal(SIGINT, on_signal);
   signal(SIGTERM, on_signal);
   signal(SIGPIPE, SIG_IGN);

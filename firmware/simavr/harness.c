@@ -3,11 +3,16 @@
  *
  *   harness [--vcd PATH] [--events PATH] [--summary PATH] [--duration-ms N]
  *           [--no-realtime] [--mcu NAME] [--freq HZ]
- *           [--hang-at-ms T --hang-pc ADDR] ELF
+ *           [--hang-at-ms T --hang-pc ADDR]
+ *           [--profile PATH [--profile-min-pass CYCLES]] ELF
  *
  * --hang-at-ms/--hang-pc inject a hung main loop: at simulated time T the CPU jumps to ADDR
  * (e.g. avr-libc's _exit: cli, then a jump to itself), so only the hardware watchdog can
  * bring the board back. Resets are logged as 'reset' events.
+ *
+ * --profile PATH samples the program counter every 16 cycles and writes 'pc count' lines
+ * (byte addresses; map them to functions with avr-nm), to find where loop time goes;
+ * --profile-min-pass N keeps only the samples of main-loop passes of N cycles or more.
  *
  * First stdout line: the pty path (open it like a board's serial port). Everything simavr
  * prints afterwards goes to stderr. SIGINT/SIGTERM (or the end of --duration-ms) stop the
@@ -31,6 +36,7 @@
 #include "avr_ioport.h"
 #include "avr_uart.h"
 #include "sim_avr.h"
+#include "sim_cycle_timers.h"
 #include "sim_elf.h"
 #include "sim_interrupts.h"
 #include "sim_io.h"
@@ -78,6 +84,29 @@ static uint64_t g_loop_last, g_loop_count, g_loop_max, g_loop_max_at, g_loop_sum
 static uint64_t g_rx_bytes, g_tx_bytes;
 
 static void (*g_mcu_reset)(struct avr_t *avr);
+
+/* PC samples for --profile: one counter per flash word (256 KiB of flash). Samples of the
+ * current main-loop pass wait in g_pass_pc and count only if the pass lasts at least
+ * g_profile_min_pass cycles (--profile-min-pass: where do the long passes go?). */
+#define PROFILE_PERIOD 16
+static uint32_t *g_profile;
+static uint64_t g_profile_min_pass;
+static uint32_t g_pass_pc[65536];
+static unsigned g_pass_n;
+
+static avr_cycle_count_t on_profile_tick(struct avr_t *avr, avr_cycle_count_t when, void *param) {
+  (void)param;
+  if (g_pass_n < sizeof(g_pass_pc) / sizeof(g_pass_pc[0])) g_pass_pc[g_pass_n++] = avr->pc / 2;
+  return when + PROFILE_PERIOD;
+}
+
+static void profile_end_pass(uint64_t pass_cycles) {
+  if (g_profile && pass_cycles >= g_profile_min_pass) {
+    for (unsigned i = 0; i < g_pass_n; ++i)
+      if (g_pass_pc[i] < 128 * 1024) ++g_profile[g_pass_pc[i]];
+  }
+  g_pass_n = 0;
+}
 
 static void on_reset(struct avr_t *avr) {
   if (g_events) fprintf(g_events, "%" PRIu64 " reset %u\n", avr->cycle, avr->data[0x54] /* MCUSR */);
@@ -134,6 +163,7 @@ static void on_loop_pin(struct avr_irq_t *irq, uint32_t value, void *param) {
   (void)value;
   (void)param;
   const uint64_t now = g_avr->cycle;
+  profile_end_pass(g_loop_last != 0 ? now - g_loop_last : 0);
   if (g_loop_last != 0) {
     const uint64_t pass = now - g_loop_last;
     ++g_loop_count;
@@ -155,7 +185,8 @@ static double wall_s(void) {
 static void usage(const char *argv0) {
   fprintf(stderr,
           "usage: %s [--vcd PATH] [--events PATH] [--summary PATH] [--duration-ms N]\n"
-          "          [--no-realtime] [--mcu NAME] [--freq HZ] [--hang-at-ms T --hang-pc ADDR] ELF\n",
+          "          [--no-realtime] [--mcu NAME] [--freq HZ] [--hang-at-ms T --hang-pc ADDR]\n"
+          "          [--profile PATH [--profile-min-pass CYCLES]] ELF\n",
           argv0);
 }
 
@@ -178,6 +209,7 @@ static void write_summary(const char *path, double sim_s, double wall_elapsed_s)
 
 int main(int argc, char **argv) {
   const char *vcd_path = NULL, *events_path = NULL, *summary_path = NULL, *elf_path = NULL;
+  const char *profile_path = NULL;
   const char *mcu = "atmega2560";
   uint32_t freq = 16000000;
   double duration_ms = 0;
@@ -196,6 +228,8 @@ int main(int argc, char **argv) {
     else if (!strcmp(a, "--freq") && has_value) freq = (uint32_t)strtoul(argv[++i], NULL, 0);
     else if (!strcmp(a, "--hang-at-ms") && has_value) hang_at_ms = atof(argv[++i]);
     else if (!strcmp(a, "--hang-pc") && has_value) hang_pc = strtol(argv[++i], NULL, 0);
+    else if (!strcmp(a, "--profile") && has_value) profile_path = argv[++i];
+    else if (!strcmp(a, "--profile-min-pass") && has_value) g_profile_min_pass = strtoull(argv[++i], NULL, 0);
     else if (!strcmp(a, "--no-realtime")) realtime = 0;
     else if (!strcmp(a, "--realtime")) realtime = 1;
     else if (!strcmp(a, "-h") || !strcmp(a, "--help")) {
@@ -290,6 +324,11 @@ int main(int argc, char **argv) {
     avr_vcd_start(&vcd);
   }
 
+  if (profile_path) {
+    g_profile = calloc(128 * 1024, sizeof(uint32_t));
+    avr_cycle_timer_register(g_avr, PROFILE_PERIOD, on_profile_tick, NULL);
+  }
+
   /* The path line comes last, once everything is wired: a reader may open it at once. */
   dprintf(path_fd, "%s\n", pty.pty.slavename);
   close(path_fd);
@@ -329,6 +368,15 @@ int main(int argc, char **argv) {
   if (vcd_path) avr_vcd_close(&vcd);
   if (g_events) fclose(g_events);
   if (summary_path) write_summary(summary_path, sim_s, wall_elapsed);
+  if (profile_path) {
+    FILE *f = fopen(profile_path, "w");
+    if (f) {
+      fprintf(f, "# pc samples  (one sample every %d cycles)\n", PROFILE_PERIOD);
+      for (uint32_t w = 0; w < 128 * 1024; ++w)
+        if (g_profile[w]) fprintf(f, "0x%05x %u\n", w * 2, g_profile[w]);
+      fclose(f);
+    }
+  }
   /* No uart_pty_stop(): in simavr 1.6 its pty thread never leaves its loop, so the join
    * hangs. Returning from main ends that thread with the process. */
   if (state == cpu_Crashed) {

@@ -104,15 +104,14 @@ def _identity_line(ident, port: str) -> str:
             f"spec 0x{ident.spec_hash:08x}; reset cause: {causes}")
 
 
-def _coils_off(link) -> None:
-    """Best effort: zero duties and confirm; the board's watchdog covers a dead link."""
+def _coils_off(link) -> bool:
+    """Best effort: zero duties and confirm (True); the board's watchdog covers a dead link."""
     from pentabot.host.link_errors import LinkError
 
     try:
-        if link.connected:
-            link.stop()
+        return bool(link.connected and link.stop())
     except LinkError:
-        pass
+        return False
 
 
 def _info(link, args: argparse.Namespace) -> int:
@@ -135,20 +134,11 @@ def _info(link, args: argparse.Namespace) -> int:
 
 
 def _duty(link, args: argparse.Namespace) -> int:
-    from pentabot import protocol as proto
-    from pentabot.host.link import fault_names
     from pentabot.host.link_errors import BoardFaultError
 
-    sample = link.wait_telemetry(1.0, request=True)
-    if sample.faults:
-        # A comm_timeout is what every session leaves behind (the host went quiet): clear it.
-        expected = sample.faults == proto.FaultFlags.COMM_TIMEOUT
-        if not (expected or args.clear_fault):
-            raise BoardFaultError(sample.faults, sample.fault_names(), "not driving")
-        ack = link.clear_fault()
-        print(f"cleared latched fault(s): {', '.join(sample.fault_names())}")
-        if ack.faults:
-            raise BoardFaultError(ack.faults, fault_names(ack.faults), "clear_fault left")
+    cleared = link.prepare_to_drive(clear_any=args.clear_fault)
+    if cleared:
+        print(f"cleared latched fault(s): {', '.join(cleared)}")
     duties = list(args.duties) + [0.0] * (5 - len(args.duties))
     period_s = args.period_ms / 1e3
     watchdog_s = link.identity.watchdog_timeout_ms / 1e3
@@ -156,8 +146,7 @@ def _duty(link, args: argparse.Namespace) -> int:
         raise UsageError(f"--period-ms {args.period_ms:g} does not beat the board's watchdog "
                          f"({link.identity.watchdog_timeout_ms} ms): use a shorter period")
     try:
-        link.set_duties(duties)
-        sample = link.wait_telemetry(0.5)
+        sample = link.set_duties_and_wait(duties, timeout_s=0.5)
         print("applied: " + " ".join(f"{d:+.4f}" for d in sample.applied_duty)
               + f"  (counts {list(sample.msg.applied)})")
         if sample.faults:
@@ -177,10 +166,8 @@ def _duty(link, args: argparse.Namespace) -> int:
                 s = link.latest_telemetry()
                 print(f"holding: {s.line()}" if s else "holding")
     finally:
-        _coils_off(link)
-    final = link.latest_telemetry()
-    state = "confirmed" if final is not None and final.coils_off else "not confirmed (the watchdog switches them off)"
-    print(f"coils off: {state}")
+        confirmed = _coils_off(link)
+    print("coils off: " + ("confirmed" if confirmed else "not confirmed (the board's watchdog switches them off)"))
     return 0
 
 

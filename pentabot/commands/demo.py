@@ -32,11 +32,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--period-ms", type=float, default=None, help="control period, ms (default: the scenario's, 10)")
     p.add_argument("--seed", type=int, default=0, help="seed of targets, physics and camera noise (default 0)")
     p.add_argument("--baud", type=int, default=0, help="emulator byte pacing, baud (default 0: unpaced)")
+    p.add_argument("--inject", default=None, metavar="FAULT",
+                   help="inject a fault to watch the safe stop: ball-lost, fall, nan, stall, unplug, sigterm")
+    p.add_argument("--inject-at-s", type=float, default=1.0, help="when the fault is injected, s (default 1)")
     p.add_argument("--out", default="out/demo", help="folder for the figure, CSV and telemetry log (default out/demo)")
 
 
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
+
+    import numpy as np
 
     from pentabot.host.demo import run_demo
     from pentabot.host.session import latency_table
@@ -48,9 +53,13 @@ def run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     period_s = args.period_ms * 1e-3 if args.period_ms else None
     res = run_demo(scenario, args.controller, args.firmware, seed=args.seed, switches=args.switches,
-                   dwell_s=args.dwell_s, period_s=period_s, log_path=out / "telemetry.csv", baud=args.baud)
+                   dwell_s=args.dwell_s, period_s=period_s, log_path=out / "telemetry.csv", baud=args.baud,
+                   inject=args.inject, inject_at_s=args.inject_at_s)
     print(f"demo: scenario {scenario.name}, controller {res.controller}, firmware {res.firmware}")
     print(f"stop: {res.loop.reason.value}: {res.loop.message} after {res.loop.cycles} cycles")
+    if res.final_applied is not None:
+        state = "off" if not np.any(res.final_applied) else f"ON {np.round(res.final_applied, 3).tolist()}"
+        print(f"coils after the run: {state} (as the firmware applied them)")
     print(report(res.bench))
     print("latency per cycle (host side):")
     print(latency_table(res.loop))

@@ -35,6 +35,7 @@ class ModelBasedController:
 
     def reset(self) -> None:
         self.allocator.reset()
+        self._vel_m_s: np.ndarray | None = None
 
     def drag_n(self, vel_m_s: np.ndarray) -> np.ndarray:
         """Modelled fluid drag on the ball (and payload), N: linear plus quadratic, against v."""
@@ -45,6 +46,8 @@ class ModelBasedController:
     def act(self, inp: ControlInput) -> np.ndarray:
         g = self.gains
         vel = np.asarray(inp.vel_m_s, float)
+        s = g["vel_filter"]
+        vel = self._vel_m_s = vel if self._vel_m_s is None else s * self._vel_m_s + (1.0 - s) * vel
         pos = np.asarray(inp.pos_m, float) + vel * self.latency_s
         # The prediction must not leave the box: the model is only trusted inside it.
         pos = np.clip(pos, self.scenario.workspace_lo_m, self.scenario.workspace_hi_m)

@@ -35,7 +35,15 @@ class PidController:
     def reset(self) -> None:
         self.integral_m_s = np.zeros(self.scenario.dim)
         self.allocator.reset()
+        self._vel_m_s: np.ndarray | None = None
         self._last_t_s: float | None = None
+
+    def _filter_velocity(self, vel_m_s: np.ndarray) -> np.ndarray:
+        """The derivative filter: an EMA of the estimated velocity (noise of a finite difference)."""
+        vel = np.asarray(vel_m_s, float)
+        s = self.gains["vel_filter"]
+        self._vel_m_s = vel if self._vel_m_s is None else s * self._vel_m_s + (1.0 - s) * vel
+        return self._vel_m_s
 
     def act(self, inp: ControlInput) -> np.ndarray:
         g = self.gains
@@ -46,7 +54,8 @@ class PidController:
         near = np.abs(err) <= g["integral_zone_m"]
         lim = g["integral_limit_m_s"]
         self.integral_m_s = np.clip(self.integral_m_s + np.where(near, err * dt, 0.0), -lim, lim)
-        accel = g.kp_1_s2 * err + g.ki_1_s3 * self.integral_m_s - g.kd_1_s * np.asarray(inp.vel_m_s, float)
+        vel = self._filter_velocity(inp.vel_m_s)
+        accel = g.kp_1_s2 * err + g.ki_1_s3 * self.integral_m_s - g.kd_1_s * vel
         accel = np.clip(accel, -g["accel_limit_m_s2"], g["accel_limit_m_s2"])
         force = self.mass_kg * accel - self.load_n
         # One linearization per period: iterations=1 with tolerance 0 always takes exactly one step.
