@@ -78,6 +78,13 @@ $(AVR_HEX): $(AVR_ELF)
 $(AVR_ELF): $(AVR_FW_OBJS) $(AVR_ARD_LIB)
 	$(AVR_CXX) $(AVR_LDFLAGS) -o $@ $(AVR_FW_OBJS) $(AVR_ARD_LIB) -lm
 
+# Rebuild when the flags change (a new commit changes PENTABOT_BUILD_ID, a new baud rate ...):
+# the stamp file is rewritten only when its content differs.
+AVR_FLAGS_STAMP := $(AVR_BUILD)/flags.txt
+AVR_FLAGS_NOW := $(AVR_FW_FLAGS) $(AVR_CXXSTD)
+$(shell mkdir -p $(AVR_BUILD) && (echo '$(AVR_FLAGS_NOW)' | cmp -s - $(AVR_FLAGS_STAMP) || echo '$(AVR_FLAGS_NOW)' > $(AVR_FLAGS_STAMP)))
+$(AVR_FW_OBJS): $(AVR_FLAGS_STAMP)
+
 $(AVR_BUILD)/fw/%.o: $(AVR_FW_DIR)/%.cpp
 	@mkdir -p $(dir $@)
 	$(AVR_CXX) $(AVR_FW_FLAGS) $(AVR_CXXSTD) -c $< -o $@
@@ -103,7 +110,7 @@ $(AVR_BUILD)/arduino/%.S.o: $(AVR_ARDUINO_CORE)/%.S
 # ---- simavr harness: the AVR image above, run on libsimavr with UART0 on a pty ----------
 SIMAVR_BUILD := $(BUILD)/simavr
 SIMAVR_HARNESS := $(SIMAVR_BUILD)/harness
-SIMAVR_CFLAGS := -O2 -g -Wall -Wextra -std=gnu11 $(shell pkg-config --cflags-only-I simavrparts 2>/dev/null || echo -I/usr/include/simavr/parts) -I/usr/include/simavr
+SIMAVR_CFLAGS := -O2 -g -Wall -Wextra -std=gnu11 -I/usr/include/simavr -I/usr/include/simavr/parts
 # libelf: Debian ships the runtime (libelf1) without the libelf.so dev link, so name the
 # soname; libsimavr.a only needs its symbols.
 SIMAVR_LIBS := -lsimavrparts -lsimavr -l:libelf.so.1 -lpthread -lutil -lm

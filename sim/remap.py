@@ -14,9 +14,14 @@ from pentabot.sim.scenario import Scenario
 def remap_weight(pos_m: np.ndarray, scenario: Scenario) -> np.ndarray:
     """w = min(d_m^2, 1) per coil, shape (N, C), for ball positions (N, D) in m."""
     pos = np.atleast_2d(np.asarray(pos_m))
-    d = pos[:, None, :] - scenario.coil_centers_m[None, :, :]
-    d2 = np.einsum("ncd,ncd->nc", d, d) / scenario.remap_reference_m**2
-    return np.minimum(d2, 1.0)
+    centers = scenario.coil_centers_m.astype(pos.dtype) if pos.dtype == np.float32 else scenario.coil_centers_m
+    d2 = np.zeros((pos.shape[0], scenario.n_coils), dtype=np.result_type(pos.dtype, centers.dtype))
+    for a in range(pos.shape[1]):  # per axis: cheaper than an (N, C, D) temporary for large N
+        diff = pos[:, a, None] - centers[None, :, a]
+        diff *= diff
+        d2 += diff
+    d2 *= (1.0 / scenario.remap_reference_m**2).astype(d2.dtype)
+    return np.minimum(d2, 1.0, out=d2)
 
 
 def apply_remap(action: np.ndarray, pos_m: np.ndarray, scenario: Scenario, enabled: bool | None = None) -> np.ndarray:

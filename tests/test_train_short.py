@@ -126,3 +126,24 @@ def test_no_remap_is_recorded_and_exported(tmp_path):
 
     _, meta = export_run(run, tmp_path / "nr.onnx")
     assert meta["pentabot.remap"] == "0"
+
+
+def test_curriculum_sets_the_env_reward_widths_per_phase():
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from pentabot.sim.vec_env import PentabotVecEnv
+    from pentabot.training.curriculum import CurriculumCallback
+
+    env = PentabotVecEnv("2d", 4, seed=0, sigma_p=1.0, sigma_v=1.0)
+    model = PPO("MlpPolicy", VecMonitor(env), n_steps=16, batch_size=64, n_epochs=1, seed=0, device="cpu")
+    seen = []
+
+    class Spy(CurriculumCallback):
+        def _on_rollout_start(self) -> None:
+            super()._on_rollout_start()
+            seen.append((self.num_timesteps, env.sim.sigma_p, env.sim.sigma_v_mm_s))
+
+    model.learn(64 * 3, callback=Spy(steps_per_phase=64))
+    by_phase = {step // 64: (sp, sv) for step, sp, sv in seen}
+    assert by_phase[0] == (0.15, 50.0) and by_phase[1] == (0.10, 30.0) and by_phase[2] == (0.05, 10.0)

@@ -1,0 +1,162 @@
+"""The whole stack closed in software: simulator -> rendered frames -> vision -> controller ->
+protocol -> firmware emulator -> applied duties -> simulated coils. Every fault ends with the
+coils off and a complete log."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pentabot.host.demo import run_demo
+from pentabot.host.safety import StopReason
+from pentabot.host.telemetry_log import read_log
+from pentabot.sim.scenario import load_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def scenario_2d():
+    return load_scenario("2d")
+
+
+def _assert_complete_log(path: Path, cycles: int, reason: StopReason) -> None:
+    meta, rows = read_log(path)
+    assert meta["scenario"] in ("2d", "3d", "transport")
+    cycle_rows = [r for r in rows if not r["event"]]
+    assert len(cycle_rows) == cycles, "every completed cycle is in the log"
+    assert [int(r["cycle"]) for r in cycle_rows] == list(range(cycles))
+    assert rows[-1]["event"] == "stop" and rows[-1]["detail"].startswith(reason.value)
+
+
+def test_closed_loop_levitates_and_tracks_through_emulator(scenario_2d, tmp_path):
+    res = run_demo(scenario_2d, "model", switches=2, dwell_s=2.0, seed=3, log_path=tmp_path / "log.csv")
+    assert res.loop.reason is StopReason.DONE, res.loop.message
+    assert res.loop.cycles == 400  # 4 simulated seconds at 10 ms
+    m = res.bench.metrics
+    assert np.all(m.rel_error < 0.05), m.rel_error  # tracked: well inside the paper's error
+    assert m.success_rate == 1.0  # both targets reached and held
+    # the ball stayed levitated: never below the workspace floor (it would rest on it)
+    floor = scenario_2d.workspace_center_m[-1] - scenario_2d.workspace_size_m[-1] / 2
+    assert res.bench.pos_m[:, -1].min() > floor + 1e-3
+    assert res.final_applied is not None and not np.any(res.final_applied), "coils off after the run"
+    _assert_complete_log(res.log_path, res.loop.cycles, StopReason.DONE)
+
+
+def test_closed_loop_runs_at_1ms_period(scenario_2d):
+    res = run_demo(scenario_2d, "model", switches=1, dwell_s=0.5, period_s=0.001)
+    assert res.loop.reason is StopReason.DONE, res.loop.message
+    assert res.loop.cycles == 500
+    err = np.abs(res.bench.pos_m[-50:] - res.bench.target_m[-50:]).max(axis=0)
+    assert np.all(err < 0.05 * scenario_2d.workspace_size_m), err
+
+
+@pytest.mark.parametrize(
+    "fault, reason",
+    [
+        ("ball-lost", StopReason.BALL_LOST),
+        ("fall", StopReason.OUT_OF_WORKSPACE),
+        ("nan", StopReason.POLICY_NAN),
+        ("stall", StopReason.FIRMWARE_FAULT),
+        ("unplug", StopReason.SERIAL_ERROR),
+        ("sigterm", StopReason.SIGNAL),
+    ],
+)
+def test_every_fault_stops_safely_with_a_complete_log(scenario_2d, tmp_path, fault, reason):
+    res = run_demo(scenario_2d, "model", switches=1, dwell_s=2.0, log_path=tmp_path / "log.csv",
+                   inject=fault, inject_at_s=0.5)
+    assert res.loop.reason is reason, res.loop.message
+    assert 45 <= res.loop.cycles < 200, "stopped soon after the fault, not at the end"
+    if fault != "unplug":  # an unplugged board cannot be asked; its own watchdog switches off
+        assert res.final_applied is not None and not np.any(res.final_applied), "coils off"
+    _assert_complete_log(res.log_path, res.loop.cycles, reason)
+
+
+def _start_emulator():
+    from pentabot.host.emulator import EmulatorProcess
+
+    return EmulatorProcess().start()
+
+
+def test_run_command_survives_kill_9_with_a_readable_log(tmp_path):
+    emu = _start_emulator()
+    try:
+        log = tmp_path / "run.csv"
+        proc = subprocess.Popen([sys.executable, "-m", "pentabot.cli", "run", "--port", emu.port, "--camera", "sim",
+                                 "--controller", "model", "--duration-s", "60", "--log", str(log)],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:  # wait until cycles are being logged
+            if log.exists() and log.read_text().count("\n") > 30:
+                break
+            time.sleep(0.1)
+        proc.kill()
+        proc.wait()
+        time.sleep(0.3)  # > the firmware's 100 ms communication watchdog
+        t, applied = emu.applied_duties()
+        assert not np.any(applied), "the firmware watchdog switched the coils off"
+        _, rows = read_log(log)
+        cycles = [r for r in rows if not r["event"]]
+        assert len(cycles) > 30
+        assert [int(r["cycle"]) for r in cycles] == list(range(len(cycles))), "no row lost or torn"
+        assert all(r["pos_x_m"] != "" for r in cycles)
+    finally:
+        emu.stop()
+
+
+def test_run_command_sigint_stops_with_coils_off(tmp_path):
+    emu = _start_emulator()
+    try:
+        log = tmp_path / "run.csv"
+        proc = subprocess.Popen([sys.executable, "-m", "pentabot.cli", "run", "--port", emu.port, "--camera", "sim",
+                                 "--controller", "model", "--duration-s", "60", "--log", str(log)],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            if log.exists() and log.read_text().count("\n") > 30:
+                break
+            time.sleep(0.1)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=30)
+        assert proc.returncode == 0, err
+        assert "signal" in out and "coils off" in out
+        _, applied = emu.applied_duties()
+        assert not np.any(applied)
+        _, rows = read_log(log)
+        assert rows[-1]["event"] == "stop" and rows[-1]["detail"].startswith("signal")
+    finally:
+        emu.stop()
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "pentabot.cli", *args], capture_output=True, text=True, timeout=120)
+
+
+def test_bad_inputs_are_refused_before_any_coil_is_energized(tmp_path):
+    bad_cal = tmp_path / "cal.json"
+    bad_cal.write_text("{not json")
+    r = _cli("run", "--port", "/dev/null-port", "--camera", "0", "--calibration", str(bad_cal))
+    assert r.returncode == 2 and "error:" in r.stderr and "Traceback" not in r.stderr
+    r = _cli("run", "--port", "/dev/null-port", "--camera", "0")
+    assert r.returncode == 2 and "--calibration" in r.stderr
+    targets = tmp_path / "t.toml"
+    targets.write_text("targets_m = [[0.0, 0.5]]\n")
+    r = _cli("run", "--port", "/dev/null-port", "--camera", "sim", "--targets", str(targets))
+    assert r.returncode == 2 and "outside the workspace" in r.stderr
+    r = _cli("run", "--port", "/dev/nonexistent-port", "--camera", "sim", "--controller", "model")
+    assert r.returncode == 2 and "no such serial port" in r.stderr
+
+
+def test_plot_reads_a_log_and_writes_a_figure(scenario_2d, tmp_path):
+    res = run_demo(scenario_2d, "pid", switches=1, dwell_s=1.0, log_path=tmp_path / "log.csv")
+    r = _cli("plot", str(res.log_path), "--out", str(tmp_path / "fig.png"))
+    assert r.returncode == 0, r.stderr
+    assert "relative mean error x" in r.stdout
+    assert (tmp_path / "fig.png").stat().st_size > 10_000
