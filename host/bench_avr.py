@@ -82,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
     import serial
 
     from pentabot import protocol as proto
-    from pentabot.host.simavr import BUILD, CPU_HZ, SimavrProcess, frames_received, read_events
+    from pentabot.host.simavr import BUILD, CPU_HZ, SimavrProcess, elf_symbol, frames_received, read_events
 
     avr_dir = BUILD / ("avr" if args.baud == 115200 else f"avr-{args.baud}")
     if not args.no_build:
@@ -100,7 +100,12 @@ def run(args: argparse.Namespace) -> int:
     print(f"  RAM    {size['ram_bytes']:7d} bytes  ({100 * size['ram_bytes'] / 8192:.1f}% of 8 KiB; stack not counted)")
 
     with tempfile.TemporaryDirectory() as tmp:
-        sim = SimavrProcess(elf, events_path=Path(tmp) / "events.txt", summary_path=Path(tmp) / "summary.json")
+        sim = SimavrProcess(
+            elf,
+            events_path=Path(tmp) / "events.txt",
+            summary_path=Path(tmp) / "summary.json",
+            stack_from=elf_symbol(elf, "__heap_start"),
+        )
         sim.start()
         worst_fw_us = 0
         try:
@@ -137,6 +142,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"  main loop  passes {summary['loop_passes']}, mean {summary['loop_mean_cycles']:.0f} cycles "
           f"({summary['loop_mean_cycles'] * us:.1f} us), worst {summary['loop_max_cycles']} cycles "
           f"({summary['loop_max_cycles'] * us:.1f} us); firmware's own worst_loop_us {worst_fw_us}")
+    stack = summary.get("stack_max_bytes", -1)
+    print(f"  stack      deepest {stack} bytes; static + stack = {size['ram_bytes'] + stack} of 8192 bytes")
     for name, vals in (("first OCR write", first), ("last OCR write ", last)):
         print(f"  frame last byte -> {name}: p50 {_percentile(vals, 0.5):.0f}  p99 {_percentile(vals, 0.99):.0f}  "
               f"max {max(vals)} cycles  (p50 {_percentile(vals, 0.5) * us:.1f} us)  over {len(vals)} frames")

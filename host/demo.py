@@ -29,7 +29,7 @@ FAULTS = {
     "ball-lost": "the ball disappears from the camera's view (ball_lost)",
     "fall": "the controller outputs zero and the box has no floor: the ball drops (out_of_workspace)",
     "nan": "the controller returns NaN (policy_nan)",
-    "stall": "the firmware's main loop hangs 300 ms: its watchdog trips (firmware_fault; emulator only)",
+    "stall": "the firmware's main loop hangs past its watchdog timeout (firmware_fault; emulator only)",
     "unplug": "the board disappears: the emulator process is killed (serial_error; emulator only)",
     "sigterm": "the host receives SIGTERM (signal)",
 }
@@ -91,8 +91,14 @@ class _Injected:
 
 def run_demo(scenario: Any, controller_spec: str | None = None, firmware: str = "emulator", seed: int = 0,
              switches: int = 6, dwell_s: float = 3.0, period_s: float | None = None, log_path: str | Path | None = None,
-             baud: int = 0, path_laps: float = 1.0, inject: str | None = None, inject_at_s: float = 1.0) -> DemoResult:
-    """Run the software-closed loop once and score it; the coils are off when it returns."""
+             baud: int = 0, path_laps: float = 1.0, inject: str | None = None, inject_at_s: float = 1.0,
+             watchdog_ms: int = 500) -> DemoResult:
+    """Run the software-closed loop once and score it; the coils are off when it returns.
+
+    The simulated world advances in lock step with the loop, which on a slow or busy machine
+    runs slower than real time while the firmware's watchdog counts wall time: hence a longer
+    communication watchdog than a rig's 100 ms default (`watchdog_ms`).
+    """
     from pentabot.host.calibration import calibrate_with_balls
     from pentabot.host.camera import SimCamera
     from pentabot.host.estimator import VisionPipeline
@@ -127,6 +133,7 @@ def run_demo(scenario: Any, controller_spec: str | None = None, firmware: str = 
     final_applied = None
     try:
         with firmware_board(firmware, baud) as (port, board), BoardLink(port, reconnect_timeout_s=0.5) as link:
+            link.configure(watchdog_timeout_ms=watchdog_ms)
             def applied() -> np.ndarray:
                 if firmware == "emulator":
                     return board.applied_duties()[1]  # the emulated H-bridges' registers
@@ -151,7 +158,7 @@ def run_demo(scenario: Any, controller_spec: str | None = None, firmware: str = 
                 if inject == "ball-lost":
                     hidden["on"] = True
                 elif inject == "stall":
-                    board.stall(300)
+                    board.stall(watchdog_ms + 300)
                 elif inject == "unplug":
                     board.stop()
                 elif inject == "sigterm":

@@ -54,6 +54,9 @@ class SimavrProcess:
     hang_at_ms / hang_pc: fault injection. At that simulated time the CPU jumps to byte
     address hang_pc (e.g. avr-libc's `_exit`: interrupts off, a jump to itself), a hung main
     loop that only the hardware watchdog can end.
+
+    stack_from: paint RAM from this address (avr-nm's __heap_start, the end of the static
+    data) up; the summary's stack_max_bytes is then the deepest the stack went.
     """
 
     def __init__(
@@ -69,6 +72,7 @@ class SimavrProcess:
         realtime: bool = True,
         hang_at_ms: float | None = None,
         hang_pc: int | None = None,
+        stack_from: int | None = None,
     ) -> None:
         self.elf = Path(elf) if elf else DEFAULT_ELF
         self.harness = Path(harness) if harness else DEFAULT_HARNESS
@@ -82,6 +86,7 @@ class SimavrProcess:
             raise ValueError("hang_at_ms and hang_pc go together")
         self.hang_at_ms = hang_at_ms
         self.hang_pc = hang_pc
+        self.stack_from = stack_from
         self.port: str | None = None
         self._proc: subprocess.Popen | None = None
         self._log = None
@@ -101,6 +106,8 @@ class SimavrProcess:
             cmd.append("--no-realtime")
         if self.hang_at_ms is not None:
             cmd += ["--hang-at-ms", f"{self.hang_at_ms:g}", "--hang-pc", hex(self.hang_pc)]
+        if self.stack_from is not None:
+            cmd += ["--stack-from", hex(self.stack_from)]
         cmd.append(str(self.elf))
         return cmd
 
@@ -179,6 +186,20 @@ class SimavrProcess:
 
     def __exit__(self, *exc: object) -> None:
         self.stop()
+
+
+def elf_symbol(elf: str | Path, name: str) -> int:
+    """Address of symbol `name` in an AVR ELF image (avr-nm), e.g. `_exit` or `__heap_start`."""
+    try:
+        out = subprocess.run(["avr-nm", str(elf)], capture_output=True, text=True, check=True).stdout
+    except (OSError, subprocess.CalledProcessError) as exc:
+        raise SimavrError(f"avr-nm could not read {elf}: {exc} (install binutils-avr)") from None
+    for line in out.splitlines():
+        parts = line.split()
+        if len(parts) == 3 and parts[2] == name:
+            addr = int(parts[0], 16)
+            return addr - 0x800000 if addr >= 0x800000 else addr  # data addresses carry 0x800000
+    raise SimavrError(f"symbol {name} not found in {elf}")
 
 
 def read_events(path: str | Path) -> list[Event]:

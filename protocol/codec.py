@@ -92,6 +92,24 @@ def cobs_decode(data: bytes) -> bytes:
 
 def pack_payload(msg: Message) -> bytes:
     """The message's payload bytes; ProtocolError names a field outside its wire type."""
+    flat: list[int] = []
+    try:
+        for info in msg.FIELDS:
+            value = getattr(msg, info.name)
+            if info.count > 1:
+                if len(value) != info.count:
+                    raise ValueError
+                flat.extend(value)
+            else:
+                flat.append(value)
+        if not any(isinstance(v, bool) for v in flat):
+            return msg.FORMAT.pack(*flat)
+    except (struct.error, TypeError, ValueError):
+        pass
+    return _pack_checked(msg)  # slow path: find the bad field and name it
+
+
+def _pack_checked(msg: Message) -> bytes:
     values: list[int] = []
     for info in msg.FIELDS:
         value = getattr(msg, info.name)

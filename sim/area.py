@@ -311,9 +311,88 @@ def scan_2d(points_m: np.ndarray, scenario: Scenario, name: str, polarity: np.nd
                      resolution_m**2, "exact angle-root search")
 
 
+def sampled_starts(
+    points_m: np.ndarray, scenario: Scenario, polarity: np.ndarray, limit_a: float, n_dirs: int = 128, k: int = 3,
+    seed: int = 0, chunk: int = 512,
+) -> list[np.ndarray]:
+    """Informed starts from homogeneity: sample current directions u (max |u_i| = 1, the polarity's
+    signs), scale each to s u with the s in [0, limit] that best matches the wanted force (F is
+    linear in s), and keep the k best per point. Returns k arrays (P, C)."""
+    rng = np.random.default_rng(seed)
+    c = scenario.n_coils
+    dirs = np.abs(rng.standard_normal((n_dirs, c)))
+    dirs *= rng.random((n_dirs, c)) > 0.25  # some with coils off: the region's edges need them
+    dirs[np.arange(n_dirs), rng.integers(0, c, n_dirs)] += 0.05
+    dirs = dirs / np.max(dirs, axis=1, keepdims=True) * np.asarray(polarity, dtype=float)
+    want = -field.static_force_offset(scenario)
+    pts = np.asarray(points_m, dtype=float)
+    n = len(pts)
+    out = [np.empty((n, c)) for _ in range(k)]
+    for lo in range(0, n, chunk):
+        sl = slice(lo, min(n, lo + chunk))
+        m = sl.stop - sl.start
+        f = field.magnetic_force(np.repeat(pts[sl], n_dirs, axis=0), np.tile(dirs, (m, 1)), scenario)
+        f = f.reshape(m, n_dirs, -1)
+        ff = np.einsum("mkd,mkd->mk", f, f) + 1e-300
+        s = np.clip(np.einsum("mkd,d->mk", f, want) / ff, 0.0, limit_a)
+        r = np.einsum("mkd,mkd->mk", s[..., None] * f - want, s[..., None] * f - want)
+        r = np.where(np.isfinite(r), r, np.inf)
+        best = np.argsort(r, axis=1)[:, :k]
+        for j in range(k):
+            out[j][sl] = s[np.arange(m), best[:, j], None] * dirs[best[:, j]]
+    return out
+
+
+def _grow(reach: np.ndarray, hold: np.ndarray, cand_ok: np.ndarray, points_m: np.ndarray, shape: tuple[int, ...],
+          scenario: Scenario, polarity: np.ndarray, limit_a: float, iters: int, max_passes: int = 200) -> None:
+    """Region growing: retry unreachable grid points next to newly reached ones, starting from the
+    neighbour's currents (the equilibrium currents vary continuously with position). In place."""
+    dim = len(shape)
+    r_grid = reach.reshape(shape)
+    h_grid = hold.reshape(shape + (hold.shape[1],))
+    ok_grid = cand_ok.reshape(shape)
+    new = r_grid.copy()
+    offsets = []
+    for ax in range(dim):
+        for sgn in (-1, 1):
+            o = [0] * dim
+            o[ax] = sgn
+            offsets.append(tuple(o))
+    for _ in range(max_passes):
+        added = np.zeros(shape, dtype=bool)
+        for o in offsets:
+            # target index t = source index + o; a target is tried from a newly reached source
+            src = tuple(slice(max(0, -d), s - max(0, d)) for d, s in zip(o, shape))
+            dst = tuple(slice(max(0, d), s - max(0, -d)) for d, s in zip(o, shape))
+            want = new[src] & ~r_grid[dst] & ok_grid[dst]
+            if not want.any():
+                continue
+            idx_src = tuple(a[want] for a in np.nonzero(want))
+            sub_src = tuple(i + sl.start for i, sl in zip(idx_src, src))
+            sub_dst = tuple(i + sl.start for i, sl in zip(idx_src, dst))
+            flat_dst = np.ravel_multi_index(sub_dst, shape)
+            start = h_grid[sub_src]
+            cur, resid = solve_hold_currents(points_m[flat_dst], scenario, polarity, limit_a, [start], iters)
+            ok = resid < REACH_TOL
+            if ok.any():
+                d_ok = tuple(i[ok] for i in sub_dst)
+                r_grid[d_ok] = True
+                h_grid[d_ok] = cur[ok]
+                added[d_ok] = True
+        if not added.any():
+            break
+        new = added
+
+
 def scan_lsq(points_m: np.ndarray, scenario: Scenario, name: str, polarity: np.ndarray, limits_a: Sequence[float],
-             cell_m3: float, iters: int = 40, progress: Progress | None = None) -> RegionMap:
-    """Map by bounded least squares per point, nested over the limits (largest first)."""
+             cell_m3: float, iters: int = 40, progress: Progress | None = None,
+             shape: tuple[int, ...] | None = None, n_dirs: int = 128) -> RegionMap:
+    """Map by bounded least squares per point, nested over the limits (largest first).
+
+    Starts per point: the larger limit's solution (scaled into the box), sampled-direction starts
+    (`sampled_starts`) and two fixed ones; then, on a grid (`shape`, C order), region growing from
+    reached neighbours (`_grow`), which finds most points the multi-start misses.
+    """
     limits = tuple(sorted(float(x) for x in limits_a))
     n, c = len(points_m), scenario.n_coils
     excl = keepout_mask(points_m, scenario)
@@ -323,25 +402,35 @@ def scan_lsq(points_m: np.ndarray, scenario: Scenario, name: str, polarity: np.n
     prev: np.ndarray | None = None
     for li in range(len(limits) - 1, -1, -1):
         lim = limits[li]
-        starts: list[np.ndarray] = default_starts(polarity, lim)
         pts = points_m[cand]
+        starts: list[np.ndarray] = sampled_starts(pts, scenario, polarity, lim, n_dirs)
+        starts += [np.broadcast_to(s, (len(cand), c)) for s in default_starts(polarity, lim)[:2]]
         if prev is not None:
             scale = np.minimum(1.0, lim / np.maximum(np.max(np.abs(prev), axis=1), 1e-30))
-            starts = [prev * scale[:, None]] + [np.broadcast_to(s, prev.shape) for s in starts]
+            starts = [prev * scale[:, None]] + starts
         cur, resid = solve_hold_currents(pts, scenario, polarity, lim, starts, iters)
         ok = resid < REACH_TOL
-        reach[li, cand[ok]] = True
-        hold[cand[ok]] = cur[ok]
+        r_l = np.zeros(n, dtype=bool)
+        r_l[cand[ok]] = True
+        h_l = np.full((n, c), np.nan)
+        h_l[cand[ok]] = cur[ok]
+        if shape is not None:
+            allowed = np.zeros(n, dtype=bool)
+            allowed[cand] = True
+            _grow(r_l, h_l, allowed, points_m, shape, scenario, polarity, lim, iters)
+        reach[li] = r_l
+        hold[r_l] = h_l[r_l]
         if progress:
             progress(1)
-        cand, prev = cand[ok], cur[ok]
+        cand = np.flatnonzero(r_l)
+        prev = hold[cand]
         if cand.size == 0:
             if progress:
                 progress(li)
             break
     need = np.where(np.isfinite(hold[:, 0]), np.max(np.abs(hold), axis=1), np.inf)
     return RegionMap(name, np.asarray(polarity, float), points_m, excl, limits, reach, hold, need, cell_m3,
-                     "bounded least squares")
+                     "bounded least squares, sampled starts + region growing")
 
 
 # ------------------------------------------------------------------ Earnshaw
@@ -634,10 +723,12 @@ def analyse(
         iters = 25 if quick else 40
         with tqdm(total=units, desc=f"area {scenario.name}", unit="solve", disable=not progress_bar, leave=False) as bar:
             for name, pol in layouts.items():
-                maps.append(scan_lsq(pts, scenario, name, pol, limits, res**3, iters, progress=bar.update))
+                maps.append(scan_lsq(pts, scenario, name, pol, limits, res**3, iters, progress=bar.update,
+                                     shape=tuple(len(a) for a in axes_m)))
                 for plane in ("xz", "xy"):
                     slices.setdefault(plane, []).append(
-                        scan_lsq(plane_pts[plane], scenario, name, pol, limits, slice_res**2, iters, progress=bar.update))
+                        scan_lsq(plane_pts[plane], scenario, name, pol, limits, slice_res**2, iters, progress=bar.update,
+                                 shape=tuple(len(a) for a in plane_axes[plane])))
         if out_dir is not None:
             files += [out_dir / "area_3d_slices.png", out_dir / "area_3d.csv"]
             plot_3d_slices(files[0], slices, plane_axes, scenario)

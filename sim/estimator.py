@@ -40,12 +40,19 @@ class VelocityEstimator:
             fresh &= np.asarray(new, dtype=bool)
         np.subtract(pos_m, self.prev_pos, out=self._fd)
         # tracks without a new frame (or with a repeated timestamp) keep their estimate
-        self._fd /= np.where(fresh, dt, 1.0)[:, None].astype(self._fd.dtype)
+        inv_dt = np.divide(1.0, np.where(fresh, dt, 1.0)).astype(self._fd.dtype)
+        for a in range(self._fd.shape[1]):  # 1-D ops: fast for large N
+            self._fd[:, a] *= inv_dt
         if self.smoothing:
             self._fd *= 1.0 - self.smoothing
             self._fd += self.smoothing * self.vel
-        mask = fresh[:, None]
-        np.copyto(self.vel, self._fd, where=mask)
-        np.copyto(self.prev_pos, pos_m, where=mask, casting="same_kind")
-        np.copyto(self.prev_t, t, where=fresh)
+        if fresh.all():
+            self.vel[...] = self._fd
+            self.prev_pos[...] = pos_m
+            self.prev_t[...] = t
+        else:
+            mask = fresh[:, None]
+            np.copyto(self.vel, self._fd, where=mask)
+            np.copyto(self.prev_pos, pos_m, where=mask, casting="same_kind")
+            np.copyto(self.prev_t, t, where=fresh)
         return self.vel

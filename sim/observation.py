@@ -101,15 +101,22 @@ class ObservationBuilder:
         obs[:, fd:N_FRAMES * fd] = obs[:, 0:(N_FRAMES - 1) * fd]
         times[:, 1:] = times[:, :-1]
         times[:, 0] = t
-        rel = np.subtract(pos_m, self._center)
-        rel *= self._inv_half
-        obs[:, 0:dim] = rel
-        obs[:, dim:2 * dim] = vel_m_s
-        obs[:, dim:2 * dim] *= np.float32(1.0 / VEL_SCALE_M_S)
-        obs[:, 2 * dim + 1:fd] = prev_action
-        np.subtract(target_m, pos_m, out=rel)
-        rel *= self._inv_half
-        obs[:, N_FRAMES * fd:] = rel
+        # Column by column: a 1-D strided op per column is several times faster than an
+        # (N, D) block op with a short inner axis when N is large.
+        pos, vel, act, tgt = np.asarray(pos_m), np.asarray(vel_m_s), np.asarray(prev_action), np.asarray(target_m)
+        inv_v = 1.0 / VEL_SCALE_M_S
+        err0 = N_FRAMES * fd
+        for a in range(dim):
+            col = obs[:, a]
+            np.subtract(pos[:, a], self._center[a], out=col, casting="same_kind")
+            col *= np.float32(self._inv_half[a])
+            col = obs[:, dim + a]
+            np.multiply(vel[:, a], inv_v, out=col, casting="same_kind")
+            col = obs[:, err0 + a]
+            np.subtract(tgt[:, a], pos[:, a], out=col, casting="same_kind")
+            col *= np.float32(self._inv_half[a])
+        for i in range(self.n_coils):
+            obs[:, 2 * dim + 1 + i] = act[:, i]
         fresh = self._fresh if idx is None else self._fresh[idx]
         if self._any_fresh and fresh.any():
             rows = np.flatnonzero(fresh)

@@ -14,14 +14,21 @@ from pentabot.sim.scenario import Scenario
 def remap_weight(pos_m: np.ndarray, scenario: Scenario) -> np.ndarray:
     """w = min(d_m^2, 1) per coil, shape (N, C), for ball positions (N, D) in m."""
     pos = np.atleast_2d(np.asarray(pos_m))
-    centers = scenario.coil_centers_m.astype(pos.dtype) if pos.dtype == np.float32 else scenario.coil_centers_m
-    d2 = np.zeros((pos.shape[0], scenario.n_coils), dtype=np.result_type(pos.dtype, centers.dtype))
-    for a in range(pos.shape[1]):  # per axis: cheaper than an (N, C, D) temporary for large N
-        diff = pos[:, a, None] - centers[None, :, a]
-        diff *= diff
-        d2 += diff
-    d2 *= (1.0 / scenario.remap_reference_m**2).astype(d2.dtype)
-    return np.minimum(d2, 1.0, out=d2)
+    dtype = np.float32 if pos.dtype == np.float32 else np.float64
+    inv_ref2 = 1.0 / scenario.remap_reference_m**2
+    out = np.zeros((pos.shape[0], scenario.n_coils), dtype=dtype)
+    tmp = np.empty(pos.shape[0], dtype=dtype)
+    # Per coil and axis with 1-D ops: (N, C, D) temporaries with tiny inner axes are slow for large N.
+    for i, c in enumerate(scenario.coil_centers_m):
+        acc = np.zeros(pos.shape[0], dtype=dtype)
+        for a in range(pos.shape[1]):
+            np.subtract(pos[:, a], c[a], out=tmp, casting="same_kind")
+            tmp *= tmp
+            acc += tmp
+        acc *= inv_ref2[i]
+        np.minimum(acc, 1.0, out=acc)
+        out[:, i] = acc
+    return out
 
 
 def apply_remap(action: np.ndarray, pos_m: np.ndarray, scenario: Scenario, enabled: bool | None = None) -> np.ndarray:

@@ -18,9 +18,21 @@ def reward(pos_m: np.ndarray, vel_m_s: np.ndarray, target_m: np.ndarray, scenari
     sigma_p / sigma_v_mm_s / alpha default to scenario.reward."""
     sp = scenario.reward.sigma_p if sigma_p is None else sigma_p
     sv = scenario.reward.sigma_v_mm_s if sigma_v_mm_s is None else sigma_v_mm_s
-    a = scenario.reward.alpha if alpha is None else alpha
-    err = (np.asarray(pos_m) - np.asarray(target_m)) / scenario.workspace_size_m
-    e2 = np.einsum("nd,nd->n", err, err)
-    v = np.asarray(vel_m_s)
-    v2_mm = np.einsum("nd,nd->n", v, v) * 1e6
-    return a * np.exp(-e2 / (2.0 * sp * sp) - v2_mm / (2.0 * sv * sv))
+    a_ = scenario.reward.alpha if alpha is None else alpha
+    pos, tgt, vel = np.asarray(pos_m), np.asarray(target_m), np.asarray(vel_m_s)
+    expo = np.zeros(pos.shape[0])
+    tmp = np.empty(pos.shape[0])
+    # per axis with 1-D ops (fast for large N)
+    for a in range(pos.shape[1]):
+        np.subtract(pos[:, a], tgt[:, a], out=tmp)
+        tmp *= 1.0 / scenario.workspace_size_m[a]
+        tmp *= tmp
+        tmp *= 1.0 / (2.0 * sp * sp)
+        expo += tmp
+        np.multiply(vel[:, a], vel[:, a], out=tmp)
+        tmp *= 1e6 / (2.0 * sv * sv)  # (m/s)^2 -> (mm/s)^2
+        expo += tmp
+    np.negative(expo, out=expo)
+    np.exp(expo, out=expo)
+    expo *= a_
+    return expo

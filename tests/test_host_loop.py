@@ -160,3 +160,11 @@ def test_plot_reads_a_log_and_writes_a_figure(scenario_2d, tmp_path):
     assert r.returncode == 0, r.stderr
     assert "relative mean error x" in r.stdout
     assert (tmp_path / "fig.png").stat().st_size > 10_000
+
+
+def test_closed_loop_3d_front_and_mirror_views():
+    scn = load_scenario("3d")
+    res = run_demo(scn, "model", switches=1, dwell_s=2.0, seed=1)
+    assert res.loop.reason is StopReason.DONE, res.loop.message
+    assert np.all(res.bench.metrics.rel_error < 0.05), res.bench.metrics.rel_error
+    assert res.bench.metrics.success_rate == 1.0

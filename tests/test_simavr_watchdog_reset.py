@@ -6,32 +6,20 @@ running) and reports the watchdog as its reset cause.
 
 from __future__ import annotations
 
-import subprocess
 import time
 
 import pytest
 import serial
 
 from pentabot import protocol as proto
-from pentabot.host.simavr import CPU_HZ, DEFAULT_ELF, SimavrProcess, read_events
+from pentabot.host.simavr import CPU_HZ, DEFAULT_ELF, SimavrProcess, elf_symbol, read_events
 from pentabot.host.vcd import parse_vcd
-
-from conftest import need_tool
 
 pytestmark = pytest.mark.avr
 
 HANG_AT_MS = 400
 WALL_TIMEOUT_S = 30.0
 DUTIES = (800, 0, 0, 0, -1200)
-
-
-def symbol_address(elf, name: str) -> int:
-    out = subprocess.run([need_tool("avr-nm"), str(elf)], capture_output=True, text=True, check=True).stdout
-    for line in out.splitlines():
-        parts = line.split()
-        if len(parts) == 3 and parts[2] == name:
-            return int(parts[0], 16)
-    raise AssertionError(f"{name} not in {elf}")
 
 
 def wait_for(ser, dec, pred, what):
@@ -52,7 +40,7 @@ def hung_run(build_target, tmp_path_factory):
         events_path=out / "events.txt",
         log_path=out / "harness.log",
         hang_at_ms=HANG_AT_MS,
-        hang_pc=symbol_address(DEFAULT_ELF, "_exit"),
+        hang_pc=elf_symbol(DEFAULT_ELF, "_exit"),
     )
     sim.start()
     replies = {}

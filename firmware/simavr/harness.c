@@ -4,7 +4,8 @@
  *   harness [--vcd PATH] [--events PATH] [--summary PATH] [--duration-ms N]
  *           [--no-realtime] [--mcu NAME] [--freq HZ]
  *           [--hang-at-ms T --hang-pc ADDR]
- *           [--profile PATH [--profile-min-pass CYCLES]] ELF
+ *           [--profile PATH [--profile-min-pass CYCLES]]
+ *           [--stack-from ADDR] ELF
  *
  * --hang-at-ms/--hang-pc inject a hung main loop: at simulated time T the CPU jumps to ADDR
  * (e.g. avr-libc's _exit: cli, then a jump to itself), so only the hardware watchdog can
@@ -13,6 +14,9 @@
  * --profile PATH samples the program counter every 16 cycles and writes 'pc count' lines
  * (byte addresses; map them to functions with avr-nm), to find where loop time goes;
  * --profile-min-pass N keeps only the samples of main-loop passes of N cycles or more.
+ *
+ * --stack-from ADDR paints RAM from ADDR (the end of the static data: avr-nm's __heap_start)
+ * to RAMEND before the run; the summary's stack_max_bytes is then the deepest the stack went.
  *
  * First stdout line: the pty path (open it like a board's serial port). Everything simavr
  * prints afterwards goes to stderr. SIGINT/SIGTERM (or the end of --duration-ms) stop the
@@ -186,11 +190,21 @@ static void usage(const char *argv0) {
   fprintf(stderr,
           "usage: %s [--vcd PATH] [--events PATH] [--summary PATH] [--duration-ms N]\n"
           "          [--no-realtime] [--mcu NAME] [--freq HZ] [--hang-at-ms T --hang-pc ADDR]\n"
-          "          [--profile PATH [--profile-min-pass CYCLES]] ELF\n",
+          "          [--profile PATH [--profile-min-pass CYCLES]] [--stack-from ADDR] ELF\n",
           argv0);
 }
 
-static void write_summary(const char *path, double sim_s, double wall_elapsed_s) {
+#define STACK_PAINT 0xAA
+
+/* Deepest stack: from the bottom of the painted region up, the first byte the stack touched. */
+static long stack_max_bytes(long stack_from) {
+  if (stack_from < 0) return -1;
+  long a = stack_from;
+  while (a <= (long)g_avr->ramend && g_avr->data[a] == STACK_PAINT) ++a;
+  return (long)g_avr->ramend + 1 - a;
+}
+
+static void write_summary(const char *path, double sim_s, double wall_elapsed_s, long stack_bytes) {
   FILE *f = fopen(path, "w");
   if (!f) {
     fprintf(stderr, "harness: cannot write %s: %s\n", path, strerror(errno));
@@ -200,16 +214,17 @@ static void write_summary(const char *path, double sim_s, double wall_elapsed_s)
           "{\"frequency_hz\": %" PRIu32 ", \"cycles\": %" PRIu64 ", \"sim_s\": %.6f, \"wall_s\": %.6f,\n"
           " \"loop_passes\": %" PRIu64 ", \"loop_max_cycles\": %" PRIu64 ", \"loop_max_at_cycle\": %" PRIu64
           ", \"loop_mean_cycles\": %.1f,\n"
-          " \"rx_bytes\": %" PRIu64 ", \"tx_bytes\": %" PRIu64 ", \"state\": %d}\n",
+          " \"rx_bytes\": %" PRIu64 ", \"tx_bytes\": %" PRIu64 ", \"stack_max_bytes\": %ld, \"state\": %d}\n",
           g_avr->frequency, g_avr->cycle, sim_s, wall_elapsed_s, g_loop_count, g_loop_max, g_loop_max_at,
           g_loop_count ? (double)g_loop_sum / (double)g_loop_count : 0.0, g_rx_bytes, g_tx_bytes,
-          g_avr->state);
+          stack_bytes, g_avr->state);
   fclose(f);
 }
 
 int main(int argc, char **argv) {
   const char *vcd_path = NULL, *events_path = NULL, *summary_path = NULL, *elf_path = NULL;
   const char *profile_path = NULL;
+  long stack_from = -1;
   const char *mcu = "atmega2560";
   uint32_t freq = 16000000;
   double duration_ms = 0;
@@ -230,6 +245,7 @@ int main(int argc, char **argv) {
     else if (!strcmp(a, "--hang-pc") && has_value) hang_pc = strtol(argv[++i], NULL, 0);
     else if (!strcmp(a, "--profile") && has_value) profile_path = argv[++i];
     else if (!strcmp(a, "--profile-min-pass") && has_value) g_profile_min_pass = strtoull(argv[++i], NULL, 0);
+    else if (!strcmp(a, "--stack-from") && has_value) stack_from = strtol(argv[++i], NULL, 0);
     else if (!strcmp(a, "--no-realtime")) realtime = 0;
     else if (!strcmp(a, "--realtime")) realtime = 1;
     else if (!strcmp(a, "-h") || !strcmp(a, "--help")) {
@@ -279,6 +295,13 @@ int main(int argc, char **argv) {
   avr_init(g_avr);
   avr_load_firmware(g_avr, &fw);
   g_avr->frequency = freq;
+  if (stack_from >= 0) {
+    if (stack_from > (long)g_avr->ramend) {
+      fprintf(stderr, "harness: --stack-from 0x%lx is beyond RAMEND 0x%x\n", stack_from, g_avr->ramend);
+      return 2;
+    }
+    memset(g_avr->data + stack_from, STACK_PAINT, g_avr->ramend + 1 - stack_from);
+  }
   g_mcu_reset = g_avr->reset;
   g_avr->reset = on_reset;
 
@@ -367,7 +390,7 @@ int main(int argc, char **argv) {
 
   if (vcd_path) avr_vcd_close(&vcd);
   if (g_events) fclose(g_events);
-  if (summary_path) write_summary(summary_path, sim_s, wall_elapsed);
+  if (summary_path) write_summary(summary_path, sim_s, wall_elapsed, stack_max_bytes(stack_from));
   if (profile_path) {
     FILE *f = fopen(profile_path, "w");
     if (f) {
