@@ -104,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
             elf,
             events_path=Path(tmp) / "events.txt",
             summary_path=Path(tmp) / "summary.json",
-            stack_from=elf_symbol(elf, "__heap_start"),
+            stack_from=elf_symbol(elf, "_end"),
         )
         sim.start()
         worst_fw_us = 0

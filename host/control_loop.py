@@ -241,7 +241,7 @@ class ControlLoop:
             else:
                 k = n_max
         finally:
-            coils_off(self.link)
+            coils_off(self.link, latch=reason.is_fault)
             for sig, handler in old_handlers:
                 signal.signal(sig, handler)
         message = MESSAGES[reason].format(**{"n": lost, "pos_mm": "?", "action": "?", "detail": "", **detail})

@@ -59,6 +59,7 @@ def emulator_args(
     control: str | os.PathLike[str] | None = None,
     hw_watchdog_ms: int = 0,
     link: str | os.PathLike[str] | None = None,
+    report_spec: tuple[int, int, int] | None = None,
 ) -> list[str]:
     """The emulator's command-line options for these settings (validated here, with clear errors)."""
     if baud < 0:
@@ -83,12 +84,20 @@ def emulator_args(
         args += ["--control", str(control)]
     if link is not None:
         args += ["--link", str(link)]
+    if report_spec is not None:
+        major, minor, spec_hash = (int(v) for v in report_spec)
+        if not (0 <= major <= 255 and 0 <= minor <= 255 and 0 <= spec_hash <= 0xFFFFFFFF):
+            raise EmulatorError(f"report_spec must be (major u8, minor u8, spec_hash u32), got {report_spec}")
+        args += ["--report-spec", f"{major}.{minor}:{spec_hash:x}"]
     return args
 
 
 class EmulatorProcess:
     """The emulated board as a context manager: `.port` is its pty path, opened like a board.
 
+    `hw_watchdog_ms` emulates the AVR watchdog (a loop pass that long resets the core, which
+    then reports reset_cause watchdog); `report_spec=(major, minor, hash)` makes it answer
+    identify like firmware built from another spec (to test the host's refusal).
     Side channel: `.applied_duties()` -> (emulator time in s, duty (5,) in [-1, 1]) for the
     simulator, `.duty_history()` -> every change of applied duty, `.stall(ms)` hangs the
     emulated main loop (the watchdog then trips).
@@ -103,11 +112,13 @@ class EmulatorProcess:
         stall_ms: int = 0,
         stall_at_ms: int | None = None,
         hw_watchdog_ms: int = 0,
+        report_spec: tuple[int, int, int] | None = None,
         start_timeout_s: float = 10.0,
     ) -> None:
         self._settings = dict(
             baud=baud, drop_rate=drop_rate, corrupt_rate=corrupt_rate, seed=seed,
             stall_ms=stall_ms, stall_at_ms=stall_at_ms, hw_watchdog_ms=hw_watchdog_ms,
+            report_spec=report_spec,
         )
         emulator_args(**self._settings)  # validate now, before anything is started
         self._start_timeout_s = start_timeout_s

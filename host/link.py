@@ -10,6 +10,12 @@ an unplug. Used as a context manager it always leaves the coils off on exit.
         sample = link.wait_telemetry(0.5)
     # coils off here, whatever happened inside
 
+Reconnection: a board that comes back under the same name (a USB board's /dev/ttyACM0, or
+`pentabot emulate --link PATH`) needs nothing more; for one that comes back elsewhere (a new
+pty), pass a callable as `port`: it is asked for the path at every (re)connect. A reconnect
+never clears a latched fault: after a real unplug the board either reset (no fault) or its
+watchdog latched comm_timeout, which `prepare_to_drive()` clears on purpose.
+
 Threads: the caller's thread writes (set_duties, configure, ...); one reader thread owns the
 reads, and while the link is down it also runs the reconnection (open + handshake), so there
 is never more than one reader of the port.

@@ -37,9 +37,12 @@ MESSAGES: dict[StopReason, str] = {
 }
 
 
-def coils_off(link: object) -> bool:
+def coils_off(link: object, latch: bool = False) -> bool:
     """Switch every coil off through the link, never raising: returns True if the board acknowledged.
 
+    latch=False (a normal end): zero duties, nothing latched, the next run may drive at once.
+    latch=True (a fault): an emergency stop, latched on the board until someone clears it on
+    purpose (`pentabot board clear`), so nothing re-applies duties by accident.
     The firmware's communication watchdog switches the coils off by itself when commands
     stop; this makes it immediate instead of after the timeout.
     """
@@ -48,7 +51,7 @@ def coils_off(link: object) -> bool:
     if getattr(link, "connected", True) is False:
         log.info("link is down: the firmware watchdog switches the coils off by itself")
         return False
-    for method in ("emergency_stop", "stop"):
+    for method in (("emergency_stop", "stop") if latch else ("stop", "emergency_stop")):
         fn = getattr(link, method, None)
         if fn is None:
             continue

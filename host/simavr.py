@@ -35,7 +35,9 @@ class Event:
     """One line of the harness's events log: when (CPU cycle), what, and its integer arguments."""
 
     cycle: int
-    kind: str  # rx (byte received), tx (byte sent), ocr (channel, value), tccra (timer, value)
+    # rx (byte received; -1 if unknown), tx (byte sent), ocr (channel, value written), tccra
+    # (timer, new value), reset (MCUSR before it), hang (pc): see firmware/simavr/harness.c
+    kind: str
     args: tuple[int, ...]
 
     @property
@@ -55,7 +57,7 @@ class SimavrProcess:
     address hang_pc (e.g. avr-libc's `_exit`: interrupts off, a jump to itself), a hung main
     loop that only the hardware watchdog can end.
 
-    stack_from: paint RAM from this address (avr-nm's __heap_start, the end of the static
+    stack_from: paint RAM from this address (avr-nm's `_end`, the end of the static
     data) up; the summary's stack_max_bytes is then the deepest the stack went.
     """
 

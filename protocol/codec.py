@@ -51,6 +51,9 @@ def crc16(data: bytes, crc: int = CRC_INIT) -> int:
 
 def cobs_encode(data: bytes) -> bytes:
     """COBS-encode `data` (no delimiter added); the result contains no 0x00."""
+    parts = data.split(b"\x00")
+    if all(len(part) < 254 for part in parts):  # every protocol frame: one code byte per zero
+        return b"".join(bytes((len(part) + 1,)) + part for part in parts)
     out = bytearray()
     block = bytearray()
     for b in data:

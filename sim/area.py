@@ -367,7 +367,7 @@ def _grow(reach: np.ndarray, hold: np.ndarray, cand_ok: np.ndarray, points_m: np
             want = new[src] & ~r_grid[dst] & ok_grid[dst]
             if not want.any():
                 continue
-            idx_src = tuple(a[want] for a in np.nonzero(want))
+            idx_src = np.nonzero(want)
             sub_src = tuple(i + sl.start for i, sl in zip(idx_src, src))
             sub_dst = tuple(i + sl.start for i, sl in zip(idx_src, dst))
             flat_dst = np.ravel_multi_index(sub_dst, shape)

@@ -11,8 +11,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     """Options of `pentabot bench env` (cheap: no numpy import here)."""
     p.add_argument("--scenario", nargs="+", default=["2d", "3d"], help="scenarios (default: 2d 3d)")
     p.add_argument("--n", nargs="+", type=int, default=[1, 64, 1024, 4096], help="batch sizes (default: 1 64 1024 4096)")
-    p.add_argument("--repeats", type=int, default=5, help="timed repeats per case; the median is reported")
-    p.add_argument("--env-steps", type=int, default=40000, help="env-steps per repeat (at least 20 batched steps)")
+    p.add_argument("--repeats", type=int, default=3, help="timed repeats per case; the median is reported")
+    p.add_argument("--env-steps", type=int, default=40000,
+                   help="env-steps per repeat (20 to 500 batched steps)")
     p.add_argument("--dtype", choices=["float32", "float64"], default="float32", help="VecEnv physics dtype")
     p.add_argument("--seed", type=int, default=0)
 
@@ -25,7 +26,8 @@ def _policy_actions(sim, rng, count: int):
     return [np.clip(base + rng.normal(0.0, 0.05, base.shape), -1, 1).astype(np.float32) for _ in range(count)]
 
 
-def _time_vec(scenario: str, n: int, steps: int, repeats: int, dtype, seed: int) -> tuple[float, dict[str, float], float]:
+def _time_vec(scenario: str, n: int, steps: int, repeats: int, dtype, seed: int
+              ) -> tuple[float, float, dict[str, float], float]:
     import numpy as np
 
     from pentabot.sim.vec_env import PentabotVecEnv
@@ -35,19 +37,20 @@ def _time_vec(scenario: str, n: int, steps: int, repeats: int, dtype, seed: int)
     acts = _policy_actions(env.sim, np.random.default_rng(seed), 8)
     for k in range(3):
         env.step(acts[k % 8])
-    calls = max(20, steps // n)
-    rates, dones = [], 0
+    calls = min(max(20, steps // n), 500)
+    rates, cpu_rates, dones = [], [], 0
     env.sim.profile = {}
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for k in range(calls):
             dones += int(env.step(acts[k % 8])[2].sum())
         rates.append(n * calls / (time.perf_counter() - t0))
+        cpu_rates.append(n * calls / max(time.process_time() - c0, 1e-9))
     share = dict(env.sim.profile)
-    return float(np.median(rates)), share, dones / (repeats * calls)
+    return float(np.median(rates)), float(np.median(cpu_rates)), share, dones / (repeats * calls)
 
 
-def _time_single(scenario: str, steps: int, repeats: int, seed: int) -> float:
+def _time_single(scenario: str, steps: int, repeats: int, seed: int) -> tuple[float, float]:
     import numpy as np
 
     from pentabot.sim.envs import PentabotEnv
@@ -55,15 +58,16 @@ def _time_single(scenario: str, steps: int, repeats: int, seed: int) -> float:
     env = PentabotEnv(scenario)
     env.reset(seed=seed)
     acts = _policy_actions(env.sim, np.random.default_rng(seed), 8)
-    rates = []
+    rates, cpu_rates = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for k in range(steps):
             _, _, term, trunc, _ = env.step(acts[k % 8][0])
             if term or trunc:
                 env.reset()
         rates.append(steps / (time.perf_counter() - t0))
-    return float(np.median(rates))
+        cpu_rates.append(steps / max(time.process_time() - c0, 1e-9))
+    return float(np.median(rates)), float(np.median(cpu_rates))
 
 
 def run(args: argparse.Namespace) -> int:
@@ -75,16 +79,21 @@ def run(args: argparse.Namespace) -> int:
     if args.repeats < 1 or args.env_steps < 1 or any(n < 1 for n in args.n):
         raise UsageError("--repeats, --env-steps and every --n must be >= 1")
     dtype = np.float32 if args.dtype == "float32" else np.float64
+    import os
+
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"env throughput: median of {args.repeats} repeats, actions = hold action + N(0, 0.05); "
-          f"VecEnv physics in {args.dtype}; auto-resets included")
-    print(f"{'scenario':<10}{'env':<18}{'N':>6}{'env-steps/s':>14}{'vs single':>11}{'resets/step':>13}")
+          f"VecEnv physics in {args.dtype}; auto-resets included; {os.cpu_count()} CPUs, load {load:.1f}")
+    print("(per CPU-s = env-steps per second of this process's CPU time: the figure to trust on a busy machine)")
+    print(f"{'scenario':<10}{'env':<18}{'N':>6}{'env-steps/s':>14}{'per CPU-s':>14}{'vs single':>11}{'resets/step':>13}")
     shares: list[tuple[str, int, dict[str, float]]] = []
     for scen in args.scenario:
-        single = _time_single(scen, max(200, min(args.env_steps // 20, 2000)), args.repeats, args.seed)
-        print(f"{scen:<10}{'gym (1 env)':<18}{1:>6}{single:>14,.0f}{1.0:>10.1f}x{'':>13}")
+        single, single_cpu = _time_single(scen, max(200, min(args.env_steps // 20, 1000)), args.repeats, args.seed)
+        print(f"{scen:<10}{'gym (1 env)':<18}{1:>6}{single:>14,.0f}{single_cpu:>14,.0f}{1.0:>10.1f}x{'':>13}")
         for n in args.n:
-            rate, share, resets = _time_vec(scen, n, args.env_steps, args.repeats, dtype, args.seed)
-            print(f"{scen:<10}{'PentabotVecEnv':<18}{n:>6}{rate:>14,.0f}{rate / single:>10.1f}x{resets:>13.2f}")
+            rate, cpu_rate, share, resets = _time_vec(scen, n, args.env_steps, args.repeats, dtype, args.seed)
+            print(f"{scen:<10}{'PentabotVecEnv':<18}{n:>6}{rate:>14,.0f}{cpu_rate:>14,.0f}"
+                  f"{rate / single:>10.1f}x{resets:>13.2f}")
             shares.append((scen, n, share))
     print("\nwhere the time goes (share of VecEnv step time):")
     stages = ["action+remap", "physics", "camera", "targets+reward+done", "observation", "resets+infos"]

@@ -65,6 +65,20 @@ def gravity_potential(pos_m: np.ndarray, scenario: "Scenario") -> np.ndarray:
     return scenario.net_weight_n * np.asarray(pos_m, dtype=float)[:, -1]
 
 
+def _sum_axis(x: np.ndarray, axis: int, out: np.ndarray) -> np.ndarray:
+    """Sum over a short axis 0 (plain adds, cheaper than ufunc.reduce) or 1 (reduce: faster there)."""
+    if axis != 0:
+        return np.add.reduce(x, axis=axis, out=out)
+    parts = [x[k] for k in range(x.shape[0])]
+    if len(parts) == 1:
+        np.copyto(out, parts[0])
+        return out
+    np.add(parts[0], parts[1], out=out)
+    for p in parts[2:]:
+        out += p
+    return out
+
+
 class ForceKernel:
     """Analytic magnetic force for many balls at once, in a (D, N) component-major layout.
 
@@ -93,12 +107,12 @@ class ForceKernel:
         b, bt, bn, gsum, n_t = self.b, self._bt, self.b_norm, self._gsum, self.n_t
         np.subtract(pos_t[:, None, :], self.c_t, out=d)
         np.multiply(d, d, out=t)
-        np.add.reduce(t, axis=0, out=r2)
+        _sum_axis(t, 0, r2)
         np.sqrt(r2, out=inv_r)
         np.reciprocal(inv_r, out=inv_r)
         np.multiply(d, inv_r, out=u)
         np.multiply(u, n_t, out=t)
-        np.add.reduce(t, axis=0, out=s3)  # n.u
+        _sum_axis(t, 0, s3)  # n.u
         np.multiply(inv_r, inv_r, out=g)
         g *= inv_r
         g *= cur_t  # I / r^3
@@ -106,26 +120,26 @@ class ForceKernel:
         t *= 3.0
         t -= n_t
         t *= g
-        np.add.reduce(t, axis=1, out=b)  # B (D, N)
+        _sum_axis(t, 1, b)  # B (D, N)
         np.multiply(b, b, out=bt)
-        np.add.reduce(bt, axis=0, out=bn)
+        _sum_axis(bt, 0, bn)
         np.sqrt(bn, out=bn)
         g *= inv_r  # I / r^4
         np.multiply(u, b[:, None, :], out=t)
-        np.add.reduce(t, axis=0, out=s1)  # B.u
+        _sum_axis(t, 0, s1)  # B.u
         np.multiply(n_t, b[:, None, :], out=t)
-        np.add.reduce(t, axis=0, out=s2)  # B.n
+        _sum_axis(t, 0, s2)  # B.n
         np.multiply(s1, s3, out=c)
         c *= -5.0
         c += s2
         c *= g
         s1 *= g
         s3 *= g
-        np.add.reduce(s3, axis=0, out=gsum)
+        _sum_axis(s3, 0, gsum)
         np.multiply(n_t, s1, out=t)
         np.multiply(u, c, out=d)
         t += d
-        np.add.reduce(t, axis=1, out=out)
+        _sum_axis(t, 1, out)
         np.multiply(b, gsum, out=bt)
         out += bt
         np.maximum(bn, _TINY, out=bn)

@@ -198,11 +198,48 @@ def test_host_can_close_and_reopen_the_port():
                 assert b.wait_for(p.IdentifyReply).spec_hash == p.SPEC_HASH
 
 
+def test_hardware_watchdog_emulation_resets_and_reports_the_cause():
+    with EmulatorProcess(hw_watchdog_ms=150) as emu:
+        with Board(emu.port) as b:
+            b.send(p.SetDuties(duties=(700, 0, 0, 0, 0)))
+            b.wait_for(p.Telemetry, pred=lambda m: m.applied[0] == 700)
+            emu.stall(300)
+            time.sleep(0.4)
+            b.send(p.Identify())
+            reply = b.wait_for(p.IdentifyReply, timeout_s=2.0)
+            assert reply.reset_cause == p.ResetCause.WATCHDOG
+            _, counts, faults = emu.applied_counts()
+            assert not counts.any() and faults == 0  # a fresh boot: coils off, nothing latched
+
+
+def test_report_spec_makes_the_board_look_like_other_firmware():
+    with EmulatorProcess(report_spec=(2, 1, 0xDEADBEEF)) as emu:
+        with Board(emu.port) as b:
+            b.send(p.Identify())
+            reply = b.wait_for(p.IdentifyReply)
+    assert (reply.protocol_major, reply.protocol_minor, reply.spec_hash) == (2, 1, 0xDEADBEEF)
+
+
+def test_rx_ring_overrun_is_counted_when_the_host_outruns_the_baud_rate():
+    with EmulatorProcess(baud=9600) as emu:
+        with Board(emu.port, 9600) as b:
+            b.ser.write(p.encode(p.RequestTelemetry(), 1) * 200)  # 1200 bytes at once: > 256-byte ring
+            time.sleep(0.5)
+            b.ser.reset_input_buffer()
+            b.dec = p.FrameDecoder()
+            seq = b.send(p.RequestTelemetry())
+            t = b.wait_for(p.Telemetry, timeout_s=3.0, pred=lambda m: m.last_seq == seq)
+    assert t.overruns > 0
+    assert t.good_frames >= 40  # what fit in the ring was still decoded
+
+
 def test_bad_settings_raise_clear_errors():
     with pytest.raises(EmulatorError, match="drop_rate"):
         EmulatorProcess(drop_rate=1.5)
     with pytest.raises(EmulatorError, match="baud"):
         EmulatorProcess(baud=-1)
+    with pytest.raises(EmulatorError, match="report_spec"):
+        EmulatorProcess(report_spec=(1, 0, -5))
 
 
 def test_pentabot_emulate_prints_the_device_path_first():

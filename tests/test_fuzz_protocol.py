@@ -1,14 +1,19 @@
 """Hypothesis fuzzing of the Python FrameDecoder: random and mutated frames never crash it,
-never yield a frame that was not sent, and never stop it resyncing at the next valid frame."""
+never yield a frame that was not sent, and never stop it resyncing at the next valid frame.
+
+A longer run: PENTABOT_FUZZ_EXAMPLES=20000 pytest tests/test_fuzz_protocol.py
+"""
 
 from __future__ import annotations
+
+import os
 
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from pentabot import protocol as p
 
-SETTINGS = settings(max_examples=300, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+SETTINGS = settings(max_examples=int(os.environ.get("PENTABOT_FUZZ_EXAMPLES", "300")), deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 
 i16 = st.integers(-0x8000, 0x7FFF)
 u16 = st.integers(0, 0xFFFF)

@@ -306,3 +306,35 @@ def test_a_second_host_on_the_same_port_is_refused(emu, link):
     with pytest.raises(PortBusyError, match="another pentabot"):
         BoardLink(emu.port, handshake_timeout_s=0.5).connect()
     assert link.set_duties_and_wait([0.1]).faults == 0  # the first host is undisturbed
+
+
+def test_reconnects_on_a_stable_port_name(build_target, tmp_path):
+    """Like a USB board that comes back as the same /dev/ttyACM0: `pentabot emulate --link PATH`."""
+    import subprocess
+
+    from pentabot.host.emulator import build_emulator
+
+    build_target("native")
+    name = tmp_path / "ttyPENTABOT"
+
+    def start() -> subprocess.Popen:
+        proc = subprocess.Popen([str(build_emulator()), "--link", str(name)], stdout=subprocess.PIPE,
+                                stderr=subprocess.DEVNULL)
+        proc.stdout.readline()  # the pty path: the symlink exists from here on
+        return proc
+
+    proc = start()
+    try:
+        with BoardLink(str(name), reconnect_timeout_s=5.0, backoff_initial_s=0.02) as link:
+            link.set_duties_and_wait([0.5])
+            proc.terminate()
+            proc.wait(5)
+            assert wait_until(lambda: link.state == "down", timeout_s=2.0)
+            proc = start()
+            link.reconnect(timeout_s=5.0)
+            assert list(link.set_duties_and_wait([0.5]).msg.applied) == [1000, 0, 0, 0, 0]
+            assert link.link_stats().reconnects == 1
+    finally:
+        proc.terminate()
+        proc.wait(5)
+        proc.stdout.close()

@@ -15,7 +15,7 @@ import pytest
 import serial
 
 from pentabot import protocol as proto
-from pentabot.host.simavr import CPU_HZ, SimavrProcess, frames_received, read_events
+from pentabot.host.simavr import CPU_HZ, DEFAULT_ELF, SimavrProcess, elf_symbol, frames_received, read_events
 from pentabot.host.vcd import measure_pwm, parse_vcd
 
 pytestmark = pytest.mark.avr
@@ -81,6 +81,7 @@ def session(build_target, tmp_path_factory) -> Session:
         events_path=out / "events.txt",
         summary_path=out / "summary.json",
         log_path=out / "harness.log",
+        stack_from=elf_symbol(DEFAULT_ELF, "_end"),
     )
     s = Session()
     sim.start()
@@ -210,3 +211,9 @@ def test_main_loop_never_blocks(session):
     assert s is not None and s["loop_passes"] > 1000
     # Well under the 60 ms hardware watchdog and the 10 ms control period.
     assert s["loop_max_cycles"] < 2 * CPU_HZ // 1000, f"worst pass {s['loop_max_cycles']} cycles"
+
+
+def test_stack_stays_within_the_ram_budgets_reserve(session):
+    """avr.mk budgets static RAM to 6 KiB of 8 so that 2 KiB remain for the stack: check it is enough."""
+    deepest = session.summary["stack_max_bytes"]
+    assert 0 < deepest < 2048, f"stack went {deepest} bytes deep"

@@ -7,11 +7,12 @@ first environment step, so a bad call fails in a second with a message, not afte
 
 from __future__ import annotations
 
+import contextlib
 import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Iterator
 
 from pentabot.errors import UsageError
 from pentabot.training.hyperparams import ALGOS, HYPERPARAMS_DIR, default_path, load_hyperparams, validate_hyperparams
@@ -276,13 +277,14 @@ def train(opts: TrainOptions) -> TrainResult:
         t0 = time.perf_counter()
         try:
             if remaining > 0:
-                model.learn(
-                    total_timesteps=remaining,
-                    callback=callbacks,
-                    tb_log_name=p.algo,
-                    reset_num_timesteps=False,
-                    progress_bar=False,
-                )
+                with _term_as_interrupt():
+                    model.learn(
+                        total_timesteps=remaining,
+                        callback=callbacks,
+                        tb_log_name=p.algo,
+                        reset_num_timesteps=False,
+                        progress_bar=False,
+                    )
         except KeyboardInterrupt:
             ckpt.save_latest(int(model.num_timesteps))
             progress.close()
@@ -309,6 +311,29 @@ def train(opts: TrainOptions) -> TrainResult:
         return TrainResult(run, int(model.num_timesteps), prior_wall_s + wall, rate, evaluator.best_score)
     finally:
         env.close()
+
+
+@contextlib.contextmanager
+def _term_as_interrupt() -> Iterator[None]:
+    """Treat SIGTERM like Ctrl-C while training, so `kill PID` of a background run saves latest/ first.
+
+    (A background job started from a non-interactive shell ignores SIGINT, so TERM is the way to stop it.)
+    """
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
 
 
 def _time_to_paper_accuracy(run: RunFolder) -> float | None:

@@ -54,13 +54,17 @@ struct Channel {
   uint8_t in2_bit;
 };
 
-// Arduino pin numbers, for documentation and for tools that speak in them.
-constexpr uint8_t kPwmArduinoPin[5] = {5, 2, 3, 6, 7};
-constexpr uint8_t kIn1ArduinoPin[5] = {22, 24, 26, 28, 30};
-constexpr uint8_t kIn2ArduinoPin[5] = {23, 25, 27, 29, 31};
-constexpr uint8_t kLoopPinArduino = 13;
+// The wiring table above as registers (pwm.cpp drives the channels through it).
+static const Channel kChannel[5] = {
+    {&PORTE, &DDRE, PE3, &OCR3A, &TCCR3A, COM3A1, &PORTA, &DDRA, PA0, &PORTA, &DDRA, PA1},
+    {&PORTE, &DDRE, PE4, &OCR3B, &TCCR3A, COM3B1, &PORTA, &DDRA, PA2, &PORTA, &DDRA, PA3},
+    {&PORTE, &DDRE, PE5, &OCR3C, &TCCR3A, COM3C1, &PORTA, &DDRA, PA4, &PORTA, &DDRA, PA5},
+    {&PORTH, &DDRH, PH3, &OCR4A, &TCCR4A, COM4A1, &PORTA, &DDRA, PA6, &PORTA, &DDRA, PA7},
+    {&PORTH, &DDRH, PH4, &OCR4B, &TCCR4A, COM4B1, &PORTC, &DDRC, PC7, &PORTC, &DDRC, PC6},
+};
 
-// Raw port masks used by the boot code, which runs before any C++ object exists.
+// The same pins as per-port masks, for the boot code: it runs in .init3, before .data is
+// copied to RAM, so it cannot read the table above. Keep both in step with the wiring table.
 constexpr uint8_t kPortEPwmMask = _BV(PE3) | _BV(PE4) | _BV(PE5);
 constexpr uint8_t kPortHPwmMask = _BV(PH3) | _BV(PH4);
 constexpr uint8_t kPortADirMask = 0xFF;                  // PA0..PA7: IN1/IN2 of channels 0..3

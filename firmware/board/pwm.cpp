@@ -12,13 +12,7 @@ namespace {
 
 constexpr uint16_t kTop = 1999;  // == pentabot::kPwmTop (core/hal.h); checked in main.cpp
 
-const pins::Channel kChannel[5] = {
-    {&PORTE, &DDRE, PE3, &OCR3A, &TCCR3A, COM3A1, &PORTA, &DDRA, PA0, &PORTA, &DDRA, PA1},
-    {&PORTE, &DDRE, PE4, &OCR3B, &TCCR3A, COM3B1, &PORTA, &DDRA, PA2, &PORTA, &DDRA, PA3},
-    {&PORTE, &DDRE, PE5, &OCR3C, &TCCR3A, COM3C1, &PORTA, &DDRA, PA4, &PORTA, &DDRA, PA5},
-    {&PORTH, &DDRH, PH3, &OCR4A, &TCCR4A, COM4A1, &PORTA, &DDRA, PA6, &PORTA, &DDRA, PA7},
-    {&PORTH, &DDRH, PH4, &OCR4B, &TCCR4A, COM4B1, &PORTC, &DDRC, PC7, &PORTC, &DDRC, PC6},
-};
+using pins::kChannel;
 
 // What each channel shows now, so repeated commands cost no register writes.
 uint16_t g_counts[5];

@@ -100,9 +100,9 @@ void Core::dispatch() {
   switch (id) {
     case proto::Identify::kId: {
       proto::IdentifyReply r;
-      r.protocol_major = proto::kVersionMajor;
-      r.protocol_minor = proto::kVersionMinor;
-      r.spec_hash = proto::kSpecHash;
+      r.protocol_major = reported_major_;
+      r.protocol_minor = reported_minor_;
+      r.spec_hash = reported_hash_;
       r.firmware_major = PENTABOT_FW_MAJOR;
       r.firmware_minor = PENTABOT_FW_MINOR;
       r.firmware_patch = PENTABOT_FW_PATCH;

@@ -41,6 +41,13 @@ class Core {
   uint16_t duty_limit() const { return duty_limit_; }
   bool armed() const { return armed_; }
   proto::Telemetry telemetry() const;  // the telemetry frame's content as of now
+  // Emulator only: answer identify as firmware built from another spec would, so tests can
+  // check that a host refuses it. The AVR build never calls this.
+  void report_as(uint8_t major, uint8_t minor, uint32_t spec_hash) {
+    reported_major_ = major;
+    reported_minor_ = minor;
+    reported_hash_ = spec_hash;
+  }
   const FrameCounters& frame_counters() const { return decoder_.counters(); }
 
  private:
@@ -77,6 +84,9 @@ class Core {
   uint32_t tx_dropped_ = 0;
   uint8_t last_seq_ = 0;
   uint8_t tx_seq_ = 0;
+  uint8_t reported_major_ = proto::kVersionMajor;
+  uint8_t reported_minor_ = proto::kVersionMinor;
+  uint32_t reported_hash_ = proto::kSpecHash;
 };
 
 }  // namespace pentabot

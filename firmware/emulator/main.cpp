@@ -3,7 +3,7 @@
 //
 //   pentabot-emulator [--baud N] [--drop-rate P] [--corrupt-rate P] [--seed S]
 //                     [--stall-at-ms T --stall-ms M] [--duty-log PATH] [--control PATH]
-//                     [--hw-watchdog-ms N] [--link PATH]
+//                     [--hw-watchdog-ms N] [--link PATH] [--report-spec MAJOR.MINOR:HEXHASH]
 // First line of stdout: the pty device path to open like a board (e.g. /dev/pts/7).
 // Control socket protocol (one line per request): "duties" -> "t_us d0 d1 d2 d3 d4 faults",
 // "stall MS" -> "ok" (the next loop pass sleeps MS ms), "quit" -> "ok" and exit.
@@ -47,6 +47,9 @@ struct Options {
   uint64_t seed = 0;
   long stall_at_ms = -1, stall_ms = 0;
   long hw_watchdog_ms = 0;  // 0 = no hardware-watchdog emulation
+  bool report_as = false;   // --report-spec: pretend to be built from another spec
+  unsigned report_major = 0, report_minor = 0;
+  uint32_t report_hash = 0;
   std::string duty_log, control, link;
 };
 
@@ -54,7 +57,8 @@ struct Options {
   fprintf(stderr, "pentabot-emulator: %s\n", msg);
   fprintf(stderr,
           "usage: pentabot-emulator [--baud N] [--drop-rate P] [--corrupt-rate P] [--seed S]\n"
-          "       [--stall-at-ms T --stall-ms M] [--duty-log PATH] [--control PATH] [--hw-watchdog-ms N] [--link PATH]\n");
+          "       [--stall-at-ms T --stall-ms M] [--duty-log PATH] [--control PATH] [--hw-watchdog-ms N] [--link PATH]\n"
+          "       [--report-spec MAJOR.MINOR:HEXHASH]\n");
   exit(2);
 }
 
@@ -84,7 +88,15 @@ Options parse(int argc, char** argv) {
     else if (a == "--stall-at-ms") o.stall_at_ms = (long)parse_num("--stall-at-ms", val(), 0, 1e9);
     else if (a == "--stall-ms") o.stall_ms = (long)parse_num("--stall-ms", val(), 0, 1e7);
     else if (a == "--hw-watchdog-ms") o.hw_watchdog_ms = (long)parse_num("--hw-watchdog-ms", val(), 0, 1e7);
-    else if (a == "--duty-log") o.duty_log = val();
+    else if (a == "--report-spec") {
+      const char* v = val();
+      unsigned long long h = 0;
+      if (sscanf(v, "%u.%u:%llx", &o.report_major, &o.report_minor, &h) != 3 || o.report_major > 255 ||
+          o.report_minor > 255 || h > 0xFFFFFFFFULL)
+        usage("--report-spec wants MAJOR.MINOR:HEXHASH, e.g. 2.0:deadbeef");
+      o.report_hash = (uint32_t)h;
+      o.report_as = true;
+    } else if (a == "--duty-log") o.duty_log = val();
     else if (a == "--control") o.control = val();
     else if (a == "--link") o.link = val();
     else if (a == "-h" || a == "--help") usage("emulated Maglev-Pentabot board on a pseudo-terminal");
@@ -218,6 +230,7 @@ int main(int argc, char** argv) {
   EmuHal hal;
   Core core(hal);
   core.begin(proto::reset_cause::kPowerOn);
+  if (opt.report_as) core.report_as((uint8_t)opt.report_major, (uint8_t)opt.report_minor, opt.report_hash);
   printf("%s\n", pty_path.c_str());
   fflush(stdout);
   fprintf(stderr, "pentabot-emulator: board on %s (baud %ld%s, drop %g, corrupt %g, seed %llu)\n", pty_path.c_str(),
@@ -352,6 +365,7 @@ int main(int argc, char** argv) {
     if (hw_wdt_us > 0 && (loop_us >= hw_wdt_us || !core.healthy())) {
       fprintf(stderr, "pentabot-emulator: hardware watchdog reset after a %llu us loop pass\n", (unsigned long long)loop_us);
       core.begin(proto::reset_cause::kWatchdog);
+      if (opt.report_as) core.report_as((uint8_t)opt.report_major, (uint8_t)opt.report_minor, opt.report_hash);
       rx.pop(rx.count);
     }
     // 8. sleep until the next paced byte, new input, or 1 ms (the poll period of the watchdog).

@@ -15,7 +15,7 @@
  * (byte addresses; map them to functions with avr-nm), to find where loop time goes;
  * --profile-min-pass N keeps only the samples of main-loop passes of N cycles or more.
  *
- * --stack-from ADDR paints RAM from ADDR (the end of the static data: avr-nm's __heap_start)
+ * --stack-from ADDR paints RAM from ADDR (the end of the static data: avr-nm's _end)
  * to RAMEND before the run; the summary's stack_max_bytes is then the deepest the stack went.
  *
  * First stdout line: the pty path (open it like a board's serial port). Everything simavr
@@ -158,7 +158,11 @@ static void on_ocr_write(struct avr_irq_t *irq, uint32_t value, void *param) {
 
 static void on_tccra_write(struct avr_irq_t *irq, uint32_t value, void *param) {
   (void)irq;
+  /* simavr raises this IRQ on reads of the register too: log changes only. */
+  static int last[8] = {-1, -1, -1, -1, -1, -1, -1, -1};
   const int timer = (int)(intptr_t)param;
+  if ((int)(value & 0xFF) == last[timer]) return;
+  last[timer] = (int)(value & 0xFF);
   if (g_events) fprintf(g_events, "%" PRIu64 " tccra %d %u\n", g_avr->cycle, timer, value & 0xFF);
 }
 

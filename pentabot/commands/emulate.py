@@ -21,6 +21,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duty-log", default=None, metavar="PATH", help="write a CSV of every change of applied duty (t_s, counts per channel, faults)")
     parser.add_argument("--control", default=None, metavar="PATH", help="UNIX socket answering 'duties', 'stall MS', 'quit'")
     parser.add_argument("--link", default=None, metavar="PATH", help="also make PATH a symlink to the pty (a stable name)")
+    parser.add_argument("--report-spec", default=None, metavar="MAJOR.MINOR:HASH", help="answer identify as firmware of another spec (hex hash), to test a host's refusal")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -30,11 +31,19 @@ def run(args: argparse.Namespace) -> int:
     from pentabot.host.emulator import EmulatorError, build_emulator, emulator_args
     from pentabot.errors import UsageError
 
+    report = None
+    if args.report_spec is not None:
+        try:
+            version, spec_hash = args.report_spec.split(":")
+            major, minor = version.split(".")
+            report = (int(major), int(minor), int(spec_hash, 16))
+        except ValueError:
+            raise UsageError(f"--report-spec wants MAJOR.MINOR:HEXHASH (e.g. 2.0:deadbeef), got {args.report_spec!r}") from None
     try:
         argv = emulator_args(
             baud=args.baud, drop_rate=args.drop_rate, corrupt_rate=args.corrupt_rate, seed=args.seed,
             stall_ms=args.stall_ms, stall_at_ms=args.stall_at_ms, duty_log=args.duty_log, control=args.control,
-            hw_watchdog_ms=args.hw_watchdog_ms, link=args.link,
+            hw_watchdog_ms=args.hw_watchdog_ms, link=args.link, report_spec=report,
         )
     except EmulatorError as exc:
         raise UsageError(str(exc)) from None

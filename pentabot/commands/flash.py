@@ -40,7 +40,7 @@ def _port_problem(port: str) -> str | None:
     return f"no such port {port!r} ({hint})"
 
 
-def _build(dry_run: bool) -> list[str]:
+def _build_command() -> list[str]:
     import shutil
 
     from pentabot.errors import PentabotError
@@ -87,7 +87,7 @@ def commands(args: argparse.Namespace) -> list[list[str]]:
     cmds = []
     image = Path(args.hex) if args.hex else DEFAULT_HEX
     if args.hex is None and not args.no_build:
-        cmds.append(_build(args.dry_run))
+        cmds.append(_build_command())
     elif not image.exists() and not args.dry_run:
         raise UsageError(f"firmware image {image} not found: build it with `make -C firmware avr` or pass --hex PATH")
     cmds.append([

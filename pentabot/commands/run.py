@@ -88,6 +88,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         calibration = load_calibration(args.calibration)
     with BoardLink(args.port, baud=args.baud, reconnect_timeout_s=args.reconnect_s) as link:
+        link.prepare_to_drive()  # a latched fault other than a stale watchdog trip stops us here
         world = None
         if sim:
             def applied() -> np.ndarray:

@@ -32,6 +32,7 @@ PID_SCHEMA = {
     "vel_filter": Field(float, default=0.0, min=0.0, max=0.95, doc="EMA factor of the velocity (derivative filter), 0 = none"),
     "damping": Field(float, default=0.05, min=0.0, max=1e6, doc="weight of |I - I_prev|^2, 1/A^2"),
     "reg": Field(float, default=1e-3, min=0.0, max=1e6, doc="weight of |I|^2, 1/A^2"),
+    "iterations": Field(int, default=1, min=1, max=100, doc="linearized allocation solves per control period"),
     "integral_zone_m": Field(float, default=0.005, min=0.0, max=1.0, doc="integrate only while |e| is below this, m"),
     "restart_tol_rel": Field(float, default=0.05, min=0.0, max=10.0, doc="restart the allocation from the candidate starts above this force residual / weight"),
 }

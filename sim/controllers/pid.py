@@ -4,7 +4,7 @@ F_w = m_eff (kp e + ki integral(e) - kd v) - (gravity + buoyancy), e = target - 
 estimated velocity (derivative on the measurement: no kick when the target switches); the
 integrator runs only within `integral_zone_m` of the target and is capped (anti-windup).
 The currents that produce F_w come from one linearized, polarity-constrained least squares
-about the previous period's currents (one Gauss-Newton step of allocation.py, restarted from
+about the previous period's currents (`iterations` Gauss-Newton steps of allocation.py, restarted from
 the candidate starts only when it leaves a large force residual), and duty = I R / V.
 """
 
@@ -58,6 +58,6 @@ class PidController:
         accel = g.kp_1_s2 * err + g.ki_1_s3 * self.integral_m_s - g.kd_1_s * vel
         accel = np.clip(accel, -g["accel_limit_m_s2"], g["accel_limit_m_s2"])
         force = self.mass_kg * accel - self.load_n
-        # One linearization per period: iterations=1 with tolerance 0 always takes exactly one step.
-        currents = self.allocator.solve(pos, force, iterations=1, tol_n=0.0)
+        # `iterations` linearizations per period (1: the classical single linearized solve).
+        currents = self.allocator.solve(pos, force, iterations=g["iterations"], tol_n=0.0)
         return allocation.currents_to_duty(currents, self.scenario)
