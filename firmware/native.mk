@@ -1,5 +1,5 @@
 # Native (PC) builds of the portable core: unit tests, the emulator, the libFuzzer harness, the codec bench.
-#   make -C firmware native        -> $(BUILD)/native/{test-core,pentabot-emulator,fuzz-core,bench-codec}
+#   make -C firmware native        -> $(BUILD)/native/{test-core,pentabot-emulator,fuzz-core,bench-codec,frame-dump}
 #   make -C firmware native-test   -> builds and runs the unit tests
 #   make -C firmware fuzz FUZZ_SECONDS=600   -> a longer libFuzzer run (corpus in $(BUILD)/native/fuzz-corpus)
 # Included by firmware/Makefile (which sets BUILD); every variable here is prefixed NATIVE_.
@@ -23,10 +23,11 @@ NATIVE_TEST     := $(NATIVE_OUT)/test-core
 NATIVE_EMU      := $(NATIVE_OUT)/pentabot-emulator
 NATIVE_FUZZ     := $(NATIVE_OUT)/fuzz-core
 NATIVE_BENCH    := $(NATIVE_OUT)/bench-codec
+NATIVE_DUMP     := $(NATIVE_OUT)/frame-dump
 FUZZ_SECONDS    ?= 600
 
 .PHONY: native native-test fuzz
-native: $(NATIVE_TEST) $(NATIVE_EMU) $(NATIVE_FUZZ) $(NATIVE_BENCH)
+native: $(NATIVE_TEST) $(NATIVE_EMU) $(NATIVE_FUZZ) $(NATIVE_BENCH) $(NATIVE_DUMP)
 
 native-test: $(NATIVE_TEST)
 	$(NATIVE_TEST)
@@ -57,3 +58,8 @@ $(NATIVE_FUZZ): $(NATIVE_DIR)/fuzz/fuzz_core.cpp $(NATIVE_CORE_SRCS) $(NATIVE_CO
 $(NATIVE_BENCH): $(NATIVE_DIR)/tests/bench_codec.cpp $(NATIVE_CORE_SRCS) $(NATIVE_CORE_HDRS)
 	@mkdir -p $(NATIVE_OUT)
 	$(NATIVE_CXX) $(NATIVE_STD) $(NATIVE_WARN) $(NATIVE_DEFS) -O2 -o $@ $(NATIVE_DIR)/tests/bench_codec.cpp $(NATIVE_CORE_SRCS)
+
+$(NATIVE_DUMP): $(NATIVE_DIR)/tests/frame_dump.cpp $(NATIVE_CORE_SRCS) $(NATIVE_CORE_HDRS)
+	@mkdir -p $(NATIVE_OUT)
+	$(NATIVE_CXX) $(NATIVE_STD) $(NATIVE_WARN) $(NATIVE_DEFS) -O1 -g -fsanitize=address,undefined -fno-sanitize-recover=all \
+	  -o $@ $(NATIVE_DIR)/tests/frame_dump.cpp $(NATIVE_DIR)/core/frame.cpp

@@ -222,6 +222,10 @@ class EmulatorProcess:
         t_s, counts, _ = self.applied_counts()
         return t_s, counts.astype(np.float64) / PWM_TOP
 
+    def epoch_monotonic_s(self) -> float:
+        """time.monotonic() at emulator time 0: emulator t_s + this = the host's monotonic clock."""
+        return int(self._request("epoch")) * 1e-9
+
     def stall(self, ms: int) -> None:
         """Hang the emulated main loop for `ms` milliseconds (from its next pass)."""
         if ms < 0:

@@ -59,6 +59,10 @@ class SimavrProcess:
 
     stack_from: paint RAM from this address (avr-nm's `_end`, the end of the static
     data) up; the summary's stack_max_bytes is then the deepest the stack went.
+
+    profile_path: sample the program counter every 16 cycles into this file ('pc count'
+    lines), keeping only main-loop passes of at least profile_min_pass cycles; see
+    `profile_by_function`.
     """
 
     def __init__(
@@ -75,6 +79,8 @@ class SimavrProcess:
         hang_at_ms: float | None = None,
         hang_pc: int | None = None,
         stack_from: int | None = None,
+        profile_path: str | Path | None = None,
+        profile_min_pass: int = 0,
     ) -> None:
         self.elf = Path(elf) if elf else DEFAULT_ELF
         self.harness = Path(harness) if harness else DEFAULT_HARNESS
@@ -89,6 +95,8 @@ class SimavrProcess:
         self.hang_at_ms = hang_at_ms
         self.hang_pc = hang_pc
         self.stack_from = stack_from
+        self.profile_path = Path(profile_path) if profile_path else None
+        self.profile_min_pass = int(profile_min_pass)
         self.port: str | None = None
         self._proc: subprocess.Popen | None = None
         self._log = None
@@ -110,6 +118,8 @@ class SimavrProcess:
             cmd += ["--hang-at-ms", f"{self.hang_at_ms:g}", "--hang-pc", hex(self.hang_pc)]
         if self.stack_from is not None:
             cmd += ["--stack-from", hex(self.stack_from)]
+        if self.profile_path:
+            cmd += ["--profile", str(self.profile_path), "--profile-min-pass", str(self.profile_min_pass)]
         cmd.append(str(self.elf))
         return cmd
 
@@ -202,6 +212,35 @@ def elf_symbol(elf: str | Path, name: str) -> int:
             addr = int(parts[0], 16)
             return addr - 0x800000 if addr >= 0x800000 else addr  # data addresses carry 0x800000
     raise SimavrError(f"symbol {name} not found in {elf}")
+
+
+def profile_by_function(profile_path: str | Path, elf: str | Path) -> list[tuple[str, float]]:
+    """The harness's PC samples summed per function (avr-nm -S), as (name, share), largest first."""
+    import bisect
+
+    try:
+        out = subprocess.run(["avr-nm", "-C", "-n", "-S", str(elf)], capture_output=True, text=True, check=True).stdout
+    except (OSError, subprocess.CalledProcessError) as exc:
+        raise SimavrError(f"avr-nm could not read {elf}: {exc} (install binutils-avr)") from None
+    funcs = []
+    for line in out.splitlines():
+        parts = line.split(None, 3)
+        if len(parts) == 4 and parts[2] in "tTwW":
+            funcs.append((int(parts[0], 16), int(parts[1], 16), parts[3]))
+    funcs.sort()
+    starts = [f[0] for f in funcs]
+    totals: dict[str, int] = {}
+    n = 0
+    for line in Path(profile_path).read_text().splitlines():
+        if not line or line.startswith("#"):
+            continue
+        pc_text, count_text = line.split()
+        pc, count = int(pc_text, 16), int(count_text)
+        i = bisect.bisect_right(starts, pc) - 1
+        name = funcs[i][2] if i >= 0 and pc < funcs[i][0] + max(funcs[i][1], 2) else f"0x{pc:05x}"
+        totals[name] = totals.get(name, 0) + count
+        n += count
+    return sorted(((k, v / n) for k, v in totals.items()), key=lambda kv: -kv[1]) if n else []
 
 
 def read_events(path: str | Path) -> list[Event]:

@@ -223,10 +223,13 @@ def _lm(pos: np.ndarray, cur: np.ndarray, scenario: Scenario, lo: np.ndarray, hi
         rnew = (field.magnetic_force(pos[act], new, scenario) - want) / weight
         cnew = np.einsum("nd,nd->n", rnew, rnew)
         ok = np.isfinite(cnew) & (cnew < cost[act])
+        # stuck at a clearly non-zero minimum (unreachable from here): stop early
+        stuck = ok & (cost[act] - cnew < 1e-3 * cost[act]) & (cnew > (100 * REACH_TOL) ** 2)
         g = act[ok]
         cur[g], res[g], cost[g] = new[ok], rnew[ok], cnew[ok]
         mu[g] *= 0.3
         mu[act[~ok]] *= 10.0
+        mu[act[stuck]] = np.inf
     return cur, np.sqrt(cost)
 
 
@@ -390,7 +393,7 @@ def scan_lsq(points_m: np.ndarray, scenario: Scenario, name: str, polarity: np.n
     """Map by bounded least squares per point, nested over the limits (largest first).
 
     Starts per point: the larger limit's solution (scaled into the box), sampled-direction starts
-    (`sampled_starts`) and two fixed ones; then, on a grid (`shape`, C order), region growing from
+    (`sampled_starts`) and a fixed one; then, on a grid (`shape`, C order), region growing from
     reached neighbours (`_grow`), which finds most points the multi-start misses.
     """
     limits = tuple(sorted(float(x) for x in limits_a))
@@ -403,8 +406,8 @@ def scan_lsq(points_m: np.ndarray, scenario: Scenario, name: str, polarity: np.n
     for li in range(len(limits) - 1, -1, -1):
         lim = limits[li]
         pts = points_m[cand]
-        starts: list[np.ndarray] = sampled_starts(pts, scenario, polarity, lim, n_dirs)
-        starts += [np.broadcast_to(s, (len(cand), c)) for s in default_starts(polarity, lim)[:2]]
+        starts: list[np.ndarray] = sampled_starts(pts, scenario, polarity, lim, n_dirs, k=2)
+        starts += [np.broadcast_to(default_starts(polarity, lim)[0], (len(cand), c))]
         if prev is not None:
             scale = np.minimum(1.0, lim / np.maximum(np.max(np.abs(prev), axis=1), 1e-30))
             starts = [prev * scale[:, None]] + starts
@@ -648,9 +651,10 @@ class AreaAnalysis:
     resolution_m: float
 
     def findings(self) -> list[tuple[str, bool, str]]:
-        """The paper's two findings as (claim, holds, numbers)."""
+        """The paper's two findings as (claim, holds, numbers); for 3D the same checks (the paper
+        states them for its 2D analysis only)."""
         by = {m.polarity_name: m for m in self.maps}
-        out = []
+        out: list[tuple[str, bool, str]] = []
         other = "opposite" if "opposite" in by else "scenario"
         unit, scale = ("cm^2", 1e4) if self.scenario.dim == 2 else ("cm^3", 1e6)
         if "same" in by and other in by:

@@ -6,8 +6,8 @@ with latency and noise (sim/sensor.py, whose velocity estimator the host shares)
 ObservationBuilder -> controller -> duty -> physics. Multi-target scenarios get
 `switches` targets in the inner 80% of the workspace, each held `dwell_s` (sim/targets.py);
 a scenario with target_mode "path" (transport) follows its continuous reference path.
-The ball starts at rest at the first reference point's predecessor (the workspace centre, or
-the path's first waypoint) with the coils at the hold currents.
+The ball starts at rest (at the workspace centre, or at the path's first waypoint) with the
+coils at the hold currents; the first switch is the move from there to the first target.
 `run_bench()` is the API that tests, training's periodic evaluation and the experiments call.
 Top-level imports stay light: the CLI imports this module to build its parser.
 """
@@ -197,7 +197,11 @@ def run_bench(
 ) -> BenchResult:
     """Run `controller` (a Controller, or 'pid' / 'model' / 'X.onnx') on `scenario` (a Scenario or a
     name) and score it. `noise_m` / `latency_frames` override the scenario's camera; a controller
-    given by name is built for the overridden scenario. Same arguments, same trajectory."""
+    given by name is built for the overridden scenario. Same arguments, same trajectory.
+
+    A policy-like controller may expose `remap` (bool: trained with action remapping) and
+    `last_action` ((C,) its output before remapping): the observation's "previous action" is
+    then built as the envs build it (OnnxPolicy has both; classical controllers need neither)."""
     import numpy as np
 
     from pentabot.errors import PentabotError
@@ -207,6 +211,7 @@ def run_bench(
     from pentabot.sim.metrics import evaluate_run
     from pentabot.sim.observation import ObservationBuilder
     from pentabot.sim.physics import BallPhysics
+    from pentabot.sim.remap import remap_weight
     from pentabot.sim.sensor import CameraModel
 
     if switches < 1:
@@ -236,7 +241,12 @@ def run_bench(
     duty_log = np.zeros((n_steps, n_coils))
     cur_log = np.zeros((n_steps, n_coils))
     contact = np.zeros(n_steps, bool)
-    meas_now, vel_now, prev_action = cam.pos_m, cam.estimator.vel, np.zeros((1, n_coils))
+    # As the envs do at reset: the "previous action" is the hold duty (divided by the remap
+    # weight for a policy trained with remapping), so a policy starts from what it was trained on.
+    hold_duty = np.clip(hold / scn.max_current_a, -1.0, 1.0)
+    if getattr(ctl, "remap", False):
+        hold_duty = np.clip(hold_duty / remap_weight(start_pos[None, :], scn), -1.0, 1.0)
+    meas_now, vel_now, prev_action = cam.pos_m, cam.estimator.vel, hold_duty
     t0 = time.perf_counter()
     for k in range(n_steps):
         pos[k] = phys.pos_m[0]

@@ -15,18 +15,21 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--env-steps", type=int, default=40000,
                    help="env-steps per repeat (20 to 500 batched steps)")
     p.add_argument("--dtype", choices=["float32", "float64"], default="float32", help="VecEnv physics dtype")
+    p.add_argument("--action-noise", type=float, default=0.05,
+                   help="std of the noise on the hold action; more noise, shorter episodes, more resets")
     p.add_argument("--seed", type=int, default=0)
 
 
-def _policy_actions(sim, rng, count: int):
-    """Actions near the hold action plus noise: episodes last, like a half-trained policy's."""
+def _policy_actions(sim, rng, count: int, noise: float):
+    """The reset's hold action plus noise: the ball lingers, then falls away (unstable), so
+    episodes end and auto-resets are part of the figure, as early in training."""
     import numpy as np
 
     base = sim.prev_action.copy()
-    return [np.clip(base + rng.normal(0.0, 0.05, base.shape), -1, 1).astype(np.float32) for _ in range(count)]
+    return [np.clip(base + rng.normal(0.0, noise, base.shape), -1, 1).astype(np.float32) for _ in range(count)]
 
 
-def _time_vec(scenario: str, n: int, steps: int, repeats: int, dtype, seed: int
+def _time_vec(scenario: str, n: int, steps: int, repeats: int, dtype, seed: int, noise: float
               ) -> tuple[float, float, dict[str, float], float]:
     import numpy as np
 
@@ -34,7 +37,7 @@ def _time_vec(scenario: str, n: int, steps: int, repeats: int, dtype, seed: int
 
     env = PentabotVecEnv(scenario, n, seed=seed, dtype=dtype)
     env.reset()
-    acts = _policy_actions(env.sim, np.random.default_rng(seed), 8)
+    acts = _policy_actions(env.sim, np.random.default_rng(seed), 8, noise)
     for k in range(3):
         env.step(acts[k % 8])
     calls = min(max(20, steps // n), 500)
@@ -50,14 +53,14 @@ def _time_vec(scenario: str, n: int, steps: int, repeats: int, dtype, seed: int
     return float(np.median(rates)), float(np.median(cpu_rates)), share, dones / (repeats * calls)
 
 
-def _time_single(scenario: str, steps: int, repeats: int, seed: int) -> tuple[float, float]:
+def _time_single(scenario: str, steps: int, repeats: int, seed: int, noise: float) -> tuple[float, float]:
     import numpy as np
 
     from pentabot.sim.envs import PentabotEnv
 
     env = PentabotEnv(scenario)
     env.reset(seed=seed)
-    acts = _policy_actions(env.sim, np.random.default_rng(seed), 8)
+    acts = _policy_actions(env.sim, np.random.default_rng(seed), 8, noise)
     rates, cpu_rates = [], []
     for _ in range(repeats):
         t0, c0 = time.perf_counter(), time.process_time()
@@ -78,20 +81,24 @@ def run(args: argparse.Namespace) -> int:
 
     if args.repeats < 1 or args.env_steps < 1 or any(n < 1 for n in args.n):
         raise UsageError("--repeats, --env-steps and every --n must be >= 1")
+    if not 0.0 <= args.action_noise <= 2.0:
+        raise UsageError(f"--action-noise must be in [0, 2], got {args.action_noise}")
     dtype = np.float32 if args.dtype == "float32" else np.float64
     import os
 
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    print(f"env throughput: median of {args.repeats} repeats, actions = hold action + N(0, 0.05); "
+    print(f"env throughput: median of {args.repeats} repeats, actions = hold action + N(0, {args.action_noise:g}); "
           f"VecEnv physics in {args.dtype}; auto-resets included; {os.cpu_count()} CPUs, load {load:.1f}")
     print("(per CPU-s = env-steps per second of this process's CPU time: the figure to trust on a busy machine)")
     print(f"{'scenario':<10}{'env':<18}{'N':>6}{'env-steps/s':>14}{'per CPU-s':>14}{'vs single':>11}{'resets/step':>13}")
     shares: list[tuple[str, int, dict[str, float]]] = []
     for scen in args.scenario:
-        single, single_cpu = _time_single(scen, max(200, min(args.env_steps // 20, 1000)), args.repeats, args.seed)
+        single_steps = max(200, min(args.env_steps // 20, 1000))
+        single, single_cpu = _time_single(scen, single_steps, args.repeats, args.seed, args.action_noise)
         print(f"{scen:<10}{'gym (1 env)':<18}{1:>6}{single:>14,.0f}{single_cpu:>14,.0f}{1.0:>10.1f}x{'':>13}")
         for n in args.n:
-            rate, cpu_rate, share, resets = _time_vec(scen, n, args.env_steps, args.repeats, dtype, args.seed)
+            rate, cpu_rate, share, resets = _time_vec(scen, n, args.env_steps, args.repeats, dtype, args.seed,
+                                                        args.action_noise)
             print(f"{scen:<10}{'PentabotVecEnv':<18}{n:>6}{rate:>14,.0f}{cpu_rate:>14,.0f}"
                   f"{rate / single:>10.1f}x{resets:>13.2f}")
             shares.append((scen, n, share))

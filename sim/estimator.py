@@ -11,48 +11,58 @@ class VelocityEstimator:
     """v_k = s v_{k-1} + (1 - s) (p_k - p_{k-1}) / (t_k - t_{k-1}), updated on new frames only.
 
     `smoothing` s in [0, 1): 0 is the plain finite difference. Positions in m, times in s.
+    State is stored component-major (D, N) for speed with large N; `vel` and `prev_pos` are
+    (N, D) views.
     """
 
     def __init__(self, n: int, dim: int, smoothing: float = 0.0, dtype: type = np.float64):
         if not 0.0 <= smoothing < 1.0:
             raise ValueError(f"smoothing must be in [0, 1), got {smoothing}")
         self.smoothing = float(smoothing)
-        self.prev_pos = np.zeros((n, dim), dtype=dtype)
+        self._prev = np.zeros((dim, n), dtype=dtype)
+        self._vel = np.zeros((dim, n), dtype=dtype)
+        self._fd = np.zeros((dim, n), dtype=dtype)
         self.prev_t = np.zeros(n)
-        self.vel = np.zeros((n, dim), dtype=dtype)
-        self._fd = np.zeros((n, dim), dtype=dtype)
+
+    @property
+    def vel(self) -> np.ndarray:
+        """The current estimate (N, D), m/s (a view, updated in place)."""
+        return self._vel.T
+
+    @property
+    def prev_pos(self) -> np.ndarray:
+        """The last position used (N, D), m (a view)."""
+        return self._prev.T
 
     def reset(self, idx: np.ndarray | slice | None, pos_m: np.ndarray, t_s: float | np.ndarray = 0.0,
               vel_m_s: np.ndarray | float = 0.0) -> None:
-        """Start tracks `idx` (all if None) at `pos_m` seen at `t_s` with velocity `vel_m_s`."""
+        """Start tracks `idx` (all if None) at `pos_m` (n, D) seen at `t_s` with velocity `vel_m_s`."""
         sel = slice(None) if idx is None else idx
-        self.prev_pos[sel] = pos_m
+        self._prev[:, sel] = np.asarray(pos_m).T
         self.prev_t[sel] = t_s
-        self.vel[sel] = vel_m_s
+        self._vel[:, sel] = np.asarray(vel_m_s).T if np.ndim(vel_m_s) else vel_m_s
 
     def update(self, pos_m: np.ndarray, t_s: np.ndarray | float, new: np.ndarray | None = None) -> np.ndarray:
         """Feed positions (N, D) taken at `t_s`; `new` (N,) marks tracks with a new frame
-        (default all). Returns the velocity estimate (N, D), m/s (a buffer reused per call)."""
+        (default all). Tracks without a new frame, or with a repeated time stamp, keep their
+        estimate. Returns the velocity estimate (N, D), m/s (a view reused per call)."""
         t = np.broadcast_to(np.asarray(t_s, dtype=float), self.prev_t.shape)
         dt = t - self.prev_t
         fresh = dt > 0
         if new is not None:
             fresh &= np.asarray(new, dtype=bool)
-        np.subtract(pos_m, self.prev_pos, out=self._fd)
-        # tracks without a new frame (or with a repeated timestamp) keep their estimate
-        inv_dt = np.divide(1.0, np.where(fresh, dt, 1.0)).astype(self._fd.dtype)
-        for a in range(self._fd.shape[1]):  # 1-D ops: fast for large N
-            self._fd[:, a] *= inv_dt
+        pos_t = np.asarray(pos_m).T  # (D, N); contiguous when pos_m is a view of a (D, N) array
+        np.subtract(pos_t, self._prev, out=self._fd)
+        self._fd *= np.divide(1.0, np.where(fresh, dt, 1.0)).astype(self._fd.dtype)
         if self.smoothing:
             self._fd *= 1.0 - self.smoothing
-            self._fd += self.smoothing * self.vel
+            self._fd += self.smoothing * self._vel
         if fresh.all():
-            self.vel[...] = self._fd
-            self.prev_pos[...] = pos_m
+            self._vel[...] = self._fd
+            self._prev[...] = pos_t
             self.prev_t[...] = t
         else:
-            mask = fresh[:, None]
-            np.copyto(self.vel, self._fd, where=mask)
-            np.copyto(self.prev_pos, pos_m, where=mask, casting="same_kind")
+            np.copyto(self._vel, self._fd, where=fresh)
+            np.copyto(self._prev, pos_t, where=fresh, casting="same_kind")
             np.copyto(self.prev_t, t, where=fresh)
-        return self.vel
+        return self._vel.T

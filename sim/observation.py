@@ -78,7 +78,7 @@ class ObservationBuilder:
         """Start over for `n_envs` envs (all frames empty)."""
         self.n_envs = int(n_envs)
         self._obs = np.zeros((self.n_envs, self.obs_dim), dtype=np.float32)
-        self._t = np.zeros((self.n_envs, N_FRAMES))
+        self._t = np.zeros((N_FRAMES, self.n_envs))  # frame times, frame-major for 1-D ops
         self._fresh = np.ones(self.n_envs, dtype=bool)
         self._any_fresh = True
 
@@ -96,11 +96,11 @@ class ObservationBuilder:
         if idx is None:
             obs, times, n = self._obs, self._t, self.n_envs
         else:
-            obs, times, n = self._obs[idx], self._t[idx], len(idx)
+            obs, times, n = self._obs[idx], self._t[:, idx], len(idx)
         t = np.broadcast_to(np.asarray(t_s, dtype=float), (n,))
         obs[:, fd:N_FRAMES * fd] = obs[:, 0:(N_FRAMES - 1) * fd]
-        times[:, 1:] = times[:, :-1]
-        times[:, 0] = t
+        times[1:] = times[:-1]
+        times[0] = t
         # Column by column: a 1-D strided op per column is several times faster than an
         # (N, D) block op with a short inner axis when N is large.
         pos, vel, act, tgt = np.asarray(pos_m), np.asarray(vel_m_s), np.asarray(prev_action), np.asarray(target_m)
@@ -122,16 +122,19 @@ class ObservationBuilder:
             rows = np.flatnonzero(fresh)
             for f in range(1, N_FRAMES):
                 obs[rows, f * fd:(f + 1) * fd] = obs[rows, 0:fd]
-            times[rows, 1:] = times[rows, 0:1] - self.scenario.control_period_s * np.arange(1, N_FRAMES)
+            for f in range(1, N_FRAMES):
+                times[f, rows] = times[0, rows] - f * self.scenario.control_period_s
             if idx is None:
                 self._fresh[:] = False
             else:
                 self._fresh[idx] = False
             self._any_fresh = bool(self._fresh.any())
-        ages = (times - times[:, 0:1]) * self._inv_period
-        for f in range(N_FRAMES):
-            obs[:, f * fd + 2 * dim] = ages[:, f]
+        obs[:, 2 * dim] = 0.0
+        for f in range(1, N_FRAMES):
+            col = obs[:, f * fd + 2 * dim]
+            np.subtract(times[f], times[0], out=col, casting="same_kind")
+            col *= np.float32(self._inv_period)
         if idx is not None:
             self._obs[idx] = obs
-            self._t[idx] = times
+            self._t[:, idx] = times
         return obs.copy() if (copy and idx is None) else obs

@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -89,7 +90,7 @@ class RemapSettings:
     reference_distance_m: float = 0.0  # d_m = |ball - coil| / this; 0 = each coil's distance to the workspace centre
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # eq=False: array fields; two scenarios are equal only if identical
 class Scenario:
     """One rig: coils, ball, fluid, drive electronics, workspace, timing, camera, episode."""
 
@@ -203,7 +204,7 @@ class Scenario:
         """Number of physics sub-steps per control period."""
         return int(round(self.control_period_s / self.substep_s))
 
-    @property
+    @cached_property
     def remap_reference_m(self) -> np.ndarray:
         """Per-coil normalizing distance of the remap weight (C,)."""
         if self.remap.reference_distance_m > 0:

@@ -55,10 +55,11 @@ def test_build_fails_when_over_budget(avr_build):
     assert "flash over budget" in proc.stdout
 
 
-def test_no_heap_and_no_hardware_serial(avr_build):
+def test_no_heap_no_string_no_delay_and_no_hardware_serial(avr_build):
     syms = symbols(ELF)
-    for banned in ("malloc", "free", "realloc", "_Znwj", "_Znaj", "Serial"):
+    for banned in ("malloc", "free", "realloc", "_Znwj", "_Znaj", "Serial", "delay", "delayMicroseconds"):
         assert banned not in syms, f"{banned} is linked into the firmware"
+    assert not [s for s in syms if s.startswith("_ZN6String")], "Arduino String is linked into the firmware"
     # The firmware's own UART0 receive and data-register-empty interrupts.
     assert "__vector_25" in syms and "__vector_26" in syms
 

@@ -80,6 +80,7 @@ def test_identify_and_set_duties_over_the_pty():
             assert t.applied == (1999, -1000, 0, 500, -1) and t.faults == 0
             t_s, duty = emu.applied_duties()
             assert t_s > 0
+            assert abs(emu.epoch_monotonic_s() + t_s - time.monotonic()) < 0.5  # one clock for sim and host
             np.testing.assert_allclose(duty, [1.0, -1000 / 1999, 0.0, 500 / 1999, -1 / 1999])
             times, hist = emu.duty_history()
             assert hist.shape[1] == 5 and times.shape[0] == hist.shape[0]

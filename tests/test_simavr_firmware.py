@@ -61,7 +61,11 @@ class Host:
                 self.seen.append(msg)
                 if pred(msg):
                     return msg
-        raise AssertionError(f"no {what} from the simavr firmware within {WALL_TIMEOUT_S} s")
+        recent = ", ".join(type(m).__name__ for m in self.seen[-8:]) or "nothing"
+        raise AssertionError(
+            f"no {what} from the simavr firmware within {WALL_TIMEOUT_S} s "
+            f"(received {len(self.seen)} messages, the last: {recent}; decoder {self.dec.counters})"
+        )
 
     def wait_uptime_past(self, uptime_ms: int) -> None:
         """Wait (on the board's own clock) until a telemetry frame reports uptime >= uptime_ms."""
@@ -166,7 +170,7 @@ def test_zero_duty_channels_stay_low(session):
     assert trace["in2_0"].value_at(t1) == "1" and trace["in1_0"].value_at(t1) == "0"
 
 
-def _coils_off_time(trace, t_after: int, t_before: int) -> int:
+def _coils_off_time(trace, t_after: int, t_before: int | None) -> int:
     """When the last direction pin fell in [t_after, t_before) (the cut drops them all at once)."""
     falls = []
     for ch in range(5):
@@ -183,7 +187,8 @@ def test_watchdog_turns_the_coils_off_in_time(session, which, timeout_ms):
     frames = set_duties_frames(session)
     t_frame_s = frames[which][0] / CPU_HZ
     t_frame = trace.to_units(t_frame_s)
-    t_next = trace.to_units(frames[which + 1][0] / CPU_HZ) if which + 1 < len(frames) else trace.end
+    # Up to the next frame, or to the end (None: the VCD ends at its last change, maybe the cut).
+    t_next = trace.to_units(frames[which + 1][0] / CPU_HZ) if which + 1 < len(frames) else None
     t_off = _coils_off_time(trace, t_frame + trace.to_units(0.001), t_next)
     delay_ms = trace.to_s(t_off - t_frame) * 1e3
     assert timeout_ms <= delay_ms <= timeout_ms + 2.0, f"coils went off {delay_ms:.3f} ms after the last frame"
@@ -217,3 +222,30 @@ def test_stack_stays_within_the_ram_budgets_reserve(session):
     """avr.mk budgets static RAM to 6 KiB of 8 so that 2 KiB remain for the stack: check it is enough."""
     deepest = session.summary["stack_max_bytes"]
     assert 0 < deepest < 2048, f"stack went {deepest} bytes deep"
+
+
+# The coil pins per port (firmware/board/pins.h): PWM on PE3-5 and PH3-4, IN1/IN2 on PA0-7, PC6-7.
+COIL_PIN_MASKS = {"E": 0x38, "H": 0x18, "A": 0xFF, "C": 0xC0}
+
+
+def coil_pins_made_outputs(events, after_cycle: int) -> dict[str, int]:
+    """Cycle at which each port's coil pins first became outputs after `after_cycle`."""
+    when = {}
+    for e in events:
+        if e.kind == "ddr" and e.cycle >= after_cycle:
+            port = chr(e.args[0])
+            if port in COIL_PIN_MASKS and port not in when and e.args[1] & COIL_PIN_MASKS[port] == COIL_PIN_MASKS[port]:
+                when[port] = e.cycle
+    return when
+
+
+def test_coils_off_first_thing_at_power_up(session):
+    """Every coil pin is an output driven low within a few cycles of reset, long before the
+    Arduino core or the timers start (the boot code runs in .init3)."""
+    when = coil_pins_made_outputs(session.events, 0)
+    assert set(when) == set(COIL_PIN_MASKS)
+    first_timer_setup = min(e.cycle for e in session.events if e.kind == "tccra")
+    assert max(when.values()) < 100 < first_timer_setup  # 100 cycles = 6.25 us
+    for ch in range(5):
+        for pin in (f"pwm{ch}", f"in1_{ch}", f"in2_{ch}"):
+            assert session.trace[pin].value_at(session.trace.to_units(10e-6)) == "0", pin

@@ -14,6 +14,7 @@ import serial
 from pentabot import protocol as proto
 from pentabot.host.simavr import CPU_HZ, DEFAULT_ELF, SimavrProcess, elf_symbol, read_events
 from pentabot.host.vcd import parse_vcd
+from test_simavr_firmware import COIL_PIN_MASKS, coil_pins_made_outputs
 
 pytestmark = pytest.mark.avr
 
@@ -80,6 +81,9 @@ def test_hung_loop_is_reset_by_the_hardware_watchdog(hung_run):
     assert 55.0 <= delay_ms <= 75.0, f"watchdog reset {delay_ms:.1f} ms after the hang (WDTO_60MS)"
     # One reset, not a reset loop: the boot code stopped the watchdog the reset left running.
     assert len(resets) == 1
+    # ... and the boot code drove the coil pins low again within microseconds.
+    when = coil_pins_made_outputs(events, resets[0].cycle)
+    assert set(when) == set(COIL_PIN_MASKS) and max(when.values()) - resets[0].cycle < 100
 
 
 def test_coils_off_after_the_watchdog_reset(hung_run):

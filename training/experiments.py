@@ -40,16 +40,24 @@ class Row:
     figures: dict[str, float]
 
 
-def _controllers(policy: Path | None, scenario: Any) -> list[tuple[str, Any]]:
-    """(label, controller) for the policy (if given) and both baselines, built for the nominal scenario."""
+def _controllers(policy: Path | None, scenario: Any, baselines: tuple[str, ...] = ("pid", "model"), suffix: str = "") -> list[tuple[str, Any]]:
+    """(label, controller) for the policy (if given) and the baselines, all built for `scenario` (their model of the rig)."""
     from pentabot.sim.controllers.factory import make_controller
 
+    names = {"pid": "PID", "model": "model-based"}
     out: list[tuple[str, Any]] = []
     if policy is not None:
         out.append((f"policy ({policy.name})", make_controller(str(policy), scenario)))
-    out.append(("PID", make_controller("pid", scenario)))
-    out.append(("model-based", make_controller("model", scenario)))
+    for b in baselines:
+        out.append((names[b] + suffix, make_controller(b, scenario)))
     return out
+
+
+def _tag(label: str) -> str:
+    """A file-name-safe tag of a controller label."""
+    if label.startswith("policy"):
+        return "policy"
+    return "".join(c if c.isalnum() else "_" for c in label).strip("_")
 
 
 def _bench(scenario: Any, controller: Any, seed: int, switches: int, dwell_s: float) -> Any:
@@ -98,32 +106,35 @@ def _table(rows: list[Row], dim: int, with_setting: bool = False) -> list[str]:
 
 # ---------------------------------------------------------------- 1. controller comparison
 
-def compare_controllers(policy_2d: Path | None, policy_3d: Path | None, out: Path, seed: int, switches: int) -> tuple[list[str], dict[str, list[Row]]]:
+def compare_controllers(scen_name: str, policy: Path | None, out: Path, seed: int, switches: int) -> tuple[list[str], list[Row]]:
+    """Section 1 for one scenario: the policy and both baselines on the same bench."""
     from pentabot.sim.scenario import load_scenario
 
-    lines: list[str] = ["## 1. Policies against the classical baselines", ""]
-    tables: dict[str, list[Row]] = {}
-    for scen_name, policy, dwell in (("2d", policy_2d, 3.0), ("transport", policy_2d, 3.0), ("3d", policy_3d, 3.0)):
-        scn = load_scenario(scen_name)
-        rows: list[Row] = []
-        for label, ctl in _controllers(policy, scn):
-            res = _bench(scn, ctl, seed, switches, dwell)
-            rows.append(Row(scen_name, label, "nominal", _figures(res)))
-            if not isinstance(res, Exception):
-                tag = "policy" if label.startswith("policy") else label.replace(" ", "_").replace("-", "_")
-                fig = out / f"{scen_name}_{tag}.png"
-                res.plot(fig)
-            else:
-                rows[-1].controller += f" (error: {res})"
-        tables[scen_name] = rows
-        what = {"2d": "2D multi-target", "transport": "2D transport, 1 g payload never seen in training", "3d": "3D multi-target"}[scen_name]
-        mode = "continuous reference path (2 laps)" if scen_name == "transport" else f"{switches} switches x {dwell:g} s"
-        lines += [f"### {what}", "", f"`pentabot bench control --scenario {scen_name} --controller <...> --seed {seed}"
-                  + (f" --switches {switches}`" if scen_name != "transport" else "`") + f"; {mode}.", ""]
-        lines += _table(rows, scn.dim)
-        lines += [""] + [f"![{scen_name} {r.controller}]({scen_name}_{'policy' if r.controller.startswith('policy') else r.controller.replace(' ', '_').replace('-', '_')}.png)"
-                         for r in rows[:1] if "error" not in r.figures] + [""]
-    return lines, tables
+    scn = load_scenario(scen_name)
+    dwell = 3.0
+    ctls = _controllers(policy, scn)
+    if scen_name == "transport":
+        # The policy never saw the payload; give the baselines the same handicap (their nominal 2D model) beside
+        # the versions that know it.
+        ctls = [(lab + (" (knows the payload)" if not lab.startswith("policy") else ""), c) for lab, c in ctls]
+        ctls += _controllers(None, load_scenario("2d"), suffix=" (nominal 2D model)")
+    rows: list[Row] = []
+    figs: list[str] = []
+    for label, ctl in ctls:
+        res = _bench(scn, ctl, seed, switches, dwell)
+        rows.append(Row(scen_name, label, "nominal", _figures(res)))
+        if isinstance(res, Exception):
+            rows[-1].controller += f" (error: {res})"
+            continue
+        fig = f"{scen_name}_{_tag(label)}.png"
+        res.plot(out / fig)
+        figs.append(f"![{scen_name} {label}]({fig})")
+    what = {"2d": "2D multi-target", "transport": "2D transport, 1 g payload never seen in training", "3d": "3D multi-target"}[scen_name]
+    mode = "continuous reference path (2 laps)" if scen_name == "transport" else f"{switches} switches x {dwell:g} s"
+    lines = [f"### {what}", "", f"`pentabot bench control --scenario {scen_name} --controller <pid|model|policy.onnx> --seed {seed}"
+             + (f" --switches {switches}`" if scen_name != "transport" else "`") + f"; {mode}.", ""]
+    lines += _table(rows, scn.dim) + [""] + figs[:2] + [""]
+    return lines, rows
 
 
 def findings(tables: dict[str, list[Row]]) -> list[str]:
@@ -140,7 +151,7 @@ def findings(tables: dict[str, list[Row]]) -> list[str]:
             f"0.05 / 0.0608: {'meets' if ok else 'does not meet'} the paper's accuracy; mean speed {_fmt(sp, '.1f')} mm/s "
             f"against 62 mm/s ({'at or above' if math.isfinite(sp) and sp >= 62 else 'below'})."
         )
-        best_base = min((r for r in two if not r.controller.startswith("policy") and "error" not in r.figures),
+        best_base = min((r for r in two if not r.controller.startswith("policy") and "error" not in r.figures and "error" not in r.controller),
                         key=lambda r: r.figures["rel_error_x"] + r.figures["rel_error_y"], default=None)
         if best_base is not None:
             b = best_base.figures
@@ -255,13 +266,13 @@ def perturbations(scn: Any) -> list[tuple[str, dict[str, Any]]]:
     ]
 
 
-def robustness(scen_name: str, policy: Path | None, out: Path, seed: int, switches: int) -> list[str]:
+def robustness(scen_name: str, policy: Path | None, out: Path, seed: int, switches: int, baselines: tuple[str, ...] = ("model",)) -> list[str]:
     from tqdm import tqdm
 
     from pentabot.sim.scenario import load_scenario
 
     nominal = load_scenario(scen_name)
-    ctls = _controllers(policy, nominal)  # built once, for the nominal rig: the plant changes, the controller does not
+    ctls = _controllers(policy, nominal, baselines)  # built once, for the nominal rig: the plant changes, the controller does not
     rows: list[Row] = []
     points = perturbations(nominal)
     for label, over in tqdm(points, desc=f"robustness {scen_name}", leave=False):
@@ -306,6 +317,9 @@ def robustness(scen_name: str, policy: Path | None, out: Path, seed: int, switch
 
 # ---------------------------------------------------------------- all
 
+SECTIONS = ("compare-2d", "compare-transport", "compare-3d", "training", "robustness-2d", "robustness-3d")
+
+
 def run_experiments(
     policy_2d: str | Path | None,
     policy_3d: str | Path | None,
@@ -313,10 +327,16 @@ def run_experiments(
     out_dir: str | Path,
     seed: int = 0,
     switches: int = 20,
-    robust_switches: int = 8,
-    skip_robustness: bool = False,
+    robust_switches: int = 6,
+    sections: tuple[str, ...] = SECTIONS,
 ) -> Path:
-    """Run everything and write out_dir/report.md; returns its path."""
+    """Run the chosen sections, keep each in out_dir/sections/, and (re)write out_dir/report.md from all sections there.
+
+    Sections run separately can so be combined into one report (e.g. 2D first, 3D when its policy exists).
+    """
+    bad = [x for x in sections if x not in SECTIONS]
+    if bad:
+        raise UsageError(f"unknown section(s) {', '.join(bad)}; choose from {', '.join(SECTIONS)}")
     p2 = Path(policy_2d) if policy_2d else None
     p3 = Path(policy_3d) if policy_3d else None
     for p in (p2, p3):
@@ -327,24 +347,62 @@ def run_experiments(
         if not (r / "meta.json").is_file():
             raise UsageError(f"{r} is not a run folder (no meta.json)")
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
+    sec_dir = out / "sections"
+    sec_dir.mkdir(parents=True, exist_ok=True)
+    for name in sections:
+        t0 = time.perf_counter()
+        rows: list[Row] = []
+        if name.startswith("compare-"):
+            scen = name.split("-", 1)[1]
+            lines, rows = compare_controllers(scen, p3 if scen == "3d" else p2, out, seed, switches)
+        elif name == "training":
+            lines = compare_runs(run_paths, out)
+        else:
+            scen = name.split("-", 1)[1]
+            lines = robustness(scen, p3 if scen == "3d" else p2, out, seed, robust_switches)
+        lines.append(f"_Section computed in {time.perf_counter() - t0:.0f} s on {time.strftime('%Y-%m-%d %H:%M')}; "
+                     f"policies: 2D `{p2}`, 3D `{p3}`, seed {seed}._")
+        (sec_dir / f"{name}.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
+        (sec_dir / f"{name}.json").write_text(json.dumps([r.__dict__ for r in rows], indent=1, default=float), encoding="utf-8")
+    return assemble_report(out)
+
+
+def assemble_report(out: Path) -> Path:
+    """report.md from the sections present in out/sections (in the fixed order), with findings first."""
+    sec_dir = out / "sections"
+    tables: dict[str, list[Row]] = {}
+    for name in SECTIONS:
+        j = sec_dir / f"{name}.json"
+        if name.startswith("compare-") and j.is_file():
+            tables[name.split("-", 1)[1]] = [Row(**r) for r in json.loads(j.read_text())]
     lines = [
         "# Maglev-Pentabot experiments report",
         "",
-        f"Generated {time.strftime('%Y-%m-%d %H:%M')} by `pentabot experiments`; policies: 2D `{p2}`, 3D `{p3}`; seed {seed}.",
-        "All runs are in the simulator (point-dipole field, mineral oil, camera model with noise and one frame of latency).",
+        f"Assembled {time.strftime('%Y-%m-%d %H:%M')} by `pentabot experiments`. All runs are in the simulator "
+        "(point-dipole field, mineral oil, camera model with noise and one frame of latency); each table names the "
+        "`pentabot bench control` command that reproduces a row.",
         "",
     ]
-    comp, tables = compare_controllers(p2, p3, out, seed, switches)
-    body = comp + compare_runs(run_paths, out)
-    if not skip_robustness:
-        body += ["## 3. Robustness", ""]
-        body += robustness("2d", p2, out, seed, robust_switches)
-        if p3 is not None:
-            body += robustness("3d", p3, out, seed, robust_switches)
-    lines += findings(tables) + body
-    lines += [f"_Report computed in {time.perf_counter() - t0:.0f} s._", ""]
+    lines += findings(tables)
+    heads = {"compare-2d": "## 1. Policies against the classical baselines", "training": "## 2. Training comparisons",
+             "robustness-2d": "## 3. Robustness"}
+    done_heads: set[str] = set()
+    for name in SECTIONS:
+        md = sec_dir / f"{name}.md"
+        if not md.is_file():
+            continue
+        head = heads.get(name) or ("## 1. Policies against the classical baselines" if name.startswith("compare") else
+                                   "## 3. Robustness" if name.startswith("robustness") else "")
+        if head and head not in done_heads:
+            lines += [head, ""]
+            done_heads.add(head)
+        text = md.read_text(encoding="utf-8")
+        if text.startswith("## "):  # the section's own heading duplicates the group heading
+            text = text.split("\n", 2)[2] if text.count("\n") >= 2 else ""
+        lines += [text, ""]
+    missing = [n for n in SECTIONS if not (sec_dir / f"{n}.md").is_file()]
+    if missing:
+        lines += ["## Not run", "", "Sections not in this report: " + ", ".join(missing) + ".", ""]
     report = out / "report.md"
     report.write_text("\n".join(lines), encoding="utf-8")
     return report

@@ -50,6 +50,14 @@ COMMON_SCHEMA: dict[str, Any] = {
     "net_arch": Field(list, default=[64, 64], check=_positive_int_list, doc="hidden layer widths of actor and critic"),
     "activation": Field(str, default="tanh", choices=("tanh", "relu", "elu"), doc="hidden-layer activation"),
     "checkpoint_every_steps": Field(int, default=500_000, min=1, doc="env steps between checkpoints"),
+    "randomize": {
+        # Domain randomization (pentabot.sim.physics.BallPhysics.randomize): per-env relative std, 0 = off.
+        "mass": Field(float, default=0.0, min=0.0, max=1.0, doc="relative std of the ball (+payload) mass"),
+        "k": Field(float, default=0.0, min=0.0, max=1.0, doc="relative std of the field constant k"),
+        "coil_r": Field(float, default=0.0, min=0.0, max=1.0, doc="relative std of the coil resistance"),
+        "coil_l": Field(float, default=0.0, min=0.0, max=1.0, doc="relative std of the coil inductance"),
+        "drag": Field(float, default=0.0, min=0.0, max=1.0, doc="relative std of the drag"),
+    },
     "eval": {
         "every_steps": Field(int, default=250_000, min=1, doc="env steps between bench evaluations"),
         "n_targets": Field(int, default=4, min=1, max=100, doc="targets in the evaluation's target sequence"),
@@ -84,7 +92,7 @@ ALGO_SCHEMAS: dict[str, dict[str, Any]] = {
         "train_freq": Field(int, default=1, min=1, doc="VecEnv steps between updates"),
         "gradient_steps": Field(int, default=4, min=-1, doc="gradient steps per update (-1: as many as env steps)"),
         "ent_coef": Field((str, float), default="auto", check=_ent_coef, doc="entropy coefficient or 'auto'"),
-        "log_std_init": Field(float, default=-3.0, doc="initial log standard deviation of the actor"),
+        "log_std_init": Field(float, default=-3.0, doc="initial log standard deviation (SB3 uses it only with gSDE)"),
     },
 }
 

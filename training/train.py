@@ -139,7 +139,10 @@ def _make_env(p: _Prepared) -> Any:
     from pentabot.training.curriculum import PAPER_PHASES
 
     sigma_p, sigma_v = PAPER_PHASES[0]
-    env: Any = PentabotVecEnv(p.scenario, int(p.cfg["n_envs"]), seed=p.seed, remap=p.remap, sigma_p=sigma_p, sigma_v=sigma_v)
+    randomize = {k: float(v) for k, v in p.cfg["randomize"].items() if v > 0} or None
+    env: Any = PentabotVecEnv(
+        p.scenario, int(p.cfg["n_envs"]), seed=p.seed, remap=p.remap, sigma_p=sigma_p, sigma_v=sigma_v, randomize=randomize
+    )
     env = VecMonitor(env)
     if p.cfg["normalize_obs"]:
         env = VecNormalize(env, norm_obs=True, norm_reward=False, clip_obs=10.0)

@@ -20,7 +20,9 @@ namespace {
 // communication timeout.
 constexpr uint8_t kHardwareWatchdog = WDTO_60MS;
 
-// Bytes handed to the core per pass, so one burst cannot stretch a pass.
+// Bytes handed to the core per pass, and at most one frame (its 0x00 delimiter ends the
+// pass's feeding): a burst of queued frames is spread over passes, so no pass does the work
+// (dispatch + reply encoding) of more than one frame.
 constexpr uint8_t kMaxBytesPerPass = 64;
 
 class AvrHal final : public pentabot::Hal {
@@ -67,6 +69,7 @@ void loop() {
   uint8_t b;
   for (uint8_t n = 0; n < kMaxBytesPerPass && pentabot::board::serial_read(&b); ++n) {
     g_core.feed_byte(b);
+    if (b == 0) break;  // a frame ended: leave the rest for the next pass
   }
   g_core.poll();
 

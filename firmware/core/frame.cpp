@@ -4,10 +4,16 @@
 namespace pentabot {
 
 uint16_t crc16(const uint8_t* data, uint8_t len, uint16_t crc) {
-  // Bitwise rather than a 512-byte table: the AVR has 8 KiB of RAM and frames are short.
+  // Byte-wise shift/xor form of poly 0x1021 (no table: the AVR has 8 KiB of RAM; ~8x faster
+  // than bit by bit). test_core checks it against the named algorithm's check value.
+  static_assert(proto::kCrcPoly == 0x1021, "the shift/xor form below is specific to poly 0x1021");
   for (uint8_t i = 0; i < len; ++i) {
-    crc ^= (uint16_t)data[i] << 8;
-    for (uint8_t k = 0; k < 8; ++k) crc = (crc & 0x8000) ? (uint16_t)((crc << 1) ^ proto::kCrcPoly) : (uint16_t)(crc << 1);
+    uint16_t x = (uint16_t)((crc >> 8) | (crc << 8));
+    x ^= data[i];
+    x ^= (uint8_t)(x & 0xFF) >> 4;
+    x ^= (uint16_t)(x << 12);
+    x ^= (uint16_t)((x & 0xFF) << 5);
+    crc = x;
   }
   return crc;
 }

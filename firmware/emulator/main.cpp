@@ -6,6 +6,7 @@
 //                     [--hw-watchdog-ms N] [--link PATH] [--report-spec MAJOR.MINOR:HEXHASH]
 // First line of stdout: the pty device path to open like a board (e.g. /dev/pts/7).
 // Control socket protocol (one line per request): "duties" -> "t_us d0 d1 d2 d3 d4 faults",
+// "epoch" -> CLOCK_MONOTONIC ns at emulator time 0,
 // "stall MS" -> "ok" (the next loop pass sleeps MS ms), "quit" -> "ok" and exit.
 #include <errno.h>
 #include <fcntl.h>
@@ -329,6 +330,8 @@ int main(int argc, char** argv) {
           if (line == "duties") {
             snprintf(out, sizeof out, "%llu %d %d %d %d %d %u\n", (unsigned long long)hal.elapsed_us(), core.applied(0),
                      core.applied(1), core.applied(2), core.applied(3), core.applied(4), (unsigned)core.faults());
+          } else if (line == "epoch") {  // CLOCK_MONOTONIC ns at emulator time 0 (same clock as the host's)
+            snprintf(out, sizeof out, "%llu\n", (unsigned long long)hal.t0_ns);
           } else if (line.rfind("stall ", 0) == 0) {
             pending_stall_ms = atol(line.c_str() + 6);
             snprintf(out, sizeof out, "ok\n");

@@ -1,5 +1,9 @@
 /* Runs the real AVR firmware image in simavr: UART0 on a pseudo-terminal, pins to VCD, events
- * (UART bytes, PWM register writes) with cycle stamps to a log, loop-time statistics.
+ * (UART bytes, PWM and DDR register writes) with cycle stamps to a log, loop-time statistics.
+ *
+ * Events log lines: 'cycle rx BYTE' (receive complete), 'cycle tx BYTE', 'cycle ocr CH VALUE',
+ * 'cycle tccra TIMER VALUE' and 'cycle ddr PORT(ascii) VALUE' (new values), 'cycle reset
+ * MCUSR', 'cycle hang PC'.
  *
  *   harness [--vcd PATH] [--events PATH] [--summary PATH] [--duration-ms N]
  *           [--no-realtime] [--mcu NAME] [--freq HZ]
@@ -57,6 +61,11 @@
 #define ADDR_OCR4AL 0xA8
 #define ADDR_OCR4BL 0xAA
 #define VECTOR_USART0_RX 25
+/* Data direction registers of the ports that carry the coil outputs (pins.h). */
+#define ADDR_DDRA 0x21
+#define ADDR_DDRC 0x27
+#define ADDR_DDRE 0x2D
+#define ADDR_DDRH 0x101
 
 typedef struct pin_t {
   char port;
@@ -164,6 +173,17 @@ static void on_tccra_write(struct avr_irq_t *irq, uint32_t value, void *param) {
   if ((int)(value & 0xFF) == last[timer]) return;
   last[timer] = (int)(value & 0xFF);
   if (g_events) fprintf(g_events, "%" PRIu64 " tccra %d %u\n", g_avr->cycle, timer, value & 0xFF);
+}
+
+static void on_ddr_write(struct avr_irq_t *irq, uint32_t value, void *param) {
+  (void)irq;
+  /* Like TCCRnA, reads raise this too: log changes only. */
+  static int last[4] = {-1, -1, -1, -1};
+  static const char kPort[4] = {'A', 'C', 'E', 'H'};
+  const int i = (int)(intptr_t)param;
+  if ((int)(value & 0xFF) == last[i]) return;
+  last[i] = (int)(value & 0xFF);
+  if (g_events) fprintf(g_events, "%" PRIu64 " ddr %d %u\n", g_avr->cycle, kPort[i], value & 0xFF);
 }
 
 static void on_loop_pin(struct avr_irq_t *irq, uint32_t value, void *param) {
@@ -337,6 +357,11 @@ int main(int argc, char **argv) {
   avr_irq_register_notify(avr_iomem_getirq(g_avr, ADDR_TCCR3A, NULL, AVR_IOMEM_IRQ_ALL), on_tccra_write, (void *)3);
   avr_irq_register_notify(avr_iomem_getirq(g_avr, ADDR_TCCR4A, NULL, AVR_IOMEM_IRQ_ALL), on_tccra_write, (void *)4);
   avr_irq_register_notify(avr_io_getirq(g_avr, AVR_IOCTL_IOPORT_GETIRQ('B'), 7), on_loop_pin, NULL);
+  static const uint16_t kDdrAddr[4] = {ADDR_DDRA, ADDR_DDRC, ADDR_DDRE, ADDR_DDRH};
+  for (int i = 0; i < 4; ++i) {
+    avr_irq_register_notify(avr_iomem_getirq(g_avr, kDdrAddr[i], NULL, AVR_IOMEM_IRQ_ALL), on_ddr_write,
+                            (void *)(intptr_t)i);
+  }
 
   static avr_vcd_t vcd;
   if (vcd_path) {

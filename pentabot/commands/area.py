@@ -54,7 +54,10 @@ def report(an) -> list[str]:
                 lines.append(f"  slice {plane} {mp.polarity_name:<10} (cm^2) "
                              + " ".join(f"{mp.size(i) * 1e4:>9.4g}" for i in range(len(mp.limits_a))))
     for claim, ok, nums in an.findings():
-        lines.append(f"  {'PASS' if ok else 'FAIL'}: {claim}: {nums}")
+        if sc.dim == 2:
+            lines.append(f"  {'PASS' if ok else 'FAIL'}: paper finding: {claim}: {nums}")
+        else:  # the paper states its findings for the 2D analysis
+            lines.append(f"  3D check ({'holds' if ok else 'does not hold'}): {claim}: {nums}")
     lim = an.maps[0].limits_a[-1]
     for name, e in an.earnshaw.items():
         if e.n == 0:

@@ -12,6 +12,7 @@ BENCHES: dict[str, tuple[str, str]] = {
     "control": ("pentabot.sim.bench_control", "control accuracy on a seeded target sequence (paper's metrics)"),
     "env": ("pentabot.sim.bench_env", "simulator throughput: env-steps/s, single and batched"),
     "codec": ("pentabot.protocol.bench_codec", "protocol encode/decode time per frame, Python and C++"),
+    "avr": ("pentabot.host.bench_avr", "flash/RAM of the AVR build; loop time and frame-to-PWM latency in simavr cycles"),
     "link": ("pentabot.host.bench_link", "round trip set-duties -> telemetry through the emulator"),
     "vision": ("pentabot.host.vision_bench", "detector accuracy (mm RMS vs simulator truth) and time per frame"),
     "latency": ("pentabot.host.bench_latency", "per-cycle latency budget of the host control loop"),

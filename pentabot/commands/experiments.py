@@ -11,22 +11,30 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--runs", nargs="*", default=[], metavar="RUN", help="training run folders to compare (PPO vs SAC, remap on/off)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the target sequences and camera noise (default 0)")
     parser.add_argument("--switches", type=int, default=20, help="target switches per comparison run (default 20)")
-    parser.add_argument("--robust-switches", type=int, default=8, help="target switches per robustness run (default 8)")
-    parser.add_argument("--no-robustness", action="store_true", help="skip the robustness sweep")
+    parser.add_argument("--robust-switches", type=int, default=6, help="target switches per robustness run (default 6)")
+    parser.add_argument(
+        "--sections",
+        default="all",
+        help="comma-separated: compare-2d, compare-transport, compare-3d, training, robustness-2d, robustness-3d "
+        "(default all); sections already in OUT/sections are kept in the report",
+    )
     parser.add_argument("--out", default="out/experiments", help="report folder (default out/experiments)")
 
 
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from pentabot.training.experiments import run_experiments
+    from pentabot.training.experiments import SECTIONS, run_experiments
 
     p2 = args.policy_2d if args.policy_2d and Path(args.policy_2d).is_file() else None
     p3 = args.policy_3d if args.policy_3d and Path(args.policy_3d).is_file() else None
     for name, given, found in (("2D", args.policy_2d, p2), ("3D", args.policy_3d, p3)):
         if given and not found:
             print(f"note: no {name} policy at {given}; the report compares the baselines only")
+    sections = SECTIONS if args.sections == "all" else tuple(x.strip() for x in args.sections.split(",") if x.strip())
+    if p3 is None:
+        sections = tuple(x for x in sections if not x.endswith("-3d") or x == "compare-3d")
     report = run_experiments(p2, p3, args.runs, args.out, seed=args.seed, switches=args.switches,
-                             robust_switches=args.robust_switches, skip_robustness=args.no_robustness)
+                             robust_switches=args.robust_switches, sections=sections)
     print(f"wrote {report}")
     return 0

@@ -47,7 +47,7 @@ MODEL_SCHEMA = {
     "damping": Field(float, default=0.01, min=0.0, max=1e6, doc="Gauss-Newton damping, 1/A^2"),
     "reg": Field(float, default=1e-4, min=0.0, max=1e6, doc="weight of |I|^2, 1/A^2"),
     "iterations": Field(int, default=6, min=1, max=100, doc="Gauss-Newton iterations per control period"),
-    "tol_rel": Field(float, default=1e-3, min=0.0, max=1.0, doc="stop when |F(I) - F_w| < tol_rel * weight"),
+    "tol_rel": Field(float, default=0.01, min=0.0, max=1.0, doc="stop when |F(I) - F_w| < tol_rel * weight"),
     "restart_tol_rel": Field(float, default=0.05, min=0.0, max=10.0, doc="restart the allocation from the candidate starts above this force residual / weight"),
 }
 

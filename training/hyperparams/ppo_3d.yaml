@@ -1,7 +1,7 @@
 # PPO on the 3D Pentabot: the paper reports it does not converge; kept for the PPO-vs-SAC experiment.
 algo: ppo
 scenario: 3d
-n_envs: 128
+n_envs: 256
 torch_threads: 1
 normalize_obs: false
 net_arch: [64, 64]
@@ -15,10 +15,10 @@ eval:
   success_weight: 0.05
 ppo:
   learning_rate: 3.0e-4
-  n_steps: 64
+  n_steps: 32
   batch_size: 2048
   n_epochs: 5
-  gamma: 0.98
+  gamma: 0.99
   gae_lambda: 0.95
   clip_range: 0.2
   ent_coef: 0.0

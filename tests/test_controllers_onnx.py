@@ -1,0 +1,127 @@
+"""OnnxPolicy: runs an exported policy on the observation, applies the remapping its metadata
+asks for, and refuses a policy of another rig, observation layout, coil count or period.
+The policies are tiny graphs built here with the onnx helper API (obs -> tanh(obs W))."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import onnx
+import pytest
+from onnx import TensorProto, helper, numpy_helper
+
+from pentabot.errors import PentabotError
+from pentabot.sim.bench_control import run_bench
+from pentabot.sim.controller import ControlInput
+from pentabot.sim.controllers.factory import make_controller
+from pentabot.sim.controllers.onnx_policy import OnnxPolicy
+from pentabot.sim.observation import OBS_LAYOUT_VERSION, ObservationBuilder
+from pentabot.sim.remap import remap_weight
+from pentabot.sim.scenario import load_scenario
+
+
+def make_policy(path: Path, scn, weight: np.ndarray | None = None, **meta: str) -> np.ndarray:
+    """Write obs -> tanh(obs @ W) with pentabot metadata (overridable by keyword); return W."""
+    obs_dim = ObservationBuilder(scn).obs_dim
+    w = weight if weight is not None else np.random.default_rng(0).normal(0, 0.3, (obs_dim, scn.n_coils))
+    w = w.astype(np.float32)
+    graph = helper.make_graph(
+        [helper.make_node("MatMul", ["obs", "W"], ["z"]), helper.make_node("Tanh", ["z"], ["action"])],
+        "tiny_policy",
+        [helper.make_tensor_value_info("obs", TensorProto.FLOAT, ["batch", w.shape[0]])],
+        [helper.make_tensor_value_info("action", TensorProto.FLOAT, ["batch", w.shape[1]])],
+        [numpy_helper.from_array(w, "W")],
+    )
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
+    model.ir_version = 8
+    props = {
+        "pentabot.scenario": scn.name,
+        "pentabot.obs_layout_version": str(OBS_LAYOUT_VERSION),
+        "pentabot.control_period_s": str(scn.control_period_s),
+        "pentabot.remap": "0",
+        "pentabot.n_coils": str(scn.n_coils),
+    }
+    props.update({f"pentabot.{k}": v for k, v in meta.items()})
+    props = {k: v for k, v in props.items() if v is not None}
+    helper.set_model_props(model, props)
+    onnx.save(model, str(path))
+    return w
+
+
+def _input(scenario, rng):
+    pos = scenario.workspace_center_m + rng.uniform(-0.5, 0.5, scenario.dim) * scenario.workspace_half_m
+    obs = rng.normal(size=ObservationBuilder(scenario).obs_dim).astype(np.float32)
+    return ControlInput(pos, np.zeros(scenario.dim), scenario.workspace_center_m.copy(), 0.0, obs)
+
+
+@pytest.mark.parametrize("remap", ["0", "1"])
+def test_policy_output_is_the_graph_output_remapped_if_trained_so(tmp_path, remap):
+    s = load_scenario("2d")
+    w = make_policy(tmp_path / "p.onnx", s, remap=remap)
+    pol = make_controller(str(tmp_path / "p.onnx"), s)
+    assert isinstance(pol, OnnxPolicy) and pol.remap == (remap == "1")
+    inp = _input(s, np.random.default_rng(1))
+    raw = np.tanh(inp.obs.astype(np.float64) @ w)
+    want = raw * remap_weight(inp.pos_m[None], s)[0] if remap == "1" else raw
+    np.testing.assert_allclose(pol.act(inp), want, atol=1e-5)
+    # The observation's previous action is the policy's own output, before remapping.
+    np.testing.assert_allclose(pol.last_action, raw, atol=1e-5)
+
+
+def test_policy_of_another_rig_is_refused_naming_both(tmp_path):
+    make_policy(tmp_path / "p3.onnx", load_scenario("3d"))
+    with pytest.raises(PentabotError, match=r"'3d'.*'2d'"):
+        OnnxPolicy(tmp_path / "p3.onnx", load_scenario("2d"))
+    # The label decides, not the graph's shape: a 2D-shaped graph labelled '3d' is refused too.
+    s2 = load_scenario("2d")
+    make_policy(tmp_path / "p2.onnx", s2, scenario="3d")
+    with pytest.raises(PentabotError, match=r"'3d'.*'2d'"):
+        OnnxPolicy(tmp_path / "p2.onnx", s2)
+
+
+def test_a_2d_policy_runs_the_transport_rig(tmp_path):
+    # The payload changes the load, not the rig: the paper's transport used the 2D policy.
+    make_policy(tmp_path / "p.onnx", load_scenario("2d"))
+    pol = OnnxPolicy(tmp_path / "p.onnx", load_scenario("transport"))
+    assert pol.trained_scenario == "2d"
+
+
+def test_other_obs_layout_version_is_refused_naming_both(tmp_path):
+    s = load_scenario("2d")
+    make_policy(tmp_path / "p.onnx", s, obs_layout_version=str(OBS_LAYOUT_VERSION + 1))
+    with pytest.raises(PentabotError, match=rf"version {OBS_LAYOUT_VERSION + 1}.*version {OBS_LAYOUT_VERSION}"):
+        OnnxPolicy(tmp_path / "p.onnx", s)
+
+
+@pytest.mark.parametrize(
+    "meta, message",
+    [
+        ({"n_coils": "5"}, "drives 5 coils"),
+        ({"control_period_s": "0.02"}, "control period of 0.02"),
+        ({"remap": "yes"}, "pentabot.remap"),
+        ({"scenario": None}, "lacks metadata pentabot.scenario"),
+    ],
+)
+def test_inconsistent_metadata_is_refused(tmp_path, meta, message):
+    s = load_scenario("2d")
+    make_policy(tmp_path / "p.onnx", s, **meta)
+    with pytest.raises(PentabotError, match=message):
+        OnnxPolicy(tmp_path / "p.onnx", s)
+
+
+def test_not_an_onnx_file_is_a_clear_error(tmp_path):
+    bad = tmp_path / "junk.onnx"
+    bad.write_bytes(b"not a model")
+    with pytest.raises(PentabotError, match="not a readable ONNX model"):
+        OnnxPolicy(bad, load_scenario("2d"))
+
+
+def test_policy_runs_on_the_bench(tmp_path):
+    s = load_scenario("2d")
+    make_policy(tmp_path / "p.onnx", s, weight=np.zeros((ObservationBuilder(s).obs_dim, s.n_coils)))
+    res = run_bench(s, str(tmp_path / "p.onnx"), switches=1, dwell_s=0.3)
+    # An all-zero policy leaves the coils off: the ball drops, the bench still completes.
+    assert res.controller == "onnx:p.onnx"
+    assert np.all(res.duty == 0.0)
+    assert res.pos_m[-1, -1] < res.pos_m[0, -1]
