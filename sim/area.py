@@ -215,10 +215,11 @@ def _lm(pos: np.ndarray, cur: np.ndarray, scenario: Scenario, lo: np.ndarray, hi
             break
         ia, r = cur[act], res[act]
         jac = field.force_current_jacobian(pos[act], ia, scenario) / weight
-        step = _lm_step(jac, r, mu[act])
-        blocked = ((ia <= lo + eps) & (step < 0)) | ((ia >= hi - eps) & (step > 0))
-        if blocked.any():  # freeze currents the step would push through their bound
-            step = _lm_step(jac * ~blocked[:, None, :], r, mu[act])
+        # freeze currents at a bound that the descent direction -J^T r pushes outward (the
+        # bound-constrained optimality test), then take the step in the others
+        desc = -np.einsum("ndc,nd->nc", jac, r)
+        blocked = ((ia <= lo + eps) & (desc < 0)) | ((ia >= hi - eps) & (desc > 0))
+        step = _lm_step(jac * ~blocked[:, None, :], r, mu[act])
         new = np.clip(ia + step, lo, hi)
         rnew = (field.magnetic_force(pos[act], new, scenario) - want) / weight
         cnew = np.einsum("nd,nd->n", rnew, rnew)

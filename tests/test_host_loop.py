@@ -168,3 +168,13 @@ def test_closed_loop_3d_front_and_mirror_views():
     assert res.loop.reason is StopReason.DONE, res.loop.message
     assert np.all(res.bench.metrics.rel_error < 0.05), res.bench.metrics.rel_error
     assert res.bench.metrics.success_rate == 1.0
+
+
+@pytest.mark.avr
+def test_closed_loop_through_the_real_avr_firmware_in_simavr(scenario_2d, build_target):
+    build_target("avr")
+    build_target("simavr")
+    res = run_demo(scenario_2d, "model", firmware="simavr", switches=1, dwell_s=1.5)
+    assert res.loop.reason is StopReason.DONE, res.loop.message
+    assert np.all(res.bench.metrics.rel_error < 0.05), res.bench.metrics.rel_error
+    assert res.final_applied is not None and not np.any(res.final_applied)
