@@ -246,6 +246,21 @@ def default_starts(polarity: np.ndarray, limit_a: float) -> list[np.ndarray]:
     return starts
 
 
+def robust_starts(points_m: np.ndarray, scenario: Scenario, polarity: np.ndarray, limit_a: float,
+                  n_random: int = 3, seed: int = 0) -> list[np.ndarray]:
+    """The multi-start set: uniform 30 % of the limit, the best sampled direction, uniform 80 %,
+    and `n_random` seeded random ones. Bounded least squares has local minima where a current sits
+    at zero (its polarity bound), so diversity matters more than any single clever start."""
+    n, c = len(points_m), scenario.n_coils
+    p = np.asarray(polarity, dtype=float)
+    rng = np.random.default_rng(seed)
+    fixed = default_starts(p, limit_a)
+    starts = [np.broadcast_to(fixed[0], (n, c)), sampled_starts(points_m, scenario, p, limit_a, k=1)[0],
+              np.broadcast_to(fixed[1], (n, c))]
+    starts += [np.broadcast_to(p * limit_a * rng.uniform(0.05, 1.0, c), (n, c)) for _ in range(n_random)]
+    return starts
+
+
 def solve_hold_currents(
     points_m: np.ndarray,
     scenario: Scenario,
@@ -265,7 +280,7 @@ def solve_hold_currents(
     lo, hi = current_bounds(polarity, limit_a)
     best_i = np.full((n, c), np.nan)
     best_r = np.full(n, np.inf)
-    for start in starts if starts is not None else default_starts(polarity, limit_a):
+    for start in starts if starts is not None else robust_starts(pos, scenario, polarity, limit_a):
         todo = np.flatnonzero(best_r > tol)
         if todo.size == 0:
             break
@@ -393,8 +408,7 @@ def scan_lsq(points_m: np.ndarray, scenario: Scenario, name: str, polarity: np.n
              shape: tuple[int, ...] | None = None, n_dirs: int = 128) -> RegionMap:
     """Map by bounded least squares per point, nested over the limits (largest first).
 
-    Starts per point: the larger limit's solution (scaled into the box), sampled-direction starts
-    (`sampled_starts`) and a fixed one; then, on a grid (`shape`, C order), region growing from
+    Starts per point: the larger limit's solution (scaled into the box), then `robust_starts`; then, on a grid (`shape`, C order), region growing from
     reached neighbours (`_grow`), which finds most points the multi-start misses.
     """
     limits = tuple(sorted(float(x) for x in limits_a))
@@ -407,8 +421,7 @@ def scan_lsq(points_m: np.ndarray, scenario: Scenario, name: str, polarity: np.n
     for li in range(len(limits) - 1, -1, -1):
         lim = limits[li]
         pts = points_m[cand]
-        starts: list[np.ndarray] = sampled_starts(pts, scenario, polarity, lim, n_dirs, k=2)
-        starts += [np.broadcast_to(default_starts(polarity, lim)[0], (len(cand), c))]
+        starts = robust_starts(pts, scenario, polarity, lim)
         if prev is not None:
             scale = np.minimum(1.0, lim / np.maximum(np.max(np.abs(prev), axis=1), 1e-30))
             starts = [prev * scale[:, None]] + starts
