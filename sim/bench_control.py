@@ -312,8 +312,9 @@ def report(res: BenchResult) -> str:
     lines += [
         f"  {'time within the 5% band':<34}{_fmt(m.time_in_band * 100, '.1f') + '%':>12}{'-':>10}",
         f"  {'steps with wall contact':<34}{res.contact_steps:>12d}{'-':>10}",
-        f"  simulated {res.sim_s:.1f} s in {res.wall_s:.2f} s wall ({res.sim_s / max(res.wall_s, 1e-9):.1f}x real time)",
     ]
+    if res.wall_s > 0:  # a trace scored from a log has no wall time of its own
+        lines.append(f"  simulated {res.sim_s:.1f} s in {res.wall_s:.2f} s wall ({res.sim_s / res.wall_s:.1f}x real time)")
     return "\n".join(lines)
 
 

@@ -85,18 +85,25 @@ def _start_emulator():
     return EmulatorProcess().start()
 
 
+def _start_run_and_wait_for_cycles(port: str, log: Path, cycles: int = 30) -> subprocess.Popen:
+    """`pentabot run` on the emulator with the simulated camera, once `cycles` are logged."""
+    proc = subprocess.Popen([sys.executable, "-m", "pentabot.cli", "run", "--port", port, "--camera", "sim",
+                             "--controller", "model", "--duration-s", "60", "--log", str(log)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        if log.exists() and log.read_text().count("\n") > cycles:
+            return proc
+        time.sleep(0.1)
+    proc.kill()
+    pytest.fail(f"pentabot run logged no {cycles} cycles in 60 s: {proc.communicate()[1][-2000:]}")
+
+
 def test_run_command_survives_kill_9_with_a_readable_log(tmp_path):
     emu = _start_emulator()
     try:
         log = tmp_path / "run.csv"
-        proc = subprocess.Popen([sys.executable, "-m", "pentabot.cli", "run", "--port", emu.port, "--camera", "sim",
-                                 "--controller", "model", "--duration-s", "60", "--log", str(log)],
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline:  # wait until cycles are being logged
-            if log.exists() and log.read_text().count("\n") > 30:
-                break
-            time.sleep(0.1)
+        proc = _start_run_and_wait_for_cycles(emu.port, log)
         proc.kill()
         proc.wait()
         time.sleep(0.3)  # > the firmware's 100 ms communication watchdog
@@ -115,14 +122,7 @@ def test_run_command_sigint_stops_with_coils_off(tmp_path):
     emu = _start_emulator()
     try:
         log = tmp_path / "run.csv"
-        proc = subprocess.Popen([sys.executable, "-m", "pentabot.cli", "run", "--port", emu.port, "--camera", "sim",
-                                 "--controller", "model", "--duration-s", "60", "--log", str(log)],
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline:
-            if log.exists() and log.read_text().count("\n") > 30:
-                break
-            time.sleep(0.1)
+        proc = _start_run_and_wait_for_cycles(emu.port, log)
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=30)
         assert proc.returncode == 0, err
