@@ -92,7 +92,7 @@ def _start_run_and_wait_for_cycles(port: str, log: Path, cycles: int = 30) -> su
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:
-        if log.exists() and log.read_text().count("\n") > cycles:
+        if log.exists() and log.read_text().count("\n") >= cycles + 2:  # + header and start event
             return proc
         time.sleep(0.1)
     proc.kill()
@@ -111,7 +111,7 @@ def test_run_command_survives_kill_9_with_a_readable_log(tmp_path):
         assert not np.any(applied), "the firmware watchdog switched the coils off"
         _, rows = read_log(log)
         cycles = [r for r in rows if not r["event"]]
-        assert len(cycles) > 30
+        assert len(cycles) >= 30
         assert [int(r["cycle"]) for r in cycles] == list(range(len(cycles))), "no row lost or torn"
         assert all(r["pos_x_m"] != "" for r in cycles)
     finally:
