@@ -247,7 +247,7 @@ def default_starts(polarity: np.ndarray, limit_a: float) -> list[np.ndarray]:
 
 
 def robust_starts(points_m: np.ndarray, scenario: Scenario, polarity: np.ndarray, limit_a: float,
-                  n_random: int = 3, seed: int = 0) -> list[np.ndarray]:
+                  n_random: int = 6, seed: int = 0) -> list[np.ndarray]:
     """The multi-start set: uniform 30 % of the limit, the best sampled direction, uniform 80 %,
     and `n_random` seeded random ones. Bounded least squares has local minima where a current sits
     at zero (its polarity bound), so diversity matters more than any single clever start."""
@@ -557,11 +557,12 @@ def _band(mp: RegionMap) -> np.ndarray:
     return band
 
 
-def _draw_coils(ax, scenario: Scenario, axes_idx: tuple[int, int], plane_tol_m: float | None = None) -> None:
+def _draw_coils(ax, scenario: Scenario, axes_idx: tuple[int, int]) -> None:
+    """Coil centres (squares), axes (arrows) and keep-out circles, projected on the plane."""
     from matplotlib.patches import Circle
 
     i, j = axes_idx
-    for k, (c, n, p) in enumerate(zip(scenario.coil_centers_m, scenario.coil_axes, scenario.polarity)):
+    for c, n in zip(scenario.coil_centers_m, scenario.coil_axes):
         ax.add_patch(Circle((c[i], c[j]), scenario.keepout_radius_m, fill=False, ls=":", lw=0.8, color="0.4"))
         ax.plot(c[i], c[j], "s", color="k", ms=5)
         ax.annotate("", xy=(c[i] + 0.025 * n[i], c[j] + 0.025 * n[j]), xytext=(c[i], c[j]),

@@ -27,7 +27,8 @@ META = {
 def _env() -> VecNormalize:
     # Pendulum with its torque rescaled to [-1, 1], like the rig's duties.
     def make() -> gym.Env:
-        return gym.wrappers.RescaleAction(gym.make("Pendulum-v1"), -1.0, 1.0)
+        one = np.ones(1, dtype=np.float32)
+        return gym.wrappers.RescaleAction(gym.make("Pendulum-v1"), -one, one)
 
     env = VecNormalize(DummyVecEnv([make, make]), norm_obs=True, norm_reward=False)
     env.seed(0)

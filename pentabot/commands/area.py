@@ -16,7 +16,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="out/area", help="output folder for figures and CSV (default out/area)")
     parser.add_argument("--limits", default="0.5,1,2", help="current limits in A, comma-separated (default 0.5,1,2)")
     parser.add_argument("--resolution-mm", type=float, default=None,
-                        help="grid step in mm (default: 5 for 2D and the 3D slices, 10 for the 3D volume)")
+                        help="grid step in mm (default: 5 for 2D and the 3D slices, 10 for the 3D volume; "
+                             "a 5 mm 3D volume takes several minutes)")
     parser.add_argument("--quick", action="store_true", help="coarse grids (tests, a first look)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 

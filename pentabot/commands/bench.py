@@ -7,14 +7,17 @@ import importlib
 
 from pentabot.cli import first_positional
 
-# sub-benchmark -> (module, help). Each module has add_arguments(parser) and run(args).
-BENCHES: dict[str, tuple[str, str]] = {
+# sub-benchmark -> (module, help[, add-arguments function, run function]); the functions
+# default to add_arguments(parser) and run(args).
+BENCHES: dict[str, tuple[str, ...]] = {
     "control": ("pentabot.sim.bench_control", "control accuracy on a seeded target sequence (paper's metrics)"),
     "env": ("pentabot.sim.bench_env", "simulator throughput: env-steps/s, single and batched"),
     "codec": ("pentabot.protocol.bench_codec", "protocol encode/decode time per frame, Python and C++"),
     "avr": ("pentabot.host.bench_avr", "flash/RAM of the AVR build; loop time and frame-to-PWM latency in simavr cycles"),
     "link": ("pentabot.host.bench_link", "round trip set-duties -> telemetry through the emulator"),
     "vision": ("pentabot.host.vision_bench", "detector accuracy (mm RMS vs simulator truth) and time per frame"),
+    "area": ("pentabot.sim.area", "time of the controllable-region scan: exact 2D scan vs the paper's current grid",
+             "bench_add_arguments", "bench_run"),
     "latency": ("pentabot.host.bench_latency", "per-cycle latency budget of the host control loop"),
 }
 
@@ -23,12 +26,13 @@ def add_arguments(parser: argparse.ArgumentParser, rest: list[str]) -> None:
     """Add the sub-benchmarks; only the one named in `rest` has its module imported."""
     sub = parser.add_subparsers(dest="bench", metavar="BENCH")
     wanted = first_positional(rest)
-    for name, (module, help_text) in BENCHES.items():
+    for name, (module, help_text, *fns) in BENCHES.items():
         p = sub.add_parser(name, help=help_text, description=help_text)
         if name == wanted:
             mod = importlib.import_module(module)
-            mod.add_arguments(p)
-            p.set_defaults(_bench_run=mod.run)
+            add_fn, run_fn = fns or ("add_arguments", "run")
+            getattr(mod, add_fn)(p)
+            p.set_defaults(_bench_run=getattr(mod, run_fn))
 
 
 def run(args: argparse.Namespace) -> int:
