@@ -20,7 +20,7 @@ import numpy as np
 
 from pentabot.host.safety import MESSAGES, StopReason, coils_off
 from pentabot.host.telemetry_log import TelemetryLog
-from pentabot.sim.controller import ControlInput, Controller
+from pentabot.sim.controller import ControlInput, Controller, initial_previous_action, previous_action
 from pentabot.sim.observation import ObservationBuilder
 
 
@@ -156,7 +156,7 @@ class ControlLoop:
         timings = {k: np.full(n_max, np.nan) for k in TIMING_KEYS}
         self.builder.reset(1)
         self.controller.reset()
-        prev_action = np.zeros(C)
+        prev_action: np.ndarray | None = None  # set from the first measurement (hold duty there)
         lost, last_frame_t = 0, float("nan")
         reason, detail = StopReason.DONE, {}
         old_handlers = self._install_signals()
@@ -192,6 +192,8 @@ class ControlLoop:
                         reason = StopReason.OUT_OF_WORKSPACE
                         detail = {"pos_mm": np.round(m.pos_m * 1e3, 1).tolist()}
                         break
+                if prev_action is None:
+                    prev_action = self._initial_previous_action(m.pos_m if m.valid else None)
                 obs = self.builder.push(m.pos_m[None], m.vel_m_s[None], np.array([t_s]),
                                         prev_action[None], target[None])[0]
                 inp = ControlInput(pos_m=m.pos_m, vel_m_s=m.vel_m_s, target_m=target, t_s=t_s, obs=obs)
@@ -219,7 +221,7 @@ class ControlLoop:
                 if faults:
                     reason, detail = StopReason.FIRMWARE_FAULT, {"detail": ", ".join(faults)}
                     break
-                prev_action = action
+                prev_action = previous_action(self.controller, action)
                 t_tr[k], pos_tr[k], tgt_tr[k], duty_tr[k] = t_s, m.pos_m, target, duty
                 if self.world is not None:
                     true_tr[k] = self.world.true_pos_m
@@ -253,6 +255,15 @@ class ControlLoop:
                           timings_s={key: v[:n] for key, v in timings.items()})
 
     # -- helpers --------------------------------------------------------------------------
+    def _initial_previous_action(self, pos_m: np.ndarray | None) -> np.ndarray:
+        """As the envs start an episode: the duty that holds the ball where it is first seen."""
+        from pentabot.sim.field import hold_currents
+
+        if pos_m is None:
+            return np.zeros(self.n_coils)
+        hold, _ = hold_currents(np.asarray(pos_m, float)[None, :], self.scenario)
+        return initial_previous_action(self.controller, self.scenario, pos_m, hold[0])
+
     def _recover_link(self, exc: Exception) -> bool:
         """Try to reconnect within the configured time; coils are off meanwhile (firmware watchdog)."""
         if self.log:

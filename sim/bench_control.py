@@ -205,13 +205,12 @@ def run_bench(
     import numpy as np
 
     from pentabot.errors import PentabotError
-    from pentabot.sim.controller import ControlInput
+    from pentabot.sim.controller import ControlInput, initial_previous_action, previous_action
     from pentabot.sim.controllers.factory import make_controller
     from pentabot.sim.field import hold_currents
     from pentabot.sim.metrics import evaluate_run
     from pentabot.sim.observation import ObservationBuilder
     from pentabot.sim.physics import BallPhysics
-    from pentabot.sim.remap import remap_weight
     from pentabot.sim.sensor import CameraModel
 
     if switches < 1:
@@ -241,12 +240,8 @@ def run_bench(
     duty_log = np.zeros((n_steps, n_coils))
     cur_log = np.zeros((n_steps, n_coils))
     contact = np.zeros(n_steps, bool)
-    # As the envs do at reset: the "previous action" is the hold duty (divided by the remap
-    # weight for a policy trained with remapping), so a policy starts from what it was trained on.
-    hold_duty = np.clip(hold / scn.max_current_a, -1.0, 1.0)
-    if getattr(ctl, "remap", False):
-        hold_duty = np.clip(hold_duty / remap_weight(start_pos[None, :], scn), -1.0, 1.0)
-    meas_now, vel_now, prev_action = cam.pos_m, cam.estimator.vel, hold_duty
+    prev_action = initial_previous_action(ctl, scn, start_pos, hold[0])[None, :]
+    meas_now, vel_now = cam.pos_m, cam.estimator.vel
     t0 = time.perf_counter()
     for k in range(n_steps):
         pos[k] = phys.pos_m[0]
@@ -262,7 +257,7 @@ def run_bench(
         duty = np.clip(duty, -1.0, 1.0)
         duty_log[k] = duty
         # The observation's "previous action" is the policy's own output (before remapping).
-        prev_action = np.asarray(getattr(ctl, "last_action", duty), float).reshape(1, n_coils)
+        prev_action = previous_action(ctl, duty)[None, :]
         contact[k] = bool(phys.step(duty[None, :], period)[0])
         meas_now, vel_now, _ = cam.observe(phys.pos_m, t_s[k] + period)
     wall = time.perf_counter() - t0

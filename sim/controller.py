@@ -33,3 +33,22 @@ class Controller(Protocol):
     def act(self, inp: ControlInput) -> np.ndarray:
         """Duty per coil, (C,) in [-1, 1]."""
         ...
+
+
+def previous_action(controller: Controller, duty: np.ndarray) -> np.ndarray:
+    """What the observation's "previous action" is after a step: the controller's own output
+    before remapping (`last_action`, which policies keep), else the duty it returned."""
+    return np.asarray(getattr(controller, "last_action", duty), dtype=float).reshape(-1)
+
+
+def initial_previous_action(controller: Controller, scenario: "object", pos_m: np.ndarray,
+                            current_a: np.ndarray) -> np.ndarray:
+    """The "previous action" before the first step, as the envs set it at reset: the duty that
+    drives `current_a` (the hold currents at `pos_m`), divided by the remap weight for a
+    policy trained with remapping, so a policy starts from what it was trained on. (C,)"""
+    from pentabot.sim.remap import remap_weight
+
+    duty = np.clip(np.asarray(current_a, float).reshape(-1) / scenario.max_current_a, -1.0, 1.0)
+    if getattr(controller, "remap", False):
+        duty = np.clip(duty / remap_weight(np.asarray(pos_m, float).reshape(1, -1), scenario)[0], -1.0, 1.0)
+    return duty

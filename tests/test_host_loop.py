@@ -178,3 +178,15 @@ def test_closed_loop_through_the_real_avr_firmware_in_simavr(scenario_2d, build_
     assert res.loop.reason is StopReason.DONE, res.loop.message
     assert np.all(res.bench.metrics.rel_error < 0.05), res.bench.metrics.rel_error
     assert res.final_applied is not None and not np.any(res.final_applied)
+
+
+def test_closed_loop_with_the_shipped_2d_policy(scenario_2d):
+    from pentabot.host.demo import default_controller
+
+    spec = default_controller("2d")
+    assert spec.endswith("pentabot2d_ppo.onnx"), "a 2D policy ships in policies/"
+    res = run_demo(scenario_2d, spec, switches=2, dwell_s=2.0, seed=5)
+    assert res.loop.reason is StopReason.DONE, res.loop.message
+    m = res.bench.metrics
+    assert m.rel_error[0] <= 0.05 and m.rel_error[1] <= 0.0608, m.rel_error  # the paper's 2D accuracy
+    assert m.success_rate == 1.0
