@@ -152,6 +152,16 @@ def test_bad_inputs_are_refused_before_any_coil_is_energized(tmp_path):
     assert r.returncode == 2 and "outside the workspace" in r.stderr
     r = _cli("run", "--port", "/dev/nonexistent-port", "--camera", "sim", "--controller", "model")
     assert r.returncode == 2 and "no such serial port" in r.stderr
+    # the camera is checked before the board is touched: its error comes first
+    from pentabot.host.calibration import calibrate_with_balls, save_calibration
+    from pentabot.host.camera import SimCamera
+
+    scn = load_scenario("2d")
+    cal = save_calibration(calibrate_with_balls(SimCamera(scn), scn), tmp_path / "good.json")
+    r = _cli("run", "--port", "/dev/nonexistent-port", "--camera", str(tmp_path / "none.mp4"), "--calibration", str(cal))
+    assert r.returncode == 2 and "video file" in r.stderr and "serial" not in r.stderr
+    r = _cli("run", "--port", "/dev/nonexistent-port", "--camera", "sim", "--policy", str(tmp_path / "none.onnx"))
+    assert r.returncode == 2 and "policy file not found" in r.stderr
 
 
 def test_plot_reads_a_log_and_writes_a_figure(scenario_2d, tmp_path):

@@ -87,22 +87,26 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("--calibration FILE is needed with a real camera: make one with `pentabot calibrate`")
     else:
         calibration = load_calibration(args.calibration)
-    with BoardLink(args.port, baud=args.baud, reconnect_timeout_s=args.reconnect_s) as link:
-        link.prepare_to_drive()  # a latched fault other than a stale watchdog trip stops us here
-        world = None
-        if sim:
-            def applied() -> np.ndarray:
-                s = link.latest_telemetry()
-                return s.applied_duty if s is not None else np.zeros(5)
-
-            world = SimWorld(scenario, applied, seed=args.seed)
-            camera = SimCamera.for_scenario(scenario, seed=args.seed, size=size, state_fn=world.camera_state)
-        else:
-            camera = open_camera(args.camera, scenario, size=size)
+    camera = vision = None
+    if not sim:
+        # The camera, its frame size and the calibration are checked before the board is touched.
+        camera = open_camera(args.camera, scenario, size=size)
         camera.open()
-        try:
-            vision = VisionPipeline(camera, calibration, scenario)
-            vision.measure()  # a camera that gives no frame or the wrong size fails here, coils still off
+        vision = VisionPipeline(camera, calibration, scenario)
+        vision.measure()
+    try:
+        with BoardLink(args.port, baud=args.baud, reconnect_timeout_s=args.reconnect_s) as link:
+            link.prepare_to_drive()  # a latched fault other than a stale watchdog trip stops us here
+            world = None
+            if sim:
+                def applied() -> np.ndarray:
+                    s = link.latest_telemetry()
+                    return s.applied_duty if s is not None else np.zeros(5)
+
+                world = SimWorld(scenario, applied, seed=args.seed)
+                camera = SimCamera.for_scenario(scenario, seed=args.seed, size=size, state_fn=world.camera_state)
+                camera.open()
+                vision = VisionPipeline(camera, calibration, scenario)
             log = open_log(args.log, scenario, controller, ObservationBuilder(scenario).obs_dim,
                            port=args.port, camera=args.camera, firmware=str(link.identity))
             config = LoopConfig(period_s=scenario.control_period_s, duration_s=duration,
@@ -112,7 +116,8 @@ def run(args: argparse.Namespace) -> int:
                 loop = ControlLoop(scenario, vision, controller, link, target_at, config, log=log, world=world,
                                    telemetry_fields=telemetry_fields())
                 result = loop.run()
-        finally:
+    finally:
+        if camera is not None:
             camera.close()
     print(f"{result.reason.value}: {result.message} after {result.cycles} cycles; coils off; log {log.path}")
     return 1 if result.reason.is_fault else 0
