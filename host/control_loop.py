@@ -194,7 +194,8 @@ class ControlLoop:
                         break
                 if prev_action is None:
                     prev_action = self._initial_previous_action(m.pos_m if m.valid else None)
-                obs = self.builder.push(m.pos_m[None], m.vel_m_s[None], np.array([t_s]),
+                # the frame's own time stamp, as the envs and the bench use it (frame ages)
+                obs = self.builder.push(m.pos_m[None], m.vel_m_s[None], np.array([m.t_s]),
                                         prev_action[None], target[None])[0]
                 inp = ControlInput(pos_m=m.pos_m, vel_m_s=m.vel_m_s, target_m=target, t_s=t_s, obs=obs)
                 action = np.asarray(self.controller.act(inp), dtype=float).reshape(-1)
