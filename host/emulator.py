@@ -33,10 +33,11 @@ class EmulatorError(PentabotError):
 
 
 def build_emulator(force: bool = False) -> Path:
-    """Build the emulator binary if it is missing (or always, with force); return its path."""
-    if EMULATOR_BIN.exists() and not force:
-        return EMULATOR_BIN
+    """Bring the emulator binary up to date (make is incremental, so this is cheap when it is);
+    return its path. Without make/g++ an existing binary is used as it is."""
     if shutil.which("make") is None or shutil.which("g++") is None:
+        if EMULATOR_BIN.exists() and not force:
+            return EMULATOR_BIN
         raise EmulatorError("building the emulator needs make and g++ (Debian: apt-get install build-essential)")
     proc = subprocess.run(
         ["make", "-C", str(ROOT / "firmware"), f"BUILD={BUILD_DIR}", str(EMULATOR_BIN)],
