@@ -150,3 +150,8 @@ def test_resume_without_checkpoint_says_so(tmp_path, capsys):
 def test_curriculum_phase_boundaries():
     assert PAPER_PHASES == ((0.15, 50.0), (0.10, 30.0), (0.05, 10.0))
     assert [phase_at(s, 100) for s in (0, 99, 100, 199, 200, 299, 10_000)] == [0, 0, 1, 1, 2, 2, 2]
+
+
+def test_resume_refuses_other_settings(tmp_path, capsys):
+    code, err = _cli(capsys, "--resume", str(tmp_path), "--n-envs", "8", "--scenario", "3d")
+    assert code == 2 and "drop --scenario, --n-envs" in err

@@ -147,3 +147,17 @@ def test_curriculum_sets_the_env_reward_widths_per_phase():
     model.learn(64 * 3, callback=Spy(steps_per_phase=64))
     by_phase = {step // 64: (sp, sv) for step, sp, sv in seen}
     assert by_phase[0] == (0.15, 50.0) and by_phase[1] == (0.10, 30.0) and by_phase[2] == (0.05, 10.0)
+
+
+def test_same_seed_same_policy(tmp_path):
+    import torch
+    from stable_baselines3 import PPO
+
+    params = []
+    for name in ("a", "b"):
+        cfg = _small_config(tmp_path, "ppo", "2d")
+        assert main(["train", "--scenario", "2d", "--algo", "ppo", "--config", str(cfg), "--steps-per-phase", "300",
+                     "--seed", "5", "--runs-dir", str(tmp_path / "runs"), "--name", name, "--no-progress"]) == 0
+        model = PPO.load(str(tmp_path / "runs" / f"2d-ppo-{name}" / "final" / "model.zip"), device="cpu")
+        params.append(torch.nn.utils.parameters_to_vector(model.policy.parameters()).detach())
+    assert torch.equal(params[0], params[1])

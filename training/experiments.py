@@ -40,13 +40,15 @@ class Row:
     figures: dict[str, float]
 
 
-def _controllers(policy: Path | None, scenario: Any, baselines: tuple[str, ...] = ("pid", "model"), suffix: str = "") -> list[tuple[str, Any]]:
-    """(label, controller) for the policy (if given) and the baselines, all built for `scenario` (their model of the rig)."""
+def _controllers(
+    policies: list[Path], scenario: Any, baselines: tuple[str, ...] = ("pid", "model"), suffix: str = ""
+) -> list[tuple[str, Any]]:
+    """(label, controller) for the policies (the main one first) and the baselines, all built for `scenario` (their model of the rig)."""
     from pentabot.sim.controllers.factory import make_controller
 
     names = {"pid": "PID", "model": "model-based"}
     out: list[tuple[str, Any]] = []
-    if policy is not None:
+    for policy in policies:
         out.append((f"policy ({policy.name})", make_controller(str(policy), scenario)))
     for b in baselines:
         out.append((names[b] + suffix, make_controller(b, scenario)))
@@ -56,7 +58,7 @@ def _controllers(policy: Path | None, scenario: Any, baselines: tuple[str, ...] 
 def _tag(label: str) -> str:
     """A file-name-safe tag of a controller label."""
     if label.startswith("policy"):
-        return "policy"
+        label = "policy_" + label[len("policy (") : -len(".onnx)")]
     return "".join(c if c.isalnum() else "_" for c in label).strip("_")
 
 
@@ -106,18 +108,18 @@ def _table(rows: list[Row], dim: int, with_setting: bool = False) -> list[str]:
 
 # ---------------------------------------------------------------- 1. controller comparison
 
-def compare_controllers(scen_name: str, policy: Path | None, out: Path, seed: int, switches: int) -> tuple[list[str], list[Row]]:
+def compare_controllers(scen_name: str, policies: list[Path], out: Path, seed: int, switches: int) -> tuple[list[str], list[Row]]:
     """Section 1 for one scenario: the policy and both baselines on the same bench."""
     from pentabot.sim.scenario import load_scenario
 
     scn = load_scenario(scen_name)
     dwell = 3.0
-    ctls = _controllers(policy, scn)
+    ctls = _controllers(policies, scn)
     if scen_name == "transport":
         # The policy never saw the payload; give the baselines the same handicap (their nominal 2D model) beside
         # the versions that know it.
         ctls = [(lab + (" (knows the payload)" if not lab.startswith("policy") else ""), c) for lab, c in ctls]
-        ctls += _controllers(None, load_scenario("2d"), suffix=" (nominal 2D model)")
+        ctls += _controllers([], load_scenario("2d"), suffix=" (nominal 2D model)")
     rows: list[Row] = []
     figs: list[str] = []
     for label, ctl in ctls:
@@ -137,7 +139,9 @@ def compare_controllers(scen_name: str, policy: Path | None, out: Path, seed: in
     return lines, rows
 
 
-def findings(tables: dict[str, list[Row]]) -> list[str]:
+def findings(
+    tables: dict[str, list[Row]], training: list[dict[str, Any]] | None = None, robust: dict[str, list[Row]] | None = None
+) -> list[str]:
     """Plain statements comparing the measured figures with the paper's claims."""
     out = ["## Findings against the paper", ""]
     two = tables.get("2d", [])
@@ -177,7 +181,86 @@ def findings(tables: dict[str, list[Row]]) -> list[str]:
             + " / ".join(f"{f[f'rel_error_{a}']:.4f}" for a in AXES)
             + f" (x/y/z): z is {'noisier' if f['rel_error_z'] > max(f['rel_error_x'], f['rel_error_y']) else 'not noisier'} than x, y."
         )
+        others = [r for r in tables.get("3d", []) if r.controller.startswith("policy") and "error" not in r.figures][1:]
+        for r in others:
+            g = r.figures
+            out.append(
+                f"- 3D, {r.controller}: relative error " + " / ".join(f"{g[f'rel_error_{a}']:.4f}" for a in AXES)
+                + f", {_fmt(g['mean_speed_mm_s'], '.1f')} mm/s, success {_fmt(g['success_rate'], '.2f')}."
+            )
+    out += _training_findings(training or [])
+    out += _robust_findings(robust or {})
     out.append("")
+    return out
+
+
+def _training_findings(records: list[dict[str, Any]]) -> list[str]:
+    out: list[str] = []
+    two = [r for r in records if r["scenario"] == "2d" and r["algo"] == "ppo"]
+    for remap in (True, False):
+        sel = [r for r in two if r["remap"] is remap and not r.get("randomized")]
+        if sel:
+            steps = ", ".join(
+                f"seed {r['seed']}: " + (f"{r['paper_accuracy_steps'] / 1e6:.2f} M steps" if r["paper_accuracy_steps"] else "not reached")
+                + f" (best mean rel. error {_fmt(r['best_mean_rel_error'])})"
+                for r in sel
+            )
+            out.append(f"- 2D PPO, remapping {'on' if remap else 'off'}: the paper's accuracy was reached at {steps}.")
+    if any(not r["remap"] for r in two):
+        off_ok = all(r["paper_accuracy_steps"] for r in two if not r["remap"] and not r.get("randomized"))
+        out.append(
+            "- Remapping: the paper reports that training did not converge without it; here, training without remapping "
+            + ("also converged" if off_ok else "did not converge in every run") + " (compare the steps above; single seeds are weak evidence)."
+        )
+    three: dict[str, dict[str, Any]] = {}
+    for r in records:  # the longest run of each algorithm in 3D
+        if r["scenario"] == "3d" and (r["algo"] not in three or (r["total_steps"] or 0) > (three[r["algo"]]["total_steps"] or 0)):
+            three[r["algo"]] = r
+
+    def verdict(ppo_err: float, sac_err: float) -> str:
+        if not (math.isfinite(ppo_err) and math.isfinite(sac_err)):
+            return "cannot be judged from these runs."
+        return "does not hold here." if ppo_err <= 1.5 * sac_err else "is consistent with these runs."
+
+    if "ppo" in three and "sac" in three:
+        ppo, sac = three["ppo"], three["sac"]
+
+        def best_within(r: dict[str, Any], key: str, limit: float) -> float:
+            xs, ys = np.asarray(r[key], float), np.asarray(r["curve_error"], float)
+            sel = ys[xs <= limit * 1.01] if xs.size == ys.size else ys[:0]
+            return float(sel.min()) if sel.size else float("nan")
+
+        steps = min(ppo["total_steps"] or 0, sac["total_steps"] or 0)
+        wall = min(max(ppo.get("curve_wall_s") or [0.0]), max(sac.get("curve_wall_s") or [0.0]))
+        converged = math.isfinite(ppo["best_mean_rel_error"]) and ppo["best_mean_rel_error"] <= 0.05
+        e_ppo, e_sac = best_within(ppo, "curve_steps", steps), best_within(sac, "curve_steps", steps)
+        w_ppo, w_sac = best_within(ppo, "curve_wall_s", wall), best_within(sac, "curve_wall_s", wall)
+
+        def ahead(a: float, b: float) -> str:
+            if not (math.isfinite(a) and math.isfinite(b)):
+                return "not comparable"
+            return "PPO ahead" if a < b else "SAC ahead"
+
+        out.append(
+            f"- PPO vs SAC in 3D (seed {ppo['seed']} / {sac['seed']}): best mean relative error of the training evaluations within "
+            f"{steps / 1e6:.2f} M env steps: PPO {_fmt(e_ppo)}, SAC {_fmt(e_sac)} ({ahead(e_ppo, e_sac)}); within {wall / 60:.0f} min "
+            f"of training on this machine: PPO {_fmt(w_ppo)}, SAC {_fmt(w_sac)} ({ahead(w_ppo, w_sac)}). Over its whole run ({(ppo['total_steps'] or 0) / 1e6:.1f} M steps) PPO reached "
+            f"{_fmt(ppo['best_mean_rel_error'])}: the paper's finding that PPO does not converge in 3D "
+            + ("does not hold on this simulator." if converged else "is consistent with this run.")
+        )
+    return out
+
+
+def _robust_findings(robust: dict[str, list[Row]]) -> list[str]:
+    out: list[str] = []
+    for scen, rows in robust.items():
+        ctls = list(dict.fromkeys(r.controller for r in rows))
+        for c in ctls:
+            lost = [r.setting for r in rows if r.controller == c and "error" not in r.figures and r.figures.get("time_in_band", 0.0) < 0.5]
+            out.append(
+                f"- Robustness {scen}, {c}: " + (f"less than half the time in the 5% band under {', '.join(lost)}." if lost else
+                                                 "within the 5% band at least half the time under every setting.")
+            )
     return out
 
 
@@ -194,18 +277,19 @@ def _read_evals(run: Path) -> dict[str, np.ndarray]:
     return {k: np.array([float(r[k]) for r in rows]) for k in rows[0] if k}
 
 
-def compare_runs(runs: list[Path], out: Path) -> list[str]:
-    """Learning curves and a table of training runs (PPO vs SAC, remap on vs off, ...)."""
+def compare_runs(runs: list[Path], out: Path) -> tuple[list[str], list[dict[str, Any]]]:
+    """Learning curves and a table of training runs (PPO vs SAC, remap on vs off, ...); also one record per run."""
     lines = ["## 2. Training comparisons (from run folders)", ""]
+    records: list[dict[str, Any]] = []
     if not runs:
-        return lines + ["No run folders were given (`--runs`): PPO vs SAC in 3D and remapping on vs off were not compared in this report.", ""]
+        return lines + ["No run folders were given (`--runs`): PPO vs SAC in 3D and remapping on vs off were not compared in this report.", ""], records
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, axs = plt.subplots(1, 2, figsize=(11, 4))
-    lines += ["| run | scenario | algo | remap | seed | env steps | wall time | env steps/s | best mean rel. err | time to paper 2D accuracy |",
+    lines += ["| run | scenario | algo | remap | seed | env steps | wall time | env steps/s | best mean rel. err | paper 2D accuracy reached at |",
               "|---|---|---|---|---|---|---|---|---|---|"]
     for run in runs:
         meta_p = run / "meta.json"
@@ -214,19 +298,38 @@ def compare_runs(runs: list[Path], out: Path) -> list[str]:
         meta = json.loads(meta_p.read_text())
         summary = json.loads((run / "summary.json").read_text()) if (run / "summary.json").is_file() else {}
         ev = _read_evals(run)
-        label = f"{meta['scenario']} {meta['algo'].upper()} remap {'on' if meta.get('remap', True) else 'off'} (seed {meta.get('seed')})"
+        label = f"{run.name}: {meta['algo'].upper()}, remap {'on' if meta.get('remap', True) else 'off'}, seed {meta.get('seed')}"
         best = float("nan")
         if ev:
             errs = np.mean([ev[k] for k in ev if k.startswith("rel_error_")], axis=0)
             best = float(np.min(errs))
             axs[0].plot(ev["step"], errs, label=label)
             axs[1].plot(ev["train_wall_s"] / 60.0, errs, label=label)
-        t_paper = summary.get("time_to_paper_2d_accuracy_s")
+        reached = "n/a"
+        reached_steps = None
+        if meta["scenario"] == "2d":
+            reached = "not reached"
+            if ev and "rel_error_y" in ev:
+                ok = np.flatnonzero((ev["rel_error_x"] <= PAPER_2D["rel_error"][0]) & (ev["rel_error_y"] <= PAPER_2D["rel_error"][1]))
+                if ok.size:
+                    reached_steps = float(ev["step"][ok[0]])
+                    reached = f"{ev['step'][ok[0]] / 1e6:.2f} M steps, {ev['train_wall_s'][ok[0]] / 60:.1f} min"
+        curve = (ev["step"].tolist(), np.mean([ev[k] for k in ev if k.startswith("rel_error_")], axis=0).tolist()) if ev else ([], [])
+        curve_wall = ev["train_wall_s"].tolist() if ev else []
+        cfg_text = (run / "config.yaml").read_text() if (run / "config.yaml").is_file() else ""
+        import yaml
+
+        randomized = any(float(v) > 0 for v in ((yaml.safe_load(cfg_text) or {}).get("randomize") or {}).values())
+        records.append({
+            "run": run.name, "randomized": randomized, "scenario": meta["scenario"], "algo": meta["algo"], "remap": bool(meta.get("remap", True)),
+            "seed": meta.get("seed"), "total_steps": summary.get("total_steps") or (int(max(curve[0])) if curve[0] else None), "train_wall_s": summary.get("train_wall_s"),
+            "best_mean_rel_error": best, "paper_accuracy_steps": reached_steps, "curve_steps": curve[0], "curve_error": curve[1], "curve_wall_s": curve_wall,
+        })
         lines.append(
             f"| {run.name} | {meta['scenario']} | {meta['algo']} | {'on' if meta.get('remap', True) else 'off'} | {meta.get('seed')} | "
             f"{summary.get('total_steps', 'n/a')} | {_fmt(summary.get('train_wall_s', float('nan')) / 60, '.1f')} min | "
             f"{_fmt(summary.get('env_steps_per_s', float('nan')), ',.0f')} | {_fmt(best)} | "
-            f"{'n/a' if meta['scenario'] != '2d' else (_fmt(t_paper / 60, '.1f') + ' min' if t_paper else 'not reached')} |"
+            f"{reached} |"
         )
     for ax, xl in zip(axs, ("env steps", "training wall time (min)")):
         ax.set_xlabel(xl)
@@ -238,8 +341,10 @@ def compare_runs(runs: list[Path], out: Path) -> list[str]:
     fig.tight_layout()
     fig.savefig(out / "learning_curves.png", dpi=110)
     plt.close(fig)
-    lines += ["", "![learning curves](learning_curves.png)", ""]
-    return lines
+    lines += ["", "Wall times depend on the load: the machine (2 cores) was shared with other jobs while these ran, so "
+              "compare runs by env steps; the curves are the periodic bench evaluations of training (8 targets).", "",
+              "![learning curves](learning_curves.png)", ""]
+    return lines, records
 
 
 # ---------------------------------------------------------------- 3. robustness
@@ -266,13 +371,15 @@ def perturbations(scn: Any) -> list[tuple[str, dict[str, Any]]]:
     ]
 
 
-def robustness(scen_name: str, policy: Path | None, out: Path, seed: int, switches: int, baselines: tuple[str, ...] = ("model",)) -> list[str]:
+def robustness(
+    scen_name: str, policies: list[Path], out: Path, seed: int, switches: int, baselines: tuple[str, ...] = ("pid", "model")
+) -> tuple[list[str], list[Row]]:
     from tqdm import tqdm
 
     from pentabot.sim.scenario import load_scenario
 
     nominal = load_scenario(scen_name)
-    ctls = _controllers(policy, nominal, baselines)  # built once, for the nominal rig: the plant changes, the controller does not
+    ctls = _controllers(policies, nominal, baselines)  # built once, for the nominal rig: the plant changes, the controller does not
     rows: list[Row] = []
     points = perturbations(nominal)
     for label, over in tqdm(points, desc=f"robustness {scen_name}", leave=False):
@@ -312,7 +419,7 @@ def robustness(scen_name: str, policy: Path | None, out: Path, seed: int, switch
     fig.tight_layout()
     fig.savefig(out / f"robustness_{scen_name}.png", dpi=110)
     plt.close(fig)
-    return lines + ["", f"![robustness {scen_name}](robustness_{scen_name}.png)", ""]
+    return lines + ["", f"![robustness {scen_name}](robustness_{scen_name}.png)", ""], rows
 
 
 # ---------------------------------------------------------------- all
@@ -329,6 +436,8 @@ def run_experiments(
     switches: int = 20,
     robust_switches: int = 6,
     sections: tuple[str, ...] = SECTIONS,
+    extra_2d: list[str | Path] = (),
+    extra_3d: list[str | Path] = (),
 ) -> Path:
     """Run the chosen sections, keep each in out_dir/sections/, and (re)write out_dir/report.md from all sections there.
 
@@ -342,6 +451,12 @@ def run_experiments(
     for p in (p2, p3):
         if p is not None and not p.is_file():
             raise UsageError(f"policy file not found: {p}")
+    extras2, extras3 = [Path(e) for e in extra_2d], [Path(e) for e in extra_3d]
+    for p in extras2 + extras3:
+        if not p.is_file():
+            raise UsageError(f"policy file not found: {p}")
+    pol2 = ([p2] if p2 else []) + extras2
+    pol3 = ([p3] if p3 else []) + extras3
     run_paths = [Path(r) for r in runs]
     for r in run_paths:
         if not (r / "meta.json").is_file():
@@ -351,19 +466,20 @@ def run_experiments(
     sec_dir.mkdir(parents=True, exist_ok=True)
     for name in sections:
         t0 = time.perf_counter()
-        rows: list[Row] = []
+        rows: list[Any] = []
         if name.startswith("compare-"):
             scen = name.split("-", 1)[1]
-            lines, rows = compare_controllers(scen, p3 if scen == "3d" else p2, out, seed, switches)
+            lines, rows = compare_controllers(scen, pol3 if scen == "3d" else pol2, out, seed, switches)
         elif name == "training":
-            lines = compare_runs(run_paths, out)
+            lines, rows = compare_runs(run_paths, out)
         else:
             scen = name.split("-", 1)[1]
-            lines = robustness(scen, p3 if scen == "3d" else p2, out, seed, robust_switches)
+            lines, rows = robustness(scen, pol3 if scen == "3d" else pol2, out, seed, robust_switches)
         lines.append(f"_Section computed in {time.perf_counter() - t0:.0f} s on {time.strftime('%Y-%m-%d %H:%M')}; "
-                     f"policies: 2D `{p2}`, 3D `{p3}`, seed {seed}._")
+                     f"policies: 2D {', '.join(f'`{p}`' for p in pol2) or 'none'}, 3D {', '.join(f'`{p}`' for p in pol3) or 'none'}, seed {seed}._")
         (sec_dir / f"{name}.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
-        (sec_dir / f"{name}.json").write_text(json.dumps([r.__dict__ for r in rows], indent=1, default=float), encoding="utf-8")
+        data = [r.__dict__ if isinstance(r, Row) else r for r in rows]
+        (sec_dir / f"{name}.json").write_text(json.dumps(data, indent=1, default=float), encoding="utf-8")
     return assemble_report(out)
 
 
@@ -371,10 +487,19 @@ def assemble_report(out: Path) -> Path:
     """report.md from the sections present in out/sections (in the fixed order), with findings first."""
     sec_dir = out / "sections"
     tables: dict[str, list[Row]] = {}
+    training: list[dict[str, Any]] = []
+    robust: dict[str, list[Row]] = {}
     for name in SECTIONS:
         j = sec_dir / f"{name}.json"
-        if name.startswith("compare-") and j.is_file():
-            tables[name.split("-", 1)[1]] = [Row(**r) for r in json.loads(j.read_text())]
+        if not j.is_file():
+            continue
+        data = json.loads(j.read_text())
+        if name.startswith("compare-"):
+            tables[name.split("-", 1)[1]] = [Row(**r) for r in data]
+        elif name == "training":
+            training = data
+        else:
+            robust[name.split("-", 1)[1]] = [Row(**r) for r in data]
     lines = [
         "# Maglev-Pentabot experiments report",
         "",
@@ -383,7 +508,7 @@ def assemble_report(out: Path) -> Path:
         "`pentabot bench control` command that reproduces a row.",
         "",
     ]
-    lines += findings(tables)
+    lines += findings(tables, training, robust)
     heads = {"compare-2d": "## 1. Policies against the classical baselines", "training": "## 2. Training comparisons",
              "robustness-2d": "## 3. Robustness"}
     done_heads: set[str] = set()

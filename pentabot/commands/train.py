@@ -17,7 +17,7 @@ def _steps(text: str) -> int:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--scenario", default="2d", help="2d, 3d, transport or a scenario TOML path (default 2d)")
+    parser.add_argument("--scenario", default=None, help="2d, 3d, transport or a scenario TOML path (default 2d)")
     parser.add_argument("--algo", default=None, help="ppo or sac (default: ppo for 2D, sac for 3D)")
     parser.add_argument("--config", default=None, help="hyperparameter YAML (default training/hyperparams/<algo>_<scenario>.yaml)")
     parser.add_argument(
@@ -56,6 +56,17 @@ def run(args: argparse.Namespace) -> int:
 
     from pentabot.training.train import TrainOptions, train
 
+    from pentabot.errors import UsageError
+
+    if args.resume:
+        given = [flag for flag, value in (("--scenario", args.scenario), ("--algo", args.algo), ("--config", args.config),
+                                          ("--n-envs", args.n_envs), ("--eval-every", args.eval_every), ("--threads", args.threads),
+                                          ("--name", args.name)) if value is not None]
+        given += ["--no-remap"] if args.no_remap else []
+        given += ["--steps-per-phase"] if args.steps_per_phase != 5_000_000 else []
+        if given:
+            raise UsageError(f"--resume continues a run with its own saved settings; drop {', '.join(given)}")
+    args.scenario = args.scenario or "2d"
     algo = args.algo
     if algo is None and not args.resume:
         algo = "sac" if str(args.scenario).lower().startswith("3d") else "ppo"
