@@ -22,7 +22,10 @@ from pentabot.errors import UsageError
 from pentabot.host.control_loop import ControlLoop, LoopConfig, LoopResult
 
 POLICY_DIR = Path(__file__).resolve().parents[1] / "policies"
-SHIPPED = {"2d": "pentabot2d_ppo.onnx", "3d": "pentabot3d_sac.onnx", "transport": "pentabot2d_ppo.onnx"}
+# shipped policy files per scenario, in order of preference (transport uses the 2D policy:
+# the payload is never seen in training, as in the paper)
+SHIPPED = {"2d": ("pentabot2d_ppo.onnx",), "3d": ("pentabot3d_sac.onnx", "pentabot3d_ppo.onnx"),
+           "transport": ("pentabot2d_ppo.onnx",)}
 
 # fault -> what happens at inject_at_s (and the stop reason it must lead to)
 FAULTS = {
@@ -50,9 +53,10 @@ class DemoResult:
 
 def default_controller(scenario_name: str) -> str:
     """The shipped policy for the scenario if there is one, else the model-based baseline."""
-    name = SHIPPED.get(scenario_name)
-    path = POLICY_DIR / name if name else None
-    return str(path) if path is not None and path.is_file() else "model"
+    for name in SHIPPED.get(scenario_name, ()):
+        if (POLICY_DIR / name).is_file():
+            return str(POLICY_DIR / name)
+    return "model"
 
 
 @contextlib.contextmanager
