@@ -5,12 +5,13 @@ Layout of runs/<scenario>-<algo>-<name>/:
   config.yaml      the resolved hyperparameters the run used
   command.txt      every command line that started or resumed the run, one per line
   tb/              TensorBoard logs
-  checkpoints/     periodic model snapshots (step_<N>.zip, + vecnormalize_<N>.pkl)
+  checkpoints/     periodic model snapshots, one folder step_<N>/ each (model.zip, vecnormalize.pkl if used)
   latest/          the newest state to resume from (model.zip, vecnormalize.pkl, replay_buffer.pkl, state.json)
   best/            the model with the best bench score so far (model.zip, vecnormalize.pkl, best.json)
   final/           the model at the end of training
   evals.csv        every periodic bench evaluation
   progress.csv     training speed (env steps/s) over time
+  summary.json     total steps, wall time, env steps/s, best score, time to the paper's 2D accuracy
 """
 
 from __future__ import annotations
