@@ -210,7 +210,8 @@ def _training_findings(records: list[dict[str, Any]]) -> list[str]:
         off_ok = all(r["paper_accuracy_steps"] for r in two if not r["remap"] and not r.get("randomized"))
         out.append(
             "- Remapping: the paper reports that training did not converge without it; here, training without remapping "
-            + ("also converged" if off_ok else "did not converge in every run") + " (compare the steps above; single seeds are weak evidence)."
+            + ("also converged" if off_ok else "did not converge in every run")
+            + f" (compare the steps above; {len([r for r in two if not r['remap'] and not r.get('randomized')])} seed(s) without remapping: weak evidence)."
         )
     three: dict[str, dict[str, Any]] = {}
     for r in records:  # the longest run of each algorithm in 3D

@@ -23,17 +23,9 @@ from typing import Any
 import numpy as np
 
 from pentabot.errors import UsageError
+from pentabot.sim.controllers.onnx_policy import INPUT_NAME, OUTPUT_NAME, REQUIRED_METADATA  # the one file format
 
 OPSET = 17
-INPUT_NAME = "obs"
-OUTPUT_NAME = "action"
-REQUIRED_METADATA = (
-    "pentabot.scenario",
-    "pentabot.obs_layout_version",
-    "pentabot.control_period_s",
-    "pentabot.remap",
-    "pentabot.n_coils",
-)
 
 
 def export_graph(graph: Any, obs_dim: int, out_path: str | Path, metadata: dict[str, str]) -> Path:

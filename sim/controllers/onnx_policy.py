@@ -19,6 +19,10 @@ import numpy as np
 from pentabot.errors import PentabotError
 from pentabot.sim.controller import ControlInput
 
+# The policy file format, shared with the exporter (pentabot.training.export): the graph's
+# input and output names and the metadata keys every policy must carry.
+INPUT_NAME = "obs"
+OUTPUT_NAME = "action"
 REQUIRED_METADATA = (
     "pentabot.scenario",
     "pentabot.obs_layout_version",
@@ -103,12 +107,12 @@ class OnnxPolicy:
         self._apply_remap = remap.apply_remap
         inputs = {i.name: i for i in self._session.get_inputs()}
         outputs = [o.name for o in self._session.get_outputs()]
-        if "obs" not in inputs or "action" not in outputs:
+        if INPUT_NAME not in inputs or OUTPUT_NAME not in outputs:
             raise PentabotError(
                 f"{where} must have input 'obs' and output 'action', has inputs {list(inputs)} and outputs {outputs}"
             )
         self.obs_dim = observation.ObservationBuilder(scenario).obs_dim
-        shape = inputs["obs"].shape
+        shape = inputs[INPUT_NAME].shape
         if len(shape) != 2 or (isinstance(shape[1], int) and shape[1] != self.obs_dim):
             raise PentabotError(f"{where} takes observations of shape {shape}, scenario '{scenario.name}' gives [batch, {self.obs_dim}]")
         self.name = f"onnx:{self.path.name}"
@@ -122,12 +126,14 @@ class OnnxPolicy:
         obs = np.asarray(inp.obs, np.float32).reshape(1, -1)
         if obs.shape[1] != self.obs_dim:
             raise PentabotError(f"{self.name}: observation has {obs.shape[1]} values, expected {self.obs_dim}")
-        action = self._session.run(["action"], {"obs": obs})[0].reshape(-1)
+        action = self._session.run([OUTPUT_NAME], {INPUT_NAME: obs})[0].reshape(-1)
         if not np.all(np.isfinite(action)):
             raise PentabotError(f"{self.name} returned a non-finite action {action.tolist()}: coils off")
         action = np.clip(action, -1.0, 1.0).astype(np.float32)
         self.last_action = action
         if not self.remap:
             return action.astype(float)
-        duty = self._apply_remap(action[None, :].astype(float), np.asarray(inp.pos_m, float)[None, :], self.scenario)
+        # the policy's metadata decides, not the scenario's remap setting: it was trained that way
+        duty = self._apply_remap(action[None, :].astype(float), np.asarray(inp.pos_m, float)[None, :], self.scenario,
+                                 enabled=True)
         return np.clip(np.asarray(duty, float).reshape(-1), -1.0, 1.0)
