@@ -23,8 +23,9 @@ from pentabot.host.control_loop import ControlLoop, LoopConfig, LoopResult
 
 POLICY_DIR = Path(__file__).resolve().parents[1] / "policies"
 # shipped policy files per scenario, in order of preference (transport uses the 2D policy:
-# the payload is never seen in training, as in the paper)
-SHIPPED = {"2d": ("pentabot2d_ppo.onnx",), "3d": ("pentabot3d_sac.onnx", "pentabot3d_ppo.onnx"),
+# the payload is never seen in training, as in the paper). In 3D the PPO policy tracks far
+# better than the SAC one, whose training budget here was a fifth of the paper's (model cards).
+SHIPPED = {"2d": ("pentabot2d_ppo.onnx",), "3d": ("pentabot3d_ppo.onnx", "pentabot3d_sac.onnx"),
            "transport": ("pentabot2d_ppo.onnx",)}
 
 # fault -> what happens at inject_at_s (and the stop reason it must lead to)
