@@ -105,7 +105,6 @@ class BenchResult:
 
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
-        import numpy as np
 
         p = Path(path)
         p.parent.mkdir(parents=True, exist_ok=True)

@@ -4,7 +4,6 @@ coils off and a complete log."""
 
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import sys

@@ -4,7 +4,6 @@ randomization at reset, and the `pentabot bench env` command."""
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 from pentabot.cli import main
 from pentabot.sim import field

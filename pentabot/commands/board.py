@@ -123,7 +123,7 @@ def _info(link, args: argparse.Namespace) -> int:
     sample = link.wait_telemetry(1.0, request=True)
     m = sample.msg
     print(f"  uptime {m.uptime_ms / 1e3:.3f} s, worst loop {m.worst_loop_us} us, last seq {m.last_seq}")
-    print(f"  applied duty: " + " ".join(f"{d:+.4f}" for d in sample.applied_duty))
+    print("  applied duty: " + " ".join(f"{d:+.4f}" for d in sample.applied_duty))
     print(f"  faults: {', '.join(sample.fault_names()) or 'none'} (0x{m.faults:04x})")
     print(f"  board counters: good frames {m.good_frames}, crc errors {m.crc_errors}, framing errors "
           f"{m.framing_errors}, unknown messages {m.unknown_messages}, rx overruns {m.overruns}, "

@@ -50,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
     from pentabot.errors import UsageError
     from pentabot.host.calibration import (calibrate_with_balls, calibrate_with_marker, fit_calibration,
                                            load_points, save_calibration)
-    from pentabot.host.camera import SimCamera, open_camera, parse_size
+    from pentabot.host.camera import open_camera, parse_size
     from pentabot.sim.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
