@@ -10,6 +10,10 @@ from __future__ import annotations
 
 import argparse
 import time
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # numpy is imported where used: --help stays fast
+    import numpy as np
 
 DEFAULT_BAUDS = (0, 115200, 1000000)
 
