@@ -109,7 +109,7 @@ def run_demo(scenario: Any, controller_spec: str | None = None, firmware: str = 
     from pentabot.host.estimator import VisionPipeline
     from pentabot.host.link import BoardLink
     from pentabot.host.session import open_log, schedule, score_trace, telemetry_fields
-    from pentabot.host.sim_world import SimWorld
+    from pentabot.host.sim_world import SimWorld, reported_duties
     from pentabot.sim.bench_control import reference
     from pentabot.sim.controllers.factory import make_controller
     from pentabot.sim.observation import ObservationBuilder
@@ -139,11 +139,8 @@ def run_demo(scenario: Any, controller_spec: str | None = None, firmware: str = 
     try:
         with firmware_board(firmware, baud) as (port, board), BoardLink(port, reconnect_timeout_s=0.5) as link:
             link.configure(watchdog_timeout_ms=watchdog_ms)
-            def applied() -> np.ndarray:
-                if firmware == "emulator":
-                    return board.applied_duties()[1]  # the emulated H-bridges' registers
-                sample = link.latest_telemetry()  # simavr: what the AVR reports it applied
-                return sample.applied_duty if sample is not None else np.zeros(5)
+            # the emulated H-bridges' registers; simavr: what the AVR reports it applied
+            applied = (lambda: board.applied_duties()[1]) if firmware == "emulator" else reported_duties(link)
 
             world = SimWorld(scn, applied, start_pos_m=start_pos, seed=seed)
             hidden = {"on": False}

@@ -59,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
     from pentabot.host.estimator import VisionPipeline
     from pentabot.host.link import BoardLink
     from pentabot.host.session import open_log, telemetry_fields
-    from pentabot.host.sim_world import SimWorld
+    from pentabot.host.sim_world import SimWorld, reported_duties
     from pentabot.host.targets_file import load_path, load_targets
     from pentabot.sim.controllers.factory import make_controller
     from pentabot.sim.observation import ObservationBuilder
@@ -99,11 +99,7 @@ def run(args: argparse.Namespace) -> int:
             link.prepare_to_drive()  # a latched fault other than a stale watchdog trip stops us here
             world = None
             if sim:
-                def applied() -> np.ndarray:
-                    s = link.latest_telemetry()
-                    return s.applied_duty if s is not None else np.zeros(5)
-
-                world = SimWorld(scenario, applied, seed=args.seed)
+                world = SimWorld(scenario, reported_duties(link), seed=args.seed)
                 camera = SimCamera.for_scenario(scenario, seed=args.seed, size=size, state_fn=world.camera_state)
                 camera.open()
                 vision = VisionPipeline(camera, calibration, scenario)
