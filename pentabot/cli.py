@@ -36,7 +36,7 @@ typical session:
   pentabot area --out out/area          # controllable region, paper Fig. 3
   pentabot bench control --scenario 2d --controller model
   pentabot train --scenario 2d --algo ppo --steps-per-phase 200000
-  pentabot export runs/<run> --out policies/my2d.onnx
+  pentabot export runs/<run> --out my2d.onnx
   pentabot emulate                      # prints a /dev/pts/N to open like a board
   pentabot board info --port /dev/ttyACM0
 

@@ -6,8 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pentabot.sim import area, field
-from pentabot.sim.scenario import load_scenario
+from pentabot.model import field
+from pentabot.sim import area
+from pentabot.model.scenario import load_scenario
 
 
 @pytest.fixture(scope="module")

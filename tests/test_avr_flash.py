@@ -28,7 +28,7 @@ def test_dry_run_prints_build_then_avrdude_upload(port, capsys):
         pytest.fail("avrdude not found: run `make system-deps` (installs the Debian packages)")
     assert main(["flash", "--port", port, "--dry-run"]) == 0
     lines = capsys.readouterr().out.strip().splitlines()
-    assert lines[0] == f"make -C {ROOT / 'firmware'} avr"
+    assert lines[0] == f"make -C {ROOT / 'firmware'} BUILD={ROOT / 'build'} avr"
     hex_path = ROOT / "build" / "avr" / "pentabot.hex"
     assert lines[1].split()[1:] == [
         "-p", "atmega2560", "-c", "wiring", "-P", port, "-b", "115200", "-D", "-U", f"flash:w:{hex_path}:i",

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from pentabot.cli import main
-from pentabot.sim.bench_control import reference, run_bench
-from pentabot.sim.scenario import load_scenario
+from pentabot.sim.closed_loop import reference, run_bench
+from pentabot.model.scenario import load_scenario
 
 
 def test_same_seed_same_trajectory_other_seed_other_targets():

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from pentabot.sim.metrics import evaluate_run, overshoot_fraction, relative_mean_error, segment_starts, settle_index
+from pentabot.model.metrics import evaluate_run, overshoot_fraction, relative_mean_error, segment_starts, settle_index
 
 EXTENT = np.array([0.06, 0.04])
 

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from scipy.optimize import lsq_linear
 
-from pentabot.sim import field
-from pentabot.sim.controllers import allocation
-from pentabot.sim.scenario import load_scenario
+from pentabot.model import field
+from pentabot.model.controllers import allocation
+from pentabot.model.scenario import load_scenario
 
 
 @pytest.fixture(scope="module", params=["2d", "3d"])

@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 
 from pentabot.errors import ConfigError, PentabotError, UsageError
-from pentabot.sim.bench_control import run_bench
-from pentabot.sim.controller import ControlInput, Controller
-from pentabot.sim.controllers.factory import make_controller
-from pentabot.sim.controllers.gains import load_gains
-from pentabot.sim.controllers.model_based import ModelBasedController
-from pentabot.sim.controllers.pid import PidController
-from pentabot.sim.scenario import load_scenario
+from pentabot.sim.closed_loop import run_bench
+from pentabot.model.controller import ControlInput, Controller
+from pentabot.model.controllers.factory import make_controller
+from pentabot.model.controllers.gains import load_gains
+from pentabot.model.controllers.model_based import ModelBasedController
+from pentabot.model.controllers.pid import PidController
+from pentabot.model.scenario import load_scenario
 
 # The stated accuracy of the baselines on a 4-switch bench (2 s dwell): every axis' relative
 # mean error below 0.04 (the paper's RL policy: 0.05 x, 0.0608 y in 2D), every target reached

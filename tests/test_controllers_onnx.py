@@ -12,13 +12,13 @@ import pytest
 from onnx import TensorProto, helper, numpy_helper
 
 from pentabot.errors import PentabotError
-from pentabot.sim.bench_control import run_bench
-from pentabot.sim.controller import ControlInput
-from pentabot.sim.controllers.factory import make_controller
-from pentabot.sim.controllers.onnx_policy import OnnxPolicy
-from pentabot.sim.observation import OBS_LAYOUT_VERSION, ObservationBuilder
-from pentabot.sim.remap import remap_weight
-from pentabot.sim.scenario import load_scenario
+from pentabot.sim.closed_loop import run_bench
+from pentabot.model.controller import ControlInput
+from pentabot.model.controllers.factory import make_controller
+from pentabot.model.controllers.onnx_policy import OnnxPolicy
+from pentabot.model.observation import OBS_LAYOUT_VERSION, ObservationBuilder
+from pentabot.model.remap import remap_weight
+from pentabot.model.scenario import load_scenario
 
 
 def make_policy(path: Path, scn, weight: np.ndarray | None = None, **meta: str) -> np.ndarray:

@@ -13,8 +13,8 @@ import pytest
 import serial
 
 from pentabot import protocol as p
-from pentabot.host import emulator as emu_mod
-from pentabot.host.emulator import EmulatorError, EmulatorProcess
+from pentabot.firmware import emulator as emu_mod
+from pentabot.firmware.emulator import EmulatorError, EmulatorProcess
 
 
 @pytest.fixture(scope="module", autouse=True)

@@ -13,10 +13,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pentabot.host.demo import run_demo
+from pentabot.sil.demo import run_demo
 from pentabot.host.safety import StopReason
 from pentabot.host.telemetry_log import read_log
-from pentabot.sim.scenario import load_scenario
+from pentabot.model.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -79,7 +79,7 @@ def test_every_fault_stops_safely_with_a_complete_log(scenario_2d, tmp_path, fau
 
 
 def _start_emulator():
-    from pentabot.host.emulator import EmulatorProcess
+    from pentabot.firmware.emulator import EmulatorProcess
 
     return EmulatorProcess().start()
 
@@ -153,7 +153,7 @@ def test_bad_inputs_are_refused_before_any_coil_is_energized(tmp_path):
     assert r.returncode == 2 and "no such serial port" in r.stderr
     # the camera is checked before the board is touched: its error comes first
     from pentabot.host.calibration import calibrate_with_balls, save_calibration
-    from pentabot.host.camera import SimCamera
+    from pentabot.sil.sim_camera import SimCamera
 
     scn = load_scenario("2d")
     cal = save_calibration(calibrate_with_balls(SimCamera(scn), scn), tmp_path / "good.json")
@@ -190,7 +190,7 @@ def test_closed_loop_through_the_real_avr_firmware_in_simavr(scenario_2d, build_
 
 
 def test_closed_loop_with_the_shipped_2d_policy(scenario_2d):
-    from pentabot.host.demo import default_controller
+    from pentabot.sil.demo import default_controller
 
     spec = default_controller("2d")
     assert spec.endswith("pentabot2d_ppo.onnx"), "a 2D policy ships in policies/"

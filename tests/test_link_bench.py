@@ -5,7 +5,7 @@ from __future__ import annotations
 import re
 
 from pentabot.cli import main
-from pentabot.host.bench_link import wire_time_s
+from pentabot.bench.link import wire_time_s
 
 
 def test_bench_link_prints_percentiles_per_pacing(build_target, capsys):

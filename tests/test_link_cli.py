@@ -10,7 +10,7 @@ import pytest
 
 from pentabot import protocol as proto
 from pentabot.cli import main
-from pentabot.host.emulator import EmulatorProcess
+from pentabot.firmware.emulator import EmulatorProcess
 
 
 @pytest.fixture()

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from pentabot import protocol as proto
-from pentabot.host.emulator import EmulatorProcess
+from pentabot.firmware.emulator import EmulatorProcess
 from pentabot.host.link import BoardLink
 from pentabot.host.link_errors import (
     BoardFaultError,
@@ -312,13 +312,13 @@ def test_reconnects_on_a_stable_port_name(build_target, tmp_path):
     """Like a USB board that comes back as the same /dev/ttyACM0: `pentabot emulate --link PATH`."""
     import subprocess
 
-    from pentabot.host.emulator import build_emulator
+    from pentabot.firmware.build import emulator_binary
 
     build_target("native")
     name = tmp_path / "ttyPENTABOT"
 
     def start() -> subprocess.Popen:
-        proc = subprocess.Popen([str(build_emulator()), "--link", str(name)], stdout=subprocess.PIPE,
+        proc = subprocess.Popen([str(emulator_binary()), "--link", str(name)], stdout=subprocess.PIPE,
                                 stderr=subprocess.DEVNULL)
         proc.stdout.readline()  # the pty path: the symlink exists from here on
         return proc

@@ -14,7 +14,7 @@ import pytest
 from pentabot import protocol as proto
 from pentabot.host.link import BoardLink
 from pentabot.host.link_errors import CommandRefusedError, VersionMismatchError
-from pentabot.host.simavr import SimavrProcess
+from pentabot.firmware.simavr import SimavrProcess
 
 pytestmark = pytest.mark.avr
 

@@ -3,16 +3,16 @@
 from __future__ import annotations
 
 import re
-from pathlib import Path
 
 import pytest
 
-from pentabot.sim.bench_control import run_bench
-from pentabot.sim.controllers.onnx_policy import OnnxPolicy
-from pentabot.sim.scenario import load_scenario
+from pentabot.sim.closed_loop import run_bench
+from pentabot.model.controllers.onnx_policy import OnnxPolicy
+from pentabot.model.scenario import load_scenario
 
-POLICIES = Path(__file__).resolve().parents[1] / "policies"
-SHIPPED = sorted(POLICIES.glob("*.onnx"))
+from pentabot.policies import shipped_policies
+
+SHIPPED = shipped_policies()
 
 
 def test_the_required_policies_ship():

@@ -13,7 +13,7 @@ import pentabot.sim  # noqa: F401  (registers the ids)
 from pentabot.errors import PentabotError
 from pentabot.sim.batch import InvalidActionError
 from pentabot.sim.envs import PentabotEnv
-from pentabot.sim.scenario import load_scenario
+from pentabot.model.scenario import load_scenario
 from pentabot.sim.vec_env import PentabotVecEnv
 
 IDS = ["Pentabot2D-v0", "Pentabot3D-v0", "PentabotTransport-v0"]

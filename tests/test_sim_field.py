@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pentabot.sim import field
-from pentabot.sim.scenario import load_scenario
-from pentabot.sim.targets import random_targets
+from pentabot.model import field
+from pentabot.model.scenario import load_scenario
+from pentabot.model.targets import random_targets
 
 
 @pytest.fixture(scope="module", params=["2d", "3d"])

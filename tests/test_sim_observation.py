@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pentabot.sim.estimator import VelocityEstimator
-from pentabot.sim.observation import OBS_LAYOUT_VERSION, VEL_SCALE_M_S, ObservationBuilder, observation_layout
-from pentabot.sim.remap import apply_remap, remap_weight
+from pentabot.model.estimator import VelocityEstimator
+from pentabot.model.observation import OBS_LAYOUT_VERSION, VEL_SCALE_M_S, ObservationBuilder, observation_layout
+from pentabot.model.remap import apply_remap, remap_weight
 from pentabot.sim.reward import reward
-from pentabot.sim.scenario import load_scenario
+from pentabot.model.scenario import load_scenario
 from pentabot.sim.sensor import CameraModel
 
 

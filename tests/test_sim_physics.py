@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pentabot.sim import field
+from pentabot.model import field
 from pentabot.sim.physics import BallPhysics
-from pentabot.sim.scenario import load_scenario
+from pentabot.model.scenario import load_scenario
 
 
 def _frictionless(name):

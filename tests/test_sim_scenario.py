@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from pentabot.errors import ConfigError
-from pentabot.sim.scenario import SCENARIO_DIR, load_scenario
+from pentabot.model.scenario import SCENARIO_DIR, load_scenario
 
 
 def test_builtin_2d_geometry_matches_spec():

@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 
 from pentabot.cli import main
-from pentabot.sim import field
+from pentabot.model import field
 from pentabot.sim.batch import BatchSim
-from pentabot.sim.scenario import load_scenario
-from pentabot.sim.targets import TargetSchedule, path_target_at, sequence_target_at, target_sequence
+from pentabot.model.scenario import load_scenario
+from pentabot.model.targets import TargetSchedule, path_target_at, sequence_target_at, target_sequence
 
 
 def test_benchmark_sequence_is_seeded_inside_the_inner_80_percent_and_moves():

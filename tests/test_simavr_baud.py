@@ -12,7 +12,7 @@ import pytest
 import serial
 
 from pentabot import protocol as proto
-from pentabot.host.simavr import BUILD, CPU_HZ, SimavrProcess, frames_received, read_events
+from pentabot.firmware.simavr import BUILD, CPU_HZ, SimavrProcess, frames_received, read_events
 
 from conftest import ROOT
 

@@ -15,8 +15,8 @@ import pytest
 import serial
 
 from pentabot import protocol as proto
-from pentabot.host.simavr import CPU_HZ, DEFAULT_ELF, SimavrProcess, elf_symbol, frames_received, read_events
-from pentabot.host.vcd import measure_pwm, parse_vcd
+from pentabot.firmware.simavr import CPU_HZ, DEFAULT_ELF, SimavrProcess, elf_symbol, frames_received, read_events
+from pentabot.firmware.vcd import measure_pwm, parse_vcd
 
 pytestmark = pytest.mark.avr
 

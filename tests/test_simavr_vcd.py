@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from pentabot.errors import UsageError
-from pentabot.host.vcd import measure_pwm, parse_vcd
+from pentabot.firmware.vcd import measure_pwm, parse_vcd
 
 HEADER = """$timescale 10 ns $end
 $scope module logic $end

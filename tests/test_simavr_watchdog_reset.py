@@ -12,8 +12,8 @@ import pytest
 import serial
 
 from pentabot import protocol as proto
-from pentabot.host.simavr import CPU_HZ, DEFAULT_ELF, SimavrProcess, elf_symbol, read_events
-from pentabot.host.vcd import parse_vcd
+from pentabot.firmware.simavr import CPU_HZ, DEFAULT_ELF, SimavrProcess, elf_symbol, read_events
+from pentabot.firmware.vcd import parse_vcd
 from test_simavr_firmware import COIL_PIN_MASKS, coil_pins_made_outputs
 
 pytestmark = pytest.mark.avr

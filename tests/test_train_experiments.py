@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from pentabot.errors import UsageError
-from pentabot.sim.scenario import load_scenario
+from pentabot.model.scenario import load_scenario
 from pentabot.training.experiments import SECTIONS, perturbations, run_experiments
 
 

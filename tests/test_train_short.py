@@ -93,8 +93,8 @@ def test_ppo_2d_run_folder_resume_and_export(tmp_path, capsys):
     assert main(["export", str(run), "--out", str(out)]) == 0
     printed = capsys.readouterr().out
     assert "max abs diff" in printed
-    from pentabot.sim.controllers.onnx_policy import OnnxPolicy
-    from pentabot.sim.scenario import load_scenario
+    from pentabot.model.controllers.onnx_policy import OnnxPolicy
+    from pentabot.model.scenario import load_scenario
     from pentabot.training.export import read_metadata
 
     meta = read_metadata(out)

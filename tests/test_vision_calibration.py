@@ -12,9 +12,9 @@ from pentabot.cli import main
 from pentabot.errors import ConfigError, PentabotError
 from pentabot.host.calibration import (calibrate_with_balls, calibrate_with_marker, fit_calibration, fit_matrix,
                                        load_calibration, load_points, marker_points, project, save_calibration)
-from pentabot.host.camera import SimCamera
-from pentabot.host.render_camera import lift_3d
-from pentabot.sim.scenario import load_scenario
+from pentabot.sil.sim_camera import SimCamera
+from pentabot.sil.render_camera import lift_3d
+from pentabot.model.scenario import load_scenario
 
 
 @pytest.fixture(scope="module")

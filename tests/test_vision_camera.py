@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from pentabot.errors import PentabotError
-from pentabot.host.camera import OpenCvCamera, SimCamera, open_camera, parse_size
-from pentabot.sim.scenario import load_scenario
+from pentabot.host.camera import OpenCvCamera, parse_size
+from pentabot.sil.sim_camera import SimCamera, open_camera
+from pentabot.model.scenario import load_scenario
 
 
 def write_video(path, frames, fps=25.0):

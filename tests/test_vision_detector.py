@@ -9,10 +9,10 @@ import pytest
 
 from pentabot.errors import PentabotError
 from pentabot.host.calibration import calibrate_with_balls
-from pentabot.host.camera import SimCamera
+from pentabot.sil.sim_camera import SimCamera
 from pentabot.host.detector import BallDetector, DetectorSettings, FrameDetector
-from pentabot.host.vision_bench import bench_one
-from pentabot.sim.scenario import load_scenario
+from pentabot.bench.vision import bench_one
+from pentabot.model.scenario import load_scenario
 
 # The stated accuracy bound (mm RMS of the 3-D/2-D position error) the vision must meet.
 ACCURACY_BOUND_MM = 0.3

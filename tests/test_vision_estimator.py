@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 
 from pentabot.host.calibration import calibrate_with_balls
-from pentabot.host.camera import SimCamera
+from pentabot.sil.sim_camera import SimCamera
 from pentabot.host.detector import FrameDetector
 from pentabot.host.estimator import StateEstimator, VisionPipeline
-from pentabot.sim.observation import ObservationBuilder
-from pentabot.sim.scenario import load_scenario
+from pentabot.model.observation import ObservationBuilder
+from pentabot.model.scenario import load_scenario
 
 
 @pytest.fixture(scope="module", params=["2d", "3d"])

@@ -84,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
     import time
 
     from pentabot.sim.area import analyse
-    from pentabot.sim.scenario import load_scenario
+    from pentabot.model.scenario import load_scenario
 
     limits = parse_limits(args.limits)
     if args.resolution_mm is not None and not (0.1 <= args.resolution_mm <= 100):

@@ -10,15 +10,14 @@ from pentabot.cli import first_positional
 # sub-benchmark -> (module, help[, add-arguments function, run function]); the functions
 # default to add_arguments(parser) and run(args).
 BENCHES: dict[str, tuple[str, ...]] = {
-    "control": ("pentabot.sim.bench_control", "control accuracy on a seeded target sequence (paper's metrics)"),
-    "env": ("pentabot.sim.bench_env", "simulator throughput: env-steps/s, single and batched"),
-    "codec": ("pentabot.protocol.bench_codec", "protocol encode/decode time per frame, Python and C++"),
-    "avr": ("pentabot.host.bench_avr", "flash/RAM of the AVR build; loop time and frame-to-PWM latency in simavr cycles"),
-    "link": ("pentabot.host.bench_link", "round trip set-duties -> telemetry through the emulator"),
-    "vision": ("pentabot.host.vision_bench", "detector accuracy (mm RMS vs simulator truth) and time per frame"),
-    "area": ("pentabot.sim.area", "time of the controllable-region scan: exact 2D scan vs the paper's current grid",
-             "bench_add_arguments", "bench_run"),
-    "latency": ("pentabot.host.bench_latency", "per-cycle latency budget of the host control loop"),
+    "control": ("pentabot.bench.control", "control accuracy on a seeded target sequence (paper's metrics)"),
+    "env": ("pentabot.bench.env", "simulator throughput: env-steps/s, single and batched"),
+    "codec": ("pentabot.bench.codec", "protocol encode/decode time per frame, Python and C++"),
+    "avr": ("pentabot.bench.avr", "flash/RAM of the AVR build; loop time and frame-to-PWM latency in simavr cycles"),
+    "link": ("pentabot.bench.link", "round trip set-duties -> telemetry through the emulator"),
+    "vision": ("pentabot.bench.vision", "detector accuracy (mm RMS vs simulator truth) and time per frame"),
+    "area": ("pentabot.bench.area", "time of the controllable-region scan: exact 2D scan vs the paper's current grid"),
+    "latency": ("pentabot.bench.latency", "per-cycle latency budget of the host control loop"),
 }
 
 

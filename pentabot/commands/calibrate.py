@@ -31,7 +31,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def _marker_image(camera, args, scenario):  # type: ignore[no-untyped-def]
     from pentabot.host.calibration import find_marker, marker_points
-    from pentabot.host.camera import SimCamera
+    from pentabot.sil.sim_camera import SimCamera
 
     if isinstance(camera, SimCamera):
         pts = marker_points(scenario, args.marker_rows, args.marker_cols, args.marker_spacing_mm * 1e-3)
@@ -50,8 +50,9 @@ def run(args: argparse.Namespace) -> int:
     from pentabot.errors import UsageError
     from pentabot.host.calibration import (calibrate_with_balls, calibrate_with_marker, fit_calibration,
                                            load_points, save_calibration)
-    from pentabot.host.camera import open_camera, parse_size
-    from pentabot.sim.scenario import load_scenario
+    from pentabot.host.camera import parse_size
+    from pentabot.sil.sim_camera import open_camera
+    from pentabot.model.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
     size = parse_size(args.camera_size)

@@ -43,10 +43,10 @@ def run(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from pentabot.host.demo import run_demo
+    from pentabot.sil.demo import run_demo
     from pentabot.host.session import latency_table
-    from pentabot.sim.bench_control import report
-    from pentabot.sim.scenario import load_scenario
+    from pentabot.model.results import report
+    from pentabot.model.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
     out = Path(args.out)

@@ -28,7 +28,8 @@ def run(args: argparse.Namespace) -> int:
     """Build the emulator if needed and run it in the foreground."""
     import subprocess
 
-    from pentabot.host.emulator import EmulatorError, build_emulator, emulator_args
+    from pentabot.firmware.build import emulator_binary
+    from pentabot.firmware.emulator import EmulatorError, emulator_args
     from pentabot.errors import UsageError
 
     report = None
@@ -47,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
         )
     except EmulatorError as exc:
         raise UsageError(str(exc)) from None
-    binary = build_emulator()
+    binary = emulator_binary()
     proc = subprocess.Popen([str(binary), *argv])
     try:
         return proc.wait()

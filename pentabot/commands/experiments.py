@@ -6,8 +6,8 @@ import argparse
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--policy-2d", default="policies/pentabot2d_ppo.onnx", help="2D policy (default the shipped one)")
-    parser.add_argument("--policy-3d", default="policies/pentabot3d_sac.onnx", help="3D policy (default the shipped one)")
+    parser.add_argument("--policy-2d", default="pentabot2d_ppo", help="2D policy (default the shipped one)")
+    parser.add_argument("--policy-3d", default="pentabot3d_sac", help="3D policy (default the shipped one)")
     parser.add_argument("--also-2d", nargs="*", default=[], metavar="POLICY", help="more 2D policies to put beside the main one")
     parser.add_argument("--also-3d", nargs="*", default=[], metavar="POLICY", help="more 3D policies to put beside the main one")
     parser.add_argument("--runs", nargs="*", default=[], metavar="RUN", help="training run folders to compare (PPO vs SAC, remap on/off)")
@@ -28,8 +28,17 @@ def run(args: argparse.Namespace) -> int:
 
     from pentabot.training.experiments import SECTIONS, run_experiments
 
-    p2 = args.policy_2d if args.policy_2d and Path(args.policy_2d).is_file() else None
-    p3 = args.policy_3d if args.policy_3d and Path(args.policy_3d).is_file() else None
+    from pentabot.policies import find_shipped
+
+    def _find(spec: str | None) -> str | None:
+        if not spec:
+            return None
+        if Path(spec).is_file():
+            return spec
+        shipped = find_shipped(spec)
+        return str(shipped) if shipped else None
+
+    p2, p3 = _find(args.policy_2d), _find(args.policy_3d)
     for name, given, found in (("2D", args.policy_2d, p2), ("3D", args.policy_3d, p3)):
         if given and not found:
             print(f"note: no {name} policy at {given}; the report compares the baselines only")

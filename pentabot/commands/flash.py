@@ -10,14 +10,15 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
-DEFAULT_HEX = ROOT / "build" / "avr" / "pentabot.hex"
+from pentabot.source_tree import build_dir
+
+DEFAULT_HEX = build_dir() / "avr" / "pentabot.hex"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options: the port, the image, the bootloader's baud rate, the upload tool."""
     parser.add_argument("--port", required=True, help="the board's serial port, e.g. /dev/ttyACM0")
-    parser.add_argument("--hex", default=None, metavar="PATH", help=f"upload this Intel HEX image instead of building (default: build {DEFAULT_HEX.relative_to(ROOT)})")
+    parser.add_argument("--hex", default=None, metavar="PATH", help=f"upload this Intel HEX image instead of building (default: build {DEFAULT_HEX})")
     parser.add_argument("--baud", type=int, default=115200, help="baud rate of the bootloader (default 115200, the Mega 2560's)")
     parser.add_argument("--tool", choices=("auto", "avrdude", "pio"), default="auto", help="upload tool (default auto: avrdude, else PlatformIO)")
     parser.add_argument("--no-build", action="store_true", help="do not run `make -C firmware avr` first")
@@ -45,7 +46,9 @@ def _build_command() -> list[str]:
 
     from pentabot.errors import PentabotError
 
-    cmd = ["make", "-C", str(ROOT / "firmware"), "avr"]
+    from pentabot.firmware.build import make_command
+
+    cmd = make_command("avr")
     missing = [tool for tool in ("make", "avr-g++") if shutil.which(tool) is None]
     if missing:
         raise PentabotError(
@@ -82,7 +85,9 @@ def commands(args: argparse.Namespace) -> list[list[str]]:
             raise PentabotError("PlatformIO's `pio` not found on PATH: install PlatformIO or use --tool avrdude")
         if args.hex:
             raise UsageError("--hex goes with avrdude; PlatformIO builds and uploads its own image")
-        return [[pio, "run", "-d", str(ROOT), "-e", "megaatmega2560", "-t", "upload", "--upload-port", args.port]]
+        from pentabot.source_tree import require_checkout
+
+        return [[pio, "run", "-d", str(require_checkout("pio run")), "-e", "megaatmega2560", "-t", "upload", "--upload-port", args.port]]
 
     cmds = []
     image = Path(args.hex) if args.hex else DEFAULT_HEX

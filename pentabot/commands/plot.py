@@ -20,7 +20,7 @@ def run(args: argparse.Namespace) -> int:
     from pentabot.errors import UsageError
     from pentabot.host.session import score_trace
     from pentabot.host.telemetry_log import read_log
-    from pentabot.sim.bench_control import report
+    from pentabot.model.results import report
 
     meta, rows = read_log(args.log)
     cycles = [r for r in rows if not r.get("event")]

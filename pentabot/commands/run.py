@@ -19,7 +19,7 @@ fault, SIGINT or SIGTERM. Every cycle is logged (CSV, readable after kill -9).
 examples:
   pentabot calibrate --camera 0 --scenario 2d --out calib.json
   pentabot run --port /dev/ttyACM0 --camera 0 --calibration calib.json \\
-               --policy policies/pentabot2d_ppo.onnx --targets targets.toml
+               --policy pentabot/policies/pentabot2d_ppo.onnx --targets targets.toml
   pentabot emulate &    # then, against the emulator with the simulated camera and ball:
   pentabot run --port /dev/pts/7 --camera sim --controller model --duration-s 5
 """
@@ -54,16 +54,17 @@ def run(args: argparse.Namespace) -> int:
 
     from pentabot.errors import UsageError
     from pentabot.host.calibration import calibrate_with_balls, load_calibration
-    from pentabot.host.camera import SimCamera, open_camera, parse_size
+    from pentabot.host.camera import parse_size
+    from pentabot.sil.sim_camera import SimCamera, open_camera
     from pentabot.host.control_loop import ControlLoop, LoopConfig
     from pentabot.host.estimator import VisionPipeline
     from pentabot.host.link import BoardLink
     from pentabot.host.session import open_log, telemetry_fields
-    from pentabot.host.sim_world import SimWorld, reported_duties
+    from pentabot.sil.sim_world import SimWorld, reported_duties
     from pentabot.host.targets_file import load_path, load_targets
-    from pentabot.sim.controllers.factory import make_controller
-    from pentabot.sim.observation import ObservationBuilder
-    from pentabot.sim.scenario import load_scenario
+    from pentabot.model.controllers.factory import make_controller
+    from pentabot.model.observation import ObservationBuilder
+    from pentabot.model.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
     if args.period_ms:

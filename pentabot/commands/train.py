@@ -90,5 +90,5 @@ def run(args: argparse.Namespace) -> int:
     res = train(opts)
     print(f"run: {res.run.path}")
     print(f"steps: {res.total_steps}  wall: {res.wall_s:.1f} s  speed: {res.env_steps_per_s:,.0f} env steps/s  best score: {res.best_score:.4f}")
-    print(f"export: pentabot export {res.run.path} --out policies/<name>.onnx")
+    print(f"export: pentabot export {res.run.path} --out <name>.onnx")
     return 0

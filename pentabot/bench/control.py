@@ -1,0 +1,70 @@
+"""`pentabot bench control`: one controller on a fixed, seeded target sequence in the
+simulator (pentabot.sim.closed_loop), scored with the paper's metrics beside the paper's figures;
+or a sweep of camera noise or latency."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+NOISE_SWEEP_MM = (0.0, 0.1, 0.2, 0.5, 1.0)
+LATENCY_SWEEP_FRAMES = (0, 1, 2, 3)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Options of `pentabot bench control` (cheap: no heavy imports)."""
+    p.add_argument("--scenario", default="2d", help="2d, 3d, transport or a scenario .toml (default 2d)")
+    p.add_argument("--controller", default="model", help="pid, model or POLICY.onnx (default model)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the target sequence and the camera noise")
+    p.add_argument("--switches", type=int, default=20, help="number of target switches (default 20)")
+    p.add_argument("--dwell-s", type=float, default=3.0, help="time each target is held, s (default 3)")
+    p.add_argument("--laps", type=float, default=2.0, help="laps of the continuous path (transport; default 2)")
+    p.add_argument("--noise-mm", type=float, default=None, help="camera position noise, mm (default: the scenario's)")
+    p.add_argument("--latency-frames", type=int, default=None, help="camera latency, frames (default: the scenario's)")
+    p.add_argument("--sweep", choices=("noise", "latency"), default=None,
+                   help=f"run a sweep: noise {list(NOISE_SWEEP_MM)} mm or latency {list(LATENCY_SWEEP_FRAMES)} frames")
+    p.add_argument("--gains", default=None, help="gains file for pid/model (default sim/controllers/gains.toml)")
+    p.add_argument("--out", default=None, help="output folder for the figure and CSV (default out/bench/SCENARIO_CONTROLLER)")
+    p.add_argument("--no-figure", action="store_true", help="skip the trajectory figure")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the bench (or a sweep), print the table(s), write the figure and CSV."""
+    from pentabot.errors import UsageError
+    from pentabot.model.results import report, sweep_table
+    from pentabot.sim.closed_loop import run_bench
+
+    if args.noise_mm is not None and not 0.0 <= args.noise_mm <= 10.0:
+        raise UsageError(f"--noise-mm must be within [0, 10], got {args.noise_mm}")
+    if args.latency_frames is not None and not 0 <= args.latency_frames <= 20:
+        raise UsageError(f"--latency-frames must be within [0, 20], got {args.latency_frames}")
+    if args.laps <= 0:
+        raise UsageError(f"--laps must be > 0, got {args.laps}")
+    label = Path(args.controller).stem if args.controller.endswith(".onnx") else args.controller
+    out = Path(args.out) if args.out else Path("out") / "bench" / f"{Path(args.scenario).stem}_{label}"
+    common = dict(seed=args.seed, switches=args.switches, dwell_s=args.dwell_s, path_laps=args.laps, gains_path=args.gains)
+    noise_m = None if args.noise_mm is None else args.noise_mm * 1e-3
+
+    if args.sweep:
+        from tqdm import tqdm
+
+        if args.sweep == "noise":
+            points = [(f"{v:g} mm", dict(noise_m=v * 1e-3, latency_frames=args.latency_frames)) for v in NOISE_SWEEP_MM]
+        else:
+            points = [(f"{v} frame(s)", dict(noise_m=noise_m, latency_frames=v)) for v in LATENCY_SWEEP_FRAMES]
+        results = []
+        for lab, kw in tqdm(points, desc=f"{args.sweep} sweep", leave=False):
+            results.append((lab, run_bench(args.scenario, args.controller, **common, **kw)))
+        r0 = results[0][1]
+        print(f"bench control sweep ({args.sweep}): scenario {r0.scenario}, controller {r0.controller}, seed {args.seed}")
+        print(sweep_table(results, args.sweep))
+        return 0
+
+    res = run_bench(args.scenario, args.controller, noise_m=noise_m, latency_frames=args.latency_frames, **common)
+    print(report(res))
+    csv = res.to_csv(out / "run.csv")
+    written = [str(csv)]
+    if not args.no_figure:
+        written.append(str(res.plot(out / "trajectory.png")))
+    print("wrote " + ", ".join(written))
+    return 0

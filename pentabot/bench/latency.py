@@ -1,0 +1,91 @@
+"""`pentabot bench latency`: the host's per-cycle latency budget on 640x480 frames, one core.
+
+Frames are rendered by the simulated camera beforehand (rendering is the camera's work, not
+the host's) and replayed; each cycle then times, as the control loop does: detection,
+estimation + observation, controller inference, and encode + write of set-duties to the
+firmware emulator's pty. Prints p50/p99/max per stage and the total.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from typing import Any
+
+import numpy as np
+
+
+class FrameReplay:
+    """A CameraSource that replays recorded frames in a loop (benchmarks, log replays)."""
+
+    def __init__(self, frames: list[Any], size: tuple[int, int]) -> None:
+        self.frames = frames
+        self.size = size
+        self._i = 0
+
+    def open(self) -> None:
+        self._i = 0
+
+    def close(self) -> None:
+        pass
+
+    def read(self) -> Any:
+        from pentabot.host.camera import Frame
+
+        f = self.frames[self._i % len(self.frames)]
+        self._i += 1
+        return Frame(f.image, self._i * 0.01, self._i, f.truth_m)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scenario", default="2d", help="2d or 3d (default 2d)")
+    p.add_argument("--controller", default=None, help="pid, model or POLICY.onnx (default: shipped policy, else model)")
+    p.add_argument("--cycles", type=int, default=2000, help="timed cycles (default 2000)")
+    p.add_argument("--camera-size", default="640x480", help="frame size WxH (default 640x480)")
+    p.add_argument("--all-cores", action="store_true", help="do not pin the process to one core")
+
+
+def run(args: argparse.Namespace) -> int:
+    import cv2
+
+    from pentabot.host.calibration import calibrate_with_balls
+    from pentabot.host.camera import parse_size
+    from pentabot.sil.sim_camera import SimCamera
+    from pentabot.host.control_loop import LoopConfig, ControlLoop
+    from pentabot.sil.demo import default_controller
+    from pentabot.firmware.emulator import EmulatorProcess
+    from pentabot.host.estimator import VisionPipeline
+    from pentabot.host.link import BoardLink
+    from pentabot.host.session import latency_table
+    from pentabot.model.controllers.factory import make_controller
+    from pentabot.model.scenario import load_scenario
+    from pentabot.model.targets import target_sequence
+
+    if not args.all_cores and hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+    cv2.setNumThreads(1)
+    scn = load_scenario(args.scenario)
+    size = parse_size(args.camera_size)
+    spec = args.controller or default_controller(scn.name)
+    controller = make_controller(spec, scn)
+    cam = SimCamera(scn, seed=1, size=size)
+    calibration = calibrate_with_balls(SimCamera(scn, seed=2, size=size), scn)
+    # A slow random walk of the ball so the tracking window follows a moving target.
+    pts = target_sequence(scn, 8, seed=0)
+    walk = np.concatenate([np.linspace(a, b, 50) for a, b in zip(pts[:-1], pts[1:])])
+    frames = [cam.grab(p, i * 0.01) for i, p in enumerate(walk)]
+    replay = FrameReplay(frames, size)
+    vision = VisionPipeline(replay, calibration, scn)
+    with EmulatorProcess() as emu, BoardLink(emu.port) as link:
+        config = LoopConfig(period_s=scn.control_period_s, duration_s=args.cycles * scn.control_period_s,
+                            realtime=False, lost_frames_limit=10**9, workspace_margin_m=1.0)
+        center = np.asarray(scn.workspace_center_m, float)
+        loop = ControlLoop(scn, vision, controller, link, lambda t: center, config)
+        result = loop.run()
+    print(f"bench latency: scenario {scn.name}, {size[0]}x{size[1]} frames, controller {controller.name}, "
+          f"{result.cycles} cycles ({result.reason.value}), {'all cores' if args.all_cores else 'one core'}")
+    print(latency_table(result, skip=20))
+    total = result.timings_s["total"][20:]
+    print(f"  total p99 {np.percentile(total, 99) * 1e6:.0f} us against the 1 ms aim "
+          f"({'met' if np.percentile(total, 99) < 1e-3 else 'not met'} on this machine now)")
+    return 0

@@ -1,0 +1,88 @@
+"""`pentabot bench link`: round trip set_duties -> telemetry through the firmware emulator.
+
+For each byte pacing (unpaced, 115200 baud, 1 Mbaud) it starts the emulator, connects a
+BoardLink and times N synchronous round trips (set_duties, then the telemetry frame that
+answers it, as the caller sees it). Prints p50 / p99 / max in ms, the wire-time floor of the
+two frames at that baud, and the ratio against the unpaced run measured in the same call.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # numpy is imported where used: --help stays fast
+    import numpy as np
+
+DEFAULT_BAUDS = (0, 115200, 1000000)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--n", type=int, default=1000, help="round trips per baud rate (default 1000)")
+    parser.add_argument("--quick", action="store_true", help="200 round trips per baud rate")
+    parser.add_argument("--bauds", type=int, nargs="+", default=list(DEFAULT_BAUDS),
+                        help="emulator byte pacing to measure; 0 = unpaced (the baseline)")
+    parser.add_argument("--warmup", type=int, default=20, help="round trips discarded first")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the duty sequence")
+
+
+def wire_time_s(baud: int) -> float:
+    """Time the set_duties frame plus its telemetry answer take on the wire (10 bits/byte)."""
+    from pentabot import protocol as proto
+
+    n_bytes = len(proto.encode(proto.SetDuties(duties=(1999, -1999, 1, -1, 0)), 1)) + len(
+        proto.encode(proto.Telemetry(), 1)
+    )
+    return 0.0 if baud <= 0 else n_bytes * 10.0 / baud
+
+
+def measure(baud: int, n: int, warmup: int = 20, seed: int = 0) -> "np.ndarray":
+    """N round-trip times in seconds through an emulator paced at `baud` (0 = unpaced)."""
+    import numpy as np
+
+    from pentabot.firmware.emulator import EmulatorProcess
+    from pentabot.host.link import BoardLink
+
+    rng = np.random.default_rng(seed)
+    duties = rng.uniform(-1.0, 1.0, size=(n + warmup, 5))
+    out = np.empty(n)
+    with EmulatorProcess(baud=baud) as emu:
+        with BoardLink(emu.port, baud if baud > 0 else 115200, auto_reconnect=False) as link:
+            for i in range(n + warmup):
+                t0 = time.perf_counter()
+                link.set_duties_and_wait(duties[i], timeout_s=1.0)
+                dt = time.perf_counter() - t0
+                if i >= warmup:
+                    out[i - warmup] = dt
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    import numpy as np
+    from tqdm import tqdm
+
+    from pentabot.errors import UsageError
+
+    n = 200 if args.quick else args.n
+    if n < 10:
+        raise UsageError(f"--n must be at least 10 round trips, got {n}")
+    bauds = list(dict.fromkeys(args.bauds))
+    if any(b < 0 for b in bauds):
+        raise UsageError(f"--bauds must be >= 0 (0 = unpaced), got {bauds}")
+    results: dict[int, np.ndarray] = {}
+    for baud in tqdm(bauds, desc="link round trips", unit="baud", leave=False):
+        results[baud] = measure(baud, n, args.warmup, args.seed)
+
+    base = results.get(0)
+    base_p50 = float(np.median(base)) if base is not None else None
+    print(f"round trip set_duties -> telemetry through the emulator, N={n} per row (ms)")
+    print(f"{'pacing':>12} {'p50':>8} {'p99':>8} {'max':>8} {'wire floor':>11} {'p50/unpaced':>12}")
+    for baud, rtt in results.items():
+        ms = rtt * 1e3
+        label = "unpaced" if baud == 0 else f"{baud} Bd"
+        ratio = f"{np.median(rtt) / base_p50:12.2f}" if base_p50 else f"{'-':>12}"
+        print(f"{label:>12} {np.percentile(ms, 50):8.3f} {np.percentile(ms, 99):8.3f} {ms.max():8.3f} "
+              f"{wire_time_s(baud) * 1e3:11.3f} {ratio}")
+    print("wire floor = bytes of both frames x 10 bits / baud; the rest is pty, emulator loop and host threads")
+    return 0

@@ -1,0 +1,235 @@
+"""Run the firmware emulator (the portable core behind a pty) as a child process and query it.
+
+    with EmulatorProcess(baud=115200) as emu:
+        link = BoardLink(emu.port)          # opened with pyserial exactly like a board
+        t_s, duty = emu.applied_duties()    # what the emulated coils are driven with now
+
+The emulator binary is built with `make -C firmware native` when it is missing.
+"""
+
+from __future__ import annotations
+
+import os
+import select
+import socket
+import subprocess
+import tempfile
+from pathlib import Path
+from types import TracebackType
+
+import numpy as np
+
+from pentabot.errors import PentabotError
+from pentabot.firmware.build import emulator_binary
+
+PWM_TOP = 1999  # duty = counts / PWM_TOP; checked against the protocol spec in the tests
+
+
+class EmulatorError(PentabotError):
+    """The emulator could not be built, started or queried."""
+
+
+def emulator_args(
+    baud: int = 0,
+    drop_rate: float = 0.0,
+    corrupt_rate: float = 0.0,
+    seed: int = 0,
+    stall_ms: int = 0,
+    stall_at_ms: int | None = None,
+    duty_log: str | os.PathLike[str] | None = None,
+    control: str | os.PathLike[str] | None = None,
+    hw_watchdog_ms: int = 0,
+    link: str | os.PathLike[str] | None = None,
+    report_spec: tuple[int, int, int] | None = None,
+) -> list[str]:
+    """The emulator's command-line options for these settings (validated here, with clear errors)."""
+    if baud < 0:
+        raise EmulatorError(f"baud must be >= 0 (0 = unpaced), got {baud}")
+    for name, rate in (("drop_rate", drop_rate), ("corrupt_rate", corrupt_rate)):
+        if not 0.0 <= rate <= 1.0:
+            raise EmulatorError(f"{name} must be in [0, 1], got {rate}")
+    if stall_ms < 0 or (stall_at_ms is not None and stall_at_ms < 0) or hw_watchdog_ms < 0 or seed < 0:
+        raise EmulatorError("stall_ms, stall_at_ms, hw_watchdog_ms and seed must be >= 0")
+    args = ["--baud", str(int(baud)), "--seed", str(int(seed))]
+    if drop_rate:
+        args += ["--drop-rate", repr(float(drop_rate))]
+    if corrupt_rate:
+        args += ["--corrupt-rate", repr(float(corrupt_rate))]
+    if stall_at_ms is not None and stall_ms:
+        args += ["--stall-at-ms", str(int(stall_at_ms)), "--stall-ms", str(int(stall_ms))]
+    if hw_watchdog_ms:
+        args += ["--hw-watchdog-ms", str(int(hw_watchdog_ms))]
+    if duty_log is not None:
+        args += ["--duty-log", str(duty_log)]
+    if control is not None:
+        args += ["--control", str(control)]
+    if link is not None:
+        args += ["--link", str(link)]
+    if report_spec is not None:
+        major, minor, spec_hash = (int(v) for v in report_spec)
+        if not (0 <= major <= 255 and 0 <= minor <= 255 and 0 <= spec_hash <= 0xFFFFFFFF):
+            raise EmulatorError(f"report_spec must be (major u8, minor u8, spec_hash u32), got {report_spec}")
+        args += ["--report-spec", f"{major}.{minor}:{spec_hash:x}"]
+    return args
+
+
+class EmulatorProcess:
+    """The emulated board as a context manager: `.port` is its pty path, opened like a board.
+
+    `hw_watchdog_ms` emulates the AVR watchdog (a loop pass that long resets the core, which
+    then reports reset_cause watchdog); `report_spec=(major, minor, hash)` makes it answer
+    identify like firmware built from another spec (to test the host's refusal).
+    Side channel: `.applied_duties()` -> (emulator time in s, duty (5,) in [-1, 1]) for the
+    simulator, `.duty_history()` -> every change of applied duty, `.stall(ms)` hangs the
+    emulated main loop (the watchdog then trips).
+    """
+
+    def __init__(
+        self,
+        baud: int = 0,
+        drop_rate: float = 0.0,
+        corrupt_rate: float = 0.0,
+        seed: int = 0,
+        stall_ms: int = 0,
+        stall_at_ms: int | None = None,
+        hw_watchdog_ms: int = 0,
+        report_spec: tuple[int, int, int] | None = None,
+        start_timeout_s: float = 10.0,
+    ) -> None:
+        self._settings = dict(
+            baud=baud, drop_rate=drop_rate, corrupt_rate=corrupt_rate, seed=seed,
+            stall_ms=stall_ms, stall_at_ms=stall_at_ms, hw_watchdog_ms=hw_watchdog_ms,
+            report_spec=report_spec,
+        )
+        emulator_args(**self._settings)  # validate now, before anything is started
+        self._start_timeout_s = start_timeout_s
+        self._proc: subprocess.Popen[bytes] | None = None
+        self._tmp: tempfile.TemporaryDirectory[str] | None = None
+        self._sock: socket.socket | None = None
+        self.port: str = ""
+        self.duty_log_path: Path | None = None
+
+    # -- lifecycle ------------------------------------------------------------------
+    def start(self) -> "EmulatorProcess":
+        """Build if needed, start the emulator and wait for its pty path."""
+        if self._proc is not None:
+            return self
+        binary = emulator_binary()
+        self._tmp = tempfile.TemporaryDirectory(prefix="pentabot-emu-")
+        tmp = Path(self._tmp.name)
+        self.duty_log_path = tmp / "duty.csv"
+        self._control_path = tmp / "control.sock"
+        argv = [str(binary), *emulator_args(**self._settings, duty_log=self.duty_log_path, control=self._control_path)]
+        self._proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        assert self._proc.stdout is not None
+        ready, _, _ = select.select([self._proc.stdout], [], [], self._start_timeout_s)
+        line = self._proc.stdout.readline().decode(errors="replace").strip() if ready else ""
+        if not line.startswith("/dev/"):
+            err = self._stderr_tail()
+            self.stop()
+            raise EmulatorError(f"the emulator did not report its pty within {self._start_timeout_s} s: {line!r} {err}")
+        self.port = line
+        return self
+
+    def stop(self) -> None:
+        """Stop the emulator (coils off on exit) and remove its temporary files."""
+        if self._sock is not None:
+            self._sock.close()
+            self._sock = None
+        if self._proc is not None:
+            if self._proc.poll() is None:
+                self._proc.terminate()
+                try:
+                    self._proc.wait(timeout=5)
+                except subprocess.TimeoutExpired:
+                    self._proc.kill()
+                    self._proc.wait()
+            for stream in (self._proc.stdout, self._proc.stderr):
+                if stream is not None:
+                    stream.close()
+            self._proc = None
+        if self._tmp is not None:
+            self._history_cache = self._read_history()  # keep the record after the files go
+            self._tmp.cleanup()
+            self._tmp = None
+
+    @property
+    def running(self) -> bool:
+        return self._proc is not None and self._proc.poll() is None
+
+    def __enter__(self) -> "EmulatorProcess":
+        return self.start()
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None) -> None:
+        died = self._proc is not None and self._proc.poll() is not None
+        detail = f"exit status {self._proc.returncode}: {self._stderr_tail()}" if died and self._proc else ""
+        self.stop()
+        if exc is not None and died:  # say why the port went away, not just that it did
+            raise EmulatorError(f"the emulator exited while in use ({detail.strip()})") from exc
+
+    def __del__(self) -> None:  # a forgotten emulator must not outlive its owner
+        try:
+            self.stop()
+        except Exception:
+            pass
+
+    # -- side channel ---------------------------------------------------------------
+    def _request(self, line: str) -> str:
+        if not self.running:
+            raise EmulatorError("the emulator is not running")
+        if self._sock is None:
+            self._sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+            self._sock.settimeout(2.0)
+            self._sock.connect(str(self._control_path))
+            self._buf = b""
+        self._sock.sendall(line.encode() + b"\n")
+        while b"\n" not in self._buf:
+            chunk = self._sock.recv(256)
+            if not chunk:
+                raise EmulatorError("the emulator closed its control socket")
+            self._buf += chunk
+        reply, self._buf = self._buf.split(b"\n", 1)
+        return reply.decode()
+
+    def applied_counts(self) -> tuple[float, np.ndarray, int]:
+        """(emulator time in s, applied duty per channel in signed PWM counts (5,), fault bits)."""
+        parts = self._request("duties").split()
+        if len(parts) != 7:
+            raise EmulatorError(f"unexpected reply from the emulator: {' '.join(parts)!r}")
+        return int(parts[0]) * 1e-6, np.array([int(p) for p in parts[1:6]], dtype=np.int16), int(parts[6])
+
+    def applied_duties(self) -> tuple[float, np.ndarray]:
+        """(emulator time in s, applied duty per channel in [-1, 1], shape (5,))."""
+        t_s, counts, _ = self.applied_counts()
+        return t_s, counts.astype(np.float64) / PWM_TOP
+
+    def epoch_monotonic_s(self) -> float:
+        """time.monotonic() at emulator time 0: emulator t_s + this = the host's monotonic clock."""
+        return int(self._request("epoch")) * 1e-9
+
+    def stall(self, ms: int) -> None:
+        """Hang the emulated main loop for `ms` milliseconds (from its next pass)."""
+        if ms < 0:
+            raise EmulatorError(f"stall must be >= 0 ms, got {ms}")
+        if self._request(f"stall {int(ms)}") != "ok":
+            raise EmulatorError("the emulator refused the stall request")
+
+    def _read_history(self) -> tuple[np.ndarray, np.ndarray]:
+        if self.duty_log_path is None or not self.duty_log_path.exists():
+            return np.zeros(0), np.zeros((0, 5))
+        rows = [line.split(",") for line in self.duty_log_path.read_text().splitlines()[1:] if line.count(",") == 6]
+        if not rows:
+            return np.zeros(0), np.zeros((0, 5))
+        data = np.array(rows, dtype=np.float64)
+        return data[:, 0], data[:, 1:6] / PWM_TOP
+
+    def duty_history(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every change of applied duty so far: times (N,) in s and duties (N, 5) in [-1, 1]."""
+        if self._tmp is None:
+            return getattr(self, "_history_cache", (np.zeros(0), np.zeros((0, 5))))
+        return self._read_history()
+
+    def _stderr_tail(self) -> str:
+        if self._proc is None or self._proc.stderr is None or self._proc.poll() is None:
+            return ""
+        return self._proc.stderr.read().decode(errors="replace")[-1000:]

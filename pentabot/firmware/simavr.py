@@ -1,0 +1,272 @@
+"""Runs the real AVR firmware in simavr (firmware/simavr/harness.c) behind a pseudo-terminal.
+
+`SimavrProcess` starts the harness and exposes the pty path, which the host opens with pyserial
+exactly like a board's port. The harness also writes a VCD of the PWM and direction pins, an
+events log (UART bytes, PWM register writes, with cycle stamps) and a summary (loop time in
+cycles); `read_events` and `frames_received` read the log back.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import select
+import signal
+import subprocess
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from pentabot.errors import PentabotError
+from pentabot.source_tree import build_dir
+
+BUILD = build_dir()
+DEFAULT_HARNESS = BUILD / "simavr" / "harness"
+DEFAULT_ELF = BUILD / "avr" / "pentabot.elf"
+CPU_HZ = 16_000_000
+
+
+class SimavrError(PentabotError):
+    """The simavr harness is missing, failed to start, or stopped unexpectedly."""
+
+
+@dataclass(frozen=True)
+class Event:
+    """One line of the harness's events log: when (CPU cycle), what, and its integer arguments."""
+
+    cycle: int
+    # rx (byte received; -1 if unknown), tx (byte sent), ocr (channel, value written), tccra
+    # (timer, new value), reset (MCUSR before it), hang (pc): see firmware/simavr/harness.c
+    kind: str
+    args: tuple[int, ...]
+
+    @property
+    def t_s(self) -> float:
+        """Simulated time of the event in seconds."""
+        return self.cycle / CPU_HZ
+
+
+class SimavrProcess:
+    """The harness as a child process; use as a context manager or call start()/stop().
+
+    realtime: pace the simulation to the wall clock (the default: simavr runs a busy loop
+    faster than real time, which would make the host's timeouts meaningless). It cannot make a
+    slow machine faster: all measurements use the simulated-time stamps of the outputs.
+
+    hang_at_ms / hang_pc: fault injection. At that simulated time the CPU jumps to byte
+    address hang_pc (e.g. avr-libc's `_exit`: interrupts off, a jump to itself), a hung main
+    loop that only the hardware watchdog can end.
+
+    stack_from: paint RAM from this address (avr-nm's `_end`, the end of the static
+    data) up; the summary's stack_max_bytes is then the deepest the stack went.
+
+    profile_path: sample the program counter every 16 cycles into this file ('pc count'
+    lines), keeping only main-loop passes of at least profile_min_pass cycles; see
+    `profile_by_function`.
+    """
+
+    def __init__(
+        self,
+        elf: str | Path | None = None,
+        *,
+        harness: str | Path | None = None,
+        vcd_path: str | Path | None = None,
+        events_path: str | Path | None = None,
+        summary_path: str | Path | None = None,
+        log_path: str | Path | None = None,
+        duration_ms: float | None = None,
+        realtime: bool = True,
+        hang_at_ms: float | None = None,
+        hang_pc: int | None = None,
+        stack_from: int | None = None,
+        profile_path: str | Path | None = None,
+        profile_min_pass: int = 0,
+    ) -> None:
+        self.elf = Path(elf) if elf else DEFAULT_ELF
+        self.harness = Path(harness) if harness else DEFAULT_HARNESS
+        self.vcd_path = Path(vcd_path) if vcd_path else None
+        self.events_path = Path(events_path) if events_path else None
+        self.summary_path = Path(summary_path) if summary_path else None
+        self.log_path = Path(log_path) if log_path else None
+        self.duration_ms = duration_ms
+        self.realtime = realtime
+        if (hang_at_ms is None) != (hang_pc is None):
+            raise ValueError("hang_at_ms and hang_pc go together")
+        self.hang_at_ms = hang_at_ms
+        self.hang_pc = hang_pc
+        self.stack_from = stack_from
+        self.profile_path = Path(profile_path) if profile_path else None
+        self.profile_min_pass = int(profile_min_pass)
+        self.port: str | None = None
+        self._proc: subprocess.Popen | None = None
+        self._log = None
+
+    def command(self) -> list[str]:
+        """The harness command line this object runs."""
+        cmd = [str(self.harness)]
+        if self.vcd_path:
+            cmd += ["--vcd", str(self.vcd_path)]
+        if self.events_path:
+            cmd += ["--events", str(self.events_path)]
+        if self.summary_path:
+            cmd += ["--summary", str(self.summary_path)]
+        if self.duration_ms:
+            cmd += ["--duration-ms", f"{self.duration_ms:g}"]
+        if not self.realtime:
+            cmd.append("--no-realtime")
+        if self.hang_at_ms is not None:
+            cmd += ["--hang-at-ms", f"{self.hang_at_ms:g}", "--hang-pc", hex(self.hang_pc)]
+        if self.stack_from is not None:
+            cmd += ["--stack-from", hex(self.stack_from)]
+        if self.profile_path:
+            cmd += ["--profile", str(self.profile_path), "--profile-min-pass", str(self.profile_min_pass)]
+        cmd.append(str(self.elf))
+        return cmd
+
+    def start(self, timeout_s: float = 10.0) -> str:
+        """Start the harness; return the pty path once it is ready to be opened."""
+        if not self.harness.exists():
+            raise SimavrError(f"simavr harness not found at {self.harness}: build it with `make -C firmware simavr`")
+        if not self.elf.exists():
+            raise SimavrError(f"firmware image not found at {self.elf}: build it with `make -C firmware avr`")
+        self._log = open(self.log_path, "w") if self.log_path else subprocess.DEVNULL
+        self._proc = subprocess.Popen(self.command(), stdout=subprocess.PIPE, stderr=self._log)
+        assert self._proc.stdout is not None
+        # The first stdout line is the pty path; nothing else is ever written to stdout.
+        fd = self._proc.stdout.fileno()
+        deadline = time.monotonic() + timeout_s
+        buf = b""
+        while b"\n" not in buf and time.monotonic() < deadline:
+            ready, _, _ = select.select([fd], [], [], 0.05)
+            if ready:
+                chunk = os.read(fd, 256)
+                if not chunk:
+                    break  # the harness exited
+                buf += chunk
+        line = buf.decode(errors="replace").split("\n", 1)[0]
+        path = line.strip()
+        if not path.startswith("/dev/"):
+            code = self._proc.poll()
+            self.stop()
+            raise SimavrError(
+                f"the simavr harness did not report a pty (exit code {code}, first line {path!r}); "
+                f"see {self.log_path or 'its stderr (pass log_path)'}"
+            )
+        self.port = path
+        return path
+
+    def alive(self) -> bool:
+        """True while the harness runs."""
+        return self._proc is not None and self._proc.poll() is None
+
+    def wait(self, timeout_s: float) -> int:
+        """Wait for the harness to end by itself (--duration-ms); return its exit code."""
+        if self._proc is None:
+            raise SimavrError("the harness was never started")
+        try:
+            return self._proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            raise SimavrError(f"the simavr harness did not finish within {timeout_s} s") from None
+
+    def stop(self, timeout_s: float = 5.0) -> dict | None:
+        """Stop the harness (SIGTERM: it closes the VCD and writes the summary); return the summary."""
+        proc, self._proc = self._proc, None
+        if proc is not None:
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGTERM)
+                try:
+                    proc.wait(timeout=timeout_s)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+                    proc.wait()
+            if proc.stdout:
+                proc.stdout.close()
+        if self._log not in (None, subprocess.DEVNULL):
+            self._log.close()
+        self._log = None
+        return self.summary()
+
+    def summary(self) -> dict | None:
+        """The harness's summary (cycles, loop passes, worst pass in cycles), once it has stopped."""
+        if self.summary_path and self.summary_path.exists():
+            return json.loads(self.summary_path.read_text())
+        return None
+
+    def __enter__(self) -> SimavrProcess:
+        self.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+
+def elf_symbol(elf: str | Path, name: str) -> int:
+    """Address of symbol `name` in an AVR ELF image (avr-nm), e.g. `_exit` or `__heap_start`."""
+    try:
+        out = subprocess.run(["avr-nm", str(elf)], capture_output=True, text=True, check=True).stdout
+    except (OSError, subprocess.CalledProcessError) as exc:
+        raise SimavrError(f"avr-nm could not read {elf}: {exc} (install binutils-avr)") from None
+    for line in out.splitlines():
+        parts = line.split()
+        if len(parts) == 3 and parts[2] == name:
+            addr = int(parts[0], 16)
+            return addr - 0x800000 if addr >= 0x800000 else addr  # data addresses carry 0x800000
+    raise SimavrError(f"symbol {name} not found in {elf}")
+
+
+def profile_by_function(profile_path: str | Path, elf: str | Path) -> list[tuple[str, float]]:
+    """The harness's PC samples summed per function (avr-nm -S), as (name, share), largest first."""
+    import bisect
+
+    try:
+        out = subprocess.run(["avr-nm", "-C", "-n", "-S", str(elf)], capture_output=True, text=True, check=True).stdout
+    except (OSError, subprocess.CalledProcessError) as exc:
+        raise SimavrError(f"avr-nm could not read {elf}: {exc} (install binutils-avr)") from None
+    funcs = []
+    for line in out.splitlines():
+        parts = line.split(None, 3)
+        if len(parts) == 4 and parts[2] in "tTwW":
+            funcs.append((int(parts[0], 16), int(parts[1], 16), parts[3]))
+    funcs.sort()
+    starts = [f[0] for f in funcs]
+    totals: dict[str, int] = {}
+    n = 0
+    for line in Path(profile_path).read_text().splitlines():
+        if not line or line.startswith("#"):
+            continue
+        pc_text, count_text = line.split()
+        pc, count = int(pc_text, 16), int(count_text)
+        i = bisect.bisect_right(starts, pc) - 1
+        name = funcs[i][2] if i >= 0 and pc < funcs[i][0] + max(funcs[i][1], 2) else f"0x{pc:05x}"
+        totals[name] = totals.get(name, 0) + count
+        n += count
+    return sorted(((k, v / n) for k, v in totals.items()), key=lambda kv: -kv[1]) if n else []
+
+
+def read_events(path: str | Path) -> list[Event]:
+    """Parse the harness's events log ('cycle kind args...' per line, '#' comments)."""
+    events = []
+    for line in Path(path).read_text().splitlines():
+        if not line or line.startswith("#"):
+            continue
+        parts = line.split()
+        events.append(Event(int(parts[0]), parts[1], tuple(int(p) for p in parts[2:])))
+    return events
+
+
+def frames_received(events: list[Event]) -> list[tuple[int, int, object]]:
+    """Frames the AVR received, decoded from the rx bytes: (cycle of the last byte, seq, message).
+
+    The cycle is when the frame's 0x00 delimiter finished arriving at the UART, the moment from
+    which the firmware's reaction time is counted.
+    """
+    from pentabot.protocol import FrameDecoder
+
+    decoder = FrameDecoder()
+    out = []
+    for ev in events:
+        if ev.kind != "rx" or ev.args[0] < 0:
+            continue
+        for seq, msg in decoder.feed(bytes([ev.args[0]])):
+            out.append((ev.cycle, seq, msg))
+    return out

@@ -1,0 +1,114 @@
+"""State estimation on the host: detections -> metric position (calibration), velocity (the
+simulator's own VelocityEstimator), time stamps, lost-frame count; and the vision pipeline
+(camera -> detector -> estimator) that the control loop measures through."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import numpy as np
+
+from pentabot.host.calibration import Calibration
+from pentabot.host.detector import Detection, FrameDetector
+from pentabot.model.estimator import VelocityEstimator
+
+
+@dataclass
+class Estimate:
+    """The ball's state from one frame. When valid is False, pos/vel hold the last good values."""
+
+    pos_m: np.ndarray      # (D,)
+    vel_m_s: np.ndarray    # (D,)
+    t_s: float             # capture time of the frame
+    valid: bool
+    lost_frames: int       # consecutive frames without a usable detection
+
+
+class StateEstimator:
+    """Turns per-view detections into position and velocity for one ball.
+
+    Velocity is the simulator's estimator (finite difference of positions with the
+    scenario's smoothing), so the policy sees on the rig what it saw in training.
+    """
+
+    def __init__(self, scenario: Any, calibration: Calibration) -> None:
+        calibration.check_matches(scenario)
+        self.scenario = scenario
+        self.calibration = calibration
+        self.dim = int(scenario.dim)
+        smoothing = float(getattr(getattr(scenario, "camera", None), "velocity_smoothing", 0.0))
+        self._vel = VelocityEstimator(1, self.dim, smoothing=smoothing)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the track (the next detection starts it with zero velocity)."""
+        self._started = False
+        self.lost_frames = 0
+        self._last = Estimate(np.asarray(self.scenario.workspace_center_m, dtype=float).copy(),
+                              np.zeros(self.dim), 0.0, False, 0)
+
+    def update(self, detections: Sequence[Detection], t_s: float) -> Estimate:
+        """One frame's detections (one per view) taken at t_s -> the estimate."""
+        pixels = [(d.u_px, d.v_px) if d.found else None for d in detections]
+        pos = self.calibration.pixel_to_world(pixels) if any(p is not None for p in pixels) else None
+        if pos is None or not np.all(np.isfinite(pos)):
+            self.lost_frames += 1
+            last = self._last
+            return Estimate(last.pos_m.copy(), last.vel_m_s.copy(), float(t_s), False, self.lost_frames)
+        if not self._started:
+            self._vel.reset(None, pos[None, :], float(t_s), 0.0)
+            vel = np.zeros(self.dim)
+            self._started = True
+        else:
+            vel = self._vel.update(pos[None, :], float(t_s))[0].copy()
+        self.lost_frames = 0
+        self._last = Estimate(pos, vel, float(t_s), True, 0)
+        return self._last
+
+    def observation(self, builder: Any, estimate: Estimate, prev_action: np.ndarray, target_m: np.ndarray,
+                    t_s: float | None = None) -> np.ndarray:
+        """The policy observation (obs_dim,) from pentabot.model.observation.ObservationBuilder
+        (`builder`, reset for one env): the same builder as in training."""
+        t = estimate.t_s if t_s is None else t_s
+        return builder.push(estimate.pos_m[None], estimate.vel_m_s[None], np.array([t]),
+                            np.asarray(prev_action, dtype=float)[None], np.asarray(target_m, dtype=float)[None])[0]
+
+
+class VisionPipeline:
+    """Camera -> detector -> estimator, as the control loop measures (its `Vision` protocol)."""
+
+    def __init__(self, camera: Any, calibration: Calibration, scenario: Any, window_px: int = 0) -> None:
+        calibration.check_matches(scenario, tuple(camera.size))
+        self.camera = camera
+        self.detector = FrameDetector.from_calibration(calibration, window_px=window_px)
+        self.estimator = StateEstimator(scenario, calibration)
+        self._last_index: int | None = None
+        self._last: Any = None
+
+    def measure(self) -> Any:
+        """Read a frame, detect, estimate; a control_loop.Measurement with perf_counter stamps.
+
+        A frame seen before (a camera slower than the loop) is not processed again: the last
+        measurement is returned with its frame time, new perf_counter stamps.
+        """
+        from pentabot.host.control_loop import Measurement
+
+        frame = self.camera.read()
+        t_capture = time.perf_counter()
+        if self._last is not None and frame.index == self._last_index:
+            m = self._last
+            return Measurement(m.pos_m, m.vel_m_s, m.valid, m.t_s, t_capture, t_capture, t_capture)
+        dets = self.detector.detect(frame.image)
+        t_detect = time.perf_counter()
+        est = self.estimator.update(dets, frame.t_capture_s)
+        t_estimate = time.perf_counter()
+        self._last_index = frame.index
+        self._last = Measurement(est.pos_m, est.vel_m_s, est.valid, est.t_s, t_capture, t_detect, t_estimate)
+        return self._last
+
+    def reset(self) -> None:
+        self.detector.reset()
+        self.estimator.reset()
+        self._last_index, self._last = None, None

@@ -1,0 +1,64 @@
+"""Target files for `pentabot run`: a list of targets with a dwell time (`--targets`), or a
+continuous reference path through waypoints (`--path`). TOML or YAML, validated on load.
+
+--targets file:  targets_m = [[x, y], ...]   dwell_s = 3.0
+--path file:     waypoints_m = [[x, y], ...] leg_s = 3.0   laps = 2
+Every point must lie inside the scenario's workspace.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from pentabot.config import Field, load_file, validate
+from pentabot.errors import ConfigError
+from pentabot.model.targets import path_target_at, sequence_target_at
+
+TARGETS_SCHEMA = {
+    "targets_m": Field(list, required=True, doc="list of target positions, m, one per dwell"),
+    "dwell_s": Field(float, default=3.0, min=0.05, doc="time at each target, s"),
+}
+PATH_SCHEMA = {
+    "waypoints_m": Field(list, required=True, doc="closed path through these positions, m"),
+    "leg_s": Field(float, default=3.0, min=0.05, doc="time from one waypoint to the next, s"),
+    "laps": Field(float, default=1.0, min=0.01, doc="how many times the closed path is run"),
+}
+
+
+def _points(value: list[Any], key: str, scenario: Any, where: str) -> np.ndarray:
+    try:
+        pts = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{where}: '{key}' must be a list of [{'x, y' if scenario.dim == 2 else 'x, y, z'}] numbers") from None
+    if pts.ndim != 2 or pts.shape[1] != scenario.dim or len(pts) == 0:
+        raise ConfigError(f"{where}: '{key}' must be a non-empty list of {scenario.dim}-D points, got shape {pts.shape}")
+    if not np.all(np.isfinite(pts)):
+        raise ConfigError(f"{where}: '{key}' has a non-finite coordinate")
+    lo, hi = scenario.workspace_lo_m, scenario.workspace_hi_m
+    bad = np.where(np.any((pts < lo) | (pts > hi), axis=1))[0]
+    if bad.size:
+        p = np.round(pts[bad[0]] * 1e3, 1).tolist()
+        raise ConfigError(f"{where}: '{key}'[{bad[0]}] = {p} mm lies outside the workspace "
+                          f"{np.round(lo * 1e3, 1).tolist()}..{np.round(hi * 1e3, 1).tolist()} mm")
+    return pts
+
+
+def load_targets(path: str | Path, scenario: Any) -> tuple[Callable[[float], np.ndarray], float]:
+    """A `--targets` file -> (target_at(t_s), duration_s)."""
+    where = str(path)
+    cfg = validate(load_file(path), TARGETS_SCHEMA, where)
+    pts = _points(cfg["targets_m"], "targets_m", scenario, where)
+    dwell = cfg["dwell_s"]
+    return (lambda t: sequence_target_at(t, pts, dwell)), len(pts) * dwell
+
+
+def load_path(path: str | Path, scenario: Any) -> tuple[Callable[[float], np.ndarray], float]:
+    """A `--path` file -> (target_at(t_s), duration_s)."""
+    where = str(path)
+    cfg = validate(load_file(path), PATH_SCHEMA, where)
+    pts = _points(cfg["waypoints_m"], "waypoints_m", scenario, where)
+    leg = cfg["leg_s"]
+    return (lambda t: path_target_at(t, pts, leg)), cfg["laps"] * len(pts) * leg

@@ -1,0 +1,61 @@
+"""Model-based baseline: a PD law gives the wanted force, the currents come from inverting the field model.
+
+Per period: the measured position is extrapolated over the camera latency (p + v * latency),
+a PD law with feed-forward gives F_w = m_eff (kp e - kd v) - (gravity + buoyancy) - drag(v),
+and damped Gauss-Newton on the dipole model's F(I) = F_w within the current and polarity
+limits (allocation.py, OctoMag-style inversion) gives the currents; duty = I R / V.
+No integrator: it trusts the model (the scenario, payload included).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from pentabot.model.controller import ControlInput
+from pentabot.model.controllers import allocation
+from pentabot.model.controllers.gains import Gains, load_gains
+
+
+class ModelBasedController:
+    """PD + field-model inversion; implements pentabot.model.controller.Controller."""
+
+    name = "model"
+
+    def __init__(self, scenario, gains: Gains | None = None, gains_path: str | Path | None = None) -> None:
+        self.scenario = scenario
+        self.gains = g = gains if gains is not None else load_gains("model", scenario, gains_path)
+        self.mass_kg = scenario.effective_mass_kg
+        self.load_n = allocation.static_load_n(scenario)
+        self.allocator = allocation.Allocator(scenario, g["damping"], g["reg"], g["restart_tol_rel"])
+        cam = scenario.camera
+        self.latency_s = cam.latency_frames / cam.fps if g["predict_latency"] else 0.0
+        self.reset()
+
+    def reset(self) -> None:
+        self.allocator.reset()
+        self._vel_m_s: np.ndarray | None = None
+
+    def drag_n(self, vel_m_s: np.ndarray) -> np.ndarray:
+        """Modelled fluid drag on the ball (and payload), N: linear plus quadratic, against v."""
+        s = self.scenario
+        speed = float(np.linalg.norm(vel_m_s))
+        return -(s.linear_drag_n_s_m + s.quadratic_drag_n_s2_m2 * speed) * vel_m_s
+
+    def act(self, inp: ControlInput) -> np.ndarray:
+        g = self.gains
+        vel = np.asarray(inp.vel_m_s, float)
+        s = g["vel_filter"]
+        vel = self._vel_m_s = vel if self._vel_m_s is None else s * self._vel_m_s + (1.0 - s) * vel
+        pos = np.asarray(inp.pos_m, float) + vel * self.latency_s
+        # The prediction must not leave the box: the model is only trusted inside it.
+        pos = np.clip(pos, self.scenario.workspace_lo_m, self.scenario.workspace_hi_m)
+        err = np.asarray(inp.target_m, float) - pos
+        accel = np.clip(g.kp_1_s2 * err - g.kd_1_s * vel, -g["accel_limit_m_s2"], g["accel_limit_m_s2"])
+        force = self.mass_kg * accel - self.load_n
+        if g["drag_feedforward"]:
+            force = force - self.drag_n(vel)
+        tol = g["tol_rel"] * self.allocator.force_scale_n
+        currents = self.allocator.solve(pos, force, iterations=g["iterations"], tol_n=tol)
+        return allocation.currents_to_duty(currents, self.scenario)

@@ -1,0 +1,501 @@
+"""Scenario files: the rig's geometry, physics constants, sensor, episode and reward settings,
+loaded from TOML and validated (unknown/missing keys, wrong types, impossible geometry).
+
+A scenario is the one description of a rig that the physics, the envs, the controllers, the
+analysis and the host share. SI units everywhere (m, s, A, kg, N, ohm, H, V).
+Geometry conventions (docs/COMMON): positions are D-vectors, gravity along -(last axis).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pentabot.config import Field, load_file, validate
+from pentabot.errors import ConfigError
+
+SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
+BUILTIN_SCENARIOS = ("2d", "3d", "transport")
+GRAVITY_M_S2 = 9.81
+
+# Fluid presets: the paper's mineral oil and plain air (SPEC §2).
+FLUID_PRESETS: dict[str, dict[str, float]] = {
+    "oil": {"density_kg_m3": 850.0, "viscosity_pa_s": 0.03, "drag_coeff": 0.5},
+    "air": {"density_kg_m3": 1.2, "viscosity_pa_s": 1.8e-5, "drag_coeff": 0.5},
+}
+
+
+@dataclass(frozen=True)
+class Fluid:
+    """The medium in the box: buoyancy, added mass and drag come from these."""
+
+    medium: str = "oil"  # "oil", "air" or "custom" (a preset name or custom values)
+    density_kg_m3: float = 850.0
+    viscosity_pa_s: float = 0.03
+    drag_coeff: float = 0.5
+
+    @staticmethod
+    def preset(medium: str) -> "Fluid":
+        """The named preset ("oil" or "air")."""
+        if medium not in FLUID_PRESETS:
+            raise ConfigError(f"unknown fluid medium {medium!r}; use one of {sorted(FLUID_PRESETS)} or 'custom'")
+        return Fluid(medium=medium, **FLUID_PRESETS[medium])
+
+
+@dataclass(frozen=True)
+class CameraSettings:
+    """State-level camera model (sim/sensor.py): frame rate, latency and position noise."""
+
+    fps: float = 100.0
+    latency_frames: int = 1
+    noise_m: float = 2e-4  # std of Gaussian position noise per axis
+    velocity_smoothing: float = 0.0  # exponential smoothing of the finite-difference velocity, 0 = none
+
+
+@dataclass(frozen=True)
+class EpisodeSettings:
+    """How an env episode runs: length, targets, starts, termination."""
+
+    max_time_s: float = 10.0
+    target_mode: str = "random"  # "random" (multi-target switching) or "path" (continuous reference)
+    target_dwell_s: tuple[float, float] = (1.5, 3.0)  # uniform dwell range between target switches
+    target_margin: float = 0.8  # targets lie in this inner fraction of the workspace (per axis)
+    start_margin: float = 0.6  # starts lie in this inner fraction of the workspace (per axis)
+    start_speed_m_s: float = 0.0  # std of the random start velocity per axis
+    terminate_on_contact: bool = True
+    path_waypoints_m: tuple[tuple[float, ...], ...] = ()  # closed loop visited in order (target_mode="path")
+    path_leg_s: float = 3.0  # time for one leg between consecutive waypoints
+
+
+@dataclass(frozen=True)
+class RewardSettings:
+    """r = alpha exp(-e_p^2/(2 sigma_p^2) - v^2/(2 sigma_v^2)); units in sim/reward.py."""
+
+    alpha: float = 1.0
+    sigma_p: float = 0.15  # position error normalized by the workspace extent per axis
+    sigma_v_mm_s: float = 50.0  # ball speed in mm/s
+
+
+@dataclass(frozen=True)
+class RemapSettings:
+    """Action remapping (SPEC §5): duty = action * min(d_m^2, 1)."""
+
+    enabled: bool = True
+    reference_distance_m: float = 0.0  # d_m = |ball - coil| / this; 0 = each coil's distance to the workspace centre
+
+
+@dataclass(frozen=True, eq=False)  # eq=False: array fields; two scenarios are equal only if identical
+class Scenario:
+    """One rig: coils, ball, fluid, drive electronics, workspace, timing, camera, episode."""
+
+    name: str
+    dim: int
+    coil_centers_m: np.ndarray  # (C, D)
+    coil_axes: np.ndarray  # (C, D) unit vectors
+    polarity: np.ndarray  # (C,) +1/-1: preferred sign of each coil's current
+    k: float  # J m^3 / A: lumps ball moment, mu0/4pi and coil moment per ampere
+    ball_mass_kg: float
+    ball_density_kg_m3: float
+    payload_mass_kg: float
+    payload_density_kg_m3: float
+    fluid: Fluid
+    coil_r_ohm: float
+    coil_l_h: float
+    supply_v: float
+    current_limit_a: float  # |I| cap (<= supply_v / coil_r_ohm): the driver caps |duty| at limit*R/V
+    workspace_center_m: np.ndarray  # (D,)
+    workspace_size_m: np.ndarray  # (D,) full extent; the ball's centre stays inside this box
+    keepout_radius_m: float
+    walls: bool
+    control_period_s: float
+    substep_s: float
+    camera: CameraSettings = field(default_factory=CameraSettings)
+    episode: EpisodeSettings = field(default_factory=EpisodeSettings)
+    reward: RewardSettings = field(default_factory=RewardSettings)
+    remap: RemapSettings = field(default_factory=RemapSettings)
+    source: str = ""  # the file it was loaded from
+
+    # ---- derived quantities (one place for each) ----
+    @property
+    def n_coils(self) -> int:
+        """Number of coils C."""
+        return int(self.coil_centers_m.shape[0])
+
+    @property
+    def ball_volume_m3(self) -> float:
+        """Ball volume from its mass and density."""
+        return self.ball_mass_kg / self.ball_density_kg_m3
+
+    @property
+    def ball_radius_m(self) -> float:
+        """Ball radius from its volume."""
+        return (3.0 * self.ball_volume_m3 / (4.0 * math.pi)) ** (1.0 / 3.0)
+
+    @property
+    def payload_volume_m3(self) -> float:
+        """Payload volume (0 without payload)."""
+        return self.payload_mass_kg / self.payload_density_kg_m3 if self.payload_mass_kg > 0 else 0.0
+
+    @property
+    def payload_radius_m(self) -> float:
+        """Payload radius, modelled as a sphere rigidly attached to the ball (0 without payload)."""
+        return (3.0 * self.payload_volume_m3 / (4.0 * math.pi)) ** (1.0 / 3.0)
+
+    @property
+    def total_mass_kg(self) -> float:
+        """Ball plus payload mass."""
+        return self.ball_mass_kg + self.payload_mass_kg
+
+    @property
+    def effective_mass_kg(self) -> float:
+        """Inertia including the fluid's added mass (1/2 rho_f V for a sphere)."""
+        return self.total_mass_kg + 0.5 * self.fluid.density_kg_m3 * (self.ball_volume_m3 + self.payload_volume_m3)
+
+    @property
+    def net_weight_n(self) -> float:
+        """Gravity minus buoyancy on ball and payload, in N (positive = pulls down)."""
+        displaced = self.fluid.density_kg_m3 * (self.ball_volume_m3 + self.payload_volume_m3)
+        return (self.total_mass_kg - displaced) * GRAVITY_M_S2
+
+    @property
+    def linear_drag_n_s_m(self) -> float:
+        """Stokes drag coefficient 6 pi mu R summed over ball and payload (N per m/s)."""
+        return 6.0 * math.pi * self.fluid.viscosity_pa_s * (self.ball_radius_m + self.payload_radius_m)
+
+    @property
+    def quadratic_drag_n_s2_m2(self) -> float:
+        """Quadratic drag coefficient 1/2 rho_f C_d A summed over ball and payload (N per (m/s)^2)."""
+        area = math.pi * (self.ball_radius_m**2 + self.payload_radius_m**2)
+        return 0.5 * self.fluid.density_kg_m3 * self.fluid.drag_coeff * area
+
+    @property
+    def max_current_a(self) -> float:
+        """Steady-state current at full duty: supply_v / coil_r_ohm."""
+        return self.supply_v / self.coil_r_ohm
+
+    @property
+    def max_duty(self) -> float:
+        """The driver's |duty| cap that keeps the steady-state current within current_limit_a."""
+        return min(1.0, self.current_limit_a / self.max_current_a)
+
+    @property
+    def workspace_half_m(self) -> np.ndarray:
+        """Half extents of the workspace box (D,)."""
+        return 0.5 * self.workspace_size_m
+
+    @property
+    def workspace_lo_m(self) -> np.ndarray:
+        """Lower corner of the workspace box (D,)."""
+        return self.workspace_center_m - 0.5 * self.workspace_size_m
+
+    @property
+    def workspace_hi_m(self) -> np.ndarray:
+        """Upper corner of the workspace box (D,)."""
+        return self.workspace_center_m + 0.5 * self.workspace_size_m
+
+    @property
+    def substeps(self) -> int:
+        """Number of physics sub-steps per control period."""
+        return int(round(self.control_period_s / self.substep_s))
+
+    @cached_property
+    def remap_reference_m(self) -> np.ndarray:
+        """Per-coil normalizing distance of the remap weight (C,)."""
+        if self.remap.reference_distance_m > 0:
+            return np.full(self.n_coils, self.remap.reference_distance_m)
+        return np.linalg.norm(self.coil_centers_m - self.workspace_center_m, axis=1)
+
+    def with_overrides(self, **kw: Any) -> "Scenario":
+        """A modified, re-checked copy.
+
+        Top-level fields by name (`coil_r_ohm=25.0`); nested settings by `group__key`
+        (`camera__noise_m=1e-3`, `fluid__viscosity_pa_s=0.0`) or a whole dataclass;
+        `fluid="air"` selects a preset.
+        """
+        top: dict[str, Any] = {}
+        nested: dict[str, dict[str, Any]] = {}
+        for key, value in kw.items():
+            if "__" in key:
+                group, sub = key.split("__", 1)
+                nested.setdefault(group, {})[sub] = value
+            else:
+                top[key] = value
+        names = {f.name for f in dataclasses.fields(self)}
+        for key in list(top) + list(nested):
+            if key not in names:
+                raise ConfigError(f"with_overrides: unknown scenario field '{key}' (known: {', '.join(sorted(names))})")
+        if isinstance(top.get("fluid"), str):
+            top["fluid"] = Fluid.preset(top["fluid"])
+        for key in ("coil_centers_m", "coil_axes", "polarity", "workspace_center_m", "workspace_size_m"):
+            if key in top:
+                top[key] = np.asarray(top[key], dtype=float)
+        if "coil_axes" in top:
+            top["coil_axes"] = _unit_rows(top["coil_axes"], "coil_axes")
+        out = dataclasses.replace(self, **top)
+        for group, subs in nested.items():
+            old = getattr(out, group)
+            if not dataclasses.is_dataclass(old):
+                raise ConfigError(f"with_overrides: '{group}' has no sub-settings")
+            sub_names = {f.name for f in dataclasses.fields(old)}
+            bad = set(subs) - sub_names
+            if bad:
+                raise ConfigError(f"with_overrides: unknown key(s) {sorted(bad)} in '{group}' (known: {sorted(sub_names)})")
+            if group == "fluid" and "medium" not in subs:
+                subs = {**subs, "medium": "custom"}
+            out = dataclasses.replace(out, **{group: dataclasses.replace(old, **subs)})
+        check_geometry(out, where="with_overrides")
+        return out
+
+    def describe(self) -> str:
+        """A one-paragraph human summary (for logs and model cards)."""
+        return (
+            f"scenario {self.name}: {self.dim}D, {self.n_coils} coils, k={self.k:g} J m^3/A, "
+            f"ball {self.ball_mass_kg * 1e3:.2f} g (R {self.ball_radius_m * 1e3:.2f} mm), payload "
+            f"{self.payload_mass_kg * 1e3:.2f} g, fluid {self.fluid.medium}, R {self.coil_r_ohm:g} ohm, "
+            f"L {self.coil_l_h * 1e3:g} mH, {self.supply_v:g} V, |I|<={self.current_limit_a:g} A, workspace "
+            f"{np.round(self.workspace_size_m * 1e3, 1).tolist()} mm at {np.round(self.workspace_center_m * 1e3, 1).tolist()} mm, "
+            f"period {self.control_period_s * 1e3:g} ms / substep {self.substep_s * 1e3:g} ms"
+        )
+
+
+# ---------------------------------------------------------------- schema
+
+def _num_list(length: int | None = None, lo: float = -math.inf, hi: float = math.inf):
+    def check(value: Any) -> str | None:
+        if not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in value):
+            return "must be a list of numbers"
+        if length is not None and len(value) != length:
+            return f"must have {length} entries, got {len(value)}"
+        if not all(math.isfinite(x) and lo <= x <= hi for x in value):
+            return f"entries must be finite and within [{lo}, {hi}]"
+        return None
+
+    return check
+
+
+COIL_SCHEMA = {
+    "center_m": Field(list, required=True, doc="coil centre, m", check=_num_list(None, -2.0, 2.0)),
+    "axis": Field(list, required=True, doc="coil axis direction (normalized on load)", check=_num_list(None)),
+    "polarity": Field(int, default=1, choices=(1, -1), doc="preferred sign of the coil current"),
+}
+
+SCHEMA: dict[str, Any] = {
+    "name": Field(str, required=True, doc="scenario name"),
+    "dim": Field(int, required=True, choices=(2, 3), doc="2 (vertical plane) or 3"),
+    "k": Field(float, default=1.3e-7, min=1e-12, max=1e-3, doc="field constant, J m^3/A"),
+    "coils": Field(list, required=True, doc="array of [[coils]] tables"),
+    "ball": {
+        "mass_kg": Field(float, default=8e-4, min=1e-6, max=1.0, doc="ball mass in kg (0.8 g = 0.0008)"),
+        "density_kg_m3": Field(float, default=7500.0, min=500.0, max=25000.0, doc="ball density, kg/m^3"),
+    },
+    "payload": {
+        "mass_kg": Field(float, default=0.0, min=0.0, max=1.0, doc="non-magnetic payload mass in kg (1 g = 0.001)"),
+        "density_kg_m3": Field(float, default=7800.0, min=100.0, max=25000.0, doc="payload density, kg/m^3"),
+    },
+    "fluid": {
+        "medium": Field(str, default="oil", choices=("oil", "air", "custom"), doc="preset or custom"),
+        "density_kg_m3": Field(float, default=None, min=0.0, max=5000.0, doc="fluid density, kg/m^3"),
+        "viscosity_pa_s": Field(float, default=None, min=0.0, max=10.0, doc="dynamic viscosity, Pa s"),
+        "drag_coeff": Field(float, default=None, min=0.0, max=5.0, doc="quadratic drag coefficient C_d"),
+    },
+    "driver": {
+        "coil_r_ohm": Field(float, default=30.0, min=0.1, max=1e4, doc="coil resistance, ohm"),
+        "coil_l_h": Field(float, default=0.05, min=1e-6, max=10.0, doc="coil inductance in H (50 mH = 0.05)"),
+        "supply_v": Field(float, default=60.0, min=0.1, max=1000.0, doc="H-bridge supply, V"),
+        "current_limit_a": Field(float, default=0.0, min=0.0, max=1000.0, doc="|I| cap, A; 0 = supply_v/coil_r_ohm"),
+    },
+    "workspace": {
+        "center_m": Field(list, required=True, doc="workspace centre, m", check=_num_list(None, -2.0, 2.0)),
+        "size_m": Field(list, required=True, doc="workspace full extent per axis, m", check=_num_list(None, 1e-3, 2.0)),
+        "keepout_radius_m": Field(float, default=0.02, min=0.0, max=1.0, doc="no-go radius around each coil centre, m"),
+        "walls": Field(bool, default=True, doc="the box walls stop the ball (inelastic)"),
+    },
+    "timing": {
+        "control_period_s": Field(float, default=0.01, min=1e-4, max=0.2, doc="control period, s (10 ms = 0.01)"),
+        "substep_s": Field(float, default=0.001, min=1e-6, max=0.001, doc="physics sub-step, s (<= 1 ms)"),
+    },
+    "camera": {
+        "fps": Field(float, default=100.0, min=1.0, max=10000.0, doc="camera frame rate, 1/s"),
+        "latency_frames": Field(int, default=1, min=0, max=20, doc="frames of latency"),
+        "noise_m": Field(float, default=2e-4, min=0.0, max=0.01, doc="position noise std per axis, m (0.2 mm = 0.0002)"),
+        "velocity_smoothing": Field(float, default=0.0, min=0.0, max=0.99, doc="EMA factor of the velocity estimate"),
+    },
+    "episode": {
+        "max_time_s": Field(float, default=10.0, min=0.01, max=3600.0, doc="episode length, s"),
+        "target_mode": Field(str, default="random", choices=("random", "path"), doc="target schedule"),
+        "target_dwell_s": Field(list, default=[1.5, 3.0], doc="[min, max] dwell between switches, s",
+                                check=_num_list(2, 0.01, 3600.0)),
+        "target_margin": Field(float, default=0.8, min=0.0, max=1.0, doc="inner fraction of the workspace for targets"),
+        "start_margin": Field(float, default=0.6, min=0.0, max=1.0, doc="inner fraction of the workspace for starts"),
+        "start_speed_m_s": Field(float, default=0.0, min=0.0, max=1.0, doc="std of the start velocity per axis, m/s"),
+        "terminate_on_contact": Field(bool, default=True, doc="end the episode when the ball touches a wall"),
+        "path_waypoints_m": Field(list, default=[], doc="closed path of targets for target_mode='path', m"),
+        "path_leg_s": Field(float, default=3.0, min=0.01, max=3600.0, doc="time per path leg, s"),
+    },
+    "reward": {
+        "alpha": Field(float, default=1.0, min=0.0, max=1e6, doc="reward scale"),
+        "sigma_p": Field(float, default=0.15, min=1e-6, max=100.0, doc="position-error width (relative to extent)"),
+        "sigma_v_mm_s": Field(float, default=50.0, min=1e-6, max=1e6, doc="speed width, mm/s"),
+    },
+    "remap": {
+        "enabled": Field(bool, default=True, doc="multiply actions by min(d_m^2, 1)"),
+        "reference_distance_m": Field(float, default=0.0, min=0.0, max=10.0,
+                                      doc="normalizing distance, m; 0 = coil-to-workspace-centre distance"),
+    },
+}
+
+
+def _unit_rows(a: np.ndarray, key: str) -> np.ndarray:
+    norms = np.linalg.norm(a, axis=1)
+    if np.any(norms < 1e-9):
+        raise ConfigError(f"'{key}': a coil axis has zero length")
+    return a / norms[:, None]
+
+
+def from_dict(data: dict[str, Any], where: str = "") -> Scenario:
+    """Build and check a Scenario from a parsed config dict (a TOML file's contents)."""
+    cfg = validate(data, SCHEMA, where=where)
+    loc = f"{where}: " if where else ""
+    dim = cfg["dim"]
+    coils = cfg["coils"]
+    if not coils or not all(isinstance(c, dict) for c in coils):
+        raise ConfigError(f"{loc}'coils' must be a non-empty array of [[coils]] tables")
+    coils = [validate(c, COIL_SCHEMA, where=where, prefix=f"coils[{i}].") for i, c in enumerate(coils)]
+    for i, c in enumerate(coils):
+        for key in ("center_m", "axis"):
+            if len(c[key]) != dim:
+                raise ConfigError(f"{loc}'coils[{i}].{key}' must have {dim} entries (dim = {dim}), got {len(c[key])}")
+    ws = cfg["workspace"]
+    for key in ("center_m", "size_m"):
+        if len(ws[key]) != dim:
+            raise ConfigError(f"{loc}'workspace.{key}' must have {dim} entries (dim = {dim}), got {len(ws[key])}")
+    fl = cfg["fluid"]
+    if fl["medium"] == "custom":
+        missing = [k for k in ("density_kg_m3", "viscosity_pa_s", "drag_coeff") if fl[k] is None]
+        if missing:
+            raise ConfigError(f"{loc}fluid.medium = 'custom' needs 'fluid.{missing[0]}'")
+        fluid = Fluid("custom", fl["density_kg_m3"], fl["viscosity_pa_s"], fl["drag_coeff"])
+    else:
+        base = FLUID_PRESETS[fl["medium"]]
+        fluid = Fluid(fl["medium"], **{k: (fl[k] if fl[k] is not None else v) for k, v in base.items()})
+    drv = cfg["driver"]
+    limit = drv["current_limit_a"] or drv["supply_v"] / drv["coil_r_ohm"]
+    if limit > drv["supply_v"] / drv["coil_r_ohm"] * (1 + 1e-9):
+        raise ConfigError(
+            f"{loc}'driver.current_limit_a' = {limit} A exceeds supply_v/coil_r_ohm = "
+            f"{drv['supply_v'] / drv['coil_r_ohm']:.3g} A, which the H-bridge cannot drive"
+        )
+    tm = cfg["timing"]
+    ratio = tm["control_period_s"] / tm["substep_s"]
+    if abs(ratio - round(ratio)) > 1e-6:
+        raise ConfigError(f"{loc}'timing.substep_s' = {tm['substep_s']} must divide control_period_s = {tm['control_period_s']}")
+    ep = cfg["episode"]
+    dwell = tuple(float(x) for x in ep["target_dwell_s"])
+    if dwell[0] > dwell[1]:
+        raise ConfigError(f"{loc}'episode.target_dwell_s' must be [min, max] with min <= max, got {list(dwell)}")
+    waypoints = ep["path_waypoints_m"]
+    for i, w in enumerate(waypoints):
+        msg = _num_list(dim, -2.0, 2.0)(w) if isinstance(w, list) else "must be a list of numbers"
+        if msg:
+            raise ConfigError(f"{loc}'episode.path_waypoints_m[{i}]' {msg}")
+    if ep["target_mode"] == "path" and len(waypoints) < 2:
+        raise ConfigError(f"{loc}'episode.path_waypoints_m' needs at least 2 waypoints for target_mode = 'path'")
+    scen = Scenario(
+        name=cfg["name"],
+        dim=dim,
+        coil_centers_m=np.array([c["center_m"] for c in coils], dtype=float),
+        coil_axes=_unit_rows(np.array([c["axis"] for c in coils], dtype=float), "coils.axis"),
+        polarity=np.array([c["polarity"] for c in coils], dtype=float),
+        k=cfg["k"],
+        ball_mass_kg=cfg["ball"]["mass_kg"],
+        ball_density_kg_m3=cfg["ball"]["density_kg_m3"],
+        payload_mass_kg=cfg["payload"]["mass_kg"],
+        payload_density_kg_m3=cfg["payload"]["density_kg_m3"],
+        fluid=fluid,
+        coil_r_ohm=drv["coil_r_ohm"],
+        coil_l_h=drv["coil_l_h"],
+        supply_v=drv["supply_v"],
+        current_limit_a=float(limit),
+        workspace_center_m=np.array(ws["center_m"], dtype=float),
+        workspace_size_m=np.array(ws["size_m"], dtype=float),
+        keepout_radius_m=ws["keepout_radius_m"],
+        walls=ws["walls"],
+        control_period_s=tm["control_period_s"],
+        substep_s=tm["substep_s"],
+        camera=CameraSettings(**cfg["camera"]),
+        episode=EpisodeSettings(
+            max_time_s=ep["max_time_s"],
+            target_mode=ep["target_mode"],
+            target_dwell_s=dwell,
+            target_margin=ep["target_margin"],
+            start_margin=ep["start_margin"],
+            start_speed_m_s=ep["start_speed_m_s"],
+            terminate_on_contact=ep["terminate_on_contact"],
+            path_waypoints_m=tuple(tuple(float(x) for x in w) for w in waypoints),
+            path_leg_s=ep["path_leg_s"],
+        ),
+        reward=RewardSettings(**cfg["reward"]),
+        remap=RemapSettings(**cfg["remap"]),
+        source=where,
+    )
+    check_geometry(scen, where=where)
+    return scen
+
+
+def check_geometry(scen: Scenario, where: str = "") -> None:
+    """Reject impossible rigs: workspace (plus ball) reaching into a coil keep-out, a path
+    outside the workspace, or a workspace centre no current within the limit can hold."""
+    loc = f"{where}: " if where else ""
+    if scen.net_weight_n <= 0:
+        raise ConfigError(f"{loc}'ball.density_kg_m3' / 'fluid.density_kg_m3': the ball floats (buoyancy >= gravity)")
+    lo, hi = scen.workspace_lo_m, scen.workspace_hi_m
+    reach = scen.keepout_radius_m + scen.ball_radius_m
+    for i, c in enumerate(scen.coil_centers_m):
+        nearest = np.clip(c, lo, hi)
+        gap = float(np.linalg.norm(nearest - c))
+        if gap < reach:
+            raise ConfigError(
+                f"{loc}'workspace' reaches into the keep-out of coil {i} ('coils[{i}].center_m'): "
+                f"{gap * 1e3:.1f} mm from its centre, need >= keepout_radius_m + ball radius = {reach * 1e3:.1f} mm"
+            )
+    for i, w in enumerate(scen.episode.path_waypoints_m):
+        if np.any(np.asarray(w) < lo - 1e-12) or np.any(np.asarray(w) > hi + 1e-12):
+            raise ConfigError(f"{loc}'episode.path_waypoints_m[{i}]' = {list(w)} lies outside the workspace")
+    from pentabot.model.field import hold_currents  # local: field imports nothing from here at module level
+
+    if scen.episode.path_waypoints_m:
+        _, resid = hold_currents(np.asarray(scen.episode.path_waypoints_m), scen)
+        bad = np.flatnonzero(resid > 1e-3)
+        if bad.size:
+            i = int(bad[0])
+            raise ConfigError(
+                f"{loc}'episode.path_waypoints_m[{i}]' = {list(scen.episode.path_waypoints_m[i])} is not reachable: "
+                f"no currents within driver.current_limit_a = {scen.current_limit_a:g} A hold the ball there"
+            )
+    _, resid = hold_currents(scen.workspace_center_m[None, :], scen)
+    if resid[0] > 1e-3:
+        raise ConfigError(
+            f"{loc}'workspace.center_m' = {np.round(scen.workspace_center_m, 4).tolist()} m is not reachable: no currents "
+            f"within driver.current_limit_a = {scen.current_limit_a:g} A hold the ball there (relative force "
+            f"residual {resid[0]:.2g}); move the workspace, the coils, or raise the current limit"
+        )
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """Load a built-in scenario by name ("2d", "3d", "transport") or a TOML file by path."""
+    text = str(name_or_path)
+    if text in BUILTIN_SCENARIOS:
+        path = SCENARIO_DIR / f"{text}.toml"
+    else:
+        path = Path(text)
+        if not path.is_file():
+            raise ConfigError(
+                f"scenario {text!r} not found: use one of {', '.join(BUILTIN_SCENARIOS)} or a path to a .toml file"
+            )
+    return from_dict(load_file(path), where=str(path))

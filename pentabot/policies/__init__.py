@@ -1,0 +1,21 @@
+"""The shipped ONNX policies and their model cards (package data): a policy can be named by
+its file name alone (`--controller pentabot2d_ppo`) from any folder."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+POLICY_DIR = Path(__file__).resolve().parent
+
+
+def shipped_policies() -> list[Path]:
+    """Every shipped .onnx policy, sorted by name."""
+    return sorted(POLICY_DIR.glob("*.onnx"))
+
+
+def find_shipped(name: str) -> Path | None:
+    """The shipped policy called NAME or NAME.onnx (no folder part), or None."""
+    if "/" in name or not name:
+        return None
+    path = POLICY_DIR / (name if name.endswith(".onnx") else name + ".onnx")
+    return path if path.is_file() else None

@@ -1,0 +1,162 @@
+"""The engine under both the gymnasium env and the SB3 VecEnv: N rigs of one scenario with
+physics, camera model, targets, observation builder, reward and termination, stepped in one
+numpy call. The gym env is this with N = 1, so both share one code path.
+
+One control step: check the action (finite, right shape) -> clip to [-1, 1] -> remap with the
+*measured* position (as the host does) -> physics for one control period -> camera frame
+and velocity estimate -> targets -> reward (true state) -> termination -> observation.
+Resets: the ball starts at rest (or with episode.start_speed_m_s) uniformly in the inner
+episode.start_margin of the workspace, with the coils already carrying that point's hold
+current (interpolated from a table; residual force < 1 % of the weight) and the previous
+action set to the action that commands it, so an episode starts near a (unstable) equilibrium
+and is learnable.
+"""
+
+from __future__ import annotations
+
+from time import perf_counter
+
+import numpy as np
+
+from pentabot.errors import UsageError
+from pentabot.model.field import hold_current_table
+from pentabot.model.observation import ObservationBuilder
+from pentabot.sim.physics import BallPhysics
+from pentabot.model.remap import remap_weight
+from pentabot.sim.reward import reward as reward_fn
+from pentabot.model.scenario import Scenario
+from pentabot.sim.sensor import CameraModel
+from pentabot.model.targets import TargetSchedule
+
+
+def _lap(prof: dict[str, float], stage: str, t0: float) -> float:
+    now = perf_counter()
+    prof[stage] = prof.get(stage, 0.0) + now - t0
+    return now
+
+
+class InvalidActionError(UsageError, ValueError):
+    """An action with NaN/inf or the wrong shape: refused before it reaches the state."""
+
+
+class BatchSim:
+    """N envs of one scenario. `reset()` / `reset_envs(idx)` / `step(action)`; arrays are (N, ...)."""
+
+    def __init__(self, scenario: Scenario, n_envs: int, seed: int | None = None, remap: bool | None = None,
+                 sigma_p: float | None = None, sigma_v_mm_s: float | None = None, dtype: type = np.float64,
+                 randomize: dict[str, float] | None = None):
+        self.scenario = s = scenario
+        self.n_envs = n = int(n_envs)
+        self.dtype = np.dtype(dtype)
+        self.remap = s.remap.enabled if remap is None else bool(remap)
+        self.sigma_p = s.reward.sigma_p if sigma_p is None else float(sigma_p)
+        self.sigma_v_mm_s = s.reward.sigma_v_mm_s if sigma_v_mm_s is None else float(sigma_v_mm_s)
+        self.randomize = dict(randomize or {})
+        self.hold_table = hold_current_table(s)
+        self.builder = ObservationBuilder(s)
+        self.obs_dim = self.builder.obs_dim
+        self.seed(seed)
+        self.prev_action = np.zeros((n, s.n_coils), dtype=np.float32)
+        self.target_m = self.targets.target_m
+        self.profile: dict[str, float] | None = None  # set to {} to accumulate seconds per stage (bench)
+
+    def seed(self, seed: int | None) -> None:
+        """Re-create all random streams from `seed` (physics, camera, targets, starts)."""
+        s, n = self.scenario, self.n_envs
+        root = np.random.SeedSequence(seed)
+        phys_ss, cam_ss, tgt_ss, start_ss = root.spawn(4)
+        self.physics = BallPhysics(s, n, seed=phys_ss, dtype=self.dtype)
+        self.camera = CameraModel(s, n, rng=np.random.default_rng(cam_ss), dtype=self.dtype)
+        self.targets = TargetSchedule(s, n, np.random.default_rng(tgt_ss), dtype=self.dtype)
+        self.rng = np.random.default_rng(start_ss)
+        self.target_m = self.targets.target_m
+
+    def set_reward_sigmas(self, sigma_p: float, sigma_v_mm_s: float) -> None:
+        """Curriculum: the reward widths (sigma_p relative to the extent, sigma_v in mm/s)."""
+        if not (sigma_p > 0 and sigma_v_mm_s > 0):
+            raise UsageError(f"reward sigmas must be > 0, got sigma_p={sigma_p}, sigma_v={sigma_v_mm_s}")
+        self.sigma_p, self.sigma_v_mm_s = float(sigma_p), float(sigma_v_mm_s)
+
+    # ---- resets ----
+    def reset(self) -> np.ndarray:
+        """Reset every env; returns observations (N, obs_dim) float32."""
+        self.builder.reset(self.n_envs)
+        return self.reset_envs(np.arange(self.n_envs))
+
+    def reset_envs(self, idx: np.ndarray) -> np.ndarray:
+        """Reset envs `idx` (random start, hold currents, new targets); returns their observations."""
+        s, n = self.scenario, len(idx)
+        phys = self.physics
+        if self.randomize:
+            phys.randomize(self.randomize, idx)
+        half = s.workspace_half_m * s.episode.start_margin
+        pos = s.workspace_center_m + self.rng.uniform(-1.0, 1.0, size=(n, s.dim)) * half
+        vel = self.rng.standard_normal((n, s.dim)) * s.episode.start_speed_m_s
+        cur = self.hold_table.lookup(pos)
+        if self.randomize:
+            cur *= phys.hold_scale(idx)[:, None]
+        cur = np.clip(cur, -s.current_limit_a, s.current_limit_a)
+        phys.reset(idx, pos_m=pos, vel_m_s=vel, current_a=cur)
+        amp_per_duty = np.broadcast_to(np.asarray(phys.amp_per_duty, dtype=float), (self.n_envs,))[idx]
+        duty = cur / amp_per_duty[:, None]
+        w = remap_weight(pos, s) if self.remap else 1.0
+        self.prev_action[idx] = np.clip(duty / w, -1.0, 1.0)
+        self.camera.reset(idx, pos, 0.0, vel)
+        self.targets.reset(idx, 0.0)
+        self.builder.reset_envs(idx)
+        return self.builder.push(self.camera.pos_m[idx], self.camera.estimator.vel[idx],
+                                 self.camera.frame_t_s[idx], self.prev_action[idx], self.targets.target_m[idx], idx=idx)
+
+    # ---- stepping ----
+    def check_action(self, action: np.ndarray) -> np.ndarray:
+        """The action as float32 (N, C), or InvalidActionError for NaN/inf or a wrong shape."""
+        a = np.asarray(action, dtype=np.float32)
+        want = (self.n_envs, self.scenario.n_coils)
+        if a.shape != want:
+            if a.size == want[0] * want[1]:
+                a = a.reshape(want)
+            else:
+                raise InvalidActionError(f"action must have shape {want} (one duty per coil), got {a.shape}")
+        if not np.isfinite(a).all():
+            bad = np.argwhere(~np.isfinite(a))[0]
+            raise InvalidActionError(
+                f"action contains {a[tuple(bad)]} at env {bad[0]}, coil {bad[1]}: actions must be finite; "
+                "the state was not changed"
+            )
+        return a
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """One control period for all envs: (obs (N, obs_dim) f32, reward (N,), terminated (N,), truncated (N,)).
+        No auto-reset here (the VecEnv does it)."""
+        s = self.scenario
+        prof = self.profile
+        t0 = perf_counter() if prof is not None else 0.0
+        a = np.clip(self.check_action(action), -1.0, 1.0)
+        duty = a * remap_weight(self.camera.pos_m, s) if self.remap else a
+        if prof is not None:
+            t0 = _lap(prof, "action+remap", t0)
+        phys = self.physics
+        contact = phys.step(duty)
+        t = phys.t_s
+        if prof is not None:
+            t0 = _lap(prof, "physics", t0)
+        meas, vel_est, _ = self.camera.observe(phys.pos_m, t)
+        if prof is not None:
+            t0 = _lap(prof, "camera", t0)
+        target = self.targets.update(t)
+        pos, vel = phys.pos_m, phys.vel_m_s
+        rew = reward_fn(pos, vel, target, s, self.sigma_p, self.sigma_v_mm_s)
+        terminated = contact.copy() if s.episode.terminate_on_contact else np.zeros(self.n_envs, dtype=bool)
+        if not s.walls:
+            terminated |= np.any((pos < s.workspace_lo_m) | (pos > s.workspace_hi_m), axis=1)
+        finite = np.isfinite(phys._pos).all(axis=0)
+        if not finite.all():  # never expected; keeps a diverged env from poisoning the batch
+            terminated |= ~finite
+        truncated = t >= s.episode.max_time_s - 1e-9
+        self.prev_action[...] = a
+        if prof is not None:
+            t0 = _lap(prof, "targets+reward+done", t0)
+        obs = self.builder.push(meas, vel_est, self.camera.frame_t_s, a, target)
+        if prof is not None:
+            _lap(prof, "observation", t0)
+        return obs, rew.astype(np.float32), terminated, truncated

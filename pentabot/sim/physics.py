@@ -1,0 +1,230 @@
+"""Vectorized ball dynamics (SPEC §2): coil R-L currents driven by duty, dipole force, gravity,
+buoyancy, added mass, linear + quadratic drag, box walls and coil keep-out, integrated with a
+fixed sub-step by semi-implicit Euler. One code path for 1 and for N environments.
+
+State is kept component-major ((D, N), (C, N)) for speed; `pos_m`, `vel_m_s`, `current_a`
+are (N, D) / (N, C) views of it, writable in place.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from pentabot.errors import UsageError
+from pentabot.model.field import ForceKernel, gravity_potential, potential_energy
+from pentabot.model.scenario import Scenario
+
+
+class BallPhysics:
+    """N independent rigs of one scenario, stepped together.
+
+    `step(duty, duration_s)`: duty (N, C) in [-1, 1] (clipped; the driver also caps |duty| at
+    scenario.max_duty), held for `duration_s`. Each sub-step updates the currents exactly,
+    I <- I_ss + (I - I_ss) exp(-dt R / L) with I_ss = duty V / R, then the velocity with the
+    force at the new current, then the position with the new velocity. `duty=None` holds the
+    currents fixed (no R-L), which the integrator test uses.
+    Walls: a ball crossing a workspace face is put back on it and its normal velocity zeroed
+    (inelastic); `contact` (N,) says which envs touched a wall or a keep-out in the last step.
+    """
+
+    def __init__(self, scenario: Scenario, n_envs: int = 1, seed: int | None = None, dtype: type = np.float64):
+        if n_envs < 1:
+            raise UsageError(f"n_envs must be >= 1, got {n_envs}")
+        self.scenario = s = scenario
+        self.n_envs = n = int(n_envs)
+        self.dim, self.n_coils = s.dim, s.n_coils
+        self.dtype = np.dtype(dtype)
+        self.rng = np.random.default_rng(seed)
+        z = lambda *shape: np.zeros(shape, dtype=self.dtype)  # noqa: E731
+        self._pos, self._vel, self._cur = z(s.dim, n), z(s.dim, n), z(s.n_coils, n)
+        self._force, self._tmp, self._i_ss, self._speed, self._coef = z(s.dim, n), z(s.dim, n), z(s.n_coils, n), z(n), z(n)
+        self._mask = np.zeros((s.dim, n), dtype=bool)
+        self.contact = np.zeros(n, dtype=bool)
+        self.t_s = np.zeros(n)
+        self._pos[:] = s.workspace_center_m[:, None]
+        self._kernel = ForceKernel(s.coil_centers_m, s.coil_axes, s.k, n, self.dtype)
+        self._lo = s.workspace_lo_m.astype(self.dtype)[:, None]
+        self._hi = s.workspace_hi_m.astype(self.dtype)[:, None]
+        self._centers = s.coil_centers_m.astype(self.dtype)
+        self._keepout2 = (s.keepout_radius_m + s.ball_radius_m) ** 2
+        # Per-mass coefficients; plain floats here, (N,) arrays after randomize().
+        self.inv_mass = 1.0 / s.effective_mass_kg
+        self.weight_acc = s.net_weight_n / s.effective_mass_kg
+        self.lin_drag_acc = s.linear_drag_n_s_m / s.effective_mass_kg
+        self.quad_drag_acc = s.quadratic_drag_n_s2_m2 / s.effective_mass_kg
+        self.amp_per_duty = s.supply_v / s.coil_r_ohm
+        self.tau_s = s.coil_l_h / s.coil_r_ohm
+
+    # ---- state views (N, D) / (N, C) ----
+    @property
+    def pos_m(self) -> np.ndarray:
+        """Ball positions, m, (N, D) view."""
+        return self._pos.T
+
+    @pos_m.setter
+    def pos_m(self, value: np.ndarray) -> None:
+        self._pos.T[...] = value
+
+    @property
+    def vel_m_s(self) -> np.ndarray:
+        """Ball velocities, m/s, (N, D) view."""
+        return self._vel.T
+
+    @vel_m_s.setter
+    def vel_m_s(self, value: np.ndarray) -> None:
+        self._vel.T[...] = value
+
+    @property
+    def current_a(self) -> np.ndarray:
+        """Coil currents, A, (N, C) view."""
+        return self._cur.T
+
+    @current_a.setter
+    def current_a(self, value: np.ndarray) -> None:
+        self._cur.T[...] = value
+
+    def reset(
+        self,
+        idx: np.ndarray | slice | None = None,
+        pos_m: np.ndarray | None = None,
+        vel_m_s: np.ndarray | None = None,
+        current_a: np.ndarray | None = None,
+    ) -> None:
+        """Set the state of envs `idx` (all by default); unspecified parts become centre/0."""
+        sel = slice(None) if idx is None else idx
+        s = self.scenario
+        self._pos[:, sel] = (s.workspace_center_m[:, None] if pos_m is None else np.asarray(pos_m).T)
+        self._vel[:, sel] = 0.0 if vel_m_s is None else np.asarray(vel_m_s).T
+        self._cur[:, sel] = 0.0 if current_a is None else np.asarray(current_a).T
+        self.contact[sel] = False
+        self.t_s[sel] = 0.0
+
+    def randomize(self, rel_std: dict[str, float], idx: np.ndarray | None = None) -> None:
+        """Domain randomization: scale per-env mass, field constant k, coil R, L or drag by
+        (1 + rel_std * normal) (clipped to +-3 std). Keys: mass, k, coil_r, coil_l, drag."""
+        s, n = self.scenario, self.n_envs
+        known = {"mass", "k", "coil_r", "coil_l", "drag"}
+        bad = set(rel_std) - known
+        if bad:
+            raise UsageError(f"randomize: unknown parameter(s) {sorted(bad)}; use {sorted(known)}")
+
+        def draw(key: str) -> np.ndarray:
+            z = np.clip(self.rng.standard_normal(n), -3, 3)
+            return np.maximum(1.0 + rel_std.get(key, 0.0) * z, 0.05)
+
+        mass = draw("mass")
+        m_eff = s.effective_mass_kg * mass
+        net_w = s.net_weight_n + (mass - 1.0) * s.total_mass_kg * 9.81
+        drag = draw("drag")
+        r_scale, l_scale = draw("coil_r"), draw("coil_l")
+        fresh = {
+            "inv_mass": 1.0 / m_eff,
+            "weight_acc": net_w / m_eff,
+            "lin_drag_acc": s.linear_drag_n_s_m * drag / m_eff,
+            "quad_drag_acc": s.quadratic_drag_n_s2_m2 * drag / m_eff,
+            "amp_per_duty": s.supply_v / (s.coil_r_ohm * r_scale),
+            "tau_s": s.coil_l_h * l_scale / (s.coil_r_ohm * r_scale),
+        }
+        k_new = s.k * draw("k")
+        sel = slice(None) if idx is None else idx
+        for name, value in fresh.items():
+            cur = np.broadcast_to(np.asarray(getattr(self, name), dtype=float), (n,)).copy()
+            cur[sel] = value[sel]
+            setattr(self, name, cur.astype(self.dtype))
+        k_all = np.broadcast_to(np.asarray(self._kernel.k, dtype=float), (n,)).copy()
+        k_all[sel] = k_new[sel]
+        self._kernel.k = k_all.astype(self.dtype)
+
+    def _per_env(self, value: float | np.ndarray) -> np.ndarray:
+        return np.broadcast_to(np.asarray(value, dtype=float), (self.n_envs,))
+
+    def hold_scale(self, idx: np.ndarray | slice | None = None) -> np.ndarray:
+        """Factor on the nominal hold current for each env after randomize(): the force is
+        linear in k and homogeneous in the currents, so I_hold scales with weight / k."""
+        sel = slice(None) if idx is None else idx
+        weight = self._per_env(self.weight_acc) / self._per_env(self.inv_mass)
+        k_rel = self._per_env(self._kernel.k) / self.scenario.k
+        return (weight / self.scenario.net_weight_n / k_rel)[sel]
+
+    def step(self, duty: np.ndarray | None, duration_s: float | None = None) -> np.ndarray:
+        """Advance all envs by `duration_s` (default: the control period); returns `contact` (N,)."""
+        s = self.scenario
+        duration = s.control_period_s if duration_s is None else float(duration_s)
+        n_sub = max(1, int(round(duration / s.substep_s)))
+        dt = duration / n_sub
+        if duty is not None:
+            d = np.asarray(duty)
+            if d.shape != (self.n_envs, self.n_coils):
+                raise UsageError(f"duty must have shape ({self.n_envs}, {self.n_coils}), got {d.shape}")
+            np.clip(d.T, -s.max_duty, s.max_duty, out=self._i_ss)
+            self._i_ss *= np.asarray(self.amp_per_duty, dtype=self.dtype)
+            decay = np.exp(-dt / np.asarray(self.tau_s, dtype=float)).astype(self.dtype)
+        pos, vel, cur, f, tmp = self._pos, self._vel, self._cur, self._force, self._tmp
+        speed, coef = self._speed, self._coef
+        inv_m_dt = np.asarray(self.inv_mass * dt, dtype=self.dtype)
+        g_dt = np.asarray(self.weight_acc * dt, dtype=self.dtype)
+        lin_dt = np.asarray(self.lin_drag_acc * dt, dtype=self.dtype)
+        quad_dt = np.asarray(self.quad_drag_acc * dt, dtype=self.dtype)
+        has_drag = bool(np.any(lin_dt != 0) or np.any(quad_dt != 0))
+        dt_c = self.dtype.type(dt)
+        self.contact[:] = False
+        for _ in range(n_sub):
+            if duty is not None:
+                cur -= self._i_ss
+                cur *= decay
+                cur += self._i_ss
+            self._kernel.force(pos, cur, f)
+            f *= inv_m_dt
+            f[-1] -= g_dt
+            if has_drag:
+                np.multiply(vel, vel, out=tmp)
+                np.add.reduce(tmp, axis=0, out=speed)
+                np.sqrt(speed, out=speed)
+                np.multiply(speed, quad_dt, out=coef)
+                coef += lin_dt
+                np.multiply(vel, coef, out=tmp)
+                f -= tmp
+            vel += f
+            np.multiply(vel, dt_c, out=tmp)
+            pos += tmp
+            if s.walls:
+                self._walls()
+            else:
+                self._keepout()
+        self.t_s += duration
+        return self.contact
+
+    def _walls(self) -> None:
+        pos, vel, mask = self._pos, self._vel, self._mask
+        for bound, cmp, clamp in ((self._lo, np.less, np.maximum), (self._hi, np.greater, np.minimum)):
+            cmp(pos, bound, out=mask)
+            if mask.any():
+                clamp(pos, bound, out=pos)
+                np.copyto(vel, 0.0, where=mask)
+                self.contact |= mask.any(axis=0)
+
+    def _keepout(self) -> None:
+        # Only reachable without walls (check_geometry keeps the box clear of keep-outs).
+        r2 = self._kernel.r2  # distances at the start of this sub-step: cheap and one step late at most
+        inside = r2 < self._keepout2
+        if not inside.any():
+            return
+        radius = math.sqrt(self._keepout2)
+        for ci, env in zip(*np.nonzero(inside)):
+            d = self._pos[:, env] - self._centers[ci]
+            dist = float(np.linalg.norm(d)) or 1e-12
+            normal = d / dist
+            self._pos[:, env] = self._centers[ci] + normal * radius
+            vn = float(self._vel[:, env] @ normal)
+            if vn < 0:
+                self._vel[:, env] -= vn * normal
+            self.contact[env] = True
+
+    def energy_j(self) -> np.ndarray:
+        """Total energy per env, J: magnetic U + kinetic (with added mass) + gravity-buoyancy."""
+        s = self.scenario
+        pos, vel, cur = self.pos_m.astype(float), self.vel_m_s.astype(float), self.current_a.astype(float)
+        kinetic = 0.5 * s.effective_mass_kg * np.sum(vel**2, axis=1)
+        return potential_energy(pos, cur, s) + kinetic + gravity_potential(pos, s)

@@ -1,0 +1,38 @@
+"""The reward (SPEC §5): r = alpha exp(-e_p^2 / (2 sigma_p^2) - v^2 / (2 sigma_v^2)).
+
+Units, chosen so that the paper's curriculum (sigma_p, sigma_v) = (0.15, 50), (0.1, 30),
+(0.05, 10) is sensible: e_p is the norm of the position error divided per axis by the
+workspace extent (the paper's relative-error metric; 0.05 is 3 mm in x on the 2D rig), v is
+the ball's speed in mm/s. Sigmas are settable at run time for the curriculum."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pentabot.model.scenario import Scenario
+
+
+def reward(pos_m: np.ndarray, vel_m_s: np.ndarray, target_m: np.ndarray, scenario: Scenario,
+           sigma_p: float | None = None, sigma_v_mm_s: float | None = None, alpha: float | None = None) -> np.ndarray:
+    """Reward per env (N,) for positions/targets (N, D) in m and velocities (N, D) in m/s;
+    sigma_p / sigma_v_mm_s / alpha default to scenario.reward."""
+    sp = scenario.reward.sigma_p if sigma_p is None else sigma_p
+    sv = scenario.reward.sigma_v_mm_s if sigma_v_mm_s is None else sigma_v_mm_s
+    a_ = scenario.reward.alpha if alpha is None else alpha
+    pos, tgt, vel = np.asarray(pos_m), np.asarray(target_m), np.asarray(vel_m_s)
+    expo = np.zeros(pos.shape[0])
+    tmp = np.empty(pos.shape[0])
+    # per axis with 1-D ops (fast for large N)
+    for a in range(pos.shape[1]):
+        np.subtract(pos[:, a], tgt[:, a], out=tmp)
+        tmp *= 1.0 / scenario.workspace_size_m[a]
+        tmp *= tmp
+        tmp *= 1.0 / (2.0 * sp * sp)
+        expo += tmp
+        np.multiply(vel[:, a], vel[:, a], out=tmp)
+        tmp *= 1e6 / (2.0 * sv * sv)  # (m/s)^2 -> (mm/s)^2
+        expo += tmp
+    np.negative(expo, out=expo)
+    np.exp(expo, out=expo)
+    expo *= a_
+    return expo

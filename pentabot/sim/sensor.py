@@ -1,0 +1,86 @@
+"""State-level camera model (SPEC §2): frames at `fps`, delivered `latency_frames` late, with
+Gaussian position noise; the velocity comes from the shared estimator (sim/estimator.py),
+as the host computes it. Images are the host's business (host/), not this module's."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pentabot.model.estimator import VelocityEstimator
+from pentabot.model.scenario import Scenario
+
+
+class CameraModel:
+    """N cameras observing N balls once per control step.
+
+    The camera takes a frame every `frame_steps = round(1 / (fps * control_period))` control
+    steps (at least 1; 100 fps at 10 ms is one frame per step) and a frame shows the true
+    position `latency_frames` frames earlier, plus N(0, noise_m^2) per axis. Between frames
+    the last measurement is held. `observe()` returns the measured position, the estimated
+    velocity and which envs got a new frame.
+    """
+
+    def __init__(self, scenario: Scenario, n_envs: int, seed: int | None = None,
+                 rng: np.random.Generator | None = None, dtype: type = np.float64):
+        cam = scenario.camera
+        self.scenario = scenario
+        self.n_envs, self.dim = n_envs, scenario.dim
+        self.dtype = np.dtype(dtype)
+        self.rng = rng if rng is not None else np.random.default_rng(seed)
+        self.noise_m = float(cam.noise_m)
+        self.frame_steps = max(1, int(round(1.0 / (cam.fps * scenario.control_period_s))))
+        self.delay_steps = int(cam.latency_frames) * self.frame_steps
+        self.latency_s = self.delay_steps * scenario.control_period_s
+        # Component-major (D, N) storage: copies from the physics state are contiguous.
+        self._hist = np.zeros((self.delay_steps + 1, self.dim, n_envs), dtype=self.dtype)
+        self._k = 0
+        self._steps = np.zeros(n_envs, dtype=np.int64)
+        self._pos = np.zeros((self.dim, n_envs), dtype=self.dtype)
+        self.frame_t_s = np.zeros(n_envs)  # capture time of the latest measurement
+        self.estimator = VelocityEstimator(n_envs, self.dim, cam.velocity_smoothing, self.dtype)
+        self._all_new = np.ones(n_envs, dtype=bool)
+
+    @property
+    def pos_m(self) -> np.ndarray:
+        """The latest measured positions (N, D), m (a view, updated in place)."""
+        return self._pos.T
+
+    def _noise(self, shape: tuple[int, ...]) -> np.ndarray:
+        if self.noise_m == 0.0:
+            return np.zeros(shape, dtype=self.dtype)
+        noise = self.rng.standard_normal(shape, dtype=np.float32)
+        noise *= np.float32(self.noise_m)
+        return noise.astype(self.dtype, copy=False)
+
+    def reset(self, idx: np.ndarray | slice | None, pos_m: np.ndarray, t_s: float | np.ndarray = 0.0,
+              vel_m_s: np.ndarray | float = 0.0) -> None:
+        """Envs `idx` (all if None) start with the ball resting-seen at `pos_m` (n, D) (history filled)."""
+        sel = slice(None) if idx is None else idx
+        pos_t = np.asarray(pos_m).T
+        self._hist[:, :, sel] = pos_t
+        count = self._pos[:, sel].shape[1]
+        self._pos[:, sel] = pos_t + self._noise((self.dim, count))
+        self.frame_t_s[sel] = t_s
+        self._steps[sel] = 0
+        self.estimator.reset(sel, self._pos[:, sel].T, t_s, vel_m_s)
+
+    def observe(self, true_pos_m: np.ndarray, t_s: np.ndarray | float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Record the true positions (N, D) at time `t_s` (after a step); return
+        (measured pos (N, D), estimated vel (N, D), new_frame (N,)), views updated in place."""
+        size = self._hist.shape[0]
+        self._k += 1
+        self._hist[self._k % size] = np.asarray(true_pos_m).T
+        self._steps += 1
+        src = self._hist[(self._k - self.delay_steps) % size]
+        t_frame = np.asarray(t_s, dtype=float) - self.latency_s
+        if self.frame_steps == 1:
+            new = self._all_new
+            np.add(src, self._noise(src.shape), out=self._pos)
+            self.frame_t_s[...] = t_frame
+        else:
+            new = (self._steps % self.frame_steps) == 0
+            if new.any():
+                self._pos[:, new] = src[:, new] + self._noise((self.dim, int(new.sum())))
+                self.frame_t_s[new] = np.broadcast_to(t_frame, new.shape)[new]
+        vel = self.estimator.update(self._pos.T, self.frame_t_s, new)
+        return self._pos.T, vel, new

@@ -1,0 +1,171 @@
+"""Periodic evaluation of a policy during training on the control bench's metric, and keeping the best model.
+
+The policy is scored as it ships: the PolicyGraph (normalization + actor + clipping, the module the
+ONNX export traces) plus the scenario's action remapping, driven by `run_bench` on a short fixed
+target sequence. Score (lower is better) = mean over axes of the relative mean error
+- success_weight * the fraction of targets reached and held.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+from stable_baselines3.common.callbacks import BaseCallback
+
+from pentabot.training.policy_graph import PolicyGraph, build_policy_graph
+
+
+class PolicyGraphController:
+    """A Controller (pentabot.model.controller) running a PolicyGraph in torch, with remapping if trained with it."""
+
+    def __init__(self, graph: PolicyGraph, scenario: Any, remap: bool, name: str = "policy") -> None:
+        self.graph = graph
+        self.scenario = scenario
+        self.remap = bool(remap)
+        self.name = name
+        # The policy's own output before remapping (as OnnxPolicy.last_action): the observation's "previous action".
+        self.last_action = np.zeros(int(scenario.n_coils), np.float32)
+
+    def reset(self) -> None:
+        """The observation builder carries the frame history; only the last action is reset."""
+        self.last_action = np.zeros(int(self.scenario.n_coils), np.float32)
+
+    def act(self, inp: Any) -> np.ndarray:
+        obs = torch.as_tensor(np.asarray(inp.obs, dtype=np.float32).reshape(1, -1))
+        with torch.no_grad():
+            action = self.graph(obs).numpy()[0].astype(np.float64)
+        self.last_action = action.astype(np.float32)
+        if self.remap:
+            from pentabot.model.remap import apply_remap
+
+            action = apply_remap(action[None, :], np.asarray(inp.pos_m, float)[None, :], self.scenario, enabled=True)[0]
+        return np.clip(action, -1.0, 1.0)
+
+
+@dataclass
+class EvalResult:
+    """One bench evaluation: the score and the figures it came from."""
+
+    score: float
+    rel_error: list[float]
+    success_rate: float
+    mean_speed_mm_s: float
+    wall_s: float
+
+    def as_row(self) -> dict[str, Any]:
+        row: dict[str, Any] = {"score": self.score}
+        for i, e in enumerate(self.rel_error):
+            row[f"rel_error_{'xyz'[i]}"] = e
+        row["success_rate"] = self.success_rate
+        row["mean_speed_mm_s"] = self.mean_speed_mm_s
+        row["eval_wall_s"] = self.wall_s
+        return row
+
+
+def _metrics_of(result: Any) -> Any:
+    """The RunMetrics inside a BenchResult (or the object itself if it is one)."""
+    for attr in ("metrics", "run_metrics"):
+        if hasattr(result, attr):
+            return getattr(result, attr)
+    return result
+
+
+def bench_score(rel_error: np.ndarray, success_rate: float, success_weight: float) -> float:
+    """Lower is better: mean relative error minus a bonus for reached-and-held targets."""
+    err = float(np.mean(rel_error))
+    if not math.isfinite(err):
+        return float("inf")
+    succ = 0.0 if not math.isfinite(success_rate) else float(success_rate)
+    return err - success_weight * succ
+
+
+def evaluate_on_bench(controller: Any, scenario: Any, eval_cfg: dict[str, Any]) -> EvalResult:
+    """Run the control bench once with `controller` on the evaluation's fixed target sequence."""
+    from pentabot.sim.closed_loop import run_bench
+
+    t0 = time.perf_counter()
+    result = run_bench(
+        scenario,
+        controller,
+        seed=int(eval_cfg["seed"]),
+        switches=int(eval_cfg["n_targets"]),
+        dwell_s=float(eval_cfg["dwell_s"]),
+    )
+    wall = time.perf_counter() - t0
+    m = _metrics_of(result)
+    rel = np.asarray(m.rel_error, dtype=float)
+    succ = float(m.success_rate)
+    speed = float(m.mean_speed_m_s) * 1000.0
+    score = bench_score(rel, succ, float(eval_cfg["success_weight"]))
+    return EvalResult(score, [float(x) for x in rel], succ, speed, wall)
+
+
+class BenchEvalCallback(BaseCallback):
+    """Every `every_steps` env steps: score the current policy on the bench; save it to best/ if it improved.
+
+    Also logs the figures to TensorBoard (tags eval/*) and appends them to the run's evals.csv.
+    """
+
+    def __init__(
+        self,
+        run: Any,
+        scenario: Any,
+        remap: bool,
+        eval_cfg: dict[str, Any],
+        save_model: Any,
+        wall_clock: Any = None,
+        verbose: int = 0,
+    ) -> None:
+        super().__init__(verbose)
+        self.wall_clock = wall_clock  # callable -> training wall time so far (s), for evals.csv
+        self.run = run
+        self.scenario = scenario
+        self.remap = remap
+        self.eval_cfg = eval_cfg
+        self.every = int(eval_cfg["every_steps"])
+        self.save_model = save_model  # callable(folder) saving model (+ VecNormalize) there
+        best = run.model_dir("best") / "best.json"
+        self.best_score = json.loads(best.read_text())["score"] if best.is_file() else float("inf")
+        self.next_eval = None  # set at training start from num_timesteps (resume-safe)
+        self.last: EvalResult | None = None
+
+    def _on_training_start(self) -> None:
+        self.next_eval = (self.num_timesteps // self.every + 1) * self.every
+
+    def _on_step(self) -> bool:
+        if self.next_eval is not None and self.num_timesteps >= self.next_eval:
+            self.evaluate_now()
+            self.next_eval = (self.num_timesteps // self.every + 1) * self.every
+        return True
+
+    def evaluate_now(self) -> EvalResult:
+        """Evaluate the model as it is now; keep it as best/ if its score is the lowest so far."""
+        from stable_baselines3.common.vec_env import VecNormalize
+
+        vecnorm = self.model.get_vec_normalize_env() if self.model is not None else None
+        graph = build_policy_graph(self.model, vecnorm if isinstance(vecnorm, VecNormalize) else None)
+        ctrl = PolicyGraphController(graph, self.scenario, self.remap)
+        res = evaluate_on_bench(ctrl, self.scenario, self.eval_cfg)
+        self.last = res
+        for k, v in res.as_row().items():
+            self.logger.record(f"eval/{k}", v)
+        improved = res.score < self.best_score
+        wall = float(self.wall_clock()) if self.wall_clock is not None else float("nan")
+        self.run.append_csv("evals.csv", {"step": self.num_timesteps, "train_wall_s": wall, **res.as_row(), "best": int(improved)})
+        if improved:
+            self.best_score = res.score
+            folder = self.run.model_dir("best")
+            self.save_model(folder)
+            (folder / "best.json").write_text(
+                json.dumps({"step": self.num_timesteps, "train_wall_s": wall, **res.as_row()}, indent=2) + "\n", encoding="utf-8"
+            )
+        if self.verbose:
+            rel = " ".join(f"{e:.4f}" for e in res.rel_error)
+            print(f"eval @ {self.num_timesteps}: rel_error {rel} success {res.success_rate:.2f} score {res.score:.4f}{' (best)' if improved else ''}")
+        return res

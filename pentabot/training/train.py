@@ -1,0 +1,357 @@
+"""Training a policy with stable-baselines3 on the batched simulator: PPO (2D) or SAC (3D), three-phase curriculum.
+
+`train(TrainOptions(...))` is what `pentabot train` runs. Everything that can be wrong with the
+input (scenario, algorithm, hyperparameter file, a run folder to resume) is checked before the
+first environment step, so a bad call fails in a second with a message, not after an hour.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterator
+
+from pentabot.errors import UsageError
+from pentabot.training.hyperparams import ALGOS, HYPERPARAMS_DIR, default_path, load_hyperparams, validate_hyperparams
+from pentabot.training.run_folder import RunFolder, create_run, open_run
+
+# The paper's 2D accuracy (SPEC section 6): relative mean error per axis.
+PAPER_2D_REL_ERROR = (0.05, 0.0608)
+
+
+@dataclass
+class TrainOptions:
+    """What to train and how; `pentabot train`'s flags map one to one onto these fields."""
+
+    scenario: str = "2d"
+    """scenario name (2d, 3d, transport) or path of a scenario TOML file"""
+    algo: str = "ppo"
+    """ppo or sac"""
+    config: str | None = None
+    """hyperparameter YAML; default training/hyperparams/<algo>_<scenario>.yaml"""
+    steps_per_phase: int = 5_000_000
+    """env steps in each of the three curriculum phases (the paper's 5e6)"""
+    seed: int = 0
+    remap: bool = True
+    """action remapping (SPEC section 5); off for the ablation"""
+    runs_dir: Path = Path("runs")
+    name: str | None = None
+    """run folder suffix; default a timestamp"""
+    resume: str | None = None
+    """continue this run folder from its latest checkpoint (its own settings are used)"""
+    n_envs: int | None = None
+    """override the file's n_envs"""
+    eval_every: int | None = None
+    """override eval.every_steps"""
+    torch_threads: int | None = None
+    """override torch_threads"""
+    progress: bool = True
+    """show a tqdm progress bar"""
+    verbose: int = 0
+    argv: list[str] | None = field(default=None, repr=False)
+    """the command line to record (default sys.argv)"""
+
+
+@dataclass
+class TrainResult:
+    """Where the run is and how it went."""
+
+    run: RunFolder
+    total_steps: int
+    wall_s: float
+    env_steps_per_s: float
+    best_score: float
+
+
+def resolve_config_path(scenario: Any, scenario_arg: str, algo: str) -> Path:
+    """The default hyperparameter file: <algo>_<scenario name>.yaml, else <algo>_<dim>d.yaml."""
+    for candidate in (default_path(scenario_arg, algo), default_path(str(scenario.name), algo), default_path(f"{scenario.dim}d", algo)):
+        if candidate.is_file():
+            return candidate
+    raise UsageError(
+        f"no hyperparameter file for {algo} on scenario {scenario.name!r} in {HYPERPARAMS_DIR}; pass one with --config"
+    )
+
+
+@dataclass
+class _Prepared:
+    """Everything checked and resolved before training starts."""
+
+    scenario: Any
+    scenario_arg: str
+    algo: str
+    cfg: dict[str, Any]
+    seed: int
+    remap: bool
+    steps_per_phase: int
+    run: RunFolder | None  # None until created (a new run is created only after all checks pass)
+    resume_dir: Path | None
+    config_source: str = ""  # the hyperparameter file the config came from
+
+
+def _prepare(opts: TrainOptions) -> _Prepared:
+    from pentabot.model.scenario import load_scenario
+
+    if opts.resume:
+        run = open_run(opts.resume)
+        meta = run.meta
+        algo = str(meta["algo"])
+        if algo not in ALGOS:
+            raise UsageError(f"{run.path}: unknown algorithm {algo!r} in meta.json")
+        cfg = validate_hyperparams(run.config(), algo, where=str(run.config_path))
+        run.find_model("latest")
+        scenario_arg = str(meta.get("scenario_source", meta["scenario"]))
+        scenario = load_scenario(scenario_arg)
+        return _Prepared(
+            scenario, scenario_arg, algo, cfg, int(meta["seed"]), bool(meta["remap"]), int(meta["steps_per_phase"]), run, run.path
+        )
+    if opts.algo not in ALGOS:
+        raise UsageError(f"unknown algorithm {opts.algo!r}; choose one of {', '.join(ALGOS)}")
+    if opts.steps_per_phase <= 0:
+        raise UsageError(f"--steps-per-phase must be positive, got {opts.steps_per_phase}")
+    scenario = load_scenario(opts.scenario)
+    path = Path(opts.config) if opts.config else resolve_config_path(scenario, opts.scenario, opts.algo)
+    cfg = load_hyperparams(path, opts.algo)
+    if opts.n_envs is not None:
+        if opts.n_envs < 1:
+            raise UsageError(f"--n-envs must be >= 1, got {opts.n_envs}")
+        cfg["n_envs"] = int(opts.n_envs)
+    if opts.eval_every is not None:
+        if opts.eval_every < 1:
+            raise UsageError(f"--eval-every must be >= 1, got {opts.eval_every}")
+        cfg["eval"]["every_steps"] = int(opts.eval_every)
+    if opts.torch_threads is not None:
+        cfg["torch_threads"] = int(opts.torch_threads)
+    # Recheck cross-field rules after overrides (e.g. PPO batch size vs rollout size).
+    validate_hyperparams(cfg, opts.algo, where=f"{path} (with command-line overrides)")
+    return _Prepared(
+        scenario, opts.scenario, opts.algo, cfg, int(opts.seed), bool(opts.remap), int(opts.steps_per_phase), None, None, str(path)
+    )
+
+
+def _make_env(p: _Prepared) -> Any:
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    from pentabot.sim.vec_env import PentabotVecEnv
+    from pentabot.training.curriculum import PAPER_PHASES
+
+    sigma_p, sigma_v = PAPER_PHASES[0]
+    randomize = {k: float(v) for k, v in p.cfg["randomize"].items() if v > 0} or None
+    env: Any = PentabotVecEnv(
+        p.scenario, int(p.cfg["n_envs"]), seed=p.seed, remap=p.remap, sigma_p=sigma_p, sigma_v=sigma_v, randomize=randomize
+    )
+    env = VecMonitor(env)
+    if p.cfg["normalize_obs"]:
+        env = VecNormalize(env, norm_obs=True, norm_reward=False, clip_obs=10.0)
+    return env
+
+
+def _activation(name: str) -> Any:
+    from torch import nn
+
+    return {"tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU}[name]
+
+
+def _new_model(p: _Prepared, env: Any, tb_dir: Path) -> Any:
+    from stable_baselines3 import PPO, SAC
+
+    arch = list(p.cfg["net_arch"])
+    act = _activation(p.cfg["activation"])
+    if p.algo == "ppo":
+        kw = dict(p.cfg["ppo"])
+        log_std_init = kw.pop("log_std_init")
+        target_kl = kw.pop("target_kl") or None
+        return PPO(
+            "MlpPolicy",
+            env,
+            policy_kwargs={"net_arch": {"pi": arch, "vf": arch}, "activation_fn": act, "log_std_init": log_std_init},
+            target_kl=target_kl,
+            seed=p.seed,
+            tensorboard_log=str(tb_dir),
+            device="cpu",
+            verbose=0,
+            **kw,
+        )
+    kw = dict(p.cfg["sac"])
+    log_std_init = kw.pop("log_std_init")
+    return SAC(
+        "MlpPolicy",
+        env,
+        policy_kwargs={"net_arch": {"pi": arch, "qf": arch}, "activation_fn": act, "log_std_init": log_std_init},
+        seed=p.seed,
+        tensorboard_log=str(tb_dir),
+        device="cpu",
+        verbose=0,
+        **kw,
+    )
+
+
+def _load_model(p: _Prepared, run: RunFolder, env: Any) -> Any:
+    from stable_baselines3 import PPO, SAC
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    latest = run.model_dir("latest")
+    if isinstance(env, VecNormalize):
+        stats = latest / "vecnormalize.pkl"
+        if not stats.is_file():
+            raise UsageError(f"{run.path}: the run normalizes observations but {stats} is missing")
+        loaded = VecNormalize.load(str(stats), env.venv)
+        env.obs_rms, env.ret_rms = loaded.obs_rms, loaded.ret_rms
+    cls = PPO if p.algo == "ppo" else SAC
+    model = cls.load(str(latest / "model.zip"), env=env, device="cpu", tensorboard_log=str(run.tb_dir))
+    replay = latest / "replay_buffer.pkl"
+    if p.algo == "sac" and replay.is_file():
+        model.load_replay_buffer(str(replay))
+    return model
+
+
+def _saver(model: Any) -> Callable[..., None]:
+    """A function saving the model (and VecNormalize statistics) into a folder."""
+
+    def save(folder: Path, replay: bool = False) -> None:
+        folder.mkdir(parents=True, exist_ok=True)
+        model.save(str(folder / "model.zip"))
+        vn = model.get_vec_normalize_env()
+        if vn is not None:
+            vn.save(str(folder / "vecnormalize.pkl"))
+        if replay and hasattr(model, "save_replay_buffer"):
+            model.save_replay_buffer(str(folder / "replay_buffer.pkl"))
+
+    return save
+
+
+def train(opts: TrainOptions) -> TrainResult:
+    """Train (or resume) a run; returns its folder and figures. Raises PentabotError on bad input."""
+    p = _prepare(opts)
+
+    import torch
+    from stable_baselines3.common.callbacks import CallbackList
+    from stable_baselines3.common.utils import set_random_seed
+
+    from pentabot.training.callbacks import CheckpointCallback, ProgressCallback
+    from pentabot.training.curriculum import PAPER_PHASES, CurriculumCallback
+    from pentabot.training.evaluate import BenchEvalCallback
+
+    torch.set_num_threads(int(p.cfg["torch_threads"]))
+    set_random_seed(p.seed)
+    total = p.steps_per_phase * len(PAPER_PHASES)
+    n_coils = int(len(p.scenario.coil_centers_m))
+
+    env = _make_env(p)
+    try:
+        if p.run is None:
+            from pentabot.model.observation import ObservationBuilder
+
+            meta_extra = {
+                "scenario_source": p.scenario_arg,
+                "hyperparams_file": p.config_source,
+                "seed": p.seed,
+                "remap": p.remap,
+                "steps_per_phase": p.steps_per_phase,
+                "phases": [list(ph) for ph in PAPER_PHASES],
+                "total_steps": total,
+                "n_coils": n_coils,
+                "obs_dim": int(ObservationBuilder(p.scenario).obs_dim),
+                "control_period_s": float(p.scenario.control_period_s),
+            }
+            run = create_run(opts.runs_dir, str(p.scenario.name), p.algo, opts.name, meta_extra)
+            run.write_config(p.cfg)
+            model = _new_model(p, env, run.tb_dir)
+            prior_wall_s = 0.0
+        else:
+            run = p.run
+            model = _load_model(p, run, env)
+            state_path = run.model_dir("latest") / "state.json"
+            prior_wall_s = float(json.loads(state_path.read_text())["train_wall_s"]) if state_path.is_file() else 0.0
+        run.append_command(opts.argv)
+        save = _saver(model)
+        start_steps = int(model.num_timesteps)
+        remaining = max(total - start_steps, 0)
+
+        progress = ProgressCallback(run, total, p.steps_per_phase, prior_wall_s, enabled=opts.progress)
+        evaluator = BenchEvalCallback(
+            run, p.scenario, p.remap, p.cfg["eval"], save, wall_clock=progress.train_wall_s, verbose=opts.verbose
+        )
+        ckpt = CheckpointCallback(run, save, int(p.cfg["checkpoint_every_steps"]), progress)
+        callbacks = CallbackList([CurriculumCallback(p.steps_per_phase, PAPER_PHASES, verbose=opts.verbose), progress, evaluator, ckpt])
+        t0 = time.perf_counter()
+        try:
+            if remaining > 0:
+                with _term_as_interrupt():
+                    model.learn(
+                        total_timesteps=remaining,
+                        callback=callbacks,
+                        tb_log_name=p.algo,
+                        reset_num_timesteps=False,
+                        progress_bar=False,
+                    )
+        except KeyboardInterrupt:
+            ckpt.save_latest(int(model.num_timesteps))
+            progress.close()
+            print(f"interrupted at step {model.num_timesteps}; continue with: pentabot train --resume {run.path}")
+            raise
+        wall = time.perf_counter() - t0
+        progress.close()
+        steps_done = int(model.num_timesteps) - start_steps
+        # A final evaluation so even a short run has a best model, then the final and resumable states.
+        evaluator.model = model
+        evaluator.num_timesteps = int(model.num_timesteps)
+        evaluator.evaluate_now()
+        save(run.model_dir("final"))
+        ckpt.save_latest(int(model.num_timesteps))
+        rate = steps_done / wall if wall > 0 and steps_done > 0 else 0.0
+        summary = {
+            "total_steps": int(model.num_timesteps),
+            "train_wall_s": prior_wall_s + wall,
+            "env_steps_per_s": rate,
+            "best_score": evaluator.best_score,
+            "time_to_paper_2d_accuracy_s": _time_to_paper_accuracy(run) if p.scenario.dim == 2 else None,
+        }
+        (run.path / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+        return TrainResult(run, int(model.num_timesteps), prior_wall_s + wall, rate, evaluator.best_score)
+    finally:
+        env.close()
+
+
+@contextlib.contextmanager
+def _term_as_interrupt() -> Iterator[None]:
+    """Treat SIGTERM like Ctrl-C while training, so `kill PID` of a background run saves latest/ first.
+
+    (A background job started from a non-interactive shell ignores SIGINT, so TERM is the way to stop it.)
+    """
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
+def _time_to_paper_accuracy(run: RunFolder) -> float | None:
+    """Training wall time (s) of the first evaluation at or under the paper's 2D relative error on both axes."""
+    import csv
+
+    p = run.path / "evals.csv"
+    if not p.is_file():
+        return None
+    with open(p, encoding="utf-8") as f:
+        for row in csv.DictReader(f):
+            try:
+                ex, ey = float(row["rel_error_x"]), float(row["rel_error_y"])
+            except (KeyError, ValueError):
+                continue
+            if ex <= PAPER_2D_REL_ERROR[0] and ey <= PAPER_2D_REL_ERROR[1]:
+                return float(row.get("train_wall_s", "nan"))
+    return None

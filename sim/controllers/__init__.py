@@ -1,1 +1,0 @@
-"""Classical baselines (PID, model-based field inversion) and the ONNX policy, all behind pentabot.sim.controller.Controller."""
