@@ -52,7 +52,7 @@ class Board:
     def close(self) -> None:
         self.ser.close()
 
-    def __enter__(self) -> "Board":
+    def __enter__(self) -> Board:
         return self
 
     def __exit__(self, *exc) -> None:

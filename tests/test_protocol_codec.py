@@ -22,7 +22,7 @@ def test_golden_frame_decodes_and_reencodes_byte_for_byte(entry):
     dec = p.FrameDecoder()
     [(seq, msg)] = dec.feed(frame)
     assert seq == entry["seq"]
-    assert msg.NAME == entry["message"] and msg.MSG_ID == entry["id"]
+    assert entry["message"] == msg.NAME and entry["id"] == msg.MSG_ID
     fields = {f.name: (list(getattr(msg, f.name)) if f.count > 1 else getattr(msg, f.name)) for f in msg.FIELDS}
     assert fields == entry["fields"]
     assert p.encode(msg, seq) == frame

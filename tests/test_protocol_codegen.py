@@ -30,8 +30,8 @@ def test_check_fails_when_a_generated_file_is_stale(tmp_path, monkeypatch):
 def test_both_outputs_carry_the_same_version_and_hash():
     spec = codegen.load_spec()
     h = codegen.spec_hash(spec)
-    assert generated.SPEC_HASH == h
-    assert generated.PROTOCOL_VERSION == (spec["version"]["major"], spec["version"]["minor"])
+    assert h == generated.SPEC_HASH
+    assert (spec["version"]["major"], spec["version"]["minor"]) == generated.PROTOCOL_VERSION
     header = codegen.CPP_OUT.read_text()
     assert f"kSpecHash = 0x{h:08X}UL" in header
     assert f"kVersionMajor = {spec['version']['major']};" in header

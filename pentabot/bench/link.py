@@ -37,7 +37,7 @@ def wire_time_s(baud: int) -> float:
     return 0.0 if baud <= 0 else n_bytes * 10.0 / baud
 
 
-def measure(baud: int, n: int, warmup: int = 20, seed: int = 0) -> "np.ndarray":
+def measure(baud: int, n: int, warmup: int = 20, seed: int = 0) -> np.ndarray:
     """N round-trip times in seconds through an emulator paced at `baud` (0 = unpaced)."""
     import numpy as np
 

@@ -110,7 +110,7 @@ class EmulatorProcess:
         self.duty_log_path: Path | None = None
 
     # -- lifecycle ------------------------------------------------------------------
-    def start(self) -> "EmulatorProcess":
+    def start(self) -> EmulatorProcess:
         """Build if needed, start the emulator and wait for its pty path."""
         if self._proc is not None:
             return self
@@ -157,7 +157,7 @@ class EmulatorProcess:
     def running(self) -> bool:
         return self._proc is not None and self._proc.poll() is None
 
-    def __enter__(self) -> "EmulatorProcess":
+    def __enter__(self) -> EmulatorProcess:
         return self.start()
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None) -> None:

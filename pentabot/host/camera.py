@@ -151,7 +151,7 @@ class OpenCvCamera:
             self._cap.release()
             self._cap = None
 
-    def __enter__(self) -> "OpenCvCamera":
+    def __enter__(self) -> OpenCvCamera:
         self.open()
         return self
 

@@ -14,7 +14,8 @@ import signal
 import threading
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable, Protocol
+from typing import Any, Protocol
+from collections.abc import Callable
 
 import numpy as np
 
@@ -37,7 +38,7 @@ class World(Protocol):
 class Vision(Protocol):
     """Frame source plus detector plus estimator, as the loop sees them."""
 
-    def measure(self) -> "Measurement": ...
+    def measure(self) -> Measurement: ...
 
 
 @dataclass

@@ -198,7 +198,7 @@ class FrameDetector:
         self.size = tuple(size)
 
     @classmethod
-    def from_calibration(cls, calibration: "object", window_px: int = 0, dark_ball: bool = True) -> "FrameDetector":
+    def from_calibration(cls, calibration: object, window_px: int = 0, dark_ball: bool = True) -> FrameDetector:
         """Detectors for every view of a calibration (its search regions and ball radii)."""
         dets = []
         for i, view in enumerate(calibration.views):  # type: ignore[attr-defined]

@@ -9,7 +9,8 @@ Every point must lie inside the scenario's workspace.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
+from collections.abc import Callable
 
 import numpy as np
 

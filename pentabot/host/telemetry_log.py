@@ -19,7 +19,8 @@ import json
 import math
 import os
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import Any
+from collections.abc import Iterable, Sequence
 
 from pentabot.errors import UsageError
 
@@ -77,7 +78,7 @@ class TelemetryLog:
             os.close(self._fd)
             self._fd = -1
 
-    def __enter__(self) -> "TelemetryLog":
+    def __enter__(self) -> TelemetryLog:
         return self
 
     def __exit__(self, *exc: object) -> None:

@@ -41,7 +41,7 @@ def previous_action(controller: Controller, duty: np.ndarray) -> np.ndarray:
     return np.asarray(getattr(controller, "last_action", duty), dtype=float).reshape(-1)
 
 
-def initial_previous_action(controller: Controller, scenario: "object", pos_m: np.ndarray,
+def initial_previous_action(controller: Controller, scenario: object, pos_m: np.ndarray,
                             current_a: np.ndarray) -> np.ndarray:
     """The "previous action" before the first step, as the envs set it at reset: the duty that
     drives `current_a` (the hold currents at `pos_m`), divided by the remap weight for a

@@ -10,7 +10,8 @@ envs. Everything else here is written for clarity.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Sequence
+from typing import TYPE_CHECKING
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -49,18 +50,18 @@ def field_jacobian_per_amp(pos_m: np.ndarray, centers_m: np.ndarray, axes: np.nd
     return 3.0 * jac / r[..., None, None] ** 4
 
 
-def total_field(pos_m: np.ndarray, currents_a: np.ndarray, scenario: "Scenario") -> np.ndarray:
+def total_field(pos_m: np.ndarray, currents_a: np.ndarray, scenario: Scenario) -> np.ndarray:
     """B = sum_i I_i b_i(r) (per the lumped constant), shape (N, D)."""
     b = field_per_amp(pos_m, scenario.coil_centers_m, scenario.coil_axes)
     return np.einsum("nc,ncd->nd", np.asarray(currents_a, dtype=float), b)
 
 
-def potential_energy(pos_m: np.ndarray, currents_a: np.ndarray, scenario: "Scenario") -> np.ndarray:
+def potential_energy(pos_m: np.ndarray, currents_a: np.ndarray, scenario: Scenario) -> np.ndarray:
     """The ball's magnetic energy U = -k |B|, in J, shape (N,)."""
     return -scenario.k * np.linalg.norm(total_field(pos_m, currents_a, scenario), axis=-1)
 
 
-def gravity_potential(pos_m: np.ndarray, scenario: "Scenario") -> np.ndarray:
+def gravity_potential(pos_m: np.ndarray, scenario: Scenario) -> np.ndarray:
     """Potential of gravity minus buoyancy, (M - rho_f V) g h, in J, shape (N,)."""
     return scenario.net_weight_n * np.asarray(pos_m, dtype=float)[:, -1]
 
@@ -148,7 +149,7 @@ class ForceKernel:
         return out
 
 
-def magnetic_force(pos_m: np.ndarray, currents_a: np.ndarray, scenario: "Scenario") -> np.ndarray:
+def magnetic_force(pos_m: np.ndarray, currents_a: np.ndarray, scenario: Scenario) -> np.ndarray:
     """Analytic magnetic force on the ball, N, shape (N, D)."""
     pos = np.atleast_2d(np.asarray(pos_m, dtype=float))
     cur = np.atleast_2d(np.asarray(currents_a, dtype=float))
@@ -158,19 +159,19 @@ def magnetic_force(pos_m: np.ndarray, currents_a: np.ndarray, scenario: "Scenari
     return out.T.copy()
 
 
-def static_force_offset(scenario: "Scenario") -> np.ndarray:
+def static_force_offset(scenario: Scenario) -> np.ndarray:
     """Gravity plus buoyancy on ball and payload, N, shape (D,)."""
     g = np.zeros(scenario.dim)
     g[-1] = -scenario.net_weight_n
     return g
 
 
-def net_static_force(pos_m: np.ndarray, currents_a: np.ndarray, scenario: "Scenario") -> np.ndarray:
+def net_static_force(pos_m: np.ndarray, currents_a: np.ndarray, scenario: Scenario) -> np.ndarray:
     """Magnetic force + gravity + buoyancy, N, shape (N, D) (zero at an equilibrium)."""
     return magnetic_force(pos_m, currents_a, scenario) + static_force_offset(scenario)
 
 
-def stiffness_batch(pos_m: np.ndarray, currents_a: np.ndarray, scenario: "Scenario", h_m: float = 1e-6) -> np.ndarray:
+def stiffness_batch(pos_m: np.ndarray, currents_a: np.ndarray, scenario: Scenario, h_m: float = 1e-6) -> np.ndarray:
     """Jacobian d F_net / d r, N/m, shape (N, D, D), by central differences of the analytic force.
 
     An equilibrium is stable in open loop only if every eigenvalue is negative; Earnshaw says
@@ -187,12 +188,12 @@ def stiffness_batch(pos_m: np.ndarray, currents_a: np.ndarray, scenario: "Scenar
     return 0.5 * (jac + np.swapaxes(jac, 1, 2))  # F is a gradient: the exact Jacobian is symmetric
 
 
-def stiffness(pos_m: np.ndarray, currents_a: np.ndarray, scenario: "Scenario") -> np.ndarray:
+def stiffness(pos_m: np.ndarray, currents_a: np.ndarray, scenario: Scenario) -> np.ndarray:
     """Jacobian of the net force at one point, N/m, shape (D, D)."""
     return stiffness_batch(np.asarray(pos_m)[None], np.asarray(currents_a)[None], scenario)[0]
 
 
-def force_current_jacobian(pos_m: np.ndarray, currents_a: np.ndarray, scenario: "Scenario") -> np.ndarray:
+def force_current_jacobian(pos_m: np.ndarray, currents_a: np.ndarray, scenario: Scenario) -> np.ndarray:
     """d F_mag / d I, N/A, shape (N, D, C) (analytic; F is homogeneous of degree 1 in I)."""
     pos = np.atleast_2d(np.asarray(pos_m, dtype=float))
     cur = np.atleast_2d(np.asarray(currents_a, dtype=float))
@@ -209,7 +210,7 @@ def force_current_jacobian(pos_m: np.ndarray, currents_a: np.ndarray, scenario: 
 
 def hold_currents(
     pos_m: np.ndarray,
-    scenario: "Scenario",
+    scenario: Scenario,
     limit_a: float | None = None,
     starts: Sequence[np.ndarray] | None = None,
     iters: int = 40,
@@ -251,7 +252,7 @@ class HoldCurrentTable:
     for resets (thousands per second) instead of a fresh solve. `lookup(pos)` then
     optionally refines with a few Levenberg-Marquardt steps of `hold_currents`."""
 
-    def __init__(self, scenario: "Scenario", points_per_axis: int | None = None, margin: float = 1.0):
+    def __init__(self, scenario: Scenario, points_per_axis: int | None = None, margin: float = 1.0):
         self.scenario = scenario
         n = points_per_axis or (13 if scenario.dim == 2 else 7)
         half = scenario.workspace_half_m * margin
@@ -288,7 +289,7 @@ class HoldCurrentTable:
         return out
 
 
-def hold_current_table(scenario: "Scenario") -> HoldCurrentTable:
+def hold_current_table(scenario: Scenario) -> HoldCurrentTable:
     """The scenario's HoldCurrentTable, built once per Scenario object and cached on it."""
     table = scenario.__dict__.get("_hold_table")
     if table is None:

@@ -33,15 +33,15 @@ class BenchResult:
     dwell_s: float
     noise_m: float
     latency_frames: int
-    extent_m: "np.ndarray"  # (D,) workspace extent per axis
-    t_s: "np.ndarray"  # (T,)
-    pos_m: "np.ndarray"  # (T, D) true ball position
-    meas_m: "np.ndarray"  # (T, D) camera measurement the controller saw
-    target_m: "np.ndarray"  # (T, D)
-    duty: "np.ndarray"  # (T, C) commanded duty
-    current_a: "np.ndarray"  # (T, C) coil currents
-    contact: "np.ndarray"  # (T,) bool: the ball touched a wall during the step
-    metrics: "RunMetrics"
+    extent_m: np.ndarray  # (D,) workspace extent per axis
+    t_s: np.ndarray  # (T,)
+    pos_m: np.ndarray  # (T, D) true ball position
+    meas_m: np.ndarray  # (T, D) camera measurement the controller saw
+    target_m: np.ndarray  # (T, D)
+    duty: np.ndarray  # (T, C) commanded duty
+    current_a: np.ndarray  # (T, C) coil currents
+    contact: np.ndarray  # (T,) bool: the ball touched a wall during the step
+    metrics: RunMetrics
     wall_s: float  # wall-clock time of the loop
     extras: dict[str, Any] = field(default_factory=dict)
 

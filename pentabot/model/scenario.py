@@ -41,7 +41,7 @@ class Fluid:
     drag_coeff: float = 0.5
 
     @staticmethod
-    def preset(medium: str) -> "Fluid":
+    def preset(medium: str) -> Fluid:
         """The named preset ("oil" or "air")."""
         if medium not in FLUID_PRESETS:
             raise ConfigError(f"unknown fluid medium {medium!r}; use one of {sorted(FLUID_PRESETS)} or 'custom'")
@@ -211,7 +211,7 @@ class Scenario:
             return np.full(self.n_coils, self.remap.reference_distance_m)
         return np.linalg.norm(self.coil_centers_m - self.workspace_center_m, axis=1)
 
-    def with_overrides(self, **kw: Any) -> "Scenario":
+    def with_overrides(self, **kw: Any) -> Scenario:
         """A modified, re-checked copy.
 
         Top-level fields by name (`coil_r_ohm=25.0`); nested settings by `group__key`

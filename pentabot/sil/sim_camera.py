@@ -4,7 +4,8 @@ frames the host's vision reads exactly as a real camera's; `open_camera` picks i
 from __future__ import annotations
 
 import collections
-from typing import Any, Callable
+from typing import Any
+from collections.abc import Callable
 
 import numpy as np
 
@@ -54,7 +55,7 @@ class SimCamera:
         self._delivered: Frame | None = None
 
     @classmethod
-    def for_scenario(cls, scenario: Any, seed: int = 0, **kw: Any) -> "SimCamera":
+    def for_scenario(cls, scenario: Any, seed: int = 0, **kw: Any) -> SimCamera:
         """A SimCamera with the scenario's frame rate and latency (its `camera` settings)."""
         cam = scenario.camera
         kw.setdefault("fps", float(cam.fps))
@@ -103,7 +104,7 @@ class SimCamera:
         """An image of a printed circle-grid marker in the plane of motion (calibration)."""
         return self.renderer.render_marker(points_m, dot_radius_m)
 
-    def __enter__(self) -> "SimCamera":
+    def __enter__(self) -> SimCamera:
         self.open()
         return self
 

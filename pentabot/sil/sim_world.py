@@ -8,7 +8,7 @@ included) as fast as the machine allows.
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 

@@ -34,7 +34,7 @@ import math
 import time
 from dataclasses import dataclass, field as dc_field
 from pathlib import Path
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 

@@ -5,7 +5,8 @@ from __future__ import annotations
 
 from time import perf_counter
 from types import MappingProxyType
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any
+from collections.abc import Iterable, Mapping, Sequence
 
 import gymnasium as gym
 import numpy as np

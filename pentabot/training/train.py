@@ -12,7 +12,8 @@ import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterator
+from typing import Any
+from collections.abc import Callable, Iterator
 
 from pentabot.errors import UsageError
 from pentabot.training.hyperparams import ALGOS, HYPERPARAMS_DIR, default_path, load_hyperparams, validate_hyperparams
