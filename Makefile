@@ -28,7 +28,7 @@ demo: setup
 test: setup system-deps
 	$(MAKE) -C firmware all
 	$(BIN)/python -m pentabot.protocol.codegen --check
-	$(BIN)/ruff check --select F --output-format concise .
+	$(BIN)/ruff check --output-format concise .
 	$(BIN)/python -m pytest
 
 clean:

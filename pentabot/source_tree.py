@@ -31,7 +31,11 @@ def require_checkout(what: str) -> Path:
     """The checkout root, or a PentabotError saying what needs it and how to get one."""
     root = checkout_root()
     if root is None:
-        where = f"{ENV_VAR}={os.environ[ENV_VAR]} is not a pentabot checkout" if os.environ.get(ENV_VAR) else "this is an installed package without them"
+        where = (
+            f"{ENV_VAR}={os.environ[ENV_VAR]} is not a pentabot checkout"
+            if os.environ.get(ENV_VAR)
+            else "this is an installed package without them"
+        )
         raise PentabotError(f"{what} needs the firmware sources of a pentabot checkout ({where}): "
                             f"run from a git clone (pip install -e .) or set {ENV_VAR} to one")
     return root

@@ -35,7 +35,7 @@ def test_opposite_polarity_gives_a_larger_area(quick_2d):
 def test_larger_current_limit_gives_a_larger_area(quick_2d):
     for mp in quick_2d.maps:
         sizes = [mp.size(i) for i in range(len(mp.limits_a))]
-        assert all(b > a for a, b in zip(sizes, sizes[1:])), (mp.polarity_name, sizes)
+        assert all(b > a for a, b in zip(sizes, sizes[1:], strict=False)), (mp.polarity_name, sizes)
     assert all(ok for _, ok, _ in quick_2d.findings())
 
 

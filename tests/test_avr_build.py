@@ -19,7 +19,9 @@ ELF = BUILD / "avr" / "pentabot.elf"
 
 
 def make(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(["make", "-C", str(ROOT / "firmware"), f"BUILD={BUILD}", *args], capture_output=True, text=True)
+    return subprocess.run(
+        ["make", "-C", str(ROOT / "firmware"), f"BUILD={BUILD}", *args], capture_output=True, text=True
+    )
 
 
 def symbols(elf: Path) -> dict[str, int]:

@@ -40,14 +40,25 @@ def models() -> dict[str, tuple[object, VecNormalize]]:
     torch.manual_seed(0)
     out = {}
     env = _env()
-    ppo = PPO("MlpPolicy", env, n_steps=64, batch_size=64, n_epochs=2, seed=0, device="cpu", policy_kwargs={"log_std_init": 0.5})
+    ppo = PPO(
+        "MlpPolicy",
+        env,
+        n_steps=64,
+        batch_size=64,
+        n_epochs=2,
+        seed=0,
+        device="cpu",
+        policy_kwargs={"log_std_init": 0.5},
+    )
     ppo.learn(256)
     # SB3 initializes the action head with gain 0.01; widen it so the outputs span the range and reach the clip.
     with torch.no_grad():
         ppo.policy.action_net.weight.mul_(200.0)
     out["ppo"] = (ppo, env)
     env2 = _env()
-    sac = SAC("MlpPolicy", env2, learning_starts=32, batch_size=32, seed=0, device="cpu", policy_kwargs={"net_arch": [32, 32]})
+    sac = SAC(
+        "MlpPolicy", env2, learning_starts=32, batch_size=32, seed=0, device="cpu", policy_kwargs={"net_arch": [32, 32]}
+    )
     sac.learn(200)
     out["sac"] = (sac, env2)
     return out

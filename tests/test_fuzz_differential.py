@@ -41,12 +41,14 @@ def _streams(n: int, seed: int) -> list[bytes]:
 def test_cpp_and_python_decoders_agree_on_every_stream(build_target):
     dump = build_target("native") / "native" / "frame-dump"
     streams = _streams(3000, seed=2024)
-    proc = subprocess.run([str(dump)], input="".join(s.hex() + "\n" for s in streams), capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [str(dump)], input="".join(s.hex() + "\n" for s in streams), capture_output=True, text=True, timeout=120
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     lines = proc.stdout.splitlines()
     assert len(lines) == len(streams)
     accepted_somewhere = 0
-    for stream, line in zip(streams, lines):
+    for stream, line in zip(streams, lines, strict=True):
         counts, frames = line.split("|")
         good, crc, framing = (int(v) for v in counts.split())
         cpp = []
@@ -59,7 +61,11 @@ def test_cpp_and_python_decoders_agree_on_every_stream(build_target):
         py = [(seq, m.MSG_ID, pack_payload(m).hex()) for seq, m in dec.feed(stream)]
         assert cpp == py, stream.hex()
         c = dec.counters
-        assert (good, crc, framing) == (c.good_frames + c.unknown_messages + c.length_errors, c.crc_errors, c.framing_errors), stream.hex()
+        assert (good, crc, framing) == (
+            c.good_frames + c.unknown_messages + c.length_errors,
+            c.crc_errors,
+            c.framing_errors,
+        ), stream.hex()
         accepted_somewhere += bool(py)
     assert accepted_somewhere > 500  # the streams exercised acceptance, not only rejection
 

@@ -13,7 +13,12 @@ from hypothesis import strategies as st
 
 from pentabot import protocol as p
 
-SETTINGS = settings(max_examples=int(os.environ.get("PENTABOT_FUZZ_EXAMPLES", "300")), deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+SETTINGS = settings(
+    max_examples=int(os.environ.get("PENTABOT_FUZZ_EXAMPLES", "300")),
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.too_slow],
+)
 
 i16 = st.integers(-0x8000, 0x7FFF)
 u16 = st.integers(0, 0xFFFF)

@@ -157,7 +157,9 @@ def test_bad_inputs_are_refused_before_any_coil_is_energized(tmp_path):
 
     scn = load_scenario("2d")
     cal = save_calibration(calibrate_with_balls(SimCamera(scn), scn), tmp_path / "good.json")
-    r = _cli("run", "--port", "/dev/nonexistent-port", "--camera", str(tmp_path / "none.mp4"), "--calibration", str(cal))
+    r = _cli(
+        "run", "--port", "/dev/nonexistent-port", "--camera", str(tmp_path / "none.mp4"), "--calibration", str(cal)
+    )
     assert r.returncode == 2 and "video file" in r.stderr and "serial" not in r.stderr
     r = _cli("run", "--port", "/dev/nonexistent-port", "--camera", "sim", "--policy", str(tmp_path / "none.onnx"))
     assert r.returncode == 2 and "policy file not found" in r.stderr

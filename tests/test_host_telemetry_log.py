@@ -19,9 +19,8 @@ def test_rows_round_trip_with_header_and_meta(tmp_path):
 
 
 def test_unknown_column_is_an_error_not_silent_loss(tmp_path):
-    with TelemetryLog(tmp_path / "a.csv", ["cycle"]) as log:
-        with pytest.raises(KeyError, match="pos_y_m"):
-            log.row({"pos_y_m": 1.0})
+    with TelemetryLog(tmp_path / "a.csv", ["cycle"]) as log, pytest.raises(KeyError, match="pos_y_m"):
+        log.row({"pos_y_m": 1.0})
 
 
 def test_a_torn_last_line_is_skipped(tmp_path):

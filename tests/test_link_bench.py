@@ -12,7 +12,10 @@ def test_bench_link_prints_percentiles_per_pacing(build_target, capsys):
     build_target("native")
     assert main(["bench", "link", "--n", "20", "--warmup", "2", "--bauds", "0", "1000000"]) == 0
     out = capsys.readouterr().out
-    rows = {m.group(1): [float(x) for x in m.group(2).split()] for m in re.finditer(r"^\s*(unpaced|1000000 Bd)\s+([\d. ]+)$", out, re.M)}
+    rows = {
+        m.group(1): [float(x) for x in m.group(2).split()]
+        for m in re.finditer(r"^\s*(unpaced|1000000 Bd)\s+([\d. ]+)$", out, re.M)
+    }
     assert set(rows) == {"unpaced", "1000000 Bd"}
     p50, p99, mx, floor, ratio = rows["1000000 Bd"]
     assert 0 < p50 <= p99 <= mx

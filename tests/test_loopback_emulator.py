@@ -217,7 +217,10 @@ def test_garbage_glued_to_a_frame_costs_only_that_frame(emu, link):
 def test_corrupted_bytes_never_apply_a_wrong_duty(build_target):
     build_target("native")
     commanded = {round(0.001 * k * proto.PWM_TOP) for k in range(1, 400)}
-    with EmulatorProcess(corrupt_rate=0.02, seed=3) as emu, BoardLink(emu.port, auto_reconnect=False, handshake_timeout_s=5) as link:
+    with (
+        EmulatorProcess(corrupt_rate=0.02, seed=3) as emu,
+        BoardLink(emu.port, auto_reconnect=False, handshake_timeout_s=5) as link,
+    ):
         relaxed_watchdog(link)  # a descheduled test thread must not trip it mid-sequence
         for k in range(1, 400):
             link.set_duties([0.001 * k, 0, 0, 0, 0])
@@ -280,11 +283,10 @@ def test_context_manager_leaves_coils_off_and_latches_on_error(emu):
     with BoardLink(emu.port) as link:
         link.set_duties_and_wait([0.7, -0.7, 0, 0, 0])
     assert applied_counts(emu) == [0] * 5  # immediately, not after the 100 ms watchdog
-    with pytest.raises(RuntimeError):
-        with BoardLink(emu.port) as link:
-            link.clear_fault()
-            link.set_duties_and_wait([0.7, -0.7, 0, 0, 0])
-            raise RuntimeError("controller crashed")
+    with pytest.raises(RuntimeError), BoardLink(emu.port) as link:
+        link.clear_fault()
+        link.set_duties_and_wait([0.7, -0.7, 0, 0, 0])
+        raise RuntimeError("controller crashed")
     assert applied_counts(emu) == [0] * 5
     assert emu.applied_counts()[2] & FF.EMERGENCY_STOP  # nothing re-applies duties until cleared
 

@@ -39,7 +39,7 @@ def test_card_matches_a_fresh_bench_run(policy):
     res = run_bench(scenario, OnnxPolicy(policy, scenario), seed=0)  # the bench's defaults, as the card
     fresh = res.metrics.rel_error
     assert len(fresh) == len(card_errors)
-    for got, want in zip(fresh, card_errors):
+    for got, want in zip(fresh, card_errors, strict=True):
         assert abs(got - want) <= 0.1 * want + 0.002, (list(fresh), card_errors)
     reached = sum(s.reached for s in res.metrics.switches)
     assert abs(reached - card_reached) <= 1

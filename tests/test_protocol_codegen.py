@@ -12,7 +12,9 @@ from pentabot.protocol import codegen, generated
 
 
 def test_generated_files_match_the_spec_byte_for_byte():
-    proc = subprocess.run([sys.executable, "-m", "pentabot.protocol.codegen", "--check"], capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "pentabot.protocol.codegen", "--check"], capture_output=True, text=True
+    )
     assert proc.returncode == 0, proc.stderr
     for path, text in codegen.outputs().items():
         assert path.read_text(encoding="utf-8") == text

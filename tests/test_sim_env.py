@@ -72,7 +72,7 @@ def test_same_seed_same_trajectory_and_other_seed_differs():
 def test_coils_off_terminates_on_wall_contact():
     env = PentabotEnv("2d")
     env.reset(seed=0)
-    for k in range(200):
+    for _ in range(200):
         _, _, term, trunc, info = env.step(np.zeros(2, dtype=np.float32))
         if term:
             break

@@ -60,7 +60,7 @@ def test_observation_layout_and_normalization(s2):
     b.reset(1)
     corner = s2.workspace_hi_m[None]
     obs = b.push(corner, np.array([[VEL_SCALE_M_S, 0.0]]), 0.0, np.array([[0.3, -0.4]]), s2.workspace_center_m[None])
-    named = dict(zip(b.layout, obs[0]))
+    named = dict(zip(b.layout, obs[0], strict=True))
     assert named["f0.pos_x"] == pytest.approx(1.0) and named["f0.pos_y"] == pytest.approx(1.0)
     assert named["f0.vel_x"] == pytest.approx(1.0)
     assert named["f0.act_1"] == pytest.approx(-0.4)
@@ -68,7 +68,7 @@ def test_observation_layout_and_normalization(s2):
     assert named["f2.pos_x"] == pytest.approx(1.0)  # first push fills all frames
     assert [named["f0.age"], named["f1.age"], named["f2.age"]] == pytest.approx([0.0, -1.0, -2.0])
     obs2 = b.push(s2.workspace_center_m[None], np.zeros((1, 2)), 0.01, np.zeros((1, 2)), s2.workspace_center_m[None])
-    named2 = dict(zip(b.layout, obs2[0]))
+    named2 = dict(zip(b.layout, obs2[0], strict=True))
     assert named2["f0.pos_x"] == pytest.approx(0.0) and named2["f1.pos_x"] == pytest.approx(1.0)
     assert named2["f1.act_0"] == pytest.approx(0.3)
     assert obs2.dtype == np.float32

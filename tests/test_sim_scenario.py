@@ -17,7 +17,7 @@ def test_builtin_2d_geometry_matches_spec():
     assert s.dim == 2 and s.n_coils == 2
     assert np.linalg.norm(s.coil_centers_m[0] - s.coil_centers_m[1]) == pytest.approx(0.15)
     down = np.array([0.0, -1.0])
-    for c, n in zip(s.coil_centers_m, s.coil_axes):
+    for c, n in zip(s.coil_centers_m, s.coil_axes, strict=True):
         assert np.degrees(np.arccos(n @ down)) == pytest.approx(45.0, abs=1e-5)
         assert np.sign(n[0]) == -np.sign(c[0])  # inward
     assert s.polarity.tolist() == [1, -1]
@@ -30,7 +30,7 @@ def test_builtin_3d_geometry_matches_spec():
     s = load_scenario("3d")
     assert s.dim == 3 and s.n_coils == 5
     np.testing.assert_allclose(s.coil_axes[0], [0, 0, -1])
-    for c, n in zip(s.coil_centers_m[1:], s.coil_axes[1:]):
+    for c, n in zip(s.coil_centers_m[1:], s.coil_axes[1:], strict=True):
         assert np.linalg.norm(c[:2]) == pytest.approx(0.06)
         assert np.degrees(np.arcsin(-n[2])) == pytest.approx(60.0, abs=1e-5)  # below horizontal
         assert n[:2] @ c[:2] < 0  # inward
@@ -67,7 +67,10 @@ BASE = (SCENARIO_DIR / "2d.toml").read_text()
         (lambda t: t.replace("substep_s = 0.001", "substep_s = 0.003"), "timing.substep_s"),  # > 1 ms
         (lambda t: t.replace("center_m = [0.0, -0.075]", "center_m = [0.0, -0.075, 0.0]"), "workspace.center_m"),
         (lambda t: t.replace("center_m = [0.0, -0.075]", "center_m = [-0.06, -0.02]"), "workspace"),  # into keep-out
-        (lambda t: t.replace("center_m = [0.0, -0.075]", "center_m = [0.0, -0.3]"), "workspace.center_m"),  # unreachable
+        (
+            lambda t: t.replace("center_m = [0.0, -0.075]", "center_m = [0.0, -0.3]"),
+            "workspace.center_m",
+        ),  # unreachable
         (lambda t: t.replace("current_limit_a = 2.0", "current_limit_a = 5.0"), "driver.current_limit_a"),
         (lambda t: t.replace("polarity = -1", "polarity = 0"), "coils[1].polarity"),
         (lambda t: t.replace("axis = [0.70710678, -0.70710678]", "axis = [0.0, 0.0]"), "axis"),

@@ -39,7 +39,7 @@ def identify_and_byte_cycles(elf, tmp_path) -> tuple[proto.IdentifyReply, float]
     events = read_events(tmp_path / "events.txt")
     end = next(c for c, _seq, m in frames_received(events) if isinstance(m, proto.Identify))
     rx = [e.cycle for e in events if e.kind == "rx" and e.cycle <= end][-6:]  # the identify frame's bytes
-    return reply, statistics.median(b - a for a, b in zip(rx, rx[1:]))
+    return reply, statistics.median(b - a for a, b in zip(rx, rx[1:], strict=False))
 
 
 @pytest.mark.parametrize("baud", [115200, 1000000])

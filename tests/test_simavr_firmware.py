@@ -69,7 +69,9 @@ class Host:
 
     def wait_uptime_past(self, uptime_ms: int) -> None:
         """Wait (on the board's own clock) until a telemetry frame reports uptime >= uptime_ms."""
-        self.wait_for(lambda m: isinstance(m, proto.Telemetry) and m.uptime_ms >= uptime_ms, f"telemetry at {uptime_ms} ms")
+        self.wait_for(
+            lambda m: isinstance(m, proto.Telemetry) and m.uptime_ms >= uptime_ms, f"telemetry at {uptime_ms} ms"
+        )
 
 
 def is_telemetry(m) -> bool:
@@ -107,7 +109,9 @@ def session(build_target, tmp_path_factory) -> Session:
         host.wait_for(lambda m: isinstance(m, proto.ConfigureAck), "configure_ack")
         host.send(proto.SetDuties(duties=D2))
         host.wait_for(lambda m: is_telemetry(m) and m.applied == D2, "telemetry with the second duties")
-        trip = host.wait_for(lambda m: is_telemetry(m) and m.faults & proto.FaultFlags.COMM_TIMEOUT, "second comm_timeout")
+        trip = host.wait_for(
+            lambda m: is_telemetry(m) and m.faults & proto.FaultFlags.COMM_TIMEOUT, "second comm_timeout"
+        )
         s.tripped.append(trip)
         host.wait_uptime_past(trip.uptime_ms + 20)
         host.ser.close()

@@ -65,7 +65,9 @@ def hung_run(build_target, tmp_path_factory):
 
         wait_for(ser, dec, rebooted, "telemetry after the reset")
         ser.write(proto.encode(proto.Identify(), 3))
-        replies["identify"] = wait_for(ser, dec, lambda m: isinstance(m, proto.IdentifyReply), "identify after the reset")
+        replies["identify"] = wait_for(
+            ser, dec, lambda m: isinstance(m, proto.IdentifyReply), "identify after the reset"
+        )
         ser.close()
     finally:
         sim.stop()

@@ -1,4 +1,7 @@
-"""Training input checks: hyperparameter files, algorithms, scenarios and run folders fail with a clear message before training."""
+"""Training input checks.
+
+Hyperparameter files, algorithms, scenarios and run folders fail with a clear message before training.
+"""
 
 from __future__ import annotations
 

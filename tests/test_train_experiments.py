@@ -14,7 +14,14 @@ def test_every_robustness_setting_is_a_valid_changed_rig():
     seen = set()
     for label, over in perturbations(nominal):
         plant = nominal.with_overrides(**over) if over else nominal
-        key = (plant.k, plant.coil_r_ohm, plant.coil_l_h, plant.fluid.viscosity_pa_s, plant.camera.noise_m, plant.camera.latency_frames)
+        key = (
+            plant.k,
+            plant.coil_r_ohm,
+            plant.coil_l_h,
+            plant.fluid.viscosity_pa_s,
+            plant.camera.noise_m,
+            plant.camera.latency_frames,
+        )
         assert key not in seen, label  # each setting changes the rig
         seen.add(key)
     assert nominal.with_overrides(**dict(perturbations(nominal))["k -20%"]).k == pytest.approx(0.8 * nominal.k)

@@ -39,8 +39,24 @@ def _small_config(tmp_path: Path, algo: str, scenario: str) -> Path:
 def _train(tmp_path: Path, scenario: str, algo: str, steps_per_phase: int) -> Path:
     cfg = _small_config(tmp_path, algo, scenario)
     code = main(
-        ["train", "--scenario", scenario, "--algo", algo, "--config", str(cfg), "--steps-per-phase", str(steps_per_phase),
-         "--seed", "3", "--runs-dir", str(tmp_path / "runs"), "--name", "t", "--no-progress"]
+        [
+            "train",
+            "--scenario",
+            scenario,
+            "--algo",
+            algo,
+            "--config",
+            str(cfg),
+            "--steps-per-phase",
+            str(steps_per_phase),
+            "--seed",
+            "3",
+            "--runs-dir",
+            str(tmp_path / "runs"),
+            "--name",
+            "t",
+            "--no-progress",
+        ]
     )
     assert code == 0
     return tmp_path / "runs" / f"{scenario}-{algo}-t"
@@ -80,7 +96,9 @@ def test_ppo_2d_run_folder_resume_and_export(tmp_path, capsys):
     first = sorted((run / "checkpoints").iterdir(), key=lambda p: int(p.name.split("_")[1]))[0]
     shutil.rmtree(run / "latest")
     shutil.copytree(first, run / "latest")
-    (run / "latest" / "state.json").write_text(json.dumps({"num_timesteps": int(first.name.split("_")[1]), "train_wall_s": 1.0}))
+    (run / "latest" / "state.json").write_text(
+        json.dumps({"num_timesteps": int(first.name.split("_")[1]), "train_wall_s": 1.0})
+    )
     n_evals = len(evals)
     assert main(["train", "--resume", str(run), "--no-progress"]) == 0
     assert json.loads((run / "summary.json").read_text())["total_steps"] >= 3000

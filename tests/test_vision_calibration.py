@@ -71,7 +71,7 @@ def test_round_trip_through_the_file(rigs, rig, tmp_path):
     path = save_calibration(cal, tmp_path / "sub" / "calib.json")
     back = load_calibration(path)
     assert back.dim == cal.dim and back.image_size == cal.image_size and back.scenario == s.name
-    for a, b in zip(cal.views, back.views):
+    for a, b in zip(cal.views, back.views, strict=True):
         assert np.array_equal(a.matrix, b.matrix)
         assert a.search_region == b.search_region and a.ball_radius_px == b.ball_radius_px
     pts = random_positions(s, 5, seed=2)

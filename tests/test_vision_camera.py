@@ -51,7 +51,7 @@ def test_opencv_camera_reads_a_video_file_frame_by_frame(ball_video):
     assert np.allclose([f.t_capture_s for f in frames], np.arange(6) / 25.0)
     # the ball is where it was drawn: darkest column near the projected centre, moving right
     us = []
-    for f, x in zip(frames, xs):
+    for f, x in zip(frames, xs, strict=True):
         u, v, _ = sim.renderer.ball_pixels(np.array([x, -0.075]))[0]
         gray = cv2.cvtColor(f.image, cv2.COLOR_BGR2GRAY).astype(float)
         cols = np.flatnonzero(gray[int(round(v))] < 120)   # the dark ball's chord on its row
@@ -69,9 +69,10 @@ def test_opencv_camera_loops_a_file_when_asked(ball_video):
 
 def test_wrong_frame_size_is_a_clear_error(ball_video):
     path, _, _ = ball_video
-    with OpenCvCamera(str(path), size=(320, 240)) as cam:
-        with pytest.raises(PentabotError, match=r"640x480 frames .* expected 320x240"):
-            cam.read()
+    with OpenCvCamera(str(path), size=(320, 240)) as cam, pytest.raises(
+        PentabotError, match=r"640x480 frames .* expected 320x240"
+    ):
+        cam.read()
 
 
 def test_missing_cameras_are_clear_errors(tmp_path):

@@ -45,12 +45,20 @@ def run(args) -> int:
                 grid_scan_residual(sample, sc, p, lim, args.n_currents)
         t_grid.append((time.perf_counter() - t0) * len(pts) / len(sample))
     te, tg = float(np.median(t_exact)), float(np.median(t_grid))
-    print(f"2D area scan, {len(pts)} points x {len(pol)} layouts x {len(DEFAULT_LIMITS_A)} limits (median of {args.repeats}):")
+    print(
+        f"2D area scan, {len(pts)} points x {len(pol)} layouts x {len(DEFAULT_LIMITS_A)} limits (median of "
+        f"{args.repeats}):"
+    )
     print(f"  exact angle-root search ({N_ANGLES} angles, all limits at once): {te:8.2f} s")
-    print(f"  paper's current-grid scan ({args.n_currents}^2 currents per limit):  {tg:8.2f} s (extrapolated from {len(sample)} points)")
+    print(
+        f"  paper's current-grid scan ({args.n_currents}^2 currents per limit):  {tg:8.2f} s (extrapolated from "
+        f"{len(sample)} points)"
+    )
     print(f"  speed-up: {tg / te:.1f}x")
     if args.with_3d:
         t0 = time.perf_counter()
         analyse(load_scenario("3d"), None, progress_bar=False)
-        print(f"3D analysis (volume grid 10 mm + two 5 mm slices, 2 layouts x 3 limits): {time.perf_counter() - t0:.1f} s")
+        print(
+            f"3D analysis (volume grid 10 mm + two 5 mm slices, 2 layouts x 3 limits): {time.perf_counter() - t0:.1f} s"
+        )
     return 0

@@ -22,11 +22,24 @@ from pentabot.errors import PentabotError
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options: how many frames, their spacing, the UART baud rate of the build."""
     parser.add_argument("--frames", type=int, default=100, help="set_duties frames to send (default 100)")
-    parser.add_argument("--period-ms", type=float, default=10.0, help="host send period in wall ms (default 10, the control period)")
-    parser.add_argument("--baud", type=int, default=115200, choices=(115200, 1000000), help="UART0 baud rate of the build (default 115200)")
+    parser.add_argument(
+        "--period-ms", type=float, default=10.0, help="host send period in wall ms (default 10, the control period)"
+    )
+    parser.add_argument(
+        "--baud",
+        type=int,
+        default=115200,
+        choices=(115200, 1000000),
+        help="UART0 baud rate of the build (default 115200)",
+    )
     parser.add_argument("--no-build", action="store_true", help="use the images already built")
-    parser.add_argument("--profile", type=int, default=None, metavar="CYCLES",
-                        help="also print where main-loop passes of at least CYCLES cycles spend their time (0: all passes)")
+    parser.add_argument(
+        "--profile",
+        type=int,
+        default=None,
+        metavar="CYCLES",
+        help="also print where main-loop passes of at least CYCLES cycles spend their time (0: all passes)",
+    )
 
 
 def image_size(elf: Path) -> dict[str, int]:
@@ -77,7 +90,7 @@ def latencies(events, frames, limit_cycles: int = 64_000) -> tuple[list[int], li
         if not isinstance(msg, proto.SetDuties):
             continue
         hits = []
-        for ch, (d, p) in enumerate(zip(msg.duties, prev)):
+        for ch, (d, p) in enumerate(zip(msg.duties, prev, strict=True)):
             if d == p:
                 continue  # unchanged: the firmware writes nothing
             want = abs(d) - 1 if d else 0
@@ -166,8 +179,11 @@ def run(args: argparse.Namespace) -> int:
     if summary is None or not first:
         raise PentabotError("the simavr run produced no measurements")
     us = 1e6 / CPU_HZ
-    print(f"simavr run: {summary['sim_s']:.3f} s simulated in {summary['wall_s']:.3f} s wall "
-          f"({summary['sim_s'] / summary['wall_s']:.2f}x real time), {n_sd}/{args.frames} set_duties frames received at {args.baud} baud")
+    print(
+        f"simavr run: {summary['sim_s']:.3f} s simulated in {summary['wall_s']:.3f} s wall "
+        f"({summary['sim_s'] / summary['wall_s']:.2f}x real time), {n_sd}/{args.frames} set_duties frames received at "
+        f"{args.baud} baud"
+    )
     print(f"  main loop  passes {summary['loop_passes']}, mean {summary['loop_mean_cycles']:.0f} cycles "
           f"({summary['loop_mean_cycles'] * us:.1f} us), worst {summary['loop_max_cycles']} cycles "
           f"({summary['loop_max_cycles'] * us:.1f} us); firmware's own worst_loop_us {worst_fw_us}")

@@ -11,7 +11,9 @@ import argparse
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of the codec benchmark."""
-    parser.add_argument("--iterations", type=int, default=5000, help="frames per timed repeat (Python; C++ runs 40x more)")
+    parser.add_argument(
+        "--iterations", type=int, default=5000, help="frames per timed repeat (Python; C++ runs 40x more)"
+    )
     parser.add_argument("--repeats", type=int, default=7, help="timed repeats; the median is reported")
     parser.add_argument("--no-cpp", action="store_true", help="skip the C++ codec (no build)")
 
@@ -39,7 +41,7 @@ def python_codec_us(iterations: int, repeats: int) -> dict[str, dict[str, float]
             enc_t.append((time.perf_counter() - t0) / iterations * 1e6)
             dec = FrameDecoder()
             t0 = time.perf_counter()
-            for i in range(iterations):  # one feed per frame, as a serial read loop would
+            for _ in range(iterations):  # one feed per frame, as a serial read loop would
                 dec.feed(frame)
             dec_t.append((time.perf_counter() - t0) / iterations * 1e6)
             if dec.good_frames != iterations:
@@ -49,7 +51,12 @@ def python_codec_us(iterations: int, repeats: int) -> dict[str, dict[str, float]
         got = dec.feed(stream)  # the whole stream in one call: per-frame cost without call overhead
         bulk = (time.perf_counter() - t0) / iterations * 1e6
         assert len(got) == iterations
-        out[name] = {"frame_bytes": len(frame), "encode_us": statistics.median(enc_t), "decode_us": statistics.median(dec_t), "decode_bulk_us": bulk}
+        out[name] = {
+            "frame_bytes": len(frame),
+            "encode_us": statistics.median(enc_t),
+            "decode_us": statistics.median(dec_t),
+            "decode_bulk_us": bulk,
+        }
     return out
 
 
@@ -63,7 +70,10 @@ def cpp_codec_us(iterations: int, repeats: int) -> dict[str, dict[str, float]]:
     binary = native_binary("bench-codec")
     res = subprocess.run([str(binary), str(iterations), str(repeats)], capture_output=True, text=True, check=True)
     data = json.loads(res.stdout)
-    return {k: {"frame_bytes": v["frame_bytes"], "encode_us": v["encode_ns"] / 1000, "decode_us": v["decode_ns"] / 1000} for k, v in data.items()}
+    return {
+        k: {"frame_bytes": v["frame_bytes"], "encode_us": v["encode_ns"] / 1000, "decode_us": v["decode_ns"] / 1000}
+        for k, v in data.items()
+    }
 
 
 def run(args: argparse.Namespace) -> int:
@@ -75,9 +85,14 @@ def run(args: argparse.Namespace) -> int:
     py = python_codec_us(args.iterations, args.repeats)
     cpp = None if args.no_cpp else cpp_codec_us(args.iterations * 40, args.repeats)
     print(f"codec, median of {args.repeats} repeats, µs per frame")
-    print(f"{'message':<12}{'bytes':>6}{'py encode':>11}{'py decode':>11}{'py bulk':>9}{'C++ enc':>9}{'C++ dec':>9}{'py/C++ dec':>12}")
+    print(
+        f"{'message':<12}{'bytes':>6}{'py encode':>11}{'py decode':>11}{'py bulk':>9}"
+        f"{'C++ enc':>9}{'C++ dec':>9}{'py/C++ dec':>12}"
+    )
     for name, p in py.items():
-        line = f"{name:<12}{p['frame_bytes']:>6}{p['encode_us']:>11.2f}{p['decode_us']:>11.2f}{p['decode_bulk_us']:>9.2f}"
+        line = (
+            f"{name:<12}{p['frame_bytes']:>6}{p['encode_us']:>11.2f}{p['decode_us']:>11.2f}{p['decode_bulk_us']:>9.2f}"
+        )
         if cpp is not None:
             c = cpp[name]
             line += f"{c['encode_us']:>9.3f}{c['decode_us']:>9.3f}{p['decode_us'] / c['decode_us']:>11.0f}x"

@@ -24,7 +24,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sweep", choices=("noise", "latency"), default=None,
                    help=f"run a sweep: noise {list(NOISE_SWEEP_MM)} mm or latency {list(LATENCY_SWEEP_FRAMES)} frames")
     p.add_argument("--gains", default=None, help="gains file for pid/model (default sim/controllers/gains.toml)")
-    p.add_argument("--out", default=None, help="output folder for the figure and CSV (default out/bench/SCENARIO_CONTROLLER)")
+    p.add_argument(
+        "--out", default=None, help="output folder for the figure and CSV (default out/bench/SCENARIO_CONTROLLER)"
+    )
     p.add_argument("--no-figure", action="store_true", help="skip the trajectory figure")
 
 
@@ -42,7 +44,9 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--laps must be > 0, got {args.laps}")
     label = Path(args.controller).stem if args.controller.endswith(".onnx") else args.controller
     out = Path(args.out) if args.out else Path("out") / "bench" / f"{Path(args.scenario).stem}_{label}"
-    common = dict(seed=args.seed, switches=args.switches, dwell_s=args.dwell_s, path_laps=args.laps, gains_path=args.gains)
+    common = dict(
+        seed=args.seed, switches=args.switches, dwell_s=args.dwell_s, path_laps=args.laps, gains_path=args.gains
+    )
     noise_m = None if args.noise_mm is None else args.noise_mm * 1e-3
 
     if args.sweep:
@@ -56,7 +60,9 @@ def run(args: argparse.Namespace) -> int:
         for lab, kw in tqdm(points, desc=f"{args.sweep} sweep", leave=False):
             results.append((lab, run_bench(args.scenario, args.controller, **common, **kw)))
         r0 = results[0][1]
-        print(f"bench control sweep ({args.sweep}): scenario {r0.scenario}, controller {r0.controller}, seed {args.seed}")
+        print(
+            f"bench control sweep ({args.sweep}): scenario {r0.scenario}, controller {r0.controller}, seed {args.seed}"
+        )
         print(sweep_table(results, args.sweep))
         return 0
 

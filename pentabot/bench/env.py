@@ -10,7 +10,9 @@ import time
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Options of `pentabot bench env` (cheap: no numpy import here)."""
     p.add_argument("--scenario", nargs="+", default=["2d", "3d"], help="scenarios (default: 2d 3d)")
-    p.add_argument("--n", nargs="+", type=int, default=[1, 64, 1024, 4096], help="batch sizes (default: 1 64 1024 4096)")
+    p.add_argument(
+        "--n", nargs="+", type=int, default=[1, 64, 1024, 4096], help="batch sizes (default: 1 64 1024 4096)"
+    )
     p.add_argument("--repeats", type=int, default=3, help="timed repeats per case; the median is reported")
     p.add_argument("--env-steps", type=int, default=40000,
                    help="env-steps per repeat (20 to 500 batched steps)")
@@ -90,7 +92,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"env throughput: median of {args.repeats} repeats, actions = hold action + N(0, {args.action_noise:g}); "
           f"VecEnv physics in {args.dtype}; auto-resets included; {os.cpu_count()} CPUs, load {load:.1f}")
     print("(per CPU-s = env-steps per second of this process's CPU time: the figure to trust on a busy machine)")
-    print(f"{'scenario':<10}{'env':<18}{'N':>6}{'env-steps/s':>14}{'per CPU-s':>14}{'vs single':>11}{'resets/step':>13}")
+    print(
+        f"{'scenario':<10}{'env':<18}{'N':>6}{'env-steps/s':>14}{'per CPU-s':>14}{'vs single':>11}{'resets/step':>13}"
+    )
     shares: list[tuple[str, int, dict[str, float]]] = []
     for scen in args.scenario:
         single_steps = max(200, min(args.env_steps // 20, 1000))

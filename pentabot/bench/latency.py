@@ -72,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
     calibration = calibrate_with_balls(SimCamera(scn, seed=2, size=size), scn)
     # A slow random walk of the ball so the tracking window follows a moving target.
     pts = target_sequence(scn, 8, seed=0)
-    walk = np.concatenate([np.linspace(a, b, 50) for a, b in zip(pts[:-1], pts[1:])])
+    walk = np.concatenate([np.linspace(a, b, 50) for a, b in zip(pts[:-1], pts[1:], strict=True)])
     frames = [cam.grab(p, i * 0.01) for i, p in enumerate(walk)]
     replay = FrameReplay(frames, size)
     vision = VisionPipeline(replay, calibration, scn)

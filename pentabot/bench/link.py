@@ -47,14 +47,16 @@ def measure(baud: int, n: int, warmup: int = 20, seed: int = 0) -> np.ndarray:
     rng = np.random.default_rng(seed)
     duties = rng.uniform(-1.0, 1.0, size=(n + warmup, 5))
     out = np.empty(n)
-    with EmulatorProcess(baud=baud) as emu:
-        with BoardLink(emu.port, baud if baud > 0 else 115200, auto_reconnect=False) as link:
-            for i in range(n + warmup):
-                t0 = time.perf_counter()
-                link.set_duties_and_wait(duties[i], timeout_s=1.0)
-                dt = time.perf_counter() - t0
-                if i >= warmup:
-                    out[i - warmup] = dt
+    with (
+        EmulatorProcess(baud=baud) as emu,
+        BoardLink(emu.port, baud if baud > 0 else 115200, auto_reconnect=False) as link,
+    ):
+        for i in range(n + warmup):
+            t0 = time.perf_counter()
+            link.set_duties_and_wait(duties[i], timeout_s=1.0)
+            dt = time.perf_counter() - t0
+            if i >= warmup:
+                out[i - warmup] = dt
     return out
 
 

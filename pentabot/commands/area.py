@@ -48,7 +48,9 @@ def report(an) -> list[str]:
     lines.append(f"  reachable {what} ({unit}), method: {an.maps[0].method}")
     lines.append(header)
     for mp in an.maps:
-        lines.append(f"  {mp.polarity_name:<10} " + " ".join(f"{mp.size(i) * scale:>12.4g}" for i in range(len(mp.limits_a))))
+        lines.append(
+            f"  {mp.polarity_name:<10} " + " ".join(f"{mp.size(i) * scale:>12.4g}" for i in range(len(mp.limits_a)))
+        )
     if an.slices:
         for plane, maps in an.slices.items():
             for mp in maps:
@@ -69,7 +71,8 @@ def report(an) -> list[str]:
             f"  Earnshaw ({name}, {lim:g} A, {e.n} equilibria): {e.unstable_fraction * 100:.1f} % unstable "
             f"in open loop{extra}; max eigenvalue of dF/dr {e.max_eigenvalue_n_m:.3g} N/m (median "
             f"{e.median_max_eigenvalue_n_m:.3g}); growth rate sqrt(lambda/m_eff) max {e.max_growth_rate_1_s:.3g} 1/s, "
-            f"median {e.median_growth_rate_1_s:.3g} 1/s (e-folding {1e3 / max(e.median_growth_rate_1_s, 1e-30):.3g} ms; "
+            f"median {e.median_growth_rate_1_s:.3g} 1/s (e-folding "
+            f"{1e3 / max(e.median_growth_rate_1_s, 1e-30):.3g} ms; "
             f"{e.median_growth_rate_drag_1_s:.3g} 1/s with Stokes drag)"
         )
     ws = ", ".join(f"{k} {v * 100:.0f} %" for k, v in an.workspace_reachable.items())

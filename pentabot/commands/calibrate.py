@@ -86,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
         if is_sim and args.check > 0:
             err = _check(camera, cal, scenario, args.check, args.seed)
             rms = np.sqrt((err ** 2).mean(axis=0))
-            axes = ", ".join(f"{a} {r:.4f}" for a, r in zip("xyz" if scenario.dim == 3 else "xy", rms))
+            axes = ", ".join(f"{a} {r:.4f}" for a, r in zip("xyz" if scenario.dim == 3 else "xy", rms, strict=True))
             print(f"  check on {len(err)} random positions: rms error {axes} mm; max {np.abs(err).max():.4f} mm")
     finally:
         camera.close()

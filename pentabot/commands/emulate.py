@@ -11,17 +11,55 @@ import argparse
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of the emulated board (pacing, fault injection, side channels)."""
-    parser.add_argument("--baud", type=int, default=0, help="pace bytes at this baud rate, both directions (0 = unpaced; default)")
-    parser.add_argument("--drop-rate", type=float, default=0.0, metavar="P", help="drop each received byte with probability P")
-    parser.add_argument("--corrupt-rate", type=float, default=0.0, metavar="P", help="flip one bit of each received byte with probability P")
+    parser.add_argument(
+        "--baud", type=int, default=0, help="pace bytes at this baud rate, both directions (0 = unpaced; default)"
+    )
+    parser.add_argument(
+        "--drop-rate", type=float, default=0.0, metavar="P", help="drop each received byte with probability P"
+    )
+    parser.add_argument(
+        "--corrupt-rate",
+        type=float,
+        default=0.0,
+        metavar="P",
+        help="flip one bit of each received byte with probability P",
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of the fault injection (default 0)")
-    parser.add_argument("--stall-at-ms", type=int, default=None, metavar="T", help="stall the main loop once, T ms after start")
-    parser.add_argument("--stall-ms", type=int, default=0, metavar="M", help="length of that stall in ms (the watchdog trips if M > its timeout)")
-    parser.add_argument("--hw-watchdog-ms", type=int, default=0, metavar="N", help="emulate the AVR hardware watchdog: reset after a loop pass of N ms (0 = off)")
-    parser.add_argument("--duty-log", default=None, metavar="PATH", help="write a CSV of every change of applied duty (t_s, counts per channel, faults)")
-    parser.add_argument("--control", default=None, metavar="PATH", help="UNIX socket answering 'duties', 'stall MS', 'quit'")
-    parser.add_argument("--link", default=None, metavar="PATH", help="also make PATH a symlink to the pty (a stable name)")
-    parser.add_argument("--report-spec", default=None, metavar="MAJOR.MINOR:HASH", help="answer identify as firmware of another spec (hex hash), to test a host's refusal")
+    parser.add_argument(
+        "--stall-at-ms", type=int, default=None, metavar="T", help="stall the main loop once, T ms after start"
+    )
+    parser.add_argument(
+        "--stall-ms",
+        type=int,
+        default=0,
+        metavar="M",
+        help="length of that stall in ms (the watchdog trips if M > its timeout)",
+    )
+    parser.add_argument(
+        "--hw-watchdog-ms",
+        type=int,
+        default=0,
+        metavar="N",
+        help="emulate the AVR hardware watchdog: reset after a loop pass of N ms (0 = off)",
+    )
+    parser.add_argument(
+        "--duty-log",
+        default=None,
+        metavar="PATH",
+        help="write a CSV of every change of applied duty (t_s, counts per channel, faults)",
+    )
+    parser.add_argument(
+        "--control", default=None, metavar="PATH", help="UNIX socket answering 'duties', 'stall MS', 'quit'"
+    )
+    parser.add_argument(
+        "--link", default=None, metavar="PATH", help="also make PATH a symlink to the pty (a stable name)"
+    )
+    parser.add_argument(
+        "--report-spec",
+        default=None,
+        metavar="MAJOR.MINOR:HASH",
+        help="answer identify as firmware of another spec (hex hash), to test a host's refusal",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -39,7 +77,9 @@ def run(args: argparse.Namespace) -> int:
             major, minor = version.split(".")
             report = (int(major), int(minor), int(spec_hash, 16))
         except ValueError:
-            raise UsageError(f"--report-spec wants MAJOR.MINOR:HEXHASH (e.g. 2.0:deadbeef), got {args.report_spec!r}") from None
+            raise UsageError(
+                f"--report-spec wants MAJOR.MINOR:HEXHASH (e.g. 2.0:deadbeef), got {args.report_spec!r}"
+            ) from None
     try:
         argv = emulator_args(
             baud=args.baud, drop_rate=args.drop_rate, corrupt_rate=args.corrupt_rate, seed=args.seed,

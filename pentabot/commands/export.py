@@ -1,4 +1,7 @@
-"""`pentabot export`: a trained run's policy to ONNX (normalization and action scaling in the graph, metadata attached)."""
+"""`pentabot export`: a trained run's policy to ONNX.
+
+Normalization and action scaling are in the graph; metadata is attached.
+"""
 
 from __future__ import annotations
 
@@ -8,10 +11,15 @@ import argparse
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("run_dir", metavar="RUN", help="run folder made by `pentabot train`")
     parser.add_argument("--out", required=True, help="output POLICY.onnx")
-    parser.add_argument("--model", choices=("best", "final", "latest"), default="best", help="which saved model (default best)")
+    parser.add_argument(
+        "--model", choices=("best", "final", "latest"), default="best", help="which saved model (default best)"
+    )
     parser.add_argument("--no-check", action="store_true", help="skip the onnxruntime parity check after export")
     parser.add_argument(
-        "--card", metavar="CARD.md", default=None, help="also run `pentabot bench control` on the policy and write its model card here"
+        "--card",
+        metavar="CARD.md",
+        default=None,
+        help="also run `pentabot bench control` on the policy and write its model card here",
     )
     parser.add_argument("--card-notes", metavar="TEXT", default="", help="a Notes section for the model card")
 

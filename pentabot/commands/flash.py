@@ -18,9 +18,21 @@ DEFAULT_HEX = build_dir() / "avr" / "pentabot.hex"
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options: the port, the image, the bootloader's baud rate, the upload tool."""
     parser.add_argument("--port", required=True, help="the board's serial port, e.g. /dev/ttyACM0")
-    parser.add_argument("--hex", default=None, metavar="PATH", help=f"upload this Intel HEX image instead of building (default: build {DEFAULT_HEX})")
-    parser.add_argument("--baud", type=int, default=115200, help="baud rate of the bootloader (default 115200, the Mega 2560's)")
-    parser.add_argument("--tool", choices=("auto", "avrdude", "pio"), default="auto", help="upload tool (default auto: avrdude, else PlatformIO)")
+    parser.add_argument(
+        "--hex",
+        default=None,
+        metavar="PATH",
+        help=f"upload this Intel HEX image instead of building (default: build {DEFAULT_HEX})",
+    )
+    parser.add_argument(
+        "--baud", type=int, default=115200, help="baud rate of the bootloader (default 115200, the Mega 2560's)"
+    )
+    parser.add_argument(
+        "--tool",
+        choices=("auto", "avrdude", "pio"),
+        default="auto",
+        help="upload tool (default auto: avrdude, else PlatformIO)",
+    )
     parser.add_argument("--no-build", action="store_true", help="do not run `make -C firmware avr` first")
     parser.add_argument("--dry-run", action="store_true", help="print the commands instead of running them")
 
@@ -87,7 +99,20 @@ def commands(args: argparse.Namespace) -> list[list[str]]:
             raise UsageError("--hex goes with avrdude; PlatformIO builds and uploads its own image")
         from pentabot.source_tree import require_checkout
 
-        return [[pio, "run", "-d", str(require_checkout("pio run")), "-e", "megaatmega2560", "-t", "upload", "--upload-port", args.port]]
+        return [
+            [
+                pio,
+                "run",
+                "-d",
+                str(require_checkout("pio run")),
+                "-e",
+                "megaatmega2560",
+                "-t",
+                "upload",
+                "--upload-port",
+                args.port,
+            ]
+        ]
 
     cmds = []
     image = Path(args.hex) if args.hex else DEFAULT_HEX

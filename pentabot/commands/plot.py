@@ -43,7 +43,10 @@ def run(args: argparse.Namespace) -> int:
     res = score_trace(str(meta.get("scenario", "?")), extent, t, pos, meas, target, duty,
                       str(meta.get("controller", "?")))
     stops = [r for r in rows if r.get("event") == "stop"]
-    print(f"{args.log}: {len(cycles)} cycles, {t[-1] - t[0]:.2f} s; stop: {stops[-1]['detail'] if stops else 'none logged (crashed?)'}")
+    print(
+        f"{args.log}: {len(cycles)} cycles, {t[-1] - t[0]:.2f} s; stop: "
+        f"{stops[-1]['detail'] if stops else 'none logged (crashed?)'}"
+    )
     print(report(res))
     out = Path(args.out) if args.out else Path(args.log).with_suffix(".png")
     res.plot(out)

@@ -126,7 +126,9 @@ def run(args: argparse.Namespace) -> int:
     )
     pred = scaling.predict(ref, moment, exponent)
     expo_txt = "2/7" if args.object == "induced" else "1/4"
-    print(f"reference rig: {_fmt_size(ref.size_m)} cube, {ref.mass_kg * 1e3:g} g, coil moment {ref.moment_a_m2:.4g} A m^2")
+    print(
+        f"reference rig: {_fmt_size(ref.size_m)} cube, {ref.mass_kg * 1e3:g} g, coil moment {ref.moment_a_m2:.4g} A m^2"
+    )
     if coil is not None:
         print(f"coil {coil.name}: {coil.turns:g} turns x {coil.current_a:g} A x {coil.area_m2:.4g} m^2 "
               f"= {moment:.4g} A m^2")

@@ -19,15 +19,24 @@ def _steps(text: str) -> int:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", default=None, help="2d, 3d, transport or a scenario TOML path (default 2d)")
     parser.add_argument("--algo", default=None, help="ppo or sac (default: ppo for 2D, sac for 3D)")
-    parser.add_argument("--config", default=None, help="hyperparameter YAML (default training/hyperparams/<algo>_<scenario>.yaml)")
     parser.add_argument(
-        "--steps-per-phase", type=_steps, default=5_000_000, help="env steps per curriculum phase, 3 phases (default 5e6, the paper's)"
+        "--config", default=None, help="hyperparameter YAML (default training/hyperparams/<algo>_<scenario>.yaml)"
     )
-    parser.add_argument("--seed", type=int, default=0, help="seed of the envs, the networks and the sampling (default 0)")
+    parser.add_argument(
+        "--steps-per-phase",
+        type=_steps,
+        default=5_000_000,
+        help="env steps per curriculum phase, 3 phases (default 5e6, the paper's)",
+    )
+    parser.add_argument(
+        "--seed", type=int, default=0, help="seed of the envs, the networks and the sampling (default 0)"
+    )
     parser.add_argument("--no-remap", action="store_true", help="turn action remapping off (the ablation)")
     parser.add_argument("--runs-dir", default="runs", help="where run folders are made (default runs/)")
     parser.add_argument("--name", default=None, help="run folder suffix (default a timestamp)")
-    parser.add_argument("--resume", metavar="RUN", default=None, help="continue RUN from its latest checkpoint with its own settings")
+    parser.add_argument(
+        "--resume", metavar="RUN", default=None, help="continue RUN from its latest checkpoint with its own settings"
+    )
     parser.add_argument("--n-envs", type=int, default=None, help="override the number of parallel envs")
     parser.add_argument("--eval-every", type=_steps, default=None, help="override env steps between bench evaluations")
     parser.add_argument("--threads", type=int, default=None, help="override torch threads")
@@ -41,7 +50,13 @@ def _command_line(args: argparse.Namespace, algo: str | None) -> list[str]:
         return ["pentabot", "train", "--resume", str(args.resume)]
     argv = ["pentabot", "train", "--scenario", str(args.scenario), "--algo", str(algo)]
     argv += ["--steps-per-phase", str(args.steps_per_phase), "--seed", str(args.seed)]
-    for flag, value in (("--config", args.config), ("--n-envs", args.n_envs), ("--eval-every", args.eval_every), ("--threads", args.threads), ("--name", args.name)):
+    for flag, value in (
+        ("--config", args.config),
+        ("--n-envs", args.n_envs),
+        ("--eval-every", args.eval_every),
+        ("--threads", args.threads),
+        ("--name", args.name),
+    ):
         if value is not None:
             argv += [flag, str(value)]
     if args.runs_dir != "runs":
@@ -59,9 +74,19 @@ def run(args: argparse.Namespace) -> int:
     from pentabot.errors import UsageError
 
     if args.resume:
-        given = [flag for flag, value in (("--scenario", args.scenario), ("--algo", args.algo), ("--config", args.config),
-                                          ("--n-envs", args.n_envs), ("--eval-every", args.eval_every), ("--threads", args.threads),
-                                          ("--name", args.name)) if value is not None]
+        given = [
+            flag
+            for flag, value in (
+                ("--scenario", args.scenario),
+                ("--algo", args.algo),
+                ("--config", args.config),
+                ("--n-envs", args.n_envs),
+                ("--eval-every", args.eval_every),
+                ("--threads", args.threads),
+                ("--name", args.name),
+            )
+            if value is not None
+        ]
         given += ["--no-remap"] if args.no_remap else []
         given += ["--steps-per-phase"] if args.steps_per_phase != 5_000_000 else []
         if given:
@@ -89,6 +114,9 @@ def run(args: argparse.Namespace) -> int:
     )
     res = train(opts)
     print(f"run: {res.run.path}")
-    print(f"steps: {res.total_steps}  wall: {res.wall_s:.1f} s  speed: {res.env_steps_per_s:,.0f} env steps/s  best score: {res.best_score:.4f}")
+    print(
+        f"steps: {res.total_steps}  wall: {res.wall_s:.1f} s  speed: {res.env_steps_per_s:,.0f} env steps/s  best "
+        f"score: {res.best_score:.4f}"
+    )
     print(f"export: pentabot export {res.run.path} --out <name>.onnx")
     return 0

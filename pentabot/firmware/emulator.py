@@ -21,6 +21,7 @@ import numpy as np
 
 from pentabot.errors import PentabotError
 from pentabot.firmware.build import emulator_binary
+import contextlib
 
 PWM_TOP = 1999  # duty = counts / PWM_TOP; checked against the protocol spec in the tests
 
@@ -160,7 +161,9 @@ class EmulatorProcess:
     def __enter__(self) -> EmulatorProcess:
         return self.start()
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None) -> None:
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
         died = self._proc is not None and self._proc.poll() is not None
         detail = f"exit status {self._proc.returncode}: {self._stderr_tail()}" if died and self._proc else ""
         self.stop()
@@ -168,10 +171,8 @@ class EmulatorProcess:
             raise EmulatorError(f"the emulator exited while in use ({detail.strip()})") from exc
 
     def __del__(self) -> None:  # a forgotten emulator must not outlive its owner
-        try:
+        with contextlib.suppress(Exception):
             self.stop()
-        except Exception:
-            pass
 
     # -- side channel ---------------------------------------------------------------
     def _request(self, line: str) -> str:

@@ -129,7 +129,8 @@ class SimavrProcess:
             raise SimavrError(f"simavr harness not found at {self.harness}: build it with `make -C firmware simavr`")
         if not self.elf.exists():
             raise SimavrError(f"firmware image not found at {self.elf}: build it with `make -C firmware avr`")
-        self._log = open(self.log_path, "w") if self.log_path else subprocess.DEVNULL
+        # held open for the harness's lifetime and closed in stop()
+        self._log = open(self.log_path, "w") if self.log_path else subprocess.DEVNULL  # noqa: SIM115
         self._proc = subprocess.Popen(self.command(), stdout=subprocess.PIPE, stderr=self._log)
         assert self._proc.stdout is not None
         # The first stdout line is the pty path; nothing else is ever written to stdout.

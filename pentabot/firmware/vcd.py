@@ -173,7 +173,7 @@ def measure_pwm(trace: VcdTrace, name: str, t_start_s: float, t_end_s: float) ->
     periods = len(rises) - 1
     if len(falls) != periods:
         raise UsageError(f"{name}: {len(falls)} falling edges in {periods} periods: not a clean PWM wave")
-    high = sum(f - r for r, f in zip(rises[:-1], falls))
+    high = sum(f - r for r, f in zip(rises[:-1], falls, strict=False))
     span = rises[-1] - rises[0]
     period_s = trace.to_s(span) / periods
     return PwmMeasurement(

@@ -53,7 +53,7 @@ def fit_matrix(world: np.ndarray, pixels: np.ndarray) -> np.ndarray:
     wh = np.hstack([world, np.ones((n, 1))]) @ tw.T
     ph = np.hstack([pixels, np.ones((n, 1))]) @ tp.T
     rows = []
-    for X, (u, v, _) in zip(wh, ph):
+    for X, (u, v, _) in zip(wh, ph, strict=True):
         z = np.zeros(k + 1)
         rows.append(np.concatenate([X, z, -u * X]))
         rows.append(np.concatenate([z, X, -v * X]))
@@ -247,7 +247,9 @@ def view_from_matrix(name: str, matrix: np.ndarray, scenario: Any, image_size: t
     x1 = int(min(bx0 + bw, math.ceil(px[:, 0].max()) + 1))
     y1 = int(min(by0 + bh, math.ceil(px[:, 1].max()) + 1))
     if x1 - x0 < 4 or y1 - y0 < 4:
-        raise PentabotError(f"view {name!r}: the workspace does not project into the image; check the camera and points")
+        raise PentabotError(
+            f"view {name!r}: the workspace does not project into the image; check the camera and points"
+        )
     c = np.asarray(scenario.workspace_center_m, dtype=float)
     d = len(c)
     up = np.eye(d)[d - 1] * r_m   # a ball radius up: every view sees the vertical across its image
@@ -267,7 +269,9 @@ def fit_calibration(scenario: Any, image_size: tuple[int, int], samples: list[tu
         world = np.concatenate([np.atleast_2d(w) for v, w, _ in samples if v == i] or [np.zeros((0, dim))])
         pix = np.concatenate([np.atleast_2d(p) for v, _, p in samples if v == i] or [np.zeros((0, 2))])
         if world.shape[1] != dim:
-            raise PentabotError(f"calibration points for view {i} must have {dim} world coordinates, got {world.shape[1]}")
+            raise PentabotError(
+                f"calibration points for view {i} must have {dim} world coordinates, got {world.shape[1]}"
+            )
         m = fit_matrix(world, pix)
         rms = float(np.sqrt(((project(m, world) - pix) ** 2).sum(axis=1).mean()))
         views.append(view_from_matrix(names[i], m, scenario, image_size, rms, bounds[i] if bounds else None))

@@ -3,6 +3,7 @@ video file, URL). The simulated rig's camera is pentabot.sil.sim_camera.SimCamer
 
 from __future__ import annotations
 
+import contextlib
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -61,10 +62,8 @@ def _quiet_opencv() -> None:
     """Silence OpenCV's own warnings on a failed open: our error message says what to do."""
     import cv2
 
-    try:
+    with contextlib.suppress(AttributeError):  # builds without the logging module
         cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
-    except AttributeError:  # builds without the logging module
-        pass
 
 
 class OpenCvCamera:
@@ -110,7 +109,11 @@ class OpenCvCamera:
             for name in ("CAP_PROP_OPEN_TIMEOUT_MSEC", "CAP_PROP_READ_TIMEOUT_MSEC"):
                 if hasattr(cv2, name):
                     params += [getattr(cv2, name), ms]
-            cap = cv2.VideoCapture(str(self.source), cv2.CAP_ANY, params) if params else cv2.VideoCapture(str(self.source))
+            cap = (
+                cv2.VideoCapture(str(self.source), cv2.CAP_ANY, params)
+                if params
+                else cv2.VideoCapture(str(self.source))
+            )
         if not cap.isOpened():
             cap.release()
             if isinstance(self.source, int):

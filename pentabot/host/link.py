@@ -47,6 +47,7 @@ from pentabot.host.link_errors import (
     VersionMismatchError,
 )
 from pentabot.host.link_stats import LinkStats, LinkStatsSnapshot
+import contextlib
 
 log = logging.getLogger(__name__)
 
@@ -238,10 +239,8 @@ class BoardLink:
             self._cv.notify_all()
         ser = self._ser
         if ser is not None:
-            try:
+            with contextlib.suppress(Exception):
                 ser.cancel_read()
-            except Exception:
-                pass
         reader = self._reader
         if reader is not None and reader is not threading.current_thread():
             reader.join(timeout=2.0)
@@ -526,10 +525,8 @@ class BoardLink:
     def _close_port(self) -> None:
         ser, self._ser = self._ser, None
         if ser is not None:
-            try:
+            with contextlib.suppress(Exception):
                 ser.close()
-            except Exception:
-                pass
 
     def _open_and_handshake(self, deadline: float) -> None:
         """Open the port and run identify -> identify_reply in this thread (no reader runs)."""
@@ -541,10 +538,8 @@ class BoardLink:
             self._io_failed = False
             self._rtt_pending.clear()
         try:
-            try:
+            with contextlib.suppress(Exception):
                 ser.reset_input_buffer()
-            except Exception:
-                pass
             reply = self._handshake(ser, deadline)
             self._check_version(reply)
         except BaseException:
@@ -756,10 +751,8 @@ class BoardLink:
             except (serial.SerialException, OSError, TypeError, AttributeError) as exc:
                 with self._cv:
                     self._io_failed = True
-                try:
+                with contextlib.suppress(Exception):
                     ser.cancel_read()  # wake the reader, which handles the reconnection
-                except Exception:
-                    pass
                 raise LinkLostError(self.port, f"write failed: {exc}") from None
         self.stats.add(frames_sent=1, bytes_sent=len(frame))
         return seq

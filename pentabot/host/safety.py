@@ -8,7 +8,7 @@ import logging
 log = logging.getLogger(__name__)
 
 
-class StopReason(str, enum.Enum):
+class StopReason(enum.StrEnum):
     """Every way a run ends. Anything but DONE is a safe stop after a fault."""
 
     DONE = "done"                        # the schedule or the duration ended

@@ -33,9 +33,13 @@ def _points(value: list[Any], key: str, scenario: Any, where: str) -> np.ndarray
     try:
         pts = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
-        raise ConfigError(f"{where}: '{key}' must be a list of [{'x, y' if scenario.dim == 2 else 'x, y, z'}] numbers") from None
+        raise ConfigError(
+            f"{where}: '{key}' must be a list of [{'x, y' if scenario.dim == 2 else 'x, y, z'}] numbers"
+        ) from None
     if pts.ndim != 2 or pts.shape[1] != scenario.dim or len(pts) == 0:
-        raise ConfigError(f"{where}: '{key}' must be a non-empty list of {scenario.dim}-D points, got shape {pts.shape}")
+        raise ConfigError(
+            f"{where}: '{key}' must be a non-empty list of {scenario.dim}-D points, got shape {pts.shape}"
+        )
     if not np.all(np.isfinite(pts)):
         raise ConfigError(f"{where}: '{key}' has a non-finite coordinate")
     lo, hi = scenario.workspace_lo_m, scenario.workspace_hi_m

@@ -109,5 +109,5 @@ def read_log(path: str | Path) -> tuple[dict[str, Any], list[dict[str, str]]]:
             header = next(reader)
         except StopIteration:
             raise UsageError(f"{p}: empty log (no header row)") from None
-        rows = [dict(zip(header, r)) for r in reader if len(r) == len(header)]
+        rows = [dict(zip(header, r, strict=True)) for r in reader if len(r) == len(header)]
     return meta, rows

@@ -184,7 +184,9 @@ def stiffness_batch(pos_m: np.ndarray, currents_a: np.ndarray, scenario: Scenari
     for j in range(dim):
         step = np.zeros(dim)
         step[j] = h_m
-        jac[:, :, j] = (magnetic_force(pos + step, cur, scenario) - magnetic_force(pos - step, cur, scenario)) / (2 * h_m)
+        jac[:, :, j] = (magnetic_force(pos + step, cur, scenario) - magnetic_force(pos - step, cur, scenario)) / (
+            2 * h_m
+        )
     return 0.5 * (jac + np.swapaxes(jac, 1, 2))  # F is a gradient: the exact Jacobian is symmetric
 
 
@@ -256,7 +258,7 @@ class HoldCurrentTable:
         self.scenario = scenario
         n = points_per_axis or (13 if scenario.dim == 2 else 7)
         half = scenario.workspace_half_m * margin
-        self.axes_m = [np.linspace(c - h, c + h, n) for c, h in zip(scenario.workspace_center_m, half)]
+        self.axes_m = [np.linspace(c - h, c + h, n) for c, h in zip(scenario.workspace_center_m, half, strict=True)]
         grid = np.stack(np.meshgrid(*self.axes_m, indexing="ij"), axis=-1).reshape(-1, scenario.dim)
         # Continuation: solve the centre first, then start every grid point from the centre's
         # solution, so neighbouring points land on the same branch (3D has many solutions).

@@ -154,27 +154,37 @@ def report(res: BenchResult) -> str:
     dim = len(m.rel_error)
     lines = [
         f"bench control: scenario {res.scenario}, controller {res.controller}, seed {res.seed}, "
-        + (f"{m.n_switches} switches x {res.dwell_s:g} s dwell" if res.mode == "switch" else f"continuous path, {res.sim_s:.0f} s")
+        + (
+            f"{m.n_switches} switches x {res.dwell_s:g} s dwell"
+            if res.mode == "switch"
+            else f"continuous path, {res.sim_s:.0f} s"
+        )
         + f", camera noise {res.noise_m * 1e3:.2f} mm, latency {res.latency_frames} frame(s)",
         f"  {'metric':<34}{'this run':>12}{'paper':>10}",
     ]
     for i in range(dim):
         ref = paper["rel_error"][i] if paper["rel_error"] and i < len(paper["rel_error"]) else None
-        lines.append(f"  {'relative mean error ' + AXES[i]:<34}{_fmt(float(m.rel_error[i]), '.4f'):>12}{_fmt(ref, '.4g'):>10}")
+        lines.append(
+            f"  {'relative mean error ' + AXES[i]:<34}{_fmt(float(m.rel_error[i]), '.4f'):>12}{_fmt(ref, '.4g'):>10}"
+        )
     lines.append(f"  {'mean |error| (mm)':<34}{' / '.join(f'{e * 1e3:.2f}' for e in m.mean_abs_error_m):>12}{'-':>10}")
     if res.mode == "switch":
         lines += [
-            f"  {'mean speed (mm/s)':<34}{_fmt(m.mean_speed_m_s * 1e3, '.1f'):>12}{_fmt(paper['speed_mm_s'], '.0f'):>10}",
+            f"  {'mean speed (mm/s)':<34}{_fmt(m.mean_speed_m_s * 1e3, '.1f'):>12}"
+            f"{_fmt(paper['speed_mm_s'], '.0f'):>10}",
             f"  {'median settling time, 5% band (s)':<34}{_fmt(m.median_settle_time_s, '.2f'):>12}{'-':>10}",
             f"  {'mean overshoot (% of step)':<34}{_fmt(m.mean_overshoot * 100, '.1f'):>12}{'-':>10}",
-            f"  {'success (reached and held 0.5 s)':<34}{f'{sum(s.reached for s in m.switches)}/{m.n_switches}':>12}{'-':>10}",
+            f"  {'success (reached and held 0.5 s)':<34}"
+            f"{f'{sum(s.reached for s in m.switches)}/{m.n_switches}':>12}{'-':>10}",
         ]
     lines += [
         f"  {'time within the 5% band':<34}{_fmt(m.time_in_band * 100, '.1f') + '%':>12}{'-':>10}",
         f"  {'steps with wall contact':<34}{res.contact_steps:>12d}{'-':>10}",
     ]
     if res.wall_s > 0:  # a trace scored from a log has no wall time of its own
-        lines.append(f"  simulated {res.sim_s:.1f} s in {res.wall_s:.2f} s wall ({res.sim_s / res.wall_s:.1f}x real time)")
+        lines.append(
+            f"  simulated {res.sim_s:.1f} s in {res.wall_s:.2f} s wall ({res.sim_s / res.wall_s:.1f}x real time)"
+        )
     return "\n".join(lines)
 
 

@@ -245,7 +245,9 @@ class Scenario:
             sub_names = {f.name for f in dataclasses.fields(old)}
             bad = set(subs) - sub_names
             if bad:
-                raise ConfigError(f"with_overrides: unknown key(s) {sorted(bad)} in '{group}' (known: {sorted(sub_names)})")
+                raise ConfigError(
+                    f"with_overrides: unknown key(s) {sorted(bad)} in '{group}' (known: {sorted(sub_names)})"
+                )
             if group == "fluid" and "medium" not in subs:
                 subs = {**subs, "medium": "custom"}
             out = dataclasses.replace(out, **{group: dataclasses.replace(old, **subs)})
@@ -259,7 +261,8 @@ class Scenario:
             f"ball {self.ball_mass_kg * 1e3:.2f} g (R {self.ball_radius_m * 1e3:.2f} mm), payload "
             f"{self.payload_mass_kg * 1e3:.2f} g, fluid {self.fluid.medium}, R {self.coil_r_ohm:g} ohm, "
             f"L {self.coil_l_h * 1e3:g} mH, {self.supply_v:g} V, |I|<={self.current_limit_a:g} A, workspace "
-            f"{np.round(self.workspace_size_m * 1e3, 1).tolist()} mm at {np.round(self.workspace_center_m * 1e3, 1).tolist()} mm, "
+            f"{np.round(self.workspace_size_m * 1e3, 1).tolist()} mm at "
+            f"{np.round(self.workspace_center_m * 1e3, 1).tolist()} mm, "
             f"period {self.control_period_s * 1e3:g} ms / substep {self.substep_s * 1e3:g} ms"
         )
 
@@ -323,14 +326,17 @@ SCHEMA: dict[str, Any] = {
     "camera": {
         "fps": Field(float, default=100.0, min=1.0, max=10000.0, doc="camera frame rate, 1/s"),
         "latency_frames": Field(int, default=1, min=0, max=20, doc="frames of latency"),
-        "noise_m": Field(float, default=2e-4, min=0.0, max=0.01, doc="position noise std per axis, m (0.2 mm = 0.0002)"),
+        "noise_m": Field(
+            float, default=2e-4, min=0.0, max=0.01, doc="position noise std per axis, m (0.2 mm = 0.0002)"
+        ),
         "velocity_smoothing": Field(float, default=0.0, min=0.0, max=0.99, doc="EMA factor of the velocity estimate"),
     },
     "episode": {
         "max_time_s": Field(float, default=10.0, min=0.01, max=3600.0, doc="episode length, s"),
         "target_mode": Field(str, default="random", choices=("random", "path"), doc="target schedule"),
-        "target_dwell_s": Field(list, default=[1.5, 3.0], doc="[min, max] dwell between switches, s",
-                                check=_num_list(2, 0.01, 3600.0)),
+        "target_dwell_s": Field(
+            list, default=[1.5, 3.0], doc="[min, max] dwell between switches, s", check=_num_list(2, 0.01, 3600.0)
+        ),
         "target_margin": Field(float, default=0.8, min=0.0, max=1.0, doc="inner fraction of the workspace for targets"),
         "start_margin": Field(float, default=0.6, min=0.0, max=1.0, doc="inner fraction of the workspace for starts"),
         "start_speed_m_s": Field(float, default=0.0, min=0.0, max=1.0, doc="std of the start velocity per axis, m/s"),
@@ -345,8 +351,9 @@ SCHEMA: dict[str, Any] = {
     },
     "remap": {
         "enabled": Field(bool, default=True, doc="multiply actions by min(d_m^2, 1)"),
-        "reference_distance_m": Field(float, default=0.0, min=0.0, max=10.0,
-                                      doc="normalizing distance, m; 0 = coil-to-workspace-centre distance"),
+        "reference_distance_m": Field(
+            float, default=0.0, min=0.0, max=10.0, doc="normalizing distance, m; 0 = coil-to-workspace-centre distance"
+        ),
     },
 }
 
@@ -394,7 +401,9 @@ def from_dict(data: dict[str, Any], where: str = "") -> Scenario:
     tm = cfg["timing"]
     ratio = tm["control_period_s"] / tm["substep_s"]
     if abs(ratio - round(ratio)) > 1e-6:
-        raise ConfigError(f"{loc}'timing.substep_s' = {tm['substep_s']} must divide control_period_s = {tm['control_period_s']}")
+        raise ConfigError(
+            f"{loc}'timing.substep_s' = {tm['substep_s']} must divide control_period_s = {tm['control_period_s']}"
+        )
     ep = cfg["episode"]
     dwell = tuple(float(x) for x in ep["target_dwell_s"])
     if dwell[0] > dwell[1]:
@@ -481,8 +490,8 @@ def check_geometry(scen: Scenario, where: str = "") -> None:
     _, resid = hold_currents(scen.workspace_center_m[None, :], scen)
     if resid[0] > 1e-3:
         raise ConfigError(
-            f"{loc}'workspace.center_m' = {np.round(scen.workspace_center_m, 4).tolist()} m is not reachable: no currents "
-            f"within driver.current_limit_a = {scen.current_limit_a:g} A hold the ball there (relative force "
+            f"{loc}'workspace.center_m' = {np.round(scen.workspace_center_m, 4).tolist()} m is not reachable: no "
+            f"currents within driver.current_limit_a = {scen.current_limit_a:g} A hold the ball there (relative force "
             f"residual {resid[0]:.2g}); move the workspace, the coils, or raise the current limit"
         )
 

@@ -72,7 +72,9 @@ class TargetSchedule:
         """New targets (and dwell clocks) for envs `idx` (all if None) at episode time t_s."""
         sel = np.arange(self.n_envs)[slice(None) if idx is None else idx]
         if self.mode == "path":
-            self.target_m[sel] = path_target_at(np.full(len(sel), t_s), self._waypoints, self.scenario.episode.path_leg_s)
+            self.target_m[sel] = path_target_at(
+                np.full(len(sel), t_s), self._waypoints, self.scenario.episode.path_leg_s
+            )
             return
         self.target_m[sel] = random_targets(self.scenario, self.rng, len(sel))
         self.next_switch_s[sel] = t_s + self._dwell(len(sel))

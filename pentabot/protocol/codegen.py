@@ -121,7 +121,15 @@ def parse_messages(spec: dict[str, Any]) -> list[MessageSpec]:
             if f.get("enum") and f["enum"] not in spec["enums"]:
                 raise SpecError(f"{name}.{f['name']}: unknown enum {f['enum']!r}")
             fields.append(
-                FieldSpec(f["name"], f["type"], int(f.get("count", 1)), f.get("unit", ""), rng, f.get("enum"), f.get("doc", ""))
+                FieldSpec(
+                    f["name"],
+                    f["type"],
+                    int(f.get("count", 1)),
+                    f.get("unit", ""),
+                    rng,
+                    f.get("enum"),
+                    f.get("doc", ""),
+                )
             )
         msg = MessageSpec(name, mid, direction, " ".join(str(raw.get("doc", "")).split()), tuple(fields))
         if msg.payload_size + overhead > framing["max_raw_bytes"]:
@@ -197,7 +205,10 @@ def render_cpp(spec: dict[str, Any]) -> str:
     w("  *p++ = (uint8_t)v; *p++ = (uint8_t)(v >> 8); *p++ = (uint8_t)(v >> 16); *p++ = (uint8_t)(v >> 24);")
     w("}")
     w("inline uint8_t get_u8(const uint8_t*& p) { return *p++; }")
-    w("inline uint16_t get_u16(const uint8_t*& p) { uint16_t v = (uint16_t)(p[0] | ((uint16_t)p[1] << 8)); p += 2; return v; }")
+    w(
+        "inline uint16_t get_u16(const uint8_t*& p) { uint16_t v = (uint16_t)(p[0] | ((uint16_t)p[1] << 8)); "
+        "p += 2; return v; }"
+    )
     w("inline uint32_t get_u32(const uint8_t*& p) {")
     w("  uint32_t v = (uint32_t)p[0] | ((uint32_t)p[1] << 8) | ((uint32_t)p[2] << 16) | ((uint32_t)p[3] << 24);")
     w("  p += 4;")

@@ -58,14 +58,17 @@ def golden_entries() -> list[dict[str, Any]]:
     entries = []
     for msg, seq in CASES:
         values = {f.name: (list(getattr(msg, f.name)) if f.count > 1 else getattr(msg, f.name)) for f in msg.FIELDS}
-        entries.append({"message": msg.NAME, "id": msg.MSG_ID, "seq": seq, "fields": values, "hex": encode(msg, seq).hex()})
+        entries.append(
+            {"message": msg.NAME, "id": msg.MSG_ID, "seq": seq, "fields": values, "hex": encode(msg, seq).hex()}
+        )
     return entries
 
 
 def render() -> str:
     """golden.json's text."""
     doc = {
-        "doc": "Golden frames of the Maglev-Pentabot protocol; checked by tests/test_protocol_golden.py and firmware/tests.",
+        "doc": "Golden frames of the Maglev-Pentabot protocol; checked by tests/test_protocol_golden.py and "
+        "firmware/tests.",
         "protocol_version": list(g.PROTOCOL_VERSION),
         "frames": golden_entries(),
     }

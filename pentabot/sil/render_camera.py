@@ -108,13 +108,11 @@ def rig_geometry(scenario: Any, size: tuple[int, int] = (640, 480)) -> RigGeomet
     centre = lift_3d(np.asarray(scenario.workspace_center_m, dtype=float))[0]
     extent = np.asarray(scenario.workspace_size_m, dtype=float)
     r = ball_radius_m(scenario)
-    if dim == 2:
-        half = np.array([extent[0] / 2, 0.010, extent[1] / 2])   # the 2D box is 20 mm deep
-    else:
-        half = extent / 2
+    # the 2D box is 20 mm deep
+    half = np.array([extent[0] / 2, 0.010, extent[1] / 2]) if dim == 2 else extent / 2
     box_lo, box_hi = centre - half - r, centre + half + r
     coils = [(lift_3d(c)[0], lift_3d(a)[0]) for c, a in zip(np.asarray(scenario.coil_centers_m),
-                                                              np.asarray(scenario.coil_axes))]
+                                                              np.asarray(scenario.coil_axes), strict=True)]
     if dim == 2:
         # workspace width -> half the image width
         f = 0.5 * w * CAMERA_DISTANCE_M / extent[0]
@@ -230,7 +228,7 @@ class Renderer:
         if pos_m is None:
             return img
         _, ball_col = self._colors()
-        for v, (u, vv, rad) in zip(self.geo.views, self.ball_pixels(pos_m)):
+        for v, (u, vv, rad) in zip(self.geo.views, self.ball_pixels(pos_m), strict=True):
             self._draw_ball(img, v, u, vv, rad, ball_col)
         return img
 
@@ -273,7 +271,7 @@ class Renderer:
         p = lift_3d(points_m)
         for view in self.geo.views:
             uv, z = view.project(p)
-            for (u, v), depth in zip(uv, z):
+            for (u, v), depth in zip(uv, z, strict=True):
                 self._draw_ball(img, view, float(u), float(v), float(view.focal_px * dot_radius_m / depth), ball_col,
                                 flat=True)
         return img

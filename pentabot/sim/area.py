@@ -113,7 +113,9 @@ def hold_currents_2d(
     equilibria with the polarity's signs (inf where there is none). See the module docstring.
     """
     if scenario.n_coils != 2 or scenario.dim != 2:
-        raise UsageError(f"hold_currents_2d needs a 2D two-coil scenario, got {scenario.dim}D with {scenario.n_coils} coils")
+        raise UsageError(
+            f"hold_currents_2d needs a 2D two-coil scenario, got {scenario.dim}D with {scenario.n_coils} coils"
+        )
     pts = np.asarray(points_m, dtype=float)
     p = np.asarray(polarity, dtype=float)
     n = pts.shape[0]
@@ -381,14 +383,14 @@ def _grow(reach: np.ndarray, hold: np.ndarray, cand_ok: np.ndarray, points_m: np
         added = np.zeros(shape, dtype=bool)
         for o in offsets:
             # target index t = source index + o; a target is tried from a newly reached source
-            src = tuple(slice(max(0, -d), s - max(0, d)) for d, s in zip(o, shape))
-            dst = tuple(slice(max(0, d), s - max(0, -d)) for d, s in zip(o, shape))
+            src = tuple(slice(max(0, -d), s - max(0, d)) for d, s in zip(o, shape, strict=True))
+            dst = tuple(slice(max(0, d), s - max(0, -d)) for d, s in zip(o, shape, strict=True))
             want = new[src] & ~r_grid[dst] & ok_grid[dst]
             if not want.any():
                 continue
             idx_src = np.nonzero(want)
-            sub_src = tuple(i + sl.start for i, sl in zip(idx_src, src))
-            sub_dst = tuple(i + sl.start for i, sl in zip(idx_src, dst))
+            sub_src = tuple(i + sl.start for i, sl in zip(idx_src, src, strict=True))
+            sub_dst = tuple(i + sl.start for i, sl in zip(idx_src, dst, strict=True))
             flat_dst = np.ravel_multi_index(sub_dst, shape)
             start = h_grid[sub_src]
             cur, resid = solve_hold_currents(points_m[flat_dst], scenario, polarity, limit_a, [start], iters)
@@ -408,8 +410,9 @@ def scan_lsq(points_m: np.ndarray, scenario: Scenario, name: str, polarity: np.n
              shape: tuple[int, ...] | None = None, n_dirs: int = 128) -> RegionMap:
     """Map by bounded least squares per point, nested over the limits (largest first).
 
-    Starts per point: the larger limit's solution (scaled into the box), then `robust_starts`; then, on a grid (`shape`, C order), region growing from
-    reached neighbours (`_grow`), which finds most points the multi-start misses.
+    Starts per point: the larger limit's solution (scaled into the box), then `robust_starts`; then,
+    on a grid (`shape`, C order), region growing from reached neighbours (`_grow`), which finds most points
+    the multi-start misses.
     """
     limits = tuple(sorted(float(x) for x in limits_a))
     n, c = len(points_m), scenario.n_coils
@@ -538,7 +541,11 @@ def write_csv(path: Path, maps: Sequence[RegionMap], grid_name: str | None = Non
     with open(path, "a" if append else "w", newline="") as fh:
         w = csv.writer(fh)
         if new:
-            w.writerow(names + (["grid"] if grid_name else []) + ["polarity", "limit_a", "reachable", "min_current_a", "excluded"])
+            w.writerow(
+                names
+                + (["grid"] if grid_name else [])
+                + ["polarity", "limit_a", "reachable", "min_current_a", "excluded"]
+            )
         for mp in maps:
             need = ["" if not np.isfinite(x) else f"{x:.5g}" for x in mp.min_current_a]
             for li, lim in enumerate(mp.limits_a):
@@ -562,7 +569,7 @@ def _draw_coils(ax, scenario: Scenario, axes_idx: tuple[int, int]) -> None:
     from matplotlib.patches import Circle
 
     i, j = axes_idx
-    for c, n in zip(scenario.coil_centers_m, scenario.coil_axes):
+    for c, n in zip(scenario.coil_centers_m, scenario.coil_axes, strict=True):
         ax.add_patch(Circle((c[i], c[j]), scenario.keepout_radius_m, fill=False, ls=":", lw=0.8, color="0.4"))
         ax.plot(c[i], c[j], "s", color="k", ms=5)
         ax.annotate("", xy=(c[i] + 0.025 * n[i], c[j] + 0.025 * n[j]), xytext=(c[i], c[j]),
@@ -605,7 +612,7 @@ def plot_2d(path: Path, maps: Sequence[RegionMap], axes_m: list[np.ndarray], sce
     colors = ["#08306b", "#2171b5", "#6baed6", "#c6dbef", "#f7fbff"]
     fig, axs = plt.subplots(1, len(maps), figsize=(5.2 * len(maps), 5.0), squeeze=False)
     shape = (len(axes_m[0]), len(axes_m[1]))
-    for k, (ax, mp) in enumerate(zip(axs[0], maps)):
+    for k, (ax, mp) in enumerate(zip(axs[0], maps, strict=True)):
         letter = "ABCD"[k]
         _panel(ax, mp, shape, (axes_m[0], axes_m[1]), colors, f"({letter}) {mp.polarity_name} polarity "
                f"{mp.polarity.astype(int).tolist()}", "cm$^2$", 1e4)
@@ -680,8 +687,13 @@ class AreaAnalysis:
             out.append((f"{other} polarity gives a larger region than same polarity", ok, nums))
         for mp in self.maps:
             sizes = [mp.size(i) for i in range(len(mp.limits_a))]
-            ok = all(b > a for a, b in zip(sizes, sizes[1:]))
-            nums = " < ".join(f"{x * scale:.4g}" for x in sizes) + f" {unit} at " + ", ".join(f"{x:g}" for x in mp.limits_a) + " A"
+            ok = all(b > a for a, b in zip(sizes, sizes[1:], strict=False))
+            nums = (
+                " < ".join(f"{x * scale:.4g}" for x in sizes)
+                + f" {unit} at "
+                + ", ".join(f"{x:g}" for x in mp.limits_a)
+                + " A"
+            )
             out.append((f"a larger current range gives a larger region ({mp.polarity_name} polarity)", ok, nums))
         return out
 
@@ -718,7 +730,17 @@ def analyse(
                 if scenario.n_coils == 2:
                     maps.append(scan_2d(pts, scenario, name, pol, limits, res, n_ang, progress=bar.update))
                 else:  # a 2D rig with more coils: no 1-D reduction
-                    maps.append(scan_lsq(pts, scenario, name, pol, limits, res**2, progress=lambda k: bar.update(k * len(pts) // len(limits))))
+                    maps.append(
+                        scan_lsq(
+                            pts,
+                            scenario,
+                            name,
+                            pol,
+                            limits,
+                            res**2,
+                            progress=lambda k: bar.update(k * len(pts) // len(limits)),
+                        )
+                    )
         if out_dir is not None:
             files += [out_dir / "area_2d.png", out_dir / "area_2d.csv"]
             plot_2d(files[0], maps, axes_m, scenario)
@@ -740,14 +762,26 @@ def analyse(
         units = len(layouts) * len(limits) * 3
         maps = []
         iters = 25 if quick else 40
-        with tqdm(total=units, desc=f"area {scenario.name}", unit="solve", disable=not progress_bar, leave=False) as bar:
+        with tqdm(
+            total=units, desc=f"area {scenario.name}", unit="solve", disable=not progress_bar, leave=False
+        ) as bar:
             for name, pol in layouts.items():
                 maps.append(scan_lsq(pts, scenario, name, pol, limits, res**3, iters, progress=bar.update,
                                      shape=tuple(len(a) for a in axes_m)))
                 for plane in ("xz", "xy"):
                     slices.setdefault(plane, []).append(
-                        scan_lsq(plane_pts[plane], scenario, name, pol, limits, slice_res**2, iters, progress=bar.update,
-                                 shape=tuple(len(a) for a in plane_axes[plane])))
+                        scan_lsq(
+                            plane_pts[plane],
+                            scenario,
+                            name,
+                            pol,
+                            limits,
+                            slice_res**2,
+                            iters,
+                            progress=bar.update,
+                            shape=tuple(len(a) for a in plane_axes[plane]),
+                        )
+                    )
         if out_dir is not None:
             files += [out_dir / "area_3d_slices.png", out_dir / "area_3d.csv"]
             plot_3d_slices(files[0], slices, plane_axes, scenario)
@@ -765,7 +799,7 @@ def analyse(
 def _workspace_fraction(scenario: Scenario, layouts: dict[str, np.ndarray], quick: bool) -> dict[str, float]:
     """Fraction of a grid over the workspace box that the scenario's current limit reaches."""
     n = 5 if quick else 9
-    axes = [np.linspace(lo, hi, n) for lo, hi in zip(scenario.workspace_lo_m, scenario.workspace_hi_m)]
+    axes = [np.linspace(lo, hi, n) for lo, hi in zip(scenario.workspace_lo_m, scenario.workspace_hi_m, strict=True)]
     pts = np.stack([m.ravel() for m in np.meshgrid(*axes, indexing="ij")], axis=-1)
     out = {}
     for name, pol in layouts.items():

@@ -121,7 +121,9 @@ def run_bench(
                            t_s=float(t_s[k]), obs=obs[0])
         duty = np.asarray(ctl.act(inp), float).reshape(-1)
         if duty.shape != (n_coils,) or not np.all(np.isfinite(duty)):
-            raise PentabotError(f"controller {ctl.name} returned duty {duty.tolist()} (need {n_coils} finite values): coils off")
+            raise PentabotError(
+                f"controller {ctl.name} returned duty {duty.tolist()} (need {n_coils} finite values): coils off"
+            )
         duty = np.clip(duty, -1.0, 1.0)
         duty_log[k] = duty
         # The observation's "previous action" is the policy's own output (before remapping).

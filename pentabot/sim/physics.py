@@ -39,7 +39,13 @@ class BallPhysics:
         self.rng = np.random.default_rng(seed)
         z = lambda *shape: np.zeros(shape, dtype=self.dtype)  # noqa: E731
         self._pos, self._vel, self._cur = z(s.dim, n), z(s.dim, n), z(s.n_coils, n)
-        self._force, self._tmp, self._i_ss, self._speed, self._coef = z(s.dim, n), z(s.dim, n), z(s.n_coils, n), z(n), z(n)
+        self._force, self._tmp, self._i_ss, self._speed, self._coef = (
+            z(s.dim, n),
+            z(s.dim, n),
+            z(s.n_coils, n),
+            z(n),
+            z(n),
+        )
         self._mask = np.zeros((s.dim, n), dtype=bool)
         self.contact = np.zeros(n, dtype=bool)
         self.t_s = np.zeros(n)
@@ -212,7 +218,7 @@ class BallPhysics:
         if not inside.any():
             return
         radius = math.sqrt(self._keepout2)
-        for ci, env in zip(*np.nonzero(inside)):
+        for ci, env in zip(*np.nonzero(inside), strict=True):
             d = self._pos[:, env] - self._centers[ci]
             dist = float(np.linalg.norm(d)) or 1e-12
             normal = d / dist

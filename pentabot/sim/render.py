@@ -15,7 +15,9 @@ def _panel(scenario: Scenario, axes: tuple[int, int], pos_m: np.ndarray, target_
     import cv2
 
     img = np.full((PANEL_PX, PANEL_PX, 3), 250, dtype=np.uint8)
-    pts = np.vstack([scenario.coil_centers_m[:, axes], scenario.workspace_lo_m[list(axes)], scenario.workspace_hi_m[list(axes)]])
+    pts = np.vstack(
+        [scenario.coil_centers_m[:, axes], scenario.workspace_lo_m[list(axes)], scenario.workspace_hi_m[list(axes)]]
+    )
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     span = float(np.max(hi - lo)) * 1.25 + 1e-3
     mid = 0.5 * (lo + hi)
@@ -26,9 +28,11 @@ def _panel(scenario: Scenario, axes: tuple[int, int], pos_m: np.ndarray, target_
         v = PANEL_PX / 2 - (p[1] - mid[1]) * scale  # up is up
         return int(round(u)), int(round(v))
 
-    cv2.rectangle(img, px(scenario.workspace_lo_m[list(axes)]), px(scenario.workspace_hi_m[list(axes)]), (150, 150, 150), 1)
+    cv2.rectangle(
+        img, px(scenario.workspace_lo_m[list(axes)]), px(scenario.workspace_hi_m[list(axes)]), (150, 150, 150), 1
+    )
     limit = max(scenario.current_limit_a, 1e-9)
-    for c, n, i_a in zip(scenario.coil_centers_m, scenario.coil_axes, current_a):
+    for c, n, i_a in zip(scenario.coil_centers_m, scenario.coil_axes, current_a, strict=True):
         level = int(min(abs(i_a) / limit, 1.0) * 200)
         colour = (230, 230 - level, 230 - level) if i_a >= 0 else (230 - level, 230 - level, 230)
         centre = px(c[list(axes)])

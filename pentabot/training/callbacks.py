@@ -1,4 +1,7 @@
-"""Training callbacks for bookkeeping: a tqdm progress bar with env steps/s, and checkpoints that make a run resumable."""
+"""Training callbacks for bookkeeping.
+
+A tqdm progress bar with env steps/s, and checkpoints that make a run resumable.
+"""
 
 from __future__ import annotations
 
@@ -20,7 +23,9 @@ class ProgressCallback(BaseCallback):
     `train_wall_s()` is the run's training wall time so far, resumes included.
     """
 
-    def __init__(self, run: Any, total_steps: int, steps_per_phase: int, prior_wall_s: float = 0.0, enabled: bool = True) -> None:
+    def __init__(
+        self, run: Any, total_steps: int, steps_per_phase: int, prior_wall_s: float = 0.0, enabled: bool = True
+    ) -> None:
         super().__init__(0)
         self.run = run
         self.total = int(total_steps)
@@ -46,7 +51,9 @@ class ProgressCallback(BaseCallback):
         self.last_row_t = self.t_start
         self.start_steps = self.last_row_steps = self.shown = int(self.num_timesteps)
         if self.enabled:
-            self.bar = tqdm(total=self.total, initial=self.shown, unit="step", unit_scale=True, dynamic_ncols=True, smoothing=0.05)
+            self.bar = tqdm(
+                total=self.total, initial=self.shown, unit="step", unit_scale=True, dynamic_ncols=True, smoothing=0.05
+            )
 
     def _on_step(self) -> bool:
         now = time.perf_counter()
@@ -66,7 +73,12 @@ class ProgressCallback(BaseCallback):
         self.logger.record("time/env_steps_per_s", rate)
         self.run.append_csv(
             "progress.csv",
-            {"step": steps, "train_wall_s": self.train_wall_s(), "env_steps_per_s": rate, "phase": phase_at(steps, self.steps_per_phase) + 1},
+            {
+                "step": steps,
+                "train_wall_s": self.train_wall_s(),
+                "env_steps_per_s": rate,
+                "phase": phase_at(steps, self.steps_per_phase) + 1,
+            },
         )
         self.last_row_t, self.last_row_steps = now, steps
 
@@ -108,5 +120,9 @@ class CheckpointCallback(BaseCallback):
         """Write latest/ (model, statistics, replay buffer for off-policy) and its state.json."""
         folder = self.run.model_dir("latest")
         self.save(folder, replay=True)
-        state = {"num_timesteps": int(steps), "train_wall_s": self.progress.train_wall_s(), "saved": time.strftime("%Y-%m-%dT%H:%M:%S")}
+        state = {
+            "num_timesteps": int(steps),
+            "train_wall_s": self.progress.train_wall_s(),
+            "saved": time.strftime("%Y-%m-%dT%H:%M:%S"),
+        }
         (folder / "state.json").write_text(json.dumps(state, indent=2) + "\n", encoding="utf-8")

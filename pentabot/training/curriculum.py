@@ -54,7 +54,10 @@ class CurriculumCallback(BaseCallback):
             base_env(self.training_env).set_reward_sigmas(sigma_p, sigma_v)  # type: ignore[attr-defined]
             self.phase = phase
             if self.verbose:
-                print(f"curriculum: phase {phase + 1}/{len(self.phases)} sigma_p={sigma_p} sigma_v={sigma_v} at step {self.num_timesteps}")
+                print(
+                    f"curriculum: phase {phase + 1}/{len(self.phases)} sigma_p={sigma_p} sigma_v={sigma_v} at step "
+                    f"{self.num_timesteps}"
+                )
         self.logger.record("curriculum/phase", self.phase + 1)
         self.logger.record("curriculum/sigma_p", self.phases[self.phase][0])
         self.logger.record("curriculum/sigma_v", self.phases[self.phase][1])

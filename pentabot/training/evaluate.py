@@ -157,15 +157,21 @@ class BenchEvalCallback(BaseCallback):
             self.logger.record(f"eval/{k}", v)
         improved = res.score < self.best_score
         wall = float(self.wall_clock()) if self.wall_clock is not None else float("nan")
-        self.run.append_csv("evals.csv", {"step": self.num_timesteps, "train_wall_s": wall, **res.as_row(), "best": int(improved)})
+        self.run.append_csv(
+            "evals.csv", {"step": self.num_timesteps, "train_wall_s": wall, **res.as_row(), "best": int(improved)}
+        )
         if improved:
             self.best_score = res.score
             folder = self.run.model_dir("best")
             self.save_model(folder)
             (folder / "best.json").write_text(
-                json.dumps({"step": self.num_timesteps, "train_wall_s": wall, **res.as_row()}, indent=2) + "\n", encoding="utf-8"
+                json.dumps({"step": self.num_timesteps, "train_wall_s": wall, **res.as_row()}, indent=2) + "\n",
+                encoding="utf-8",
             )
         if self.verbose:
             rel = " ".join(f"{e:.4f}" for e in res.rel_error)
-            print(f"eval @ {self.num_timesteps}: rel_error {rel} success {res.success_rate:.2f} score {res.score:.4f}{' (best)' if improved else ''}")
+            print(
+                f"eval @ {self.num_timesteps}: rel_error {rel} success {res.success_rate:.2f} score "
+                f"{res.score:.4f}{' (best)' if improved else ''}"
+            )
         return res

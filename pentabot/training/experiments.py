@@ -1,4 +1,6 @@
-"""The paper's experiments (SPEC section 6) in one call: controller comparison, transport, 3D, training comparisons, robustness.
+"""The paper's experiments (SPEC section 6) in one call.
+
+Controller comparison, transport, 3D, training comparisons, robustness.
 
 `run_experiments(...)` writes out_dir/report.md with tables and PNG figures:
   1. 2D multi-target, 2D transport (1 g payload never seen in training) and 3D multi-target:
@@ -43,7 +45,10 @@ class Row:
 def _controllers(
     policies: list[Path], scenario: Any, baselines: tuple[str, ...] = ("pid", "model"), suffix: str = ""
 ) -> list[tuple[str, Any]]:
-    """(label, controller) for the policies (the main one first) and the baselines, all built for `scenario` (their model of the rig)."""
+    """(label, controller) for the policies (the main one first) and the baselines.
+
+    All are built for `scenario` (their model of the rig).
+    """
     from pentabot.model.controllers.factory import make_controller
 
     names = {"pid": "PID", "model": "model-based"}
@@ -84,7 +89,12 @@ def _fmt(x: Any, spec: str = ".4f") -> str:
 
 
 def _table(rows: list[Row], dim: int, with_setting: bool = False) -> list[str]:
-    head = "| " + ("setting | " if with_setting else "") + "controller | " + " | ".join(f"rel. err {AXES[i]}" for i in range(dim))
+    head = (
+        "| "
+        + ("setting | " if with_setting else "")
+        + "controller | "
+        + " | ".join(f"rel. err {AXES[i]}" for i in range(dim))
+    )
     head += " | speed mm/s | success | in 5% band | wall contacts |"
     sep = "|" + "---|" * (head.count("|") - 1)
     lines = [head, sep]
@@ -108,7 +118,9 @@ def _table(rows: list[Row], dim: int, with_setting: bool = False) -> list[str]:
 
 # ---------------------------------------------------------------- 1. controller comparison
 
-def compare_controllers(scen_name: str, policies: list[Path], out: Path, seed: int, switches: int) -> tuple[list[str], list[Row]]:
+def compare_controllers(
+    scen_name: str, policies: list[Path], out: Path, seed: int, switches: int
+) -> tuple[list[str], list[Row]]:
     """Section 1 for one scenario: the policy and both baselines on the same bench."""
     from pentabot.model.scenario import load_scenario
 
@@ -131,16 +143,28 @@ def compare_controllers(scen_name: str, policies: list[Path], out: Path, seed: i
         fig = f"{scen_name}_{_tag(label)}.png"
         res.plot(out / fig)
         figs.append(f"![{scen_name} {label}]({fig})")
-    what = {"2d": "2D multi-target", "transport": "2D transport, 1 g payload never seen in training", "3d": "3D multi-target"}[scen_name]
+    what = {
+        "2d": "2D multi-target",
+        "transport": "2D transport, 1 g payload never seen in training",
+        "3d": "3D multi-target",
+    }[scen_name]
     mode = "continuous reference path (2 laps)" if scen_name == "transport" else f"{switches} switches x {dwell:g} s"
-    lines = [f"### {what}", "", f"`pentabot bench control --scenario {scen_name} --controller <pid|model|policy.onnx> --seed {seed}"
-             + (f" --switches {switches}`" if scen_name != "transport" else "`") + f"; {mode}.", ""]
+    lines = [
+        f"### {what}",
+        "",
+        f"`pentabot bench control --scenario {scen_name} --controller <pid|model|policy.onnx> --seed {seed}"
+        + (f" --switches {switches}`" if scen_name != "transport" else "`")
+        + f"; {mode}.",
+        "",
+    ]
     lines += _table(rows, scn.dim) + [""] + figs[:2] + [""]
     return lines, rows
 
 
 def findings(
-    tables: dict[str, list[Row]], training: list[dict[str, Any]] | None = None, robust: dict[str, list[Row]] | None = None
+    tables: dict[str, list[Row]],
+    training: list[dict[str, Any]] | None = None,
+    robust: dict[str, list[Row]] | None = None,
 ) -> list[str]:
     """Plain statements comparing the measured figures with the paper's claims."""
     out = ["## Findings against the paper", ""]
@@ -152,25 +176,34 @@ def findings(
         ok = ex <= PAPER_2D["rel_error"][0] and ey <= PAPER_2D["rel_error"][1]
         out.append(
             f"- 2D multi-target: the policy's relative mean error is {ex:.4f} (x) / {ey:.4f} (y) against the paper's "
-            f"0.05 / 0.0608: {'meets' if ok else 'does not meet'} the paper's accuracy; mean speed {_fmt(sp, '.1f')} mm/s "
-            f"against 62 mm/s ({'at or above' if math.isfinite(sp) and sp >= 62 else 'below'})."
+            f"0.05 / 0.0608: {'meets' if ok else 'does not meet'} the paper's accuracy; mean speed {_fmt(sp, '.1f')} "
+            f"mm/s against 62 mm/s ({'at or above' if math.isfinite(sp) and sp >= 62 else 'below'})."
         )
-        best_base = min((r for r in two if not r.controller.startswith("policy") and "error" not in r.figures and "error" not in r.controller),
-                        key=lambda r: r.figures["rel_error_x"] + r.figures["rel_error_y"], default=None)
+        best_base = min(
+            (
+                r
+                for r in two
+                if not r.controller.startswith("policy") and "error" not in r.figures and "error" not in r.controller
+            ),
+            key=lambda r: r.figures["rel_error_x"] + r.figures["rel_error_y"],
+            default=None,
+        )
         if best_base is not None:
             b = best_base.figures
             better = ex + ey < b["rel_error_x"] + b["rel_error_y"]
             out.append(
-                f"- Policy vs classical control (2D): the best baseline ({best_base.controller}) has {b['rel_error_x']:.4f} / "
-                f"{b['rel_error_y']:.4f}; the policy is {'more' if better else 'less'} accurate than it here, so the paper's "
-                f"claim that DRL beats classical control {'holds' if better else 'does not hold'} on this simulated rig."
+                f"- Policy vs classical control (2D): the best baseline ({best_base.controller}) has "
+                f"{b['rel_error_x']:.4f} / {b['rel_error_y']:.4f}; the policy is {'more' if better else 'less'} "
+                "accurate than it here, so the paper's claim that DRL beats classical control "
+                f"{'holds' if better else 'does not hold'} on this simulated rig."
             )
     tr = [r for r in tables.get("transport", []) if r.controller.startswith("policy") and "error" not in r.figures]
     if tr:
         f = tr[0].figures
         out.append(
             f"- Transport with the 1 g payload (never seen in training): relative mean error {f['rel_error_x']:.4f} / "
-            f"{f['rel_error_y']:.4f}, {100 * f['time_in_band']:.1f}% of the time inside the 5% band, {f['contact_steps']:.0f} steps with wall contact."
+            f"{f['rel_error_y']:.4f}, {100 * f['time_in_band']:.1f}% of the time inside the 5% band, "
+            f"{f['contact_steps']:.0f} steps with wall contact."
         )
     three = [r for r in tables.get("3d", []) if r.controller.startswith("policy") and "error" not in r.figures]
     if three:
@@ -179,7 +212,8 @@ def findings(
         out.append(
             f"- 3D multi-target: mean speed {_fmt(sp, '.1f')} mm/s against the paper's ~96 mm/s; relative error "
             + " / ".join(f"{f[f'rel_error_{a}']:.4f}" for a in AXES)
-            + f" (x/y/z): z is {'noisier' if f['rel_error_z'] > max(f['rel_error_x'], f['rel_error_y']) else 'not noisier'} than x, y."
+            + " (x/y/z): z is "
+              f"{'noisier' if f['rel_error_z'] > max(f['rel_error_x'], f['rel_error_y']) else 'not noisier'} than x, y."
         )
         others = [r for r in tables.get("3d", []) if r.controller.startswith("policy") and "error" not in r.figures][1:]
         for r in others:
@@ -201,7 +235,8 @@ def _training_findings(records: list[dict[str, Any]]) -> list[str]:
         sel = [r for r in two if r["remap"] is remap and not r.get("randomized")]
         if sel:
             steps = ", ".join(
-                f"seed {r['seed']}: " + (f"{r['paper_accuracy_steps'] / 1e6:.2f} M steps" if r["paper_accuracy_steps"] else "not reached")
+                f"seed {r['seed']}: "
+                + (f"{r['paper_accuracy_steps'] / 1e6:.2f} M steps" if r["paper_accuracy_steps"] else "not reached")
                 + f" (best mean rel. error {_fmt(r['best_mean_rel_error'])})"
                 for r in sel
             )
@@ -209,13 +244,17 @@ def _training_findings(records: list[dict[str, Any]]) -> list[str]:
     if any(not r["remap"] for r in two):
         off_ok = all(r["paper_accuracy_steps"] for r in two if not r["remap"] and not r.get("randomized"))
         out.append(
-            "- Remapping: the paper reports that training did not converge without it; here, training without remapping "
+            "- Remapping: the paper reports that training did not converge without it; "
+            "here, training without remapping "
             + ("also converged" if off_ok else "did not converge in every run")
-            + f" (compare the steps above; {len([r for r in two if not r['remap'] and not r.get('randomized')])} seed(s) without remapping: weak evidence)."
+            + f" (compare the steps above; {len([r for r in two if not r['remap'] and not r.get('randomized')])} "
+              "seed(s) without remapping: weak evidence)."
         )
     three: dict[str, dict[str, Any]] = {}
     for r in records:  # the longest run of each algorithm in 3D
-        if r["scenario"] == "3d" and (r["algo"] not in three or (r["total_steps"] or 0) > (three[r["algo"]]["total_steps"] or 0)):
+        if r["scenario"] == "3d" and (
+            r["algo"] not in three or (r["total_steps"] or 0) > (three[r["algo"]]["total_steps"] or 0)
+        ):
             three[r["algo"]] = r
 
     def verdict(ppo_err: float, sac_err: float) -> str:
@@ -243,9 +282,12 @@ def _training_findings(records: list[dict[str, Any]]) -> list[str]:
             return "PPO ahead" if a < b else "SAC ahead"
 
         out.append(
-            f"- PPO vs SAC in 3D (seed {ppo['seed']} / {sac['seed']}): best mean relative error of the training evaluations within "
-            f"{steps / 1e6:.2f} M env steps: PPO {_fmt(e_ppo)}, SAC {_fmt(e_sac)} ({ahead(e_ppo, e_sac)}); within {wall / 60:.0f} min "
-            f"of training on this machine: PPO {_fmt(w_ppo)}, SAC {_fmt(w_sac)} ({ahead(w_ppo, w_sac)}). Over its whole run ({(ppo['total_steps'] or 0) / 1e6:.1f} M steps) PPO reached "
+            f"- PPO vs SAC in 3D (seed {ppo['seed']} / {sac['seed']}): best mean relative error of the training "
+            "evaluations within "
+            f"{steps / 1e6:.2f} M env steps: PPO {_fmt(e_ppo)}, SAC {_fmt(e_sac)} ({ahead(e_ppo, e_sac)}); within "
+            f"{wall / 60:.0f} min "
+            f"of training on this machine: PPO {_fmt(w_ppo)}, SAC {_fmt(w_sac)} ({ahead(w_ppo, w_sac)}). Over its "
+            f"whole run ({(ppo['total_steps'] or 0) / 1e6:.1f} M steps) PPO reached "
             f"{_fmt(ppo['best_mean_rel_error'])}: the paper's finding that PPO does not converge in 3D "
             + ("does not hold on this simulator." if converged else "is consistent with this run.")
         )
@@ -257,10 +299,18 @@ def _robust_findings(robust: dict[str, list[Row]]) -> list[str]:
     for scen, rows in robust.items():
         ctls = list(dict.fromkeys(r.controller for r in rows))
         for c in ctls:
-            lost = [r.setting for r in rows if r.controller == c and "error" not in r.figures and r.figures.get("time_in_band", 0.0) < 0.5]
+            lost = [
+                r.setting
+                for r in rows
+                if r.controller == c and "error" not in r.figures and r.figures.get("time_in_band", 0.0) < 0.5
+            ]
             out.append(
-                f"- Robustness {scen}, {c}: " + (f"less than half the time in the 5% band under {', '.join(lost)}." if lost else
-                                                 "within the 5% band at least half the time under every setting.")
+                f"- Robustness {scen}, {c}: "
+                + (
+                    f"less than half the time in the 5% band under {', '.join(lost)}."
+                    if lost
+                    else "within the 5% band at least half the time under every setting."
+                )
             )
     return out
 
@@ -283,15 +333,22 @@ def compare_runs(runs: list[Path], out: Path) -> tuple[list[str], list[dict[str,
     lines = ["## 2. Training comparisons (from run folders)", ""]
     records: list[dict[str, Any]] = []
     if not runs:
-        return lines + ["No run folders were given (`--runs`): PPO vs SAC in 3D and remapping on vs off were not compared in this report.", ""], records
+        return lines + [
+            "No run folders were given (`--runs`): PPO vs SAC in 3D and remapping on vs off were not compared in this "
+            "report.",
+            "",
+        ], records
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, axs = plt.subplots(1, 2, figsize=(11, 4))
-    lines += ["| run | scenario | algo | remap | seed | env steps | wall time | env steps/s | best mean rel. err | paper 2D accuracy reached at |",
-              "|---|---|---|---|---|---|---|---|---|---|"]
+    lines += [
+        "| run | scenario | algo | remap | seed | env steps | wall time | env steps/s | best mean rel. err | paper 2D "
+        "accuracy reached at |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for run in runs:
         meta_p = run / "meta.json"
         if not meta_p.is_file():
@@ -299,7 +356,8 @@ def compare_runs(runs: list[Path], out: Path) -> tuple[list[str], list[dict[str,
         meta = json.loads(meta_p.read_text())
         summary = json.loads((run / "summary.json").read_text()) if (run / "summary.json").is_file() else {}
         ev = _read_evals(run)
-        label = f"{run.name}: {meta['algo'].upper()}, remap {'on' if meta.get('remap', True) else 'off'}, seed {meta.get('seed')}"
+        remap = "on" if meta.get("remap", True) else "off"
+        label = f"{run.name}: {meta['algo'].upper()}, remap {remap}, seed {meta.get('seed')}"
         best = float("nan")
         if ev:
             errs = np.mean([ev[k] for k in ev if k.startswith("rel_error_")], axis=0)
@@ -311,28 +369,47 @@ def compare_runs(runs: list[Path], out: Path) -> tuple[list[str], list[dict[str,
         if meta["scenario"] == "2d":
             reached = "not reached"
             if ev and "rel_error_y" in ev:
-                ok = np.flatnonzero((ev["rel_error_x"] <= PAPER_2D["rel_error"][0]) & (ev["rel_error_y"] <= PAPER_2D["rel_error"][1]))
+                ok = np.flatnonzero(
+                    (ev["rel_error_x"] <= PAPER_2D["rel_error"][0]) & (ev["rel_error_y"] <= PAPER_2D["rel_error"][1])
+                )
                 if ok.size:
                     reached_steps = float(ev["step"][ok[0]])
                     reached = f"{ev['step'][ok[0]] / 1e6:.2f} M steps, {ev['train_wall_s'][ok[0]] / 60:.1f} min"
-        curve = (ev["step"].tolist(), np.mean([ev[k] for k in ev if k.startswith("rel_error_")], axis=0).tolist()) if ev else ([], [])
+        curve = (
+            (ev["step"].tolist(), np.mean([ev[k] for k in ev if k.startswith("rel_error_")], axis=0).tolist())
+            if ev
+            else ([], [])
+        )
         curve_wall = ev["train_wall_s"].tolist() if ev else []
         cfg_text = (run / "config.yaml").read_text() if (run / "config.yaml").is_file() else ""
         import yaml
 
         randomized = any(float(v) > 0 for v in ((yaml.safe_load(cfg_text) or {}).get("randomize") or {}).values())
-        records.append({
-            "run": run.name, "randomized": randomized, "scenario": meta["scenario"], "algo": meta["algo"], "remap": bool(meta.get("remap", True)),
-            "seed": meta.get("seed"), "total_steps": summary.get("total_steps") or (int(max(curve[0])) if curve[0] else None), "train_wall_s": summary.get("train_wall_s"),
-            "best_mean_rel_error": best, "paper_accuracy_steps": reached_steps, "curve_steps": curve[0], "curve_error": curve[1], "curve_wall_s": curve_wall,
-        })
+        records.append(
+            {
+                "run": run.name,
+                "randomized": randomized,
+                "scenario": meta["scenario"],
+                "algo": meta["algo"],
+                "remap": bool(meta.get("remap", True)),
+                "seed": meta.get("seed"),
+                "total_steps": summary.get("total_steps") or (int(max(curve[0])) if curve[0] else None),
+                "train_wall_s": summary.get("train_wall_s"),
+                "best_mean_rel_error": best,
+                "paper_accuracy_steps": reached_steps,
+                "curve_steps": curve[0],
+                "curve_error": curve[1],
+                "curve_wall_s": curve_wall,
+            }
+        )
         lines.append(
-            f"| {run.name} | {meta['scenario']} | {meta['algo']} | {'on' if meta.get('remap', True) else 'off'} | {meta.get('seed')} | "
-            f"{summary.get('total_steps', 'n/a')} | {_fmt(summary.get('train_wall_s', float('nan')) / 60, '.1f')} min | "
+            f"| {run.name} | {meta['scenario']} | {meta['algo']} | {'on' if meta.get('remap', True) else 'off'} | "
+            f"{meta.get('seed')} | {summary.get('total_steps', 'n/a')} | "
+            f"{_fmt(summary.get('train_wall_s', float('nan')) / 60, '.1f')} min | "
             f"{_fmt(summary.get('env_steps_per_s', float('nan')), ',.0f')} | {_fmt(best)} | "
             f"{reached} |"
         )
-    for ax, xl in zip(axs, ("env steps", "training wall time (min)")):
+    for ax, xl in zip(axs, ("env steps", "training wall time (min)"), strict=True):
         ax.set_xlabel(xl)
         ax.set_ylabel("mean relative error (bench evaluation)")
         ax.set_yscale("log")
@@ -373,14 +450,21 @@ def perturbations(scn: Any) -> list[tuple[str, dict[str, Any]]]:
 
 
 def robustness(
-    scen_name: str, policies: list[Path], out: Path, seed: int, switches: int, baselines: tuple[str, ...] = ("pid", "model")
+    scen_name: str,
+    policies: list[Path],
+    out: Path,
+    seed: int,
+    switches: int,
+    baselines: tuple[str, ...] = ("pid", "model"),
 ) -> tuple[list[str], list[Row]]:
     from tqdm import tqdm
 
     from pentabot.model.scenario import load_scenario
 
     nominal = load_scenario(scen_name)
-    ctls = _controllers(policies, nominal, baselines)  # built once, for the nominal rig: the plant changes, the controller does not
+    ctls = _controllers(
+        policies, nominal, baselines
+    )  # built once, for the nominal rig: the plant changes, the controller does not
     rows: list[Row] = []
     points = perturbations(nominal)
     for label, over in tqdm(points, desc=f"robustness {scen_name}", leave=False):
@@ -392,7 +476,10 @@ def robustness(
             continue
         for clabel, ctl in ctls:
             rows.append(Row(scen_name, clabel, label, _figures(_bench(plant, ctl, seed, switches, 3.0))))
-    lines = [f"### Robustness, {scen_name} ({switches} switches, seed {seed}; the controllers keep their nominal model)", ""]
+    lines = [
+        f"### Robustness, {scen_name} ({switches} switches, seed {seed}; the controllers keep their nominal model)",
+        "",
+    ]
     lines += _table(rows, nominal.dim, with_setting=True)
     # Figure: mean relative error per setting and controller.
     import matplotlib
@@ -476,8 +563,11 @@ def run_experiments(
         else:
             scen = name.split("-", 1)[1]
             lines, rows = robustness(scen, pol3 if scen == "3d" else pol2, out, seed, robust_switches)
-        lines.append(f"_Section computed in {time.perf_counter() - t0:.0f} s on {time.strftime('%Y-%m-%d %H:%M')}; "
-                     f"policies: 2D {', '.join(f'`{p}`' for p in pol2) or 'none'}, 3D {', '.join(f'`{p}`' for p in pol3) or 'none'}, seed {seed}._")
+        lines.append(
+            f"_Section computed in {time.perf_counter() - t0:.0f} s on {time.strftime('%Y-%m-%d %H:%M')}; "
+            f"policies: 2D {', '.join(f'`{p}`' for p in pol2) or 'none'}, 3D "
+            f"{', '.join(f'`{p}`' for p in pol3) or 'none'}, seed {seed}._"
+        )
         (sec_dir / f"{name}.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
         data = [r.__dict__ if isinstance(r, Row) else r for r in rows]
         (sec_dir / f"{name}.json").write_text(json.dumps(data, indent=1, default=float), encoding="utf-8")

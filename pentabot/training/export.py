@@ -1,4 +1,6 @@
-"""Export a trained policy to ONNX: raw observation in ("obs"), coil drives out ("action"), with metadata the host checks.
+"""Export a trained policy to ONNX.
+
+Raw observation in ("obs"), coil drives out ("action"), with metadata the host checks.
 
 The graph is the PolicyGraph (observation normalization, deterministic actor, action scaling and
 clipping to [-1, 1] all inside). Remapping is NOT in the graph: it needs the ball position and is

@@ -18,7 +18,11 @@ HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
 
 
 def _positive_int_list(value: Any) -> str | None:
-    if not isinstance(value, list) or not value or not all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in value):
+    if (
+        not isinstance(value, list)
+        or not value
+        or not all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in value)
+    ):
         return "must be a non-empty list of positive integers (layer widths)"
     return None
 
@@ -46,7 +50,9 @@ COMMON_SCHEMA: dict[str, Any] = {
     "scenario": Field(str, required=True, doc="scenario the file is tuned for: 2d, 3d, transport or a path"),
     "n_envs": Field(int, default=64, min=1, max=4096, doc="parallel environments in the batched VecEnv"),
     "torch_threads": Field(int, default=1, min=1, max=64, doc="torch.set_num_threads during training"),
-    "normalize_obs": Field(bool, default=False, doc="wrap the env in VecNormalize (statistics are exported in the graph)"),
+    "normalize_obs": Field(
+        bool, default=False, doc="wrap the env in VecNormalize (statistics are exported in the graph)"
+    ),
     "net_arch": Field(list, default=[64, 64], check=_positive_int_list, doc="hidden layer widths of actor and critic"),
     "activation": Field(str, default="tanh", choices=("tanh", "relu", "elu"), doc="hidden-layer activation"),
     "checkpoint_every_steps": Field(int, default=500_000, min=1, doc="env steps between checkpoints"),
@@ -62,8 +68,12 @@ COMMON_SCHEMA: dict[str, Any] = {
         "every_steps": Field(int, default=250_000, min=1, doc="env steps between bench evaluations"),
         "n_targets": Field(int, default=4, min=1, max=100, doc="targets in the evaluation's target sequence"),
         "dwell_s": Field(float, default=2.0, min=0.05, doc="seconds each evaluation target is held"),
-        "seed": Field(int, default=12345, min=0, doc="seed of the evaluation's target sequence (fixed across evaluations)"),
-        "success_weight": Field(float, default=0.05, min=0.0, doc="score = mean relative error - success_weight * success fraction"),
+        "seed": Field(
+            int, default=12345, min=0, doc="seed of the evaluation's target sequence (fixed across evaluations)"
+        ),
+        "success_weight": Field(
+            float, default=0.05, min=0.0, doc="score = mean relative error - success_weight * success fraction"
+        ),
     },
 }
 

@@ -69,9 +69,11 @@ def card_text(run_path: Path, onnx_path: Path, benches: list[tuple[list[str], st
         f"| curriculum | (sigma_p, sigma_v) = {', '.join(str(tuple(p)) for p in meta.get('phases', []))}, "
         f"{meta.get('steps_per_phase')} steps per phase (sigma_p: error / workspace extent; sigma_v: mm/s) |",
         f"| env steps trained | {summary.get('total_steps', onnx_meta.get('pentabot.steps'))} |",
-        f"| best model | step {best.get('step')} (bench score {best.get('score', float('nan')):.4f} on the training-time evaluation) |",
+        f"| best model | step {best.get('step')} (bench score {best.get('score', float('nan')):.4f} on the "
+        "training-time evaluation) |",
         f"| wall time | {_fmt_s(summary.get('train_wall_s'))} |",
-        f"| training speed | {summary.get('env_steps_per_s', 0.0):,.0f} env steps/s (whole loop: simulation + learning) |",
+        f"| training speed | {summary.get('env_steps_per_s', 0.0):,.0f} env steps/s (whole loop: simulation + "
+        "learning) |",
         f"| time to the paper's 2D accuracy (0.05 x, 0.0608 y) | "
         f"{_fmt_s(summary.get('time_to_paper_2d_accuracy_s')) if meta['scenario'] == '2d' else 'n/a'} |",
         f"| machine | {meta.get('machine')} |",
@@ -108,7 +110,11 @@ def card_text(run_path: Path, onnx_path: Path, benches: list[tuple[list[str], st
 
 
 def write_model_card(
-    run_path: str | Path, onnx_path: str | Path, card_path: str | Path, bench_extra: list[list[str]] | None = None, notes: str = ""
+    run_path: str | Path,
+    onnx_path: str | Path,
+    card_path: str | Path,
+    bench_extra: list[list[str]] | None = None,
+    notes: str = "",
 ) -> Path:
     """Run the bench on the exported policy and write its model card."""
     run = open_run(run_path, check_versions=False)

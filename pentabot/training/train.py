@@ -69,7 +69,11 @@ class TrainResult:
 
 def resolve_config_path(scenario: Any, scenario_arg: str, algo: str) -> Path:
     """The default hyperparameter file: <algo>_<scenario name>.yaml, else <algo>_<dim>d.yaml."""
-    for candidate in (default_path(scenario_arg, algo), default_path(str(scenario.name), algo), default_path(f"{scenario.dim}d", algo)):
+    for candidate in (
+        default_path(scenario_arg, algo),
+        default_path(str(scenario.name), algo),
+        default_path(f"{scenario.dim}d", algo),
+    ):
         if candidate.is_file():
             return candidate
     raise UsageError(
@@ -107,7 +111,15 @@ def _prepare(opts: TrainOptions) -> _Prepared:
         scenario_arg = str(meta.get("scenario_source", meta["scenario"]))
         scenario = load_scenario(scenario_arg)
         return _Prepared(
-            scenario, scenario_arg, algo, cfg, int(meta["seed"]), bool(meta["remap"]), int(meta["steps_per_phase"]), run, run.path
+            scenario,
+            scenario_arg,
+            algo,
+            cfg,
+            int(meta["seed"]),
+            bool(meta["remap"]),
+            int(meta["steps_per_phase"]),
+            run,
+            run.path,
         )
     if opts.algo not in ALGOS:
         raise UsageError(f"unknown algorithm {opts.algo!r}; choose one of {', '.join(ALGOS)}")
@@ -129,7 +141,16 @@ def _prepare(opts: TrainOptions) -> _Prepared:
     # Recheck cross-field rules after overrides (e.g. PPO batch size vs rollout size).
     validate_hyperparams(cfg, opts.algo, where=f"{path} (with command-line overrides)")
     return _Prepared(
-        scenario, opts.scenario, opts.algo, cfg, int(opts.seed), bool(opts.remap), int(opts.steps_per_phase), None, None, str(path)
+        scenario,
+        opts.scenario,
+        opts.algo,
+        cfg,
+        int(opts.seed),
+        bool(opts.remap),
+        int(opts.steps_per_phase),
+        None,
+        None,
+        str(path),
     )
 
 
@@ -142,7 +163,13 @@ def _make_env(p: _Prepared) -> Any:
     sigma_p, sigma_v = PAPER_PHASES[0]
     randomize = {k: float(v) for k, v in p.cfg["randomize"].items() if v > 0} or None
     env: Any = PentabotVecEnv(
-        p.scenario, int(p.cfg["n_envs"]), seed=p.seed, remap=p.remap, sigma_p=sigma_p, sigma_v=sigma_v, randomize=randomize
+        p.scenario,
+        int(p.cfg["n_envs"]),
+        seed=p.seed,
+        remap=p.remap,
+        sigma_p=sigma_p,
+        sigma_v=sigma_v,
+        randomize=randomize,
     )
     env = VecMonitor(env)
     if p.cfg["normalize_obs"]:
@@ -277,7 +304,9 @@ def train(opts: TrainOptions) -> TrainResult:
             run, p.scenario, p.remap, p.cfg["eval"], save, wall_clock=progress.train_wall_s, verbose=opts.verbose
         )
         ckpt = CheckpointCallback(run, save, int(p.cfg["checkpoint_every_steps"]), progress)
-        callbacks = CallbackList([CurriculumCallback(p.steps_per_phase, PAPER_PHASES, verbose=opts.verbose), progress, evaluator, ckpt])
+        callbacks = CallbackList(
+            [CurriculumCallback(p.steps_per_phase, PAPER_PHASES, verbose=opts.verbose), progress, evaluator, ckpt]
+        )
         t0 = time.perf_counter()
         try:
             if remaining > 0:

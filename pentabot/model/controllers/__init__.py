@@ -1,1 +1,4 @@
-"""Classical baselines (PID, model-based field inversion) and the ONNX policy, all behind pentabot.model.controller.Controller."""
+"""Classical baselines (PID, model-based field inversion) and the ONNX policy.
+
+All of them implement pentabot.model.controller.Controller.
+"""

@@ -44,7 +44,9 @@ def static_load_n(scenario) -> np.ndarray:
 
 def force_jacobian(pos_m: np.ndarray, currents_a: np.ndarray, scenario) -> np.ndarray:
     """dF/dI (D, C) of the magnetic force at `pos_m` (D,) about `currents_a` (C,), analytic."""
-    return field.force_current_jacobian(np.asarray(pos_m, float)[None, :], np.asarray(currents_a, float)[None, :], scenario)[0]
+    return field.force_current_jacobian(
+        np.asarray(pos_m, float)[None, :], np.asarray(currents_a, float)[None, :], scenario
+    )[0]
 
 
 def box_qp(h: np.ndarray, g: np.ndarray, lower: np.ndarray, upper: np.ndarray, x0: np.ndarray) -> np.ndarray:

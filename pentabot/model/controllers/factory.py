@@ -30,4 +30,7 @@ def make_controller(spec: str, scenario, gains_path: str | Path | None = None):
         from pentabot.model.controllers.onnx_policy import OnnxPolicy
 
         return OnnxPolicy(path, scenario)
-    raise UsageError(f"unknown controller {spec!r}: use 'pid', 'model', a shipped policy's name or the path of an exported .onnx policy")
+    raise UsageError(
+        f"unknown controller {spec!r}: use 'pid', 'model', a shipped policy's name "
+        "or the path of an exported .onnx policy"
+    )

@@ -27,28 +27,50 @@ PID_SCHEMA = {
     "kp_1_s2": Field(list, required=True, doc="proportional gain per axis, 1/s^2", check=_axes_list),
     "ki_1_s3": Field(list, required=True, doc="integral gain per axis, 1/s^3", check=_axes_list),
     "kd_1_s": Field(list, required=True, doc="derivative gain per axis, 1/s", check=_axes_list),
-    "integral_limit_m_s": Field(float, default=0.01, min=0.0, max=10.0, doc="anti-windup cap of the error integral, m s"),
-    "accel_limit_m_s2": Field(float, default=40.0, min=0.1, max=1e4, doc="cap of the commanded acceleration per axis, m/s^2"),
-    "vel_filter": Field(float, default=0.0, min=0.0, max=0.95, doc="EMA factor of the velocity (derivative filter), 0 = none"),
+    "integral_limit_m_s": Field(
+        float, default=0.01, min=0.0, max=10.0, doc="anti-windup cap of the error integral, m s"
+    ),
+    "accel_limit_m_s2": Field(
+        float, default=40.0, min=0.1, max=1e4, doc="cap of the commanded acceleration per axis, m/s^2"
+    ),
+    "vel_filter": Field(
+        float, default=0.0, min=0.0, max=0.95, doc="EMA factor of the velocity (derivative filter), 0 = none"
+    ),
     "damping": Field(float, default=0.05, min=0.0, max=1e6, doc="weight of |I - I_prev|^2, 1/A^2"),
     "reg": Field(float, default=1e-3, min=0.0, max=1e6, doc="weight of |I|^2, 1/A^2"),
     "iterations": Field(int, default=1, min=1, max=100, doc="linearized allocation solves per control period"),
     "integral_zone_m": Field(float, default=0.005, min=0.0, max=1.0, doc="integrate only while |e| is below this, m"),
-    "restart_tol_rel": Field(float, default=0.05, min=0.0, max=10.0, doc="restart the allocation from the candidate starts above this force residual / weight"),
+    "restart_tol_rel": Field(
+        float,
+        default=0.05,
+        min=0.0,
+        max=10.0,
+        doc="restart the allocation from the candidate starts above this force residual / weight",
+    ),
 }
 
 MODEL_SCHEMA = {
     "kp_1_s2": Field(list, required=True, doc="proportional gain per axis, 1/s^2", check=_axes_list),
     "kd_1_s": Field(list, required=True, doc="derivative gain per axis, 1/s", check=_axes_list),
-    "accel_limit_m_s2": Field(float, default=40.0, min=0.1, max=1e4, doc="cap of the commanded acceleration per axis, m/s^2"),
+    "accel_limit_m_s2": Field(
+        float, default=40.0, min=0.1, max=1e4, doc="cap of the commanded acceleration per axis, m/s^2"
+    ),
     "predict_latency": Field(bool, default=True, doc="extrapolate the measured position over the camera latency"),
     "drag_feedforward": Field(bool, default=True, doc="add the modelled fluid drag to the wanted force"),
-    "vel_filter": Field(float, default=0.0, min=0.0, max=0.95, doc="EMA factor of the velocity (derivative filter), 0 = none"),
+    "vel_filter": Field(
+        float, default=0.0, min=0.0, max=0.95, doc="EMA factor of the velocity (derivative filter), 0 = none"
+    ),
     "damping": Field(float, default=0.01, min=0.0, max=1e6, doc="Gauss-Newton damping, 1/A^2"),
     "reg": Field(float, default=1e-4, min=0.0, max=1e6, doc="weight of |I|^2, 1/A^2"),
     "iterations": Field(int, default=6, min=1, max=100, doc="Gauss-Newton iterations per control period"),
     "tol_rel": Field(float, default=0.01, min=0.0, max=1.0, doc="stop when |F(I) - F_w| < tol_rel * weight"),
-    "restart_tol_rel": Field(float, default=0.05, min=0.0, max=10.0, doc="restart the allocation from the candidate starts above this force residual / weight"),
+    "restart_tol_rel": Field(
+        float,
+        default=0.05,
+        min=0.0,
+        max=10.0,
+        doc="restart the allocation from the candidate starts above this force residual / weight",
+    ),
 }
 
 SCHEMAS = {"pid": PID_SCHEMA, "model": MODEL_SCHEMA}
@@ -86,13 +108,16 @@ def load_gains(kind: str, scenario, path: str | Path | None = None) -> Gains:
         raise ConfigError(f"{p}: '{kind}' must be a table of per-scenario tables")
     name = scenario.name if scenario.name in tables else f"{scenario.dim}d"
     if name not in tables:
-        raise ConfigError(f"{p}: no gains for controller '{kind}' and scenario '{scenario.name}': add a [{kind}.{name}] table")
+        raise ConfigError(
+            f"{p}: no gains for controller '{kind}' and scenario '{scenario.name}': add a [{kind}.{name}] table"
+        )
     where = str(p)
     values = validate(tables[name], SCHEMAS[kind], where=where, prefix=f"{kind}.{name}.")
     for key in ("kp_1_s2", "kd_1_s", "ki_1_s3"):
         if key in values and len(values[key]) != scenario.dim:
             raise ConfigError(
-                f"{where}: '{kind}.{name}.{key}' has {len(values[key])} entries, scenario '{scenario.name}' has {scenario.dim} axes"
+                f"{where}: '{kind}.{name}.{key}' has {len(values[key])} entries, scenario '{scenario.name}' has "
+                f"{scenario.dim} axes"
             )
     dim = scenario.dim
     return Gains(

@@ -54,7 +54,9 @@ class OnnxPolicy:
 
         self.path = Path(path)
         if not self.path.is_file():
-            raise PentabotError(f"policy file not found: {self.path} (export one with `pentabot export RUN --out X.onnx`)")
+            raise PentabotError(
+                f"policy file not found: {self.path} (export one with `pentabot export RUN --out X.onnx`)"
+            )
         opts = ort.SessionOptions()
         opts.intra_op_num_threads = 1
         opts.inter_op_num_threads = 1
@@ -67,7 +69,8 @@ class OnnxPolicy:
         missing = [k for k in REQUIRED_METADATA if k not in meta]
         if missing:
             raise PentabotError(
-                f"{where} lacks metadata {', '.join(missing)}: export it with `pentabot export` so its scenario and layout are known"
+                f"{where} lacks metadata {', '.join(missing)}: export it with `pentabot export` so its scenario and "
+                "layout are known"
             )
         self.metadata = meta
         self.scenario = scenario
@@ -114,7 +117,9 @@ class OnnxPolicy:
         self.obs_dim = observation.ObservationBuilder(scenario).obs_dim
         shape = inputs[INPUT_NAME].shape
         if len(shape) != 2 or (isinstance(shape[1], int) and shape[1] != self.obs_dim):
-            raise PentabotError(f"{where} takes observations of shape {shape}, scenario '{scenario.name}' gives [batch, {self.obs_dim}]")
+            raise PentabotError(
+                f"{where} takes observations of shape {shape}, scenario '{scenario.name}' gives [batch, {self.obs_dim}]"
+            )
         self.name = f"onnx:{self.path.name}"
         # The policy's own output before remapping: the observation's "previous action".
         self.last_action = np.zeros(n_scn, np.float32)
