@@ -103,6 +103,62 @@ def log_columns(dim: int, n_coils: int, obs_dim: int, telemetry_fields: list[str
     return cols
 
 
+@dataclass
+class Stop:
+    """Why a run stops, with the values its message (safety.MESSAGES) names."""
+
+    reason: StopReason
+    detail: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class Cycle:
+    """What one control cycle has produced so far; the stop checks read it."""
+
+    k: int
+    t_s: float
+    m: Measurement
+    target: np.ndarray
+    obs: np.ndarray | None = None
+    action: np.ndarray | None = None      # the controller's raw output
+    duties5: np.ndarray = field(default_factory=lambda: np.zeros(5))  # what was sent, clipped
+    telem: Any = None                     # the board's telemetry after the send (None: none)
+    send_error: Exception | None = None   # the send raised this
+    t_infer: float = float("nan")         # perf_counter after the controller
+    t_send: float = float("nan")          # perf_counter after the send
+
+
+StopCheck = Callable[[Cycle], "Stop | None"]
+
+
+class _Trace:
+    """Per-cycle arrays of one run, preallocated for the longest run."""
+
+    def __init__(self, n_max: int, dim: int, n_coils: int) -> None:
+        self.t_s = np.full(n_max, np.nan)
+        self.pos_m = np.full((n_max, dim), np.nan)
+        self.true_pos_m = np.full((n_max, dim), np.nan)
+        self.target_m = np.full((n_max, dim), np.nan)
+        self.duty = np.zeros((n_max, n_coils))
+        self.timings = {key: np.full(n_max, np.nan) for key in TIMING_KEYS}
+
+    def record(self, cyc: Cycle, n_coils: int, true_pos_m: np.ndarray | None) -> None:
+        k, m = cyc.k, cyc.m
+        self.t_s[k], self.pos_m[k], self.target_m[k] = cyc.t_s, m.pos_m, cyc.target
+        self.duty[k] = cyc.duties5[:n_coils]
+        if true_pos_m is not None:
+            self.true_pos_m[k] = true_pos_m
+        for key, val in (("detect", m.t_detect - m.t_capture), ("estimate", m.t_estimate - m.t_detect),
+                         ("infer", cyc.t_infer - m.t_estimate), ("send", cyc.t_send - cyc.t_infer),
+                         ("total", cyc.t_send - m.t_capture)):
+            self.timings[key][k] = val
+
+    def result(self, reason: StopReason, message: str, n: int) -> LoopResult:
+        return LoopResult(reason=reason, message=message, cycles=n, t_s=self.t_s[:n], pos_m=self.pos_m[:n],
+                          true_pos_m=self.true_pos_m[:n], target_m=self.target_m[:n], duty=self.duty[:n],
+                          timings_s={key: v[:n] for key, v in self.timings.items()})
+
+
 class ControlLoop:
     """Runs one control session; see the module docstring."""
 
@@ -129,6 +185,13 @@ class ControlLoop:
         hi = np.asarray(scenario.workspace_center_m) + np.asarray(scenario.workspace_size_m) / 2
         self._lo = lo - config.workspace_margin_m
         self._hi = hi + config.workspace_margin_m
+        self._prev_action: np.ndarray | None = None
+        self._lost, self._last_frame_t = 0, float("nan")
+        # The stop checks, in order, by the stage of the cycle after which they run. To add one,
+        # write a method `(Cycle) -> Stop | None` and append it to the right list.
+        self.measurement_checks: list[StopCheck] = [self.check_ball_lost, self.check_out_of_workspace]
+        self.action_checks: list[StopCheck] = [self.check_action_finite]
+        self.send_checks: list[StopCheck] = [self.check_link, self.check_firmware_fault]
 
     # -- signals ---------------------------------------------------------------------------
     def request_stop(self, *_: object) -> None:
@@ -148,18 +211,12 @@ class ControlLoop:
         """Run until done or a fault; the coils are off when this returns (or raises)."""
         cfg = self.config
         n_max = max(1, int(round(cfg.duration_s / cfg.period_s)))
-        D, C = self.dim, self.n_coils
-        t_tr = np.full(n_max, np.nan)
-        pos_tr = np.full((n_max, D), np.nan)
-        true_tr = np.full((n_max, D), np.nan)
-        tgt_tr = np.full((n_max, D), np.nan)
-        duty_tr = np.zeros((n_max, C))
-        timings = {k: np.full(n_max, np.nan) for k in TIMING_KEYS}
+        trace = _Trace(n_max, self.dim, self.n_coils)
         self.builder.reset(1)
         self.controller.reset()
-        prev_action: np.ndarray | None = None  # set from the first measurement (hold duty there)
-        lost, last_frame_t = 0, float("nan")
-        reason, detail = StopReason.DONE, {}
+        self._prev_action = None  # set from the first measurement (hold duty there)
+        self._lost, self._last_frame_t = 0, float("nan")
+        stop: Stop | None = None
         old_handlers = self._install_signals()
         if self.log:
             self.log.event("start", detail=f"period_s={cfg.period_s} controller={self.controller.name}")
@@ -167,74 +224,9 @@ class ControlLoop:
         t_next = time.perf_counter()
         try:
             for k in range(n_max):
-                if self.on_cycle is not None:
-                    self.on_cycle(k, k * cfg.period_s)
-                if self._stop_signal.is_set():
-                    reason = StopReason.SIGNAL
+                stop = self._cycle(k, trace)
+                if stop is not None:
                     break
-                try:
-                    m = self.vision.measure()
-                except Exception as exc:  # a camera that stops giving frames
-                    reason, detail = StopReason.CAMERA_ERROR, {"detail": str(exc)}
-                    break
-                t_s = k * cfg.period_s if not cfg.realtime else m.t_s
-                target = np.asarray(self.target_at(t_s), dtype=float)
-                if not m.valid:
-                    # count camera frames, not cycles: a loop faster than the camera sees a frame twice
-                    if m.t_s != last_frame_t:
-                        lost += 1
-                        last_frame_t = m.t_s
-                    if lost >= cfg.lost_frames_limit:
-                        reason, detail = StopReason.BALL_LOST, {"n": lost}
-                        break
-                else:
-                    lost = 0
-                    if np.any(m.pos_m < self._lo) or np.any(m.pos_m > self._hi):
-                        reason = StopReason.OUT_OF_WORKSPACE
-                        detail = {"pos_mm": np.round(m.pos_m * 1e3, 1).tolist()}
-                        break
-                if prev_action is None:
-                    prev_action = self._initial_previous_action(m.pos_m if m.valid else None)
-                # the frame's own time stamp, as the envs and the bench use it (frame ages)
-                obs = self.builder.push(m.pos_m[None], m.vel_m_s[None], np.array([m.t_s]),
-                                        prev_action[None], target[None])[0]
-                inp = ControlInput(pos_m=m.pos_m, vel_m_s=m.vel_m_s, target_m=target, t_s=t_s, obs=obs)
-                action = np.asarray(self.controller.act(inp), dtype=float).reshape(-1)
-                t_infer = time.perf_counter()
-                if action.shape != (C,) or not np.all(np.isfinite(action)):
-                    reason, detail = StopReason.POLICY_NAN, {"action": action.tolist()}
-                    break
-                duty = np.clip(action, -1.0, 1.0)
-                duties5 = np.zeros(5)
-                duties5[:C] = duty
-                try:
-                    telem = self._send(duties5)
-                except Exception as exc:
-                    flags = int(getattr(self.link, "faults", 0) or 0)
-                    if flags:
-                        reason, detail = StopReason.FIRMWARE_FAULT, {"detail": ", ".join(self._decode(flags))}
-                        break
-                    if not self._recover_link(exc):
-                        reason, detail = StopReason.SERIAL_ERROR, {"detail": str(exc)}
-                        break
-                    telem = None
-                t_send = time.perf_counter()
-                faults = self._fault_names(telem)
-                if faults:
-                    reason, detail = StopReason.FIRMWARE_FAULT, {"detail": ", ".join(faults)}
-                    break
-                prev_action = previous_action(self.controller, action)
-                t_tr[k], pos_tr[k], tgt_tr[k], duty_tr[k] = t_s, m.pos_m, target, duty
-                if self.world is not None:
-                    true_tr[k] = self.world.true_pos_m
-                for key, val in (("detect", m.t_detect - m.t_capture), ("estimate", m.t_estimate - m.t_detect),
-                                 ("infer", t_infer - m.t_estimate), ("send", t_send - t_infer),
-                                 ("total", t_send - m.t_capture)):
-                    timings[key][k] = val
-                if self.log:
-                    self._log_cycle(k, t_s, m, target, obs, action, duties5, telem, true_tr[k], t_infer, t_send)
-                if self.world is not None:
-                    self.world.advance(cfg.period_s)
                 if cfg.realtime:
                     t_next += cfg.period_s
                     delay = t_next - time.perf_counter()
@@ -245,16 +237,113 @@ class ControlLoop:
             else:
                 k = n_max
         finally:
+            reason = stop.reason if stop is not None else StopReason.DONE
             coils_off(self.link, latch=reason.is_fault)
             for sig, handler in old_handlers:
                 signal.signal(sig, handler)
-        message = MESSAGES[reason].format(**{"n": lost, "pos_mm": "?", "action": "?", "detail": "", **detail})
+        detail = stop.detail if stop is not None else {}
+        message = MESSAGES[reason].format(**{"n": self._lost, "pos_mm": "?", "action": "?", "detail": "", **detail})
         if self.log:
             self.log.event("stop", detail=f"{reason.value}: {message}")
-        n = k if reason is not StopReason.DONE else n_max
-        return LoopResult(reason=reason, message=message, cycles=n, t_s=t_tr[:n], pos_m=pos_tr[:n],
-                          true_pos_m=true_tr[:n], target_m=tgt_tr[:n], duty=duty_tr[:n],
-                          timings_s={key: v[:n] for key, v in timings.items()})
+        return trace.result(reason, message, k if reason is not StopReason.DONE else n_max)
+
+    def _cycle(self, k: int, trace: _Trace) -> Stop | None:
+        """One control cycle: measure, act, send, each stage followed by its stop checks."""
+        cfg = self.config
+        if self.on_cycle is not None:
+            self.on_cycle(k, k * cfg.period_s)
+        if self._stop_signal.is_set():
+            return Stop(StopReason.SIGNAL)
+        try:
+            m = self.vision.measure()
+        except Exception as exc:  # a camera that stops giving frames
+            return Stop(StopReason.CAMERA_ERROR, {"detail": str(exc)})
+        t_s = k * cfg.period_s if not cfg.realtime else m.t_s
+        cyc = Cycle(k=k, t_s=t_s, m=m, target=np.asarray(self.target_at(t_s), dtype=float))
+        if (stop := self._first_stop(self.measurement_checks, cyc)) is not None:
+            return stop
+        if self._prev_action is None:
+            self._prev_action = self._initial_previous_action(m.pos_m if m.valid else None)
+        # the frame's own time stamp, as the envs and the bench use it (frame ages)
+        cyc.obs = self.builder.push(m.pos_m[None], m.vel_m_s[None], np.array([m.t_s]),
+                                    self._prev_action[None], cyc.target[None])[0]
+        inp = ControlInput(pos_m=m.pos_m, vel_m_s=m.vel_m_s, target_m=cyc.target, t_s=t_s, obs=cyc.obs)
+        cyc.action = np.asarray(self.controller.act(inp), dtype=float).reshape(-1)
+        cyc.t_infer = time.perf_counter()
+        if (stop := self._first_stop(self.action_checks, cyc)) is not None:
+            return stop
+        cyc.duties5[: self.n_coils] = np.clip(cyc.action, -1.0, 1.0)
+        try:
+            cyc.telem = self._send(cyc.duties5)
+        except Exception as exc:
+            cyc.send_error = exc
+        cyc.t_send = time.perf_counter()
+        if (stop := self._first_stop(self.send_checks, cyc)) is not None:
+            return stop
+        self._prev_action = previous_action(self.controller, cyc.action)
+        true_pos = self.world.true_pos_m if self.world is not None else None
+        trace.record(cyc, self.n_coils, true_pos)
+        if self.log:
+            self._log_cycle(cyc, trace.true_pos_m[k])
+        if self.world is not None:
+            self.world.advance(cfg.period_s)
+        return None
+
+    # -- stop checks: each looks at one cycle and returns a Stop or None ------------------
+    @staticmethod
+    def _first_stop(checks: list[StopCheck], cyc: Cycle) -> Stop | None:
+        for check in checks:
+            stop = check(cyc)
+            if stop is not None:
+                return stop
+        return None
+
+    def check_ball_lost(self, cyc: Cycle) -> Stop | None:
+        """BALL_LOST after `lost_frames_limit` consecutive camera frames without a detection."""
+        if cyc.m.valid:
+            self._lost = 0
+            return None
+        # count camera frames, not cycles: a loop faster than the camera sees a frame twice
+        if cyc.m.t_s != self._last_frame_t:
+            self._lost += 1
+            self._last_frame_t = cyc.m.t_s
+        if self._lost >= self.config.lost_frames_limit:
+            return Stop(StopReason.BALL_LOST, {"n": self._lost})
+        return None
+
+    def check_out_of_workspace(self, cyc: Cycle) -> Stop | None:
+        """OUT_OF_WORKSPACE when a valid estimate is outside the box by more than the margin."""
+        pos = cyc.m.pos_m
+        if cyc.m.valid and (np.any(pos < self._lo) or np.any(pos > self._hi)):
+            return Stop(StopReason.OUT_OF_WORKSPACE, {"pos_mm": np.round(pos * 1e3, 1).tolist()})
+        return None
+
+    def check_action_finite(self, cyc: Cycle) -> Stop | None:
+        """POLICY_NAN when the controller's action has the wrong shape or a NaN/inf in it."""
+        action = cyc.action
+        if action is None or action.shape != (self.n_coils,) or not np.all(np.isfinite(action)):
+            return Stop(StopReason.POLICY_NAN, {"action": None if action is None else action.tolist()})
+        return None
+
+    def check_link(self, cyc: Cycle) -> Stop | None:
+        """After a failed send: FIRMWARE_FAULT if the board latched one, else SERIAL_ERROR unless the
+        link comes back within `reconnect_timeout_s` (then the cycle goes on without telemetry)."""
+        if cyc.send_error is None:
+            return None
+        flags = int(getattr(self.link, "faults", 0) or 0)
+        if flags:
+            return Stop(StopReason.FIRMWARE_FAULT, {"detail": ", ".join(self._decode(flags))})
+        if not self._recover_link(cyc.send_error):
+            return Stop(StopReason.SERIAL_ERROR, {"detail": str(cyc.send_error)})
+        cyc.telem = None
+        return None
+
+    def check_firmware_fault(self, cyc: Cycle) -> Stop | None:
+        """FIRMWARE_FAULT when the telemetry answering this cycle reports a fault flag."""
+        faults = self._fault_names(cyc.telem)
+        if faults:
+            return Stop(StopReason.FIRMWARE_FAULT, {"detail": ", ".join(faults)})
+        return None
 
     # -- helpers --------------------------------------------------------------------------
     def _initial_previous_action(self, pos_m: np.ndarray | None) -> np.ndarray:
@@ -308,23 +397,22 @@ class ControlLoop:
         flags = int(getattr(telem, "faults", 0) or 0)
         return ControlLoop._decode(flags) if flags else []
 
-    def _log_cycle(self, k: int, t_s: float, m: Measurement, target: np.ndarray, obs: np.ndarray,
-                   action: np.ndarray, duties5: np.ndarray, telem: Any, true_pos: np.ndarray,
-                   t_infer: float, t_send: float) -> None:
+    def _log_cycle(self, cyc: Cycle, true_pos: np.ndarray) -> None:
+        m, telem = cyc.m, cyc.telem
         ax = "xyz" if self.dim == 3 else "xy"
-        row: dict[str, Any] = {"cycle": k, "t_s": t_s, "t_capture": m.t_capture, "t_detect": m.t_detect,
-                               "t_estimate": m.t_estimate, "t_infer": t_infer, "t_send": t_send,
+        row: dict[str, Any] = {"cycle": cyc.k, "t_s": cyc.t_s, "t_capture": m.t_capture, "t_detect": m.t_detect,
+                               "t_estimate": m.t_estimate, "t_infer": cyc.t_infer, "t_send": cyc.t_send,
                                "valid": int(m.valid)}
         for i, a in enumerate(ax):
             row[f"pos_{a}_m"] = float(m.pos_m[i])
             row[f"vel_{a}_m_s"] = float(m.vel_m_s[i])
-            row[f"target_{a}_m"] = float(target[i])
+            row[f"target_{a}_m"] = float(cyc.target[i])
             row[f"true_pos_{a}_m"] = float(true_pos[i])
-        for i, v in enumerate(obs):
+        for i, v in enumerate(cyc.obs if cyc.obs is not None else ()):
             row[f"obs_{i}"] = float(v)
-        for i, v in enumerate(action):
+        for i, v in enumerate(cyc.action if cyc.action is not None else ()):
             row[f"action_{i}"] = float(v)
-        for i, v in enumerate(duties5):
+        for i, v in enumerate(cyc.duties5):
             row[f"duty_{i}"] = float(v)
         if telem is not None:
             src = getattr(telem, "msg", telem)  # a link TelemetrySample wraps the decoded message

@@ -1,0 +1,134 @@
+"""Each stop check of the control loop on its own: one cycle in, a Stop or None out."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pentabot.host.control_loop import ControlLoop, Cycle, LoopConfig, Measurement, Stop
+from pentabot.host.safety import StopReason
+from pentabot.model.controllers.factory import make_controller
+from pentabot.model.scenario import load_scenario
+from pentabot.protocol import FaultFlags
+
+
+class _Link:
+    """The parts of a BoardLink the link check reads: latched fault flags and reconnect()."""
+
+    def __init__(self, faults: int = 0, reconnects: bool = True) -> None:
+        self.faults = faults
+        self.reconnects = reconnects
+        self.reconnect_calls = 0
+
+    def reconnect(self, timeout_s: float) -> None:
+        self.reconnect_calls += 1
+        if not self.reconnects:
+            raise OSError(f"port did not come back within {timeout_s} s")
+
+
+class _Telemetry:
+    def __init__(self, faults: int) -> None:
+        self.faults = faults
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return load_scenario("2d")
+
+
+def _loop(scenario, link=None, **cfg) -> ControlLoop:
+    return ControlLoop(scenario, vision=None, controller=make_controller("pid", scenario), link=link,
+                       target_at=lambda t: scenario.workspace_center_m, config=LoopConfig(**cfg))
+
+
+def _cycle(scenario, pos_m=None, valid=True, t_s=0.0, **kw) -> Cycle:
+    pos = np.asarray(scenario.workspace_center_m if pos_m is None else pos_m, dtype=float)
+    m = Measurement(pos_m=pos, vel_m_s=np.zeros_like(pos), valid=valid, t_s=t_s,
+                    t_capture=0.0, t_detect=0.0, t_estimate=0.0)
+    return Cycle(k=0, t_s=t_s, m=m, target=pos, **kw)
+
+
+def test_ball_lost_counts_distinct_frames_and_resets_on_a_detection(scenario):
+    loop = _loop(scenario, lost_frames_limit=3)
+    assert loop.check_ball_lost(_cycle(scenario, valid=False, t_s=0.00)) is None
+    assert loop.check_ball_lost(_cycle(scenario, valid=False, t_s=0.00)) is None  # same frame seen twice
+    assert loop.check_ball_lost(_cycle(scenario, valid=False, t_s=0.01)) is None
+    assert loop.check_ball_lost(_cycle(scenario, valid=True, t_s=0.02)) is None  # found again: count restarts
+    for i in range(2):
+        assert loop.check_ball_lost(_cycle(scenario, valid=False, t_s=0.03 + 0.01 * i)) is None
+    stop = loop.check_ball_lost(_cycle(scenario, valid=False, t_s=0.05))
+    assert stop == Stop(StopReason.BALL_LOST, {"n": 3})
+
+
+def test_out_of_workspace_allows_the_margin_and_ignores_invalid_frames(scenario):
+    loop = _loop(scenario, workspace_margin_m=0.002)
+    hi = np.asarray(scenario.workspace_center_m) + np.asarray(scenario.workspace_size_m) / 2
+    assert loop.check_out_of_workspace(_cycle(scenario, pos_m=hi + 0.001)) is None
+    assert loop.check_out_of_workspace(_cycle(scenario, pos_m=hi + 0.01, valid=False)) is None
+    stop = loop.check_out_of_workspace(_cycle(scenario, pos_m=hi + [0.0, 0.003]))
+    assert stop is not None and stop.reason is StopReason.OUT_OF_WORKSPACE
+    assert stop.detail["pos_mm"] == np.round((hi + [0.0, 0.003]) * 1e3, 1).tolist()
+
+
+@pytest.mark.parametrize("bad", ["nan", "inf", "one too many"])
+def test_non_finite_or_misshapen_action_stops(scenario, bad):
+    n = len(scenario.coil_centers_m)
+    action = {"nan": [np.nan] + [0.0] * (n - 1), "inf": [0.0] * (n - 1) + [np.inf], "one too many": [0.1] * (n + 1)}
+    loop = _loop(scenario)
+    stop = loop.check_action_finite(_cycle(scenario, action=np.asarray(action[bad], dtype=float)))
+    assert stop is not None and stop.reason is StopReason.POLICY_NAN
+
+
+def test_finite_action_passes(scenario):
+    n = len(scenario.coil_centers_m)
+    assert _loop(scenario).check_action_finite(_cycle(scenario, action=np.full(n, 0.5))) is None
+
+
+def test_link_check_passes_a_good_send_and_recovers_a_lost_link(scenario):
+    link = _Link()
+    loop = _loop(scenario, link=link)
+    assert loop.check_link(_cycle(scenario)) is None
+    assert link.reconnect_calls == 0
+    cyc = _cycle(scenario, send_error=OSError("write failed"), telem=_Telemetry(0))
+    assert loop.check_link(cyc) is None
+    assert link.reconnect_calls == 1 and cyc.telem is None  # the cycle goes on without telemetry
+
+
+def test_link_check_stops_when_the_link_stays_lost(scenario):
+    loop = _loop(scenario, link=_Link(reconnects=False))
+    stop = loop.check_link(_cycle(scenario, send_error=OSError("write failed")))
+    assert stop == Stop(StopReason.SERIAL_ERROR, {"detail": "write failed"})
+
+
+def test_link_check_names_a_latched_board_fault_before_reconnecting(scenario):
+    link = _Link(faults=int(FaultFlags.COMM_TIMEOUT))
+    stop = _loop(scenario, link=link).check_link(_cycle(scenario, send_error=OSError("nak")))
+    assert stop == Stop(StopReason.FIRMWARE_FAULT, {"detail": "comm_timeout"})
+    assert link.reconnect_calls == 0
+
+
+def test_firmware_fault_check_reads_the_telemetry_flags(scenario):
+    loop = _loop(scenario)
+    assert loop.check_firmware_fault(_cycle(scenario)) is None  # no telemetry this cycle
+    assert loop.check_firmware_fault(_cycle(scenario, telem=_Telemetry(0))) is None
+    flags = int(FaultFlags.LOOP_OVERRUN | FaultFlags.EMERGENCY_STOP)
+    stop = loop.check_firmware_fault(_cycle(scenario, telem=_Telemetry(flags)))
+    assert stop == Stop(StopReason.FIRMWARE_FAULT, {"detail": "emergency_stop, loop_overrun"})
+
+
+def test_checks_run_in_order_and_the_first_stop_wins(scenario):
+    loop = _loop(scenario)
+    seen = []
+
+    def first(cyc):
+        seen.append("first")
+        return Stop(StopReason.CAMERA_ERROR, {"detail": "x"})
+
+    def second(cyc):
+        seen.append("second")
+        return None
+
+    loop.send_checks.insert(0, first)
+    loop.send_checks.insert(1, second)
+    assert ControlLoop._first_stop(loop.send_checks, _cycle(scenario)).reason is StopReason.CAMERA_ERROR
+    assert seen == ["first"]
