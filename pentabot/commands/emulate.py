@@ -67,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
     import subprocess
 
     from pentabot.firmware.build import emulator_binary
-    from pentabot.firmware.emulator import EmulatorError, emulator_args
+    from pentabot.firmware.emulator import EmulatorError, EmulatorOptions
     from pentabot.errors import UsageError
 
     report = None
@@ -81,11 +81,12 @@ def run(args: argparse.Namespace) -> int:
                 f"--report-spec wants MAJOR.MINOR:HEXHASH (e.g. 2.0:deadbeef), got {args.report_spec!r}"
             ) from None
     try:
-        argv = emulator_args(
+        options = EmulatorOptions(
             baud=args.baud, drop_rate=args.drop_rate, corrupt_rate=args.corrupt_rate, seed=args.seed,
-            stall_ms=args.stall_ms, stall_at_ms=args.stall_at_ms, duty_log=args.duty_log, control=args.control,
-            hw_watchdog_ms=args.hw_watchdog_ms, link=args.link, report_spec=report,
+            stall_ms=args.stall_ms, stall_at_ms=args.stall_at_ms, hw_watchdog_ms=args.hw_watchdog_ms,
+            report_spec=report,
         )
+        argv = options.argv(duty_log=args.duty_log, control=args.control, link=args.link)
     except EmulatorError as exc:
         raise UsageError(str(exc)) from None
     binary = emulator_binary()

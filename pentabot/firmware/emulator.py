@@ -9,19 +9,21 @@ The emulator binary is built with `make -C firmware native` when it is missing.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import select
 import socket
 import subprocess
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
+from typing import Any
 
 import numpy as np
 
 from pentabot.errors import PentabotError
 from pentabot.firmware.build import emulator_binary
-import contextlib
 
 PWM_TOP = 1999  # duty = counts / PWM_TOP; checked against the protocol spec in the tests
 
@@ -30,48 +32,59 @@ class EmulatorError(PentabotError):
     """The emulator could not be built, started or queried."""
 
 
-def emulator_args(
-    baud: int = 0,
-    drop_rate: float = 0.0,
-    corrupt_rate: float = 0.0,
-    seed: int = 0,
-    stall_ms: int = 0,
-    stall_at_ms: int | None = None,
-    duty_log: str | os.PathLike[str] | None = None,
-    control: str | os.PathLike[str] | None = None,
-    hw_watchdog_ms: int = 0,
-    link: str | os.PathLike[str] | None = None,
-    report_spec: tuple[int, int, int] | None = None,
-) -> list[str]:
-    """The emulator's command-line options for these settings (validated here, with clear errors)."""
-    if baud < 0:
-        raise EmulatorError(f"baud must be >= 0 (0 = unpaced), got {baud}")
-    for name, rate in (("drop_rate", drop_rate), ("corrupt_rate", corrupt_rate)):
-        if not 0.0 <= rate <= 1.0:
-            raise EmulatorError(f"{name} must be in [0, 1], got {rate}")
-    if stall_ms < 0 or (stall_at_ms is not None and stall_at_ms < 0) or hw_watchdog_ms < 0 or seed < 0:
-        raise EmulatorError("stall_ms, stall_at_ms, hw_watchdog_ms and seed must be >= 0")
-    args = ["--baud", str(int(baud)), "--seed", str(int(seed))]
-    if drop_rate:
-        args += ["--drop-rate", repr(float(drop_rate))]
-    if corrupt_rate:
-        args += ["--corrupt-rate", repr(float(corrupt_rate))]
-    if stall_at_ms is not None and stall_ms:
-        args += ["--stall-at-ms", str(int(stall_at_ms)), "--stall-ms", str(int(stall_ms))]
-    if hw_watchdog_ms:
-        args += ["--hw-watchdog-ms", str(int(hw_watchdog_ms))]
-    if duty_log is not None:
-        args += ["--duty-log", str(duty_log)]
-    if control is not None:
-        args += ["--control", str(control)]
-    if link is not None:
-        args += ["--link", str(link)]
-    if report_spec is not None:
-        major, minor, spec_hash = (int(v) for v in report_spec)
-        if not (0 <= major <= 255 and 0 <= minor <= 255 and 0 <= spec_hash <= 0xFFFFFFFF):
-            raise EmulatorError(f"report_spec must be (major u8, minor u8, spec_hash u32), got {report_spec}")
-        args += ["--report-spec", f"{major}.{minor}:{spec_hash:x}"]
-    return args
+@dataclass(frozen=True)
+class EmulatorOptions:
+    """Pacing and fault injection of the emulated board: the one list of the emulator's settings.
+
+    Validated on construction (EmulatorError naming the bad setting); `argv()` gives the
+    emulator binary's command-line options for them.
+    """
+
+    baud: int = 0                           # pace bytes at this baud rate (0 = unpaced)
+    drop_rate: float = 0.0                  # drop each received byte with this probability
+    corrupt_rate: float = 0.0               # flip one bit of each received byte with this probability
+    seed: int = 0                           # of the fault injection
+    stall_ms: int = 0                       # length of the one main-loop stall ...
+    stall_at_ms: int | None = None          # ... this long after start (None: no stall)
+    hw_watchdog_ms: int = 0                 # emulate the AVR watchdog: reset after a loop pass this long
+    report_spec: tuple[int, int, int] | None = None  # answer identify as (major, minor, spec hash)
+
+    def __post_init__(self) -> None:
+        if self.baud < 0:
+            raise EmulatorError(f"baud must be >= 0 (0 = unpaced), got {self.baud}")
+        for name, rate in (("drop_rate", self.drop_rate), ("corrupt_rate", self.corrupt_rate)):
+            if not 0.0 <= rate <= 1.0:
+                raise EmulatorError(f"{name} must be in [0, 1], got {rate}")
+        if min(self.stall_ms, self.stall_at_ms or 0, self.hw_watchdog_ms, self.seed) < 0:
+            raise EmulatorError("stall_ms, stall_at_ms, hw_watchdog_ms and seed must be >= 0")
+        if self.report_spec is not None:
+            major, minor, spec_hash = (int(v) for v in self.report_spec)
+            if not (0 <= major <= 255 and 0 <= minor <= 255 and 0 <= spec_hash <= 0xFFFFFFFF):
+                raise EmulatorError(f"report_spec must be (major u8, minor u8, spec_hash u32), got {self.report_spec}")
+
+    def argv(
+        self,
+        duty_log: str | os.PathLike[str] | None = None,
+        control: str | os.PathLike[str] | None = None,
+        link: str | os.PathLike[str] | None = None,
+    ) -> list[str]:
+        """The emulator's command-line options, plus its side-channel paths (duty CSV, control socket, pty link)."""
+        args = ["--baud", str(int(self.baud)), "--seed", str(int(self.seed))]
+        if self.drop_rate:
+            args += ["--drop-rate", repr(float(self.drop_rate))]
+        if self.corrupt_rate:
+            args += ["--corrupt-rate", repr(float(self.corrupt_rate))]
+        if self.stall_at_ms is not None and self.stall_ms:
+            args += ["--stall-at-ms", str(int(self.stall_at_ms)), "--stall-ms", str(int(self.stall_ms))]
+        if self.hw_watchdog_ms:
+            args += ["--hw-watchdog-ms", str(int(self.hw_watchdog_ms))]
+        for flag, path in (("--duty-log", duty_log), ("--control", control), ("--link", link)):
+            if path is not None:
+                args += [flag, str(path)]
+        if self.report_spec is not None:
+            major, minor, spec_hash = (int(v) for v in self.report_spec)
+            args += ["--report-spec", f"{major}.{minor}:{spec_hash:x}"]
+        return args
 
 
 class EmulatorProcess:
@@ -86,23 +99,12 @@ class EmulatorProcess:
     """
 
     def __init__(
-        self,
-        baud: int = 0,
-        drop_rate: float = 0.0,
-        corrupt_rate: float = 0.0,
-        seed: int = 0,
-        stall_ms: int = 0,
-        stall_at_ms: int | None = None,
-        hw_watchdog_ms: int = 0,
-        report_spec: tuple[int, int, int] | None = None,
-        start_timeout_s: float = 10.0,
+        self, options: EmulatorOptions | None = None, *, start_timeout_s: float = 10.0, **settings: Any
     ) -> None:
-        self._settings = dict(
-            baud=baud, drop_rate=drop_rate, corrupt_rate=corrupt_rate, seed=seed,
-            stall_ms=stall_ms, stall_at_ms=stall_at_ms, hw_watchdog_ms=hw_watchdog_ms,
-            report_spec=report_spec,
-        )
-        emulator_args(**self._settings)  # validate now, before anything is started
+        """`settings` are EmulatorOptions fields (EmulatorProcess(baud=115200)); or pass `options`."""
+        if options is not None and settings:
+            raise EmulatorError("give either an EmulatorOptions or its settings, not both")
+        self.options = options if options is not None else EmulatorOptions(**settings)  # validates now
         self._start_timeout_s = start_timeout_s
         self._proc: subprocess.Popen[bytes] | None = None
         self._tmp: tempfile.TemporaryDirectory[str] | None = None
@@ -120,7 +122,7 @@ class EmulatorProcess:
         tmp = Path(self._tmp.name)
         self.duty_log_path = tmp / "duty.csv"
         self._control_path = tmp / "control.sock"
-        argv = [str(binary), *emulator_args(**self._settings, duty_log=self.duty_log_path, control=self._control_path)]
+        argv = [str(binary), *self.options.argv(duty_log=self.duty_log_path, control=self._control_path)]
         self._proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
         assert self._proc.stdout is not None
         ready, _, _ = select.select([self._proc.stdout], [], [], self._start_timeout_s)
