@@ -8,7 +8,7 @@
 # an existing layout. A host refuses a board whose major version or spec hash differs.
 
 version:
-  major: 1
+  major: 2
   minor: 0
 
 framing:
@@ -34,7 +34,7 @@ framing:
 
 constants:
   channels: {value: 5, doc: "H-bridge channels on the board; a 2D rig uses 0 and 1 and keeps 2..4 at zero"}
-  pwm_top: {value: 1999, doc: "Timer TOP (ICR): 2000 PWM steps; one duty count is 1/2000 of full drive"}
+  pwm_top: {value: 2000, doc: "Full drive in duty counts: the PWM timer counts 2000 ticks per period (ICR = 1999) and a duty of n counts is high for n ticks, so 2000 = always on"}
   pwm_frequency_hz: {value: 1000, doc: "PWM frequency of every channel"}
   default_watchdog_timeout_ms: {value: 100, doc: "communication watchdog timeout after reset"}
   default_telemetry_period_ms: {value: 20, doc: "longest gap between telemetry frames after reset; 0 = only on request"}
@@ -55,7 +55,13 @@ enums:
   reset_cause:
     kind: bitfield
     type: u8
-    doc: "Why the board last reset: the AVR MCUSR bits, read and cleared at boot."
+    doc: >
+      Why the board last reset, in the AVR MCUSR bit positions. The stock Mega bootloader
+      (stk500v2) clears MCUSR before the firmware runs, so the firmware also keeps a marker in
+      RAM that a reset does not clear (.noinit): watchdog when its watchdog interrupt recorded
+      the time-out, external when the marker survived (RAM kept: reset pin or DTR), power_on
+      when it did not. Where MCUSR reaches the firmware (no bootloader, Optiboot) its bits are
+      reported as they are.
     values:
       power_on: {bit: 0, doc: "PORF: power-on reset"}
       external: {bit: 1, doc: "EXTRF: reset pin (e.g. DTR auto-reset when the port opens)"}
@@ -71,6 +77,7 @@ enums:
       unknown_message: {value: 2, doc: "message id unknown to this firmware (or not host->board)"}
       bad_value: {value: 3, doc: "a field is outside its documented range; nothing was changed"}
       in_fault: {value: 4, doc: "set_duties refused: a fault is latched; send clear_fault first"}
+      stale_seq: {value: 5, doc: "set_duties refused: its seq is not newer than the last applied one (a replay or a reordered frame); counted in stale_commands"}
 
 # Message ids: host->board 0x01..0x7F, board->host 0x80..0xFF.
 # Field types: u8 i8 u16 i16 u32 i32, all little-endian; `count` makes a fixed array.
@@ -87,9 +94,14 @@ messages:
     doc: >
       Drive every channel: signed duty in PWM counts, sign = current direction. Values beyond
       the configured duty limit (at most pwm_top) are clamped and counted. Feeds the
-      communication watchdog. Answered by telemetry (or nak in_fault while a fault is latched).
+      communication watchdog. Answered by duties_ack (not by telemetry, which follows its own
+      period), or by nak in_fault while a fault is latched, or nak stale_seq. Sequence check:
+      while the watchdog is armed, a set_duties whose seq is not newer than the last applied
+      one (serial-number order on u8: (seq - last) mod 256 in 1..127) is refused and counted;
+      the check restarts (any seq accepted) after reset, identify, clear_fault, emergency_stop
+      and a watchdog trip.
     fields:
-      - {name: duties, type: i16, count: 5, unit: counts, range: [-1999, 1999], doc: "duty per channel; +-1999 = full drive"}
+      - {name: duties, type: i16, count: 5, unit: counts, range: [-2000, 2000], doc: "duty per channel; +-2000 = full drive"}
 
   - name: request_telemetry
     id: 0x03
@@ -103,8 +115,8 @@ messages:
     doc: "Set the watchdog timeout, telemetry period and duty limit; answered by configure_ack, or nak bad_value (nothing changed)."
     fields:
       - {name: watchdog_timeout_ms, type: u16, unit: ms, range: [10, 2000], doc: "communication watchdog timeout"}
-      - {name: telemetry_period_ms, type: u16, unit: ms, range: [0, 1000], doc: "longest gap between telemetry frames; 0 = only on request and after set_duties"}
-      - {name: duty_limit, type: u16, unit: counts, range: [0, 1999], doc: "largest |duty| applied; larger commands are clamped"}
+      - {name: telemetry_period_ms, type: u16, unit: ms, range: [0, 1000], doc: "longest gap between telemetry frames; 0 = only on request"}
+      - {name: duty_limit, type: u16, unit: counts, range: [0, 2000], doc: "largest |duty| applied; larger commands are clamped"}
 
   - name: emergency_stop
     id: 0x05
@@ -142,21 +154,36 @@ messages:
     id: 0x82
     direction: board_to_host
     doc: >
-      Board state: sent after every set_duties, on request_telemetry, and whenever
-      telemetry_period_ms passed since the last telemetry frame. Counters wrap.
+      Board state: sent on request_telemetry and whenever telemetry_period_ms passed since the
+      last telemetry frame (not after each set_duties: duties_ack answers those). Counters wrap.
     fields:
-      - {name: applied, type: i16, count: 5, unit: counts, range: [-1999, 1999], doc: "duty applied per channel now, sign = direction"}
+      - {name: applied, type: i16, count: 5, unit: counts, range: [-2000, 2000], doc: "duty applied per channel now, sign = direction"}
       - {name: faults, type: u16, enum: fault_flags, doc: "latched fault_flags bits"}
       - {name: good_frames, type: u32, doc: "frames received with a valid CRC"}
       - {name: crc_errors, type: u32, doc: "frames dropped for a CRC mismatch"}
       - {name: framing_errors, type: u32, doc: "frames dropped for bad COBS, too short or over-long"}
       - {name: unknown_messages, type: u32, doc: "frames with an unknown message id or a bad payload length"}
-      - {name: overruns, type: u32, doc: "bytes lost because the receive buffer was full"}
+      - {name: overruns, type: u32, doc: "receive overrun events: a run of bytes lost to a full receive buffer or a UART data overrun counts once"}
       - {name: clamped, type: u32, doc: "duties clamped to the duty limit"}
       - {name: tx_dropped, type: u32, doc: "outgoing frames dropped for lack of transmit room"}
       - {name: last_seq, type: u8, doc: "seq of the last good frame received"}
       - {name: uptime_ms, type: u32, unit: ms, doc: "time since reset"}
       - {name: worst_loop_us, type: u32, unit: us, doc: "longest main-loop pass since reset"}
+      - {name: stale_commands, type: u32, doc: "set_duties refused with nak stale_seq"}
+
+  - name: duties_ack
+    id: 0x83
+    direction: board_to_host
+    doc: >
+      The answer to every accepted set_duties (18 bytes on the wire, against 59 for telemetry):
+      which frame it answers and the duties the board applied for it, after clamping. It is
+      only sent for an accepted command, so no fault was latched when it was applied (a
+      refused one gets a nak instead). A host that needs the applied duties every cycle reads
+      them here; the counters and faults come with telemetry at its own period.
+    fields:
+      - {name: acked_seq, type: u8, doc: "seq of the set_duties this answers"}
+      - {name: clamped_mask, type: u8, doc: "bit ch set: channel ch was clamped to the duty limit in this command"}
+      - {name: applied, type: i16, count: 5, unit: counts, range: [-2000, 2000], doc: "duty applied per channel, sign = direction"}
 
   - name: configure_ack
     id: 0x84

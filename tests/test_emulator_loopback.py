@@ -65,22 +65,22 @@ def test_pwm_top_of_the_side_channel_matches_the_spec():
 
 def test_identify_and_set_duties_over_the_pty():
     with EmulatorProcess() as emu, Board(emu.port) as b:
-        b.send(p.Configure(watchdog_timeout_ms=2000, telemetry_period_ms=20, duty_limit=1999))
+        b.send(p.Configure(watchdog_timeout_ms=2000, telemetry_period_ms=20, duty_limit=2000))
         assert b.wait_for(p.ConfigureAck).watchdog_timeout_ms == 2000  # a loaded PC may pause us
         b.send(p.Identify())
         reply = b.wait_for(p.IdentifyReply)
         assert (reply.protocol_major, reply.protocol_minor) == p.PROTOCOL_VERSION
         assert reply.spec_hash == p.SPEC_HASH
-        assert reply.channels == 5 and reply.pwm_top == 1999 and reply.pwm_frequency_hz == 1000
+        assert reply.channels == 5 and reply.pwm_top == 2000 and reply.pwm_frequency_hz == 1000
         assert reply.reset_cause == p.ResetCause.POWER_ON
         assert reply.watchdog_timeout_ms == 2000
-        seq = b.send(p.SetDuties(duties=(1999, -1000, 0, 500, -1)))
-        t = b.wait_for(p.Telemetry, pred=lambda m: m.last_seq == seq)
-        assert t.applied == (1999, -1000, 0, 500, -1) and t.faults == 0
+        seq = b.send(p.SetDuties(duties=(2000, -1000, 0, 500, -1)))
+        t = b.wait_for(p.DutiesAck, pred=lambda m: m.acked_seq == seq)
+        assert t.applied == (2000, -1000, 0, 500, -1) and t.clamped_mask == 0
         t_s, duty = emu.applied_duties()
         assert t_s > 0
         assert abs(emu.epoch_monotonic_s() + t_s - time.monotonic()) < 0.5  # one clock for sim and host
-        np.testing.assert_allclose(duty, [1.0, -1000 / 1999, 0.0, 500 / 1999, -1 / 1999])
+        np.testing.assert_allclose(duty, [1.0, -0.5, 0.0, 0.25, -1 / 2000])
         times, hist = emu.duty_history()
         assert hist.shape[1] == 5 and times.shape[0] == hist.shape[0]
         np.testing.assert_allclose(hist[-1], duty)
@@ -89,7 +89,7 @@ def test_identify_and_set_duties_over_the_pty():
 def test_watchdog_turns_coils_off_on_time_and_latches():
     with EmulatorProcess() as emu, Board(emu.port) as b:
         b.send(p.SetDuties(duties=(800, 800, 0, 0, 0)))
-        b.wait_for(p.Telemetry, pred=lambda m: m.applied[0] == 800)
+        b.wait_for(p.DutiesAck, pred=lambda m: m.applied[0] == 800)
         time.sleep(0.3)
         _, counts, faults = emu.applied_counts()
         assert not counts.any()
@@ -107,13 +107,13 @@ def test_watchdog_turns_coils_off_on_time_and_latches():
         b.send(p.ClearFault())
         assert b.wait_for(p.Ack).faults == 0
         seq = b.send(p.SetDuties(duties=(300, 0, 0, 0, 0)))
-        assert b.wait_for(p.Telemetry, pred=lambda m: m.last_seq == seq).applied[0] == 300
+        assert b.wait_for(p.DutiesAck, pred=lambda m: m.acked_seq == seq).applied[0] == 300
 
 
 def test_runtime_stall_trips_the_watchdog_even_while_commands_flow():
     with EmulatorProcess() as emu, Board(emu.port) as b:
         b.send(p.SetDuties(duties=(500, 0, 0, 0, 0)))
-        b.wait_for(p.Telemetry, pred=lambda m: m.applied[0] == 500)
+        b.wait_for(p.DutiesAck, pred=lambda m: m.applied[0] == 500)
         emu.stall(250)
         for _ in range(15):  # the host keeps commanding during the stall: bytes queue up unseen
             b.send(p.SetDuties(duties=(500, 0, 0, 0, 0)))
@@ -142,7 +142,7 @@ def test_injected_faults_never_apply_a_duty_that_was_not_sent(kind):
     sent = {(0, 0, 0, 0, 0)}
     with EmulatorProcess(seed=7, **{kind: 0.01}) as emu, Board(emu.port) as b:
         for i in range(200):  # seq 1..200: no wrap, so last_seq identifies the final request
-            d = (i * 13 % 1999, -(i * 7 % 1999), i % 50, 0, 1999 - i)
+            d = (i * 13 % 2000, -(i * 7 % 2000), i % 50, 0, 2000 - i)
             sent.add(d)
             b.send(p.SetDuties(duties=d))
             if i % 10 == 0:
@@ -165,13 +165,13 @@ def test_injected_faults_never_apply_a_duty_that_was_not_sent(kind):
 
 def _round_trip_ms(port: str, baud: int, n: int) -> list[float]:
     with Board(port, baud) as b:
-        b.send(p.Configure(watchdog_timeout_ms=500, telemetry_period_ms=0, duty_limit=1999))
+        b.send(p.Configure(watchdog_timeout_ms=500, telemetry_period_ms=0, duty_limit=2000))
         b.wait_for(p.ConfigureAck)
         out = []
         for i in range(n):
             t0 = time.perf_counter()
             seq = b.send(p.SetDuties(duties=(i, 0, 0, 0, 0)))
-            b.wait_for(p.Telemetry, pred=lambda m, seq=seq: m.last_seq == seq)
+            b.wait_for(p.DutiesAck, pred=lambda m, seq=seq: m.acked_seq == seq)
             out.append((time.perf_counter() - t0) * 1e3)
     return out
 
@@ -181,7 +181,7 @@ def test_baud_pacing_slows_the_round_trip_as_a_uart_would():
         paced = statistics.median(_round_trip_ms(emu.port, 115200, 15))
     with EmulatorProcess(baud=0) as emu:
         unpaced = statistics.median(_round_trip_ms(emu.port, 115200, 15))
-    wire_ms = (16 + 55) * 10 / 115200 * 1e3  # set_duties + telemetry frames, 10 bits per byte
+    wire_ms = (16 + 18) * 10 / 115200 * 1e3  # set_duties + duties_ack frames, 10 bits per byte
     assert paced >= wire_ms * 0.95
     assert unpaced < paced
 
@@ -197,7 +197,7 @@ def test_host_can_close_and_reopen_the_port():
 def test_hardware_watchdog_emulation_resets_and_reports_the_cause():
     with EmulatorProcess(hw_watchdog_ms=150) as emu, Board(emu.port) as b:
         b.send(p.SetDuties(duties=(700, 0, 0, 0, 0)))
-        b.wait_for(p.Telemetry, pred=lambda m: m.applied[0] == 700)
+        b.wait_for(p.DutiesAck, pred=lambda m: m.applied[0] == 700)
         emu.stall(300)
         time.sleep(0.4)
         b.send(p.Identify())

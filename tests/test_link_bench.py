@@ -25,6 +25,6 @@ def test_bench_link_prints_percentiles_per_pacing(build_target, capsys):
 
 
 def test_wire_floor_counts_both_frames():
-    # set_duties (16 bytes) + telemetry (55 bytes), 10 bits per byte
-    assert abs(wire_time_s(115200) - 71 * 10 / 115200) < 1e-12
+    # set_duties (16 bytes) + duties_ack (18 bytes), 10 bits per byte
+    assert abs(wire_time_s(115200) - 34 * 10 / 115200) < 1e-12
     assert wire_time_s(0) == 0.0

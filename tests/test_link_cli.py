@@ -38,7 +38,7 @@ def test_info_prints_identity_and_counters(emu, capsys):
 def test_duty_holds_while_feeding_the_watchdog_then_zero(emu, capsys):
     assert board("duty", "--port", emu.port, "0.5", "-0.25", "0", "0", "1", "--hold", "0.4") == 0
     out = capsys.readouterr().out
-    assert "counts [1000, -500, 0, 0, 1999]" in out
+    assert "counts [1000, -500, 0, 0, 2000]" in out
     assert "coils off: confirmed" in out
     t, duty = emu.duty_history()
     on = np.flatnonzero(duty[:, 0] != 0)

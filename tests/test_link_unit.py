@@ -17,21 +17,21 @@ from pentabot.host.link_stats import LinkStats
 
 
 def test_duties_map_to_pwm_counts_with_sign_and_padding():
-    counts, clamped = duties_to_counts([1.0, -1.0, 0.5, -0.25], 5, 1999)
-    assert counts == (1999, -1999, 1000, -500, 0)  # missing 5th channel is 0
+    counts, clamped = duties_to_counts([1.0, -1.0, 0.5, -0.25], 5, 2000)
+    assert counts == (2000, -2000, 1000, -500, 0)  # missing 5th channel is 0
     assert clamped == 0
 
 
 def test_out_of_range_duties_are_clipped_and_counted():
-    counts, clamped = duties_to_counts([1.5, -7.0, 0.0, 1.0, -1.0], 5, 1999)
-    assert counts == (1999, -1999, 0, 1999, -1999)
+    counts, clamped = duties_to_counts([1.5, -7.0, 0.0, 1.0, -1.0], 5, 2000)
+    assert counts == (2000, -2000, 0, 2000, -2000)
     assert clamped == 2
 
 
 @pytest.mark.parametrize("bad", [[float("nan")], [0.0, float("inf")], [], [0.0] * 6])
 def test_non_finite_or_wrong_count_duties_are_refused(bad):
     with pytest.raises(ValueError):
-        duties_to_counts(bad, 5, 1999)
+        duties_to_counts(bad, 5, 2000)
 
 
 def test_fault_and_reset_bits_decode_to_spec_names():

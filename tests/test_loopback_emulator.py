@@ -71,9 +71,9 @@ def test_handshake_reports_the_spec_this_host_was_built_from(emu):
         assert link.identify() == ident  # asking again gives the same answer
 
 
-def test_set_duties_reach_the_coils_and_come_back_in_telemetry(emu, link):
+def test_set_duties_reach_the_coils_and_come_back_in_the_duties_ack(emu, link):
     sample = link.set_duties_and_wait([0.5, -0.25, 1.0, -1.0, 0.001])
-    want = [1000, -500, 1999, -1999, 2]
+    want = [1000, -500, 2000, -2000, 2]
     assert list(sample.msg.applied) == want
     assert applied_counts(emu) == want  # what the emulated H-bridges drive
     assert sample.faults == 0
@@ -99,7 +99,7 @@ def test_configure_changes_limit_period_and_watchdog(emu, link):
     assert link.identity.duty_limit == 1000
     sample = link.set_duties_and_wait([0.9, -0.9, 0.2, 0, 0])
     assert list(sample.msg.applied) == [1000, -1000, 400, 0, 0]  # clamped by the board
-    assert sample.msg.clamped == 2
+    assert sample.msg.clamped_mask == 0b11 and sample.clamped_channels == [0, 1]
     n = link.link_stats().frames_received
     time.sleep(0.15)  # period 0: the board says nothing on its own (and 150 ms < the watchdog)
     assert link.link_stats().frames_received == n
@@ -187,8 +187,8 @@ def test_mismatched_spec_hash_is_refused_naming_both(emu):
 
 
 def test_other_major_version_is_refused(emu):
-    with pytest.raises(VersionMismatchError, match=r"firmware speaks protocol 1\.0 .* host speaks 2\.0"):
-        BoardLink(emu.port, host_version=(2, 0)).connect()
+    with pytest.raises(VersionMismatchError, match=r"firmware speaks protocol 2\.0 .* host speaks 3\.0"):
+        BoardLink(emu.port, host_version=(3, 0)).connect()
 
 
 def test_resync_after_garbage_between_frames(emu, link):
@@ -299,8 +299,8 @@ def test_link_at_115200_baud_pacing(build_target):
             sample = link.set_duties_and_wait([0.05 * i, 0, 0, 0, -0.05 * i])
             assert sample.msg.applied[0] == round(0.05 * i * proto.PWM_TOP)
         stats = link.link_stats()
-    # two frames of 66 bytes at 10 bits per byte cannot cross a 115200 baud line faster
-    assert stats.rtt_p50_ms >= 5.0
+    # set_duties + duties_ack, 34 bytes at 10 bits per byte, cannot cross a 115200 baud line faster
+    assert stats.rtt_p50_ms >= 34 * 10 / 115200 * 1e3
 
 
 def test_a_second_host_on_the_same_port_is_refused(emu, link):
@@ -340,3 +340,21 @@ def test_reconnects_on_a_stable_port_name(build_target, tmp_path):
         proc.terminate()
         proc.wait(5)
         proc.stdout.close()
+
+
+def test_a_replayed_set_duties_is_refused_and_counted(emu, link):
+    """A frame with a seq the board already applied (a replay, another writer) changes nothing."""
+    relaxed_watchdog(link)
+    acks = []
+    link.on_duties_ack(acks.append)
+    sample = link.set_duties_and_wait([0.3, 0, 0, 0, 0])
+    assert link.latest_applied() is sample and acks[-1] is sample
+    old = (sample.seq - 5) & 0xFF
+    link.write_raw(proto.encode(proto.SetDuties(duties=(2000, 2000, 0, 0, 0)), old))
+    assert wait_until(lambda: link.link_stats().naks_by_code.get("stale_seq", 0) == 1)
+    assert link.last_nak.code == proto.NakCode.STALE_SEQ and link.last_nak.refers_seq == old
+    tele = link.wait_telemetry(0.5, request=True)
+    assert tele.msg.stale_commands == 1 and list(tele.msg.applied) == [600, 0, 0, 0, 0]
+    assert link.set_duties_and_wait([0.1]).msg.applied[0] == 200  # the link's own sequence goes on
+    stats = link.link_stats()
+    assert stats.duties_acked == stats.duties_sent >= 2  # the raw replay is not the link's own

@@ -49,7 +49,7 @@ def test_handshake_with_the_avr_image(link):
     ident = link.identity
     assert (ident.protocol_major, ident.protocol_minor) == proto.PROTOCOL_VERSION
     assert ident.spec_hash == proto.SPEC_HASH
-    assert ident.channels == 5 and ident.pwm_top == 1999 and ident.pwm_frequency_hz == 1000
+    assert ident.channels == 5 and ident.pwm_top == 2000 and ident.pwm_frequency_hz == 1000
     assert ident.reset_cause & proto.ResetCause.POWER_ON
 
 
@@ -57,9 +57,9 @@ def test_duties_and_telemetry_round_trip(link):
     link.configure(watchdog_timeout_ms=2000, timeout_s=WALL_S)  # a descheduled host must not trip it
     for i, d in enumerate(([0.5, -0.25, 0.0, 1.0, -1.0], [0.001, 0.0, -0.001, 0.3, 0.0])):
         sample = link.set_duties_and_wait(d, timeout_s=WALL_S)
-        assert list(sample.msg.applied) == [int(np.rint(x * 1999)) for x in d]
-        assert sample.faults == 0
-        assert sample.msg.good_frames >= 3 + i
+        assert list(sample.msg.applied) == [int(np.rint(x * 2000)) for x in d]
+        assert sample.faults == 0 and sample.msg.acked_seq == sample.seq
+    assert link.wait_telemetry(WALL_S, request=True).msg.good_frames >= 4
     assert link.link_stats().rtt_count == 2
 
 
@@ -77,7 +77,7 @@ def test_configure_and_emergency_stop_on_the_avr(link):
     ack = link.configure(watchdog_timeout_ms=500, duty_limit=0.25, timeout_s=WALL_S)
     assert (ack.watchdog_timeout_ms, ack.duty_limit) == (500, 500)
     sample = link.set_duties_and_wait([1.0, -1.0, 0, 0, 0], timeout_s=WALL_S)
-    assert list(sample.msg.applied) == [500, -500, 0, 0, 0] and sample.msg.clamped == 2
+    assert list(sample.msg.applied) == [500, -500, 0, 0, 0] and sample.clamped_channels == [0, 1]
     assert link.emergency_stop(timeout_s=WALL_S).faults & FF.EMERGENCY_STOP
     tele = link.wait_telemetry(WALL_S, request=True).msg
     assert list(tele.applied) == [0] * 5
@@ -94,6 +94,6 @@ def test_avr_resyncs_after_garbage(link):
     for i in range(5):
         link.write_raw(rng.integers(1, 256, size=30, dtype=np.uint8).tobytes() + b"\x00")
         sample = link.set_duties_and_wait([0.1 * (i + 1), 0, 0, 0, 0], timeout_s=WALL_S)
-        assert sample.msg.applied[0] == int(np.rint(0.1 * (i + 1) * 1999))
-    tele = sample.msg
+        assert sample.msg.applied[0] == int(np.rint(0.1 * (i + 1) * 2000))
+    tele = link.wait_telemetry(WALL_S, request=True).msg
     assert tele.crc_errors + tele.framing_errors >= 5

@@ -43,5 +43,6 @@ def test_native_codec_bench_reports_both_messages(native):
         [str(native / "bench-codec"), "2000", "3"], capture_output=True, text=True, timeout=60, check=True
     )
     data = json.loads(proc.stdout)
-    assert data["set_duties"]["frame_bytes"] == 16 and data["telemetry"]["frame_bytes"] == 55
+    assert data["set_duties"]["frame_bytes"] == 16 and data["telemetry"]["frame_bytes"] == 59
+    assert data["duties_ack"]["frame_bytes"] == 18
     assert all(v["encode_ns"] > 0 and v["decode_ns"] > 0 for v in data.values())

@@ -100,7 +100,7 @@ def test_crc_error_unknown_id_and_bad_length_are_counted_not_returned():
 
 
 def test_no_single_bit_flip_of_a_frame_is_accepted():
-    frame = p.encode(p.Telemetry(applied=(1999, -1999, 0, 7, -7), good_frames=99), 200)
+    frame = p.encode(p.Telemetry(applied=(2000, -2000, 0, 7, -7), good_frames=99), 200)
     for i in range(len(frame) - 1):
         for bit in range(8):
             bad = bytearray(frame)

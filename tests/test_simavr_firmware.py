@@ -21,8 +21,8 @@ from pentabot.firmware.vcd import measure_pwm, parse_vcd
 pytestmark = pytest.mark.avr
 
 TICK_S = 8 / CPU_HZ  # one Timer3/Timer4 count at prescaler 8
-D1 = (1000, -500, 1, 1999, 37)  # mid, reversed, the smallest, the largest, small
-D2 = (-1500, 0, 0, 0, 250)  # sent after configure(watchdog 30 ms)
+D1 = (1000, -500, 1, 1999, 37)  # mid, reversed, the smallest, the largest below full, small
+D2 = (-1500, 0, 0, 2000, 250)  # sent after configure(watchdog 30 ms); 2000 = full drive
 SHORT_TIMEOUT_MS = 30
 WALL_TIMEOUT_S = 30.0  # per step; simavr may run several times slower than real time here
 
@@ -98,17 +98,17 @@ def session(build_target, tmp_path_factory) -> Session:
         s.identify = host.wait_for(lambda m: isinstance(m, proto.IdentifyReply), "identify_reply")
 
         host.send(proto.SetDuties(duties=D1))
-        host.wait_for(lambda m: is_telemetry(m) and m.applied == D1, "telemetry with the duties applied")
+        host.wait_for(lambda m: isinstance(m, proto.DutiesAck) and m.applied == D1, "duties_ack with the duties applied")
         trip = host.wait_for(lambda m: is_telemetry(m) and m.faults & proto.FaultFlags.COMM_TIMEOUT, "comm_timeout")
         s.tripped.append(trip)
         host.wait_uptime_past(trip.uptime_ms + 20)
 
         host.send(proto.ClearFault())
         host.wait_for(lambda m: isinstance(m, proto.Ack) and m.faults == 0, "ack of clear_fault")
-        host.send(proto.Configure(watchdog_timeout_ms=SHORT_TIMEOUT_MS, telemetry_period_ms=20, duty_limit=1999))
+        host.send(proto.Configure(watchdog_timeout_ms=SHORT_TIMEOUT_MS, telemetry_period_ms=20, duty_limit=2000))
         host.wait_for(lambda m: isinstance(m, proto.ConfigureAck), "configure_ack")
         host.send(proto.SetDuties(duties=D2))
-        host.wait_for(lambda m: is_telemetry(m) and m.applied == D2, "telemetry with the second duties")
+        host.wait_for(lambda m: isinstance(m, proto.DutiesAck) and m.applied == D2, "duties_ack of the second duties")
         trip = host.wait_for(
             lambda m: is_telemetry(m) and m.faults & proto.FaultFlags.COMM_TIMEOUT, "second comm_timeout"
         )
@@ -135,7 +135,7 @@ def test_identify_over_the_pty(session):
     assert (r.protocol_major, r.protocol_minor) == proto.PROTOCOL_VERSION
     assert r.spec_hash == proto.SPEC_HASH
     assert r.channels == proto.CHANNELS == 5
-    assert r.pwm_frequency_hz == 1000 and r.pwm_top == 1999
+    assert r.pwm_frequency_hz == 1000 and r.pwm_top == 2000
     assert r.watchdog_timeout_ms == proto.DEFAULT_WATCHDOG_TIMEOUT_MS
     assert r.reset_cause & proto.ResetCause.POWER_ON  # simavr starts from a power-on reset
 
@@ -172,6 +172,16 @@ def test_zero_duty_channels_stay_low(session):
     m = measure_pwm(trace, "pwm0", t_frame + 0.002, t_frame + 0.025)
     assert abs(m.high_s / TICK_S - 1500) <= 1.0
     assert trace["in2_0"].value_at(t1) == "1" and trace["in1_0"].value_at(t1) == "0"
+
+
+def test_full_drive_is_high_the_whole_period(session):
+    """A duty of 2000 counts (+-1 from the host) is exact full drive: the pin never falls."""
+    trace = session.trace
+    t_frame = set_duties_frames(session)[1][0] / CPU_HZ
+    t0, t1 = trace.to_units(t_frame + 0.002), trace.to_units(t_frame + 0.025)
+    assert D2[3] == proto.PWM_TOP
+    assert trace["pwm3"].value_at(t0) == "1" and not trace["pwm3"].edges(False, t0, t1)
+    assert trace["in1_3"].value_at(t0) == "1"
 
 
 def _coils_off_time(trace, t_after: int, t_before: int | None) -> int:
@@ -212,7 +222,8 @@ def test_new_duties_reach_the_pwm_registers_within_a_millisecond(session):
         assert written == {ch for ch, d in enumerate(msg.duties) if d != 0}, f"OCR writes {writes}"
         final = {e.args[0]: e.args[1] for e in writes}  # a reversal parks OCR at 0 first
         for ch, ocr in final.items():
-            assert ocr == abs(msg.duties[ch]) - 1  # high for OCR + 1 ticks
+            # high for OCR + 1 ticks; full drive holds the pin high by its port bit, OCR parked at 0
+            assert ocr == (0 if abs(msg.duties[ch]) == proto.PWM_TOP else abs(msg.duties[ch]) - 1)
 
 
 def test_main_loop_never_blocks(session):

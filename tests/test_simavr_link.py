@@ -65,7 +65,7 @@ def test_every_message(link):
     want, _ = duties_to_counts([0.25, -0.75, 0.0, 0.0, 1.0], 5, proto.PWM_TOP)
     limit = ack.duty_limit
     assert sample.msg.applied == tuple(max(-limit, min(limit, c)) for c in want)  # clamped to the limit
-    assert sample.msg.clamped >= 2
+    assert bin(sample.msg.clamped_mask).count("1") >= 2
     seq = link.request_telemetry()
     wait_until(lambda: (t := link.latest_telemetry()) and t.msg.last_seq == seq, "requested telemetry")
     stop = link.emergency_stop(ANSWER_S)
@@ -87,7 +87,7 @@ def test_watchdog_trip_and_recovery(link):
     assert tripped.coils_off
     assert link.clear_fault(ANSWER_S).faults == 0
     again = link.set_duties_and_wait([0.3, 0, 0, 0, 0], ANSWER_S)
-    assert again.msg.faults == 0 and again.msg.applied[0] > 0
+    assert again.faults == 0 and again.msg.applied[0] > 0
     assert link.stop(ANSWER_S)
 
 

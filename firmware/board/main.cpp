@@ -9,9 +9,10 @@
 #include "pins.h"
 #include "pwm.h"
 #include "serial0.h"
+#include "ticker.h"
 
 static_assert(pentabot::kChannels == 5, "the board wires exactly five channels (pins.h)");
-static_assert(pentabot::kPwmTop == 1999, "pwm.cpp programs ICR = 1999 (1 kHz at 16 MHz / 8)");
+static_assert(pentabot::kPwmTop == 2000, "pwm.cpp programs ICR = 1999: 2000 ticks, 1 kHz at 16 MHz / 8");
 
 namespace {
 
@@ -30,11 +31,14 @@ class AvrHal final : public pentabot::Hal {
   void set_channel(uint8_t ch, uint16_t counts, bool reverse) override {
     pentabot::board::pwm_set(ch, counts, reverse);
   }
-  uint32_t micros() override { return ::micros(); }
+  uint32_t millis() override { return pentabot::board::ticker_ms(); }
   uint8_t tx_write(const uint8_t* data, uint8_t len) override {
     return pentabot::board::serial_write(data, len);
   }
   uint8_t tx_free() override { return pentabot::board::serial_tx_free(); }
+  bool arm_cutoff(uint32_t deadline_ms) override { return pentabot::board::ticker_arm_cutoff(deadline_ms); }
+  void disarm_cutoff() override { pentabot::board::ticker_disarm_cutoff(); }
+  bool take_cutoff_fired() override { return pentabot::board::ticker_take_fired(); }
 };
 
 AvrHal g_hal;
@@ -46,6 +50,7 @@ bool g_first_pass = true;
 
 void setup() {
   pentabot::board::pwm_begin();
+  pentabot::board::ticker_begin();
   pentabot::board::serial_begin();
   // A lone delimiter first: the host drops whatever half frame a reset cut off, instead of
   // losing the first frame of this boot to a CRC error.

@@ -10,7 +10,8 @@ namespace pentabot {
 namespace board {
 namespace {
 
-constexpr uint16_t kTop = 1999;  // == pentabot::kPwmTop (core/hal.h); checked in main.cpp
+constexpr uint16_t kTop = 1999;     // ICR: 2000 timer ticks per period
+constexpr uint16_t kFull = kTop + 1;  // == pentabot::kPwmTop (core/hal.h), checked in main.cpp
 
 using pins::kChannel;
 
@@ -38,10 +39,11 @@ void pwm_all_off() {
     PORTH &= static_cast<uint8_t>(~pins::kPortHPwmMask);
     PORTA &= static_cast<uint8_t>(~pins::kPortADirMask);
     PORTC &= static_cast<uint8_t>(~pins::kPortCDirMask);
-  }
-  for (uint8_t ch = 0; ch < 5; ++ch) {
-    g_counts[ch] = 0;
-    g_reverse[ch] = false;
+    // Inside the block: the timer interrupt calls this too, and pwm_set reads these.
+    for (uint8_t ch = 0; ch < 5; ++ch) {
+      g_counts[ch] = 0;
+      g_reverse[ch] = false;
+    }
   }
 }
 
@@ -84,15 +86,25 @@ void pwm_begin() {
 
 void pwm_set(uint8_t ch, uint16_t counts, bool reverse) {
   if (ch >= 5) return;
-  if (counts > kTop) counts = kTop;
+  if (counts > kFull) counts = kFull;
   if (counts == 0) reverse = false;  // off is off: both direction pins low
-  if (counts == g_counts[ch] && reverse == g_reverse[ch]) return;
   const pins::Channel& c = kChannel[ch];
   ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
-    if (counts == 0 || reverse != g_reverse[ch]) {
-      // Off, or a reversal: cut the drive before the direction pins change. The compare
-      // value in use is only replaced at the next BOTTOM, so a reversal can show the old
-      // duty, in the new direction, for the rest of the current period (< 1 ms, < tau).
+    // Read and written under the lock: the timer interrupt's cut-off may zero them any time.
+    const uint16_t was = g_counts[ch];
+    if (counts == was && reverse == g_reverse[ch]) return;  // leaves the block: SREG restored
+    const bool partial = counts != 0 && counts != kFull;
+    if (partial && was != 0 && was != kFull && reverse == g_reverse[ch]) {
+      // The common case, a new duty in the same direction: only the compare value changes.
+      *c.ocr = static_cast<uint16_t>(counts - 1);
+      g_counts[ch] = counts;
+      return;
+    }
+    if (counts == 0 || reverse != g_reverse[ch] || counts == kFull) {
+      // Off, a reversal or full drive: disconnect the timer from the pin first. For off and a
+      // reversal the drive is cut before the direction pins change. The compare value in use
+      // is only replaced at the next BOTTOM, so a reversal can show the old duty, in the new
+      // direction, for the rest of the current period (< 1 ms, < tau).
       *c.tccr_a &= static_cast<uint8_t>(~_BV(c.com_bit));
       set_bit(c.pwm_port, c.pwm_bit, false);
       // Park the compare at 0 so a later start from off begins with a clean low.
@@ -100,15 +112,20 @@ void pwm_set(uint8_t ch, uint16_t counts, bool reverse) {
     }
     set_bit(c.in1_port, c.in1_bit, counts != 0 && !reverse);
     set_bit(c.in2_port, c.in2_bit, counts != 0 && reverse);
-    if (counts != 0) {
-      // Non-inverting fast PWM is high for OCR + 1 ticks; OCR is double-buffered and takes
-      // effect at the next BOTTOM, so a duty change never produces a runt pulse.
+    if (counts == kFull) {
+      // Full drive: the pin held high by its port bit, exact (2000 of 2000 ticks) without
+      // relying on the compare unit's OCR = TOP corner case.
+      set_bit(c.pwm_port, c.pwm_bit, true);
+    } else if (counts != 0) {
+      // Non-inverting fast PWM is high for OCR + 1 ticks. OCR is double-buffered and takes
+      // effect at the next BOTTOM, so a duty change never produces a runt pulse. Connecting
+      // the compare output overrides the port bit.
       *c.ocr = static_cast<uint16_t>(counts - 1);
       *c.tccr_a |= _BV(c.com_bit);
     }
+    g_counts[ch] = counts;
+    g_reverse[ch] = reverse;
   }
-  g_counts[ch] = counts;
-  g_reverse[ch] = reverse;
 }
 
 }  // namespace board

@@ -11,11 +11,12 @@ namespace board {
 void pwm_begin();
 
 // Drive channel `ch`: high for `counts` of 2000 timer ticks each period (counts 0 = pin held
-// low with the timer disconnected, so no one-tick spike), direction pins per `reverse`.
-// counts above 1999 are treated as 1999. Writes only what changed.
+// low with the timer disconnected, so no one-tick spike; 2000 = high all period), direction
+// pins per `reverse`. counts above 2000 are treated as 2000. Writes only what changed.
 void pwm_set(uint8_t ch, uint16_t counts, bool reverse);
 
-// Every PWM and direction pin low at once (faults, boot); safe to call from anywhere.
+// Every PWM and direction pin low at once (faults, boot, the timer interrupt's cut-off); safe
+// to call from anywhere, interrupts included.
 void pwm_all_off();
 
 }  // namespace board

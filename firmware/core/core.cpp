@@ -11,10 +11,12 @@ Core::Core(Hal& hal) : hal_(hal) {
 
 void Core::begin(uint8_t reset_cause_flags) {
   // Coils off before anything else, unconditionally (the HAL may hold stale register values).
+  hal_.disarm_cutoff();
   for (uint8_t ch = 0; ch < kChannels; ++ch) {
     applied_[ch] = 0;
     hal_.set_channel(ch, 0, false);
   }
+  hal_.take_cutoff_fired();  // a cut-off from before this start is not this start's fault
   decoder_ = FrameDecoder();
   faults_ = 0;
   reset_cause_ = reset_cause_flags;
@@ -22,10 +24,12 @@ void Core::begin(uint8_t reset_cause_flags) {
   telemetry_period_ms_ = proto::kDefaultTelemetryPeriodMs;
   duty_limit_ = kPwmTop;
   armed_ = false;
-  const uint32_t now = hal_.micros();
-  last_command_us_ = last_telemetry_us_ = last_clock_us_ = now;
-  uptime_ms_ = uptime_rem_us_ = worst_loop_us_ = 0;
-  unknown_messages_ = overruns_ = clamped_ = tx_dropped_ = 0;
+  seq_checked_ = false;
+  last_applied_seq_ = 0;
+  const uint32_t now = hal_.millis();
+  boot_ms_ = last_command_ms_ = last_telemetry_ms_ = now;
+  worst_loop_us_ = 0;
+  unknown_messages_ = overruns_ = clamped_ = tx_dropped_ = stale_commands_ = 0;
   last_seq_ = tx_seq_ = 0;
 }
 
@@ -41,17 +45,16 @@ void Core::all_off() {
 }
 
 void Core::trip(uint16_t fault_flag) {
+  hal_.disarm_cutoff();
   all_off();
   faults_ |= fault_flag;
   armed_ = false;
+  seq_checked_ = false;
 }
 
-void Core::update_clock(uint32_t now_us) {
-  // Accumulate in pieces so uptime survives the 71-minute wrap of micros().
-  uptime_rem_us_ += now_us - last_clock_us_;
-  last_clock_us_ = now_us;
-  uptime_ms_ += uptime_rem_us_ / 1000;
-  uptime_rem_us_ %= 1000;
+// The HAL's cut-off already switched the coils off on its own: latch what it did.
+void Core::sync_cutoff() {
+  if (hal_.take_cutoff_fired()) trip(proto::fault_flags::kCommTimeout);
 }
 
 void Core::feed_byte(uint8_t b) {
@@ -59,10 +62,12 @@ void Core::feed_byte(uint8_t b) {
 }
 
 void Core::poll() {
-  const uint32_t now = hal_.micros();
-  update_clock(now);
-  if (armed_ && now - last_command_us_ >= (uint32_t)watchdog_timeout_ms_ * 1000UL) trip(proto::fault_flags::kCommTimeout);
-  if (telemetry_period_ms_ != 0 && now - last_telemetry_us_ >= (uint32_t)telemetry_period_ms_ * 1000UL) send_telemetry();
+  sync_cutoff();
+  // Whole milliseconds, no division: a command at m ms trips once millis() - m exceeds the
+  // timeout, i.e. between timeout and timeout + 1 ms after it arrived.
+  const uint32_t now = hal_.millis();
+  if (armed_ && now - last_command_ms_ > watchdog_timeout_ms_) trip(proto::fault_flags::kCommTimeout);
+  if (telemetry_period_ms_ != 0 && now - last_telemetry_ms_ >= telemetry_period_ms_) send_telemetry();
 }
 
 void Core::note_loop_time_us(uint32_t us) {
@@ -99,6 +104,7 @@ void Core::dispatch() {
   }
   switch (id) {
     case proto::Identify::kId: {
+      seq_checked_ = false;  // a (new) host starts its own sequence
       proto::IdentifyReply r;
       r.protocol_major = reported_major_;
       r.protocol_minor = reported_minor_;
@@ -139,6 +145,7 @@ void Core::dispatch() {
       } else {
         faults_ = 0;
         armed_ = false;  // coils are already off; the next set_duties re-arms
+        seq_checked_ = false;
       }
       proto::Ack a;
       a.acked_id = id;
@@ -154,26 +161,48 @@ void Core::dispatch() {
   }
 }
 
+// (seq - last) mod 256 in 1..127 is newer; 0 (a repeat) and 128..255 (older) are stale.
+bool Core::seq_is_stale(uint8_t seq) const {
+  return seq_checked_ && (uint8_t)(seq - last_applied_seq_ - 1) >= 127;
+}
+
 void Core::on_set_duties(const proto::SetDuties& m, uint8_t seq) {
+  sync_cutoff();
   if (faults_ != 0) {
     send_nak(proto::nak_code::kInFault, proto::SetDuties::kId, seq);
     return;
   }
+  if (seq_is_stale(seq)) {
+    ++stale_commands_;
+    send_nak(proto::nak_code::kStaleSeq, proto::SetDuties::kId, seq);
+    return;
+  }
+  const uint32_t now = hal_.millis();
+  // Arm before applying, so the cut-off never runs on the previous deadline meanwhile.
+  if (!hal_.arm_cutoff(now + watchdog_timeout_ms_ + 1)) {
+    trip(proto::fault_flags::kCommTimeout);  // it fired just now: this command came too late
+    send_nak(proto::nak_code::kInFault, proto::SetDuties::kId, seq);
+    return;
+  }
+  proto::DutiesAck ack;
+  ack.acked_seq = seq;
+  ack.clamped_mask = 0;
   const int16_t lim = (int16_t)duty_limit_;
   for (uint8_t ch = 0; ch < kChannels; ++ch) {
     int16_t d = m.duties[ch];
-    if (d > lim) {
-      d = lim;
+    if (d > lim || d < -lim) {
+      d = d > 0 ? lim : (int16_t)-lim;
       ++clamped_;
-    } else if (d < -lim) {
-      d = (int16_t)-lim;
-      ++clamped_;
+      ack.clamped_mask |= (uint8_t)(1u << ch);
     }
     apply(ch, d);
+    ack.applied[ch] = d;
   }
   armed_ = true;
-  last_command_us_ = hal_.micros();
-  send_telemetry();
+  seq_checked_ = true;
+  last_applied_seq_ = seq;
+  last_command_ms_ = now;
+  send(ack);
 }
 
 void Core::on_configure(const proto::Configure& m, uint8_t seq) {
@@ -210,14 +239,14 @@ proto::Telemetry Core::telemetry() const {
   t.clamped = clamped_;
   t.tx_dropped = tx_dropped_;
   t.last_seq = last_seq_;
-  t.uptime_ms = uptime_ms_;
+  t.uptime_ms = hal_.millis() - boot_ms_;
   t.worst_loop_us = worst_loop_us_;
+  t.stale_commands = stale_commands_;
   return t;
 }
 
 void Core::send_telemetry() {
-  update_clock(hal_.micros());
-  last_telemetry_us_ = last_clock_us_;
+  last_telemetry_ms_ = hal_.millis();
   send(telemetry());
 }
 

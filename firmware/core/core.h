@@ -15,13 +15,16 @@ static_assert(kPwmTop == proto::kPwmTop, "hal.h and spec.yaml disagree on PWM TO
 // Behaviour (spec.yaml has the wire details):
 //  - begin(): every coil off before anything else; defaults from the spec.
 //  - set_duties: clamped to the duty limit (each clamped value counted), applied, answered by
-//    telemetry; arms the communication watchdog. Refused with nak(in_fault) while a fault is latched.
+//    duties_ack; arms the communication watchdog. Refused with nak(in_fault) while a fault is
+//    latched, and with nak(stale_seq) (counted) when its seq is not newer than the last
+//    applied one while the watchdog is armed.
 //  - watchdog: armed by the first accepted set_duties; if no valid set_duties follows within
-//    the timeout, every coil goes off and comm_timeout is latched until clear_fault.
+//    the timeout, every coil goes off and comm_timeout is latched until clear_fault. The HAL's
+//    cut-off (the board's timer interrupt) enforces the same deadline without the main loop.
 //  - emergency_stop: coils off, emergency_stop latched. clear_fault: faults cleared, coils stay
 //    off and the watchdog disarmed until the next set_duties.
-//  - telemetry: after every set_duties, on request_telemetry, and whenever telemetry_period_ms
-//    passed since the last telemetry frame (0 = never on its own).
+//  - telemetry: on request_telemetry and whenever telemetry_period_ms passed since the last
+//    telemetry frame (0 = never on its own).
 //  - TX never blocks: a frame without room is dropped and counted (tx_dropped).
 class Core {
  public:
@@ -30,7 +33,7 @@ class Core {
   void feed_byte(uint8_t b);              // main loop drains the RX ring into this
   void poll();                            // comm watchdog, telemetry schedule; every loop
   void note_loop_time_us(uint32_t us);    // board reports each loop's duration
-  void note_rx_overrun();                 // board's RX ring overflowed (one call per lost byte)
+  void note_rx_overrun();                 // one receive overrun event (a run of lost bytes)
   bool healthy() const;                   // main loop feeds the hardware WDT only when true
 
   // accessors for tests/emulator
@@ -53,6 +56,8 @@ class Core {
  private:
   void dispatch();
   void on_set_duties(const proto::SetDuties& m, uint8_t seq);
+  bool seq_is_stale(uint8_t seq) const;
+  void sync_cutoff();
   void on_configure(const proto::Configure& m, uint8_t seq);
   void trip(uint16_t fault_flag);
   void all_off();
@@ -61,7 +66,6 @@ class Core {
   void send_nak(uint8_t code, uint8_t id, uint8_t seq);
   template <class M>
   void send(const M& m);
-  void update_clock(uint32_t now_us);
 
   Hal& hal_;
   FrameDecoder decoder_;
@@ -72,12 +76,13 @@ class Core {
   uint16_t telemetry_period_ms_ = proto::kDefaultTelemetryPeriodMs;
   uint16_t duty_limit_ = kPwmTop;
   bool armed_ = false;
-  uint32_t last_command_us_ = 0;
-  uint32_t last_telemetry_us_ = 0;
-  uint32_t last_clock_us_ = 0;
-  uint32_t uptime_ms_ = 0;
-  uint32_t uptime_rem_us_ = 0;
+  bool seq_checked_ = false;  // a set_duties was applied since the last (re)start of the check
+  uint8_t last_applied_seq_ = 0;
+  uint32_t boot_ms_ = 0;
+  uint32_t last_command_ms_ = 0;
+  uint32_t last_telemetry_ms_ = 0;
   uint32_t worst_loop_us_ = 0;
+  uint32_t stale_commands_ = 0;
   uint32_t unknown_messages_ = 0;
   uint32_t overruns_ = 0;
   uint32_t clamped_ = 0;

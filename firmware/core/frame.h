@@ -4,9 +4,42 @@
 
 #include "protocol_gen.h"
 
+#if defined(__AVR__)
+#include <avr/pgmspace.h>
+#define PENTABOT_FLASH PROGMEM
+#else
+#define PENTABOT_FLASH
+#endif
+
 namespace pentabot {
 
-// CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, no xorout).
+// CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, no xorout), table-driven:
+// one lookup per byte (~15 cycles on the AVR, where the 512-byte table lives in flash).
+struct CrcTable {
+  uint16_t v[256];
+};
+constexpr CrcTable make_crc_table() {
+  CrcTable t{};
+  for (unsigned byte = 0; byte < 256; ++byte) {
+    uint16_t crc = (uint16_t)(byte << 8);
+    for (int bit = 0; bit < 8; ++bit) crc = (uint16_t)((crc & 0x8000) ? (crc << 1) ^ proto::kCrcPoly : crc << 1);
+    t.v[byte] = crc;
+  }
+  return t;
+}
+extern const CrcTable kCrcTable PENTABOT_FLASH;
+
+// One byte; always inlined: -Os would otherwise pay a call per byte, more than the lookup.
+__attribute__((always_inline)) inline uint16_t crc16_update(uint16_t crc, uint8_t b) {
+  const uint8_t i = (uint8_t)((crc >> 8) ^ b);
+#if defined(__AVR__)
+  return (uint16_t)((crc << 8) ^ pgm_read_word(&kCrcTable.v[i]));
+#else
+  return (uint16_t)((crc << 8) ^ kCrcTable.v[i]);
+#endif
+}
+
+// The same CRC over a buffer.
 uint16_t crc16(const uint8_t* data, uint8_t len, uint16_t crc = proto::kCrcInit);
 
 // Encode [id][seq][payload][crc16 LE] as COBS + 0x00 into out. Returns the bytes written, or
@@ -28,8 +61,9 @@ struct FrameCounters {
   uint32_t framing_errors = 0;  // bad COBS, too short, or over-long
 };
 
-// Byte-at-a-time decoder: bytes accumulate up to the next 0x00, which completes a frame.
-// An over-long frame is dropped up to the next 0x00. No heap; memory is one frame.
+// Byte-at-a-time decoder: each byte is COBS-decoded and run through the CRC as it arrives,
+// so the 0x00 that completes a frame costs a comparison, not a pass over the frame. An
+// over-long frame is dropped up to the next 0x00. No heap; memory is one decoded frame.
 class FrameDecoder {
  public:
   // Feed one byte. Returns true when a frame with a valid CRC completed; then id(), seq(),
@@ -45,8 +79,13 @@ class FrameDecoder {
 
  private:
   bool finish();
-  uint8_t buf_[proto::kMaxFrameBytes];  // encoded bytes, decoded in place at the delimiter
-  uint8_t len_ = 0;
+  void restart();
+  uint8_t buf_[proto::kMaxRawBytes];  // decoded bytes of the frame so far
+  uint8_t len_ = 0;        // encoded bytes of the frame so far
+  uint8_t w_ = 0;          // decoded bytes in buf_
+  uint8_t block_left_ = 0; // data bytes still due in the current COBS block; 0: a code byte is next
+  uint8_t code_ = 0;       // code byte of the current block (0: none yet in this frame)
+  uint16_t crc_ = proto::kCrcInit;  // CRC of buf_[0 .. w_ - 2): the last two may be the CRC
   uint8_t payload_len_ = 0;
   bool overlong_ = false;
   FrameCounters counters_;

@@ -146,7 +146,7 @@ struct EmuHal : Hal {
     channel[ch] = v;
   }
   uint64_t elapsed_us() const { return (now_ns() - t0_ns) / 1000; }
-  uint32_t micros() override { return (uint32_t)elapsed_us(); }
+  uint32_t millis() override { return (uint32_t)(elapsed_us() / 1000); }
   uint8_t tx_write(const uint8_t* data, uint8_t len) override {
     uint8_t n = 0;
     while (n < len && tx.room() > 0) tx.push(data[n++]);

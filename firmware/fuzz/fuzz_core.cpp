@@ -52,6 +52,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     core.feed_byte(data[i]);
     if ((i & 7) == 7) {
       hal.now_us += 997u * data[i];  // up to ~250 ms per step: exercises the watchdog
+      hal.isr_tick();                 // the board's timer interrupt may cut off first
       core.poll();
       hal.tx.clear();
     }

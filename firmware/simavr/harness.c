@@ -186,6 +186,8 @@ static void on_ddr_write(struct avr_irq_t *irq, uint32_t value, void *param) {
   if (g_events) fprintf(g_events, "%" PRIu64 " ddr %d %u\n", g_avr->cycle, kPort[i], value & 0xFF);
 }
 
+static uint64_t g_log_passes_from = UINT64_MAX; /* --log-passes N: 'pass' events of >= N cycles */
+
 static void on_loop_pin(struct avr_irq_t *irq, uint32_t value, void *param) {
   (void)irq;
   (void)value;
@@ -194,6 +196,7 @@ static void on_loop_pin(struct avr_irq_t *irq, uint32_t value, void *param) {
   profile_end_pass(g_loop_last != 0 ? now - g_loop_last : 0);
   if (g_loop_last != 0) {
     const uint64_t pass = now - g_loop_last;
+    if (g_events && pass >= g_log_passes_from) fprintf(g_events, "%" PRIu64 " pass %" PRIu64 "\n", g_loop_last, pass);
     ++g_loop_count;
     g_loop_sum += pass;
     if (pass > g_loop_max) {
@@ -270,6 +273,7 @@ int main(int argc, char **argv) {
     else if (!strcmp(a, "--profile") && has_value) profile_path = argv[++i];
     else if (!strcmp(a, "--profile-min-pass") && has_value) g_profile_min_pass = strtoull(argv[++i], NULL, 0);
     else if (!strcmp(a, "--stack-from") && has_value) stack_from = strtol(argv[++i], NULL, 0);
+    else if (!strcmp(a, "--log-passes") && has_value) g_log_passes_from = strtoull(argv[++i], NULL, 0);
     else if (!strcmp(a, "--no-realtime")) realtime = 0;
     else if (!strcmp(a, "--realtime")) realtime = 1;
     else if (!strcmp(a, "-h") || !strcmp(a, "--help")) {

@@ -1,4 +1,4 @@
-// Native codec benchmark: ns per frame to encode and decode set_duties and telemetry (median of repeats).
+// Native codec benchmark: ns per frame to encode and decode set_duties, duties_ack and telemetry (median of repeats).
 // Prints one JSON object on stdout; `pentabot bench codec` runs it beside the Python codec.
 #include <stdint.h>
 #include <stdio.h>
@@ -57,13 +57,17 @@ void bench(const char* name, M m, int iters, int repeats, bool last) {
 int main(int argc, char** argv) {
   const int iters = argc > 1 ? atoi(argv[1]) : 200000;
   const int repeats = argc > 2 ? atoi(argv[2]) : 7;
-  proto::SetDuties sd{{1999, -1999, 0, 1, -1}};
+  proto::SetDuties sd{{2000, -2000, 0, 1, -1}};
   proto::Telemetry t{};
   for (int ch = 0; ch < 5; ++ch) t.applied[ch] = (int16_t)(ch * 300 - 600);
   t.good_frames = 123456;
   t.uptime_ms = 987654;
+  proto::DutiesAck a{};
+  a.acked_seq = 7;
+  for (int ch = 0; ch < 5; ++ch) a.applied[ch] = (int16_t)(ch * 400 - 800);
   printf("{\n");
   bench("set_duties", sd, iters, repeats, false);
+  bench("duties_ack", a, iters, repeats, false);
   bench("telemetry", t, iters, repeats, true);
   printf("}\n");
   return 0;

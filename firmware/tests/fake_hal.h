@@ -10,7 +10,7 @@
 namespace pentabot {
 
 struct FakeHal : Hal {
-  uint32_t now_us = 0;
+  uint64_t now_us = 0;
   uint16_t tx_capacity = 256;  // bytes the host has not read yet may not exceed this
   std::vector<uint8_t> tx;     // bytes written and not yet taken by the test
   int16_t channel[kChannels] = {0, 0, 0, 0, 0};  // signed counts last written per channel
@@ -20,7 +20,29 @@ struct FakeHal : Hal {
     if (ch < kChannels) channel[ch] = (int16_t)(reverse ? -(int)counts : (int)counts);
     ++set_calls;
   }
-  uint32_t micros() override { return now_us; }
+  uint32_t millis() override { return (uint32_t)(now_us / 1000); }
+  // The cut-off as the board's timer interrupt runs it: call isr_tick() to let it look.
+  bool cutoff_armed = false, cutoff_fired = false;
+  uint32_t cutoff_deadline_ms = 0;
+  bool arm_cutoff(uint32_t deadline_ms) override {
+    if (cutoff_fired) return false;
+    cutoff_deadline_ms = deadline_ms;
+    cutoff_armed = true;
+    return true;
+  }
+  void disarm_cutoff() override { cutoff_armed = false; }
+  bool take_cutoff_fired() override {
+    const bool f = cutoff_fired;
+    cutoff_fired = false;
+    return f;
+  }
+  void isr_tick() {
+    if (cutoff_armed && (int32_t)(millis() - cutoff_deadline_ms) >= 0) {
+      for (auto& c : channel) c = 0;
+      cutoff_armed = false;
+      cutoff_fired = true;
+    }
+  }
   uint8_t tx_write(const uint8_t* data, uint8_t len) override {
     uint8_t n = 0;
     while (n < len && tx.size() < tx_capacity) tx.push_back(data[n++]);

@@ -63,6 +63,7 @@ struct Rig {
   void advance_ms(uint32_t ms) {  // the main loop polls every 100 us
     for (uint32_t i = 0; i < ms * 10; ++i) {
       hal.now_us += 100;
+      hal.isr_tick();
       core.poll();
     }
   }
@@ -186,24 +187,30 @@ TEST(identify_reports_spec_and_settings) {
   CHECK_EQ(id.protocol_major, proto::kVersionMajor);
   CHECK_EQ(id.spec_hash, proto::kSpecHash);
   CHECK_EQ(id.channels, 5);
-  CHECK_EQ(id.pwm_top, 1999);
+  CHECK_EQ(id.pwm_top, 2000);
   CHECK_EQ(id.pwm_frequency_hz, 1000);
   CHECK_EQ(id.watchdog_timeout_ms, 100);
   CHECK_EQ(id.reset_cause, proto::reset_cause::kPowerOn);
 }
 
-TEST(set_duties_applies_signed_counts_and_replies_with_telemetry) {
+TEST(set_duties_applies_signed_counts_and_replies_with_duties_ack) {
   Rig r;
-  send(r.core, duties(1000, -500, 0, 1999, -1999), 5);
+  send(r.core, duties(1000, -500, 0, 2000, -2000), 5);
   CHECK_EQ(r.hal.channel[0], 1000);
   CHECK_EQ(r.hal.channel[1], -500);
-  CHECK_EQ(r.hal.channel[3], 1999);
-  CHECK_EQ(r.hal.channel[4], -1999);
+  CHECK_EQ(r.hal.channel[3], 2000);  // full drive: every tick of the period
+  CHECK_EQ(r.hal.channel[4], -2000);
   CHECK_EQ(r.core.applied(1), -500);
-  proto::Telemetry t;
-  CHECK(last_of(take_replies(r.hal), t));
-  CHECK_EQ(t.applied[0], 1000);
-  CHECK_EQ(t.applied[1], -500);
+  const std::vector<Reply> replies = take_replies(r.hal);
+  CHECK_EQ(replies.size(), 1u);  // the short ack only: no telemetry per command
+  proto::DutiesAck a;
+  CHECK(last_of(replies, a));
+  CHECK_EQ(a.acked_seq, 5);
+  CHECK_EQ(a.clamped_mask, 0);
+  CHECK_EQ(a.applied[0], 1000);
+  CHECK_EQ(a.applied[1], -500);
+  CHECK_EQ(a.applied[4], -2000);
+  proto::Telemetry t = r.core.telemetry();
   CHECK_EQ(t.last_seq, 5);
   CHECK_EQ(t.good_frames, 1);
   CHECK_EQ(t.clamped, 0);
@@ -212,13 +219,53 @@ TEST(set_duties_applies_signed_counts_and_replies_with_telemetry) {
 
 TEST(out_of_range_duties_are_clamped_and_counted) {
   Rig r;
-  send(r.core, duties(32767, -32768, 2000, -2000, 5), 1);
-  CHECK_EQ(r.core.applied(0), 1999);
-  CHECK_EQ(r.core.applied(1), -1999);
-  CHECK_EQ(r.core.applied(2), 1999);
-  CHECK_EQ(r.core.applied(3), -1999);
+  send(r.core, duties(32767, -32768, 2001, -2001, 5), 1);
+  CHECK_EQ(r.core.applied(0), 2000);
+  CHECK_EQ(r.core.applied(1), -2000);
+  CHECK_EQ(r.core.applied(2), 2000);
+  CHECK_EQ(r.core.applied(3), -2000);
   CHECK_EQ(r.core.applied(4), 5);
   CHECK_EQ(r.core.telemetry().clamped, 4);
+  proto::DutiesAck a;
+  CHECK(last_of(take_replies(r.hal), a));
+  CHECK_EQ(a.clamped_mask, 0x0F);
+  CHECK_EQ(a.applied[2], 2000);
+}
+
+TEST(stale_or_repeated_seq_is_refused_and_counted) {
+  Rig r;
+  send(r.core, duties(100, 0), 10);
+  send(r.core, duties(200, 0), 12);  // a gap is fine: newer
+  CHECK_EQ(r.core.applied(0), 200);
+  take_replies(r.hal);
+  const uint8_t stale[] = {12, 11, 10, 200, 141};  // repeat, older, far older ((seq-12) mod 256 >= 128)
+  for (uint8_t seq : stale) {
+    send(r.core, duties(1500, 0), seq);
+    CHECK_EQ(r.core.applied(0), 200);
+    proto::Nak nak;
+    CHECK(last_of(take_replies(r.hal), nak));
+    CHECK_EQ(nak.code, proto::nak_code::kStaleSeq);
+    CHECK_EQ(nak.refers_seq, seq);
+  }
+  CHECK_EQ(r.core.telemetry().stale_commands, 5);
+  send(r.core, duties(300, 0), 139);  // (139 - 12) = 127: the newest still accepted
+  CHECK_EQ(r.core.applied(0), 300);
+  for (int i = 0; i < 300; ++i) send(r.core, duties((int16_t)i, 0), (uint8_t)(140 + i));  // wraps through 255 -> 0
+  CHECK_EQ(r.core.applied(0), 299);
+  CHECK_EQ(r.core.telemetry().stale_commands, 5);
+}
+
+TEST(seq_check_restarts_after_identify_and_clear_fault) {
+  Rig r;
+  send(r.core, duties(100, 0), 50);
+  send(r.core, proto::Identify{}, 51);  // a new host's handshake: its sequence starts anywhere
+  send(r.core, duties(400, 0), 3);
+  CHECK_EQ(r.core.applied(0), 400);
+  send(r.core, proto::EmergencyStop{}, 4);
+  send(r.core, proto::ClearFault{}, 5);
+  send(r.core, duties(500, 0), 1);  // older than 3, but the check restarted with clear_fault
+  CHECK_EQ(r.core.applied(0), 500);
+  CHECK_EQ(r.core.telemetry().stale_commands, 0);
 }
 
 TEST(configure_sets_duty_limit_and_rejects_bad_values) {
@@ -236,7 +283,7 @@ TEST(configure_sets_duty_limit_and_rejects_bad_values) {
   CHECK_EQ(r.core.applied(0), 1000);
   CHECK_EQ(r.core.applied(1), 10);
   take_replies(r.hal);
-  const proto::Configure bad[] = {{5, 20, 1999}, {3000, 20, 1999}, {100, 2000, 1999}, {100, 20, 2000}};
+  const proto::Configure bad[] = {{5, 20, 2000}, {3000, 20, 2000}, {100, 2000, 2000}, {100, 20, 2001}};
   for (const auto& b : bad) {
     send(r.core, b, 4);
     proto::Nak nak;
@@ -291,23 +338,56 @@ TEST(watchdog_is_fed_by_every_set_duties) {
   CHECK_EQ(r.core.applied(0), 100);
 }
 
-TEST(watchdog_survives_micros_wrap) {
+TEST(watchdog_survives_millis_wrap) {
   FakeHal hal;
-  hal.now_us = 0xFFFFFFFFu - 30000;  // 30 ms before the 32-bit wrap
+  hal.now_us = (0x100000000ULL - 30) * 1000;  // 30 ms before the 32-bit millisecond wrap
   Core core(hal);
   core.begin(0);
   send(core, duties(100, 0), 1);
-  for (int i = 0; i < 90; ++i) {
+  for (int i = 0; i < 100; ++i) {
     hal.now_us += 1000;
     core.poll();
   }
   CHECK_EQ(core.applied(0), 100);
-  for (int i = 0; i < 20; ++i) {
-    hal.now_us += 1000;
-    core.poll();
-  }
+  hal.now_us += 1000;
+  core.poll();
   CHECK_EQ(core.applied(0), 0);
-  CHECK_EQ(core.telemetry().uptime_ms, 110);
+  CHECK_EQ(core.telemetry().uptime_ms, 101);
+}
+
+TEST(cutoff_is_armed_with_the_watchdog_deadline_and_latched_when_it_fires) {
+  Rig r;  // t = 1 ms
+  send(r.core, duties(800, -800), 1);
+  CHECK(r.hal.cutoff_armed);
+  CHECK_EQ(r.hal.cutoff_deadline_ms, 1 + 100 + 1);
+  // The main loop hangs: only the interrupt runs. It cuts the coils at the deadline.
+  r.hal.now_us = 101999;
+  r.hal.isr_tick();
+  CHECK_EQ(r.hal.channel[0], 800);
+  r.hal.now_us = 102000;
+  r.hal.isr_tick();
+  CHECK_EQ(r.hal.channel[0], 0);
+  CHECK_EQ(r.hal.channel[1], 0);
+  // A command that arrives before the loop polls again is refused: the fault latches.
+  take_replies(r.hal);
+  send(r.core, duties(500, 0), 2);
+  CHECK_EQ(r.hal.channel[0], 0);
+  CHECK_EQ(r.core.faults(), proto::fault_flags::kCommTimeout);
+  proto::Nak nak;
+  CHECK(last_of(take_replies(r.hal), nak));
+  CHECK_EQ(nak.code, proto::nak_code::kInFault);
+  CHECK(!r.hal.cutoff_armed);
+}
+
+TEST(cutoff_disarmed_by_faults_and_clear_fault) {
+  Rig r;
+  send(r.core, duties(800, 0), 1);
+  send(r.core, proto::EmergencyStop{}, 2);
+  CHECK(!r.hal.cutoff_armed);
+  send(r.core, proto::ClearFault{}, 3);
+  CHECK(!r.hal.cutoff_armed);
+  send(r.core, duties(10, 0), 4);
+  CHECK(r.hal.cutoff_armed);
 }
 
 TEST(emergency_stop_latches_and_acks) {
@@ -365,7 +445,7 @@ TEST(periodic_telemetry_follows_the_configured_period) {
 
 TEST(tx_without_room_is_dropped_and_counted_never_blocks) {
   Rig r;
-  r.hal.tx_capacity = 20;  // smaller than one telemetry frame
+  r.hal.tx_capacity = 10;  // smaller than one duties_ack frame
   send(r.core, duties(10, 10), 1);
   CHECK_EQ(r.core.applied(0), 10);  // the command still took effect
   CHECK(r.hal.tx.empty());

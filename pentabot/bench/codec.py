@@ -1,7 +1,8 @@
 """`pentabot bench codec`: encode and decode time per frame, Python codec and the C++ firmware codec.
 
-Medians over repeats, in microseconds per frame, for set_duties (host -> board, 16 bytes) and
-telemetry (board -> host, 55 bytes); the C++ figures come from build/native/bench-codec.
+Medians over repeats, in microseconds per frame, for set_duties (host -> board, 16 bytes),
+its duties_ack answer (18 bytes) and telemetry (board -> host, 59 bytes); the C++ figures come
+from build/native/bench-codec.
 """
 
 from __future__ import annotations
@@ -23,10 +24,11 @@ def python_codec_us(iterations: int, repeats: int) -> dict[str, dict[str, float]
     import statistics
     import time
 
-    from pentabot.protocol import FrameDecoder, SetDuties, Telemetry, encode
+    from pentabot.protocol import DutiesAck, FrameDecoder, SetDuties, Telemetry, encode
 
     messages = {
-        "set_duties": SetDuties(duties=(1999, -1999, 0, 1, -1)),
+        "set_duties": SetDuties(duties=(2000, -2000, 0, 1, -1)),
+        "duties_ack": DutiesAck(acked_seq=7, clamped_mask=0, applied=(-800, -400, 0, 400, 800)),
         "telemetry": Telemetry(applied=(-600, -300, 0, 300, 600), good_frames=123456, uptime_ms=987654),
     }
     out: dict[str, dict[str, float]] = {}

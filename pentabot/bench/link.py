@@ -1,8 +1,8 @@
-"""`pentabot bench link`: round trip set_duties -> telemetry through the firmware emulator.
+"""`pentabot bench link`: round trip set_duties -> duties_ack through the firmware emulator.
 
 For each byte pacing (unpaced, 115200 baud, 1 Mbaud) it starts the emulator, connects a
-BoardLink and times N synchronous round trips (set_duties, then the telemetry frame that
-answers it, as the caller sees it). Prints p50 / p99 / max in ms, the wire-time floor of the
+BoardLink and times N synchronous round trips (set_duties, then the duties_ack that answers
+it, as the caller sees it). Prints p50 / p99 / max in ms, the wire-time floor of the
 two frames at that baud, and the ratio against the unpaced run measured in the same call.
 """
 
@@ -28,11 +28,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def wire_time_s(baud: int) -> float:
-    """Time the set_duties frame plus its telemetry answer take on the wire (10 bits/byte)."""
+    """Time the set_duties frame plus its duties_ack answer take on the wire (10 bits/byte)."""
     from pentabot import protocol as proto
 
-    n_bytes = len(proto.encode(proto.SetDuties(duties=(1999, -1999, 1, -1, 0)), 1)) + len(
-        proto.encode(proto.Telemetry(), 1)
+    n_bytes = len(proto.encode(proto.SetDuties(duties=(2000, -2000, 1, -1, 0)), 1)) + len(
+        proto.encode(proto.DutiesAck(applied=(2000, -2000, 1, -1, 0)), 1)
     )
     return 0.0 if baud <= 0 else n_bytes * 10.0 / baud
 
@@ -78,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
 
     base = results.get(0)
     base_p50 = float(np.median(base)) if base is not None else None
-    print(f"round trip set_duties -> telemetry through the emulator, N={n} per row (ms)")
+    print(f"round trip set_duties -> duties_ack through the emulator, N={n} per row (ms)")
     print(f"{'pacing':>12} {'p50':>8} {'p99':>8} {'max':>8} {'wire floor':>11} {'p50/unpaced':>12}")
     for baud, rtt in results.items():
         ms = rtt * 1e3

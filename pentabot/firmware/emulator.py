@@ -25,7 +25,7 @@ import numpy as np
 from pentabot.errors import PentabotError
 from pentabot.firmware.build import emulator_binary
 
-PWM_TOP = 1999  # duty = counts / PWM_TOP; checked against the protocol spec in the tests
+from pentabot.protocol import PWM_TOP  # duty = counts / PWM_TOP
 
 
 class EmulatorError(PentabotError):

@@ -1,14 +1,22 @@
 """The host's serial link to a Pentabot board (or the emulator / simavr behind a pty).
 
 `BoardLink` opens the port with pyserial, handshakes (identify -> identify_reply, refusing a
-firmware built from another protocol spec), sends set_duties, reads telemetry, acks and NAKs
-in a background thread, keeps link statistics, and reconnects with exponential backoff after
-an unplug. Used as a context manager it always leaves the coils off on exit.
+firmware built from another protocol spec), sends set_duties, reads duties_acks, telemetry,
+acks and NAKs in a background thread, keeps link statistics, and reconnects with exponential
+backoff after an unplug. Used as a context manager it always leaves the coils off on exit.
 
     with BoardLink("/dev/ttyACM0") as link:        # connect() + handshake
         link.set_duties([0.2, -0.2, 0, 0, 0])      # feed the board's watchdog every period
-        sample = link.wait_telemetry(0.5)
+        applied = link.latest_applied()            # the duties the board applied (duties_ack)
+        sample = link.wait_telemetry(0.5)          # counters and faults, at the board's period
     # coils off here, whatever happened inside
+
+What comes back (protocol 2): the board answers every accepted set_duties with a duties_ack
+(18 bytes: the seq it answers, a clamped-channel mask and the five applied duties), and
+refuses one with a nak (in_fault, stale_seq). Full telemetry (faults and counters) comes at
+the configured telemetry period and on request, not per command. `set_duties_and_wait`
+returns the DutiesAckSample of its own frame; `latest_applied()` is the newest applied-duty
+report of either kind; `on_duties_ack(cb)` sees every ack.
 
 Reconnection: a board that comes back under the same name (a USB board's /dev/ttyACM0, or
 `pentabot emulate --link PATH`) needs nothing more; for one that comes back elsewhere (a new
@@ -102,8 +110,24 @@ def duties_to_counts(duties: Sequence[float], channels: int, pwm_top: int) -> tu
     return tuple(out), n_clamped
 
 
+class _AppliedDuties:
+    """What both board reports of the applied duties offer (their `msg.applied` in counts)."""
+
+    msg: Any
+    pwm_top: int
+
+    @property
+    def applied_duty(self) -> np.ndarray:
+        """Applied duty per channel in [-1, 1] (sign = direction)."""
+        return np.asarray(self.msg.applied, dtype=float) / self.pwm_top
+
+    @property
+    def coils_off(self) -> bool:
+        return not any(self.msg.applied)
+
+
 @dataclass(frozen=True)
-class TelemetrySample:
+class TelemetrySample(_AppliedDuties):
     """One telemetry frame and when the host received it (time.perf_counter() seconds)."""
 
     msg: proto.Telemetry
@@ -117,15 +141,6 @@ class TelemetrySample:
     def fault_names(self) -> list[str]:
         return fault_names(self.msg.faults)
 
-    @property
-    def applied_duty(self) -> np.ndarray:
-        """Applied duty per channel in [-1, 1] (sign = direction)."""
-        return np.asarray(self.msg.applied, dtype=float) / self.pwm_top
-
-    @property
-    def coils_off(self) -> bool:
-        return not any(self.msg.applied)
-
     def line(self) -> str:
         """One human-readable line (for `pentabot board watch`)."""
         m = self.msg
@@ -137,6 +152,39 @@ class TelemetrySample:
             f"overruns={m.overruns} clamped={m.clamped} txdrop={m.tx_dropped} "
             f"seq={m.last_seq} loop_max={m.worst_loop_us}us"
         )
+
+
+@dataclass(frozen=True)
+class DutiesAckSample(_AppliedDuties):
+    """One duties_ack (the board applied a set_duties) and when the host received it.
+
+    An ack is only sent for an accepted command, so no fault was latched when it was applied:
+    `faults` is 0 (faults that latch later come with telemetry and NAKs).
+    """
+
+    msg: proto.DutiesAck
+    t_host_s: float
+    pwm_top: int = proto.PWM_TOP
+
+    @property
+    def seq(self) -> int:
+        """seq of the set_duties frame this answers."""
+        return self.msg.acked_seq
+
+    @property
+    def faults(self) -> int:
+        return 0
+
+    def fault_names(self) -> list[str]:
+        return []
+
+    @property
+    def clamped_channels(self) -> list[int]:
+        """Channels the board clamped to its duty limit in this command."""
+        return [ch for ch in range(len(self.msg.applied)) if self.msg.clamped_mask & (1 << ch)]
+
+
+AppliedSample = DutiesAckSample | TelemetrySample
 
 
 class _Waiter:
@@ -203,6 +251,7 @@ class BoardLink:
         self._closing = False
         self._io_failed = False
         self._latest: TelemetrySample | None = None
+        self._latest_ack: DutiesAckSample | None = None
         self._telemetry_count = 0
         self._last_nak: proto.Nak | None = None
         self._board_faults = 0
@@ -210,6 +259,7 @@ class BoardLink:
         self._rtt_pending: dict[int, float] = {}
         self._reader: threading.Thread | None = None
         self._on_telemetry: list[Callable[[TelemetrySample], None]] = []
+        self._on_duties_ack: list[Callable[[DutiesAckSample], None]] = []
 
     # ---- lifecycle --------------------------------------------------------------------
     def connect(self) -> proto.IdentifyReply:
@@ -288,36 +338,40 @@ class BoardLink:
     def set_duties(self, duties: Sequence[float]) -> int:
         """Command every channel: signed duty in [-1, 1] per channel (fewer than 5: rest 0).
 
-        Non-blocking (one frame written); the board answers with telemetry, or a NAK
-        in_fault while a fault is latched (see latest_telemetry().fault_names()). Feeds the
-        board's communication watchdog, so call it at least every watchdog timeout.
-        Returns the frame's sequence number. Raises LinkLostError while the link is down.
+        Non-blocking (one frame written); the board answers with a duties_ack (see
+        latest_applied()), or a NAK in_fault while a fault is latched (see
+        latest_telemetry().fault_names()). Feeds the board's communication watchdog, so call
+        it at least every watchdog timeout. Returns the frame's sequence number. Raises
+        LinkLostError while the link is down.
         """
         counts, n_clamped = duties_to_counts(duties, self.channels, self.pwm_top)
         if n_clamped:
             self.stats.add(duties_clamped=n_clamped)
         return self._send(proto.SetDuties(duties=counts), rtt=True)
 
-    def set_duties_and_wait(self, duties: Sequence[float], timeout_s: float = 0.5) -> TelemetrySample:
-        """set_duties, then block until the telemetry answering that very frame arrives.
+    def set_duties_and_wait(self, duties: Sequence[float], timeout_s: float = 0.5) -> DutiesAckSample:
+        """set_duties, then block until the duties_ack answering that very frame arrives.
 
         The synchronous round trip (what `pentabot bench link` times). Raises
-        CommandRefusedError if the board NAKs it (e.g. in_fault), NoAnswerError on timeout.
+        CommandRefusedError if the board NAKs it (in_fault, stale_seq), NoAnswerError on timeout.
         """
         counts, n_clamped = duties_to_counts(duties, self.channels, self.pwm_top)
         if n_clamped:
             self.stats.add(duties_clamped=n_clamped)
-        reply = self._request(proto.SetDuties(duties=counts), "telemetry", timeout_s, rtt=True)
-        assert isinstance(reply, proto.Telemetry)
-        latest = self._latest
-        if latest is not None and latest.msg is reply:
-            return latest
-        return TelemetrySample(reply, time.perf_counter(), self.pwm_top)
+        return self._set_and_wait(counts, timeout_s)
 
     def set_counts(self, counts: Sequence[int]) -> int:
         """Like set_duties, in raw PWM counts (the board clamps them to its duty limit)."""
         c = [int(x) for x in counts] + [0] * (self.channels - len(counts))
         return self._send(proto.SetDuties(duties=tuple(c)), rtt=True)
+
+    def _set_and_wait(self, counts: tuple[int, ...], timeout_s: float) -> DutiesAckSample:
+        reply = self._request(proto.SetDuties(duties=counts), "duties_ack", timeout_s, rtt=True)
+        assert isinstance(reply, proto.DutiesAck)
+        latest = self._latest_ack
+        if latest is not None and latest.msg is reply:
+            return latest
+        return DutiesAckSample(reply, time.perf_counter(), self.pwm_top)
 
     def identify(self, timeout_s: float = 1.0) -> proto.IdentifyReply:
         """Ask the board who it is again (the handshake already did once: see `identity`)."""
@@ -442,6 +496,18 @@ class BoardLink:
         """The last telemetry received (None before the first); never blocks."""
         return self._latest
 
+    def latest_duties_ack(self) -> DutiesAckSample | None:
+        """The last duties_ack received (None before the first); never blocks."""
+        return self._latest_ack
+
+    def latest_applied(self) -> AppliedSample | None:
+        """The newest report of the duties the board applies: a duties_ack or a telemetry
+        frame, whichever came last (both have applied_duty); None before the first."""
+        ack, tele = self._latest_ack, self._latest
+        if ack is None or (tele is not None and tele.t_host_s > ack.t_host_s):
+            return tele
+        return ack
+
     def wait_telemetry(self, timeout_s: float = 1.0, request: bool = False) -> TelemetrySample:
         """Block until a telemetry frame newer than the call arrives (optionally asking for
         one first); raises LinkLostError if none comes within timeout_s."""
@@ -464,6 +530,10 @@ class BoardLink:
     def on_telemetry(self, callback: Callable[[TelemetrySample], None]) -> None:
         """Call `callback(sample)` from the reader thread for every telemetry frame."""
         self._on_telemetry.append(callback)
+
+    def on_duties_ack(self, callback: Callable[[DutiesAckSample], None]) -> None:
+        """Call `callback(sample)` from the reader thread for every duties_ack."""
+        self._on_duties_ack.append(callback)
 
     @property
     def last_nak(self) -> proto.Nak | None:
@@ -691,22 +761,18 @@ class BoardLink:
 
     def _dispatch(self, msg: proto.Message) -> None:
         now = time.perf_counter()
+        if isinstance(msg, proto.DutiesAck):
+            self._on_ack(msg, now)
+            return
         if isinstance(msg, proto.Telemetry):
             sample = TelemetrySample(msg, now, self.pwm_top)
             with self._cv:
-                t_sent = self._rtt_pending.pop(msg.last_seq, None)
                 self._latest = sample
                 self._board_faults = msg.faults
                 self._telemetry_count += 1
                 self._cv.notify_all()
-            if t_sent is not None:
-                self.stats.add_rtt(now - t_sent)
             self._resolve(lambda w: w.kind == "telemetry" and w.seq == msg.last_seq, msg)
-            for cb in self._on_telemetry:
-                try:
-                    cb(sample)
-                except Exception:  # a bad callback must not kill the reader
-                    log.exception("telemetry callback failed")
+            self._call(self._on_telemetry, sample)
             return
         if isinstance(msg, proto.Nak):
             self.stats.add_nak(nak_name(msg.code))
@@ -721,6 +787,27 @@ class BoardLink:
             self._resolve(lambda w: w.kind == "identify", msg)
         else:
             log.debug("ignoring unexpected %s from the board", msg.NAME)
+
+    def _on_ack(self, msg: proto.DutiesAck, now: float) -> None:
+        sample = DutiesAckSample(msg, now, self.pwm_top)
+        with self._cv:
+            t_sent = self._rtt_pending.pop(msg.acked_seq, None)
+            self._latest_ack = sample
+            self._board_faults = 0  # it applied the command: nothing was latched
+            self._cv.notify_all()
+        self.stats.add(duties_acked=1)
+        if t_sent is not None:
+            self.stats.add_rtt(now - t_sent)
+        self._resolve(lambda w: w.kind == "duties_ack" and w.seq == msg.acked_seq, msg)
+        self._call(self._on_duties_ack, sample)
+
+    @staticmethod
+    def _call(callbacks: list[Callable[[Any], None]], sample: Any) -> None:
+        for cb in callbacks:
+            try:
+                cb(sample)
+            except Exception:  # a bad callback must not kill the reader
+                log.exception("link callback failed")
 
     def _resolve(self, match: Callable[[_Waiter], bool], msg: proto.Message) -> None:
         with self._cv:
@@ -754,7 +841,7 @@ class BoardLink:
                 with contextlib.suppress(Exception):
                     ser.cancel_read()  # wake the reader, which handles the reconnection
                 raise LinkLostError(self.port, f"write failed: {exc}") from None
-        self.stats.add(frames_sent=1, bytes_sent=len(frame))
+        self.stats.add(frames_sent=1, bytes_sent=len(frame), duties_sent=int(isinstance(msg, proto.SetDuties)))
         return seq
 
     def _request(self, msg: proto.Message, kind: str, timeout_s: float, rtt: bool = False) -> proto.Message:

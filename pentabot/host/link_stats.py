@@ -24,7 +24,9 @@ class LinkStatsSnapshot:
     duties_clamped: int = 0  # duties the host clipped to [-1, 1] before sending
     sends_dropped: int = 0  # set_duties calls made while the link was down
     reconnects: int = 0  # successful reconnections after a lost link
-    rtt_count: int = 0  # round trips measured (set_duties -> telemetry echoing its seq)
+    duties_sent: int = 0  # set_duties frames written
+    duties_acked: int = 0  # duties_ack frames received (one per set_duties the board applied)
+    rtt_count: int = 0  # round trips measured (set_duties -> the duties_ack echoing its seq)
     rtt_p50_ms: float = float("nan")
     rtt_p99_ms: float = float("nan")
     rtt_max_ms: float = float("nan")
@@ -40,6 +42,7 @@ class LinkStatsSnapshot:
             f"naks {self.naks}" + (f" {self.naks_by_code}" if self.naks_by_code else ""),
             f"host clamps {self.duties_clamped}  dropped sends {self.sends_dropped}  "
             f"reconnects {self.reconnects}",
+            f"set_duties sent {self.duties_sent}  acked {self.duties_acked}",
         ]
         if self.rtt_count:
             out.append(

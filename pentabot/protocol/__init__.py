@@ -28,6 +28,7 @@ from pentabot.protocol.generated import (
     ClearFault,
     Configure,
     ConfigureAck,
+    DutiesAck,
     EmergencyStop,
     FaultFlags,
     Identify,
@@ -43,7 +44,7 @@ from pentabot.protocol.generated import (
 
 __all__ = [
     "Ack", "CHANNELS", "ClearFault", "Configure", "ConfigureAck", "DEFAULT_TELEMETRY_PERIOD_MS",
-    "DEFAULT_WATCHDOG_TIMEOUT_MS", "DecoderCounters", "EmergencyStop", "FaultFlags", "FrameDecoder",
+    "DEFAULT_WATCHDOG_TIMEOUT_MS", "DecoderCounters", "DutiesAck", "EmergencyStop", "FaultFlags", "FrameDecoder",
     "Identify", "IdentifyReply", "MAX_FRAME_BYTES", "MESSAGES", "Message", "Nak", "NakCode",
     "PROTOCOL_VERSION", "PWM_FREQUENCY_HZ", "PWM_TOP", "ProtocolError", "RequestTelemetry",
     "ResetCause", "SPEC_HASH", "SetDuties", "Telemetry", "cobs_decode", "cobs_encode", "crc16",

@@ -199,9 +199,11 @@ def render_cpp(spec: dict[str, Any]) -> str:
         w("};")
         w("")
     w("namespace detail {")
-    w("inline void put_u8(uint8_t*& p, uint32_t v) { *p++ = (uint8_t)v; }")
-    w("inline void put_u16(uint8_t*& p, uint32_t v) { *p++ = (uint8_t)v; *p++ = (uint8_t)(v >> 8); }")
-    w("inline void put_u32(uint8_t*& p, uint32_t v) {")
+    # Each put takes its own width: 32-bit shifts cost the AVR dearly.
+    w("#define PENTABOT_PROTO_INLINE __attribute__((always_inline)) inline")
+    w("PENTABOT_PROTO_INLINE void put_u8(uint8_t*& p, uint8_t v) { *p++ = v; }")
+    w("PENTABOT_PROTO_INLINE void put_u16(uint8_t*& p, uint16_t v) { *p++ = (uint8_t)v; *p++ = (uint8_t)(v >> 8); }")
+    w("PENTABOT_PROTO_INLINE void put_u32(uint8_t*& p, uint32_t v) {")
     w("  *p++ = (uint8_t)v; *p++ = (uint8_t)(v >> 8); *p++ = (uint8_t)(v >> 16); *p++ = (uint8_t)(v >> 24);")
     w("}")
     w("inline uint8_t get_u8(const uint8_t*& p) { return *p++; }")
@@ -228,7 +230,7 @@ def render_cpp(spec: dict[str, Any]) -> str:
             w("  uint8_t* p = out;")
             for f in m.fields:
                 put = f"detail::put_{bits[TYPES[f.type][1]]}"
-                cast = f"(uint32_t)(uint{TYPES[f.type][1] * 8}_t)"
+                cast = f"(uint{TYPES[f.type][1] * 8}_t)"
                 if f.count > 1:
                     w(f"  for (uint8_t i = 0; i < {f.count}; ++i) {put}(p, {cast}m.{f.name}[i]);")
                 else:

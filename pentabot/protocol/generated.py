@@ -10,8 +10,8 @@ import struct
 from dataclasses import dataclass
 from typing import ClassVar
 
-PROTOCOL_VERSION = (1, 0)
-SPEC_HASH = 0xAC0A51EB
+PROTOCOL_VERSION = (2, 0)
+SPEC_HASH = 0x9B523501
 MAX_FRAME_BYTES = 64  # encoded, incl. delimiter
 MAX_RAW_BYTES = 62  # id + seq + payload + crc
 HEADER_BYTES = 2
@@ -20,7 +20,7 @@ CRC_POLY = 0x1021  # CRC-16/CCITT-FALSE
 CRC_INIT = 0xFFFF
 CRC_CHECK = 0x29B1  # CRC of b"123456789"
 CHANNELS = 5  # H-bridge channels on the board; a 2D rig uses 0 and 1 and keeps 2..4 at zero
-PWM_TOP = 1999  # Timer TOP (ICR): 2000 PWM steps; one duty count is 1/2000 of full drive
+PWM_TOP = 2000  # Full drive in duty counts: the PWM timer counts 2000 ticks per period (ICR = 1999) and a duty of n counts is high for n ticks, so 2000 = always on
 PWM_FREQUENCY_HZ = 1000  # PWM frequency of every channel
 DEFAULT_WATCHDOG_TIMEOUT_MS = 100  # communication watchdog timeout after reset
 DEFAULT_TELEMETRY_PERIOD_MS = 20  # longest gap between telemetry frames after reset; 0 = only on request
@@ -39,7 +39,8 @@ class FaultFlags(enum.IntFlag):
 
 
 class ResetCause(enum.IntFlag):
-    """Why the board last reset: the AVR MCUSR bits, read and cleared at boot."""
+    """Why the board last reset, in the AVR MCUSR bit positions. The stock Mega bootloader (stk500v2) clears MCUSR before the firmware runs, so the firmware also keeps a marker in RAM that a reset does not clear (.noinit): watchdog when its watchdog interrupt recorded the time-out, external when the marker survived (RAM kept: reset pin or DTR), power_on when it did not. Where MCUSR reaches the firmware (no bootloader, Optiboot) its bits are reported as they are.
+"""
 
     POWER_ON = 0x1  # PORF: power-on reset
     EXTERNAL = 0x2  # EXTRF: reset pin (e.g. DTR auto-reset when the port opens)
@@ -55,6 +56,7 @@ class NakCode(enum.IntEnum):
     UNKNOWN_MESSAGE = 0x2  # message id unknown to this firmware (or not host->board)
     BAD_VALUE = 0x3  # a field is outside its documented range; nothing was changed
     IN_FAULT = 0x4  # set_duties refused: a fault is latched; send clear_fault first
+    STALE_SEQ = 0x5  # set_duties refused: its seq is not newer than the last applied one (a replay or a reordered frame); counted in stale_commands
 
 
 @dataclass(frozen=True)
@@ -93,17 +95,17 @@ class Identify(Message):
 
 @dataclass(frozen=True)
 class SetDuties(Message):
-    """set_duties (host_to_board): Drive every channel: signed duty in PWM counts, sign = current direction. Values beyond the configured duty limit (at most pwm_top) are clamped and counted. Feeds the communication watchdog. Answered by telemetry (or nak in_fault while a fault is latched)."""
+    """set_duties (host_to_board): Drive every channel: signed duty in PWM counts, sign = current direction. Values beyond the configured duty limit (at most pwm_top) are clamped and counted. Feeds the communication watchdog. Answered by duties_ack (not by telemetry, which follows its own period), or by nak in_fault while a fault is latched, or nak stale_seq. Sequence check: while the watchdog is armed, a set_duties whose seq is not newer than the last applied one (serial-number order on u8: (seq - last) mod 256 in 1..127) is refused and counted; the check restarts (any seq accepted) after reset, identify, clear_fault, emergency_stop and a watchdog trip."""
 
     MSG_ID: ClassVar[int] = 0x02
     NAME: ClassVar[str] = 'set_duties'
     DIRECTION: ClassVar[str] = 'host_to_board'
     FORMAT: ClassVar[struct.Struct] = struct.Struct('<5h')
     FIELDS: ClassVar[tuple[FieldInfo, ...]] = (
-        FieldInfo('duties', 'i16', 5, 'counts', (-1999, 1999), 'duty per channel; +-1999 = full drive'),
+        FieldInfo('duties', 'i16', 5, 'counts', (-2000, 2000), 'duty per channel; +-2000 = full drive'),
     )
 
-    duties: tuple[int, ...] = (0, 0, 0, 0, 0)  # duty per channel; +-1999 = full drive [counts]
+    duties: tuple[int, ...] = (0, 0, 0, 0, 0)  # duty per channel; +-2000 = full drive [counts]
 
 
 @dataclass(frozen=True)
@@ -128,12 +130,12 @@ class Configure(Message):
     FORMAT: ClassVar[struct.Struct] = struct.Struct('<HHH')
     FIELDS: ClassVar[tuple[FieldInfo, ...]] = (
         FieldInfo('watchdog_timeout_ms', 'u16', 1, 'ms', (10, 2000), 'communication watchdog timeout'),
-        FieldInfo('telemetry_period_ms', 'u16', 1, 'ms', (0, 1000), 'longest gap between telemetry frames; 0 = only on request and after set_duties'),
-        FieldInfo('duty_limit', 'u16', 1, 'counts', (0, 1999), 'largest |duty| applied; larger commands are clamped'),
+        FieldInfo('telemetry_period_ms', 'u16', 1, 'ms', (0, 1000), 'longest gap between telemetry frames; 0 = only on request'),
+        FieldInfo('duty_limit', 'u16', 1, 'counts', (0, 2000), 'largest |duty| applied; larger commands are clamped'),
     )
 
     watchdog_timeout_ms: int = 0  # communication watchdog timeout [ms]
-    telemetry_period_ms: int = 0  # longest gap between telemetry frames; 0 = only on request and after set_duties [ms]
+    telemetry_period_ms: int = 0  # longest gap between telemetry frames; 0 = only on request [ms]
     duty_limit: int = 0  # largest |duty| applied; larger commands are clamped [counts]
 
 
@@ -204,25 +206,26 @@ class IdentifyReply(Message):
 
 @dataclass(frozen=True)
 class Telemetry(Message):
-    """telemetry (board_to_host): Board state: sent after every set_duties, on request_telemetry, and whenever telemetry_period_ms passed since the last telemetry frame. Counters wrap."""
+    """telemetry (board_to_host): Board state: sent on request_telemetry and whenever telemetry_period_ms passed since the last telemetry frame (not after each set_duties: duties_ack answers those). Counters wrap."""
 
     MSG_ID: ClassVar[int] = 0x82
     NAME: ClassVar[str] = 'telemetry'
     DIRECTION: ClassVar[str] = 'board_to_host'
-    FORMAT: ClassVar[struct.Struct] = struct.Struct('<5hHIIIIIIIBII')
+    FORMAT: ClassVar[struct.Struct] = struct.Struct('<5hHIIIIIIIBIII')
     FIELDS: ClassVar[tuple[FieldInfo, ...]] = (
-        FieldInfo('applied', 'i16', 5, 'counts', (-1999, 1999), 'duty applied per channel now, sign = direction'),
+        FieldInfo('applied', 'i16', 5, 'counts', (-2000, 2000), 'duty applied per channel now, sign = direction'),
         FieldInfo('faults', 'u16', 1, '', None, 'latched fault_flags bits'),
         FieldInfo('good_frames', 'u32', 1, '', None, 'frames received with a valid CRC'),
         FieldInfo('crc_errors', 'u32', 1, '', None, 'frames dropped for a CRC mismatch'),
         FieldInfo('framing_errors', 'u32', 1, '', None, 'frames dropped for bad COBS, too short or over-long'),
         FieldInfo('unknown_messages', 'u32', 1, '', None, 'frames with an unknown message id or a bad payload length'),
-        FieldInfo('overruns', 'u32', 1, '', None, 'bytes lost because the receive buffer was full'),
+        FieldInfo('overruns', 'u32', 1, '', None, 'receive overrun events: a run of bytes lost to a full receive buffer or a UART data overrun counts once'),
         FieldInfo('clamped', 'u32', 1, '', None, 'duties clamped to the duty limit'),
         FieldInfo('tx_dropped', 'u32', 1, '', None, 'outgoing frames dropped for lack of transmit room'),
         FieldInfo('last_seq', 'u8', 1, '', None, 'seq of the last good frame received'),
         FieldInfo('uptime_ms', 'u32', 1, 'ms', None, 'time since reset'),
         FieldInfo('worst_loop_us', 'u32', 1, 'us', None, 'longest main-loop pass since reset'),
+        FieldInfo('stale_commands', 'u32', 1, '', None, 'set_duties refused with nak stale_seq'),
     )
 
     applied: tuple[int, ...] = (0, 0, 0, 0, 0)  # duty applied per channel now, sign = direction [counts]
@@ -231,12 +234,32 @@ class Telemetry(Message):
     crc_errors: int = 0  # frames dropped for a CRC mismatch
     framing_errors: int = 0  # frames dropped for bad COBS, too short or over-long
     unknown_messages: int = 0  # frames with an unknown message id or a bad payload length
-    overruns: int = 0  # bytes lost because the receive buffer was full
+    overruns: int = 0  # receive overrun events: a run of bytes lost to a full receive buffer or a UART data overrun counts once
     clamped: int = 0  # duties clamped to the duty limit
     tx_dropped: int = 0  # outgoing frames dropped for lack of transmit room
     last_seq: int = 0  # seq of the last good frame received
     uptime_ms: int = 0  # time since reset [ms]
     worst_loop_us: int = 0  # longest main-loop pass since reset [us]
+    stale_commands: int = 0  # set_duties refused with nak stale_seq
+
+
+@dataclass(frozen=True)
+class DutiesAck(Message):
+    """duties_ack (board_to_host): The answer to every accepted set_duties (18 bytes on the wire, against 59 for telemetry): which frame it answers and the duties the board applied for it, after clamping. It is only sent for an accepted command, so no fault was latched when it was applied (a refused one gets a nak instead). A host that needs the applied duties every cycle reads them here; the counters and faults come with telemetry at its own period."""
+
+    MSG_ID: ClassVar[int] = 0x83
+    NAME: ClassVar[str] = 'duties_ack'
+    DIRECTION: ClassVar[str] = 'board_to_host'
+    FORMAT: ClassVar[struct.Struct] = struct.Struct('<BB5h')
+    FIELDS: ClassVar[tuple[FieldInfo, ...]] = (
+        FieldInfo('acked_seq', 'u8', 1, '', None, 'seq of the set_duties this answers'),
+        FieldInfo('clamped_mask', 'u8', 1, '', None, 'bit ch set: channel ch was clamped to the duty limit in this command'),
+        FieldInfo('applied', 'i16', 5, 'counts', (-2000, 2000), 'duty applied per channel, sign = direction'),
+    )
+
+    acked_seq: int = 0  # seq of the set_duties this answers
+    clamped_mask: int = 0  # bit ch set: channel ch was clamped to the duty limit in this command
+    applied: tuple[int, ...] = (0, 0, 0, 0, 0)  # duty applied per channel, sign = direction [counts]
 
 
 @dataclass(frozen=True)
@@ -305,6 +328,7 @@ MESSAGES: dict[int, type[Message]] = {
     0x06: ClearFault,
     0x81: IdentifyReply,
     0x82: Telemetry,
+    0x83: DutiesAck,
     0x84: ConfigureAck,
     0x85: Ack,
     0x8F: Nak,

@@ -23,33 +23,35 @@ GOLDEN_PATH = Path(__file__).resolve().parents[2] / "protocol" / "golden.json"  
 # (message, seq): a list so one message can appear more than once with other values.
 CASES: list[tuple[g.Message, int]] = [
     (g.Identify(), 0),
-    (g.SetDuties(duties=(1999, -1999, 0, 1, -1)), 1),
+    (g.SetDuties(duties=(2000, -2000, 0, 1, -1)), 1),
     (g.SetDuties(duties=(0, 0, 0, 0, 0)), 255),
-    (g.SetDuties(duties=(32767, -32768, 2000, -2000, 256)), 7),  # out of range: board clamps
+    (g.SetDuties(duties=(32767, -32768, 2001, -2001, 256)), 7),  # out of range: board clamps
     (g.RequestTelemetry(), 42),
-    (g.Configure(watchdog_timeout_ms=100, telemetry_period_ms=20, duty_limit=1999), 3),
+    (g.Configure(watchdog_timeout_ms=100, telemetry_period_ms=20, duty_limit=2000), 3),
     (g.EmergencyStop(), 4),
     (g.ClearFault(), 5),
     (
         g.IdentifyReply(
             protocol_major=g.PROTOCOL_VERSION[0], protocol_minor=g.PROTOCOL_VERSION[1], spec_hash=0xDEADBEEF,
             firmware_major=0, firmware_minor=1, firmware_patch=0, build_id=0x01020304, channels=5,
-            pwm_frequency_hz=1000, pwm_top=1999, watchdog_timeout_ms=100, telemetry_period_ms=20,
-            duty_limit=1999, reset_cause=int(g.ResetCause.WATCHDOG | g.ResetCause.EXTERNAL),
+            pwm_frequency_hz=1000, pwm_top=2000, watchdog_timeout_ms=100, telemetry_period_ms=20,
+            duty_limit=2000, reset_cause=int(g.ResetCause.WATCHDOG | g.ResetCause.EXTERNAL),
         ),
         0,
     ),
     (
         g.Telemetry(
-            applied=(1999, -1999, 0, 100, -100), faults=int(g.FaultFlags.COMM_TIMEOUT), good_frames=123456,
+            applied=(2000, -2000, 0, 100, -100), faults=int(g.FaultFlags.COMM_TIMEOUT), good_frames=123456,
             crc_errors=2, framing_errors=3, unknown_messages=4, overruns=5, clamped=6, tx_dropped=7,
-            last_seq=200, uptime_ms=0xFFFFFFFF, worst_loop_us=250,
+            last_seq=200, uptime_ms=0xFFFFFFFF, worst_loop_us=250, stale_commands=0x00010203,
         ),
         9,
     ),
+    (g.DutiesAck(acked_seq=255, clamped_mask=0b10001, applied=(2000, -2000, 0, 256, -1)), 13),
     (g.ConfigureAck(watchdog_timeout_ms=250, telemetry_period_ms=0, duty_limit=1000), 10),
     (g.Ack(acked_id=g.EmergencyStop.MSG_ID, acked_seq=4, faults=int(g.FaultFlags.EMERGENCY_STOP)), 11),
     (g.Nak(code=int(g.NakCode.IN_FAULT), refers_id=g.SetDuties.MSG_ID, refers_seq=12), 12),
+    (g.Nak(code=int(g.NakCode.STALE_SEQ), refers_id=g.SetDuties.MSG_ID, refers_seq=254), 14),
 ]
 
 

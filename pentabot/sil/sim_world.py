@@ -20,12 +20,12 @@ DutySource = Callable[[], np.ndarray]  # -> (5,) duties in [-1, 1] as the firmwa
 
 
 def reported_duties(link: object) -> DutySource:
-    """A DutySource reading what the board last reported it applied (its telemetry); zero
+    """A DutySource reading what the board last reported it applied (its duties_ack or telemetry); zero
     before the first report. For boards without a side channel (simavr, a pty from
     `pentabot emulate`)."""
 
     def applied() -> np.ndarray:
-        sample = link.latest_telemetry()  # type: ignore[attr-defined]
+        sample = link.latest_applied()  # type: ignore[attr-defined]
         return sample.applied_duty if sample is not None else np.zeros(5)
 
     return applied

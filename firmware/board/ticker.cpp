@@ -1,0 +1,77 @@
+// Timer3 overflow interrupt: millisecond clock and the interrupt-driven cut-off.
+#include "ticker.h"
+
+#include <avr/interrupt.h>
+#include <avr/io.h>
+#include <util/atomic.h>
+
+#include "pwm.h"
+
+namespace pentabot {
+namespace board {
+namespace {
+
+volatile uint32_t g_ms;
+volatile uint32_t g_deadline_ms;
+volatile bool g_armed;
+volatile bool g_fired;
+
+}  // namespace
+
+void ticker_begin() {
+  ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
+    g_ms = 0;
+    g_armed = false;
+    g_fired = false;
+    TIFR3 = _BV(TOV3);   // no stale overflow from before
+    TIMSK3 |= _BV(TOIE3);
+  }
+}
+
+uint32_t ticker_ms() {
+  uint32_t ms;
+  ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { ms = g_ms; }
+  return ms;
+}
+
+bool ticker_arm_cutoff(uint32_t deadline_ms) {
+  bool ok;
+  ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
+    ok = !g_fired;
+    if (ok) {
+      g_deadline_ms = deadline_ms;
+      g_armed = true;
+    }
+  }
+  return ok;
+}
+
+void ticker_disarm_cutoff() { g_armed = false; }  // one byte: atomic by itself
+
+bool ticker_take_fired() {
+  bool f;
+  ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
+    f = g_fired;
+    g_fired = false;
+  }
+  return f;
+}
+
+}  // namespace board
+}  // namespace pentabot
+
+using pentabot::board::g_armed;
+using pentabot::board::g_deadline_ms;
+using pentabot::board::g_fired;
+using pentabot::board::g_ms;
+
+// Once per PWM period (TOP = 1999 at 2 MHz: 1 kHz), at TOP.
+ISR(TIMER3_OVF_vect) {
+  const uint32_t ms = g_ms + 1;
+  g_ms = ms;
+  if (g_armed && (int32_t)(ms - g_deadline_ms) >= 0) {
+    pentabot::board::pwm_all_off();
+    g_armed = false;
+    g_fired = true;
+  }
+}
