@@ -55,7 +55,7 @@ def test_handshake_with_the_avr_image(link):
 
 def test_duties_and_telemetry_round_trip(link):
     link.configure(watchdog_timeout_ms=2000, timeout_s=WALL_S)  # a descheduled host must not trip it
-    for i, d in enumerate(([0.5, -0.25, 0.0, 1.0, -1.0], [0.001, 0.0, -0.001, 0.3, 0.0])):
+    for d in ([0.5, -0.25, 0.0, 1.0, -1.0], [0.001, 0.0, -0.001, 0.3, 0.0]):
         sample = link.set_duties_and_wait(d, timeout_s=WALL_S)
         assert list(sample.msg.applied) == [int(np.rint(x * 2000)) for x in d]
         assert sample.faults == 0 and sample.msg.acked_seq == sample.seq

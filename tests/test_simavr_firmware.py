@@ -98,7 +98,7 @@ def session(build_target, tmp_path_factory) -> Session:
         s.identify = host.wait_for(lambda m: isinstance(m, proto.IdentifyReply), "identify_reply")
 
         host.send(proto.SetDuties(duties=D1))
-        host.wait_for(lambda m: isinstance(m, proto.DutiesAck) and m.applied == D1, "duties_ack with the duties applied")
+        host.wait_for(lambda m: isinstance(m, proto.DutiesAck) and m.applied == D1, "duties_ack of the duties")
         trip = host.wait_for(lambda m: is_telemetry(m) and m.faults & proto.FaultFlags.COMM_TIMEOUT, "comm_timeout")
         s.tripped.append(trip)
         host.wait_uptime_past(trip.uptime_ms + 20)
