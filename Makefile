@@ -6,14 +6,28 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup system-deps firmware demo test fuzz clean
+.PHONY: setup system-deps firmware demo test typecheck typecheck-baseline fuzz clean
 setup: $(STAMP)
 
-# torch is pinned in the `train` extra: an unpinned torch pulls a multi-GB CUDA build.
-$(STAMP): pyproject.toml
+# pyright comes from npm (package.json, locked in package-lock.json) into node_modules/.
+PYRIGHT := node_modules/.bin/pyright
+$(PYRIGHT): package.json package-lock.json
+	npm ci --no-audit --no-fund --loglevel=error
+	touch $@
+
+# Type check: zero unresolved imports, and no file above its count in scripts/pyright-baseline.json.
+typecheck: setup $(PYRIGHT)
+	$(BIN)/python scripts/typecheck.py --pyright $(PYRIGHT) --python $(BIN)/python
+
+# After fixing type errors: lower the baseline (it never goes up).
+typecheck-baseline: setup $(PYRIGHT)
+	$(BIN)/python scripts/typecheck.py --pyright $(PYRIGHT) --python $(BIN)/python --update
+
+# torch is pinned in constraints.txt: an unpinned torch pulls a multi-GB CUDA build.
+$(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
-	$(BIN)/pip install -q -e ".[train,dev]"
+	$(BIN)/pip install -q -c constraints.txt -e ".[train,plot,dev]"
 	touch $@
 
 system-deps:
@@ -25,10 +39,11 @@ firmware: system-deps
 demo: setup
 	$(BIN)/pentabot demo
 
-test: setup system-deps
+test: setup system-deps $(PYRIGHT)
 	$(MAKE) -C firmware all
 	$(BIN)/python -m pentabot.protocol.codegen --check
 	$(BIN)/ruff check --output-format concise .
+	$(BIN)/python scripts/typecheck.py --pyright $(PYRIGHT) --python $(BIN)/python
 	$(BIN)/python -m pytest
 
 clean:

@@ -7,6 +7,8 @@ import statistics
 import subprocess
 import sys
 import time
+from collections.abc import Callable
+from typing import TypeVar
 
 import numpy as np
 import pytest
@@ -15,6 +17,8 @@ import serial
 from pentabot import protocol as p
 from pentabot.firmware import emulator as emu_mod
 from pentabot.firmware.emulator import EmulatorError, EmulatorProcess
+
+M = TypeVar("M", bound=p.Message)
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -39,7 +43,7 @@ class Board:
     def pump(self) -> None:
         self.inbox += self.dec.feed(self.ser.read(max(1, self.ser.in_waiting)))
 
-    def wait_for(self, cls, timeout_s: float = 1.0, pred=lambda m: True):
+    def wait_for(self, cls: type[M], timeout_s: float = 1.0, pred: Callable[[M], object] = lambda m: True) -> M:
         end = time.monotonic() + timeout_s
         while time.monotonic() < end:
             for i, (_, m) in enumerate(self.inbox):

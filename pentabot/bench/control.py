@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import Any
 
 NOISE_SWEEP_MM = (0.0, 0.1, 0.2, 0.5, 1.0)
 LATENCY_SWEEP_FRAMES = (0, 1, 2, 3)
@@ -44,7 +45,7 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--laps must be > 0, got {args.laps}")
     label = Path(args.controller).stem if args.controller.endswith(".onnx") else args.controller
     out = Path(args.out) if args.out else Path("out") / "bench" / f"{Path(args.scenario).stem}_{label}"
-    common = dict(
+    common: dict[str, Any] = dict(
         seed=args.seed, switches=args.switches, dwell_s=args.dwell_s, path_laps=args.laps, gains_path=args.gains
     )
     noise_m = None if args.noise_mm is None else args.noise_mm * 1e-3
@@ -52,6 +53,7 @@ def run(args: argparse.Namespace) -> int:
     if args.sweep:
         from tqdm import tqdm
 
+        points: list[tuple[str, dict[str, Any]]]
         if args.sweep == "noise":
             points = [(f"{v:g} mm", dict(noise_m=v * 1e-3, latency_frames=args.latency_frames)) for v in NOISE_SWEEP_MM]
         else:
@@ -71,6 +73,11 @@ def run(args: argparse.Namespace) -> int:
     csv = res.to_csv(out / "run.csv")
     written = [str(csv)]
     if not args.no_figure:
-        written.append(str(res.plot(out / "trajectory.png")))
+        from pentabot.extras import MissingExtraError
+
+        try:
+            written.append(str(res.plot(out / "trajectory.png")))
+        except MissingExtraError as exc:  # the figure is extra: the figures above are the result
+            print(f"no figure: {exc}")
     print("wrote " + ", ".join(written))
     return 0

@@ -92,7 +92,7 @@ def bench_one(scenario_name: str, condition: str = "default", frames: int = 400,
     err = np.asarray(errs) * 1e3 if errs else np.full((1, scenario.dim), np.nan)
 
     def pct(x: list[float]) -> tuple[float, float]:
-        return (float(np.percentile(x, 50) * 1e6), float(np.percentile(x, 99) * 1e6)) if x else (float("nan"),) * 2
+        return (float(np.percentile(x, 50) * 1e6), float(np.percentile(x, 99) * 1e6)) if x else (np.nan, np.nan)
 
     return VisionBenchResult(scenario_name, condition, frames, np.sqrt((err ** 2).mean(axis=0)),
                              float(np.sqrt((err ** 2).sum(axis=1).mean())), float(np.abs(err).max()), lost,

@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import argparse
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    import numpy as np
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -29,19 +33,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="sim camera noise seed")
 
 
-def _marker_image(camera, args, scenario):  # type: ignore[no-untyped-def]
+def _marker_image(camera: Any, args: argparse.Namespace, scenario: Any) -> np.ndarray:
+    """A frame showing the marker: rendered by the simulated camera, else the first live frame it is found in."""
     from pentabot.host.calibration import find_marker, marker_points
     from pentabot.sil.sim_camera import SimCamera
 
     if isinstance(camera, SimCamera):
         pts = marker_points(scenario, args.marker_rows, args.marker_cols, args.marker_spacing_mm * 1e-3)
         return camera.render_marker(pts, 0.2 * args.marker_spacing_mm * 1e-3)
-    last = None
-    for _ in range(max(1, args.marker_frames)):
-        last = camera.read().image
+    last = camera.read().image
+    for _ in range(max(1, args.marker_frames) - 1):
         if find_marker(last, args.marker_rows, args.marker_cols) is not None:
-            return last
-    return last
+            break
+        last = camera.read().image
+    return last  # the last frame tried: calibrate_with_marker says the marker was not found
 
 
 def run(args: argparse.Namespace) -> int:

@@ -43,6 +43,7 @@ def run(args: argparse.Namespace) -> int:
 
     import numpy as np
 
+    from pentabot.extras import MissingExtraError
     from pentabot.sil.demo import run_demo
     from pentabot.host.session import latency_table
     from pentabot.model.results import report
@@ -63,7 +64,10 @@ def run(args: argparse.Namespace) -> int:
     print(report(res.bench))
     print("latency per cycle (host side):")
     print(latency_table(res.loop))
-    fig = res.bench.plot(out / "demo.png")
-    csv = res.bench.to_csv(out / "demo_trajectory.csv")
-    print(f"wrote {fig}, {csv}, {res.log_path}")
+    written = [res.bench.to_csv(out / "demo_trajectory.csv"), res.log_path]
+    try:
+        written.insert(0, res.bench.plot(out / "demo.png"))
+    except MissingExtraError as exc:  # the run and its figures above stand without the picture
+        print(f"no figure: {exc}")
+    print(f"wrote {', '.join(str(p) for p in written)}")
     return 0 if res.loop.ok else 1

@@ -27,6 +27,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from pentabot.extras import TRAIN_MODULES, require
+
+    require("train", TRAIN_MODULES, "pentabot export")
     from pentabot.training.export import export_run, load_run_model, max_parity_error
     from pentabot.training.policy_graph import build_policy_graph
     from pentabot.training.run_folder import open_run

@@ -109,6 +109,7 @@ def run(args: argparse.Namespace) -> int:
             config = LoopConfig(period_s=scenario.control_period_s, duration_s=duration,
                                 lost_frames_limit=args.lost_frames, realtime=not sim, lockstep=sim,
                                 reconnect_timeout_s=args.reconnect_s)
+            assert vision is not None  # made above for either kind of camera
             with log:
                 loop = ControlLoop(scenario, vision, controller, link, target_at, config, log=log, world=world,
                                    telemetry_fields=telemetry_fields())

@@ -69,6 +69,9 @@ def _command_line(args: argparse.Namespace, algo: str | None) -> list[str]:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from pentabot.extras import TRAIN_MODULES, require
+
+    require("train", TRAIN_MODULES, "pentabot train")
     from pentabot.training.train import TrainOptions, train
 
     from pentabot.errors import UsageError

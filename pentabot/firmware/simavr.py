@@ -16,6 +16,7 @@ import subprocess
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import IO
 
 from pentabot.errors import PentabotError
 from pentabot.source_tree import build_dir
@@ -99,7 +100,7 @@ class SimavrProcess:
         self.profile_min_pass = int(profile_min_pass)
         self.port: str | None = None
         self._proc: subprocess.Popen | None = None
-        self._log = None
+        self._log: IO[str] | None = None  # the harness's stderr, when log_path is given
 
     def command(self) -> list[str]:
         """The harness command line this object runs."""
@@ -114,7 +115,7 @@ class SimavrProcess:
             cmd += ["--duration-ms", f"{self.duration_ms:g}"]
         if not self.realtime:
             cmd.append("--no-realtime")
-        if self.hang_at_ms is not None:
+        if self.hang_at_ms is not None and self.hang_pc is not None:  # given together (checked above)
             cmd += ["--hang-at-ms", f"{self.hang_at_ms:g}", "--hang-pc", hex(self.hang_pc)]
         if self.stack_from is not None:
             cmd += ["--stack-from", hex(self.stack_from)]
@@ -130,8 +131,9 @@ class SimavrProcess:
         if not self.elf.exists():
             raise SimavrError(f"firmware image not found at {self.elf}: build it with `make -C firmware avr`")
         # held open for the harness's lifetime and closed in stop()
-        self._log = open(self.log_path, "w") if self.log_path else subprocess.DEVNULL  # noqa: SIM115
-        self._proc = subprocess.Popen(self.command(), stdout=subprocess.PIPE, stderr=self._log)
+        self._log = open(self.log_path, "w") if self.log_path else None  # noqa: SIM115
+        stderr = self._log if self._log is not None else subprocess.DEVNULL
+        self._proc = subprocess.Popen(self.command(), stdout=subprocess.PIPE, stderr=stderr)
         assert self._proc.stdout is not None
         # The first stdout line is the pty path; nothing else is ever written to stdout.
         fd = self._proc.stdout.fileno()
@@ -182,7 +184,7 @@ class SimavrProcess:
                     proc.wait()
             if proc.stdout:
                 proc.stdout.close()
-        if self._log not in (None, subprocess.DEVNULL):
+        if self._log is not None:
             self._log.close()
         self._log = None
         return self.summary()

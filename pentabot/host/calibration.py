@@ -275,7 +275,8 @@ def fit_calibration(scenario: Any, image_size: tuple[int, int], samples: list[tu
         m = fit_matrix(world, pix)
         rms = float(np.sqrt(((project(m, world) - pix) ** 2).sum(axis=1).mean()))
         views.append(view_from_matrix(names[i], m, scenario, image_size, rms, bounds[i] if bounds else None))
-    return Calibration(dim, tuple(image_size), views, getattr(scenario, "name", ""), method)
+    w_px, h_px = image_size
+    return Calibration(dim, (int(w_px), int(h_px)), views, getattr(scenario, "name", ""), method)
 
 
 def calibration_grid(scenario: Any, per_axis: int = 5, fraction: float = 1.0) -> np.ndarray:

@@ -265,9 +265,10 @@ class ControlLoop:
         if self._prev_action is None:
             self._prev_action = self._initial_previous_action(m.pos_m if m.valid else None)
         # the frame's own time stamp, as the envs and the bench use it (frame ages)
-        cyc.obs = self.builder.push(m.pos_m[None], m.vel_m_s[None], np.array([m.t_s]),
-                                    self._prev_action[None], cyc.target[None])[0]
-        inp = ControlInput(pos_m=m.pos_m, vel_m_s=m.vel_m_s, target_m=cyc.target, t_s=t_s, obs=cyc.obs)
+        obs = self.builder.push(m.pos_m[None], m.vel_m_s[None], np.array([m.t_s]),
+                                self._prev_action[None], cyc.target[None])[0]
+        cyc.obs = obs
+        inp = ControlInput(pos_m=m.pos_m, vel_m_s=m.vel_m_s, target_m=cyc.target, t_s=t_s, obs=obs)
         cyc.action = np.asarray(self.controller.act(inp), dtype=float).reshape(-1)
         cyc.t_infer = time.perf_counter()
         if (stop := self._first_stop(self.action_checks, cyc)) is not None:
@@ -284,7 +285,7 @@ class ControlLoop:
         true_pos = self.world.true_pos_m if self.world is not None else None
         trace.record(cyc, self.n_coils, true_pos)
         if self.log:
-            self._log_cycle(cyc, trace.true_pos_m[k])
+            self._log_cycle(self.log, cyc, trace.true_pos_m[k])
         if self.world is not None:
             self.world.advance(cfg.period_s)
         return None
@@ -393,11 +394,11 @@ class ControlLoop:
             return []
         names = getattr(telem, "fault_names", None)
         if callable(names):
-            return list(names())
+            return [str(n) for n in names()]  # pyright: ignore[reportGeneralTypeIssues]
         flags = int(getattr(telem, "faults", 0) or 0)
         return ControlLoop._decode(flags) if flags else []
 
-    def _log_cycle(self, cyc: Cycle, true_pos: np.ndarray) -> None:
+    def _log_cycle(self, log: TelemetryLog, cyc: Cycle, true_pos: np.ndarray) -> None:
         m, telem = cyc.m, cyc.telem
         ax = "xyz" if self.dim == 3 else "xy"
         row: dict[str, Any] = {"cycle": cyc.k, "t_s": cyc.t_s, "t_capture": m.t_capture, "t_detect": m.t_detect,
@@ -419,5 +420,5 @@ class ControlLoop:
             for f in self.telemetry_fields:
                 v = getattr(src, f, "")
                 row[f"fw_{f}"] = v if not isinstance(v, (list, tuple)) else " ".join(map(str, v))
-        self.log.row(row)
+        log.row(row)
 

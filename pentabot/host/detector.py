@@ -174,7 +174,8 @@ class BallDetector:
         start = float(np.floor(level - SOFT_START * contrast))
         span = (SOFT_FULL - SOFT_START) * contrast
         _, capped = cv2.threshold(gray[ya:yb, xa:xb], start, 0, cv2.THRESH_TRUNC)
-        weight = cv2.min(cv2.absdiff(capped, (start, 0, 0, 0)), (span, 0, 0, 0))
+        # OpenCV takes a Scalar as the second operand; its stubs only list arrays
+        weight = cv2.min(cv2.absdiff(capped, (start, 0, 0, 0)), (span, 0, 0, 0))  # pyright: ignore[reportCallIssue, reportArgumentType]
         if any(i != best and ox < xb and ox + ow > xa and oy < yb and oy + oh > ya
                for i, (ox, oy, ow, oh) in enumerate(boxes)):
             # another blob reaches into the patch: weigh only this blob and its 2-px surround

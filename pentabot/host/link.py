@@ -71,7 +71,7 @@ WRITE_TIMEOUT_S = 0.5  # a port that cannot take 64 bytes in this long is treate
 
 def fault_names(flags: int) -> list[str]:
     """The names (spec.yaml fault_flags) of the bits set in `flags`; unknown bits as bit<N>."""
-    names = [f.name.lower() for f in proto.FaultFlags if flags & f.value]
+    names = [str(f.name).lower() for f in proto.FaultFlags if flags & f.value]
     known = 0
     for f in proto.FaultFlags:
         known |= f.value
@@ -81,7 +81,7 @@ def fault_names(flags: int) -> list[str]:
 
 def reset_cause_names(flags: int) -> list[str]:
     """The names (spec.yaml reset_cause) of the bits set in `flags`."""
-    return [f.name.lower() for f in proto.ResetCause if flags & f.value]
+    return [str(f.name).lower() for f in proto.ResetCause if flags & f.value]
 
 
 def nak_name(code: int) -> str:
@@ -236,7 +236,8 @@ class BoardLink:
         self.reconnect_timeout_s = float(reconnect_timeout_s)
         self.backoff_initial_s = float(backoff_initial_s)
         self.backoff_max_s = float(backoff_max_s)
-        self.host_version = tuple(host_version) if host_version else tuple(proto.PROTOCOL_VERSION)
+        major, minor = host_version if host_version else proto.PROTOCOL_VERSION
+        self.host_version: tuple[int, int] = (int(major), int(minor))
         self.host_spec_hash = proto.SPEC_HASH if host_spec_hash is None else int(host_spec_hash)
 
         self.stats = LinkStats()

@@ -4,9 +4,12 @@ policy): it gets a ControlInput each control period and returns one duty per coi
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from pentabot.model.scenario import Scenario
 
 
 @dataclass
@@ -41,7 +44,7 @@ def previous_action(controller: Controller, duty: np.ndarray) -> np.ndarray:
     return np.asarray(getattr(controller, "last_action", duty), dtype=float).reshape(-1)
 
 
-def initial_previous_action(controller: Controller, scenario: object, pos_m: np.ndarray,
+def initial_previous_action(controller: Controller, scenario: Scenario, pos_m: np.ndarray,
                             current_a: np.ndarray) -> np.ndarray:
     """The "previous action" before the first step, as the envs set it at reset: the duty that
     drives `current_a` (the hold currents at `pos_m`), divided by the remap weight for a

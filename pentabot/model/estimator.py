@@ -5,6 +5,7 @@ average. Vectorized over N tracks (the host uses N = 1)."""
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import DTypeLike
 
 
 class VelocityEstimator:
@@ -15,7 +16,7 @@ class VelocityEstimator:
     (N, D) views.
     """
 
-    def __init__(self, n: int, dim: int, smoothing: float = 0.0, dtype: type = np.float64):
+    def __init__(self, n: int, dim: int, smoothing: float = 0.0, dtype: DTypeLike = np.float64):
         if not 0.0 <= smoothing < 1.0:
             raise ValueError(f"smoothing must be in [0, 1), got {smoothing}")
         self.smoothing = float(smoothing)

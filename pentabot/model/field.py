@@ -10,10 +10,11 @@ envs. Everything else here is written for clarity.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 from collections.abc import Sequence
 
 import numpy as np
+from numpy.typing import DTypeLike
 
 if TYPE_CHECKING:  # only for annotations: scenario imports this module lazily
     from pentabot.model.scenario import Scenario
@@ -88,9 +89,9 @@ class ForceKernel:
     After `force()`, `r2` (C, N) holds each ball's squared distance to each coil centre.
     """
 
-    def __init__(self, centers_m: np.ndarray, axes: np.ndarray, k: float, n: int, dtype: type = np.float64):
-        self.k = float(k)
-        self.dtype = np.dtype(dtype)
+    def __init__(self, centers_m: np.ndarray, axes: np.ndarray, k: float, n: int, dtype: DTypeLike = np.float64):
+        self.k: float | np.ndarray = float(k)  # one value, or one per ball (N,) under domain randomization
+        self.dtype: np.dtype[Any] = np.dtype(dtype)
         dim, c = centers_m.shape[1], centers_m.shape[0]
         self.c_t = np.ascontiguousarray(centers_m.T[:, :, None], dtype=self.dtype)  # (D, C, 1)
         self.n_t = np.ascontiguousarray(axes.T[:, :, None], dtype=self.dtype)  # (D, C, 1)

@@ -87,10 +87,9 @@ class BenchResult:
     def plot(self, path: str | Path) -> Path:
         """Trajectory figure like the paper's Fig. 8/10: position and target per axis, error per axis,
         and the ball's path in the plane of the first and last axis for the first two switches."""
-        import matplotlib
+        from pentabot.extras import pyplot
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        plt = pyplot("the trajectory figure")
 
         p = Path(path)
         p.parent.mkdir(parents=True, exist_ok=True)

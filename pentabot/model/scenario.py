@@ -240,7 +240,7 @@ class Scenario:
         out = dataclasses.replace(self, **top)
         for group, subs in nested.items():
             old = getattr(out, group)
-            if not dataclasses.is_dataclass(old):
+            if not dataclasses.is_dataclass(old) or isinstance(old, type):
                 raise ConfigError(f"with_overrides: '{group}' has no sub-settings")
             sub_names = {f.name for f in dataclasses.fields(old)}
             bad = set(subs) - sub_names
@@ -405,7 +405,8 @@ def from_dict(data: dict[str, Any], where: str = "") -> Scenario:
             f"{loc}'timing.substep_s' = {tm['substep_s']} must divide control_period_s = {tm['control_period_s']}"
         )
     ep = cfg["episode"]
-    dwell = tuple(float(x) for x in ep["target_dwell_s"])
+    lo_s, hi_s = ep["target_dwell_s"]  # two numbers (checked by the schema)
+    dwell = (float(lo_s), float(hi_s))
     if dwell[0] > dwell[1]:
         raise ConfigError(f"{loc}'episode.target_dwell_s' must be [min, max] with min <= max, got {list(dwell)}")
     waypoints = ep["path_waypoints_m"]

@@ -4,6 +4,7 @@ sequences, and the continuous transport path (cosine-eased legs through waypoint
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import DTypeLike
 
 from pentabot.model.scenario import Scenario
 
@@ -55,7 +56,7 @@ class TargetSchedule:
     "path": the continuous transport path (all envs start at waypoint 0 at t = 0).
     """
 
-    def __init__(self, scenario: Scenario, n_envs: int, rng: np.random.Generator, dtype: type = np.float64):
+    def __init__(self, scenario: Scenario, n_envs: int, rng: np.random.Generator, dtype: DTypeLike = np.float64):
         self.scenario = scenario
         self.n_envs = n_envs
         self.rng = rng

@@ -75,6 +75,7 @@ def firmware_board(kind: str, baud: int = 0) -> Iterator[tuple[str, Any]]:
         from pentabot.firmware.simavr import SimavrProcess
 
         with SimavrProcess() as sim:
+            assert sim.port is not None  # set by start()
             yield sim.port, sim
     else:
         raise UsageError(f"unknown firmware {kind!r}: use 'emulator' or 'simavr'")

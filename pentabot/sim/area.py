@@ -48,12 +48,14 @@ SCAN_EXTENT_M = 0.3  # the paper's 0.3 m x 0.3 m square around the coils
 N_ANGLES = 720  # angle grid of the 2D root search over the polarity quadrant (~0.125 deg); even, see below
 N_ANGLES_QUICK = 180
 
-Progress = Callable[[int], None]
+Progress = Callable[[int], object]  # called with the units done since the last call
 
 
 # ------------------------------------------------------------------ grids and layouts
 
-def grid(center_m: Sequence[float], extent_m: float, resolution_m: float) -> tuple[list[np.ndarray], np.ndarray]:
+def grid(
+    center_m: Sequence[float] | np.ndarray, extent_m: float, resolution_m: float
+) -> tuple[list[np.ndarray], np.ndarray]:
     """A regular grid of side `extent_m` around `center_m` (D,): per-axis coordinates and points (P, D).
 
     The points are in C order over the axes (last axis fastest); the axis coordinates include the
@@ -604,10 +606,9 @@ def _panel(ax, mp: RegionMap, shape: tuple[int, int], coords: tuple[np.ndarray, 
 
 def plot_2d(path: Path, maps: Sequence[RegionMap], axes_m: list[np.ndarray], scenario: Scenario) -> None:
     """Paper Fig. 3: one panel per polarity layout, regions per current limit, coils and workspace."""
-    import matplotlib
+    from pentabot.extras import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot("the area figure")
 
     colors = ["#08306b", "#2171b5", "#6baed6", "#c6dbef", "#f7fbff"]
     fig, axs = plt.subplots(1, len(maps), figsize=(5.2 * len(maps), 5.0), squeeze=False)
@@ -626,13 +627,12 @@ def plot_2d(path: Path, maps: Sequence[RegionMap], axes_m: list[np.ndarray], sce
     plt.close(fig)
 
 
-def plot_3d_slices(path: Path, slices: dict[str, Sequence[RegionMap]], slice_axes: dict[str, list[np.ndarray]],
+def plot_3d_slices(path: Path, slices: dict[str, list[RegionMap]], slice_axes: dict[str, list[np.ndarray]],
                    scenario: Scenario) -> None:
     """xz and xy slices through the workspace centre, one row per polarity layout."""
-    import matplotlib
+    from pentabot.extras import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot("the area figure")
 
     colors = ["#00441b", "#238b45", "#74c476", "#c7e9c0", "#f7fcf5"]
     planes = list(slices)

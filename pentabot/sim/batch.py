@@ -16,7 +16,10 @@ from __future__ import annotations
 
 from time import perf_counter
 
+from typing import Any
+
 import numpy as np
+from numpy.typing import DTypeLike
 
 from pentabot.errors import UsageError
 from pentabot.model.field import hold_current_table
@@ -43,11 +46,11 @@ class BatchSim:
     """N envs of one scenario. `reset()` / `reset_envs(idx)` / `step(action)`; arrays are (N, ...)."""
 
     def __init__(self, scenario: Scenario, n_envs: int, seed: int | None = None, remap: bool | None = None,
-                 sigma_p: float | None = None, sigma_v_mm_s: float | None = None, dtype: type = np.float64,
+                 sigma_p: float | None = None, sigma_v_mm_s: float | None = None, dtype: DTypeLike = np.float64,
                  randomize: dict[str, float] | None = None):
         self.scenario = s = scenario
         self.n_envs = n = int(n_envs)
-        self.dtype = np.dtype(dtype)
+        self.dtype: np.dtype[Any] = np.dtype(dtype)
         self.remap = s.remap.enabled if remap is None else bool(remap)
         self.sigma_p = s.reward.sigma_p if sigma_p is None else float(sigma_p)
         self.sigma_v_mm_s = s.reward.sigma_v_mm_s if sigma_v_mm_s is None else float(sigma_v_mm_s)

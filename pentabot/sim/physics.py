@@ -10,7 +10,10 @@ from __future__ import annotations
 
 import math
 
+from typing import Any
+
 import numpy as np
+from numpy.typing import DTypeLike
 
 from pentabot.errors import UsageError
 from pentabot.model.field import ForceKernel, gravity_potential, potential_energy
@@ -29,13 +32,19 @@ class BallPhysics:
     (inelastic); `contact` (N,) says which envs touched a wall or a keep-out in the last step.
     """
 
-    def __init__(self, scenario: Scenario, n_envs: int = 1, seed: int | None = None, dtype: type = np.float64):
+    def __init__(
+        self,
+        scenario: Scenario,
+        n_envs: int = 1,
+        seed: int | np.random.SeedSequence | None = None,
+        dtype: DTypeLike = np.float64,
+    ):
         if n_envs < 1:
             raise UsageError(f"n_envs must be >= 1, got {n_envs}")
         self.scenario = s = scenario
         self.n_envs = n = int(n_envs)
         self.dim, self.n_coils = s.dim, s.n_coils
-        self.dtype = np.dtype(dtype)
+        self.dtype: np.dtype[Any] = np.dtype(dtype)
         self.rng = np.random.default_rng(seed)
         z = lambda *shape: np.zeros(shape, dtype=self.dtype)  # noqa: E731
         self._pos, self._vel, self._cur = z(s.dim, n), z(s.dim, n), z(s.n_coils, n)
@@ -160,6 +169,7 @@ class BallPhysics:
         duration = s.control_period_s if duration_s is None else float(duration_s)
         n_sub = max(1, int(round(duration / s.substep_s)))
         dt = duration / n_sub
+        decay = None  # the current's decay per substep towards the new duty's steady state
         if duty is not None:
             d = np.asarray(duty)
             if d.shape != (self.n_envs, self.n_coils):
@@ -177,7 +187,7 @@ class BallPhysics:
         dt_c = self.dtype.type(dt)
         self.contact[:] = False
         for _ in range(n_sub):
-            if duty is not None:
+            if decay is not None:
                 cur -= self._i_ss
                 cur *= decay
                 cur += self._i_ss

@@ -4,7 +4,10 @@ as the host computes it. Images are the host's business (host/), not this module
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
+from numpy.typing import DTypeLike
 
 from pentabot.model.estimator import VelocityEstimator
 from pentabot.model.scenario import Scenario
@@ -21,11 +24,11 @@ class CameraModel:
     """
 
     def __init__(self, scenario: Scenario, n_envs: int, seed: int | None = None,
-                 rng: np.random.Generator | None = None, dtype: type = np.float64):
+                 rng: np.random.Generator | None = None, dtype: DTypeLike = np.float64):
         cam = scenario.camera
         self.scenario = scenario
         self.n_envs, self.dim = n_envs, scenario.dim
-        self.dtype = np.dtype(dtype)
+        self.dtype: np.dtype[Any] = np.dtype(dtype)
         self.rng = rng if rng is not None else np.random.default_rng(seed)
         self.noise_m = float(cam.noise_m)
         self.frame_steps = max(1, int(round(1.0 / (cam.fps * scenario.control_period_s))))

@@ -10,7 +10,9 @@ from collections.abc import Iterable, Mapping, Sequence
 
 import gymnasium as gym
 import numpy as np
+from numpy.typing import DTypeLike
 from stable_baselines3.common.vec_env import VecEnv
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 
 from pentabot.sim.batch import BatchSim
 from pentabot.model.observation import OBS_ABS_MAX
@@ -31,9 +33,18 @@ class PentabotVecEnv(VecEnv):
     on this object (every env shares the settings), returning one entry per index.
     """
 
-    def __init__(self, scenario: str | Scenario = "2d", n_envs: int = 64, seed: int | None = None,
-                 remap: bool | None = True, sigma_p: float | None = None, sigma_v: float | None = None,
-                 dtype: type = np.float32, randomize: dict[str, float] | None = None, render_mode: str | None = None):
+    def __init__(
+        self,
+        scenario: str | Scenario = "2d",
+        n_envs: int = 64,
+        seed: int | None = None,
+        remap: bool | None = True,
+        sigma_p: float | None = None,
+        sigma_v: float | None = None,
+        dtype: DTypeLike = np.float32,
+        randomize: dict[str, float] | None = None,
+        render_mode: str | None = None,
+    ):
         self.scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
         self.sim = BatchSim(self.scenario, n_envs, seed=seed, remap=remap, sigma_p=sigma_p, sigma_v_mm_s=sigma_v,
                             dtype=dtype, randomize=randomize)
@@ -75,8 +86,10 @@ class PentabotVecEnv(VecEnv):
         """Store the actions (N, C) for step_wait."""
         self._actions = actions
 
-    def step_wait(self):
+    def step_wait(self) -> VecEnvStepReturn:
         """Step all envs; done envs are reset and their new first observation returned."""
+        if self._actions is None:
+            raise RuntimeError("step_wait() before step_async(actions)")
         obs, rew, term, trunc = self.sim.step(self._actions)
         t0 = perf_counter() if self.sim.profile is not None else 0.0
         done = term | trunc
@@ -90,7 +103,8 @@ class PentabotVecEnv(VecEnv):
             obs[idx] = self.sim.reset_envs(idx)
         if self.sim.profile is not None:
             self.sim.profile["resets+infos"] = self.sim.profile.get("resets+infos", 0.0) + perf_counter() - t0
-        return obs, rew, done, infos
+        # the shared read-only empty info is a Mapping, not a dict: SB3 only reads infos
+        return obs, rew, done, infos  # pyright: ignore[reportReturnType]
 
     def close(self) -> None:
         """Nothing to release (no subprocesses)."""

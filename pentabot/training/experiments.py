@@ -21,6 +21,7 @@ import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -338,10 +339,9 @@ def compare_runs(runs: list[Path], out: Path) -> tuple[list[str], list[dict[str,
             "report.",
             "",
         ], records
-    import matplotlib
+    from pentabot.extras import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot("the experiments report's figures")
 
     fig, axs = plt.subplots(1, 2, figsize=(11, 4))
     lines += [
@@ -482,10 +482,9 @@ def robustness(
     ]
     lines += _table(rows, nominal.dim, with_setting=True)
     # Figure: mean relative error per setting and controller.
-    import matplotlib
+    from pentabot.extras import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot("the experiments report's figures")
 
     labels = [p[0] for p in points]
     fig, ax = plt.subplots(figsize=(11, 4))
@@ -524,8 +523,8 @@ def run_experiments(
     switches: int = 20,
     robust_switches: int = 6,
     sections: tuple[str, ...] = SECTIONS,
-    extra_2d: list[str | Path] = (),
-    extra_3d: list[str | Path] = (),
+    extra_2d: Sequence[str | Path] = (),
+    extra_3d: Sequence[str | Path] = (),
 ) -> Path:
     """Run the chosen sections, keep each in out_dir/sections/, and (re)write out_dir/report.md from all sections there.
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import torch
 from torch import nn
@@ -21,6 +22,12 @@ class PolicyGraph(nn.Module):
 
     forward(obs float32 [batch, obs_dim]) -> action float32 [batch, n_actions] in [-1, 1].
     """
+
+    # buffers (register_buffer): saved with the graph and exported as ONNX constants
+    obs_mean: torch.Tensor
+    obs_inv_std: torch.Tensor
+    action_low: torch.Tensor
+    action_high: torch.Tensor
 
     def __init__(
         self,
@@ -107,6 +114,8 @@ def build_policy_graph(model: Any, vecnormalize: Any | None = None) -> PolicyGra
     else:
         raise UsageError(f"cannot export a {type(model).__name__} model: only PPO and SAC are supported")
     space = model.action_space
+    if not isinstance(space, gym.spaces.Box):
+        raise UsageError(f"only a continuous (Box) action space can be exported, got {space}")
     mean = var = None
     clip_obs, eps = 10.0, 1e-8
     if vecnormalize is not None and getattr(vecnormalize, "norm_obs", False):

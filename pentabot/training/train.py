@@ -223,15 +223,18 @@ def _load_model(p: _Prepared, run: RunFolder, env: Any) -> Any:
 
     latest = run.model_dir("latest")
     if isinstance(env, VecNormalize):
+        assert env.venv is not None  # a VecNormalize always wraps an env
         stats = latest / "vecnormalize.pkl"
         if not stats.is_file():
             raise UsageError(f"{run.path}: the run normalizes observations but {stats} is missing")
         loaded = VecNormalize.load(str(stats), env.venv)
         env.obs_rms, env.ret_rms = loaded.obs_rms, loaded.ret_rms
-    cls = PPO if p.algo == "ppo" else SAC
-    model = cls.load(str(latest / "model.zip"), env=env, device="cpu", tensorboard_log=str(run.tb_dir))
+    kw: dict[str, Any] = dict(env=env, device="cpu", tensorboard_log=str(run.tb_dir))
+    if p.algo == "ppo":
+        return PPO.load(str(latest / "model.zip"), **kw)
+    model = SAC.load(str(latest / "model.zip"), **kw)
     replay = latest / "replay_buffer.pkl"
-    if p.algo == "sac" and replay.is_file():
+    if replay.is_file():
         model.load_replay_buffer(str(replay))
     return model
 

@@ -131,7 +131,7 @@ class OnnxPolicy:
         obs = np.asarray(inp.obs, np.float32).reshape(1, -1)
         if obs.shape[1] != self.obs_dim:
             raise PentabotError(f"{self.name}: observation has {obs.shape[1]} values, expected {self.obs_dim}")
-        action = self._session.run([OUTPUT_NAME], {INPUT_NAME: obs})[0].reshape(-1)
+        action = np.asarray(self._session.run([OUTPUT_NAME], {INPUT_NAME: obs})[0]).reshape(-1)
         if not np.all(np.isfinite(action)):
             raise PentabotError(f"{self.name} returned a non-finite action {action.tolist()}: coils off")
         action = np.clip(action, -1.0, 1.0).astype(np.float32)

@@ -42,8 +42,9 @@ class PidController:
         """The derivative filter: an EMA of the estimated velocity (noise of a finite difference)."""
         vel = np.asarray(vel_m_s, float)
         s = self.gains["vel_filter"]
-        self._vel_m_s = vel if self._vel_m_s is None else s * self._vel_m_s + (1.0 - s) * vel
-        return self._vel_m_s
+        filtered = vel if self._vel_m_s is None else s * self._vel_m_s + (1.0 - s) * vel
+        self._vel_m_s = filtered
+        return filtered
 
     def act(self, inp: ControlInput) -> np.ndarray:
         g = self.gains
