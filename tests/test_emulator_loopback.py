@@ -16,7 +16,7 @@ import serial
 
 from pentabot import protocol as p
 from pentabot.firmware import emulator as emu_mod
-from pentabot.firmware.emulator import EmulatorError, EmulatorProcess
+from pentabot.firmware.emulator import EmulatorError, EmulatorOptions, EmulatorProcess
 
 M = TypeVar("M", bound=p.Message)
 
@@ -141,10 +141,13 @@ def test_scheduled_stall_from_the_command_line():
         assert t.applied == (0, 0, 0, 0, 0)
 
 
-@pytest.mark.parametrize("kind", ["corrupt_rate", "drop_rate"])
-def test_injected_faults_never_apply_a_duty_that_was_not_sent(kind):
+@pytest.mark.parametrize(
+    "options", [EmulatorOptions(seed=7, corrupt_rate=0.01), EmulatorOptions(seed=7, drop_rate=0.01)],
+    ids=["corrupt_rate", "drop_rate"],
+)
+def test_injected_faults_never_apply_a_duty_that_was_not_sent(options):
     sent = {(0, 0, 0, 0, 0)}
-    with EmulatorProcess(seed=7, **{kind: 0.01}) as emu, Board(emu.port) as b:
+    with EmulatorProcess(options) as emu, Board(emu.port) as b:
         for i in range(200):  # seq 1..200: no wrap, so last_seq identifies the final request
             d = (i * 13 % 2000, -(i * 7 % 2000), i % 50, 0, 2000 - i)
             sent.add(d)

@@ -26,7 +26,8 @@ def scenario_2d():
     return load_scenario("2d")
 
 
-def _assert_complete_log(path: Path, cycles: int, reason: StopReason) -> None:
+def _assert_complete_log(path: Path | None, cycles: int, reason: StopReason) -> None:
+    assert path is not None, "the run was given a log path"
     meta, rows = read_log(path)
     assert meta["scenario"] in ("2d", "3d", "transport")
     cycle_rows = [r for r in rows if not r["event"]]

@@ -36,8 +36,15 @@ def scenario():
     return load_scenario("2d")
 
 
+class _NoVision:
+    """The checks never measure: a camera would only slow these tests down."""
+
+    def measure(self) -> Measurement:
+        raise AssertionError("a stop check measured")
+
+
 def _loop(scenario, link=None, **cfg) -> ControlLoop:
-    return ControlLoop(scenario, vision=None, controller=make_controller("pid", scenario), link=link,
+    return ControlLoop(scenario, vision=_NoVision(), controller=make_controller("pid", scenario), link=link,
                        target_at=lambda t: scenario.workspace_center_m, config=LoopConfig(**cfg))
 
 
@@ -130,5 +137,6 @@ def test_checks_run_in_order_and_the_first_stop_wins(scenario):
 
     loop.send_checks.insert(0, first)
     loop.send_checks.insert(1, second)
-    assert ControlLoop._first_stop(loop.send_checks, _cycle(scenario)).reason is StopReason.CAMERA_ERROR
+    stop = ControlLoop._first_stop(loop.send_checks, _cycle(scenario))
+    assert stop is not None and stop.reason is StopReason.CAMERA_ERROR
     assert seen == ["first"]

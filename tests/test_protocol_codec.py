@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from pentabot import protocol as p
 from pentabot.protocol import golden
@@ -32,15 +34,74 @@ def test_golden_file_is_what_the_codec_writes():
     assert golden.render() == golden.GOLDEN_PATH.read_text()
 
 
+def crc16_reference(data: bytes, crc: int = 0xFFFF) -> int:
+    """CRC-16/CCITT-FALSE bit by bit, straight from its definition (the oracle of p.crc16)."""
+    for b in data:
+        crc ^= b << 8
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1021) & 0xFFFF if crc & 0x8000 else (crc << 1) & 0xFFFF
+    return crc
+
+
+def cobs_encode_reference(data: bytes) -> bytes:
+    """COBS as the paper defines it, byte by byte (the oracle of p.cobs_encode)."""
+    out, block = bytearray(), bytearray()
+    for b in data:
+        if b == 0:
+            out += bytes((len(block) + 1,)) + block
+            block.clear()
+        else:
+            block.append(b)
+            if len(block) == 254:
+                out += b"\xff" + block
+                block.clear()
+    return bytes(out + bytes((len(block) + 1,)) + block)
+
+
+def cobs_decode_reference(data: bytes) -> bytes | None:
+    """The inverse of cobs_encode_reference; None for a malformed block."""
+    out, i, n = bytearray(), 0, len(data)
+    while i < n:
+        code, end = data[i], i + data[i]
+        if code == 0 or end > n or 0 in data[i + 1 : end]:
+            return None
+        out += data[i + 1 : end]
+        i = end
+        if code != 255 and i < n:
+            out.append(0)
+    return bytes(out)
+
+
 def test_crc_is_ccitt_false():
-    assert p.crc16(b"123456789") == 0x29B1
+    assert p.crc16(b"123456789") == 0x29B1 == crc16_reference(b"123456789")
+
+
+@given(st.binary(max_size=300), st.integers(0, 0xFFFF))
+def test_crc_matches_the_bitwise_definition(data, init):
+    assert p.crc16(data, init) == crc16_reference(data, init)
 
 
 @pytest.mark.parametrize("data", [b"", b"\x00", b"\x00\x00", b"\x11\x00\x22", bytes(range(256)) * 2, b"\xff" * 300])
 def test_cobs_roundtrip_and_no_zero_bytes(data):
     enc = p.cobs_encode(data)
     assert 0 not in enc
+    assert enc == cobs_encode_reference(data)
     assert p.cobs_decode(enc) == data
+
+
+@given(st.binary(max_size=600))
+def test_cobs_matches_the_reference_encoder(data):
+    assert p.cobs_encode(data) == cobs_encode_reference(data)
+
+
+@given(st.binary(max_size=80))
+def test_cobs_decoder_accepts_and_refuses_what_the_reference_does(block):
+    want = cobs_decode_reference(block)
+    if want is None:
+        with pytest.raises(p.ProtocolError, match="malformed COBS block"):
+            p.cobs_decode(block)
+    else:
+        assert p.cobs_decode(block) == want
 
 
 def test_frames_have_delimiter_and_stay_within_64_bytes():

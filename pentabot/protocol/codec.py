@@ -7,8 +7,11 @@ it hits; a frame is only returned when its CRC, length and message id all check 
 
 from __future__ import annotations
 
+import binascii
 import struct
 from dataclasses import dataclass, fields
+
+from cobs import cobs as _cobs  # C implementation; tests/test_protocol_codec.py holds a pure-Python oracle
 
 from pentabot.protocol.generated import (
     CRC_INIT,
@@ -35,69 +38,26 @@ class ProtocolError(ValueError):
     """A message cannot be encoded (bad field value) or a frame cannot be decoded."""
 
 
-def _crc_table() -> tuple[int, ...]:
-    table = []
-    for byte in range(256):
-        crc = byte << 8
-        for _ in range(8):
-            crc = ((crc << 1) ^ CRC_POLY) if crc & 0x8000 else (crc << 1)
-        table.append(crc & 0xFFFF)
-    return tuple(table)
-
-
-_CRC_TABLE = _crc_table()
+if CRC_POLY != 0x1021:  # binascii.crc_hqx computes exactly this polynomial, unreflected
+    raise ImportError(f"spec.yaml's CRC polynomial 0x{CRC_POLY:04x} is not CRC-16/CCITT's 0x1021: update crc16()")
 
 
 def crc16(data: bytes, crc: int = CRC_INIT) -> int:
-    """CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, no xorout)."""
-    table = _CRC_TABLE
-    for b in data:
-        crc = ((crc << 8) & 0xFFFF) ^ table[(crc >> 8) ^ b]
-    return crc
+    """CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, no xorout), in C (binascii)."""
+    return binascii.crc_hqx(data, crc)
 
 
 def cobs_encode(data: bytes) -> bytes:
     """COBS-encode `data` (no delimiter added); the result contains no 0x00."""
-    parts = data.split(b"\x00")
-    if all(len(part) < 254 for part in parts):  # every protocol frame: one code byte per zero
-        return b"".join(bytes((len(part) + 1,)) + part for part in parts)
-    out = bytearray()
-    block = bytearray()
-    for b in data:
-        if b == 0:
-            out.append(len(block) + 1)
-            out += block
-            block.clear()
-        else:
-            block.append(b)
-            if len(block) == 254:
-                out.append(255)
-                out += block
-                block.clear()
-    out.append(len(block) + 1)
-    out += block
-    return bytes(out)
+    return _cobs.encode(data)
 
 
 def cobs_decode(data: bytes) -> bytes:
     """Decode one COBS block (no delimiter); raises ProtocolError on a malformed block."""
-    out = bytearray()
-    i, n = 0, len(data)
-    while i < n:
-        code = data[i]
-        if code == 0:
-            raise ProtocolError("COBS block contains 0x00")
-        end = i + code
-        if end > n:
-            raise ProtocolError("COBS code runs past the end of the frame")
-        block = data[i + 1 : end]
-        if 0 in block:
-            raise ProtocolError("COBS block contains 0x00")
-        out += block
-        i = end
-        if code != 255 and i < n:
-            out.append(0)
-    return bytes(out)
+    try:
+        return _cobs.decode(data)
+    except _cobs.DecodeError as exc:
+        raise ProtocolError(f"malformed COBS block: {exc}") from None
 
 
 def pack_payload(msg: Message) -> bytes:

@@ -1,0 +1,66 @@
+"""The wheel as a user gets it: built from this checkout, installed with only its runtime
+dependencies into a fresh venv, and run from another folder (no checkout, no PYTHONPATH)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import venv
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def installed(tmp_path_factory) -> Path:
+    """bin/ of a fresh venv holding the wheel and its runtime dependencies (no extras)."""
+    tmp = tmp_path_factory.mktemp("wheel")
+    subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation", "-w", str(tmp / "dist"),
+         str(ROOT)],
+        check=True, capture_output=True, text=True,
+    )
+    (wheel,) = (tmp / "dist").glob("pentabot-*.whl")
+    venv.create(tmp / "venv", with_pip=True)
+    bin_dir = tmp / "venv" / "bin"
+    proc = subprocess.run([str(bin_dir / "pip"), "install", "-q", str(wheel)], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return bin_dir
+
+
+def _run(bin_dir: Path, cwd: Path, *args: str) -> subprocess.CompletedProcess[str]:
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PENTABOT_SOURCE_DIR", "VIRTUAL_ENV")}
+    return subprocess.run([str(bin_dir / "pentabot"), *args], cwd=cwd, env=env, capture_output=True, text=True,
+                          timeout=300)
+
+
+def test_the_wheel_runs_the_shipped_policy_from_another_folder(installed, tmp_path):
+    proc = _run(installed, tmp_path, "bench", "control", "--scenario", "2d", "--controller", "pentabot2d_ppo",
+                "--switches", "2")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "controller onnx:pentabot2d_ppo.onnx" in proc.stdout  # the shipped policy, not a fallback
+    assert "success (reached and held 0.5 s)           2/2" in proc.stdout
+    assert "no figure:" in proc.stdout and "pip install 'pentabot[plot]'" in proc.stdout  # plot is an extra
+    assert (tmp_path / "out" / "bench" / "2d_pentabot2d_ppo" / "run.csv").is_file()
+
+
+def test_the_wheel_has_no_training_stack_or_matplotlib(installed, tmp_path):
+    code = "import importlib.util as u; print([m for m in ('torch', 'stable_baselines3', 'matplotlib') " \
+           "if u.find_spec(m)])"
+    proc = subprocess.run([str(installed / "python"), "-c", code], cwd=tmp_path, capture_output=True, text=True)
+    assert proc.stdout.strip() == "[]", proc.stdout + proc.stderr
+    train = _run(installed, tmp_path, "train", "--scenario", "2d")
+    assert train.returncode == 2 and "pip install 'pentabot[train]'" in train.stderr, train.stderr[-2000:]
+
+
+def test_a_command_that_needs_the_cpp_sources_says_so_in_one_line(installed, tmp_path):
+    proc = _run(installed, tmp_path, "bench", "codec")
+    assert proc.returncode == 2
+    err = proc.stderr.strip()
+    assert err.count("\n") == 0 and "Traceback" not in err, err
+    assert err.startswith("error: ") and "firmware sources of a pentabot checkout" in err
