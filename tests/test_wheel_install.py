@@ -4,6 +4,7 @@ dependencies into a fresh venv, and run from another folder (no checkout, no PYT
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 import venv
@@ -20,22 +21,33 @@ pytestmark = pytest.mark.slow
 def installed(tmp_path_factory) -> Path:
     """bin/ of a fresh venv holding the wheel and its runtime dependencies (no extras)."""
     tmp = tmp_path_factory.mktemp("wheel")
-    subprocess.run(
+    # build from a copy: setuptools writes build/ and *.egg-info next to the sources it builds
+    src = tmp / "src"
+    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(".git", ".venv", "build", "node_modules", "out", "runs",
+                                                               "*.egg-info", "__pycache__", ".*cache"))
+    proc = subprocess.run(
         [sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation", "-w", str(tmp / "dist"),
-         str(ROOT)],
-        check=True, capture_output=True, text=True,
+         str(src)],
+        capture_output=True, text=True, env=_clean_env(),
     )
+    assert proc.returncode == 0, proc.stderr[-3000:]
     (wheel,) = (tmp / "dist").glob("pentabot-*.whl")
     venv.create(tmp / "venv", with_pip=True)
     bin_dir = tmp / "venv" / "bin"
-    proc = subprocess.run([str(bin_dir / "pip"), "install", "-q", str(wheel)], capture_output=True, text=True)
+    proc = subprocess.run([str(bin_dir / "pip"), "install", "-q", str(wheel)], capture_output=True, text=True,
+                          cwd=tmp, env=_clean_env())
     assert proc.returncode == 0, proc.stderr[-3000:]
+    assert (bin_dir / "pentabot").is_file(), proc.stdout[-3000:]
     return bin_dir
 
 
+def _clean_env() -> dict[str, str]:
+    """This environment without what would point a fresh venv back at the checkout."""
+    return {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PENTABOT_SOURCE_DIR", "VIRTUAL_ENV")}
+
+
 def _run(bin_dir: Path, cwd: Path, *args: str) -> subprocess.CompletedProcess[str]:
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PENTABOT_SOURCE_DIR", "VIRTUAL_ENV")}
-    return subprocess.run([str(bin_dir / "pentabot"), *args], cwd=cwd, env=env, capture_output=True, text=True,
+    return subprocess.run([str(bin_dir / "pentabot"), *args], cwd=cwd, env=_clean_env(), capture_output=True, text=True,
                           timeout=300)
 
 
@@ -52,7 +64,8 @@ def test_the_wheel_runs_the_shipped_policy_from_another_folder(installed, tmp_pa
 def test_the_wheel_has_no_training_stack_or_matplotlib(installed, tmp_path):
     code = "import importlib.util as u; print([m for m in ('torch', 'stable_baselines3', 'matplotlib') " \
            "if u.find_spec(m)])"
-    proc = subprocess.run([str(installed / "python"), "-c", code], cwd=tmp_path, capture_output=True, text=True)
+    proc = subprocess.run([str(installed / "python"), "-c", code], cwd=tmp_path, capture_output=True, text=True,
+                          env=_clean_env())
     assert proc.stdout.strip() == "[]", proc.stdout + proc.stderr
     train = _run(installed, tmp_path, "train", "--scenario", "2d")
     assert train.returncode == 2 and "pip install 'pentabot[train]'" in train.stderr, train.stderr[-2000:]

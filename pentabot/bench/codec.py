@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import argparse
 
+from pentabot.bench.report import Column, Table, add_json_option, emit, median_per_call_s
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of the codec benchmark."""
@@ -17,11 +19,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--repeats", type=int, default=7, help="timed repeats; the median is reported")
     parser.add_argument("--no-cpp", action="store_true", help="skip the C++ codec (no build)")
+    add_json_option(parser)
 
 
 def python_codec_us(iterations: int, repeats: int) -> dict[str, dict[str, float]]:
     """Median µs per frame to encode and to decode (FrameDecoder.feed) each benchmark message."""
-    import statistics
     import time
 
     from pentabot.protocol import DutiesAck, FrameDecoder, SetDuties, Telemetry, encode
@@ -33,21 +35,13 @@ def python_codec_us(iterations: int, repeats: int) -> dict[str, dict[str, float]
     }
     out: dict[str, dict[str, float]] = {}
     for name, msg in messages.items():
-        enc_t, dec_t = [], []
         frame = encode(msg, 0)
         stream = frame * iterations
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            for i in range(iterations):
-                encode(msg, i & 0xFF)
-            enc_t.append((time.perf_counter() - t0) / iterations * 1e6)
-            dec = FrameDecoder()
-            t0 = time.perf_counter()
-            for _ in range(iterations):  # one feed per frame, as a serial read loop would
-                dec.feed(frame)
-            dec_t.append((time.perf_counter() - t0) / iterations * 1e6)
-            if dec.good_frames != iterations:
-                raise RuntimeError("decoder lost frames during the benchmark")
+        enc_s = median_per_call_s(lambda msg=msg: encode(msg, 7), iterations, repeats)
+        dec = FrameDecoder()
+        dec_s = median_per_call_s(lambda dec=dec, frame=frame: dec.feed(frame), iterations, repeats)  # a read loop
+        if dec.good_frames != iterations * repeats:
+            raise RuntimeError("decoder lost frames during the benchmark")
         dec = FrameDecoder()
         t0 = time.perf_counter()
         got = dec.feed(stream)  # the whole stream in one call: per-frame cost without call overhead
@@ -55,8 +49,8 @@ def python_codec_us(iterations: int, repeats: int) -> dict[str, dict[str, float]
         assert len(got) == iterations
         out[name] = {
             "frame_bytes": len(frame),
-            "encode_us": statistics.median(enc_t),
-            "decode_us": statistics.median(dec_t),
+            "encode_us": enc_s * 1e6,
+            "decode_us": dec_s * 1e6,
             "decode_bulk_us": bulk,
         }
     return out
@@ -86,17 +80,18 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("--iterations and --repeats must be >= 1")
     py = python_codec_us(args.iterations, args.repeats)
     cpp = None if args.no_cpp else cpp_codec_us(args.iterations * 40, args.repeats)
-    print(f"codec, median of {args.repeats} repeats, µs per frame")
-    print(
-        f"{'message':<12}{'bytes':>6}{'py encode':>11}{'py decode':>11}{'py bulk':>9}"
-        f"{'C++ enc':>9}{'C++ dec':>9}{'py/C++ dec':>12}"
+    table = Table(
+        f"codec, median of {args.repeats} repeats, µs per frame",
+        [Column("message", "message"), Column("frame_bytes", "bytes"), Column("py_encode_us", "py encode", ".2f"),
+         Column("py_decode_us", "py decode", ".2f"), Column("py_bulk_us", "py bulk", ".2f"),
+         Column("cpp_encode_us", "C++ enc", ".3f"), Column("cpp_decode_us", "C++ dec", ".3f"),
+         Column("py_over_cpp_decode", "py/C++ dec", ".0f")],
     )
     for name, p in py.items():
-        line = (
-            f"{name:<12}{p['frame_bytes']:>6}{p['encode_us']:>11.2f}{p['decode_us']:>11.2f}{p['decode_bulk_us']:>9.2f}"
-        )
-        if cpp is not None:
-            c = cpp[name]
-            line += f"{c['encode_us']:>9.3f}{c['decode_us']:>9.3f}{p['decode_us'] / c['decode_us']:>11.0f}x"
-        print(line)
+        c = cpp[name] if cpp is not None else None
+        table.add(message=name, frame_bytes=p["frame_bytes"], py_encode_us=p["encode_us"],
+                  py_decode_us=p["decode_us"], py_bulk_us=p["decode_bulk_us"],
+                  cpp_encode_us=c and c["encode_us"], cpp_decode_us=c and c["decode_us"],
+                  py_over_cpp_decode=c and p["decode_us"] / c["decode_us"])
+    emit(args, table, meta={"bench": "codec", "iterations": args.iterations, "repeats": args.repeats})
     return 0

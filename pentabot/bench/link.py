@@ -12,6 +12,8 @@ import argparse
 import time
 from typing import TYPE_CHECKING
 
+from pentabot.bench.report import Column, Table, add_json_option, emit
+
 if TYPE_CHECKING:  # numpy is imported where used: --help stays fast
     import numpy as np
 
@@ -25,6 +27,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="emulator byte pacing to measure; 0 = unpaced (the baseline)")
     parser.add_argument("--warmup", type=int, default=20, help="round trips discarded first")
     parser.add_argument("--seed", type=int, default=0, help="seed of the duty sequence")
+    add_json_option(parser)
 
 
 def wire_time_s(baud: int) -> float:
@@ -78,13 +81,17 @@ def run(args: argparse.Namespace) -> int:
 
     base = results.get(0)
     base_p50 = float(np.median(base)) if base is not None else None
-    print(f"round trip set_duties -> duties_ack through the emulator, N={n} per row (ms)")
-    print(f"{'pacing':>12} {'p50':>8} {'p99':>8} {'max':>8} {'wire floor':>11} {'p50/unpaced':>12}")
+    table = Table(
+        f"round trip set_duties -> duties_ack through the emulator, N={n} per row (ms)",
+        [Column("pacing", "pacing"), Column("p50_ms", "p50", ".3f"), Column("p99_ms", "p99", ".3f"),
+         Column("max_ms", "max", ".3f"), Column("wire_floor_ms", "wire floor", ".3f"),
+         Column("p50_over_unpaced", "p50/unpaced", ".2f")],
+        notes=["wire floor = bytes of both frames x 10 bits / baud; the rest is pty, emulator loop and host threads"],
+    )
     for baud, rtt in results.items():
         ms = rtt * 1e3
-        label = "unpaced" if baud == 0 else f"{baud} Bd"
-        ratio = f"{np.median(rtt) / base_p50:12.2f}" if base_p50 else f"{'-':>12}"
-        print(f"{label:>12} {np.percentile(ms, 50):8.3f} {np.percentile(ms, 99):8.3f} {ms.max():8.3f} "
-              f"{wire_time_s(baud) * 1e3:11.3f} {ratio}")
-    print("wire floor = bytes of both frames x 10 bits / baud; the rest is pty, emulator loop and host threads")
+        table.add(pacing="unpaced" if baud == 0 else f"{baud} Bd", p50_ms=float(np.percentile(ms, 50)),
+                  p99_ms=float(np.percentile(ms, 99)), max_ms=float(ms.max()), wire_floor_ms=wire_time_s(baud) * 1e3,
+                  p50_over_unpaced=float(np.median(rtt)) / base_p50 if base_p50 else None)
+    emit(args, table, meta={"bench": "link", "n": n, "warmup": args.warmup, "seed": args.seed})
     return 0
