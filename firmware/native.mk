@@ -41,10 +41,12 @@ $(NATIVE_GOLDEN_INC): $(NATIVE_GOLDEN_JSON) $(NATIVE_DIR)/tests/golden_to_inc.py
 	$(NATIVE_PYTHON) $(NATIVE_DIR)/tests/golden_to_inc.py $< $@
 
 # Sanitizers on the unit tests: an out-of-bounds access fails the test, not just a wrong value.
-$(NATIVE_TEST): $(NATIVE_DIR)/tests/test_core.cpp $(NATIVE_CORE_SRCS) $(NATIVE_CORE_HDRS) $(NATIVE_GOLDEN_INC)
+# The source lies where `pio test -e native` looks for it (platformio.ini test_dir).
+NATIVE_TEST_SRC := $(NATIVE_DIR)/tests/unit/test_core/test_core.cpp
+$(NATIVE_TEST): $(NATIVE_TEST_SRC) $(NATIVE_CORE_SRCS) $(NATIVE_CORE_HDRS) $(NATIVE_GOLDEN_INC)
 	@mkdir -p $(NATIVE_OUT)
 	$(NATIVE_CXX) $(NATIVE_STD) $(NATIVE_WARN) $(NATIVE_DEFS) -O1 -g -fsanitize=address,undefined -fno-sanitize-recover=all \
-	  -I$(NATIVE_OUT) -o $@ $(NATIVE_DIR)/tests/test_core.cpp $(NATIVE_CORE_SRCS)
+	  -I$(NATIVE_OUT) -I$(NATIVE_DIR)/core -I$(NATIVE_DIR)/tests -o $@ $(NATIVE_TEST_SRC) $(NATIVE_CORE_SRCS)
 
 $(NATIVE_EMU): $(wildcard $(NATIVE_DIR)/emulator/*.cpp) $(wildcard $(NATIVE_DIR)/emulator/*.h) $(NATIVE_CORE_SRCS) $(NATIVE_CORE_HDRS)
 	@mkdir -p $(NATIVE_OUT)

@@ -1,4 +1,4 @@
-"""PlatformIO pre-script of [env:native]: protocol/golden.json -> golden_frames.inc for test_core.cpp."""
+"""PlatformIO pre-script of [env:native]: protocol/golden.json -> golden_frames.inc for the unit tests (test_core)."""
 
 import os
 import subprocess

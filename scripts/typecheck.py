@@ -52,14 +52,14 @@ def main() -> int:
     counts = Counter(d["file"] for d in errors)
     allowed: dict[str, int] = json.loads(BASELINE.read_text()) if BASELINE.is_file() else {}
     unresolved = [d for d in errors if d.get("rule") == "reportMissingImports"]
-    worse = sorted(f for f, n in counts.items() if n > allowed.get(f, 0))
-    better = sorted(f for f, n in allowed.items() if counts.get(f, 0) < n)
     if args.update:
         start = allowed if BASELINE.is_file() else dict(counts)  # the first baseline is this run's counts
         lowered = {f: min(n, counts.get(f, 0)) for f, n in start.items() if counts.get(f, 0)}
         allowed = lowered
         BASELINE.write_text(json.dumps(dict(sorted(lowered.items())), indent=1) + "\n")
         print(f"typecheck: baseline now {sum(lowered.values())} errors in {len(lowered)} files")
+    worse = sorted(f for f, n in counts.items() if n > allowed.get(f, 0))
+    better = sorted(f for f, n in allowed.items() if counts.get(f, 0) < n)
     for d in unresolved:
         print(describe(d))
     for f in worse:

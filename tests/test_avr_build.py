@@ -7,6 +7,7 @@ from __future__ import annotations
 import configparser
 import re
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -99,9 +100,21 @@ def test_platformio_ini_builds_the_same_sources():
     make_sources = set((ROOT / "firmware" / "core").glob("*.cpp")) | set((ROOT / "firmware" / "board").glob("*.cpp"))
     assert selected("env:megaatmega2560") == make_sources
     native = selected("env:native")
-    assert ROOT / "firmware" / "tests" / "test_core.cpp" in native
-    assert not any("board" in p.parts for p in native)
-    for env in ("env:megaatmega2560", "env:native"):
+    assert native == set((ROOT / "firmware" / "core").glob("*.cpp"))
+    # `pio test -e native`: one test application in test_dir/test_*/, run by the custom runner
+    test_dir = ROOT / ini["platformio"]["test_dir"]
+    assert (test_dir / "test_core" / "test_core.cpp").is_file()
+    assert not list(test_dir.glob("*.cpp")), "C++ files in the root of test_dir are built into every test"
+    assert ini["env:native"]["test_framework"] == "custom" and ini["env:native"]["test_build_src"] == "yes"
+    assert "class CustomTestRunner" in (test_dir / "test_custom_runner.py").read_text()
+    assert ini["env:megaatmega2560"]["test_ignore"] == "*"
+    # every environment gets the build id, from the script the dynamic build flag runs
+    assert ini["env"]["build_flags"] == "!python firmware/pio_build_id.py"
+    build_id = subprocess.run([sys.executable, str(ROOT / "firmware" / "pio_build_id.py")], capture_output=True,
+                              text=True, check=True).stdout.strip()
+    assert re.fullmatch(r"-DPENTABOT_BUILD_ID=0x[0-9a-f]+UL", build_id), build_id
+    for env in ("env:megaatmega2560", "env:megaatmega2560_1mbaud", "env:native"):
+        assert ini[env]["build_flags"].split()[0] == "${env.build_flags}", env
         for inc in re.findall(r"-I\s*(\S+)", ini[env]["build_flags"]):
             assert (ROOT / inc).is_dir(), f"{env}: include dir {inc} missing"
     script = ini["env:native"]["extra_scripts"].split(":", 1)[1]

@@ -5,9 +5,9 @@
 #include <cstdio>
 #include <vector>
 
-#include "../core/core.h"
-#include "../core/frame.h"
-#include "check.h"
+#include "core.h"   // firmware/core (-I)
+#include "frame.h"
+#include "check.h"  // firmware/tests (-I)
 #include "fake_hal.h"
 
 using namespace pentabot;
