@@ -24,7 +24,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--latency-frames", type=int, default=None, help="camera latency, frames (default: the scenario's)")
     p.add_argument("--sweep", choices=("noise", "latency"), default=None,
                    help=f"run a sweep: noise {list(NOISE_SWEEP_MM)} mm or latency {list(LATENCY_SWEEP_FRAMES)} frames")
-    p.add_argument("--gains", default=None, help="gains file for pid/model (default pentabot/model/controllers/gains.toml)")
+    p.add_argument("--gains", default=None,
+                   help="gains file for pid/model (default pentabot/model/controllers/gains.toml)")
     p.add_argument(
         "--out", default=None, help="output folder for the figure and CSV (default out/bench/SCENARIO_CONTROLLER)"
     )
