@@ -248,6 +248,7 @@ def test_pentabot_emulate_prints_the_device_path_first():
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
     )
+    assert proc.stdout is not None
     try:
         line = proc.stdout.readline().decode().strip()
         assert line.startswith("/dev/pts/")

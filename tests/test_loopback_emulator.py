@@ -62,6 +62,7 @@ def applied_counts(emu: EmulatorProcess) -> list[int]:
 def test_handshake_reports_the_spec_this_host_was_built_from(emu):
     with BoardLink(emu.port) as link:
         ident = link.identity
+        assert ident is not None  # set by the handshake
         assert (ident.protocol_major, ident.protocol_minor) == proto.PROTOCOL_VERSION
         assert ident.spec_hash == proto.SPEC_HASH
         assert ident.channels == proto.CHANNELS and ident.pwm_top == proto.PWM_TOP
@@ -322,6 +323,7 @@ def test_reconnects_on_a_stable_port_name(build_target, tmp_path):
     def start() -> subprocess.Popen:
         proc = subprocess.Popen([str(emulator_binary()), "--link", str(name)], stdout=subprocess.PIPE,
                                 stderr=subprocess.DEVNULL)
+        assert proc.stdout is not None
         proc.stdout.readline()  # the pty path: the symlink exists from here on
         return proc
 
@@ -339,7 +341,8 @@ def test_reconnects_on_a_stable_port_name(build_target, tmp_path):
     finally:
         proc.terminate()
         proc.wait(5)
-        proc.stdout.close()
+        if proc.stdout is not None:
+            proc.stdout.close()
 
 
 def test_a_replayed_set_duties_is_refused_and_counted(emu, link):

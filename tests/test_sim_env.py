@@ -35,7 +35,7 @@ def test_spaces_and_render():
     assert env.action_space.shape == (5,) and env.action_space.dtype == np.float32
     assert env.observation_space.shape == (39,)
     env.reset(seed=0)
-    img = env.render()
+    img = np.asarray(env.render())
     assert img.dtype == np.uint8 and img.ndim == 3 and img.shape[2] == 3 and img.std() > 0
 
 
@@ -72,6 +72,7 @@ def test_same_seed_same_trajectory_and_other_seed_differs():
 def test_coils_off_terminates_on_wall_contact():
     env = PentabotEnv("2d")
     env.reset(seed=0)
+    term, trunc, info = False, False, {}
     for _ in range(200):
         _, _, term, trunc, info = env.step(np.zeros(2, dtype=np.float32))
         if term:
@@ -114,10 +115,12 @@ def test_vec_env_matches_single_env_with_same_seed():
     obs_vec = venv.reset()
     np.testing.assert_array_equal(obs_vec[0], obs_single)
     rng = np.random.default_rng(2)
+    done = np.zeros(1, dtype=bool)
     for _ in range(200):
         a = rng.uniform(-1, 1, 2).astype(np.float32)
         o1, r1, term, trunc, _ = single.step(a)
         o2, r2, done, infos = venv.step(a[None])
+        assert isinstance(o2, np.ndarray)  # a Box observation space: one array, not a dict
         assert r2[0] == pytest.approx(r1)
         assert bool(done[0]) == (term or trunc)
         if done[0]:  # the VecEnv has auto-reset: the episode's last observation is in infos
@@ -134,6 +137,7 @@ def test_vec_env_auto_resets_with_terminal_observation():
     saw_done = False
     for _ in range(100):
         obs, rew, done, infos = venv.step(np.zeros((8, 2), np.float32))
+        assert isinstance(obs, np.ndarray)
         if done.any():
             i = int(np.flatnonzero(done)[0])
             term_obs = infos[i]["terminal_observation"]

@@ -26,10 +26,12 @@ def test_constant_velocity_is_estimated_from_frames(rig):
     det, est = FrameDetector.from_calibration(cal), StateEstimator(s, cal)
     v_true = np.linspace(0.04, -0.03, s.dim)          # m/s
     p0 = s.workspace_center_m - 5 * 0.01 * v_true
+    e = None
     for k in range(10):
         t = 0.01 * k
         e = est.update(det.detect(cam.grab(p0 + v_true * t, t).image), t)
         assert e.valid and e.t_s == t
+    assert e is not None
     assert np.abs(e.pos_m - (p0 + v_true * 0.09)).max() < 1e-4
     # finite difference of positions good to ~0.01 mm over 10 ms: about 1 mm/s
     assert np.abs(e.vel_m_s - v_true).max() < 3e-3
@@ -69,10 +71,12 @@ def test_pipeline_measures_through_the_camera(rig):
     state = {"pos": s.workspace_center_m.copy(), "t": 0.0}
     cam = SimCamera(s, seed=22, state_fn=lambda: (state["pos"], state["t"]))
     vision = VisionPipeline(cam, cal, s)
+    m = None
     for k in range(5):
         state["pos"] = s.workspace_center_m + 0.001 * k
         state["t"] = 0.01 * k
         m = vision.measure()
+    assert m is not None
     assert m.valid and m.t_s == pytest.approx(0.04)
     assert np.abs(m.pos_m - state["pos"]).max() < 1e-4
     assert np.abs(m.vel_m_s - 0.1).max() < 0.005
@@ -86,11 +90,12 @@ def test_pipeline_does_not_reprocess_a_frame_it_has_seen(rig):
     state = {"pos": s.workspace_center_m.copy(), "t": 0.0}
     cam = SimCamera(s, seed=23, fps=100.0, state_fn=lambda: (state["pos"], state["t"]))
     vision = VisionPipeline(cam, cal, s)
-    stamps = []
+    stamps, m = [], None
     for k in range(25):                      # a 1 ms loop, a 100 fps camera
         state["t"] = 0.001 * k
         state["pos"] = s.workspace_center_m + np.r_[2e-4 * k, np.zeros(s.dim - 1)]
         m = vision.measure()
         stamps.append(m.t_s)
+    assert m is not None
     assert stamps[:10] == [0.0] * 10 and stamps[10:20] == [0.01] * 10 and stamps[20] == pytest.approx(0.02)
     assert m.valid and abs(m.vel_m_s[0] - 0.2) < 0.01      # 2e-4 m per ms
