@@ -8,7 +8,7 @@ from pentabot.cli import main
 
 
 def test_area_2d_quick_writes_figure_and_csv(tmp_path, capsys):
-    rc = main(["area", "--scenario", "2d", "--quick", "--out", str(tmp_path), "--no-progress"])
+    rc = main(["area", "--scenario", "2d", "--quick", "--weight", "net", "--out", str(tmp_path), "--no-progress"])
     out = capsys.readouterr().out
     assert rc == 0
     assert out.count("PASS: paper finding") == 3 and "FAIL" not in out

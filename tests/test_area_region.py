@@ -23,7 +23,9 @@ def sc3():
 
 @pytest.fixture(scope="module")
 def quick_2d(sc2):
-    return area.analyse(sc2, None, quick=True, progress_bar=False)
+    # the buoyancy-reduced weight: at M g (the default) the 15 mm quick grid holds the same two
+    # cells at 0.5 A for both layouts, too coarse to order them
+    return area.analyse(sc2, None, quick=True, progress_bar=False, weight="net")
 
 
 def test_opposite_polarity_gives_a_larger_area(quick_2d):

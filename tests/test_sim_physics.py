@@ -17,11 +17,13 @@ def _frictionless(name):
 
 
 def test_energy_is_conserved_in_a_bounded_oscillation():
-    # 3D: at the centre's hold currents the vertical direction is stable (negative stiffness
+    # 3D: at the centre's outer-coil hold (the four outer coils carry it; not the minimum-power
+    # hold, the central coil alone) the vertical direction is stable (negative stiffness
     # eigenvalue) and, by the rig's symmetry, motion along the axis stays on it.
     s = _frictionless("3d")
     centre = s.workspace_center_m
-    cur, _ = field.hold_currents(centre[None], s)
+    cur, _ = field.hold_currents(centre[None], s, starts=[s.polarity * 0.5], use_polarity=False, descend=False)
+    assert np.abs(cur[0, 0]) < 0.01 * np.abs(cur[0, 1])
     eig, vec = np.linalg.eigh(field.stiffness(centre, cur[0], s))
     assert eig[0] < 0
     ph = BallPhysics(s, 1)

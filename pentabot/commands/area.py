@@ -19,6 +19,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="grid step in mm (default: 5 for 2D and the 3D slices, 10 for the 3D volume; "
                              "a 5 mm 3D volume takes several minutes)")
     parser.add_argument("--quick", action="store_true", help="coarse grids (tests, a first look)")
+    parser.add_argument("--weight", choices=("paper", "net"), default="paper",
+                        help="what the currents balance: paper = M g, as the paper's analysis (default); "
+                             "net = gravity minus the fluid's buoyancy, what the simulator and a rig in oil hold")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -43,7 +46,9 @@ def report(an) -> list[str]:
     unit, scale = _fmt_unit(sc.dim)
     what = "area" if sc.dim == 2 else "volume"
     lines = [f"== scenario {sc.name} ({sc.dim}D, {sc.n_coils} coils), grid {an.resolution_m * 1e3:g} mm, "
-             f"net weight {sc.net_weight_n * 1e3:.3f} mN ({sc.fluid.medium})"]
+             f"weight balanced {sc.net_weight_n * 1e3:.3f} mN ({'M g, the paper' if an.weight == 'paper' else 'net of buoyancy in ' + sc.fluid.medium}; "
+             f"--weight {'net' if an.weight == 'paper' else 'paper'} for the other); keep-out: radius + ball + coil body; "
+             f"near-null-field holds rejected"]
     header = f"  {'polarity':<10} " + " ".join(f"{f'|I|<={lim:g} A':>12}" for lim in an.maps[0].limits_a)
     lines.append(f"  reachable {what} ({unit}), method: {an.maps[0].method}")
     lines.append(header)
@@ -102,7 +107,7 @@ def run(args: argparse.Namespace) -> int:
     for name in names:
         sc = load_scenario(name)
         sub = out if len(names) == 1 else out / sc.name
-        an = analyse(sc, sub, limits, res, quick=args.quick, progress_bar=not args.no_progress)
+        an = analyse(sc, sub, limits, res, quick=args.quick, progress_bar=not args.no_progress, weight=args.weight)
         for line in report(an):
             print(line, flush=True)
         all_ok &= all(ok for _, ok, _ in an.findings()) if sc.dim == 2 else True

@@ -51,7 +51,7 @@ def initial_previous_action(controller: Controller, scenario: Scenario, pos_m: n
     policy trained with remapping, so a policy starts from what it was trained on. (C,)"""
     from pentabot.model.remap import remap_weight
 
-    duty = np.clip(np.asarray(current_a, float).reshape(-1) / scenario.max_current_a, -1.0, 1.0)
+    duty = np.clip(np.asarray(current_a, float).reshape(-1) / scenario.amp_per_duty_each, -1.0, 1.0)
     if getattr(controller, "remap", False):
         duty = np.clip(duty / remap_weight(np.asarray(pos_m, float).reshape(1, -1), scenario)[0], -1.0, 1.0)
     return duty

@@ -39,6 +39,7 @@ class Fluid:
     density_kg_m3: float = 850.0
     viscosity_pa_s: float = 0.03
     drag_coeff: float = 0.5
+    drag_scale: float = 1.0  # multiplies both drag terms (empirical sphere drag is 15-36 % above the formula's)
 
     @staticmethod
     def preset(medium: str) -> Fluid:
@@ -49,13 +50,35 @@ class Fluid:
 
 
 @dataclass(frozen=True)
+class FieldSettings:
+    """Which coil field model the physics uses (pentabot.model.field / coil_field) and the
+    finite coil's winding: "dipole" (the point dipole, the fast default) or "finite" (each coil
+    a thick solenoid, its multipole series to order 5; same far field, so k keeps its meaning)."""
+
+    model: str = "dipole"
+    coil_inner_radius_m: float = 0.005
+    coil_outer_radius_m: float = 0.015
+    coil_length_m: float = 0.04
+
+    @property
+    def shape(self):
+        """The winding as a coil_field.CoilShape."""
+        from pentabot.model.coil_field import CoilShape
+
+        return CoilShape(self.coil_inner_radius_m, self.coil_outer_radius_m, self.coil_length_m)
+
+
+@dataclass(frozen=True)
 class CameraSettings:
-    """State-level camera model (sim/sensor.py): frame rate, latency and position noise."""
+    """State-level camera model (sim/sensor.py): frame rate, latency, position noise, dropped
+    frames and outlier detections."""
 
     fps: float = 100.0
     latency_frames: int = 1
     noise_m: float = 2e-4  # std of Gaussian position noise per axis
     velocity_smoothing: float = 0.0  # exponential smoothing of the finite-difference velocity, 0 = none
+    drop_prob: float = 0.0  # probability that a frame is lost (no detection: the last one is held)
+    outlier_prob: float = 0.0  # probability that a detection is a false one, uniform over the workspace
 
 
 @dataclass(frozen=True)
@@ -120,6 +143,23 @@ class Scenario:
     reward: RewardSettings = field(default_factory=RewardSettings)
     remap: RemapSettings = field(default_factory=RemapSettings)
     source: str = ""  # the file it was loaded from
+    field_model: FieldSettings = field(default_factory=FieldSettings)
+    # Per-coil plant parameters ([[coils]] k_scale, coil_r_ohm, coil_l_h, octupole_m2); None on
+    # construction = the defaults: gain 1, the [driver] R and L (NaN), the field model's octupole (NaN).
+    coil_k_scale: np.ndarray | None = None  # (C,) multiplies k for that coil (its field gain)
+    coil_r_ohm_by_coil: np.ndarray | None = None  # (C,) NaN = driver.coil_r_ohm
+    coil_l_h_by_coil: np.ndarray | None = None  # (C,) NaN = driver.coil_l_h
+    coil_octupole_m2: np.ndarray | None = None  # (C,) NaN = from the field model (0 for the dipole)
+
+    def __post_init__(self) -> None:
+        c = int(np.shape(self.coil_centers_m)[0])
+        for name, default in (("coil_k_scale", 1.0), ("coil_r_ohm_by_coil", np.nan), ("coil_l_h_by_coil", np.nan),
+                              ("coil_octupole_m2", np.nan)):
+            value = getattr(self, name)
+            arr = np.full(c, default) if value is None else np.asarray(value, dtype=float).reshape(-1)
+            if arr.shape != (c,):
+                raise ConfigError(f"scenario '{self.name}': '{name}' needs one value per coil ({c}), got {arr.shape[0]}")
+            object.__setattr__(self, name, arr)
 
     # ---- derived quantities (one place for each) ----
     @property
@@ -165,14 +205,65 @@ class Scenario:
 
     @property
     def linear_drag_n_s_m(self) -> float:
-        """Stokes drag coefficient 6 pi mu R summed over ball and payload (N per m/s)."""
-        return 6.0 * math.pi * self.fluid.viscosity_pa_s * (self.ball_radius_m + self.payload_radius_m)
+        """Stokes drag coefficient 6 pi mu R summed over ball and payload, times fluid.drag_scale (N per m/s)."""
+        return 6.0 * math.pi * self.fluid.viscosity_pa_s * (self.ball_radius_m + self.payload_radius_m) * self.fluid.drag_scale
 
     @property
     def quadratic_drag_n_s2_m2(self) -> float:
-        """Quadratic drag coefficient 1/2 rho_f C_d A summed over ball and payload (N per (m/s)^2)."""
+        """Quadratic drag 1/2 rho_f C_d A summed over ball and payload, times fluid.drag_scale (N per (m/s)^2)."""
         area = math.pi * (self.ball_radius_m**2 + self.payload_radius_m**2)
-        return 0.5 * self.fluid.density_kg_m3 * self.fluid.drag_coeff * area
+        return 0.5 * self.fluid.density_kg_m3 * self.fluid.drag_coeff * area * self.fluid.drag_scale
+
+    @property
+    def coil_r_each_ohm(self) -> np.ndarray:
+        """Each coil's resistance (C,): its own [[coils]] coil_r_ohm, else the driver's."""
+        return np.where(np.isnan(self.coil_r_ohm_by_coil), self.coil_r_ohm, self.coil_r_ohm_by_coil)
+
+    @property
+    def coil_l_each_h(self) -> np.ndarray:
+        """Each coil's inductance (C,): its own [[coils]] coil_l_h, else the driver's."""
+        return np.where(np.isnan(self.coil_l_h_by_coil), self.coil_l_h, self.coil_l_h_by_coil)
+
+    @property
+    def coil_tau_each_s(self) -> np.ndarray:
+        """Each coil's time constant L / R (C,), s."""
+        return self.coil_l_each_h / self.coil_r_each_ohm
+
+    @property
+    def amp_per_duty_each(self) -> np.ndarray:
+        """Steady-state current per unit duty of each coil (C,): supply_v / R_i, A."""
+        return self.supply_v / self.coil_r_each_ohm
+
+    @property
+    def max_duty_each(self) -> np.ndarray:
+        """The driver's |duty| cap per coil (C,) that keeps its current within current_limit_a."""
+        return np.minimum(1.0, self.current_limit_a / self.amp_per_duty_each)
+
+    @cached_property
+    def field_coef(self) -> np.ndarray:
+        """The coils' field series rows (C, L) for coil_field.MULTIPOLE_ORDERS (pentabot.model.field):
+        (1, 0, 0) per coil for the dipole, the winding's coefficients for the finite coil; each
+        row times the coil's k_scale, and a coil's own octupole_m2 replacing the model's. The
+        finite series drops its l = 5 term where that changes the field in the workspace by less
+        than field.SERIES_TOLERANCE (0.5 %)."""
+        from pentabot.model.coil_field import MULTIPOLE_ORDERS, multipole_coefficients
+
+        if self.field_model.model == "finite":
+            row = multipole_coefficients(self.field_model.shape)
+        else:
+            row = np.zeros(len(MULTIPOLE_ORDERS))
+            row[0] = 1.0
+        coef = np.tile(row, (self.n_coils, 1))
+        own = ~np.isnan(self.coil_octupole_m2)
+        coef[own, 1] = self.coil_octupole_m2[own]
+        coef *= self.coil_k_scale[:, None]
+        if self.field_model.model == "finite":
+            from pentabot.model.field import truncate_series
+
+            axes = [np.linspace(-1.0, 1.0, 5)] * self.dim
+            unit = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, self.dim)
+            coef = truncate_series(coef, self.coil_centers_m, self.coil_axes, self.workspace_center_m + unit * self.workspace_half_m)
+        return coef
 
     @property
     def max_current_a(self) -> float:
@@ -232,11 +323,15 @@ class Scenario:
                 raise ConfigError(f"with_overrides: unknown scenario field '{key}' (known: {', '.join(sorted(names))})")
         if isinstance(top.get("fluid"), str):
             top["fluid"] = Fluid.preset(top["fluid"])
-        for key in ("coil_centers_m", "coil_axes", "polarity", "workspace_center_m", "workspace_size_m"):
+        for key in ("coil_centers_m", "coil_axes", "polarity", "workspace_center_m", "workspace_size_m", "coil_k_scale",
+                    "coil_r_ohm_by_coil", "coil_l_h_by_coil", "coil_octupole_m2"):
             if key in top:
                 top[key] = np.asarray(top[key], dtype=float)
         if "coil_axes" in top:
             top["coil_axes"] = _unit_rows(top["coil_axes"], "coil_axes")
+        if "coil_centers_m" in top and len(top["coil_centers_m"]) != self.n_coils:  # another coil set: per-coil defaults
+            for key in ("coil_k_scale", "coil_r_ohm_by_coil", "coil_l_h_by_coil", "coil_octupole_m2"):
+                top.setdefault(key, None)
         out = dataclasses.replace(self, **top)
         for group, subs in nested.items():
             old = getattr(out, group)
@@ -263,8 +358,56 @@ class Scenario:
             f"L {self.coil_l_h * 1e3:g} mH, {self.supply_v:g} V, |I|<={self.current_limit_a:g} A, workspace "
             f"{np.round(self.workspace_size_m * 1e3, 1).tolist()} mm at "
             f"{np.round(self.workspace_center_m * 1e3, 1).tolist()} mm, "
-            f"period {self.control_period_s * 1e3:g} ms / substep {self.substep_s * 1e3:g} ms"
+            f"period {self.control_period_s * 1e3:g} ms / substep {self.substep_s * 1e3:g} ms, field "
+            f"{self.field_model.model}" + self._describe_plant()
         )
+
+    def _describe_plant(self) -> str:
+        parts = []
+        if not np.allclose(self.coil_k_scale, 1.0):
+            parts.append(f"k_scale {np.round(self.coil_k_scale, 3).tolist()}")
+        if not np.all(np.isnan(self.coil_r_ohm_by_coil)):
+            parts.append(f"coil R {np.round(self.coil_r_each_ohm, 2).tolist()} ohm")
+        if not np.all(np.isnan(self.coil_l_h_by_coil)):
+            parts.append(f"coil L {np.round(self.coil_l_each_h * 1e3, 2).tolist()} mH")
+        if not np.all(np.isnan(self.coil_octupole_m2)):
+            parts.append(f"octupole {self.coil_octupole_m2.tolist()} m^2")
+        if self.fluid.drag_scale != 1.0:
+            parts.append(f"drag x{self.fluid.drag_scale:g}")
+        return (", " + ", ".join(parts)) if parts else ""
+
+    def to_dict(self) -> dict[str, Any]:
+        """The scenario as a scenario-file dict (the schema's layout; `from_dict` reads it back)."""
+        coils = []
+        for i in range(self.n_coils):
+            coil: dict[str, Any] = {"center_m": self.coil_centers_m[i].tolist(), "axis": self.coil_axes[i].tolist(),
+                                    "polarity": int(self.polarity[i])}
+            if self.coil_k_scale[i] != 1.0:
+                coil["k_scale"] = float(self.coil_k_scale[i])
+            for key, arr in (("coil_r_ohm", self.coil_r_ohm_by_coil), ("coil_l_h", self.coil_l_h_by_coil),
+                             ("octupole_m2", self.coil_octupole_m2)):
+                if not np.isnan(arr[i]):
+                    coil[key] = float(arr[i])
+            coils.append(coil)
+        fl, ep = self.fluid, self.episode
+        return {
+            "name": self.name, "dim": self.dim, "k": self.k, "coils": coils,
+            "ball": {"mass_kg": self.ball_mass_kg, "density_kg_m3": self.ball_density_kg_m3},
+            "payload": {"mass_kg": self.payload_mass_kg, "density_kg_m3": self.payload_density_kg_m3},
+            "fluid": {"medium": "custom", "density_kg_m3": fl.density_kg_m3, "viscosity_pa_s": fl.viscosity_pa_s,
+                      "drag_coeff": fl.drag_coeff, "drag_scale": fl.drag_scale},
+            "field": dataclasses.asdict(self.field_model),
+            "driver": {"coil_r_ohm": self.coil_r_ohm, "coil_l_h": self.coil_l_h, "supply_v": self.supply_v,
+                       "current_limit_a": self.current_limit_a},
+            "workspace": {"center_m": self.workspace_center_m.tolist(), "size_m": self.workspace_size_m.tolist(),
+                          "keepout_radius_m": self.keepout_radius_m, "walls": self.walls},
+            "timing": {"control_period_s": self.control_period_s, "substep_s": self.substep_s},
+            "camera": dataclasses.asdict(self.camera),
+            "episode": {**dataclasses.asdict(ep), "target_dwell_s": list(ep.target_dwell_s),
+                        "path_waypoints_m": [list(w) for w in ep.path_waypoints_m]},
+            "reward": dataclasses.asdict(self.reward),
+            "remap": dataclasses.asdict(self.remap),
+        }
 
 
 # ---------------------------------------------------------------- schema
@@ -286,6 +429,11 @@ COIL_SCHEMA = {
     "center_m": Field(list, required=True, doc="coil centre, m", check=_num_list(None, -2.0, 2.0)),
     "axis": Field(list, required=True, doc="coil axis direction (normalized on load)", check=_num_list(None)),
     "polarity": Field(int, default=1, choices=(1, -1), doc="preferred sign of the coil current"),
+    "k_scale": Field(float, default=1.0, min=0.05, max=20.0, doc="this coil's field gain: multiplies k (default 1)"),
+    "coil_r_ohm": Field(float, default=None, min=0.1, max=1e4, doc="this coil's resistance, ohm (default: driver.coil_r_ohm)"),
+    "coil_l_h": Field(float, default=None, min=1e-6, max=10.0, doc="this coil's inductance, H (default: driver.coil_l_h)"),
+    "octupole_m2": Field(float, default=None, min=-0.01, max=0.01,
+                         doc="this coil's octupole coefficient c_3, m^2 (default: from field.model; 0 for the dipole)"),
 }
 
 SCHEMA: dict[str, Any] = {
@@ -306,6 +454,14 @@ SCHEMA: dict[str, Any] = {
         "density_kg_m3": Field(float, default=None, min=0.0, max=5000.0, doc="fluid density, kg/m^3"),
         "viscosity_pa_s": Field(float, default=None, min=0.0, max=10.0, doc="dynamic viscosity, Pa s"),
         "drag_coeff": Field(float, default=None, min=0.0, max=5.0, doc="quadratic drag coefficient C_d"),
+        "drag_scale": Field(float, default=1.0, min=0.0, max=20.0, doc="multiplies both drag terms (default 1)"),
+    },
+    "field": {
+        "model": Field(str, default="dipole", choices=("dipole", "finite"),
+                       doc="coil field model: point dipole or finite solenoid (multipole series)"),
+        "coil_inner_radius_m": Field(float, default=0.005, min=0.0, max=1.0, doc="winding inner radius, m (finite model)"),
+        "coil_outer_radius_m": Field(float, default=0.015, min=1e-4, max=1.0, doc="winding outer radius, m (finite model)"),
+        "coil_length_m": Field(float, default=0.04, min=1e-4, max=2.0, doc="winding length, m (finite model)"),
     },
     "driver": {
         "coil_r_ohm": Field(float, default=30.0, min=0.1, max=1e4, doc="coil resistance, ohm"),
@@ -330,6 +486,9 @@ SCHEMA: dict[str, Any] = {
             float, default=2e-4, min=0.0, max=0.01, doc="position noise std per axis, m (0.2 mm = 0.0002)"
         ),
         "velocity_smoothing": Field(float, default=0.0, min=0.0, max=0.99, doc="EMA factor of the velocity estimate"),
+        "drop_prob": Field(float, default=0.0, min=0.0, max=0.9, doc="probability that a frame is lost (0.05 = 5 %)"),
+        "outlier_prob": Field(float, default=0.0, min=0.0, max=0.5,
+                              doc="probability that a detection is false, uniform over the workspace (0.01 = 1 %)"),
     },
     "episode": {
         "max_time_s": Field(float, default=10.0, min=0.01, max=3600.0, doc="episode length, s"),
@@ -387,10 +546,15 @@ def from_dict(data: dict[str, Any], where: str = "") -> Scenario:
         missing = [k for k in ("density_kg_m3", "viscosity_pa_s", "drag_coeff") if fl[k] is None]
         if missing:
             raise ConfigError(f"{loc}fluid.medium = 'custom' needs 'fluid.{missing[0]}'")
-        fluid = Fluid("custom", fl["density_kg_m3"], fl["viscosity_pa_s"], fl["drag_coeff"])
+        fluid = Fluid("custom", fl["density_kg_m3"], fl["viscosity_pa_s"], fl["drag_coeff"], fl["drag_scale"])
     else:
         base = FLUID_PRESETS[fl["medium"]]
-        fluid = Fluid(fl["medium"], **{k: (fl[k] if fl[k] is not None else v) for k, v in base.items()})
+        fluid = Fluid(fl["medium"], **{k: (fl[k] if fl[k] is not None else v) for k, v in base.items()},
+                      drag_scale=fl["drag_scale"])
+    fm = cfg["field"]
+    if fm["coil_inner_radius_m"] >= fm["coil_outer_radius_m"]:
+        raise ConfigError(f"{loc}'field.coil_inner_radius_m' = {fm['coil_inner_radius_m']} must be below "
+                          f"'field.coil_outer_radius_m' = {fm['coil_outer_radius_m']}")
     drv = cfg["driver"]
     limit = drv["current_limit_a"] or drv["supply_v"] / drv["coil_r_ohm"]
     if limit > drv["supply_v"] / drv["coil_r_ohm"] * (1 + 1e-9):
@@ -453,6 +617,11 @@ def from_dict(data: dict[str, Any], where: str = "") -> Scenario:
         reward=RewardSettings(**cfg["reward"]),
         remap=RemapSettings(**cfg["remap"]),
         source=where,
+        field_model=FieldSettings(**fm),
+        coil_k_scale=np.array([c["k_scale"] for c in coils], dtype=float),
+        coil_r_ohm_by_coil=np.array([np.nan if c["coil_r_ohm"] is None else c["coil_r_ohm"] for c in coils]),
+        coil_l_h_by_coil=np.array([np.nan if c["coil_l_h"] is None else c["coil_l_h"] for c in coils]),
+        coil_octupole_m2=np.array([np.nan if c["octupole_m2"] is None else c["octupole_m2"] for c in coils]),
     )
     check_geometry(scen, where=where)
     return scen
@@ -474,6 +643,17 @@ def check_geometry(scen: Scenario, where: str = "") -> None:
                 f"{loc}'workspace' reaches into the keep-out of coil {i} ('coils[{i}].center_m'): "
                 f"{gap * 1e3:.1f} mm from its centre, need >= keepout_radius_m + ball radius = {reach * 1e3:.1f} mm"
             )
+    if scen.field_model.model == "finite":
+        # The series converges outside the sphere that holds the winding (coil_field).
+        src_r = scen.field_model.shape.source_radius_m
+        for i, c in enumerate(scen.coil_centers_m):
+            gap = float(np.linalg.norm(np.clip(c, lo, hi) - c))
+            if gap < src_r + scen.ball_radius_m:
+                raise ConfigError(
+                    f"{loc}'field.model' = 'finite': the workspace comes {gap * 1e3:.1f} mm from coil {i}, inside its winding's "
+                    f"sphere ({src_r * 1e3:.1f} mm plus the ball radius), where the coil's multipole series does not hold; "
+                    "use a smaller coil ('field.coil_outer_radius_m', 'field.coil_length_m') or move the workspace"
+                )
     for i, w in enumerate(scen.episode.path_waypoints_m):
         if np.any(np.asarray(w) < lo - 1e-12) or np.any(np.asarray(w) > hi + 1e-12):
             raise ConfigError(f"{loc}'episode.path_waypoints_m[{i}]' = {list(w)} lies outside the workspace")

@@ -43,6 +43,10 @@ from pentabot.model import field
 from pentabot.model.scenario import Scenario
 
 REACH_TOL = 1e-4  # an equilibrium: |F_net| below this fraction of the net weight
+# An equilibrium needs a field the ball can follow: where the coils' fields cancel to below this
+# fraction of their sum (field.field_cancellation), it is near-null and rejected.
+MIN_FIELD_FRACTION = 0.05
+WEIGHTS = ("paper", "net")  # what the currents balance: M g (the paper's) or gravity minus buoyancy
 DEFAULT_LIMITS_A = (0.5, 1.0, 2.0)
 SCAN_EXTENT_M = 0.3  # the paper's 0.3 m x 0.3 m square around the coils
 N_ANGLES = 720  # angle grid of the 2D root search over the polarity quadrant (~0.125 deg); even, see below
@@ -84,9 +88,38 @@ def polarity_sets(scenario: Scenario) -> dict[str, np.ndarray]:
 
 
 def keepout_mask(points_m: np.ndarray, scenario: Scenario) -> np.ndarray:
-    """True where a point lies within a coil's keep-out radius (excluded from the scan)."""
-    d = np.linalg.norm(points_m[:, None, :] - scenario.coil_centers_m[None], axis=-1)
-    return np.any(d < scenario.keepout_radius_m, axis=1)
+    """True where the ball (centre at the point) would touch a coil: within the keep-out radius
+    plus the ball radius of a coil centre, or within the coil's body (the winding's cylinder,
+    [field] coil_outer_radius_m by coil_length_m, about its axis) grown by the ball radius."""
+    ball = scenario.ball_radius_m
+    d = points_m[:, None, :] - scenario.coil_centers_m[None]
+    near = np.linalg.norm(d, axis=-1) < scenario.keepout_radius_m + ball
+    along = np.einsum("pcd,cd->pc", d, scenario.coil_axes)
+    radial = np.linalg.norm(d - along[..., None] * scenario.coil_axes[None], axis=-1)
+    fm = scenario.field_model
+    body = (np.abs(along) < 0.5 * fm.coil_length_m + ball) & (radial < fm.coil_outer_radius_m + ball)
+    return np.any(near | body, axis=1)
+
+
+def weighted(scenario: Scenario, weight: str) -> Scenario:
+    """The scenario whose net weight the analysis balances: "paper" M g (no buoyancy: the fluid's
+    density set to 0, as the paper's analysis), "net" gravity minus buoyancy (what the simulator
+    and a rig in oil hold)."""
+    if weight not in WEIGHTS:
+        raise UsageError(f"weight must be one of {', '.join(WEIGHTS)}, got {weight!r}")
+    if weight == "net" or scenario.fluid.density_kg_m3 == 0.0:
+        return scenario
+    return scenario.with_overrides(fluid__density_kg_m3=0.0)
+
+
+def null_field(points_m: np.ndarray, currents_a: np.ndarray, scenario: Scenario) -> np.ndarray:
+    """True where a hold's field is near-null (MIN_FIELD_FRACTION); nan currents count as not."""
+    cur = np.asarray(currents_a, dtype=float)
+    ok = np.all(np.isfinite(cur), axis=1)
+    out = np.zeros(len(cur), dtype=bool)
+    if ok.any():
+        out[ok] = field.field_cancellation(points_m[ok], cur[ok], scenario) < MIN_FIELD_FRACTION
+    return out
 
 
 def current_bounds(polarity: np.ndarray, limit_a: float) -> tuple[np.ndarray, np.ndarray]:
@@ -327,6 +360,8 @@ def scan_2d(points_m: np.ndarray, scenario: Scenario, name: str, polarity: np.nd
     cur = np.full((len(points_m), 2), np.nan)
     keep = np.flatnonzero(~excl)
     need[keep], cur[keep] = hold_currents_2d(points_m[keep], scenario, polarity, n_angles, progress=progress)
+    nulls = null_field(points_m, cur, scenario)
+    need[nulls], cur[nulls] = np.inf, np.nan
     if progress and excl.any():
         progress(int(excl.sum()))
     reach = np.stack([need <= lim * (1 + 1e-9) for lim in limits])
@@ -396,7 +431,7 @@ def _grow(reach: np.ndarray, hold: np.ndarray, cand_ok: np.ndarray, points_m: np
             flat_dst = np.ravel_multi_index(sub_dst, shape)
             start = h_grid[sub_src]
             cur, resid = solve_hold_currents(points_m[flat_dst], scenario, polarity, limit_a, [start], iters)
-            ok = resid < REACH_TOL
+            ok = (resid < REACH_TOL) & ~null_field(points_m[flat_dst], cur, scenario)
             if ok.any():
                 d_ok = tuple(i[ok] for i in sub_dst)
                 r_grid[d_ok] = True
@@ -431,7 +466,7 @@ def scan_lsq(points_m: np.ndarray, scenario: Scenario, name: str, polarity: np.n
             scale = np.minimum(1.0, lim / np.maximum(np.max(np.abs(prev), axis=1), 1e-30))
             starts = [prev * scale[:, None]] + starts
         cur, resid = solve_hold_currents(pts, scenario, polarity, lim, starts, iters)
-        ok = resid < REACH_TOL
+        ok = (resid < REACH_TOL) & ~null_field(pts, cur, scenario)
         r_l = np.zeros(n, dtype=bool)
         r_l[cand[ok]] = True
         h_l = np.full((n, c), np.nan)
@@ -671,6 +706,7 @@ class AreaAnalysis:
     files: list[Path]
     elapsed_s: float
     resolution_m: float
+    weight: str = "paper"
 
     def findings(self) -> list[tuple[str, bool, str]]:
         """The paper's two findings as (claim, holds, numbers); for 3D the same checks (the paper
@@ -705,11 +741,15 @@ def analyse(
     resolution_m: float | None = None,
     quick: bool = False,
     progress_bar: bool = True,
+    weight: str = "paper",
 ) -> AreaAnalysis:
-    """Run the controllable-region analysis of one scenario; write figures and CSV into `out_dir`."""
+    """Run the controllable-region analysis of one scenario; write figures and CSV into `out_dir`.
+    `weight`: what the currents balance, "paper" (M g, the default: the paper's analysis) or
+    "net" (gravity minus the fluid's buoyancy: what the simulator and a rig in oil hold)."""
     from tqdm import tqdm
 
     t0 = time.perf_counter()
+    scenario = weighted(scenario, weight)
     limits = tuple(sorted(float(x) for x in limits_a))
     if not limits or any(not (math.isfinite(x) and x > 0) for x in limits):
         raise UsageError(f"current limits must be positive numbers, got {list(limits_a)}")
@@ -793,7 +833,7 @@ def analyse(
         ok = mp.reachable[-1]
         ears[mp.polarity_name] = earnshaw(mp.points_m[ok], mp.hold_current_a[ok], scenario)
     ws_frac = _workspace_fraction(scenario, layouts, quick)
-    return AreaAnalysis(scenario, maps, slices, ears, ws_frac, files, time.perf_counter() - t0, res)
+    return AreaAnalysis(scenario, maps, slices, ears, ws_frac, files, time.perf_counter() - t0, res, weight)
 
 
 def _workspace_fraction(scenario: Scenario, layouts: dict[str, np.ndarray], quick: bool) -> dict[str, float]:
@@ -804,13 +844,23 @@ def _workspace_fraction(scenario: Scenario, layouts: dict[str, np.ndarray], quic
     out = {}
     for name, pol in layouts.items():
         if scenario.n_coils == 2 and scenario.dim == 2:
-            need, _ = hold_currents_2d(pts, scenario, pol, N_ANGLES_QUICK if quick else N_ANGLES)
-            ok = need <= scenario.current_limit_a
+            need, cur = hold_currents_2d(pts, scenario, pol, N_ANGLES_QUICK if quick else N_ANGLES)
+            ok = (need <= scenario.current_limit_a) & ~null_field(pts, cur, scenario)
         else:
-            _, r = solve_hold_currents(pts, scenario, pol, scenario.current_limit_a)
-            ok = r < REACH_TOL
+            cur, r = solve_hold_currents(pts, scenario, pol, scenario.current_limit_a)
+            ok = (r < REACH_TOL) & ~null_field(pts, cur, scenario)
         out[name] = float(np.mean(ok))
     return out
+
+
+def feasible_points(points_m: np.ndarray, scenario: Scenario, limit_a: float | None = None) -> np.ndarray:
+    """Whether each point (P, D) can be held on `scenario` (its net weight, its polarity, |I| within
+    `limit_a`, default its current limit), with a field that is not near-null and the ball clear
+    of every coil: the physical feasibility of a target (the robustness bench asks this)."""
+    pts = np.atleast_2d(np.asarray(points_m, dtype=float))
+    lim = scenario.current_limit_a if limit_a is None else float(limit_a)
+    cur, resid = field.hold_currents(pts, scenario, limit_a=lim)
+    return (resid < REACH_TOL) & ~null_field(pts, cur, scenario) & ~keepout_mask(pts, scenario)
 
 
 # ------------------------------------------------------------------ `pentabot bench area`

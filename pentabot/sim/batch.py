@@ -100,8 +100,7 @@ class BatchSim:
             cur *= phys.hold_scale(idx)[:, None]
         cur = np.clip(cur, -s.current_limit_a, s.current_limit_a)
         phys.reset(idx, pos_m=pos, vel_m_s=vel, current_a=cur)
-        amp_per_duty = np.broadcast_to(np.asarray(phys.amp_per_duty, dtype=float), (self.n_envs,))[idx]
-        duty = cur / amp_per_duty[:, None]
+        duty = cur / phys.amp_per_duty_env(idx)
         w = remap_weight(pos, s) if self.remap else 1.0
         self.prev_action[idx] = np.clip(duty / w, -1.0, 1.0)
         self.camera.reset(idx, pos, 0.0, vel)

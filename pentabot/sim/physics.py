@@ -59,7 +59,7 @@ class BallPhysics:
         self.contact = np.zeros(n, dtype=bool)
         self.t_s = np.zeros(n)
         self._pos[:] = s.workspace_center_m[:, None]
-        self._kernel = ForceKernel(s.coil_centers_m, s.coil_axes, s.k, n, self.dtype)
+        self._kernel = ForceKernel(s.coil_centers_m, s.coil_axes, s.k, n, self.dtype, coef=s.field_coef)
         self._lo = s.workspace_lo_m.astype(self.dtype)[:, None]
         self._hi = s.workspace_hi_m.astype(self.dtype)[:, None]
         self._centers = s.coil_centers_m.astype(self.dtype)
@@ -69,8 +69,10 @@ class BallPhysics:
         self.weight_acc = s.net_weight_n / s.effective_mass_kg
         self.lin_drag_acc = s.linear_drag_n_s_m / s.effective_mass_kg
         self.quad_drag_acc = s.quadratic_drag_n_s2_m2 / s.effective_mass_kg
-        self.amp_per_duty = s.supply_v / s.coil_r_ohm
-        self.tau_s = s.coil_l_h / s.coil_r_ohm
+        # Per-coil driver coefficients, (C, 1) here ([[coils]] coil_r_ohm / coil_l_h), (C, N) after randomize().
+        self.amp_per_duty = s.amp_per_duty_each[:, None]
+        self.tau_s = s.coil_tau_each_s[:, None]
+        self._max_duty = s.max_duty_each[:, None].astype(self.dtype)
 
     # ---- state views (N, D) / (N, C) ----
     @property
@@ -139,8 +141,10 @@ class BallPhysics:
             "weight_acc": net_w / m_eff,
             "lin_drag_acc": s.linear_drag_n_s_m * drag / m_eff,
             "quad_drag_acc": s.quadratic_drag_n_s2_m2 * drag / m_eff,
-            "amp_per_duty": s.supply_v / (s.coil_r_ohm * r_scale),
-            "tau_s": s.coil_l_h * l_scale / (s.coil_r_ohm * r_scale),
+        }
+        per_coil = {  # (C, N): the scenario's per-coil values times the per-env draw
+            "amp_per_duty": s.amp_per_duty_each[:, None] / r_scale[None, :],
+            "tau_s": s.coil_tau_each_s[:, None] * l_scale[None, :] / r_scale[None, :],
         }
         k_new = s.k * draw("k")
         sel = slice(None) if idx is None else idx
@@ -148,9 +152,18 @@ class BallPhysics:
             cur = np.broadcast_to(np.asarray(getattr(self, name), dtype=float), (n,)).copy()
             cur[sel] = value[sel]
             setattr(self, name, cur.astype(self.dtype))
+        for name, value in per_coil.items():
+            cur = np.broadcast_to(np.asarray(getattr(self, name), dtype=float), (self.n_coils, n)).copy()
+            cur[:, sel] = value[:, sel]
+            setattr(self, name, cur.astype(self.dtype))
         k_all = np.broadcast_to(np.asarray(self._kernel.k, dtype=float), (n,)).copy()
         k_all[sel] = k_new[sel]
         self._kernel.k = k_all.astype(self.dtype)
+
+    def amp_per_duty_env(self, idx: np.ndarray | slice | None = None) -> np.ndarray:
+        """Steady-state current per unit duty (n, C) of envs `idx` (all by default), A."""
+        sel = slice(None) if idx is None else idx
+        return np.broadcast_to(np.asarray(self.amp_per_duty, dtype=float), (self.n_coils, self.n_envs))[:, sel].T
 
     def _per_env(self, value: float | np.ndarray) -> np.ndarray:
         return np.broadcast_to(np.asarray(value, dtype=float), (self.n_envs,))
@@ -174,7 +187,7 @@ class BallPhysics:
             d = np.asarray(duty)
             if d.shape != (self.n_envs, self.n_coils):
                 raise UsageError(f"duty must have shape ({self.n_envs}, {self.n_coils}), got {d.shape}")
-            np.clip(d.T, -s.max_duty, s.max_duty, out=self._i_ss)
+            np.clip(d.T, -self._max_duty, self._max_duty, out=self._i_ss)
             self._i_ss *= np.asarray(self.amp_per_duty, dtype=self.dtype)
             decay = np.exp(-dt / np.asarray(self.tau_s, dtype=float)).astype(self.dtype)
         pos, vel, cur, f, tmp = self._pos, self._vel, self._cur, self._force, self._tmp

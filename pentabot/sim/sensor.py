@@ -1,6 +1,7 @@
 """State-level camera model (SPEC §2): frames at `fps`, delivered `latency_frames` late, with
-Gaussian position noise; the velocity comes from the shared estimator (sim/estimator.py),
-as the host computes it. Images are the host's business (host/), not this module's."""
+Gaussian position noise, dropped frames and false detections; the velocity comes from the
+shared estimator (model/estimator.py), as the host computes it. Images are the host's
+business (host/), not this module's."""
 
 from __future__ import annotations
 
@@ -19,8 +20,11 @@ class CameraModel:
     The camera takes a frame every `frame_steps = round(1 / (fps * control_period))` control
     steps (at least 1; 100 fps at 10 ms is one frame per step) and a frame shows the true
     position `latency_frames` frames earlier, plus N(0, noise_m^2) per axis. Between frames
-    the last measurement is held. `observe()` returns the measured position, the estimated
-    velocity and which envs got a new frame.
+    the last measurement is held. With `drop_prob` a frame is lost (no detection: the host
+    holds its last estimate, so does this model, and the velocity estimator skips it); with
+    `outlier_prob` a detection is a false one, uniform over the workspace box (a reflection,
+    a speck), which the estimator takes as it comes. `observe()` returns the measured
+    position, the estimated velocity and which envs got a new frame.
     """
 
     def __init__(self, scenario: Scenario, n_envs: int, seed: int | None = None,
@@ -31,6 +35,10 @@ class CameraModel:
         self.dtype: np.dtype[Any] = np.dtype(dtype)
         self.rng = rng if rng is not None else np.random.default_rng(seed)
         self.noise_m = float(cam.noise_m)
+        self.drop_prob = float(cam.drop_prob)
+        self.outlier_prob = float(cam.outlier_prob)
+        self._lo = scenario.workspace_lo_m.astype(self.dtype)[:, None]
+        self._size = scenario.workspace_size_m.astype(self.dtype)[:, None]
         self.frame_steps = max(1, int(round(1.0 / (cam.fps * scenario.control_period_s))))
         self.delay_steps = int(cam.latency_frames) * self.frame_steps
         self.latency_s = self.delay_steps * scenario.control_period_s
@@ -76,14 +84,22 @@ class CameraModel:
         self._steps += 1
         src = self._hist[(self._k - self.delay_steps) % size]
         t_frame = np.asarray(t_s, dtype=float) - self.latency_s
-        if self.frame_steps == 1:
+        if self.frame_steps == 1 and not (self.drop_prob or self.outlier_prob):
             new = self._all_new
             np.add(src, self._noise(src.shape), out=self._pos)
             self.frame_t_s[...] = t_frame
         else:
-            new = (self._steps % self.frame_steps) == 0
+            new = (self._steps % self.frame_steps) == 0 if self.frame_steps > 1 else self._all_new.copy()
+            if self.drop_prob:
+                new &= self.rng.random(self.n_envs) >= self.drop_prob
             if new.any():
-                self._pos[:, new] = src[:, new] + self._noise((self.dim, int(new.sum())))
+                meas = src[:, new] + self._noise((self.dim, int(new.sum())))
+                if self.outlier_prob:
+                    false = self.rng.random(meas.shape[1]) < self.outlier_prob
+                    if false.any():
+                        spot = self._lo + self._size * self.rng.random((self.dim, int(false.sum())))
+                        meas[:, false] = spot.astype(self.dtype)
+                self._pos[:, new] = meas
                 self.frame_t_s[new] = np.broadcast_to(t_frame, new.shape)[new]
         vel = self.estimator.update(self._pos.T, self.frame_t_s, new)
         return self._pos.T, vel, new

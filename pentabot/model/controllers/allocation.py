@@ -223,5 +223,5 @@ class Allocator:
 
 def currents_to_duty(currents_a: np.ndarray, scenario) -> np.ndarray:
     """Steady-state duty for the wanted currents, d = I R / V (the coil's L lag, ~2 ms, ignored)."""
-    duty = np.asarray(currents_a, float) * scenario.coil_r_ohm / scenario.supply_v
-    return np.clip(duty, -scenario.max_duty, scenario.max_duty)
+    duty = np.asarray(currents_a, float) / scenario.amp_per_duty_each
+    return np.clip(duty, -scenario.max_duty_each, scenario.max_duty_each)
