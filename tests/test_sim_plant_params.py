@@ -29,7 +29,8 @@ def test_k_scale_is_a_per_coil_current_gain():
     np.testing.assert_allclose(field.magnetic_force(pos, cur, scaled), field.magnetic_force(pos, cur * [0.8, 1.15], s),
                                rtol=1e-10)
     both = s.with_overrides(coil_k_scale=[1.2, 1.2])
-    np.testing.assert_allclose(field.magnetic_force(pos, cur, both), 1.2 * field.magnetic_force(pos, cur, s), rtol=1e-10)
+    np.testing.assert_allclose(field.magnetic_force(pos, cur, both), 1.2 * field.magnetic_force(pos, cur, s),
+                               rtol=1e-10)
 
 
 def test_batched_physics_honours_per_coil_driver_and_field():
@@ -106,7 +107,8 @@ def test_multipole_series_matches_the_solenoid_and_the_dipole_is_off():
         pos = _points(s, 30, seed=2)
         for i in range(s.n_coils):
             exact = coil_field.solenoid_field(pos, s.coil_centers_m[i], s.coil_axes[i], shape, 16, 24)
-            series = field.field_per_amp(pos, s.coil_centers_m[i:i + 1], s.coil_axes[i:i + 1], s.field_coef[i:i + 1])[:, 0]
+            one = slice(i, i + 1)
+            series = field.field_per_amp(pos, s.coil_centers_m[one], s.coil_axes[one], s.field_coef[one])[:, 0]
             dipole = field.field_per_amp(pos, s.coil_centers_m[i:i + 1], s.coil_axes[i:i + 1])[:, 0]
             err = np.linalg.norm(series - exact, axis=1) / np.linalg.norm(exact, axis=1)
             dip = np.linalg.norm(dipole - exact, axis=1) / np.linalg.norm(exact, axis=1)

@@ -45,9 +45,11 @@ def report(an) -> list[str]:
     sc = an.scenario
     unit, scale = _fmt_unit(sc.dim)
     what = "area" if sc.dim == 2 else "volume"
+    weight_text = "M g, the paper" if an.weight == "paper" else "net of buoyancy in " + sc.fluid.medium
     lines = [f"== scenario {sc.name} ({sc.dim}D, {sc.n_coils} coils), grid {an.resolution_m * 1e3:g} mm, "
-             f"weight balanced {sc.net_weight_n * 1e3:.3f} mN ({'M g, the paper' if an.weight == 'paper' else 'net of buoyancy in ' + sc.fluid.medium}; "
-             f"--weight {'net' if an.weight == 'paper' else 'paper'} for the other); keep-out: radius + ball + coil body; "
+             f"weight balanced {sc.net_weight_n * 1e3:.3f} mN ({weight_text}; "
+             f"--weight {'net' if an.weight == 'paper' else 'paper'} for the other); "
+             "keep-out: radius + ball + coil body; "
              f"near-null-field holds rejected"]
     header = f"  {'polarity':<10} " + " ".join(f"{f'|I|<={lim:g} A':>12}" for lim in an.maps[0].limits_a)
     lines.append(f"  reachable {what} ({unit}), method: {an.maps[0].method}")

@@ -125,7 +125,7 @@ def solenoid_field(pos_m: np.ndarray, center_m: np.ndarray, axis: np.ndarray, sh
     a, z0, w = _winding_nodes(shape, n_r, n_z)
     b_rho = np.zeros(len(pos))
     b_z = np.zeros(len(pos))
-    for ak, zk, wk in zip(a, z0, w):
+    for ak, zk, wk in zip(a, z0, w, strict=True):
         br, bz = loop_field(rho, z - zk, ak)
         b_rho += wk * br
         b_z += wk * bz

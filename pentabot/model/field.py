@@ -290,7 +290,8 @@ class ForceKernel:
         out *= bn
         return out
 
-    def _poly(self, odd: bool, coeffs: tuple[float, ...], s: np.ndarray, s_sq: np.ndarray, out: np.ndarray) -> np.ndarray:
+    def _poly(self, odd: bool, coeffs: tuple[float, ...], s: np.ndarray, s_sq: np.ndarray,
+              out: np.ndarray) -> np.ndarray:
         if len(coeffs) == 1:
             out.fill(coeffs[0])
         else:
@@ -333,7 +334,7 @@ class ForceKernel:
                 rho *= w  # I / r^(l+2)
             prev = order
             np.multiply(rho, rel, out=tmp)  # rho_l = c_l I / r^(l+2)
-            for (odd, coeffs), acc in zip(polys, (a, bc, a_s, b_s, x, y)):
+            for (odd, coeffs), acc in zip(polys, (a, bc, a_s, b_s, x, y), strict=True):
                 self._poly(odd, coeffs, s, ss, p)
                 p *= tmp
                 acc += p
@@ -425,7 +426,8 @@ def force_current_jacobian(pos_m: np.ndarray, currents_a: np.ndarray, scenario: 
     return scenario.k * (term1 / bn[:, None, None] - jtb[:, :, None] * bb[:, None, :] / bn[:, None, None] ** 3)
 
 
-def hold_bounds(scenario: Scenario, limit_a: float | None = None, use_polarity: bool = True) -> tuple[np.ndarray, np.ndarray]:
+def hold_bounds(scenario: Scenario, limit_a: float | None = None,
+                use_polarity: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """Per-coil current bounds (lower_a, upper_a) of a hold: within +-limit, and with
     `use_polarity` each coil on its preferred sign (SPEC §3: the ball never flips)."""
     lim = scenario.current_limit_a if limit_a is None else float(limit_a)
@@ -563,7 +565,8 @@ class HoldCurrentTable:
         # (either sign allowed), then every grid point by LM from it. The table only gives
         # reset states near an equilibrium; hold_currents gives the minimum-power hold.
         lim, pol = scenario.current_limit_a, scenario.polarity
-        centre, _ = hold_currents(scenario.workspace_center_m[None], scenario, starts=[pol * 0.25 * lim, pol * 0.5 * lim],
+        centre, _ = hold_currents(scenario.workspace_center_m[None], scenario,
+                                  starts=[pol * 0.25 * lim, pol * 0.5 * lim],
                                   use_polarity=False, near_a=pol * 0.25 * lim, descend=False)
         cur, self.residual = hold_currents(grid, scenario, starts=[centre[0]], use_polarity=False, descend=False)
         self.table = cur.reshape(*(n,) * scenario.dim, scenario.n_coils)

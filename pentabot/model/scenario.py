@@ -158,7 +158,8 @@ class Scenario:
             value = getattr(self, name)
             arr = np.full(c, default) if value is None else np.asarray(value, dtype=float).reshape(-1)
             if arr.shape != (c,):
-                raise ConfigError(f"scenario '{self.name}': '{name}' needs one value per coil ({c}), got {arr.shape[0]}")
+                raise ConfigError(f"scenario '{self.name}': '{name}' needs one value per coil ({c}), "
+                                  f"got {arr.shape[0]}")
             object.__setattr__(self, name, arr)
 
     # ---- derived quantities (one place for each) ----
@@ -206,7 +207,8 @@ class Scenario:
     @property
     def linear_drag_n_s_m(self) -> float:
         """Stokes drag coefficient 6 pi mu R summed over ball and payload, times fluid.drag_scale (N per m/s)."""
-        return 6.0 * math.pi * self.fluid.viscosity_pa_s * (self.ball_radius_m + self.payload_radius_m) * self.fluid.drag_scale
+        radii = self.ball_radius_m + self.payload_radius_m
+        return 6.0 * math.pi * self.fluid.viscosity_pa_s * radii * self.fluid.drag_scale
 
     @property
     def quadratic_drag_n_s2_m2(self) -> float:
@@ -262,7 +264,8 @@ class Scenario:
 
             axes = [np.linspace(-1.0, 1.0, 5)] * self.dim
             unit = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, self.dim)
-            coef = truncate_series(coef, self.coil_centers_m, self.coil_axes, self.workspace_center_m + unit * self.workspace_half_m)
+            points = self.workspace_center_m + unit * self.workspace_half_m
+            coef = truncate_series(coef, self.coil_centers_m, self.coil_axes, points)
         return coef
 
     @property
@@ -329,7 +332,8 @@ class Scenario:
                 top[key] = np.asarray(top[key], dtype=float)
         if "coil_axes" in top:
             top["coil_axes"] = _unit_rows(top["coil_axes"], "coil_axes")
-        if "coil_centers_m" in top and len(top["coil_centers_m"]) != self.n_coils:  # another coil set: per-coil defaults
+        # another coil set: per-coil defaults
+        if "coil_centers_m" in top and len(top["coil_centers_m"]) != self.n_coils:
             for key in ("coil_k_scale", "coil_r_ohm_by_coil", "coil_l_h_by_coil", "coil_octupole_m2"):
                 top.setdefault(key, None)
         out = dataclasses.replace(self, **top)
@@ -430,8 +434,10 @@ COIL_SCHEMA = {
     "axis": Field(list, required=True, doc="coil axis direction (normalized on load)", check=_num_list(None)),
     "polarity": Field(int, default=1, choices=(1, -1), doc="preferred sign of the coil current"),
     "k_scale": Field(float, default=1.0, min=0.05, max=20.0, doc="this coil's field gain: multiplies k (default 1)"),
-    "coil_r_ohm": Field(float, default=None, min=0.1, max=1e4, doc="this coil's resistance, ohm (default: driver.coil_r_ohm)"),
-    "coil_l_h": Field(float, default=None, min=1e-6, max=10.0, doc="this coil's inductance, H (default: driver.coil_l_h)"),
+    "coil_r_ohm": Field(float, default=None, min=0.1, max=1e4,
+                        doc="this coil's resistance, ohm (default: driver.coil_r_ohm)"),
+    "coil_l_h": Field(float, default=None, min=1e-6, max=10.0,
+                      doc="this coil's inductance, H (default: driver.coil_l_h)"),
     "octupole_m2": Field(float, default=None, min=-0.01, max=0.01,
                          doc="this coil's octupole coefficient c_3, m^2 (default: from field.model; 0 for the dipole)"),
 }
@@ -459,8 +465,10 @@ SCHEMA: dict[str, Any] = {
     "field": {
         "model": Field(str, default="dipole", choices=("dipole", "finite"),
                        doc="coil field model: point dipole or finite solenoid (multipole series)"),
-        "coil_inner_radius_m": Field(float, default=0.005, min=0.0, max=1.0, doc="winding inner radius, m (finite model)"),
-        "coil_outer_radius_m": Field(float, default=0.015, min=1e-4, max=1.0, doc="winding outer radius, m (finite model)"),
+        "coil_inner_radius_m": Field(float, default=0.005, min=0.0, max=1.0,
+                                     doc="winding inner radius, m (finite model)"),
+        "coil_outer_radius_m": Field(float, default=0.015, min=1e-4, max=1.0,
+                                     doc="winding outer radius, m (finite model)"),
         "coil_length_m": Field(float, default=0.04, min=1e-4, max=2.0, doc="winding length, m (finite model)"),
     },
     "driver": {
@@ -650,8 +658,9 @@ def check_geometry(scen: Scenario, where: str = "") -> None:
             gap = float(np.linalg.norm(np.clip(c, lo, hi) - c))
             if gap < src_r + scen.ball_radius_m:
                 raise ConfigError(
-                    f"{loc}'field.model' = 'finite': the workspace comes {gap * 1e3:.1f} mm from coil {i}, inside its winding's "
-                    f"sphere ({src_r * 1e3:.1f} mm plus the ball radius), where the coil's multipole series does not hold; "
+                    f"{loc}'field.model' = 'finite': the workspace comes {gap * 1e3:.1f} mm from coil {i}, "
+                    f"inside its winding's sphere ({src_r * 1e3:.1f} mm plus the ball radius), where the coil's "
+                    "multipole series does not hold; "
                     "use a smaller coil ('field.coil_outer_radius_m', 'field.coil_length_m') or move the workspace"
                 )
     for i, w in enumerate(scen.episode.path_waypoints_m):
