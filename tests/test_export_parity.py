@@ -53,7 +53,9 @@ def models() -> dict[str, tuple[object, VecNormalize]]:
     ppo.learn(256)
     # SB3 initializes the action head with gain 0.01; widen it so the outputs span the range and reach the clip.
     with torch.no_grad():
-        ppo.policy.action_net.weight.mul_(200.0)
+        action_net = ppo.policy.action_net
+        assert isinstance(action_net, torch.nn.Linear)
+        action_net.weight.mul_(200.0)
     out["ppo"] = (ppo, env)
     env2 = _env()
     sac = SAC(
@@ -78,7 +80,7 @@ def test_onnx_matches_sb3_deterministic_action(models, algo, tmp_path):
     path = export_graph(build_policy_graph(model, env), 3, tmp_path / f"{algo}.onnx", META)
     obs = _observations(10_000)
     sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
-    (got,) = sess.run([OUTPUT_NAME], {INPUT_NAME: obs})
+    got = np.asarray(sess.run([OUTPUT_NAME], {INPUT_NAME: obs})[0])
     want, _ = model.predict(env.normalize_obs(obs), deterministic=True)
     assert got.dtype == np.float32 and got.shape == (10_000, 1)
     assert np.max(np.abs(got - want)) <= 1e-5
@@ -86,7 +88,7 @@ def test_onnx_matches_sb3_deterministic_action(models, algo, tmp_path):
     assert np.ptp(got) > 0.05
     assert np.all(np.abs(got) <= 1.0)
     # Dynamic batch: a single observation works too.
-    (one,) = sess.run([OUTPUT_NAME], {INPUT_NAME: obs[:1]})
+    one = np.asarray(sess.run([OUTPUT_NAME], {INPUT_NAME: obs[:1]})[0])
     assert np.max(np.abs(one - want[:1])) <= 1e-5
 
 

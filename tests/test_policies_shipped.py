@@ -28,7 +28,9 @@ def _card_figures(card: str) -> tuple[str, list[float], int]:
     assert cmd, "the card names the bench command that reproduces it"
     block = card[cmd.end():].split("```")[0]  # the first bench block (a card may show more)
     errors = [float(v) for v in re.findall(r"relative mean error [xyz]\s+([0-9.]+)", block)]
-    reached = int(re.search(r"success \(reached and held 0.5 s\)\s+(\d+)/\d+", block).group(1))
+    success = re.search(r"success \(reached and held 0.5 s\)\s+(\d+)/\d+", block)
+    assert success, "the card's bench block shows the success count"
+    reached = int(success.group(1))
     return cmd.group(1), errors, reached
 
 

@@ -43,8 +43,10 @@ def test_velocity_estimator_recovers_constant_velocity():
     est = VelocityEstimator(2, 2)
     est.reset(None, np.zeros((2, 2)), 0.0)
     v = np.array([[0.05, -0.02], [0.0, 0.1]])
+    out = None
     for k in range(1, 4):
         out = est.update(v * 0.01 * k, 0.01 * k)
+    assert out is not None
     np.testing.assert_allclose(out, v)
     smooth = VelocityEstimator(1, 2, smoothing=0.5)
     smooth.reset(None, np.zeros((1, 2)), 0.0)

@@ -15,7 +15,7 @@ from pentabot.model.scenario import load_scenario
 
 def write_video(path, frames, fps=25.0):
     h, w = frames[0].shape[:2]
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), fps, (w, h))
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter.fourcc(*"MJPG"), fps, (w, h))
     assert writer.isOpened()
     for f in frames:
         writer.write(f)
@@ -95,7 +95,8 @@ def test_sim_camera_latency_delivers_older_frames_with_their_stamps(scen2d):
     c = scen2d.workspace_center_m
     got = [cam.grab(c + [0.001 * k, 0.0], 0.01 * k) for k in range(5)]
     assert [f.t_capture_s for f in got] == pytest.approx([0.0, 0.0, 0.0, 0.01, 0.02])
-    assert got[4].truth_m[0] == pytest.approx(c[0] + 0.002)
+    truth = got[4].truth_m
+    assert truth is not None and truth[0] == pytest.approx(c[0] + 0.002)
 
 
 def test_sim_camera_renders_3d_front_and_mirror_views(scen2d):
@@ -115,7 +116,7 @@ def test_sim_camera_renders_3d_front_and_mirror_views(scen2d):
 def test_sim_camera_rejects_bad_settings_and_state(scen2d):
     for kw in ({"noise": -1.0}, {"blur": float("nan")}, {"lighting": 0.0}, {"latency_frames": -1}):
         with pytest.raises(PentabotError):
-            SimCamera(scen2d, **kw)
+            SimCamera(scen2d, **kw)  # pyright: ignore[reportArgumentType]  (one bad setting at a time)
     cam = SimCamera(scen2d)
     with pytest.raises(PentabotError, match="shape"):
         cam.grab(np.zeros(3), 0.0)
@@ -137,6 +138,7 @@ def test_sim_camera_exposes_at_its_frame_rate_when_the_loop_is_faster(scen2d):
     # a new frame every 10 ms; each arrives one frame late, stamped with its exposure time
     assert idx[:10] == [0] * 10 and idx[10:20] == [0] * 10 and idx[20:30] == [1] * 10 and idx[30:] == [2] * 5
     assert frames[25].t_capture_s == pytest.approx(0.010)
-    assert frames[25].truth_m[0] == pytest.approx(c[0] + 1e-3)
+    truth = frames[25].truth_m
+    assert truth is not None and truth[0] == pytest.approx(c[0] + 1e-3)
     with pytest.raises(PentabotError, match="fps"):
         SimCamera(scen2d, fps=0.0)
