@@ -125,3 +125,16 @@ def test_policy_runs_on_the_bench(tmp_path):
     assert res.controller == "onnx:p.onnx"
     assert np.all(res.duty == 0.0)
     assert res.pos_m[-1, -1] < res.pos_m[0, -1]
+
+
+@pytest.mark.parametrize("name", ["2d", "3d"])
+def test_per_position_remap_weights_equal_the_batch_ones(name):
+    from pentabot.model.remap import RemapWeights
+
+    s = load_scenario(name)
+    rng = np.random.default_rng(3)
+    pos = s.workspace_center_m + rng.uniform(-1, 1, (20, s.dim)) * s.workspace_half_m
+    fast = RemapWeights(s)
+    got = np.array([fast.weights(p, np.empty(s.n_coils)).copy() for p in pos])
+    np.testing.assert_allclose(got, remap_weight(pos, s), rtol=1e-12)
+    assert got.min() < 1.0  # some positions near a coil: the weight is not the trivial 1

@@ -31,6 +31,25 @@ def remap_weight(pos_m: np.ndarray, scenario: Scenario) -> np.ndarray:
     return out
 
 
+class RemapWeights:
+    """remap_weight for one position at a time, with the scenario's constants bound once: the
+    host calls it every control period, where remap_weight's (N, C) set-up would dominate."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        self._centers = [tuple(float(v) for v in c) for c in scenario.coil_centers_m]
+        self._inv_ref2 = [float(v) for v in 1.0 / scenario.remap_reference_m**2]
+
+    def weights(self, pos_m: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """Fill `out` (C,) with w = min(d_m^2, 1) at the ball position pos_m (D,); returns out."""
+        pos = pos_m.tolist()
+        for i, (c, inv) in enumerate(zip(self._centers, self._inv_ref2)):
+            d2 = 0.0
+            for p, q in zip(pos, c):
+                d2 += (p - q) * (p - q)
+            out[i] = min(d2 * inv, 1.0)
+        return out
+
+
 def apply_remap(action: np.ndarray, pos_m: np.ndarray, scenario: Scenario, enabled: bool | None = None) -> np.ndarray:
     """Duty (N, C) from actions (N, C) (clipped to [-1, 1]) at ball positions (N, D);
     `enabled=None` follows scenario.remap.enabled, False returns the clipped action."""

@@ -1,5 +1,9 @@
 """A trained policy read from ONNX (onnxruntime, one thread) behind the one Controller interface.
 
+Inference runs every control period, so `act` allocates nothing for onnxruntime: the session
+is sequential on one thread, its input and output are bound once (io_binding) to arrays this
+object owns, and the remap weight is computed from constants bound at load.
+
 The exported graph (training/export) maps the raw observation "obs" float32 [batch, obs_dim]
 to "action" float32 [batch, C] in [-1, 1] and carries metadata: "pentabot.scenario",
 "pentabot.obs_layout_version", "pentabot.control_period_s", "pentabot.remap" ("1"/"0"),
@@ -60,6 +64,10 @@ class OnnxPolicy:
         opts = ort.SessionOptions()
         opts.intra_op_num_threads = 1
         opts.inter_op_num_threads = 1
+        opts.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+        opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+        # one thread: nothing to hand work to, so no thread may spin waiting for it
+        opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
         try:
             self._session = ort.InferenceSession(str(self.path), sess_options=opts, providers=["CPUExecutionProvider"])
         except Exception as exc:  # onnxruntime raises its own types for a corrupt file
@@ -107,7 +115,7 @@ class OnnxPolicy:
         if meta["pentabot.remap"] not in ("0", "1"):
             raise PentabotError(f"{where}: metadata pentabot.remap must be '0' or '1', got {meta['pentabot.remap']!r}")
         self.remap = meta["pentabot.remap"] == "1"
-        self._apply_remap = remap.apply_remap
+        self._remap_weights = remap.RemapWeights(scenario)
         inputs = {i.name: i for i in self._session.get_inputs()}
         outputs = [o.name for o in self._session.get_outputs()]
         if INPUT_NAME not in inputs or OUTPUT_NAME not in outputs:
@@ -122,23 +130,35 @@ class OnnxPolicy:
             )
         self.name = f"onnx:{self.path.name}"
         # The policy's own output before remapping: the observation's "previous action".
+        # Overwritten in place by the next act() (pentabot.model.controller.previous_action copies it).
         self.last_action = np.zeros(n_scn, np.float32)
+        self._weight = np.ones(n_scn)
+        self._obs = np.zeros((1, self.obs_dim), np.float32)
+        self._out = np.zeros((1, n_scn), np.float32)
+        self._binding = self._session.io_binding()
+        self._binding.bind_input(INPUT_NAME, "cpu", 0, np.float32, list(self._obs.shape), self._obs.ctypes.data)
+        self._binding.bind_output(OUTPUT_NAME, "cpu", 0, np.float32, list(self._out.shape), self._out.ctypes.data)
+        try:
+            self._session.run_with_iobinding(self._binding)  # checks the output shape, and warms up
+        except Exception as exc:
+            raise PentabotError(f"{where} does not map [1, {self.obs_dim}] observations to [1, {n_scn}] actions: "
+                                f"{exc}") from None
 
     def reset(self) -> None:
-        self.last_action = np.zeros(len(self.scenario.polarity), np.float32)
+        self.last_action[:] = 0.0
 
     def act(self, inp: ControlInput) -> np.ndarray:
-        obs = np.asarray(inp.obs, np.float32).reshape(1, -1)
-        if obs.shape[1] != self.obs_dim:
-            raise PentabotError(f"{self.name}: observation has {obs.shape[1]} values, expected {self.obs_dim}")
-        action = np.asarray(self._session.run([OUTPUT_NAME], {INPUT_NAME: obs})[0]).reshape(-1)
-        if not np.all(np.isfinite(action)):
+        obs = np.asarray(inp.obs)
+        if obs.size != self.obs_dim:
+            raise PentabotError(f"{self.name}: observation has {obs.size} values, expected {self.obs_dim}")
+        self._obs[0] = obs  # into the bound input buffer (cast to float32)
+        self._session.run_with_iobinding(self._binding)
+        action = self._out[0]
+        if not np.isfinite(action).all():
             raise PentabotError(f"{self.name} returned a non-finite action {action.tolist()}: coils off")
-        action = np.clip(action, -1.0, 1.0).astype(np.float32)
-        self.last_action = action
-        if not self.remap:
-            return action.astype(float)
-        # the policy's metadata decides, not the scenario's remap setting: it was trained that way
-        duty = self._apply_remap(action[None, :].astype(float), np.asarray(inp.pos_m, float)[None, :], self.scenario,
-                                 enabled=True)
-        return np.clip(np.asarray(duty, float).reshape(-1), -1.0, 1.0)
+        np.minimum(np.maximum(action, -1.0, out=self.last_action), 1.0, out=self.last_action)
+        duty = self.last_action.astype(float)
+        if self.remap:
+            # the policy's metadata decides, not the scenario's remap setting: it was trained that way
+            duty *= self._remap_weights.weights(np.asarray(inp.pos_m, float), self._weight)
+        return duty
