@@ -142,3 +142,57 @@ def test_sim_camera_exposes_at_its_frame_rate_when_the_loop_is_faster(scen2d):
     assert truth is not None and truth[0] == pytest.approx(c[0] + 1e-3)
     with pytest.raises(PentabotError, match="fps"):
         SimCamera(scen2d, fps=0.0)
+
+
+def test_a_live_source_delivers_the_newest_frame_with_wall_clock_stamps(tmp_path, scen2d):
+    """A video file read live (a grabber thread paced at its 100 fps) stands in for a camera:
+    read() returns the newest frame of the one-frame buffer, not a queue of old ones."""
+    import time
+
+    frames = []
+    for i in range(40):   # frame i shows a dark square at column 8 * i: its index is readable
+        img = np.full((480, 640, 3), 200, np.uint8)
+        img[200:240, 8 * i:8 * i + 8] = 0
+        frames.append(img)
+    path = tmp_path / "count.avi"
+    write_video(path, frames, fps=100.0)
+
+    def shown(frame):
+        cols = np.flatnonzero(frame.image[220, :, 0] < 100)
+        return int(cols.mean() // 8) if cols.size else -1
+
+    cam = OpenCvCamera(str(path), live=True, loop=True)
+    with cam:
+        t0 = time.perf_counter()
+        first = cam.read()
+        assert first.t_capture_s >= t0 - 0.1 and first.t_capture_s <= time.perf_counter()
+        again = cam.read()
+        assert again.index >= first.index
+        time.sleep(0.25)            # 25 frame periods: the buffer holds only the newest one
+        later = cam.read()
+        assert later.index >= first.index + 10
+        assert later.t_capture_s > first.t_capture_s + 0.1
+        assert time.perf_counter() - later.t_capture_s < 0.1   # fresh, not the next in a queue
+        assert shown(later) == later.index % 40                # the image is that frame's
+        assert cam.dropped_frames >= 5
+    assert cam._grabber is None   # close() stopped the thread
+
+
+def test_a_live_source_that_stops_raises_on_read(tmp_path):
+    frames = [np.full((480, 640, 3), 100, np.uint8) for _ in range(3)]
+    path = tmp_path / "short.avi"
+    write_video(path, frames, fps=100.0)
+    with OpenCvCamera(str(path), live=True, loop=False, timeout_s=0.3) as cam:
+        cam.read()
+        import time
+
+        time.sleep(0.5)
+        with pytest.raises(PentabotError, match="end of the file"):
+            cam.read()
+
+
+def test_a_live_source_of_the_wrong_size_is_refused_with_both_sizes(tmp_path):
+    path = tmp_path / "small.avi"
+    write_video(path, [np.zeros((240, 320, 3), np.uint8)] * 3, fps=50.0)
+    with OpenCvCamera(str(path), live=True) as cam, pytest.raises(PentabotError, match="320x240.*640x480"):
+        cam.read()

@@ -22,7 +22,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     def common(p: argparse.ArgumentParser) -> None:
         p.add_argument("--port", default=os.environ.get(PORT_ENV),
-                       help=f"serial port of the board, or the pty `pentabot emulate` printed (default: ${PORT_ENV})")
+                       help=f"serial port of the board, auto (found by its USB id), or the pty `pentabot emulate` "
+                            f"printed (default: ${PORT_ENV})")
         p.add_argument("--baud", type=int, default=115200, help="baud rate (default 115200; ignored by ptys)")
         p.add_argument("--timeout", type=float, default=3.0,
                        help="seconds to wait for the identify answer (the Mega resets when the port opens)")
@@ -69,8 +70,9 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--rate must be positive, got {args.rate}")
 
     from pentabot.host.link import BoardLink
+    from pentabot.host.port_discovery import resolve_port
 
-    link = BoardLink(args.port, args.baud, handshake_timeout_s=args.timeout, auto_reconnect=False)
+    link = BoardLink(resolve_port(args.port), args.baud, handshake_timeout_s=args.timeout, auto_reconnect=False)
     ident = link.connect()
     try:
         print(_identity_line(ident, args.port))

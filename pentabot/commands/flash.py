@@ -17,7 +17,8 @@ DEFAULT_HEX = build_dir() / "avr" / "pentabot.hex"
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options: the port, the image, the bootloader's baud rate, the upload tool."""
-    parser.add_argument("--port", required=True, help="the board's serial port, e.g. /dev/ttyACM0")
+    parser.add_argument("--port", required=True,
+                        help="the board's serial port, e.g. /dev/ttyACM0, or auto (found by its USB id)")
     parser.add_argument(
         "--hex",
         default=None,
@@ -129,6 +130,10 @@ def commands(args: argparse.Namespace) -> list[list[str]]:
 
 def run(args: argparse.Namespace) -> int:
     """Build if needed, then upload; a failing step is reported with what to check."""
+    from pentabot.host.port_discovery import resolve_port
+
+    if not args.dry_run:
+        args.port = resolve_port(args.port)
     import shlex
     import subprocess
 

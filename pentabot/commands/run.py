@@ -27,7 +27,8 @@ examples:
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.description = DESCRIPTION
-    p.add_argument("--port", required=True, help="serial port of the board (or an emulator's /dev/pts/N)")
+    p.add_argument("--port", required=True,
+                   help="serial port of the board, auto (an Arduino Mega found by its USB id), or an emulator's /dev/pts/N")
     p.add_argument("--baud", type=int, default=115200, help="serial baud rate (default 115200)")
     p.add_argument("--camera", default="0",
                    help="camera: a device index, a video file, a URL, or 'sim' (simulated ball and camera)")
@@ -47,6 +48,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--reconnect-s", type=float, default=2.0, help="time a lost link may take to come back (default 2)")
     p.add_argument("--log", default="out/run/telemetry.csv", help="telemetry log (CSV) path")
     p.add_argument("--seed", type=int, default=0, help="seed of the simulated camera/ball (--camera sim)")
+    p.add_argument("--realtime", action="store_true",
+                   help="ask for SCHED_FIFO, one CPU and locked memory (each where permitted) and print what was granted")
+    p.add_argument("--rt-priority", type=int, default=50, help="SCHED_FIFO priority with --realtime (1..99, default 50)")
+    p.add_argument("--cpu", type=int, default=None,
+                   help="CPU to pin to with --realtime (default: an isolated CPU, else the last one)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -59,6 +65,8 @@ def run(args: argparse.Namespace) -> int:
     from pentabot.host.control_loop import ControlLoop, LoopConfig
     from pentabot.host.estimator import VisionPipeline
     from pentabot.host.link import BoardLink
+    from pentabot.host.port_discovery import resolve_port
+    from pentabot.host.realtime import request_realtime
     from pentabot.host.session import open_log, telemetry_fields
     from pentabot.sil.sim_world import SimWorld, reported_duties
     from pentabot.host.targets_file import load_path, load_targets
@@ -82,6 +90,11 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--duration-s must be > 0, got {duration}")
     size = parse_size(args.camera_size)
     sim = args.camera == "sim"
+    port = resolve_port(args.port)
+    if args.realtime:
+        # before the link's reader thread and the camera's grabber start: they inherit it
+        for line in request_realtime(args.rt_priority, args.cpu).lines():
+            print(line)
     if sim:
         calibration = calibrate_with_balls(SimCamera(scenario, seed=args.seed + 1, size=size), scenario)
     elif not args.calibration:
@@ -96,7 +109,7 @@ def run(args: argparse.Namespace) -> int:
         vision = VisionPipeline(camera, calibration, scenario)
         vision.measure()
     try:
-        with BoardLink(args.port, baud=args.baud, reconnect_timeout_s=args.reconnect_s) as link:
+        with BoardLink(port, baud=args.baud, reconnect_timeout_s=args.reconnect_s) as link:
             link.prepare_to_drive()  # a latched fault other than a stale watchdog trip stops us here
             world = None
             if sim:
@@ -105,7 +118,7 @@ def run(args: argparse.Namespace) -> int:
                 camera.open()
                 vision = VisionPipeline(camera, calibration, scenario)
             log = open_log(args.log, scenario, controller, ObservationBuilder(scenario).obs_dim,
-                           port=args.port, camera=args.camera, firmware=str(link.identity))
+                           port=port, camera=args.camera, firmware=str(link.identity))
             config = LoopConfig(period_s=scenario.control_period_s, duration_s=duration,
                                 lost_frames_limit=args.lost_frames, realtime=not sim, lockstep=sim,
                                 reconnect_timeout_s=args.reconnect_s)
