@@ -28,7 +28,7 @@ examples:
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.description = DESCRIPTION
     p.add_argument("--port", required=True,
-                   help="serial port of the board, auto (an Arduino Mega found by its USB id), or an emulator's /dev/pts/N")
+                   help="serial port of the board, auto (a Mega found by its USB id), or an emulator's /dev/pts/N")
     p.add_argument("--baud", type=int, default=115200, help="serial baud rate (default 115200)")
     p.add_argument("--camera", default="0",
                    help="camera: a device index, a video file, a URL, or 'sim' (simulated ball and camera)")
@@ -49,8 +49,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--log", default="out/run/telemetry.csv", help="telemetry log (CSV) path")
     p.add_argument("--seed", type=int, default=0, help="seed of the simulated camera/ball (--camera sim)")
     p.add_argument("--realtime", action="store_true",
-                   help="ask for SCHED_FIFO, one CPU and locked memory (each where permitted) and print what was granted")
-    p.add_argument("--rt-priority", type=int, default=50, help="SCHED_FIFO priority with --realtime (1..99, default 50)")
+                   help="ask for SCHED_FIFO, one CPU and locked memory (where permitted); print what was granted")
+    p.add_argument("--rt-priority", type=int, default=50,
+                   help="SCHED_FIFO priority with --realtime (1..99, default 50)")
     p.add_argument("--cpu", type=int, default=None,
                    help="CPU to pin to with --realtime (default: an isolated CPU, else the last one)")
 

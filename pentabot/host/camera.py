@@ -210,7 +210,8 @@ class OpenCvCamera:
         for what, prop, value in asks:
             accepted = bool(cap.set(prop, value))
             now = cap.get(prop)
-            self.settings.append(f"{what} {value:g}: " + (f"set ({now:g})" if accepted else f"not supported (is {now:g})"))
+            outcome = f"set ({now:g})" if accepted else f"not supported (is {now:g})"
+            self.settings.append(f"{what} {value:g}: {outcome}")
 
     def _grab_loop(self) -> None:
         import cv2

@@ -76,7 +76,8 @@ def request_scheduler(report: RealtimeReport, priority: int) -> None:
     except PermissionError:
         limit = _limit_text(resource.RLIMIT_RTPRIO)
         report.scheduler = (f"SCHED_FIFO {prio} refused (no permission; rtprio limit {limit}): run as root, "
-                            "give python CAP_SYS_NICE, or set rtprio in /etc/security/limits.d/; staying on SCHED_OTHER")
+                            "give python CAP_SYS_NICE, or set rtprio in /etc/security/limits.d/; "
+                            "staying on SCHED_OTHER")
         report.refused.append("scheduler")
         return
     except OSError as exc:
@@ -142,7 +143,8 @@ def request_locked_memory(report: RealtimeReport) -> None:
     report.granted.append("memory")
 
 
-def request_realtime(priority: int = DEFAULT_PRIORITY, cpu: int | None = None, lock_memory: bool = True) -> RealtimeReport:
+def request_realtime(priority: int = DEFAULT_PRIORITY, cpu: int | None = None,
+                     lock_memory: bool = True) -> RealtimeReport:
     """Ask for SCHED_FIFO, one CPU, locked memory and a frozen gc; never raises."""
     report = RealtimeReport()
     request_scheduler(report, priority)

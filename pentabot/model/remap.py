@@ -42,9 +42,9 @@ class RemapWeights:
     def weights(self, pos_m: np.ndarray, out: np.ndarray) -> np.ndarray:
         """Fill `out` (C,) with w = min(d_m^2, 1) at the ball position pos_m (D,); returns out."""
         pos = pos_m.tolist()
-        for i, (c, inv) in enumerate(zip(self._centers, self._inv_ref2)):
+        for i, (c, inv) in enumerate(zip(self._centers, self._inv_ref2, strict=True)):
             d2 = 0.0
-            for p, q in zip(pos, c):
+            for p, q in zip(pos, c, strict=True):
                 d2 += (p - q) * (p - q)
             out[i] = min(d2 * inv, 1.0)
         return out
