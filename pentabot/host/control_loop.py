@@ -87,13 +87,13 @@ class LoopResult:
         return not self.reason.is_fault
 
 
-TIMING_KEYS = ("detect", "estimate", "infer", "send", "total")
+TIMING_KEYS = ("detect", "estimate", "observe", "infer", "send", "total")
 
 
 def log_columns(dim: int, n_coils: int, obs_dim: int, telemetry_fields: list[str]) -> list[str]:
     """Column names of the telemetry log, units in the names."""
     ax = "xyz"[:dim] if dim == 3 else "xy"
-    cols = ["cycle", "t_s", "t_capture", "t_detect", "t_estimate", "t_infer", "t_send"]
+    cols = ["cycle", "t_s", "t_capture", "t_detect", "t_estimate", "t_observe", "t_infer", "t_send"]
     cols += [f"pos_{a}_m" for a in ax] + [f"vel_{a}_m_s" for a in ax] + [f"target_{a}_m" for a in ax]
     cols += [f"true_pos_{a}_m" for a in ax] + ["valid"]
     cols += [f"obs_{i}" for i in range(obs_dim)]
@@ -124,6 +124,7 @@ class Cycle:
     duties5: np.ndarray = field(default_factory=lambda: np.zeros(5))  # what was sent, clipped
     telem: Any = None                     # the board's telemetry after the send (None: none)
     send_error: Exception | None = None   # the send raised this
+    t_observe: float = float("nan")       # perf_counter after the observation was built
     t_infer: float = float("nan")         # perf_counter after the controller
     t_send: float = float("nan")          # perf_counter after the send
 
@@ -149,7 +150,8 @@ class _Trace:
         if true_pos_m is not None:
             self.true_pos_m[k] = true_pos_m
         for key, val in (("detect", m.t_detect - m.t_capture), ("estimate", m.t_estimate - m.t_detect),
-                         ("infer", cyc.t_infer - m.t_estimate), ("send", cyc.t_send - cyc.t_infer),
+                         ("observe", cyc.t_observe - m.t_estimate), ("infer", cyc.t_infer - cyc.t_observe),
+                         ("send", cyc.t_send - cyc.t_infer),
                          ("total", cyc.t_send - m.t_capture)):
             self.timings[key][k] = val
 
@@ -268,6 +270,7 @@ class ControlLoop:
         obs = self.builder.push(m.pos_m[None], m.vel_m_s[None], np.array([m.t_s]),
                                 self._prev_action[None], cyc.target[None])[0]
         cyc.obs = obs
+        cyc.t_observe = time.perf_counter()
         inp = ControlInput(pos_m=m.pos_m, vel_m_s=m.vel_m_s, target_m=cyc.target, t_s=t_s, obs=obs)
         cyc.action = np.asarray(self.controller.act(inp), dtype=float).reshape(-1)
         cyc.t_infer = time.perf_counter()
@@ -402,8 +405,8 @@ class ControlLoop:
         m, telem = cyc.m, cyc.telem
         ax = "xyz" if self.dim == 3 else "xy"
         row: dict[str, Any] = {"cycle": cyc.k, "t_s": cyc.t_s, "t_capture": m.t_capture, "t_detect": m.t_detect,
-                               "t_estimate": m.t_estimate, "t_infer": cyc.t_infer, "t_send": cyc.t_send,
-                               "valid": int(m.valid)}
+                               "t_estimate": m.t_estimate, "t_observe": cyc.t_observe, "t_infer": cyc.t_infer,
+                               "t_send": cyc.t_send, "valid": int(m.valid)}
         for i, a in enumerate(ax):
             row[f"pos_{a}_m"] = float(m.pos_m[i])
             row[f"vel_{a}_m_s"] = float(m.vel_m_s[i])

@@ -59,7 +59,7 @@ def schedule(reference_m: np.ndarray, period_s: float) -> Callable[[float], np.n
 def latency_table(result: LoopResult, skip: int = 5) -> str:
     """Per-cycle time of each stage (p50, p99, max in µs), without the first `skip` warm-up cycles."""
     lines = [f"  {'stage':<22}{'p50 (us)':>10}{'p99 (us)':>10}{'max (us)':>10}"]
-    names = {"detect": "detection", "estimate": "estimation + obs", "infer": "inference",
+    names = {"detect": "detection", "estimate": "estimation", "observe": "observation", "infer": "inference",
              "send": "encode + write (+ack)", "total": "total"}
     for key, label in names.items():
         v = result.timings_s.get(key, np.zeros(0))[skip:]
