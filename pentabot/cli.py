@@ -19,6 +19,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "run": ("run", "the control loop on a rig (or on the emulator): camera -> vision -> policy -> board"),
     "board": ("board", "bring-up of a wired rig: info, duty, watch, stop"),
     "flash": ("flash", "build and upload the Arduino Mega firmware"),
+    "hil": ("hil", "wall-clock hardware-in-the-loop: simulated ball and camera, emulated board, unchanged run"),
     "emulate": ("emulate", "run the firmware's portable core on this PC behind a pseudo-terminal"),
     "calibrate": ("calibrate", "fit the camera's pixel-to-workspace mapping and save it"),
     "plot": ("plot", "draw trajectory and error figures from a telemetry log"),

@@ -31,7 +31,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="serial port of the board, auto (a Mega found by its USB id), or an emulator's /dev/pts/N")
     p.add_argument("--baud", type=int, default=115200, help="serial baud rate (default 115200)")
     p.add_argument("--camera", default="0",
-                   help="camera: a device index, a video file, a URL, or 'sim' (simulated ball and camera)")
+                   help="camera: a device index, a video file, a URL, shm:PATH (frames published in shared memory, "
+                        "e.g. by `pentabot hil`), or 'sim' (simulated ball and camera in lock step)")
     p.add_argument("--camera-size", default="640x480", help="frame size WxH the calibration was made at")
     p.add_argument("--calibration", help="calibration file from `pentabot calibrate` (not needed with --camera sim)")
     who = p.add_mutually_exclusive_group()
@@ -57,6 +58,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import dataclasses
+    import json
+
     import numpy as np
 
     from pentabot.errors import UsageError
@@ -68,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
     from pentabot.host.link import BoardLink
     from pentabot.host.port_discovery import resolve_port
     from pentabot.host.realtime import request_realtime
-    from pentabot.host.session import open_log, telemetry_fields
+    from pentabot.host.session import latency_table, open_log, telemetry_fields
     from pentabot.sil.sim_world import SimWorld, reported_duties
     from pentabot.host.targets_file import load_path, load_targets
     from pentabot.model.controllers.factory import make_controller
@@ -128,8 +132,14 @@ def run(args: argparse.Namespace) -> int:
                 loop = ControlLoop(scenario, vision, controller, link, target_at, config, log=log, world=world,
                                    telemetry_fields=telemetry_fields())
                 result = loop.run()
+                stats = link.link_stats()
+                # machine-readable for `pentabot hil` and log readers: rtt, counters
+                log.event("link_stats", detail=json.dumps(dataclasses.asdict(stats)))
     finally:
         if camera is not None:
             camera.close()
+    print(latency_table(result))
+    for line in stats.lines():
+        print(f"link: {line}")
     print(f"{result.reason.value}: {result.message} after {result.cycles} cycles; coils off; log {log.path}")
     return 1 if result.reason.is_fault else 0

@@ -11,6 +11,8 @@ import numpy as np
 
 from pentabot.errors import PentabotError
 from pentabot.host.camera import DEFAULT_SIZE, CameraSource, Frame, OpenCvCamera
+from pentabot.host.shm_camera import SCHEME as SHM_SCHEME
+from pentabot.host.shm_camera import SharedFrameCamera
 from pentabot.sil.render_camera import RenderSettings, Renderer, rig_geometry
 
 
@@ -115,7 +117,10 @@ class SimCamera:
 
 def open_camera(spec: str, scenario: Any = None, size: tuple[int, int] = DEFAULT_SIZE, seed: int = 0,
                 **sim_kw: Any) -> CameraSource:
-    """A camera from a command-line spec: 'sim', a device index ('0'), a video file or a URL."""
+    """A camera from a command-line spec: 'sim', a device index ('0'), a video file, a URL, or
+    'shm:PATH' (frames another process publishes in shared memory, e.g. `pentabot hil`)."""
+    if spec.startswith(SHM_SCHEME):
+        return SharedFrameCamera(spec[len(SHM_SCHEME):], size=size)
     if spec == "sim":
         if scenario is None:
             raise PentabotError("--camera sim needs a scenario (--scenario 2d|3d)")

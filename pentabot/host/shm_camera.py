@@ -1,0 +1,203 @@
+"""Frames in shared memory: one process publishes camera frames into a memory-mapped file, any
+other reads them as a camera (`--camera shm:/dev/shm/NAME`).
+
+The publisher is whatever owns the camera: a capture daemon on a rig, or the wall-clock
+hardware-in-the-loop world (pentabot.sil.hil_world), so `pentabot run` reads a simulated
+camera exactly as it reads a real one. Every frame carries its exposure time on
+CLOCK_MONOTONIC (time.perf_counter() on Linux, the same clock in every process).
+
+Layout (little-endian), a header then `n_slots` slots:
+  header (64 B): magic b"PBFRAME1", width u32, height u32, channels u32, n_slots u32,
+                 truth_dim u32, pad u32, latest u64 (sequence number of the newest frame, 0 =
+                 none yet), frame_period_s f64, writer_pid u32
+  slot: seq_begin u64, seq_end u64, index u64, t_exposure_s f64, t_published_s f64,
+        truth f64 x3 (NaN: none), pad to 128 B, then the BGR image, rows of width*channels bytes
+The writer fills slot seq % n_slots (seq_begin first, seq_end last) and then sets `latest`;
+a reader copies the newest slot and keeps the copy only if seq_begin == seq_end == the seq it
+read (a seqlock: it never needs a lock, and a writer never waits for a slow reader).
+"""
+
+from __future__ import annotations
+
+import mmap
+import os
+import struct
+import time
+from pathlib import Path
+
+import numpy as np
+
+from pentabot.errors import PentabotError
+from pentabot.host.camera import Frame
+
+MAGIC = b"PBFRAME1"
+HEADER = struct.Struct("<8sIIIIII")      # magic, width, height, channels, n_slots, truth_dim, pad
+HEADER_BYTES = 64
+LATEST_AT = 32                          # u64
+PERIOD_AT = 40                          # f64
+PID_AT = 48                             # u32
+SLOT_HEAD = struct.Struct("<QQQdd3d")   # seq_begin, seq_end, index, t_exposure, t_published, truth[3]
+SLOT_HEAD_BYTES = 128
+DEFAULT_SLOTS = 4
+SCHEME = "shm:"
+
+
+def _slot_bytes(width: int, height: int, channels: int) -> int:
+    return SLOT_HEAD_BYTES + ((width * height * channels + 63) // 64) * 64
+
+
+class SharedFrameWriter:
+    """Publishes frames into the shared file at `path` (created, or replaced, here)."""
+
+    def __init__(self, path: str | Path, size: tuple[int, int], channels: int = 3, n_slots: int = DEFAULT_SLOTS,
+                 frame_period_s: float = 0.0) -> None:
+        self.path = Path(path)
+        self.width, self.height = int(size[0]), int(size[1])
+        self.channels = int(channels)
+        if n_slots < 2:
+            raise PentabotError(f"a shared frame buffer needs at least 2 slots, got {n_slots}")
+        self.n_slots = int(n_slots)
+        self._slot = _slot_bytes(self.width, self.height, self.channels)
+        total = HEADER_BYTES + self.n_slots * self._slot
+        tmp = self.path.with_name(self.path.name + f".{os.getpid()}.tmp")
+        with open(tmp, "wb") as fh:
+            fh.truncate(total)
+        fd = os.open(tmp, os.O_RDWR)
+        try:
+            self._mm = mmap.mmap(fd, total)
+        finally:
+            os.close(fd)
+        HEADER.pack_into(self._mm, 0, MAGIC, self.width, self.height, self.channels, self.n_slots, 3, 0)
+        struct.pack_into("<d", self._mm, PERIOD_AT, float(frame_period_s))
+        struct.pack_into("<I", self._mm, PID_AT, os.getpid())
+        os.replace(tmp, self.path)   # readers never see a half-made header
+        self._seq = 0
+        self._images = [np.ndarray((self.height, self.width, self.channels), np.uint8, self._mm,
+                                   HEADER_BYTES + i * self._slot + SLOT_HEAD_BYTES) for i in range(self.n_slots)]
+
+    def publish(self, image: np.ndarray, t_exposure_s: float, index: int, truth_m: np.ndarray | None = None) -> float:
+        """Make `image` (H, W, C) uint8 the newest frame; returns its publication time."""
+        if image.shape != (self.height, self.width, self.channels):
+            raise PentabotError(f"frame of shape {image.shape} published into a {self.width}x{self.height}x"
+                                f"{self.channels} buffer")
+        self._seq += 1
+        seq = self._seq
+        i = seq % self.n_slots
+        base = HEADER_BYTES + i * self._slot
+        struct.pack_into("<Q", self._mm, base, seq)              # seq_begin: the slot is being written
+        self._images[i][...] = image
+        truth = np.full(3, np.nan)
+        if truth_m is not None:
+            t = np.asarray(truth_m, float).reshape(-1)
+            truth[: t.size] = t
+        t_pub = time.perf_counter()
+        SLOT_HEAD.pack_into(self._mm, base, seq, seq, int(index), float(t_exposure_s), t_pub, *truth)
+        struct.pack_into("<Q", self._mm, LATEST_AT, seq)
+        return t_pub
+
+    def close(self, unlink: bool = True) -> None:
+        if self._mm is not None:
+            self._images = []
+            self._mm.close()
+            self._mm = None
+        if unlink:
+            try:
+                self.path.unlink()
+            except FileNotFoundError:
+                pass
+
+
+class SharedFrameCamera:
+    """A CameraSource reading the newest frame of a shared frame buffer (see the module docstring).
+
+    `read()` returns the newest frame at once (the same one again, same index, when the loop is
+    faster than the publisher); it waits up to timeout_s for the first frame, and raises when
+    the newest frame is older than timeout_s (the publisher stopped).
+    """
+
+    def __init__(self, path: str | Path, size: tuple[int, int], timeout_s: float = 2.0) -> None:
+        self.path = Path(path)
+        self.size = (int(size[0]), int(size[1]))
+        self.timeout_s = float(timeout_s)
+        self._mm: mmap.mmap | None = None
+        self.frame_period_s = 0.0
+
+    @property
+    def description(self) -> str:
+        return f"shared frame buffer {self.path}"
+
+    def open(self) -> None:
+        deadline = time.perf_counter() + self.timeout_s
+        while not self.path.exists():
+            if time.perf_counter() > deadline:
+                raise PentabotError(f"{self.description} does not exist: start the program that publishes the "
+                                    "frames first (e.g. `pentabot hil`), or check the path")
+            time.sleep(0.01)
+        fd = os.open(self.path, os.O_RDONLY)
+        try:
+            size = os.fstat(fd).st_size
+            if size < HEADER_BYTES:
+                raise PentabotError(f"{self.description} is too short ({size} bytes) to be a frame buffer")
+            self._mm = mmap.mmap(fd, size, prot=mmap.PROT_READ)
+        finally:
+            os.close(fd)
+        magic, w, h, c, n, _, _ = HEADER.unpack_from(self._mm, 0)
+        if magic != MAGIC:
+            self.close()
+            raise PentabotError(f"{self.description} is not a pentabot frame buffer (magic {magic!r})")
+        if (w, h) != self.size or c != 3:
+            self.close()
+            raise PentabotError(f"{self.description} holds {w}x{h} frames with {c} channels, expected "
+                                f"{self.size[0]}x{self.size[1]} BGR; pass --camera-size {w}x{h} (and calibrate "
+                                "at that size)")
+        self._n, self._c = n, c
+        self._slot = _slot_bytes(w, h, c)
+        if size < HEADER_BYTES + n * self._slot:
+            self.close()
+            raise PentabotError(f"{self.description} is truncated ({size} bytes for {n} slots)")
+        self._images = [np.ndarray((h, w, c), np.uint8, self._mm, HEADER_BYTES + i * self._slot + SLOT_HEAD_BYTES)
+                        for i in range(n)]
+        self.frame_period_s = struct.unpack_from("<d", self._mm, PERIOD_AT)[0]
+
+    def _latest(self) -> int:
+        assert self._mm is not None
+        return struct.unpack_from("<Q", self._mm, LATEST_AT)[0]
+
+    def read(self) -> Frame:
+        """The newest frame (a copy), stamped with its exposure time."""
+        if self._mm is None:
+            raise PentabotError(f"{self.description} is not open; call open() first")
+        deadline = time.perf_counter() + self.timeout_s
+        while True:
+            seq = self._latest()
+            if seq:
+                base = HEADER_BYTES + (seq % self._n) * self._slot
+                begin = struct.unpack_from("<Q", self._mm, base)[0]
+                image = self._images[seq % self._n].copy()
+                _, end, index, t_exp, t_pub, *truth = SLOT_HEAD.unpack_from(self._mm, base)
+                if begin == end == seq:
+                    break
+                continue   # the writer lapped us while we copied: take the newer frame
+            if time.perf_counter() > deadline:
+                raise PentabotError(f"{self.description} has no frame after {self.timeout_s:g} s: is its "
+                                    "publisher running?")
+            time.sleep(0.0005)
+        age_s = time.perf_counter() - t_pub
+        if age_s > self.timeout_s:
+            raise PentabotError(f"{self.description}: no new frame for {age_s:.1f} s; the publisher stopped")
+        t = np.asarray(truth, float)
+        t = t[np.isfinite(t)]
+        return Frame(image, float(t_exp), int(index), t if t.size else None)
+
+    def close(self) -> None:
+        if self._mm is not None:
+            self._images = []
+            self._mm.close()
+            self._mm = None
+
+    def __enter__(self) -> SharedFrameCamera:
+        self.open()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -1,0 +1,189 @@
+"""`pentabot hil`: wall-clock hardware-in-the-loop. Three processes, each on the wall clock:
+
+  board   the firmware emulator behind a pty, at a real baud rate (bytes paced as a UART);
+  world   pentabot.sil.hil_world: the ball, its coils at the duties the board applies, and a
+          camera publishing frames in shared memory at its frame rate and latency;
+  host    an unchanged `pentabot run --port PTY --camera shm:FRAMES --calibration FILE`, exactly
+          as on a rig (its camera is the shared frame buffer, its board the pty).
+Nothing waits for anything else: a host that is late misses its deadline, as on a rig.
+Afterwards the figures come from what each recorded (pentabot.sil.hil_report).
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import select
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from pentabot.errors import PentabotError
+from pentabot.sil.hil_report import HilReport, analyze
+
+
+# SCHED_FIFO priorities with --realtime: the board (hardware on a rig) above the world (physics
+# never waits on a rig) above the host (`run --realtime`'s default)
+BOARD_PRIORITY, WORLD_PRIORITY = 70, 60
+
+
+@dataclass
+class HilSettings:
+    """One HIL run."""
+
+    scenario: str = "2d"
+    period_ms: float | None = None     # default: the scenario's
+    fps: float | None = None           # default: one frame per control period
+    latency_ms: float | None = None    # exposure -> delivery; default: the scenario's latency in frames
+    size: tuple[int, int] = (640, 480)
+    duration_s: float = 10.0
+    baud: int = 1_000_000
+    controller: str | None = None      # pid, model or POLICY.onnx; default: shipped policy at its period, else model
+    realtime: bool = False             # `run --realtime` and a real-time world
+    busy: int = 0                      # CPU-bound processes beside the loop (a training-like load)
+    out: Path = Path("out/hil")
+    seed: int = 0
+
+
+def _busy_worker(stop: mp.synchronize.Event, seed: int) -> None:
+    """A training-like load: dense float32 matrix products, as a policy update does, until stopped."""
+    rng = np.random.default_rng(seed)
+    a = rng.standard_normal((256, 256), dtype=np.float32)
+    while not stop.is_set():
+        for _ in range(20):
+            a = np.tanh(a @ a.T * 0.01)
+
+
+def _board_realtime(emu, priority: int = BOARD_PRIORITY) -> str:
+    """SCHED_FIFO for the emulator process (all its threads), above the world and the host."""
+    pid = emu._proc.pid
+    try:
+        for tid in os.listdir(f"/proc/{pid}/task"):
+            os.sched_setscheduler(int(tid), os.SCHED_FIFO, os.sched_param(priority))
+    except (OSError, AttributeError) as exc:
+        return f"board realtime: SCHED_FIFO {priority} refused ({exc})"
+    return f"board realtime: emulator on SCHED_FIFO priority {priority}"
+
+
+def _wait_line(proc: subprocess.Popen, want: str, timeout_s: float, what: str) -> None:
+    assert proc.stdout is not None
+    deadline = time.monotonic() + timeout_s
+    buf = b""
+    fd = proc.stdout.fileno()
+    while time.monotonic() < deadline:
+        ready, _, _ = select.select([fd], [], [], 0.05)
+        if ready:
+            chunk = os.read(fd, 256)
+            if not chunk:
+                break
+            buf += chunk
+            if want.encode() in buf:
+                return
+        if proc.poll() is not None:
+            break
+    err = proc.stderr.read().decode(errors="replace")[-800:] if proc.stderr and proc.poll() is not None else ""
+    raise PentabotError(f"the {what} did not start within {timeout_s:g} s: {buf.decode(errors='replace')!r} {err}")
+
+
+def run_hil(s: HilSettings, echo: bool = True) -> HilReport:
+    """Run one HIL session and return its figures (also written to OUT/report.json)."""
+    from pentabot.firmware.emulator import PWM_TOP, EmulatorProcess
+    from pentabot.host.calibration import calibrate_with_balls, save_calibration
+    from pentabot.model.scenario import load_scenario
+    from pentabot.sil.demo import default_controller
+    from pentabot.sil.sim_camera import SimCamera
+
+    scenario = load_scenario(s.scenario)
+    if s.period_ms:
+        scenario = scenario.with_overrides(control_period_s=s.period_ms * 1e-3)
+    period_s = float(scenario.control_period_s)
+    fps = float(s.fps or 1.0 / period_s)
+    latency_ms = s.latency_ms if s.latency_ms is not None else 1e3 * scenario.camera.latency_frames / fps
+    out = Path(s.out)
+    out.mkdir(parents=True, exist_ok=True)
+    calib = save_calibration(calibrate_with_balls(SimCamera(scenario, seed=s.seed + 1, size=s.size), scenario),
+                             out / "calibration.json")
+    spec = s.controller
+    if spec is None:
+        # a shipped policy runs at the period it was trained at; at any other, the model-based baseline
+        native = s.period_ms is None or np.isclose(s.period_ms * 1e-3, load_scenario(s.scenario).control_period_s)
+        spec = default_controller(scenario.name) if native else "model"
+    who = ["--controller", spec] if spec in ("pid", "model") else ["--policy", spec]
+    shm_dir = Path("/dev/shm") if Path("/dev/shm").is_dir() else Path(tempfile.gettempdir())
+    frames = shm_dir / f"pentabot-hil-{os.getpid()}"
+    record = out / "world.npz"
+    log = out / "telemetry.csv"
+    width, height = s.size
+    stop_busy = mp.get_context("spawn").Event() if s.busy else None
+    busy = [mp.get_context("spawn").Process(target=_busy_worker, args=(stop_busy, i), daemon=True)
+            for i in range(s.busy)]
+    for b in busy:
+        b.start()
+    world = host = None
+    report_lines: list[str] = []
+    try:
+        with EmulatorProcess(baud=s.baud) as emu:
+            epoch = emu.epoch_monotonic_s()
+            if s.realtime:
+                # on a rig the board is its own hardware: here it must not wait for the host's CPU
+                report_lines.append(_board_realtime(emu))
+            world_cmd = [sys.executable, "-m", "pentabot.sil.hil_world", "--scenario", s.scenario,
+                         "--frames", str(frames), "--control", str(emu._control_path), "--fps", f"{fps:g}",
+                         "--latency-ms", f"{latency_ms:g}", "--size", f"{width}x{height}", "--record", str(record),
+                         "--seed", str(s.seed)]
+            if s.period_ms:
+                world_cmd += ["--period-ms", f"{s.period_ms:g}"]
+            if s.realtime:
+                world_cmd += ["--realtime", "--rt-priority", str(WORLD_PRIORITY)]
+                cpus = sorted(os.sched_getaffinity(0))
+                if len(cpus) > 1:   # the host takes the last CPU (run --realtime's default): the world another
+                    world_cmd += ["--cpu", str(cpus[0])]
+            world = subprocess.Popen(world_cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+            _wait_line(world, "ready", 30.0, "HIL world")
+            run_cmd = [sys.executable, "-m", "pentabot.cli", "run", "--port", emu.port, "--baud", str(s.baud),
+                       "--camera", f"shm:{frames}", "--camera-size", f"{width}x{height}", "--calibration", str(calib),
+                       "--scenario", s.scenario, "--duration-s", f"{s.duration_s:g}", "--log", str(log), *who]
+            if s.period_ms:
+                run_cmd += ["--period-ms", f"{s.period_ms:g}"]
+            if s.realtime:
+                run_cmd.append("--realtime")
+            with open(out / "run.log", "w") as run_log:
+                host = subprocess.Popen(run_cmd, stdout=run_log, stderr=subprocess.STDOUT)
+                host.wait(timeout=s.duration_s + 120)
+            world.terminate()
+            world.wait(timeout=20)
+            t_rel, duty = emu.duty_history()
+        world_err = world.stderr.read().decode(errors="replace") if world.stderr else ""
+    finally:
+        for p in (host, world):
+            if p is not None and p.poll() is None:
+                p.kill()
+                p.wait()
+        if stop_busy is not None:
+            stop_busy.set()
+        for b in busy:
+            b.join(timeout=5)
+        frames.unlink(missing_ok=True)
+    run_text = (out / "run.log").read_text()
+    if echo:
+        print(run_text, end="")
+    if not log.exists():
+        raise PentabotError(f"`pentabot run` wrote no log (exit {host.returncode}): {run_text[-800:]}")
+    if not record.exists():
+        raise PentabotError(f"the HIL world wrote no record: {world_err[-800:]}")
+    rec = dict(np.load(record))
+    counts = np.rint(duty * PWM_TOP).astype(int)
+    report = analyze(log, rec, t_rel + epoch, counts, period_s, int(scenario.n_coils), PWM_TOP)
+    report.notes += report_lines
+    report.notes += [line for line in run_text.splitlines() if line.startswith("realtime:")]
+    report.notes += [line for line in world_err.splitlines() if line.startswith("world realtime:")]
+    if s.busy:
+        report.notes.append(f"{s.busy} CPU-bound load processes ran beside the loop")
+    report.notes.append(f"machine: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} at the end")
+    report.save(out / "report.json")
+    return report

@@ -1,0 +1,230 @@
+"""The wall-clock world of `pentabot hil`: the simulated ball in its own process, against the
+wall clock, seen by a simulated camera that publishes its frames in shared memory, driven by the
+duties the firmware actually applies.
+
+    python -m pentabot.sil.hil_world --scenario 2d --frames /dev/shm/pb --control EMU.sock --fps 100
+
+Every tick (the physics sub-step, or the frame period if shorter) the world
+  1. advances the physics (pentabot.sim.physics) by the wall time elapsed since the last
+     tick, with the coils at the duties the board applied during it;
+  2. asks the board what it applies now (the emulator's control socket: `duties`);
+  3. exposes a frame when the camera's clock says so (fps, on CLOCK_MONOTONIC), renders it
+     (pentabot.sil.render_camera) and publishes it `latency` later, stamped with its exposure
+     time (pentabot.host.shm_camera), as a camera delivers a frame after readout and transfer.
+Until the firmware first drives a coil the ball rests where it starts, held (as on a support
+or in a hand) with the coils at the hold currents; from then on it is free.
+
+On SIGTERM/SIGINT (or after --duration-s) it writes its record (--record NPZ): every
+exposure (time, publication time, index, true position), every change of applied duty it saw,
+and how late its ticks were. The first stdout line "ready" says the first frame is out.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import socket
+import sys
+import time
+from collections import deque
+from pathlib import Path
+
+import numpy as np
+
+from pentabot.errors import PentabotError
+from pentabot.firmware.emulator import PWM_TOP
+from pentabot.host.camera import parse_size
+from pentabot.host.shm_camera import SharedFrameWriter
+from pentabot.model.field import hold_currents
+from pentabot.model.scenario import load_scenario
+from pentabot.sil.render_camera import RenderSettings, Renderer, rig_geometry
+from pentabot.sim.physics import BallPhysics
+
+MAX_STEP_S = 0.02   # a tick later than this is stepped as this long (and counted late): no explosion
+
+
+class EmulatorDuties:
+    """What the emulated board applies now, from its control socket (the `duties` request of
+    firmware/emulator/main.cpp): (counts (5,) int, fault bits)."""
+
+    def __init__(self, path: str | Path, timeout_s: float = 1.0) -> None:
+        self._sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        self._sock.settimeout(timeout_s)
+        self._sock.connect(str(path))
+        self._buf = b""
+
+    def __call__(self) -> tuple[np.ndarray, int]:
+        try:
+            self._sock.sendall(b"duties\n")
+            while b"\n" not in self._buf:
+                chunk = self._sock.recv(256)
+                if not chunk:
+                    raise PentabotError("the emulator closed its control socket")
+                self._buf += chunk
+        except OSError as exc:
+            raise PentabotError(f"the emulator's control socket failed: {exc}") from None
+        line, self._buf = self._buf.split(b"\n", 1)
+        parts = line.split()
+        if len(parts) != 7:
+            raise PentabotError(f"unexpected reply from the emulator's control socket: {line!r}")
+        return np.array([int(p) for p in parts[1:6]]), int(parts[6])
+
+    def close(self) -> None:
+        self._sock.close()
+
+
+class HilWorld:
+    """The ball, the coils and the camera of one simulated rig, on the wall clock."""
+
+    def __init__(self, scenario, duties, writer: SharedFrameWriter, fps: float, latency_s: float,
+                 seed: int = 0, start_pos_m: np.ndarray | None = None, noise: float = 3.0) -> None:
+        self.scenario = scenario
+        self.duties = duties
+        self.writer = writer
+        self.frame_period_s = 1.0 / float(fps)
+        self.latency_s = float(latency_s)
+        self.rng = np.random.default_rng(seed)
+        self.renderer = Renderer(rig_geometry(scenario, (writer.width, writer.height)), RenderSettings(noise=noise),
+                                 self.rng)
+        self.physics = BallPhysics(scenario, 1, seed=seed)
+        self.start_m = np.asarray(scenario.workspace_center_m if start_pos_m is None else start_pos_m, float)
+        hold, _ = hold_currents(self.start_m[None, :], scenario)
+        self.physics.reset(None, self.start_m[None, :], None, hold)
+        self.tick_s = min(float(scenario.substep_s), self.frame_period_s)
+        self.released_at_s = float("nan")
+        self.n_coils = int(scenario.n_coils)
+        # the record
+        self.exposures: list[tuple[float, float, int, np.ndarray]] = []   # (t_exp, t_pub, index, truth)
+        self.duty_changes: list[tuple[float, np.ndarray]] = []
+        self.tick_late_s: list[float] = []
+        self.late_steps = 0
+
+    def run(self, duration_s: float, stop: list[bool], ready_out=None) -> None:
+        """Tick until `duration_s` has passed (0: until stop[0] is set)."""
+        t0 = time.perf_counter()
+        t_world = t0
+        next_tick = t0
+        next_exposure = t0
+        counts, _ = self.duties()
+        duty = counts[: self.n_coils] / PWM_TOP
+        self.duty_changes.append((t0, counts.copy()))
+        pending: deque[tuple[float, np.ndarray, float, int, np.ndarray]] = deque()
+        index = 0
+        announced = False
+        while not stop[0] and (duration_s <= 0 or time.perf_counter() - t0 < duration_s):
+            now = time.perf_counter()
+            self.tick_late_s.append(now - next_tick)
+            # 1. physics over [t_world, now] with the duty applied over it
+            dt = now - t_world
+            if dt > 0:
+                if dt > MAX_STEP_S:
+                    self.late_steps += 1
+                    dt = MAX_STEP_S
+                if np.isfinite(self.released_at_s):
+                    self.physics.step(duty[None, :], dt)
+                t_world = now
+            # 2. what the board applies from now on
+            new_counts, _ = self.duties()
+            t_duty = time.perf_counter()
+            if not np.array_equal(new_counts, counts):
+                counts = new_counts
+                duty = counts[: self.n_coils] / PWM_TOP
+                self.duty_changes.append((t_duty, counts.copy()))
+                if not np.isfinite(self.released_at_s) and np.any(counts):
+                    self.released_at_s = t_duty
+            # 3. the camera: expose on its clock, deliver `latency` later
+            if now >= next_exposure:
+                truth = self.physics.pos_m[0].copy()
+                pending.append((now + self.latency_s, self.renderer.render(truth), now, index, truth))
+                index += 1
+                next_exposure += self.frame_period_s
+                if next_exposure < now:   # the world fell behind by a whole frame: skip, on the grid
+                    next_exposure += np.ceil((now - next_exposure) / self.frame_period_s) * self.frame_period_s
+            while pending and pending[0][0] <= time.perf_counter():
+                _, image, t_exp, i, truth = pending.popleft()
+                t_pub = self.writer.publish(image, t_exp, i, truth)
+                self.exposures.append((t_exp, t_pub, i, truth))
+                if not announced and ready_out is not None:
+                    print("ready", file=ready_out, flush=True)
+                    announced = True
+            # 4. sleep to the next event
+            next_tick += self.tick_s
+            if next_tick < time.perf_counter():
+                next_tick = time.perf_counter()
+            wake = min(next_tick, next_exposure, pending[0][0] if pending else next_tick)
+            delay = wake - time.perf_counter()
+            if delay > 0:
+                time.sleep(delay)
+
+    def save(self, path: str | Path) -> None:
+        """Write the record (see the module docstring) as an .npz file."""
+        ex = self.exposures
+        dim = int(self.scenario.dim)
+        np.savez(
+            path,
+            t_exposure_s=np.array([e[0] for e in ex]), t_published_s=np.array([e[1] for e in ex]),
+            frame_index=np.array([e[2] for e in ex], dtype=np.int64),
+            truth_m=np.array([e[3] for e in ex]).reshape(-1, dim),
+            duty_t_s=np.array([d[0] for d in self.duty_changes]),
+            duty_counts=np.array([d[1] for d in self.duty_changes]).reshape(-1, 5),
+            tick_late_s=np.array(self.tick_late_s), late_steps=self.late_steps,
+            released_at_s=self.released_at_s, frame_period_s=self.frame_period_s, latency_s=self.latency_s,
+            tick_s=self.tick_s,
+        )
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scenario", default="2d")
+    p.add_argument("--period-ms", type=float, default=None, help="control period (sets the scenario's)")
+    p.add_argument("--frames", required=True, help="shared frame buffer to publish into (a path in /dev/shm)")
+    p.add_argument("--control", required=True, help="the emulator's control socket")
+    p.add_argument("--fps", type=float, default=100.0)
+    p.add_argument("--latency-ms", type=float, default=10.0, help="exposure to delivery")
+    p.add_argument("--size", default="640x480")
+    p.add_argument("--duration-s", type=float, default=0.0, help="0: until SIGTERM")
+    p.add_argument("--record", required=True, help="where to write the record (.npz)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--realtime", action="store_true", help="SCHED_FIFO (one notch above the host's) and locked memory")
+    p.add_argument("--rt-priority", type=int, default=60)
+    p.add_argument("--cpu", type=int, default=None, help="CPU to pin to with --realtime")
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m pentabot.sil.hil_world", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_arguments(p)
+    args = p.parse_args(argv)
+    stop = [False]
+
+    def on_signal(*_: object) -> None:
+        stop[0] = True
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    try:
+        if args.realtime:
+            from pentabot.host.realtime import request_realtime
+
+            for line in request_realtime(args.rt_priority, args.cpu).lines():
+                print(f"world {line}", file=sys.stderr)
+        scenario = load_scenario(args.scenario)
+        if args.period_ms:
+            scenario = scenario.with_overrides(control_period_s=args.period_ms * 1e-3)
+        size = parse_size(args.size)
+        writer = SharedFrameWriter(args.frames, size, frame_period_s=1.0 / args.fps)
+        duties = EmulatorDuties(args.control)
+        world = HilWorld(scenario, duties, writer, args.fps, args.latency_ms * 1e-3, seed=args.seed)
+        try:
+            world.run(args.duration_s, stop, ready_out=sys.stdout)
+        finally:
+            world.save(args.record)
+            duties.close()
+            writer.close()
+    except PentabotError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
