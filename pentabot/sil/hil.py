@@ -59,15 +59,19 @@ def _busy_worker(stop: mp.synchronize.Event, seed: int) -> None:
             a = np.tanh(a @ a.T * 0.01)
 
 
-def _board_realtime(emu, priority: int = BOARD_PRIORITY) -> str:
-    """SCHED_FIFO for the emulator process (all its threads), above the world and the host."""
+def _board_realtime(emu, cpu: int | None, priority: int = BOARD_PRIORITY) -> str:
+    """SCHED_FIFO for the emulator process (all its threads), above the world and the host, on
+    the world's CPU: the host's CPU stays the host's, as on a rig where the board is apart."""
     pid = emu._proc.pid
     try:
         for tid in os.listdir(f"/proc/{pid}/task"):
+            if cpu is not None:
+                os.sched_setaffinity(int(tid), {cpu})
             os.sched_setscheduler(int(tid), os.SCHED_FIFO, os.sched_param(priority))
     except (OSError, AttributeError) as exc:
         return f"board realtime: SCHED_FIFO {priority} refused ({exc})"
-    return f"board realtime: emulator on SCHED_FIFO priority {priority}"
+    where = f" on CPU {cpu}" if cpu is not None else ""
+    return f"board realtime: emulator on SCHED_FIFO priority {priority}{where}"
 
 
 def _wait_line(proc: subprocess.Popen, want: str, timeout_s: float, what: str) -> None:
@@ -129,20 +133,23 @@ def run_hil(s: HilSettings, echo: bool = True) -> HilReport:
     try:
         with EmulatorProcess(baud=s.baud) as emu:
             epoch = emu.epoch_monotonic_s()
+            cpus = sorted(os.sched_getaffinity(0))
+            # the host takes the last CPU (run --realtime's default), the world and the board another
+            side_cpu = cpus[0] if len(cpus) > 1 else None
             if s.realtime:
                 # on a rig the board is its own hardware: here it must not wait for the host's CPU
-                report_lines.append(_board_realtime(emu))
+                report_lines.append(_board_realtime(emu, side_cpu))
             world_cmd = [sys.executable, "-m", "pentabot.sil.hil_world", "--scenario", s.scenario,
-                         "--frames", str(frames), "--control", str(emu._control_path), "--fps", f"{fps:g}",
+                         "--frames", str(frames), "--duty-log", str(emu.duty_log_path), "--epoch-s", repr(epoch),
+                         "--fps", f"{fps:g}",
                          "--latency-ms", f"{latency_ms:g}", "--size", f"{width}x{height}", "--record", str(record),
                          "--seed", str(s.seed)]
             if s.period_ms:
                 world_cmd += ["--period-ms", f"{s.period_ms:g}"]
             if s.realtime:
                 world_cmd += ["--realtime", "--rt-priority", str(WORLD_PRIORITY)]
-                cpus = sorted(os.sched_getaffinity(0))
-                if len(cpus) > 1:   # the host takes the last CPU (run --realtime's default): the world another
-                    world_cmd += ["--cpu", str(cpus[0])]
+                if side_cpu is not None:
+                    world_cmd += ["--cpu", str(side_cpu)]
             world = subprocess.Popen(world_cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
             _wait_line(world, "ready", 30.0, "HIL world")
             run_cmd = [sys.executable, "-m", "pentabot.cli", "run", "--port", emu.port, "--baud", str(s.baud),

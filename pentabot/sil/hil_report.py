@@ -75,10 +75,12 @@ class HilReport:
     def lines(self) -> list[str]:
         r = self
         return [
-            f"hil: period {r.period_ms:g} ms, camera {r.fps:g} fps, {r.duration_s:.1f} s, {r.cycles} cycles, stop: {r.stop}",
+            f"hil: period {r.period_ms:g} ms, camera {r.fps:g} fps, {r.duration_s:.1f} s, {r.cycles} cycles, "
+            f"stop: {r.stop}",
             f"  deadline misses     {r.deadline_misses} ({100 * r.miss_fraction:.3f} % of periods), "
             f"overruns {r.overruns}",
-            f"  command interval    p50 {r.interval_p50_ms:.3f}  p99 {r.interval_p99_ms:.3f}  max {r.interval_max_ms:.3f} ms",
+            f"  command interval    p50 {r.interval_p50_ms:.3f}  p99 {r.interval_p99_ms:.3f}  "
+            f"max {r.interval_max_ms:.3f} ms",
             f"  jitter |dt - T|     p50 {r.jitter_p50_ms:.3f}  p99 {r.jitter_p99_ms:.3f}  std {r.jitter_std_ms:.3f} ms",
             f"  cycle work          p50 {r.work_p50_ms:.3f}  p99 {r.work_p99_ms:.3f}  max {r.work_max_ms:.3f} ms",
             f"  exposure -> PWM     p50 {r.e2e_p50_ms:.3f}  p99 {r.e2e_p99_ms:.3f}  max {r.e2e_max_ms:.3f} ms "

@@ -2,13 +2,13 @@
 wall clock, seen by a simulated camera that publishes its frames in shared memory, driven by the
 duties the firmware actually applies.
 
-    python -m pentabot.sil.hil_world --scenario 2d --frames /dev/shm/pb --control EMU.sock --fps 100
+    python -m pentabot.sil.hil_world --scenario 2d --frames /dev/shm/pb --duty-log DUTY.csv --epoch-s T0 --fps 100
 
 Every tick (the physics sub-step, or the frame period if shorter) the world
   1. advances the physics (pentabot.sim.physics) by the wall time elapsed since the last
-     tick, with the coils at the duties the board applied during it;
-  2. asks the board what it applies now (the emulator's control socket: `duties`);
-  3. exposes a frame when the camera's clock says so (fps, on CLOCK_MONOTONIC), renders it
+     tick, with the coils at the duties the board applied during it
+     (read from the board's log of applied duties: each change at the time it took effect);
+  2. exposes a frame when the camera's clock says so (fps, on CLOCK_MONOTONIC), renders it
      (pentabot.sil.render_camera) and publishes it `latency` later, stamped with its exposure
      time (pentabot.host.shm_camera), as a camera delivers a frame after readout and transfer.
 Until the firmware first drives a coil the ball rests where it starts, held (as on a support
@@ -22,8 +22,8 @@ and how late its ticks were. The first stdout line "ready" says the first frame 
 from __future__ import annotations
 
 import argparse
+import os
 import signal
-import socket
 import sys
 import time
 from collections import deque
@@ -43,34 +43,43 @@ from pentabot.sim.physics import BallPhysics
 MAX_STEP_S = 0.02   # a tick later than this is stepped as this long (and counted late): no explosion
 
 
-class EmulatorDuties:
-    """What the emulated board applies now, from its control socket (the `duties` request of
-    firmware/emulator/main.cpp): (counts (5,) int, fault bits)."""
+class DutyLog:
+    """Follows the board's log of applied duties (the emulator's --duty-log: a line
+    't_s,d0,d1,d2,d3,d4,faults' per change, board time in s, signed PWM counts) as it grows.
 
-    def __init__(self, path: str | Path, timeout_s: float = 1.0) -> None:
-        self._sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-        self._sock.settimeout(timeout_s)
-        self._sock.connect(str(path))
-        self._buf = b""
+    The log is written when a change is applied, so reading it tells the world exactly when
+    each duty took effect; `epoch_s` (CLOCK_MONOTONIC at board time 0) puts that on the world's
+    clock.
+    """
 
-    def __call__(self) -> tuple[np.ndarray, int]:
-        try:
-            self._sock.sendall(b"duties\n")
-            while b"\n" not in self._buf:
-                chunk = self._sock.recv(256)
-                if not chunk:
-                    raise PentabotError("the emulator closed its control socket")
-                self._buf += chunk
-        except OSError as exc:
-            raise PentabotError(f"the emulator's control socket failed: {exc}") from None
-        line, self._buf = self._buf.split(b"\n", 1)
-        parts = line.split()
-        if len(parts) != 7:
-            raise PentabotError(f"unexpected reply from the emulator's control socket: {line!r}")
-        return np.array([int(p) for p in parts[1:6]]), int(parts[6])
+    def __init__(self, path: str | Path, epoch_s: float, timeout_s: float = 5.0) -> None:
+        deadline = time.perf_counter() + timeout_s
+        while not Path(path).exists():
+            if time.perf_counter() > deadline:
+                raise PentabotError(f"the board's duty log {path} does not exist")
+            time.sleep(0.01)
+        self._fd = os.open(path, os.O_RDONLY)
+        self._epoch_s = float(epoch_s)
+        self._rest = b""
+
+    def new_changes(self) -> list[tuple[float, np.ndarray]]:
+        """The changes written since the last call: (monotonic time, counts (5,)), oldest first."""
+        out = []
+        while True:
+            chunk = os.read(self._fd, 65536)
+            if not chunk:
+                break
+            self._rest += chunk
+        *lines, self._rest = self._rest.split(b"\n")
+        for line in lines:
+            parts = line.split(b",")
+            if len(parts) != 7 or not parts[0][:1].isdigit():
+                continue   # the header
+            out.append((float(parts[0]) + self._epoch_s, np.array([int(p) for p in parts[1:6]])))
+        return out
 
     def close(self) -> None:
-        self._sock.close()
+        os.close(self._fd)
 
 
 class HilWorld:
@@ -99,40 +108,41 @@ class HilWorld:
         self.tick_late_s: list[float] = []
         self.late_steps = 0
 
+    def _step_to(self, t_s: float, t_world: float, duty: np.ndarray) -> float:
+        """Advance the (released) ball from t_world to t_s with `duty`; returns the new t_world."""
+        dt = t_s - t_world
+        if dt <= 0:
+            return t_world
+        if dt > MAX_STEP_S:
+            self.late_steps += 1
+            dt = MAX_STEP_S
+        if np.isfinite(self.released_at_s):
+            self.physics.step(duty[None, :], dt)
+        return t_s
+
     def run(self, duration_s: float, stop: list[bool], ready_out=None) -> None:
         """Tick until `duration_s` has passed (0: until stop[0] is set)."""
         t0 = time.perf_counter()
         t_world = t0
         next_tick = t0
         next_exposure = t0
-        counts, _ = self.duties()
-        duty = counts[: self.n_coils] / PWM_TOP
-        self.duty_changes.append((t0, counts.copy()))
+        duty = np.zeros(self.n_coils)
         pending: deque[tuple[float, np.ndarray, float, int, np.ndarray]] = deque()
         index = 0
         announced = False
         while not stop[0] and (duration_s <= 0 or time.perf_counter() - t0 < duration_s):
             now = time.perf_counter()
             self.tick_late_s.append(now - next_tick)
-            # 1. physics over [t_world, now] with the duty applied over it
-            dt = now - t_world
-            if dt > 0:
-                if dt > MAX_STEP_S:
-                    self.late_steps += 1
-                    dt = MAX_STEP_S
-                if np.isfinite(self.released_at_s):
-                    self.physics.step(duty[None, :], dt)
-                t_world = now
-            # 2. what the board applies from now on
-            new_counts, _ = self.duties()
-            t_duty = time.perf_counter()
-            if not np.array_equal(new_counts, counts):
-                counts = new_counts
+            # 1. physics up to now, the coils switching at the times the board applied each change
+            #    (a change logged before t_world, i.e. seen late, takes effect at once)
+            for t_change, counts in self.duties.new_changes():
+                t_world = self._step_to(min(t_change, now), t_world, duty)
                 duty = counts[: self.n_coils] / PWM_TOP
-                self.duty_changes.append((t_duty, counts.copy()))
+                self.duty_changes.append((t_change, counts))
                 if not np.isfinite(self.released_at_s) and np.any(counts):
-                    self.released_at_s = t_duty
-            # 3. the camera: expose on its clock, deliver `latency` later
+                    self.released_at_s = max(t_change, t_world)
+            t_world = self._step_to(now, t_world, duty)
+            # 2. the camera: expose on its clock, deliver `latency` later
             if now >= next_exposure:
                 truth = self.physics.pos_m[0].copy()
                 pending.append((now + self.latency_s, self.renderer.render(truth), now, index, truth))
@@ -147,7 +157,7 @@ class HilWorld:
                 if not announced and ready_out is not None:
                     print("ready", file=ready_out, flush=True)
                     announced = True
-            # 4. sleep to the next event
+            # 3. sleep to the next event (a tick late by more than one is not made up)
             next_tick += self.tick_s
             if next_tick < time.perf_counter():
                 next_tick = time.perf_counter()
@@ -177,7 +187,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenario", default="2d")
     p.add_argument("--period-ms", type=float, default=None, help="control period (sets the scenario's)")
     p.add_argument("--frames", required=True, help="shared frame buffer to publish into (a path in /dev/shm)")
-    p.add_argument("--control", required=True, help="the emulator's control socket")
+    p.add_argument("--duty-log", required=True, help="the board's log of applied duties (emulator --duty-log)")
+    p.add_argument("--epoch-s", type=float, required=True, help="CLOCK_MONOTONIC at board time 0, s")
     p.add_argument("--fps", type=float, default=100.0)
     p.add_argument("--latency-ms", type=float, default=10.0, help="exposure to delivery")
     p.add_argument("--size", default="640x480")
@@ -212,7 +223,7 @@ def main(argv: list[str] | None = None) -> int:
             scenario = scenario.with_overrides(control_period_s=args.period_ms * 1e-3)
         size = parse_size(args.size)
         writer = SharedFrameWriter(args.frames, size, frame_period_s=1.0 / args.fps)
-        duties = EmulatorDuties(args.control)
+        duties = DutyLog(args.duty_log, args.epoch_s)
         world = HilWorld(scenario, duties, writer, args.fps, args.latency_ms * 1e-3, seed=args.seed)
         try:
             world.run(args.duration_s, stop, ready_out=sys.stdout)
