@@ -835,7 +835,7 @@ class BoardLink:
                 with self._cv:
                     self._rtt_pending.pop(seq, None)  # an old set_duties with this seq is stale now
             try:
-                ser.write(frame)
+                _write_all(ser, frame)
             except (serial.SerialException, OSError, TypeError, AttributeError) as exc:
                 with self._cv:
                     self._io_failed = True
@@ -871,6 +871,29 @@ class BoardLink:
         if isinstance(reply, proto.Nak):
             raise CommandRefusedError(msg.NAME, reply.code, nak_name(reply.code))
         return reply
+
+
+def _write_all(ser: serial.Serial, data: bytes, timeout_s: float = WRITE_TIMEOUT_S) -> None:
+    """Write all of `data` to the port (pyserial keeps its fd non-blocking), waiting in select()
+    only while the port's buffer is full. Not pyserial's write: after every os.write it waits
+    for the port to be writable again, which on a busy machine stalls a pty write for
+    milliseconds, and with a zero write timeout it spins on a full buffer.
+    Raises serial.SerialTimeoutException after timeout_s, OSError on a dead port."""
+    import contextlib
+    import os
+    import select
+
+    fd = ser.fileno()
+    deadline = time.monotonic() + timeout_s
+    view = memoryview(data)
+    while True:
+        with contextlib.suppress(BlockingIOError):   # full: wait below
+            view = view[os.write(fd, view):]
+        if not view:
+            return
+        left = deadline - time.monotonic()
+        if left <= 0 or not select.select([], [fd], [], left)[1]:
+            raise serial.SerialTimeoutException(f"write timeout: {len(view)} of {len(data)} bytes not taken")
 
 
 def list_serial_ports() -> list[str]:

@@ -101,10 +101,7 @@ class SharedFrameWriter:
             self._mm.close()
             self._mm = None
         if unlink:
-            try:
-                self.path.unlink()
-            except FileNotFoundError:
-                pass
+            self.path.unlink(missing_ok=True)
 
 
 class SharedFrameCamera:

@@ -86,8 +86,8 @@ class TelemetryLog:
 
 
 def _fmt(value: Any) -> Any:
-    if isinstance(value, float):
-        return "nan" if math.isnan(value) else repr(value)
+    if isinstance(value, float):   # np.float64 too, whose own repr is 'np.float64(...)'
+        return "nan" if math.isnan(value) else repr(float(value))
     return value
 
 

@@ -1,0 +1,107 @@
+"""`pentabot hil`: the figures from synthetic records (exact), and a short wall-clock run of the
+whole thing (world process, emulator at 1 Mbaud, an unchanged `pentabot run`) that holds the
+ball and reports every figure."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+from pentabot.host.control_loop import log_columns
+from pentabot.host.telemetry_log import TelemetryLog
+from pentabot.sil.hil_report import analyze
+
+PWM_TOP = 1999
+
+
+def _record(t_exp, truth, released, frame_period_s=0.01):
+    return {"t_exposure_s": np.asarray(t_exp, float), "truth_m": np.asarray(truth, float),
+            "released_at_s": released, "frame_period_s": frame_period_s, "tick_late_s": np.zeros(3),
+            "late_steps": 0}
+
+
+def test_figures_from_known_records(tmp_path):
+    """Ten cycles at 10 ms: an overrun pushes cycle 3's command into slot 4, slots 5 and 6 have
+    none; each command is applied 1.5 ms after its send, frames are exposed 12 ms before."""
+    period = 0.01
+    starts = np.array([0, 1, 2, 3, 4, 7, 8, 9, 10, 11]) * period + 100.0   # a gap: slots 5 and 6 missed
+    work = np.full(10, 0.002)
+    work[3] = 0.012                                                       # one overrun
+    t_send = starts + work
+    t_exp = starts - 0.012
+    duty = np.linspace(0.1, 0.5, 10)                                      # a new duty every cycle
+    log = TelemetryLog(tmp_path / "t.csv", log_columns(2, 5, 23, ["faults"]))
+    for k in range(10):
+        log.row({"cycle": k, "t_s": t_exp[k], "t_capture": starts[k], "t_send": t_send[k],
+                 "target_x_m": 0.0, "target_y_m": 0.05, **{f"duty_{i}": duty[k] if i == 0 else 0.0 for i in range(5)}})
+    log.event("stop", detail="done: run complete")
+    log.event("link_stats", detail=json.dumps({"rtt_p50_ms": 1.0, "rtt_p99_ms": 2.0, "rtt_max_ms": 3.0,
+                                                "rtt_count": 10}))
+    log.close()
+    applied_t = t_send + 0.0015
+    counts = np.zeros((10, 5), int)
+    counts[:, 0] = np.rint(duty * PWM_TOP)
+    # the ball: 1 mm from the target all along (released 2 s before the frames)
+    truth = np.tile([0.001, 0.05], (10, 1))
+    rep = analyze(tmp_path / "t.csv", _record(t_exp, truth, released=90.0), applied_t, counts, period, 5, PWM_TOP)
+    assert rep.cycles == 10 and rep.stop.startswith("done")
+    assert rep.deadline_misses == 3 and rep.overruns == 1
+    assert rep.miss_fraction == pytest.approx(3 / 11)
+    assert rep.e2e_n == 10
+    assert rep.e2e_p50_ms == pytest.approx(12 + 2 + 1.5, abs=1e-6)
+    assert rep.e2e_max_ms == pytest.approx(12 + 12 + 1.5, abs=1e-6)
+    assert rep.work_max_ms == pytest.approx(12.0)
+    assert rep.interval_max_ms == pytest.approx(30, abs=1e-6)   # cycle 4 -> 7
+    assert rep.rtt_p99_ms == 2.0 and rep.rtt_count == 10
+    assert rep.held and rep.hold_rms_m == pytest.approx(0.001)
+    # a ball 8 mm off is not held, and a run that stopped on a fault is not either
+    far = analyze(tmp_path / "t.csv", _record(t_exp, truth + [0.008, 0], 90.0), applied_t, counts, period, 5, PWM_TOP)
+    assert not far.held
+    assert any(line.startswith("  deadline misses     3") for line in rep.lines())
+
+
+def test_a_command_the_board_never_applied_is_not_matched(tmp_path):
+    period = 0.01
+    starts = np.arange(5) * period + 10.0
+    log = TelemetryLog(tmp_path / "t.csv", log_columns(2, 5, 23, []))
+    for k in range(5):
+        log.row({"cycle": k, "t_s": starts[k] - 0.01, "t_capture": starts[k], "t_send": starts[k] + 0.001,
+                 "target_x_m": 0.0, "target_y_m": 0.0, **{f"duty_{i}": 0.1 * (k + 1) if i == 0 else 0.0
+                                                         for i in range(5)}})
+    log.close()
+    counts = np.zeros((5, 5), int)
+    counts[:, 0] = np.rint(0.1 * np.arange(1, 6) * PWM_TOP)
+    counts[2, 0] += 7                             # the board applied something else for cycle 2
+    rep = analyze(tmp_path / "t.csv", _record(starts - 0.01, np.zeros((5, 2)), float("nan")), starts + 0.002,
+                  counts, period, 5, PWM_TOP)
+    assert rep.e2e_n == 4
+    assert not rep.held and any("never released" in n for n in rep.notes)
+
+
+def _fifo_permitted() -> bool:
+    import subprocess
+    import sys
+
+    code = "import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))"
+    return subprocess.run([sys.executable, "-c", code], capture_output=True).returncode == 0
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_setscheduler") or not _fifo_permitted(),
+                    reason="a wall-clock loop on a shared machine needs SCHED_FIFO (root or CAP_SYS_NICE)")
+def test_a_short_wall_clock_run_holds_the_ball_and_reports_its_figures(tmp_path):
+    from pentabot.sil.hil import HilSettings, run_hil
+
+    rep = run_hil(HilSettings(scenario="2d", duration_s=3.0, realtime=True, out=tmp_path, seed=1), echo=False)
+    assert rep.held, rep.lines()
+    assert rep.cycles == 300 and rep.stop.startswith("done")
+    assert rep.interval_p50_ms == pytest.approx(10.0, abs=0.5)
+    assert rep.deadline_misses <= 3                        # a loaded machine may cost a few
+    # exposure -> PWM: at least the camera's 10 ms latency, at most that plus a period of phase, the work and the link
+    assert rep.e2e_n >= 250 and 10.0 < rep.e2e_p50_ms < 10.0 + 10.0 + 5.0
+    assert rep.rtt_count >= 250 and np.isfinite(rep.rtt_p50_ms)
+    assert rep.frames_exposed >= 280
+    saved = json.loads((tmp_path / "report.json").read_text())
+    assert saved["cycles"] == 300 and (tmp_path / "telemetry.csv").exists()
