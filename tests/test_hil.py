@@ -27,14 +27,16 @@ def test_figures_from_known_records(tmp_path):
     """Ten cycles at 10 ms: an overrun pushes cycle 3's command into slot 4, slots 5 and 6 have
     none; each command is applied 1.5 ms after its send, frames are exposed 12 ms before."""
     period = 0.01
-    starts = np.array([0, 1, 2, 3, 4, 7, 8, 9, 10, 11]) * period + 100.0   # a gap: slots 5 and 6 missed
-    work = np.full(10, 0.002)
-    work[3] = 0.012                                                       # one overrun
+    # a first (start-up) cycle 50 ms before, not counted; then a gap: slots 5 and 6 missed
+    starts = np.array([-5, 0, 1, 2, 3, 4, 7, 8, 9, 10, 11]) * period + 100.0
+    work = np.full(11, 0.002)
+    work[0] = 0.03
+    work[4] = 0.012                                                       # one overrun
     t_send = starts + work
     t_exp = starts - 0.012
-    duty = np.linspace(0.1, 0.5, 10)                                      # a new duty every cycle
+    duty = np.linspace(0.1, 0.5, 11)                                      # a new duty every cycle
     log = TelemetryLog(tmp_path / "t.csv", log_columns(2, 5, 23, ["faults"]))
-    for k in range(10):
+    for k in range(11):
         log.row({"cycle": k, "t_s": t_exp[k], "t_capture": starts[k], "t_send": t_send[k],
                  "target_x_m": 0.0, "target_y_m": 0.05, **{f"duty_{i}": duty[k] if i == 0 else 0.0 for i in range(5)}})
     log.event("stop", detail="done: run complete")
@@ -42,10 +44,10 @@ def test_figures_from_known_records(tmp_path):
                                                 "rtt_count": 10}))
     log.close()
     applied_t = t_send + 0.0015
-    counts = np.zeros((10, 5), int)
+    counts = np.zeros((11, 5), int)
     counts[:, 0] = np.rint(duty * PWM_TOP)
     # the ball: 1 mm from the target all along (released 2 s before the frames)
-    truth = np.tile([0.001, 0.05], (10, 1))
+    truth = np.tile([0.001, 0.05], (11, 1))
     rep = analyze(tmp_path / "t.csv", _record(t_exp, truth, released=90.0), applied_t, counts, period, 5, PWM_TOP)
     assert rep.cycles == 10 and rep.stop.startswith("done")
     assert rep.deadline_misses == 3 and rep.overruns == 1
@@ -65,17 +67,17 @@ def test_figures_from_known_records(tmp_path):
 
 def test_a_command_the_board_never_applied_is_not_matched(tmp_path):
     period = 0.01
-    starts = np.arange(5) * period + 10.0
+    starts = np.arange(6) * period + 10.0
     log = TelemetryLog(tmp_path / "t.csv", log_columns(2, 5, 23, []))
-    for k in range(5):
+    for k in range(6):
         log.row({"cycle": k, "t_s": starts[k] - 0.01, "t_capture": starts[k], "t_send": starts[k] + 0.001,
                  "target_x_m": 0.0, "target_y_m": 0.0, **{f"duty_{i}": 0.1 * (k + 1) if i == 0 else 0.0
                                                          for i in range(5)}})
     log.close()
-    counts = np.zeros((5, 5), int)
-    counts[:, 0] = np.rint(0.1 * np.arange(1, 6) * PWM_TOP)
-    counts[2, 0] += 7                             # the board applied something else for cycle 2
-    rep = analyze(tmp_path / "t.csv", _record(starts - 0.01, np.zeros((5, 2)), float("nan")), starts + 0.002,
+    counts = np.zeros((6, 5), int)
+    counts[:, 0] = np.rint(0.1 * np.arange(1, 7) * PWM_TOP)
+    counts[3, 0] += 7                             # the board applied something else for cycle 3
+    rep = analyze(tmp_path / "t.csv", _record(starts - 0.01, np.zeros((6, 2)), float("nan")), starts + 0.002,
                   counts, period, 5, PWM_TOP)
     assert rep.e2e_n == 4
     assert not rep.held and any("never released" in n for n in rep.notes)
@@ -96,7 +98,7 @@ def test_a_short_wall_clock_run_holds_the_ball_and_reports_its_figures(tmp_path)
 
     rep = run_hil(HilSettings(scenario="2d", duration_s=3.0, realtime=True, out=tmp_path, seed=1), echo=False)
     assert rep.held, rep.lines()
-    assert rep.cycles == 300 and rep.stop.startswith("done")
+    assert rep.cycles == 299 and rep.stop.startswith("done")   # the start-up cycle not counted
     assert rep.interval_p50_ms == pytest.approx(10.0, abs=0.5)
     assert rep.deadline_misses <= 3                        # a loaded machine may cost a few
     # exposure -> PWM: at least the camera's 10 ms latency, at most that plus a period of phase, the work and the link
@@ -104,4 +106,4 @@ def test_a_short_wall_clock_run_holds_the_ball_and_reports_its_figures(tmp_path)
     assert rep.rtt_count >= 250 and np.isfinite(rep.rtt_p50_ms)
     assert rep.frames_exposed >= 280
     saved = json.loads((tmp_path / "report.json").read_text())
-    assert saved["cycles"] == 300 and (tmp_path / "telemetry.csv").exists()
+    assert saved["cycles"] == 299 and (tmp_path / "telemetry.csv").exists()

@@ -2,8 +2,9 @@
 
 Frames are rendered by the simulated camera beforehand (rendering is the camera's work, not
 the host's) and replayed; each cycle then times, as the control loop does: detection,
-estimation + observation, controller inference, and encode + write of set-duties to the
-firmware emulator's pty. Prints p50/p99/max per stage and the total.
+estimation, observation, controller inference, and encode + write of set-duties to the
+firmware emulator's pty. Prints p50/p99/max per stage and the total, against a p99 aim of
+500 µs. `--realtime` asks for what `run --realtime` asks for and says what it got.
 """
 
 from __future__ import annotations
@@ -13,6 +14,8 @@ import os
 from typing import Any
 
 import numpy as np
+
+AIM_S = 500e-6   # the host's share of a 1 ms period: the rest is the link, the board and margin
 
 
 class FrameReplay:
@@ -43,6 +46,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cycles", type=int, default=2000, help="timed cycles (default 2000)")
     p.add_argument("--camera-size", default="640x480", help="frame size WxH (default 640x480)")
     p.add_argument("--all-cores", action="store_true", help="do not pin the process to one core")
+    p.add_argument("--realtime", action="store_true",
+                   help="as `run --realtime`: SCHED_FIFO, one CPU, locked memory where permitted (printed)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -61,7 +66,12 @@ def run(args: argparse.Namespace) -> int:
     from pentabot.model.scenario import load_scenario
     from pentabot.model.targets import target_sequence
 
-    if not args.all_cores and hasattr(os, "sched_setaffinity"):
+    if args.realtime:
+        from pentabot.host.realtime import request_realtime
+
+        for line in request_realtime().lines():
+            print(line)
+    elif not args.all_cores and hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
     cv2.setNumThreads(1)
     scn = load_scenario(args.scenario)
@@ -82,10 +92,13 @@ def run(args: argparse.Namespace) -> int:
         center = np.asarray(scn.workspace_center_m, float)
         loop = ControlLoop(scn, vision, controller, link, lambda t: center, config)
         result = loop.run()
+    where = "SCHED_FIFO if granted" if args.realtime else ("all cores" if args.all_cores else "one core")
     print(f"bench latency: scenario {scn.name}, {size[0]}x{size[1]} frames, controller {controller.name}, "
-          f"{result.cycles} cycles ({result.reason.value}), {'all cores' if args.all_cores else 'one core'}")
+          f"{result.cycles} cycles ({result.reason.value}), {where}")
     print(latency_table(result, skip=20))
     total = result.timings_s["total"][20:]
-    print(f"  total p99 {np.percentile(total, 99) * 1e6:.0f} us against the 1 ms aim "
-          f"({'met' if np.percentile(total, 99) < 1e-3 else 'not met'} on this machine now)")
+    p99 = np.percentile(total, 99)
+    print(f"  total p99 {p99 * 1e6:.0f} us against the {AIM_S * 1e6:.0f} us aim "
+          f"({'met' if p99 < AIM_S else 'not met'} on this machine now, load average {os.getloadavg()[0]:.1f} "
+          f"on {os.cpu_count()} CPUs)")
     return 0

@@ -74,6 +74,16 @@ def _board_realtime(emu, cpu: int | None, priority: int = BOARD_PRIORITY) -> str
     return f"board realtime: emulator on SCHED_FIFO priority {priority}{where}"
 
 
+def _board_normal(emu) -> None:
+    """Back to the normal scheduler for the emulator (all its threads)."""
+    pid = emu._proc.pid
+    try:
+        for tid in os.listdir(f"/proc/{pid}/task"):
+            os.sched_setscheduler(int(tid), os.SCHED_OTHER, os.sched_param(0))
+    except OSError:
+        pass   # it exited already
+
+
 def _wait_line(proc: subprocess.Popen, want: str, timeout_s: float, what: str) -> None:
     assert proc.stdout is not None
     deadline = time.monotonic() + timeout_s
@@ -162,6 +172,10 @@ def run_hil(s: HilSettings, echo: bool = True) -> HilReport:
             with open(out / "run.log", "w") as run_log:
                 host = subprocess.Popen(run_cmd, stdout=run_log, stderr=subprocess.STDOUT)
                 host.wait(timeout=s.duration_s + 120)
+            if s.realtime:
+                # with its pty closed the emulator's loop no longer sleeps: at SCHED_FIFO it would
+                # starve the world on their shared CPU, which then could not even stop
+                _board_normal(emu)
             world.terminate()
             world.wait(timeout=20)
             t_rel, duty = emu.duty_history()

@@ -1,7 +1,7 @@
 """The figures of a `pentabot hil` run, from what each part recorded on its own clock (all on
 CLOCK_MONOTONIC): the host's telemetry log, the world's record, the board's applied-duty log.
 
-Definitions (the report prints them too):
+Definitions (all after the first cycle, which also solves for the hold currents once):
   command interval   time between consecutive set_duties writes of the host (t_send);
   jitter             |interval - period|;
   cycle work         from the frame read to the command written (t_send - t_capture);
@@ -28,6 +28,7 @@ from pentabot.host.link import duties_to_counts
 from pentabot.host.telemetry_log import read_log
 
 HOLD_TOLERANCE_M = 0.005
+WARMUP_CYCLES = 1
 SETTLE_S = 1.0
 
 
@@ -111,7 +112,9 @@ def analyze(log_path: str | Path, record: dict[str, Any], duty_t_s: np.ndarray, 
     """The figures of one run: the host log, the world's record (its .npz as a dict) and the
     board's applied-duty log (monotonic times (N,), signed counts (N, 5))."""
     _, rows = read_log(log_path)
-    cyc = _cycle_rows(rows)
+    # the first cycle also solves for the hold currents at the first position (once, ~20 ms):
+    # start-up, not the loop's timing
+    cyc = _cycle_rows(rows)[WARMUP_CYCLES:]
     stop = next((r.get("detail", "") for r in rows if r.get("event") == "stop"), "no stop row")
     link = next((json.loads(r["detail"]) for r in rows if r.get("event") == "link_stats"), {})
     notes: list[str] = []
