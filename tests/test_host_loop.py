@@ -4,6 +4,7 @@ coils off and a complete log."""
 
 from __future__ import annotations
 
+import json
 import signal
 import subprocess
 import sys
@@ -130,7 +131,9 @@ def test_run_command_sigint_stops_with_coils_off(tmp_path):
         _, applied = emu.applied_duties()
         assert not np.any(applied)
         _, rows = read_log(log)
-        assert rows[-1]["event"] == "stop" and rows[-1]["detail"].startswith("signal")
+        # the loop's stop row, then `run`'s link statistics (JSON)
+        assert rows[-2]["event"] == "stop" and rows[-2]["detail"].startswith("signal")
+        assert rows[-1]["event"] == "link_stats" and json.loads(rows[-1]["detail"])["frames_sent"] >= 30
     finally:
         emu.stop()
 
