@@ -15,7 +15,7 @@ anything: a late host misses its deadline, as on a rig.
 Reports: deadline misses (periods without a command), command-interval jitter, cycle work,
 exposure -> PWM latency (frame exposure to the board applying the duty computed from it),
 link round trip, and whether the ball was held. Files in --out: telemetry.csv (the host's log),
-world.npz (exposures, applied duties), run.log, report.json.
+world.npz (exposures, truth), board_duties.csv (every applied change), run.log, report.json.
 
 examples:
   pentabot hil --duration-s 60                                    # 10 ms, 100 fps camera

@@ -199,6 +199,9 @@ def run_hil(s: HilSettings, echo: bool = True) -> HilReport:
         raise PentabotError(f"the HIL world wrote no record: {world_err[-800:]}")
     rec = dict(np.load(record))
     counts = np.rint(duty * PWM_TOP).astype(int)
+    # the board's own record, on the host's clock, for a later look (analyze() takes it as is)
+    np.savetxt(out / "board_duties.csv", np.column_stack([t_rel + epoch, counts]), delimiter=",",
+               fmt=["%.6f"] + ["%d"] * 5, header="t_monotonic_s,d0,d1,d2,d3,d4", comments="")
     report = analyze(log, rec, t_rel + epoch, counts, period_s, int(scenario.n_coils), PWM_TOP)
     report.notes += report_lines
     report.notes += [line for line in run_text.splitlines() if line.startswith("realtime:")]

@@ -130,9 +130,10 @@ class HilWorld:
         pending: deque[tuple[float, np.ndarray, float, int, np.ndarray]] = deque()
         index = 0
         announced = False
+        wake = t0
         while not stop[0] and (duration_s <= 0 or time.perf_counter() - t0 < duration_s):
             now = time.perf_counter()
-            self.tick_late_s.append(now - next_tick)
+            self.tick_late_s.append(now - wake)   # how late this wake-up was
             # 1. physics up to now, the coils switching at the times the board applied each change
             #    (a change logged before t_world, i.e. seen late, takes effect at once)
             for t_change, counts in self.duties.new_changes():
