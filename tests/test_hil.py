@@ -62,6 +62,11 @@ def test_figures_from_known_records(tmp_path):
     # a ball 8 mm off is not held, and a run that stopped on a fault is not either
     far = analyze(tmp_path / "t.csv", _record(t_exp, truth + [0.008, 0], 90.0), applied_t, counts, period, 5, PWM_TOP)
     assert not far.held
+    # one excursion of 16 mm (the ball hit a wall and came back) is not holding, small rms or not
+    bump = np.tile([0.0, 0.05], (11, 1))
+    bump[5, 0] = 0.016
+    rep_bump = analyze(tmp_path / "t.csv", _record(t_exp, bump, 90.0), applied_t, counts, period, 5, PWM_TOP)
+    assert rep_bump.hold_rms_m < 0.005 and not rep_bump.held
     assert any(line.startswith("  deadline misses     3") for line in rep.lines())
 
 

@@ -12,7 +12,7 @@ Definitions (all after the first cycle, which also solves for the hold currents 
                      duty the host computed from it (the board's own applied-duty log);
   link round trip    set_duties -> its answer, as the host's link measured it;
   held               the run ended by itself (done), and from 1 s after the coils took over the
-                     true ball stayed in the workspace within `hold_tolerance_m` (rms) of the target.
+                     true ball stayed within `hold_tolerance_m` (rms) and 3 x that (max) of the target.
 """
 
 from __future__ import annotations
@@ -170,7 +170,7 @@ def analyze(log_path: str | Path, record: dict[str, Any], duty_t_s: np.ndarray, 
             idx = np.clip(np.searchsorted(t_exp, t_truth[sel]), 0, n - 1)
             err = np.linalg.norm(truth[sel] - target[idx], axis=1)
             hold_rms, hold_max = float(np.sqrt(np.mean(err**2))), float(err.max())
-            held = stop.startswith("done") and hold_rms < hold_tolerance_m
+            held = stop.startswith("done") and hold_rms < hold_tolerance_m and hold_max < 3 * hold_tolerance_m
         else:
             notes.append(f"the run was shorter than the {SETTLE_S:g} s settling time: holding not judged")
     elif not np.isfinite(released):
