@@ -30,6 +30,7 @@ def test_the_reader_gets_the_newest_frame_with_its_stamps(tmp_path):
         f = cam.read()
         assert f.index == 6 and f.t_capture_s == 106.0
         np.testing.assert_array_equal(f.image, image(6))
+        assert f.truth_m is not None
         np.testing.assert_allclose(f.truth_m, [0.06, -0.02])
         again = cam.read()
         assert again.index == 6                              # no new frame: the same one again

@@ -64,7 +64,7 @@ class SharedFrameWriter:
             fh.truncate(total)
         fd = os.open(tmp, os.O_RDWR)
         try:
-            self._mm = mmap.mmap(fd, total)
+            self._mm: mmap.mmap | None = mmap.mmap(fd, total)
         finally:
             os.close(fd)
         HEADER.pack_into(self._mm, 0, MAGIC, self.width, self.height, self.channels, self.n_slots, 3, 0)
@@ -80,19 +80,22 @@ class SharedFrameWriter:
         if image.shape != (self.height, self.width, self.channels):
             raise PentabotError(f"frame of shape {image.shape} published into a {self.width}x{self.height}x"
                                 f"{self.channels} buffer")
+        mm = self._mm
+        if mm is None:
+            raise PentabotError(f"shared frame buffer {self.path} is closed")
         self._seq += 1
         seq = self._seq
         i = seq % self.n_slots
         base = HEADER_BYTES + i * self._slot
-        struct.pack_into("<Q", self._mm, base, seq)              # seq_begin: the slot is being written
+        struct.pack_into("<Q", mm, base, seq)                    # seq_begin: the slot is being written
         self._images[i][...] = image
         truth = np.full(3, np.nan)
         if truth_m is not None:
             t = np.asarray(truth_m, float).reshape(-1)
             truth[: t.size] = t
         t_pub = time.perf_counter()
-        SLOT_HEAD.pack_into(self._mm, base, seq, seq, int(index), float(t_exposure_s), t_pub, *truth)
-        struct.pack_into("<Q", self._mm, LATEST_AT, seq)
+        SLOT_HEAD.pack_into(mm, base, seq, seq, int(index), float(t_exposure_s), t_pub, *truth)
+        struct.pack_into("<Q", mm, LATEST_AT, seq)
         return t_pub
 
     def close(self, unlink: bool = True) -> None:

@@ -20,6 +20,7 @@ import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -50,7 +51,7 @@ class HilSettings:
     seed: int = 0
 
 
-def _busy_worker(stop: mp.synchronize.Event, seed: int) -> None:
+def _busy_worker(stop: Any, seed: int) -> None:
     """A training-like load: dense float32 matrix products, as a policy update does, until stopped."""
     rng = np.random.default_rng(seed)
     a = rng.standard_normal((256, 256), dtype=np.float32)
@@ -194,7 +195,8 @@ def run_hil(s: HilSettings, echo: bool = True) -> HilReport:
     if echo:
         print(run_text, end="")
     if not log.exists():
-        raise PentabotError(f"`pentabot run` wrote no log (exit {host.returncode}): {run_text[-800:]}")
+        code = host.returncode if host is not None else "none"
+        raise PentabotError(f"`pentabot run` wrote no log (exit {code}): {run_text[-800:]}")
     if not record.exists():
         raise PentabotError(f"the HIL world wrote no record: {world_err[-800:]}")
     rec = dict(np.load(record))
