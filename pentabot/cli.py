@@ -9,9 +9,12 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import signal
 import sys
+import traceback
 
-from pentabot.errors import PentabotError
+from pentabot.errors import (EXIT_INTERNAL, EXIT_USAGE, PentabotError, Terminated, exit_code_table,
+                             signal_exit_code)
 
 # name -> (module under pentabot.commands, one-line help). Order is the order in --help.
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -41,7 +44,20 @@ typical session:
   pentabot board info --port /dev/ttyACM0
 
 Run `pentabot <command> --help` for each command's options.
-"""
+
+exit codes (every command):
+""" + exit_code_table() + "\n"
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with a one-line error: `pentabot run: error: argument --x: ...` and exit 2.
+
+    Subparsers inherit the class, so every command and subcommand reports bad values alike.
+    """
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        sys.stderr.write(f"{self.prog}: error: {message} (see `{self.prog} --help`)\n")
+        raise SystemExit(EXIT_USAGE)
 
 
 def first_positional(argv: list[str]) -> str | None:
@@ -55,7 +71,7 @@ def build_parser(argv: list[str]) -> argparse.ArgumentParser:
     A command module whose own subcommands import modules lazily (bench, board) gets the
     words after its name through `add_arguments(parser, rest)` when it accepts two arguments.
     """
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="pentabot",
         description="Maglev-Pentabot: firmware, host, simulator and RL training for a magnetic levitation rig.",
         epilog=EPILOG,
@@ -80,22 +96,76 @@ def build_parser(argv: list[str]) -> argparse.ArgumentParser:
     return parser
 
 
+def walk_parsers() -> list[tuple[list[str], argparse.ArgumentParser]]:
+    """Every (sub)command's parser with its words, e.g. (["bench", "control"], parser).
+
+    Imports every command module (and every lazily-registered subcommand, such as bench's),
+    so tests can check each option of each command; `pentabot` itself is ([], parser).
+    """
+    out: list[tuple[list[str], argparse.ArgumentParser]] = []
+
+    def subparsers(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                return dict(action.choices)
+        return {}
+
+    def visit(words: list[str]) -> None:
+        root = build_parser(words)
+        parser = root
+        for w in words:
+            parser = subparsers(parser)[w]
+        out.append((words, parser))
+        for name in subparsers(parser):
+            visit([*words, name])
+
+    visit([])
+    return out
+
+
+def _raise_terminated(signum: int, frame: object) -> None:
+    raise Terminated()
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of `pentabot`; returns the process exit code."""
+    """Entry point of `pentabot`; returns the process exit code (table: pentabot.errors).
+
+    Argument errors exit 2 from the parser; a PentabotError prints one line and exits with
+    its `exit_code`; SIGINT/SIGTERM unwind like Ctrl-C (every `finally` switches the coils
+    off) and exit 130/143; anything else is a bug: traceback, exit 70.
+    """
     argv = list(sys.argv[1:] if argv is None else argv)
-    parser = build_parser(argv)
-    args = parser.parse_args(argv)
+    try:
+        parser = build_parser(argv)
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, --version, or a usage error already printed
+        return int(exc.code or 0) if not isinstance(exc.code, str) else EXIT_USAGE
     if not getattr(args, "_run", None):
         parser.print_help()
-        return 0 if args.command is None else 2
+        return 0 if args.command is None else EXIT_USAGE
+    old_term = None
+    if signal.getsignal(signal.SIGTERM) in (signal.SIG_DFL, None):
+        try:
+            old_term = signal.signal(signal.SIGTERM, _raise_terminated)
+        except ValueError:  # not the main thread
+            old_term = None
     try:
         return int(args._run(args) or 0)
     except PentabotError as exc:
         print(f"error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
+        return int(getattr(exc, "exit_code", 1))
+    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM as Terminated
+        signum = int(getattr(exc, "signum", signal.SIGINT))
+        print(f"interrupted by {signal.Signals(signum).name}: coils off", file=sys.stderr)
+        return signal_exit_code(signum)
+    except Exception:
+        traceback.print_exc()
+        print("internal error: this is a bug in pentabot; please report it with the traceback above",
+              file=sys.stderr)
+        return EXIT_INTERNAL
+    finally:
+        if old_term is not None:
+            signal.signal(signal.SIGTERM, old_term)
 
 
 if __name__ == "__main__":

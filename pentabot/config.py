@@ -8,6 +8,8 @@ dotted key path and the file.
 from __future__ import annotations
 
 import math
+import os
+import stat
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,12 +33,53 @@ class Field:
     check: Callable[[Any], str | None] | None = None  # returns an error message or None
 
 
-def load_file(path: str | Path) -> dict[str, Any]:
+def check_input_file(path: str | Path, what: str = "input file", hint: str = "") -> Path:
+    """`path` as a Path if it names a readable regular file; else a ConfigError naming it.
+
+    `what` names the file's role in the message ("scenario file", "policy"); `hint` says
+    what to do (appended after a semicolon). A directory is reported as a directory, not as
+    missing, and a device or FIFO as not a regular file.
+    """
+    p = Path(path)
+    tail = f"; {hint}" if hint else ""
+    if str(path) == "":
+        raise ConfigError(f"{what}: an empty path was given{tail}")
+    try:
+        st = p.stat()
+    except FileNotFoundError:
+        raise ConfigError(f"{what} not found: {p}{tail}") from None
+    except NotADirectoryError:
+        raise ConfigError(f"{what} not found: {p} (a part of the path is not a folder){tail}") from None
+    except OSError as exc:
+        raise ConfigError(f"{what} {p}: cannot be read ({exc.strerror}){tail}") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise ConfigError(f"{what} {p} is a directory, not a file{tail}")
+    if not stat.S_ISREG(st.st_mode):
+        raise ConfigError(f"{what} {p} is not a regular file (a device, FIFO or socket){tail}")
+    if not os.access(p, os.R_OK):
+        raise ConfigError(f"{what} {p}: permission denied (not readable by this user){tail}")
+    return p
+
+
+def read_text(path: str | Path, what: str = "input file", hint: str = "") -> str:
+    """The UTF-8 text of a readable file; a binary or non-UTF-8 file is one clear ConfigError."""
+    p = check_input_file(path, what, hint)
+    tail = f"; {hint}" if hint else ""
+    data = p.read_bytes()
+    if b"\x00" in data:
+        raise ConfigError(f"{what} {p} is a binary file, not text{tail}")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data[: exc.start].count(b"\n") + 1
+        raise ConfigError(f"{what} {p} is not UTF-8 text (undecodable byte 0x{data[exc.start]:02x} on line {line})"
+                          f"{tail}") from None
+
+
+def load_file(path: str | Path, what: str = "config file") -> dict[str, Any]:
     """Read a TOML (.toml) or YAML (.yaml/.yml) file into a dict, with clear errors."""
     p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"config file not found: {p}")
-    text = p.read_text(encoding="utf-8")
+    text = read_text(p, what)
     try:
         if p.suffix == ".toml":
             data = tomllib.loads(text)

@@ -51,12 +51,13 @@ def test_missing_port_is_a_clear_error(capsys):
 
 def test_missing_image_is_a_clear_error(port, tmp_path, capsys):
     assert main(["flash", "--port", port, "--hex", str(tmp_path / "nope.hex")]) == 2
-    assert "nope.hex not found" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "argument --hex" in err and "not found" in err and "nope.hex" in err
 
 
 def test_says_what_is_missing_without_avrdude_or_platformio(port, tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("PATH", str(tmp_path))  # an empty directory: no avrdude, no pio
-    assert main(["flash", "--port", port]) == 2
+    assert main(["flash", "--port", port]) == 1  # exit 1: could not do its job (a tool is missing)
     err = capsys.readouterr().err
     assert "neither avrdude nor PlatformIO" in err and "apt-get install avrdude" in err
 

@@ -125,7 +125,7 @@ def test_run_command_sigint_stops_with_coils_off(tmp_path):
         proc = _start_run_and_wait_for_cycles(emu.port, log)
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=30)
-        assert proc.returncode == 0, err
+        assert proc.returncode == 130, err  # the exit-code table: stopped by SIGINT
         assert "signal" in out and "coils off" in out
         _, applied = emu.applied_duties()
         assert not np.any(applied)
@@ -151,7 +151,7 @@ def test_bad_inputs_are_refused_before_any_coil_is_energized(tmp_path):
     r = _cli("run", "--port", "/dev/null-port", "--camera", "sim", "--targets", str(targets))
     assert r.returncode == 2 and "outside the workspace" in r.stderr
     r = _cli("run", "--port", "/dev/nonexistent-port", "--camera", "sim", "--controller", "model")
-    assert r.returncode == 2 and "no such serial port" in r.stderr
+    assert r.returncode == 4 and "no such serial port" in r.stderr  # exit 4: board or link unusable
     # the camera is checked before the board is touched: its error comes first
     from pentabot.host.calibration import calibrate_with_balls, save_calibration
     from pentabot.sil.sim_camera import SimCamera
@@ -163,7 +163,7 @@ def test_bad_inputs_are_refused_before_any_coil_is_energized(tmp_path):
     )
     assert r.returncode == 2 and "video file" in r.stderr and "serial" not in r.stderr
     r = _cli("run", "--port", "/dev/nonexistent-port", "--camera", "sim", "--policy", str(tmp_path / "none.onnx"))
-    assert r.returncode == 2 and "policy file not found" in r.stderr
+    assert r.returncode == 2 and "policy" in r.stderr and "not found" in r.stderr
 
 
 def test_plot_reads_a_log_and_writes_a_figure(scenario_2d, tmp_path):

@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+from pentabot import cli_args as ca
+
 import time
 
 import numpy as np
@@ -16,9 +18,11 @@ from pentabot.sim.area import (
 
 def add_arguments(parser) -> None:
     """Options of `pentabot bench area`."""
-    parser.add_argument("--repeats", type=int, default=3, help="repeats of each timing (median)")
-    parser.add_argument("--sample", type=int, default=60, help="grid points timed with the paper's current-grid scan")
-    parser.add_argument("--n-currents", type=int, default=201, help="paper's scan: current values per coil")
+    parser.add_argument("--repeats", type=ca.integer(1, 1000), default=3, help="repeats of each timing (median)")
+    parser.add_argument("--sample", type=ca.integer(1, 100000), default=60,
+                        help="grid points timed with the paper's current-grid scan")
+    parser.add_argument("--n-currents", type=ca.integer(2, 100000), default=201,
+                        help="paper's scan: current values per coil")
     parser.add_argument("--with-3d", action="store_true", help="also time the 3D analysis (minutes)")
 
 

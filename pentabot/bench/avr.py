@@ -10,6 +10,8 @@ the D13 loop heartbeat's toggles give the pass lengths.
 from __future__ import annotations
 
 import argparse
+
+from pentabot import cli_args as ca
 import subprocess
 import tempfile
 import time
@@ -21,25 +23,16 @@ from pentabot.errors import PentabotError
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options: how many frames, their spacing, the UART baud rate of the build."""
-    parser.add_argument("--frames", type=int, default=100, help="set_duties frames to send (default 100)")
-    parser.add_argument(
-        "--period-ms", type=float, default=10.0, help="host send period in wall ms (default 10, the control period)"
-    )
-    parser.add_argument(
-        "--baud",
-        type=int,
-        default=115200,
-        choices=(115200, 1000000),
-        help="UART0 baud rate of the build (default 115200)",
-    )
+    parser.add_argument("--frames", type=ca.integer(1, 1_000_000), default=100,
+                        help="set_duties frames to send (default 100)")
+    parser.add_argument("--period-ms", type=ca.number(0.1, 1000, unit="ms"), default=10.0,
+                        help="host send period in wall ms (default 10, the control period)")
+    parser.add_argument("--baud", type=int, default=115200, choices=(115200, 1000000),
+                        help="UART0 baud rate of the build (default 115200)")
     parser.add_argument("--no-build", action="store_true", help="use the images already built")
-    parser.add_argument(
-        "--profile",
-        type=int,
-        default=None,
-        metavar="CYCLES",
-        help="also print where main-loop passes of at least CYCLES cycles spend their time (0: all passes)",
-    )
+    parser.add_argument("--profile", type=ca.integer(0, 10**10, unit="cycles"), default=None, metavar="CYCLES",
+                        help="also print where main-loop passes of at least CYCLES cycles spend their time "
+                             "(0: all passes)")
 
 
 def image_size(elf: Path) -> dict[str, int]:

@@ -10,14 +10,14 @@ from __future__ import annotations
 import argparse
 
 from pentabot.bench.report import Column, Table, add_json_option, emit, median_per_call_s
+from pentabot import cli_args as ca
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of the codec benchmark."""
-    parser.add_argument(
-        "--iterations", type=int, default=5000, help="frames per timed repeat (Python; C++ runs 40x more)"
-    )
-    parser.add_argument("--repeats", type=int, default=7, help="timed repeats; the median is reported")
+    parser.add_argument("--iterations", type=ca.integer(1, 10**7), default=5000,
+                        help="frames per timed repeat (Python; C++ runs 40x more)")
+    parser.add_argument("--repeats", type=ca.integer(1, 1000), default=7, help="timed repeats; the median is reported")
     parser.add_argument("--no-cpp", action="store_true", help="skip the C++ codec (no build)")
     add_json_option(parser)
 

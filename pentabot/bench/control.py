@@ -5,6 +5,8 @@ or a sweep of camera noise or latency."""
 from __future__ import annotations
 
 import argparse
+
+from pentabot import cli_args as ca
 from pathlib import Path
 from typing import Any
 
@@ -14,21 +16,26 @@ LATENCY_SWEEP_FRAMES = (0, 1, 2, 3)
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Options of `pentabot bench control` (cheap: no heavy imports)."""
-    p.add_argument("--scenario", default="2d", help="2d, 3d, transport or a scenario .toml (default 2d)")
-    p.add_argument("--controller", default="model", help="pid, model or POLICY.onnx (default model)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the target sequence and the camera noise")
-    p.add_argument("--switches", type=int, default=20, help="number of target switches (default 20)")
-    p.add_argument("--dwell-s", type=float, default=3.0, help="time each target is held, s (default 3)")
-    p.add_argument("--laps", type=float, default=2.0, help="laps of the continuous path (transport; default 2)")
-    p.add_argument("--noise-mm", type=float, default=None, help="camera position noise, mm (default: the scenario's)")
-    p.add_argument("--latency-frames", type=int, default=None, help="camera latency, frames (default: the scenario's)")
+    p.add_argument("--scenario", default="2d", type=ca.SCENARIO,
+                   help="2d, 3d, transport or a scenario .toml (default 2d)")
+    p.add_argument("--controller", default="model", type=ca.CONTROLLER,
+                   help="pid, model or POLICY.onnx (default model)")
+    p.add_argument("--seed", type=ca.SEED, default=0, help="seed of the target sequence and the camera noise")
+    p.add_argument("--switches", type=ca.integer(1, 10000), default=20, help="number of target switches (default 20)")
+    p.add_argument("--dwell-s", type=ca.number(0.05, 3600, unit="s"), default=3.0,
+                   help="time each target is held, s (default 3)")
+    p.add_argument("--laps", type=ca.number(0.01, 1000), default=2.0,
+                   help="laps of the continuous path (transport; default 2)")
+    p.add_argument("--noise-mm", type=ca.number(0, 100, unit="mm"), default=None,
+                   help="camera position noise, mm (default: the scenario's)")
+    p.add_argument("--latency-frames", type=ca.integer(0, 100), default=None,
+                   help="camera latency, frames (default: the scenario's)")
     p.add_argument("--sweep", choices=("noise", "latency"), default=None,
                    help=f"run a sweep: noise {list(NOISE_SWEEP_MM)} mm or latency {list(LATENCY_SWEEP_FRAMES)} frames")
-    p.add_argument("--gains", default=None,
+    p.add_argument("--gains", default=None, type=ca.input_file("gains file", text=True),
                    help="gains file for pid/model (default pentabot/model/controllers/gains.toml)")
-    p.add_argument(
-        "--out", default=None, help="output folder for the figure and CSV (default out/bench/SCENARIO_CONTROLLER)"
-    )
+    p.add_argument("--out", default=None, type=ca.output_dir("output folder"),
+                   help="output folder for the figure and CSV (default out/bench/SCENARIO_CONTROLLER)")
     p.add_argument("--no-figure", action="store_true", help="skip the trajectory figure")
 
 

@@ -4,22 +4,24 @@ batched VecEnv at several N, 2D and 3D; medians over repeats, and where the time
 from __future__ import annotations
 
 import argparse
+
+from pentabot import cli_args as ca
 import time
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Options of `pentabot bench env` (cheap: no numpy import here)."""
-    p.add_argument("--scenario", nargs="+", default=["2d", "3d"], help="scenarios (default: 2d 3d)")
-    p.add_argument(
-        "--n", nargs="+", type=int, default=[1, 64, 1024, 4096], help="batch sizes (default: 1 64 1024 4096)"
-    )
-    p.add_argument("--repeats", type=int, default=3, help="timed repeats per case; the median is reported")
-    p.add_argument("--env-steps", type=int, default=40000,
+    p.add_argument("--scenario", nargs="+", default=["2d", "3d"], type=ca.SCENARIO, help="scenarios (default: 2d 3d)")
+    p.add_argument("--n", nargs="+", type=ca.integer(1, 65536), default=[1, 64, 1024, 4096],
+                   help="batch sizes (default: 1 64 1024 4096)")
+    p.add_argument("--repeats", type=ca.integer(1, 1000), default=3,
+                   help="timed repeats per case; the median is reported")
+    p.add_argument("--env-steps", type=ca.integer(1, 10**9), default=40000,
                    help="env-steps per repeat (20 to 500 batched steps)")
     p.add_argument("--dtype", choices=["float32", "float64"], default="float32", help="VecEnv physics dtype")
-    p.add_argument("--action-noise", type=float, default=0.05,
+    p.add_argument("--action-noise", type=ca.number(0, 10), default=0.05,
                    help="std of the noise on the hold action; more noise, shorter episodes, more resets")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=ca.SEED, default=0)
 
 
 def _policy_actions(sim, rng, count: int, noise: float):

@@ -9,6 +9,8 @@ firmware emulator's pty. Prints p50/p99/max per stage and the total.
 from __future__ import annotations
 
 import argparse
+
+from pentabot import cli_args as ca
 import os
 from typing import Any
 
@@ -38,10 +40,11 @@ class FrameReplay:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--scenario", default="2d", help="2d or 3d (default 2d)")
-    p.add_argument("--controller", default=None, help="pid, model or POLICY.onnx (default: shipped policy, else model)")
-    p.add_argument("--cycles", type=int, default=2000, help="timed cycles (default 2000)")
-    p.add_argument("--camera-size", default="640x480", help="frame size WxH (default 640x480)")
+    p.add_argument("--scenario", default="2d", type=ca.SCENARIO, help="2d or 3d (default 2d)")
+    p.add_argument("--controller", default=None, type=ca.CONTROLLER,
+                   help="pid, model or POLICY.onnx (default: shipped policy, else model)")
+    p.add_argument("--cycles", type=ca.integer(1, 10**7), default=2000, help="timed cycles (default 2000)")
+    p.add_argument("--camera-size", default="640x480", type=ca.CAMERA_SIZE, help="frame size WxH (default 640x480)")
     p.add_argument("--all-cores", action="store_true", help="do not pin the process to one core")
 
 

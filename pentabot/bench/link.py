@@ -9,6 +9,8 @@ two frames at that baud, and the ratio against the unpaced run measured in the s
 from __future__ import annotations
 
 import argparse
+
+from pentabot import cli_args as ca
 import time
 from typing import TYPE_CHECKING
 
@@ -21,12 +23,12 @@ DEFAULT_BAUDS = (0, 115200, 1000000)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--n", type=int, default=1000, help="round trips per baud rate (default 1000)")
+    parser.add_argument("--n", type=ca.integer(1, 10**7), default=1000, help="round trips per baud rate (default 1000)")
     parser.add_argument("--quick", action="store_true", help="200 round trips per baud rate")
-    parser.add_argument("--bauds", type=int, nargs="+", default=list(DEFAULT_BAUDS),
+    parser.add_argument("--bauds", type=ca.PACED_BAUD, nargs="+", default=list(DEFAULT_BAUDS),
                         help="emulator byte pacing to measure; 0 = unpaced (the baseline)")
-    parser.add_argument("--warmup", type=int, default=20, help="round trips discarded first")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the duty sequence")
+    parser.add_argument("--warmup", type=ca.integer(0, 10**6), default=20, help="round trips discarded first")
+    parser.add_argument("--seed", type=ca.SEED, default=0, help="seed of the duty sequence")
     add_json_option(parser)
 
 

@@ -69,7 +69,9 @@ class Table:
 
 def add_json_option(parser: argparse.ArgumentParser) -> None:
     """The bench's `--json PATH` option."""
-    parser.add_argument("--json", metavar="PATH", default=None,
+    from pentabot import cli_args as ca
+
+    parser.add_argument("--json", metavar="PATH", default=None, type=ca.output_file("--json", stdout=True),
                         help="also write the figures as JSON to PATH ('-': to stdout instead of the table)")
 
 

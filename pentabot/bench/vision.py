@@ -4,6 +4,8 @@ time per frame (full-view search and tracking window), plus the estimator's time
 from __future__ import annotations
 
 import argparse
+
+from pentabot import cli_args as ca
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -103,8 +105,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenario", choices=("2d", "3d", "both"), default="both", help="rig (default both)")
     p.add_argument("--condition", choices=(*CONDITIONS, "all"), default="all",
                    help="image noise/blur/lighting: default (3, 0.8 px, 1.0) or harsh (10, 2 px, 0.6)")
-    p.add_argument("--frames", type=int, default=500, help="frames per run (default 500)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--frames", type=ca.integer(1, 10**6), default=500, help="frames per run (default 500)")
+    p.add_argument("--seed", type=ca.SEED, default=0)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -4,6 +4,8 @@ the paper's two findings as PASS/FAIL lines, and the open-loop (Earnshaw) instab
 from __future__ import annotations
 
 import argparse
+
+from pentabot import cli_args as ca
 from pathlib import Path
 
 from pentabot.errors import UsageError
@@ -11,11 +13,13 @@ from pentabot.errors import UsageError
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options: scenarios, output folder, current limits, grid resolution, quick mode."""
-    parser.add_argument("--scenario", default="2d,3d",
+    parser.add_argument("--scenario", default="2d,3d", type=ca.SCENARIO_LIST,
                         help="2d, 3d, a scenario .toml file, or a comma-separated list (default: 2d,3d)")
-    parser.add_argument("--out", default="out/area", help="output folder for figures and CSV (default out/area)")
-    parser.add_argument("--limits", default="0.5,1,2", help="current limits in A, comma-separated (default 0.5,1,2)")
-    parser.add_argument("--resolution-mm", type=float, default=None,
+    parser.add_argument("--out", default="out/area", type=ca.output_dir("output folder"),
+                        help="output folder for figures and CSV (default out/area)")
+    parser.add_argument("--limits", default="0.5,1,2", type=ca.text("--limits", 200),
+                        help="current limits in A, comma-separated (default 0.5,1,2)")
+    parser.add_argument("--resolution-mm", type=ca.number(0.1, 100, unit="mm"), default=None,
                         help="grid step in mm (default: 5 for 2D and the 3D slices, 10 for the 3D volume; "
                              "a 5 mm 3D volume takes several minutes)")
     parser.add_argument("--quick", action="store_true", help="coarse grids (tests, a first look)")

@@ -7,12 +7,15 @@ built from another protocol spec), does one thing, and leaves the coils off.
 from __future__ import annotations
 
 import argparse
+
+from pentabot import cli_args as ca
 import math
 import os
+import signal
 import sys
 import time
 
-from pentabot.errors import UsageError
+from pentabot.errors import UsageError, signal_exit_code
 
 PORT_ENV = "PENTABOT_PORT"
 
@@ -21,10 +24,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     sub = parser.add_subparsers(dest="board_command", metavar="ACTION")
 
     def common(p: argparse.ArgumentParser) -> None:
-        p.add_argument("--port", default=os.environ.get(PORT_ENV),
+        p.add_argument("--port", default=os.environ.get(PORT_ENV), type=ca.SERIAL_PORT,
                        help=f"serial port of the board, or the pty `pentabot emulate` printed (default: ${PORT_ENV})")
-        p.add_argument("--baud", type=int, default=115200, help="baud rate (default 115200; ignored by ptys)")
-        p.add_argument("--timeout", type=float, default=3.0,
+        p.add_argument("--baud", type=ca.BAUD, default=115200, help="baud rate (default 115200; ignored by ptys)")
+        p.add_argument("--timeout", type=ca.number(0, 600, lo_open=True, unit="s"), default=3.0,
                        help="seconds to wait for the identify answer (the Mega resets when the port opens)")
 
     p = sub.add_parser("info", help="print the board's identify answer and its counters")
@@ -32,19 +35,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     p = sub.add_parser("duty", help="drive the coils: D1..D5 in [-1, 1], held while the watchdog is fed, then zero")
     common(p)
-    p.add_argument("duties", nargs="+", type=float, metavar="D",
+    p.add_argument("duties", nargs="+", type=ca.number(-1.0, 1.0), metavar="D",
                    help="signed duty per channel in [-1, 1] (1 to 5 values; missing channels are 0)")
-    p.add_argument("--hold", type=float, default=1.0, metavar="SECONDS",
+    p.add_argument("--hold", type=ca.number(0, ca.MAX_RUN_S, unit="s"), default=1.0, metavar="SECONDS",
                    help="how long to hold the duties, feeding the watchdog (default 1 s)")
-    p.add_argument("--period-ms", type=float, default=20.0,
+    p.add_argument("--period-ms", type=ca.number(1, 1000, unit="ms"), default=20.0,
                    help="how often set_duties is resent while holding (default 20 ms; must beat the watchdog)")
     p.add_argument("--clear-fault", action="store_true",
                    help="clear any latched fault first (a comm_timeout left by the last session is always cleared)")
 
     p = sub.add_parser("watch", help="live telemetry lines until Ctrl-C (coils off on exit)")
     common(p)
-    p.add_argument("--rate", type=float, default=10.0, help="lines per second (default 10)")
-    p.add_argument("--count", type=int, default=0, help="stop after this many lines (default 0: until Ctrl-C)")
+    p.add_argument("--rate", type=ca.number(0.01, 1000, unit="lines/s"), default=10.0,
+                   help="lines per second (default 10)")
+    p.add_argument("--count", type=ca.integer(0, 10**9), default=0,
+                   help="stop after this many lines (default 0: until Ctrl-C)")
 
     p = sub.add_parser("stop", help="emergency stop: every coil off and the fault latched")
     common(p)
@@ -75,10 +80,11 @@ def run(args: argparse.Namespace) -> int:
     try:
         print(_identity_line(ident, args.port))
         return {"info": _info, "duty": _duty, "watch": _watch, "stop": _stop, "clear": _clear}[action](link, args)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (pentabot.errors.Terminated)
         _coils_off(link)
-        print("interrupted: coils off", file=sys.stderr)
-        return 130
+        signum = int(getattr(exc, "signum", signal.SIGINT))
+        print(f"interrupted by {signal.Signals(signum).name}: coils off", file=sys.stderr)
+        return signal_exit_code(signum)
     finally:
         link.close()
 
@@ -161,6 +167,7 @@ def _duty(link, args: argparse.Namespace) -> int:
             link.set_duties(duties)
             t_next += period_s
             link.check_fault("while holding")
+            link.check_applied()  # another writer, a replay or a reset board: stop
             if time.monotonic() >= t_print:
                 t_print += 1.0
                 s = link.latest_telemetry()

@@ -8,29 +8,38 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     import numpy as np
 
+from pentabot import cli_args as ca
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--camera", default="sim",
+    p.add_argument("--camera", default="sim", type=ca.text("--camera", 1000),
                    help="'sim' (the simulated camera), a device index (0), a video file or a URL (default sim)")
-    p.add_argument("--scenario", default="2d", help="2d, 3d, transport or a scenario .toml (default 2d)")
-    p.add_argument("--out", default="calib.json", help="calibration file to write (JSON; default calib.json)")
+    p.add_argument("--scenario", default="2d", type=ca.SCENARIO,
+                   help="2d, 3d, transport or a scenario .toml (default 2d)")
+    p.add_argument("--out", default="calib.json", type=ca.output_file("output file"),
+                   help="calibration file to write (JSON; default calib.json)")
     p.add_argument("--method", choices=("balls", "marker", "points"), default=None,
                    help="balls: render the ball at known grid positions (sim only); marker: a printed circle grid "
                         "in the plane of motion (2D); points: hand-measured pixel/world pairs from --points "
                         "(default: balls for sim, marker otherwise)")
-    p.add_argument("--points", help="JSON file of {\"points\": [{\"view\": 0, \"pixel\": [u, v], \"world_m\": [...]}]}")
-    p.add_argument("--marker-rows", type=int, default=5, help="circle grid rows (default 5)")
-    p.add_argument("--marker-cols", type=int, default=7, help="circle grid columns (default 7)")
-    p.add_argument("--marker-spacing-mm", type=float, default=8.0, help="centre-to-centre dot spacing, mm (default 8)")
-    p.add_argument("--marker-frames", type=int, default=60, help="frames to try before giving up on the marker")
-    p.add_argument("--camera-size", default="640x480", help="frame size WxH (default 640x480)")
-    p.add_argument("--grid", type=int, default=5, help="balls method: positions per axis (default 5)")
-    p.add_argument("--check", type=int, default=200,
+    p.add_argument("--points", type=ca.input_file("--points file", text=True),
+                   help="JSON file of {\"points\": [{\"view\": 0, \"pixel\": [u, v], \"world_m\": [...]}]}")
+    p.add_argument("--marker-rows", type=ca.integer(2, 50), default=5, help="circle grid rows (default 5)")
+    p.add_argument("--marker-cols", type=ca.integer(2, 50), default=7, help="circle grid columns (default 7)")
+    p.add_argument("--marker-spacing-mm", type=ca.number(0.5, 200, unit="mm"), default=8.0,
+                   help="centre-to-centre dot spacing, mm (default 8)")
+    p.add_argument("--marker-frames", type=ca.integer(1, 100000), default=60,
+                   help="frames to try before giving up on the marker")
+    p.add_argument("--camera-size", default="640x480", type=ca.CAMERA_SIZE, help="frame size WxH (default 640x480)")
+    p.add_argument("--grid", type=ca.integer(2, 50), default=5, help="balls method: positions per axis (default 5)")
+    p.add_argument("--check", type=ca.integer(0, 100000), default=200,
                    help="sim camera: verify on this many random positions and print the error (0: skip)")
-    p.add_argument("--noise", type=float, default=3.0, help="sim camera: sensor noise, gray levels (default 3)")
-    p.add_argument("--blur", type=float, default=0.8, help="sim camera: defocus blur sigma, px (default 0.8)")
-    p.add_argument("--lighting", type=float, default=1.0, help="sim camera: brightness gain (default 1)")
-    p.add_argument("--seed", type=int, default=0, help="sim camera noise seed")
+    p.add_argument("--noise", type=ca.number(0, 100, unit="gray levels"), default=3.0,
+                   help="sim camera: sensor noise, gray levels (default 3)")
+    p.add_argument("--blur", type=ca.number(0, 20, unit="px"), default=0.8,
+                   help="sim camera: defocus blur sigma, px (default 0.8)")
+    p.add_argument("--lighting", type=ca.number(0.05, 20), default=1.0, help="sim camera: brightness gain (default 1)")
+    p.add_argument("--seed", type=ca.SEED, default=0, help="sim camera noise seed")
 
 
 def _marker_image(camera: Any, args: argparse.Namespace, scenario: Any) -> np.ndarray:
@@ -66,6 +75,8 @@ def run(args: argparse.Namespace) -> int:
     if method == "balls" and not is_sim:
         raise UsageError("--method balls needs --camera sim (it places the ball itself); "
                          "on a rig use --method marker (2D) or --method points")
+    if args.points and method != "points":
+        raise UsageError(f"--points is only read with --method points (this is --method {method})")
     if method == "points" and not args.points:
         raise UsageError("--method points needs --points FILE with measured pixel/world pairs")
     if args.marker_rows < 2 or args.marker_cols < 2 or args.marker_rows == args.marker_cols:

@@ -8,58 +8,34 @@ from __future__ import annotations
 
 import argparse
 
+from pentabot import cli_args as ca
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of the emulated board (pacing, fault injection, side channels)."""
-    parser.add_argument(
-        "--baud", type=int, default=0, help="pace bytes at this baud rate, both directions (0 = unpaced; default)"
-    )
-    parser.add_argument(
-        "--drop-rate", type=float, default=0.0, metavar="P", help="drop each received byte with probability P"
-    )
-    parser.add_argument(
-        "--corrupt-rate",
-        type=float,
-        default=0.0,
-        metavar="P",
-        help="flip one bit of each received byte with probability P",
-    )
-    parser.add_argument("--seed", type=int, default=0, help="seed of the fault injection (default 0)")
-    parser.add_argument(
-        "--stall-at-ms", type=int, default=None, metavar="T", help="stall the main loop once, T ms after start"
-    )
-    parser.add_argument(
-        "--stall-ms",
-        type=int,
-        default=0,
-        metavar="M",
-        help="length of that stall in ms (the watchdog trips if M > its timeout)",
-    )
-    parser.add_argument(
-        "--hw-watchdog-ms",
-        type=int,
-        default=0,
-        metavar="N",
-        help="emulate the AVR hardware watchdog: reset after a loop pass of N ms (0 = off)",
-    )
-    parser.add_argument(
-        "--duty-log",
-        default=None,
-        metavar="PATH",
-        help="write a CSV of every change of applied duty (t_s, counts per channel, faults)",
-    )
-    parser.add_argument(
-        "--control", default=None, metavar="PATH", help="UNIX socket answering 'duties', 'stall MS', 'quit'"
-    )
-    parser.add_argument(
-        "--link", default=None, metavar="PATH", help="also make PATH a symlink to the pty (a stable name)"
-    )
-    parser.add_argument(
-        "--report-spec",
-        default=None,
-        metavar="MAJOR.MINOR:HASH",
-        help="answer identify as firmware of another spec (hex hash), to test a host's refusal",
-    )
+    parser.add_argument("--baud", type=ca.PACED_BAUD, default=0,
+                        help="pace bytes at this baud rate, both directions (0 = unpaced; default)")
+    parser.add_argument("--drop-rate", type=ca.PROBABILITY, default=0.0, metavar="P",
+                        help="drop each received byte with probability P")
+    parser.add_argument("--corrupt-rate", type=ca.PROBABILITY, default=0.0, metavar="P",
+                        help="flip one bit of each received byte with probability P")
+    parser.add_argument("--seed", type=ca.SEED, default=0, help="seed of the fault injection (default 0)")
+    parser.add_argument("--stall-at-ms", type=ca.integer(0, 86_400_000, unit="ms"), default=None, metavar="T",
+                        help="stall the main loop once, T ms after start")
+    parser.add_argument("--stall-ms", type=ca.integer(0, 3_600_000, unit="ms"), default=0, metavar="M",
+                        help="length of that stall in ms (the watchdog trips if M > its timeout)")
+    parser.add_argument("--hw-watchdog-ms", type=ca.integer(0, 60_000, unit="ms"), default=0, metavar="N",
+                        help="emulate the AVR hardware watchdog: reset after a loop pass of N ms (0 = off)")
+    parser.add_argument("--duty-log", default=None, type=ca.output_file("--duty-log"), metavar="PATH",
+                        help="write a CSV of every change of applied duty (t_s, counts per channel, faults)")
+    parser.add_argument("--control", default=None, type=ca.output_file("--control socket"), metavar="PATH",
+                        help="UNIX socket answering 'duties', 'stall MS', 'quit'")
+    parser.add_argument("--link", default=None, type=ca.output_file("--link"), metavar="PATH",
+                        help="also make PATH a symlink to the pty (a stable name)")
+    parser.add_argument("--report-spec", default=None,
+                        type=ca.text("--report-spec", 40, r"\d{1,3}\.\d{1,3}:[0-9a-fA-F]{1,8}"),
+                        metavar="MAJOR.MINOR:HASH",
+                        help="answer identify as firmware of another spec (hex hash), to test a host's refusal")
 
 
 def run(args: argparse.Namespace) -> int:

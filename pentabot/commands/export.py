@@ -7,21 +7,23 @@ from __future__ import annotations
 
 import argparse
 
+from pentabot import cli_args as ca
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("run_dir", metavar="RUN", help="run folder made by `pentabot train`")
-    parser.add_argument("--out", required=True, help="output POLICY.onnx")
-    parser.add_argument(
-        "--model", choices=("best", "final", "latest"), default="best", help="which saved model (default best)"
-    )
+    parser.add_argument("run_dir", metavar="RUN", type=ca.input_dir("run folder"),
+                        help="run folder made by `pentabot train`")
+    parser.add_argument("--out", required=True, type=ca.output_file("--out", (".onnx",)), help="output POLICY.onnx")
+    parser.add_argument("--model", choices=("best", "final", "latest"), default="best",
+                        help="which saved model (default best)")
     parser.add_argument("--no-check", action="store_true", help="skip the onnxruntime parity check after export")
     parser.add_argument(
-        "--card",
-        metavar="CARD.md",
-        default=None,
+        "--card", metavar="CARD.md", default=None, type=ca.output_file("--card"),
         help="also run `pentabot bench control` on the policy and write its model card here",
     )
-    parser.add_argument("--card-notes", metavar="TEXT", default="", help="a Notes section for the model card")
+    parser.add_argument("--card-notes", metavar="TEXT", default="",
+                        type=ca.text("--card-notes", 10000, allow_empty=True),
+                        help="a Notes section for the model card")
 
 
 def run(args: argparse.Namespace) -> int:

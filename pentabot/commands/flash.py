@@ -8,6 +8,8 @@ Uploads with avrdude (the Mega's stk500v2 bootloader: `-c wiring`) using the ima
 from __future__ import annotations
 
 import argparse
+
+from pentabot import cli_args as ca
 from pathlib import Path
 
 from pentabot.source_tree import build_dir
@@ -17,22 +19,13 @@ DEFAULT_HEX = build_dir() / "avr" / "pentabot.hex"
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options: the port, the image, the bootloader's baud rate, the upload tool."""
-    parser.add_argument("--port", required=True, help="the board's serial port, e.g. /dev/ttyACM0")
-    parser.add_argument(
-        "--hex",
-        default=None,
-        metavar="PATH",
-        help=f"upload this Intel HEX image instead of building (default: build {DEFAULT_HEX})",
-    )
-    parser.add_argument(
-        "--baud", type=int, default=115200, help="baud rate of the bootloader (default 115200, the Mega 2560's)"
-    )
-    parser.add_argument(
-        "--tool",
-        choices=("auto", "avrdude", "pio"),
-        default="auto",
-        help="upload tool (default auto: avrdude, else PlatformIO)",
-    )
+    parser.add_argument("--port", required=True, type=ca.SERIAL_PORT, help="the board's serial port, e.g. /dev/ttyACM0")
+    parser.add_argument("--hex", default=None, metavar="PATH", type=ca.input_file("HEX image", text=True),
+                        help=f"upload this Intel HEX image instead of building (default: build {DEFAULT_HEX})")
+    parser.add_argument("--baud", type=ca.BAUD, default=115200,
+                        help="baud rate of the bootloader (default 115200, the Mega 2560's)")
+    parser.add_argument("--tool", choices=("auto", "avrdude", "pio"), default="auto",
+                        help="upload tool (default auto: avrdude, else PlatformIO)")
     parser.add_argument("--no-build", action="store_true", help="do not run `make -C firmware avr` first")
     parser.add_argument("--dry-run", action="store_true", help="print the commands instead of running them")
 
@@ -51,6 +44,31 @@ def _port_problem(port: str) -> str | None:
         found = []
     hint = f"ports found: {', '.join(found)}" if found else "no serial ports found: is the board plugged in?"
     return f"no such port {port!r} ({hint})"
+
+
+def check_intel_hex(path: Path) -> None:
+    """Refuse a file that is not an Intel HEX image (every record ':' + hex, checksums right,
+    an end-of-file record), so nothing else is ever uploaded to the board."""
+    from pentabot.config import read_text
+    from pentabot.errors import UsageError
+
+    text = read_text(path, "HEX image")
+    seen_eof = False
+    for n, line in enumerate(text.splitlines(), 1):
+        line = line.strip()
+        if not line:
+            continue
+        try:
+            if not line.startswith(":") or len(line) < 11 or len(line) % 2 == 0:
+                raise ValueError
+            data = bytes.fromhex(line[1:])
+        except ValueError:
+            raise UsageError(f"{path} is not an Intel HEX image (line {n} is no ':' record)") from None
+        if len(data) != data[0] + 5 or sum(data) & 0xFF:
+            raise UsageError(f"{path} is not a valid Intel HEX image (line {n}: bad length or checksum)")
+        seen_eof |= data[3] == 0x01
+    if not seen_eof:
+        raise UsageError(f"{path} is not a complete Intel HEX image (no end-of-file record)")
 
 
 def _build_command() -> list[str]:
@@ -116,6 +134,8 @@ def commands(args: argparse.Namespace) -> list[list[str]]:
 
     cmds = []
     image = Path(args.hex) if args.hex else DEFAULT_HEX
+    if args.hex:
+        check_intel_hex(image)
     if args.hex is None and not args.no_build:
         cmds.append(_build_command())
     elif not image.exists() and not args.dry_run:

@@ -4,10 +4,14 @@ from __future__ import annotations
 
 import argparse
 
+from pentabot import cli_args as ca
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("log", help="telemetry log CSV written by `pentabot run` or `pentabot demo`")
-    p.add_argument("--out", default=None, help="figure path (default: next to the log, .png)")
+    p.add_argument("log", type=ca.input_file("telemetry log"),
+                   help="telemetry log CSV written by `pentabot run` or `pentabot demo`")
+    p.add_argument("--out", default=None, type=ca.output_file("--out", (".png", ".pdf", ".svg")),
+                   help="figure path (default: next to the log, .png)")
     p.add_argument("--truth", action="store_true",
                    help="score the simulator's true position (software loop) instead of the camera estimate")
 
@@ -31,7 +35,12 @@ def run(args: argparse.Namespace) -> int:
     which = "true_pos" if args.truth else "pos"
 
     def col(name: str) -> np.ndarray:
-        return np.array([float(r[name]) if r.get(name, "") != "" else np.nan for r in cycles])
+        try:
+            return np.array([float(r[name]) if r.get(name, "") != "" else np.nan for r in cycles])
+        except KeyError:
+            raise UsageError(f"{args.log}: not a telemetry log of this scenario (no column {name!r})") from None
+        except ValueError as exc:
+            raise UsageError(f"{args.log}: column {name!r} has a value that is not a number ({exc})") from None
 
     t = col("t_s")
     pos = np.column_stack([col(f"{which}_{a}_m") for a in axes])

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import argparse
 
+from pentabot import cli_args as ca
+
 DESCRIPTION = """\
 Drives a rig: every control period a camera frame is read, the ball is found and its state
 estimated, the controller (an exported policy, or a classical baseline) decides the duties,
@@ -27,26 +29,36 @@ examples:
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.description = DESCRIPTION
-    p.add_argument("--port", required=True, help="serial port of the board (or an emulator's /dev/pts/N)")
-    p.add_argument("--baud", type=int, default=115200, help="serial baud rate (default 115200)")
-    p.add_argument("--camera", default="0",
+    p.add_argument("--port", required=True, type=ca.SERIAL_PORT,
+                   help="serial port of the board (or an emulator's /dev/pts/N)")
+    p.add_argument("--baud", type=ca.BAUD, default=115200, help="serial baud rate (default 115200)")
+    p.add_argument("--camera", default="0", type=ca.text("--camera", 1000),
                    help="camera: a device index, a video file, a URL, or 'sim' (simulated ball and camera)")
-    p.add_argument("--camera-size", default="640x480", help="frame size WxH the calibration was made at")
-    p.add_argument("--calibration", help="calibration file from `pentabot calibrate` (not needed with --camera sim)")
+    p.add_argument("--camera-size", default="640x480", type=ca.CAMERA_SIZE,
+                   help="frame size WxH the calibration was made at")
+    p.add_argument("--calibration", type=ca.input_file("calibration file", text=True),
+                   help="calibration file from `pentabot calibrate` (not needed with --camera sim)")
     who = p.add_mutually_exclusive_group()
-    who.add_argument("--policy", help="exported policy (.onnx)")
+    who.add_argument("--policy", type=ca.POLICY, help="exported policy (.onnx)")
     who.add_argument("--controller", choices=("pid", "model"), help="a classical baseline instead of a policy")
     where = p.add_mutually_exclusive_group()
-    where.add_argument("--targets", help="TOML/YAML: targets_m = [[x, y], ...], dwell_s = 3")
-    where.add_argument("--path", help="TOML/YAML: waypoints_m = [[x, y], ...], leg_s = 3, laps = 1")
-    p.add_argument("--scenario", default="2d", help="2d, 3d, transport or a scenario .toml (default 2d)")
-    p.add_argument("--period-ms", type=float, default=None, help="control period, ms (default: the scenario's)")
-    p.add_argument("--duration-s", type=float, default=None,
+    where.add_argument("--targets", type=ca.input_file("targets file", text=True),
+                       help="TOML/YAML: targets_m = [[x, y], ...], dwell_s = 3")
+    where.add_argument("--path", type=ca.input_file("path file", text=True),
+                       help="TOML/YAML: waypoints_m = [[x, y], ...], leg_s = 3, laps = 1")
+    p.add_argument("--scenario", default="2d", type=ca.SCENARIO,
+                   help="2d, 3d, transport or a scenario .toml (default 2d)")
+    p.add_argument("--period-ms", type=ca.number(0.5, 100, unit="ms"), default=None,
+                   help="control period, ms (default: the scenario's)")
+    p.add_argument("--duration-s", type=ca.number(0, ca.MAX_RUN_S, lo_open=True, unit="s"), default=None,
                    help="stop after this long (default: the targets' or path's length, else 30 s)")
-    p.add_argument("--lost-frames", type=int, default=10, help="frames without a ball before a safe stop (default 10)")
-    p.add_argument("--reconnect-s", type=float, default=2.0, help="time a lost link may take to come back (default 2)")
-    p.add_argument("--log", default="out/run/telemetry.csv", help="telemetry log (CSV) path")
-    p.add_argument("--seed", type=int, default=0, help="seed of the simulated camera/ball (--camera sim)")
+    p.add_argument("--lost-frames", type=ca.integer(1, 10000), default=10,
+                   help="frames without a ball before a safe stop (default 10)")
+    p.add_argument("--reconnect-s", type=ca.number(0, 600, unit="s"), default=2.0,
+                   help="time a lost link may take to come back (default 2)")
+    p.add_argument("--log", default="out/run/telemetry.csv", type=ca.output_file("log file"),
+                   help="telemetry log (CSV) path")
+    p.add_argument("--seed", type=ca.SEED, default=0, help="seed of the simulated camera/ball (--camera sim)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -56,7 +68,8 @@ def run(args: argparse.Namespace) -> int:
     from pentabot.host.calibration import calibrate_with_balls, load_calibration
     from pentabot.host.camera import parse_size
     from pentabot.sil.sim_camera import SimCamera, open_camera
-    from pentabot.host.control_loop import ControlLoop, LoopConfig
+    from pentabot.host.control_loop import LOCKSTEP_WATCHDOG_MS, ControlLoop, LoopConfig
+    from pentabot.host.safety import exit_code
     from pentabot.host.estimator import VisionPipeline
     from pentabot.host.link import BoardLink
     from pentabot.host.session import open_log, telemetry_fields
@@ -78,10 +91,11 @@ def run(args: argparse.Namespace) -> int:
         center = np.asarray(scenario.workspace_center_m, float)
         target_at, length_s = (lambda t: center), 30.0
     duration = args.duration_s or length_s
-    if not duration > 0:
-        raise UsageError(f"--duration-s must be > 0, got {duration}")
     size = parse_size(args.camera_size)
     sim = args.camera == "sim"
+    if sim and args.calibration:
+        raise UsageError("--calibration is not used with --camera sim (the simulated camera is calibrated "
+                         "on the spot): drop it, or use a real camera")
     if sim:
         calibration = calibrate_with_balls(SimCamera(scenario, seed=args.seed + 1, size=size), scenario)
     elif not args.calibration:
@@ -100,6 +114,8 @@ def run(args: argparse.Namespace) -> int:
             link.prepare_to_drive()  # a latched fault other than a stale watchdog trip stops us here
             world = None
             if sim:
+                # lock step runs slower than real time on a busy machine: the demo's watchdog
+                link.configure(watchdog_timeout_ms=LOCKSTEP_WATCHDOG_MS)
                 world = SimWorld(scenario, reported_duties(link), seed=args.seed)
                 camera = SimCamera.for_scenario(scenario, seed=args.seed, size=size, state_fn=world.camera_state)
                 camera.open()
@@ -118,4 +134,4 @@ def run(args: argparse.Namespace) -> int:
         if camera is not None:
             camera.close()
     print(f"{result.reason.value}: {result.message} after {result.cycles} cycles; coils off; log {log.path}")
-    return 1 if result.reason.is_fault else 0
+    return exit_code(result)

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+
+from pentabot import cli_args as ca
 import math
 
 from pentabot.errors import UsageError
@@ -21,16 +23,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--preset", choices=("lifting-magnet", "tokamak"), help="one of the paper's two coils")
     parser.add_argument("--paper", action="store_true", help="print the analysis of the paper's two predictions")
     coil = parser.add_argument_group("large coil (moment = turns * current * area)")
-    coil.add_argument("--current", type=float, help="coil current, A")
-    coil.add_argument("--turns", type=float, help="number of turns (default 1, or the preset's)")
-    coil.add_argument("--diameter", type=float, help="round cross-section diameter, m")
-    coil.add_argument("--side", type=float, help="square cross-section side, m")
-    coil.add_argument("--area", type=float, help="cross-section area, m^2")
-    coil.add_argument("--moment", type=float, help="coil dipole moment, A m^2 (instead of turns/current/area)")
+    coil.add_argument("--current", type=ca.number(0, 1e9, lo_open=True, unit="A"), help="coil current, A")
+    coil.add_argument("--turns", type=ca.number(0, 1e9, lo_open=True),
+                      help="number of turns (default 1, or the preset's)")
+    coil.add_argument("--diameter", type=ca.number(0, 1e4, lo_open=True, unit="m"),
+                      help="round cross-section diameter, m")
+    coil.add_argument("--side", type=ca.number(0, 1e4, lo_open=True, unit="m"), help="square cross-section side, m")
+    coil.add_argument("--area", type=ca.number(0, 1e8, lo_open=True, unit="m^2"), help="cross-section area, m^2")
+    coil.add_argument("--moment", type=ca.number(0, 1e15, lo_open=True, unit="A m^2"),
+                      help="coil dipole moment, A m^2 (instead of turns/current/area)")
     ref = parser.add_argument_group("reference rig (default: the paper's 3D rig)")
-    ref.add_argument("--ref-size", type=float, help="controlled size (cube side), m (default 0.035)")
-    ref.add_argument("--ref-mass", type=float, help="controlled mass, kg (default 0.0008)")
-    ref.add_argument("--ref-moment", type=float, help="the reference coil's dipole moment, A m^2")
+    ref.add_argument("--ref-size", type=ca.number(0, 1e4, lo_open=True, unit="m"),
+                     help="controlled size (cube side), m (default 0.035)")
+    ref.add_argument("--ref-mass", type=ca.number(0, 1e12, lo_open=True, unit="kg"),
+                     help="controlled mass, kg (default 0.0008)")
+    ref.add_argument("--ref-moment", type=ca.number(0, 1e15, lo_open=True, unit="A m^2"),
+                     help="the reference coil's dipole moment, A m^2")
     parser.add_argument(
         "--object",
         choices=("induced", "aligned"),

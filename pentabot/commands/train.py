@@ -4,42 +4,35 @@ from __future__ import annotations
 
 import argparse
 
+from pentabot import cli_args as ca
 
-def _steps(text: str) -> int:
-    """Accept 5e6, 5000000 or 5_000_000."""
-    try:
-        value = float(text.replace("_", ""))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number of steps: {text!r}") from None
-    if value != int(value) or value <= 0:
-        raise argparse.ArgumentTypeError(f"steps must be a positive whole number, got {text!r}")
-    return int(value)
+
+STEPS = ca.integer(1, 10**10, unit="env steps")  # accepts 5e6, 5000000 or 5_000_000
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--scenario", default=None, help="2d, 3d, transport or a scenario TOML path (default 2d)")
-    parser.add_argument("--algo", default=None, help="ppo or sac (default: ppo for 2D, sac for 3D)")
+    parser.add_argument("--scenario", default=None, type=ca.SCENARIO,
+                        help="2d, 3d, transport or a scenario TOML path (default 2d)")
+    parser.add_argument("--algo", default=None, type=str.lower, choices=("ppo", "sac"),
+                        help="ppo or sac (default: ppo for 2D, sac for 3D)")
+    parser.add_argument("--config", default=None, type=ca.input_file("--config", text=True),
+                        help="hyperparameter YAML (default training/hyperparams/<algo>_<scenario>.yaml)")
     parser.add_argument(
-        "--config", default=None, help="hyperparameter YAML (default training/hyperparams/<algo>_<scenario>.yaml)"
-    )
-    parser.add_argument(
-        "--steps-per-phase",
-        type=_steps,
-        default=5_000_000,
+        "--steps-per-phase", type=STEPS, default=5_000_000,
         help="env steps per curriculum phase, 3 phases (default 5e6, the paper's)",
     )
-    parser.add_argument(
-        "--seed", type=int, default=0, help="seed of the envs, the networks and the sampling (default 0)"
-    )
+    parser.add_argument("--seed", type=ca.SEED, default=0,
+                        help="seed of the envs, the networks and the sampling (default 0)")
     parser.add_argument("--no-remap", action="store_true", help="turn action remapping off (the ablation)")
-    parser.add_argument("--runs-dir", default="runs", help="where run folders are made (default runs/)")
-    parser.add_argument("--name", default=None, help="run folder suffix (default a timestamp)")
-    parser.add_argument(
-        "--resume", metavar="RUN", default=None, help="continue RUN from its latest checkpoint with its own settings"
-    )
-    parser.add_argument("--n-envs", type=int, default=None, help="override the number of parallel envs")
-    parser.add_argument("--eval-every", type=_steps, default=None, help="override env steps between bench evaluations")
-    parser.add_argument("--threads", type=int, default=None, help="override torch threads")
+    parser.add_argument("--runs-dir", default="runs", type=ca.output_dir("--runs-dir"),
+                        help="where run folders are made (default runs/)")
+    parser.add_argument("--name", default=None, type=ca.text("--name", 100, r"[A-Za-z0-9._+-]+"),
+                        help="run folder suffix (default a timestamp)")
+    parser.add_argument("--resume", metavar="RUN", default=None, type=ca.input_dir("--resume run folder"),
+                        help="continue RUN from its latest checkpoint with its own settings")
+    parser.add_argument("--n-envs", type=ca.integer(1, 4096), default=None, help="override the number of parallel envs")
+    parser.add_argument("--eval-every", type=STEPS, default=None, help="override env steps between bench evaluations")
+    parser.add_argument("--threads", type=ca.integer(1, 1024), default=None, help="override torch threads")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar (for logs)")
     parser.add_argument("-v", "--verbose", action="count", default=0, help="print curriculum switches and evaluations")
 

@@ -27,6 +27,8 @@ from pentabot.firmware.build import emulator_binary
 
 from pentabot.protocol import PWM_TOP  # duty = counts / PWM_TOP
 
+TMP_PREFIX = "pentabot-emu-"
+
 
 class EmulatorError(PentabotError):
     """The emulator could not be built, started or queried."""
@@ -87,6 +89,46 @@ class EmulatorOptions:
         return args
 
 
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def sweep_stale_folders(tmp_root: str | os.PathLike[str] | None = None) -> list[Path]:
+    """Remove the temporary folders of emulators whose owner died without cleaning up (kill -9).
+
+    Each folder is named pentabot-emu-<owner pid>-<random>; one whose owner is gone is
+    removed. Returns the folders removed.
+    """
+    import shutil
+
+    root = Path(tmp_root or tempfile.gettempdir())
+    removed = []
+    for d in root.glob(f"{TMP_PREFIX}*-*"):
+        owner = d.name[len(TMP_PREFIX):].split("-", 1)[0]
+        if not owner.isdigit() or not d.is_dir() or _pid_alive(int(owner)):
+            continue
+        shutil.rmtree(d, ignore_errors=True)
+        removed.append(d)
+    return removed
+
+
+def _die_with_parent() -> None:  # pragma: no cover - runs in the child between fork and exec
+    """Linux: the emulator gets SIGTERM (coils off) when its owner dies, even by kill -9."""
+    try:
+        import ctypes
+        import signal
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGTERM))  # PR_SET_PDEATHSIG
+    except Exception:
+        pass
+
+
 class EmulatorProcess:
     """The emulated board as a context manager: `.port` is its pty path, opened like a board.
 
@@ -118,12 +160,14 @@ class EmulatorProcess:
         if self._proc is not None:
             return self
         binary = emulator_binary()
-        self._tmp = tempfile.TemporaryDirectory(prefix="pentabot-emu-")
+        sweep_stale_folders()
+        self._tmp = tempfile.TemporaryDirectory(prefix=f"{TMP_PREFIX}{os.getpid()}-")
         tmp = Path(self._tmp.name)
         self.duty_log_path = tmp / "duty.csv"
         self._control_path = tmp / "control.sock"
         argv = [str(binary), *self.options.argv(duty_log=self.duty_log_path, control=self._control_path)]
-        self._proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        self._proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                      preexec_fn=_die_with_parent if os.name == "posix" else None)
         assert self._proc.stdout is not None
         ready, _, _ = select.select([self._proc.stdout], [], [], self._start_timeout_s)
         line = self._proc.stdout.readline().decode(errors="replace").strip() if ready else ""

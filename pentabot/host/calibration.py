@@ -18,7 +18,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from pentabot.config import Field, validate
+from pentabot.config import Field, read_text, validate
 from pentabot.errors import ConfigError, PentabotError
 
 FORMAT = "pentabot-calibration"
@@ -212,12 +212,9 @@ def from_dict(data: dict[str, Any], where: str = "") -> Calibration:
 def load_calibration(path: str | Path) -> Calibration:
     """Read a calibration file; a missing, corrupt or invalid file is a clear PentabotError."""
     p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"calibration file not found: {p}; make one with `pentabot calibrate --out {p}`")
+    text = read_text(p, "calibration file", f"make one with `pentabot calibrate --out {p}`")
     try:
-        data = json.loads(p.read_text(encoding="utf-8"))
-    except UnicodeDecodeError:
-        raise ConfigError(f"{p}: not a calibration file (not text); make one with `pentabot calibrate`") from None
+        data = json.loads(text)
     except json.JSONDecodeError as exc:
         raise ConfigError(f"{p}: not a calibration file (invalid JSON at line {exc.lineno}: {exc.msg}); "
                           "recalibrate with `pentabot calibrate`") from None
@@ -365,10 +362,9 @@ def calibrate_with_marker(image: np.ndarray, scenario: Any, rows: int = 5, cols:
 def load_points(path: str | Path, dim: int) -> list[tuple[int, np.ndarray, np.ndarray]]:
     """Hand-measured points: JSON {"points": [{"view": 0, "pixel": [u, v], "world_m": [...]}, ...]}."""
     p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"points file not found: {p}")
+    text = read_text(p, "points file")
     try:
-        data = json.loads(p.read_text(encoding="utf-8"))
+        data = json.loads(text)
         pts = data["points"]
         out = [(int(q.get("view", 0)), np.asarray(q["world_m"], dtype=float)[None, :],
                 np.asarray(q["pixel"], dtype=float)[None, :]) for q in pts]

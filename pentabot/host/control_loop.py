@@ -19,6 +19,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from pentabot.errors import PentabotError, UsageError
 from pentabot.host.safety import MESSAGES, StopReason, coils_off
 from pentabot.host.telemetry_log import TelemetryLog
 from pentabot.model.controller import ControlInput, Controller, initial_previous_action, previous_action
@@ -81,6 +82,7 @@ class LoopResult:
     target_m: np.ndarray
     duty: np.ndarray
     timings_s: dict[str, np.ndarray] = field(default_factory=dict)
+    signal: int | None = None  # the signal number that stopped it (reason SIGNAL)
 
     @property
     def ok(self) -> bool:
@@ -88,6 +90,11 @@ class LoopResult:
 
 
 TIMING_KEYS = ("detect", "estimate", "infer", "send", "total")
+# The software-closed loop runs in lock step, slower than real time on a busy machine, while
+# the firmware's watchdog counts wall time: it gets this watchdog instead of a rig's 100 ms.
+LOCKSTEP_WATCHDOG_MS = 500
+# The traces are preallocated: a run may last at most this many cycles (5.6 h at 10 ms).
+MAX_CYCLES = 2_000_000
 
 
 def log_columns(dim: int, n_coils: int, obs_dim: int, telemetry_fields: list[str]) -> list[str]:
@@ -179,6 +186,7 @@ class ControlLoop:
         self.telemetry_fields = telemetry_fields or []
         self.builder = ObservationBuilder(scenario)
         self._stop_signal = threading.Event()
+        self._signum: int | None = None
         self.n_coils = len(scenario.coil_centers_m)
         self.dim = int(scenario.dim)
         lo = np.asarray(scenario.workspace_center_m) - np.asarray(scenario.workspace_size_m) / 2
@@ -191,11 +199,13 @@ class ControlLoop:
         # write a method `(Cycle) -> Stop | None` and append it to the right list.
         self.measurement_checks: list[StopCheck] = [self.check_ball_lost, self.check_out_of_workspace]
         self.action_checks: list[StopCheck] = [self.check_action_finite]
-        self.send_checks: list[StopCheck] = [self.check_link, self.check_firmware_fault]
+        self.send_checks: list[StopCheck] = [self.check_link, self.check_firmware_fault, self.check_duty_mismatch]
 
     # -- signals ---------------------------------------------------------------------------
-    def request_stop(self, *_: object) -> None:
+    def request_stop(self, signum: int | None = None, *_: object) -> None:
         """Ask the loop to stop at the end of this cycle (signal handlers call this)."""
+        if signum is not None and self._signum is None:
+            self._signum = int(signum)
         self._stop_signal.set()
 
     def _install_signals(self) -> list[tuple[int, Any]]:
@@ -210,7 +220,14 @@ class ControlLoop:
     def run(self) -> LoopResult:
         """Run until done or a fault; the coils are off when this returns (or raises)."""
         cfg = self.config
+        if not (np.isfinite(cfg.duration_s) and np.isfinite(cfg.period_s) and cfg.duration_s > 0
+                and cfg.period_s > 0):
+            raise UsageError(f"a run needs a finite duration and period > 0, got {cfg.duration_s} s and "
+                             f"{cfg.period_s} s")
         n_max = max(1, int(round(cfg.duration_s / cfg.period_s)))
+        if n_max > MAX_CYCLES:
+            raise UsageError(f"{cfg.duration_s:g} s at {cfg.period_s * 1e3:g} ms is {n_max} cycles, more than one "
+                             f"run records ({MAX_CYCLES}): run shorter sessions")
         trace = _Trace(n_max, self.dim, self.n_coils)
         self.builder.reset(1)
         self.controller.reset()
@@ -236,16 +253,24 @@ class ControlLoop:
                         t_next = time.perf_counter()
             else:
                 k = n_max
+        except BaseException as exc:  # a bug or Ctrl-C inside a cycle: the log still says how it ended
+            if self.log:
+                self.log.event("stop", detail=f"error: {type(exc).__name__}: {exc}")
+            raise
         finally:
             reason = stop.reason if stop is not None else StopReason.DONE
             coils_off(self.link, latch=reason.is_fault)
             for sig, handler in old_handlers:
                 signal.signal(sig, handler)
         detail = stop.detail if stop is not None else {}
-        message = MESSAGES[reason].format(**{"n": self._lost, "pos_mm": "?", "action": "?", "detail": "", **detail})
+        signame = signal.Signals(self._signum).name if self._signum else "signal"
+        message = MESSAGES[reason].format(**{"n": self._lost, "pos_mm": "?", "action": "?", "detail": "",
+                                             "signal": signame, **detail})
         if self.log:
             self.log.event("stop", detail=f"{reason.value}: {message}")
-        return trace.result(reason, message, k if reason is not StopReason.DONE else n_max)
+        result = trace.result(reason, message, k if reason is not StopReason.DONE else n_max)
+        result.signal = self._signum if reason is StopReason.SIGNAL else None
+        return result
 
     def _cycle(self, k: int, trace: _Trace) -> Stop | None:
         """One control cycle: measure, act, send, each stage followed by its stop checks."""
@@ -269,7 +294,10 @@ class ControlLoop:
                                 self._prev_action[None], cyc.target[None])[0]
         cyc.obs = obs
         inp = ControlInput(pos_m=m.pos_m, vel_m_s=m.vel_m_s, target_m=cyc.target, t_s=t_s, obs=obs)
-        cyc.action = np.asarray(self.controller.act(inp), dtype=float).reshape(-1)
+        try:
+            cyc.action = np.asarray(self.controller.act(inp), dtype=float).reshape(-1)
+        except PentabotError as exc:  # a policy that refuses its own output (NaN, wrong width)
+            return Stop(StopReason.POLICY_NAN, {"action": f"({exc})"})
         cyc.t_infer = time.perf_counter()
         if (stop := self._first_stop(self.action_checks, cyc)) is not None:
             return stop
@@ -344,6 +372,14 @@ class ControlLoop:
         faults = self._fault_names(cyc.telem)
         if faults:
             return Stop(StopReason.FIRMWARE_FAULT, {"detail": ", ".join(faults)})
+        return None
+
+    def check_duty_mismatch(self, cyc: Cycle) -> Stop | None:
+        """DUTY_MISMATCH when the board reports applied duties no frame of this host explains
+        (another writer on the port, a replayed frame, a board that reset): the link's cross-check."""
+        value = getattr(self.link, "duty_mismatch", None)
+        if isinstance(value, str) and value:
+            return Stop(StopReason.DUTY_MISMATCH, {"detail": value})
         return None
 
     # -- helpers --------------------------------------------------------------------------

@@ -33,6 +33,9 @@ from __future__ import annotations
 
 import errno
 import logging
+import os
+import stat
+import termios
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -44,14 +47,18 @@ import serial
 import serial.tools.list_ports
 
 from pentabot import protocol as proto
+from pentabot.host.duty_check import DutyCrossCheck
 from pentabot.host.link_errors import (
     BoardFaultError,
     CommandRefusedError,
+    DutyMismatchError,
     LinkError,
     LinkLostError,
     NoAnswerError,
+    NotASerialPortError,
     PortBusyError,
     PortNotFoundError,
+    ProtocolMismatchError,
     VersionMismatchError,
 )
 from pentabot.host.link_stats import LinkStats, LinkStatsSnapshot
@@ -261,6 +268,8 @@ class BoardLink:
         self._reader: threading.Thread | None = None
         self._on_telemetry: list[Callable[[TelemetrySample], None]] = []
         self._on_duties_ack: list[Callable[[DutiesAckSample], None]] = []
+        # what the board reports applied vs what this host sent (another writer, a replay, a reset)
+        self._duty_check = DutyCrossCheck(proto.CHANNELS, proto.PWM_TOP)
 
     # ---- lifecycle --------------------------------------------------------------------
     def connect(self) -> proto.IdentifyReply:
@@ -482,6 +491,22 @@ class BoardLink:
         return fault_names(flags)
 
     @property
+    def duty_mismatch(self) -> str | None:
+        """Why the board's reported applied duties do not fit what this host sent, or None.
+
+        Set by the reader on the first report that no frame of this host explains (another
+        writer on the port, a replayed frame, a board that reset); kept until the next
+        handshake. The control loop stops on it (coils off, stop reason duty_mismatch).
+        """
+        return self._duty_check.mismatch
+
+    def check_applied(self) -> None:
+        """Raise DutyMismatchError if the board reported duties this host did not command."""
+        detail = self._duty_check.mismatch
+        if detail:
+            raise DutyMismatchError(self.port, detail)
+
+    @property
     def faults(self) -> int:
         """The board's latched fault bits as last reported (telemetry or ack), 0 if none."""
         return self._board_faults
@@ -581,6 +606,9 @@ class BoardLink:
 
     def _open(self) -> serial.Serial:
         port = self._resolve_port()
+        _check_port_path(port)
+        if not 50 <= self.baud <= 4_000_000:
+            raise PortBusyError(port, f"baud rate {self.baud} is not one a serial port can be set to (50..4000000)")
         try:
             ser = serial.Serial(
                 port, self.baud, timeout=READ_TIMEOUT_S, write_timeout=WRITE_TIMEOUT_S, exclusive=True
@@ -588,8 +616,16 @@ class BoardLink:
         except serial.SerialException as exc:
             if getattr(exc, "errno", None) in (errno.ENOENT, errno.ENODEV, errno.ENXIO):
                 raise PortNotFoundError(port, list_serial_ports()) from None
+            if getattr(exc, "errno", None) == errno.ENOTTY or "Inappropriate ioctl" in str(exc):
+                raise NotASerialPortError(port, "a device that is not a terminal") from None
             raise PortBusyError(port, str(exc)) from None
-        except (OSError, ValueError) as exc:
+        except termios.error:
+            raise NotASerialPortError(port, "a device that is not a terminal") from None
+        except ValueError as exc:
+            raise PortBusyError(port, f"bad settings: {exc}") from None
+        except OSError as exc:
+            if exc.errno == errno.ENOTTY:
+                raise NotASerialPortError(port, "a device that is not a terminal") from None
             raise PortBusyError(port, str(exc)) from None
         return ser
 
@@ -605,6 +641,8 @@ class BoardLink:
         ser = self._open()
         self._ser = ser
         self._decoder.reset()
+        self._decoder.last_error = ""
+        self._duty_check.reset(proto.PWM_TOP, proto.CHANNELS)
         with self._cv:
             self._io_failed = False
             self._rtt_pending.clear()
@@ -617,6 +655,8 @@ class BoardLink:
             self._close_port()
             raise
         self.identity = reply
+        self._duty_check.set_board(reply.channels or proto.CHANNELS, reply.duty_limit or proto.PWM_TOP)
+        self._duty_check.arm()
         with self._cv:
             if self._closing:  # close() was called while this thread was handshaking
                 self._close_port()
@@ -634,6 +674,9 @@ class BoardLink:
             if self._closing:
                 raise LinkLostError(self.port, "the link was closed")
             if now >= deadline:
+                mismatch = self._protocol_mismatch()
+                if mismatch:
+                    raise ProtocolMismatchError(self.port, mismatch)
                 raise NoAnswerError(self.port, now - t_start, self.baud, self._silence_detail())
             if now >= next_ask:
                 # a leading 0x00 ends any half-received frame on the board side
@@ -651,6 +694,18 @@ class BoardLink:
                         self._dispatch(msg)
                 if got:
                     return got[-1]
+
+    def _protocol_mismatch(self) -> str:
+        """What shows that the board speaks another spec (well-formed frames this host cannot
+        accept: an identify_reply of another length, consistently wrong CRCs), or ''."""
+        c = self._decoder.counters
+        last = self._decoder.last_error
+        if c.length_errors or c.unknown_messages:
+            return f"its answer was {last}" if last else "its answer has another layout"
+        if c.crc_errors >= 2 and c.framing_errors == 0 and c.good_frames == 0:
+            return (f"{c.crc_errors} well-formed frames came back, every one with a CRC this host does not "
+                    f"compute ({last})")
+        return ""
 
     def _silence_detail(self) -> str:
         s = self.stats.snapshot()
@@ -772,6 +827,7 @@ class BoardLink:
                 self._board_faults = msg.faults
                 self._telemetry_count += 1
                 self._cv.notify_all()
+            self._duty_check.report(msg.last_seq, msg.applied, msg.faults, msg.uptime_ms)
             self._resolve(lambda w: w.kind == "telemetry" and w.seq == msg.last_seq, msg)
             self._call(self._on_telemetry, sample)
             return
@@ -799,6 +855,7 @@ class BoardLink:
         self.stats.add(duties_acked=1)
         if t_sent is not None:
             self.stats.add_rtt(now - t_sent)
+        self._duty_check.report(msg.acked_seq, msg.applied)
         self._resolve(lambda w: w.kind == "duties_ack" and w.seq == msg.acked_seq, msg)
         self._call(self._on_duties_ack, sample)
 
@@ -828,6 +885,7 @@ class BoardLink:
             seq = self._seq
             self._seq = (self._seq + 1) & 0xFF
             frame = prefix + proto.encode(msg, seq)
+            self._record_sent(msg, seq)
             if rtt:
                 with self._cv:
                     self._rtt_pending[seq] = time.perf_counter()
@@ -844,6 +902,17 @@ class BoardLink:
                 raise LinkLostError(self.port, f"write failed: {exc}") from None
         self.stats.add(frames_sent=1, bytes_sent=len(frame), duties_sent=int(isinstance(msg, proto.SetDuties)))
         return seq
+
+    def _record_sent(self, msg: proto.Message, seq: int) -> None:
+        """Tell the cross-check what this frame leaves applied on the board."""
+        if isinstance(msg, proto.SetDuties):
+            self._duty_check.sent(seq, msg.duties)
+        elif isinstance(msg, (proto.EmergencyStop, proto.ClearFault)):
+            self._duty_check.sent(seq, zeroes=True)
+        elif isinstance(msg, proto.Configure):
+            self._duty_check.sent(seq, duty_limit=msg.duty_limit)
+        else:
+            self._duty_check.sent(seq)
 
     def _request(self, msg: proto.Message, kind: str, timeout_s: float, rtt: bool = False) -> proto.Message:
         """Send `msg` and wait for its answer of `kind` (or a NAK naming its seq)."""
@@ -871,6 +940,26 @@ class BoardLink:
         if isinstance(reply, proto.Nak):
             raise CommandRefusedError(msg.NAME, reply.code, nak_name(reply.code))
         return reply
+
+
+def _check_port_path(port: str) -> None:
+    """Refuse, before pyserial touches it, a path that cannot be a serial port."""
+    if "://" in port:
+        return  # a pyserial URL (socket://, rfc2217://, loop://)
+    try:
+        st = os.stat(port)
+    except FileNotFoundError:
+        raise PortNotFoundError(port, list_serial_ports()) from None
+    except OSError as exc:
+        raise PortBusyError(port, exc.strerror or str(exc)) from None
+    if stat.S_ISDIR(st.st_mode):
+        raise NotASerialPortError(port, "a directory")
+    if stat.S_ISREG(st.st_mode):
+        raise NotASerialPortError(port, "a regular file")
+    if not stat.S_ISCHR(st.st_mode):
+        raise NotASerialPortError(port, "not a character device")
+    if os.major(st.st_rdev) == 1:  # the memory devices: /dev/null, /dev/zero, /dev/(u)random, /dev/full
+        raise NotASerialPortError(port, "a memory device such as /dev/null, /dev/zero or /dev/urandom")
 
 
 def list_serial_ports() -> list[str]:

@@ -4,11 +4,44 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from pentabot.errors import PentabotError
+from pentabot.errors import EXIT_BOARD, EXIT_SAFE_STOP, PentabotError
 
 
 class LinkError(PentabotError):
     """Base class of every failure of the link to a board (or to the emulator / simavr)."""
+
+    exit_code = EXIT_BOARD
+
+
+class NotASerialPortError(LinkError):
+    """The path exists but is no serial port (a regular file, /dev/null, a folder ...)."""
+
+    def __init__(self, port: str, what: str):
+        self.port = port
+        super().__init__(f"{port} is not a serial port ({what}): pass the board's port (e.g. /dev/ttyACM0) "
+                         "or the /dev/pts/N that `pentabot emulate` printed")
+
+
+class ProtocolMismatchError(LinkError):
+    """Something answers on the port, but its frames do not follow this host's protocol spec."""
+
+    def __init__(self, port: str, detail: str):
+        self.port = port
+        super().__init__(f"{port} answers, but not in this host's protocol: {detail}; its firmware was built "
+                         "from another protocol spec: reflash it with `pentabot flash --port PORT` from this "
+                         "checkout, or use the host that matches the firmware")
+
+
+class DutyMismatchError(LinkError):
+    """The board reports applied duties this host did not command (another writer, a replay, a reset)."""
+
+    exit_code = EXIT_SAFE_STOP
+
+    def __init__(self, port: str, detail: str):
+        self.port = port
+        self.detail = detail
+        super().__init__(f"{port}: {detail}; coils switched off. Close any other program writing to the port "
+                         "(another pentabot, a serial monitor) and check the board")
 
 
 class PortNotFoundError(LinkError):

@@ -19,6 +19,7 @@ class StopReason(enum.StrEnum):
     SERIAL_ERROR = "serial_error"        # link lost and not recovered in time
     FIRMWARE_FAULT = "firmware_fault"    # the board reported a latched fault
     CAMERA_ERROR = "camera_error"        # the camera stopped giving frames
+    DUTY_MISMATCH = "duty_mismatch"      # the board applies duties this host did not command
 
     @property
     def is_fault(self) -> bool:
@@ -27,14 +28,26 @@ class StopReason(enum.StrEnum):
 
 MESSAGES: dict[StopReason, str] = {
     StopReason.DONE: "run complete",
-    StopReason.SIGNAL: "stopped by signal",
+    StopReason.SIGNAL: "stopped by {signal}",
     StopReason.BALL_LOST: "ball lost: no detection for {n} consecutive frames (check lighting, camera and calibration)",
     StopReason.OUT_OF_WORKSPACE: "ball left the workspace at {pos_mm} mm",
-    StopReason.POLICY_NAN: "controller returned a non-finite action {action}: refusing to send it",
+    StopReason.POLICY_NAN: "controller returned a non-finite or malformed action {action}: refusing to send it",
     StopReason.SERIAL_ERROR: "serial link lost and not recovered: {detail}",
     StopReason.FIRMWARE_FAULT: "board reported fault(s): {detail}",
     StopReason.CAMERA_ERROR: "camera error: {detail}",
+    StopReason.DUTY_MISMATCH: "duty cross-check failed: {detail}",
 }
+
+
+def exit_code(result: object) -> int:
+    """The `pentabot` exit code of a finished run (pentabot.errors' table): 0 done, 3 a safe
+    stop on a fault, 128 + N when signal N stopped it (130 SIGINT, 143 SIGTERM)."""
+    from pentabot.errors import EXIT_OK, EXIT_SAFE_STOP, signal_exit_code
+
+    reason = result.reason  # type: ignore[attr-defined]
+    if reason is StopReason.SIGNAL:
+        return signal_exit_code(getattr(result, "signal", None) or 2)
+    return EXIT_SAFE_STOP if reason.is_fault else EXIT_OK
 
 
 def coils_off(link: object, latch: bool = False) -> bool:

@@ -20,12 +20,12 @@ from pentabot.model.targets import path_target_at, sequence_target_at
 
 TARGETS_SCHEMA = {
     "targets_m": Field(list, required=True, doc="list of target positions, m, one per dwell"),
-    "dwell_s": Field(float, default=3.0, min=0.05, doc="time at each target, s"),
+    "dwell_s": Field(float, default=3.0, min=0.05, max=3600.0, doc="time at each target, s"),
 }
 PATH_SCHEMA = {
     "waypoints_m": Field(list, required=True, doc="closed path through these positions, m"),
-    "leg_s": Field(float, default=3.0, min=0.05, doc="time from one waypoint to the next, s"),
-    "laps": Field(float, default=1.0, min=0.01, doc="how many times the closed path is run"),
+    "leg_s": Field(float, default=3.0, min=0.05, max=3600.0, doc="time from one waypoint to the next, s"),
+    "laps": Field(float, default=1.0, min=0.01, max=1000.0, doc="how many times the closed path is run"),
 }
 
 
@@ -51,19 +51,30 @@ def _points(value: list[Any], key: str, scenario: Any, where: str) -> np.ndarray
     return pts
 
 
+MAX_LENGTH_S = 86400.0  # a day: the longest schedule a file may describe (as `--duration-s`)
+
+
+def _check_length(length_s: float, where: str) -> None:
+    if not length_s <= MAX_LENGTH_S:
+        raise ConfigError(f"{where}: the schedule lasts {length_s:.4g} s, longer than a day ({MAX_LENGTH_S:g} s): "
+                          "use fewer points, a shorter dwell/leg time or fewer laps")
+
+
 def load_targets(path: str | Path, scenario: Any) -> tuple[Callable[[float], np.ndarray], float]:
     """A `--targets` file -> (target_at(t_s), duration_s)."""
     where = str(path)
-    cfg = validate(load_file(path), TARGETS_SCHEMA, where)
+    cfg = validate(load_file(path, "targets file"), TARGETS_SCHEMA, where)
     pts = _points(cfg["targets_m"], "targets_m", scenario, where)
     dwell = cfg["dwell_s"]
+    _check_length(len(pts) * dwell, where)
     return (lambda t: sequence_target_at(t, pts, dwell)), len(pts) * dwell
 
 
 def load_path(path: str | Path, scenario: Any) -> tuple[Callable[[float], np.ndarray], float]:
     """A `--path` file -> (target_at(t_s), duration_s)."""
     where = str(path)
-    cfg = validate(load_file(path), PATH_SCHEMA, where)
+    cfg = validate(load_file(path, "path file"), PATH_SCHEMA, where)
     pts = _points(cfg["waypoints_m"], "waypoints_m", scenario, where)
     leg = cfg["leg_s"]
+    _check_length(cfg["laps"] * len(pts) * leg, where)
     return (lambda t: path_target_at(t, pts, leg)), cfg["laps"] * len(pts) * leg

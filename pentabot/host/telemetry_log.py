@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 from collections.abc import Iterable, Sequence
 
+from pentabot.config import check_input_file, read_text
 from pentabot.errors import UsageError
 
 
@@ -91,23 +92,50 @@ def _fmt(value: Any) -> Any:
     return value
 
 
+def _log_text(p: Path) -> str:
+    """The log's text; a torn last line (power loss: cut short, or NUL-filled) is dropped, any
+    other binary or non-UTF-8 content is refused with one clear line."""
+    data = check_input_file(p, "telemetry log").read_bytes()
+    head, _, last = data.rpartition(b"\n")
+    for chunk, is_tail in ((head, False), (last, True)):
+        try:
+            if b"\x00" in chunk:
+                raise UnicodeDecodeError("utf-8", chunk, chunk.index(b"\x00"), chunk.index(b"\x00") + 1, "NUL")
+            chunk.decode("utf-8")
+        except UnicodeDecodeError:
+            if is_tail and head:
+                return head.decode("utf-8") + "\n"
+            raise UsageError(f"telemetry log {p} is not a text CSV (binary or not UTF-8): give the telemetry.csv "
+                             "written by `pentabot run` or `pentabot demo`") from None
+    return data.decode("utf-8")
+
+
 def read_log(path: str | Path) -> tuple[dict[str, Any], list[dict[str, str]]]:
     """Read a telemetry log back: (meta, rows). A truncated last line (power loss) is skipped."""
     p = Path(path)
-    if not p.is_file():
-        raise UsageError(f"telemetry log not found: {p}")
+    text = _log_text(p)
     meta_file = TelemetryLog.meta_path(p)
     meta: dict[str, Any] = {}
     if meta_file.is_file():
         try:
-            meta = json.loads(meta_file.read_text())
+            meta = json.loads(read_text(meta_file, "telemetry log header"))
         except json.JSONDecodeError as exc:
             raise UsageError(f"{meta_file}: corrupt log header ({exc}); the CSV itself is still readable") from None
-    with p.open(newline="") as fh:
-        reader = csv.reader(fh)
-        try:
-            header = next(reader)
-        except StopIteration:
-            raise UsageError(f"{p}: empty log (no header row)") from None
+        if not isinstance(meta, dict):
+            raise UsageError(f"{meta_file}: corrupt log header (not a JSON object)")
+    reader = csv.reader(io.StringIO(text, newline=""))
+    try:
+        header = next(reader)
+    except StopIteration:
+        raise UsageError(f"{p}: empty log (no header row)") from None
+    except csv.Error as exc:
+        raise UsageError(f"{p}: not a telemetry log (bad CSV: {exc})") from None
+    missing = [c for c in ("cycle", "t_s") if c not in header]
+    if missing:
+        raise UsageError(f"{p}: not a telemetry log of `pentabot run` or `pentabot demo` (no {', '.join(missing)} "
+                         "column)")
+    try:
         rows = [dict(zip(header, r, strict=True)) for r in reader if len(r) == len(header)]
+    except csv.Error as exc:
+        raise UsageError(f"{p}: not a telemetry log (bad CSV: {exc})") from None
     return meta, rows

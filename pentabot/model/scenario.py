@@ -693,8 +693,8 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         path = SCENARIO_DIR / f"{text}.toml"
     else:
         path = Path(text)
-        if not path.is_file():
+        if not path.exists():
             raise ConfigError(
                 f"scenario {text!r} not found: use one of {', '.join(BUILTIN_SCENARIOS)} or a path to a .toml file"
             )
-    return from_dict(load_file(path), where=str(path))
+    return from_dict(load_file(path, "scenario file"), where=str(path))

@@ -161,6 +161,7 @@ class FrameDecoder:
         self.counters = DecoderCounters()
         self._buf = bytearray()
         self._overlong = False
+        self.last_error = ""  # what was wrong with the last frame dropped (for error messages)
 
     @property
     def good_frames(self) -> int:
@@ -221,14 +222,18 @@ class FrameDecoder:
         body, crc = raw[:-2], raw[-2] | (raw[-1] << 8)
         if crc16(body) != crc:
             c.crc_errors += 1
+            self.last_error = f"CRC mismatch (the frame carries 0x{crc:04x}, this host computes 0x{crc16(body):04x})"
             return
         cls = MESSAGES.get(body[0])
         if cls is None:
             c.unknown_messages += 1
+            self.last_error = f"unknown message id 0x{body[0]:02x}"
             return
         payload = body[HEADER_BYTES:]
         if len(payload) != cls.FORMAT.size:
             c.length_errors += 1
+            self.last_error = (f"{cls.NAME} with {len(payload)} payload bytes where this host's spec has "
+                               f"{cls.FORMAT.size}")
             return
         c.good_frames += 1
         out.append((body[1], unpack_payload(cls, payload)))

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import keyword
+import re
 import sys
 import zlib
 from dataclasses import dataclass
@@ -77,6 +79,37 @@ class MessageSpec:
         return camel(self.name)
 
 
+_NAME_RE = re.compile(r"[a-z][a-z0-9_]*")
+_ENUM_MEMBER_RE = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
+# names that compile in neither language as a field, class or enum member
+_CPP_KEYWORDS = frozenset([
+    "alignas", "alignof", "and", "and_eq", "asm", "auto", "bitand", "bitor", "bool", "break", "case", "catch",
+    "char", "class", "compl", "const", "constexpr", "const_cast", "continue", "decltype", "default", "delete", "do",
+    "double", "dynamic_cast", "else", "enum", "explicit", "export", "extern", "false", "float", "for", "friend",
+    "goto", "if", "inline", "int", "long", "mutable", "namespace", "new", "noexcept", "not", "not_eq", "nullptr",
+    "operator", "or", "or_eq", "private", "protected", "public", "register", "reinterpret_cast", "return", "short",
+    "signed", "sizeof", "static", "static_assert", "static_cast", "struct", "switch", "template", "this",
+    "thread_local", "throw", "true", "try", "typedef", "typeid", "typename", "union", "unsigned", "using", "virtual",
+    "void", "volatile", "wchar_t", "while", "xor", "xor_eq",
+])
+
+
+def check_name(kind: str, value: Any, pattern: re.Pattern[str] = _NAME_RE) -> str:
+    """A spec name usable as a Python and C++ identifier, else SpecError naming it.
+
+    YAML 1.1 reads unquoted on/off/yes/no/true/false as booleans and 1e3 as a number: such a
+    "name" arrives here as a bool or a number, and the message says to quote it.
+    """
+    if not isinstance(value, str):
+        raise SpecError(f"{kind} {value!r} is a {type(value).__name__}, not a name: YAML reads unquoted "
+                        "on/off/yes/no/true/false as booleans and digits as numbers; quote it ('on')")
+    if not pattern.fullmatch(value):
+        raise SpecError(f"{kind} {value!r} must match {pattern.pattern}")
+    if keyword.iskeyword(value) or keyword.issoftkeyword(value) or value in _CPP_KEYWORDS:
+        raise SpecError(f"{kind} {value!r} is a Python or C++ keyword: choose another name")
+    return value
+
+
 def camel(snake: str) -> str:
     """identify_reply -> IdentifyReply."""
     return "".join(part.capitalize() for part in snake.split("_"))
@@ -102,7 +135,7 @@ def parse_messages(spec: dict[str, Any]) -> list[MessageSpec]:
     seen_names: set[str] = set()
     out: list[MessageSpec] = []
     for raw in spec["messages"]:
-        name, mid, direction = raw["name"], int(raw["id"]), raw["direction"]
+        name, mid, direction = check_name("message name", raw["name"]), int(raw["id"]), raw["direction"]
         if name in seen_names:
             raise SpecError(f"message {name!r} defined twice")
         if mid in seen_ids:
@@ -114,7 +147,12 @@ def parse_messages(spec: dict[str, Any]) -> list[MessageSpec]:
         seen_ids[mid] = name
         seen_names.add(name)
         fields = []
+        field_names: set[str] = set()
         for f in raw.get("fields") or []:
+            check_name(f"field name in message {name!r}:", f["name"])
+            if f["name"] in field_names or f["name"] in RESERVED_FIELD_NAMES:
+                raise SpecError(f"{name}.{f['name']}: defined twice, or clashes with a generated attribute")
+            field_names.add(f["name"])
             if f["type"] not in TYPES:
                 raise SpecError(f"{name}.{f['name']}: unknown type {f['type']!r}")
             rng = tuple(f["range"]) if "range" in f else None
@@ -138,9 +176,13 @@ def parse_messages(spec: dict[str, Any]) -> list[MessageSpec]:
     return out
 
 
+RESERVED_FIELD_NAMES = frozenset({"name", "encode", "decode", "payload"})
+
+
 def _enum_members(enum: dict[str, Any]) -> list[tuple[str, int, str]]:
     members = []
     for key, val in enum["values"].items():
+        check_name("enum member", key, _ENUM_MEMBER_RE)
         number = (1 << val["bit"]) if enum["kind"] == "bitfield" else val["value"]
         members.append((key, number, val.get("doc", "")))
     return members
@@ -369,9 +411,20 @@ def render_python(spec: dict[str, Any]) -> str:
 
 
 def outputs(spec_path: Path = SPEC_PATH) -> dict[Path, str]:
-    """Every generated file and its content."""
+    """Every generated file and its content; the Python module is compiled first, so a spec
+    that would generate a broken module raises SpecError and nothing is written."""
     spec = load_spec(spec_path)
-    return {CPP_OUT: render_cpp(spec), PY_OUT: render_python(spec)}
+    if not isinstance(spec, dict):
+        raise SpecError("the spec must be a YAML mapping")
+    for ename in spec.get("enums") or {}:
+        check_name("enum name", ename)
+    py = render_python(spec)
+    try:
+        compile(py, str(PY_OUT), "exec")
+    except SyntaxError as exc:
+        raise SpecError(f"the generated Python module would not compile (line {exc.lineno}: {exc.msg}); "
+                        "nothing was written") from None
+    return {CPP_OUT: render_cpp(spec), PY_OUT: py}
 
 
 def _shown(path: Path) -> str:
@@ -385,11 +438,13 @@ def main(argv: list[str] | None = None) -> int:
     """CLI entry: write or check the generated files."""
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--check", action="store_true", help="do not write; exit 1 if a file would change")
+    ap.add_argument("--spec", type=Path, default=SPEC_PATH,
+                    help="the spec to generate from (default protocol/spec.yaml)")
     args = ap.parse_args(argv)
     try:
-        files = outputs()
-    except (SpecError, KeyError, TypeError, ValueError) as exc:
-        print(f"error: {SPEC_PATH}: {exc}", file=sys.stderr)
+        files = outputs(args.spec)
+    except (SpecError, KeyError, TypeError, ValueError, OSError, yaml.YAMLError) as exc:
+        print(f"error: {args.spec}: {exc}", file=sys.stderr)
         return 2
     stale = []
     for path, text in files.items():

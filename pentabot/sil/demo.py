@@ -20,7 +20,7 @@ from collections.abc import Iterator
 import numpy as np
 
 from pentabot.errors import UsageError
-from pentabot.host.control_loop import ControlLoop, LoopConfig, LoopResult
+from pentabot.host.control_loop import LOCKSTEP_WATCHDOG_MS, ControlLoop, LoopConfig, LoopResult
 
 # shipped policy files per scenario, in order of preference (transport uses the 2D policy:
 # the payload is never seen in training, as in the paper). In 3D the PPO policy tracks far
@@ -98,10 +98,27 @@ class _Injected:
         return out
 
 
+def _emulator_duties(board: Any) -> Any:
+    """The emulated H-bridges' duties; all zero once the emulator is gone (an unplugged board
+    drives nothing), so the simulated ball falls instead of the loop crashing."""
+
+    def applied() -> np.ndarray:
+        from pentabot.firmware.emulator import EmulatorError
+
+        try:
+            return board.applied_duties()[1]
+        except (EmulatorError, OSError):
+            if board.running:
+                raise
+            return np.zeros(5)
+
+    return applied
+
+
 def run_demo(scenario: Any, controller_spec: str | None = None, firmware: str = "emulator", seed: int = 0,
              switches: int = 6, dwell_s: float = 3.0, period_s: float | None = None, log_path: str | Path | None = None,
              baud: int = 0, path_laps: float = 1.0, inject: str | None = None, inject_at_s: float = 1.0,
-             watchdog_ms: int = 500) -> DemoResult:
+             watchdog_ms: int = LOCKSTEP_WATCHDOG_MS) -> DemoResult:
     """Run the software-closed loop once and score it; the coils are off when it returns.
 
     The simulated world advances in lock step with the loop, which on a slow or busy machine
@@ -144,7 +161,7 @@ def run_demo(scenario: Any, controller_spec: str | None = None, firmware: str = 
         with firmware_board(firmware, baud) as (port, board), BoardLink(port, reconnect_timeout_s=0.5) as link:
             link.configure(watchdog_timeout_ms=watchdog_ms)
             # the emulated H-bridges' registers; simavr: what the AVR reports it applied
-            applied = (lambda: board.applied_duties()[1]) if firmware == "emulator" else reported_duties(link)
+            applied = _emulator_duties(board) if firmware == "emulator" else reported_duties(link)
 
             world = SimWorld(scn, applied, start_pos_m=start_pos, seed=seed)
             hidden = {"on": False}
@@ -179,6 +196,8 @@ def run_demo(scenario: Any, controller_spec: str | None = None, firmware: str = 
                     final_applied = applied()
                 except Exception:
                     final_applied = None
+            elif not board.running:  # the board is gone: nothing drives the emulated coils
+                final_applied = np.zeros(5)
     finally:
         if log is not None:
             log.close()

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pentabot.errors import PentabotError, UsageError
+from pentabot.config import check_input_file
+from pentabot.errors import UsageError
 
 CLASSICAL = ("pid", "model")
 
@@ -22,11 +23,10 @@ def make_controller(spec: str, scenario, gains_path: str | Path | None = None):
         return ModelBasedController(scenario, gains_path=gains_path)
     from pentabot.policies import find_shipped
 
-    shipped = None if Path(spec).is_file() else find_shipped(str(spec))
-    if str(spec).endswith(".onnx") or shipped is not None:
-        path = shipped or Path(spec)
-        if not path.is_file():
-            raise PentabotError(f"policy file not found: {path} (export one with `pentabot export RUN --out X.onnx`)")
+    shipped = None if Path(spec).exists() else find_shipped(str(spec))
+    if str(spec).endswith(".onnx") or shipped is not None or Path(spec).exists():
+        path = check_input_file(shipped or Path(spec), "policy file",
+                                "export one with `pentabot export RUN --out X.onnx`")
         from pentabot.model.controllers.onnx_policy import OnnxPolicy
 
         return OnnxPolicy(path, scenario)

@@ -99,7 +99,7 @@ def load_gains(kind: str, scenario, path: str | Path | None = None) -> Gains:
     if kind not in SCHEMAS:
         raise ConfigError(f"unknown controller kind {kind!r} for gains; use one of {sorted(SCHEMAS)}")
     p = Path(path) if path is not None else GAINS_PATH
-    data = load_file(p)
+    data = load_file(p, "gains file")
     unknown = set(data) - set(SCHEMAS)
     if unknown:
         raise ConfigError(f"{p}: unknown table '{sorted(unknown)[0]}' (known: {', '.join(sorted(SCHEMAS))})")
