@@ -241,8 +241,13 @@ def output_dir(what: str) -> Callable[[str], str]:
 
 
 def name_or_file(what: str, names: Callable[[], Iterable[str]], text: bool = True,
-                 hint: str = "") -> Callable[[str], str]:
-    """A built-in name (from `names()`, called at parse time) or a readable file."""
+                 hint: str = "", file_what: str | None = None) -> Callable[[str], str]:
+    """A built-in name (from `names()`, called at parse time) or a readable file.
+
+    A value that is neither: "unknown WHAT 'x': use one of ..." if it looks like a name,
+    "FILE_WHAT not found: x" if it looks like a path (has a folder or a suffix).
+    """
+    file_what = file_what or f"{what} file"
 
     def parse(value: str) -> str:
         if value in set(names()):
@@ -258,7 +263,9 @@ def name_or_file(what: str, names: Callable[[], Iterable[str]], text: bool = Tru
         except ConfigError as exc:
             msg = str(exc)
             if "not found" in msg:
-                msg = f"{what} {value!r} not found: use one of {known}, or a path to a file"
+                looks_like_path = "/" in value or Path(value).suffix != ""
+                msg = (f"{file_what} not found: {value}" + (f"; {hint}" if hint else "") if looks_like_path
+                       else f"unknown {what} {value!r}: use one of {known}, or a path to a file")
             raise argparse.ArgumentTypeError(msg) from None
         return value
 
@@ -290,9 +297,10 @@ def _controller_names() -> list[str]:
     return ["pid", "model"] + [n for p in shipped_policies() for n in (p.stem, p.name)]
 
 
-CONTROLLER = name_or_file("controller", _controller_names, text=False,
+CONTROLLER = name_or_file("controller", _controller_names, text=False, file_what="policy file",
                           hint="use pid, model, a shipped policy's name or an exported .onnx file")
 POLICY = name_or_file("policy", lambda: [n for n in _controller_names() if n not in ("pid", "model")], text=False,
+                      file_what="policy file",
                       hint="export one with `pentabot export RUN --out X.onnx`")
 
 

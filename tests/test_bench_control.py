@@ -67,9 +67,9 @@ def test_cli_sweep_prints_one_row_per_setting(capsys):
     [
         (["--controller", "lqr"], "unknown controller 'lqr'"),
         (["--controller", "missing.onnx"], "policy file not found"),
-        (["--scenario", "4d"], "scenario '4d' not found"),
-        (["--switches", "0"], "--switches must be >= 1"),
-        (["--noise-mm", "-1"], "--noise-mm must be within"),
+        (["--scenario", "4d"], "unknown scenario '4d'"),
+        (["--switches", "0"], "argument --switches: must be a whole number in [1, "),
+        (["--noise-mm", "-1"], "argument --noise-mm: must be in [0, 100] mm"),
     ],
 )
 def test_cli_bad_options_are_errors_not_tracebacks(argv, message, capsys):

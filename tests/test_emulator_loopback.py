@@ -261,4 +261,4 @@ def test_pentabot_emulate_prints_the_device_path_first():
     bad = subprocess.run(
         [sys.executable, "-m", "pentabot.cli", "emulate", "--drop-rate", "2"], capture_output=True, text=True
     )
-    assert bad.returncode == 2 and "drop_rate" in bad.stderr and "Traceback" not in bad.stderr
+    assert bad.returncode == 2 and "--drop-rate" in bad.stderr and "Traceback" not in bad.stderr

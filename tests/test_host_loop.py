@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from pentabot.sil.demo import run_demo
+from pentabot.host.control_loop import LOCKSTEP_WATCHDOG_MS
 from pentabot.host.safety import StopReason
 from pentabot.host.telemetry_log import read_log
 from pentabot.model.scenario import load_scenario
@@ -106,7 +107,8 @@ def test_run_command_survives_kill_9_with_a_readable_log(tmp_path):
         proc = _start_run_and_wait_for_cycles(emu.port, log)
         proc.kill()
         proc.wait()
-        time.sleep(0.3)  # > the firmware's 100 ms communication watchdog
+        # > the communication watchdog (`run --camera sim` runs in lock step with the demo's)
+        time.sleep(LOCKSTEP_WATCHDOG_MS / 1e3 + 0.2)
         t, applied = emu.applied_duties()
         assert not np.any(applied), "the firmware watchdog switched the coils off"
         _, rows = read_log(log)

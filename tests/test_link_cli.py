@@ -59,7 +59,7 @@ def test_duty_clears_the_comm_timeout_a_previous_session_left(emu, capsys):
 def test_stop_latches_and_duty_refuses_until_cleared(emu, capsys):
     assert board("stop", "--port", emu.port) == 0
     assert "emergency stop" in capsys.readouterr().out
-    assert board("duty", "--port", emu.port, "0.5") == 2
+    assert board("duty", "--port", emu.port, "0.5") == 4  # exit 4: the board is in fault
     err = capsys.readouterr().err
     assert err.startswith("error: ") and "emergency_stop" in err and "Traceback" not in err
     assert emu.applied_counts()[1].tolist() == [0] * 5
@@ -83,18 +83,18 @@ def test_watch_prints_live_telemetry_lines(emu, capsys):
 
 
 @pytest.mark.parametrize(
-    "args, message",
+    "args, message, code",
     [
-        (["duty", "--port", "{port}", "1.5"], "outside [-1, 1]"),
-        (["duty", "--port", "{port}", "0", "0", "0", "0", "0", "0"], "at most 5 duties"),
-        (["duty", "--port", "{port}", "0.1", "--period-ms", "150"], "does not beat the board's watchdog"),
-        (["info", "--port", "/dev/pentabot-no-such-port"], "no such serial port"),
-        (["info"], "no port given"),
+        (["duty", "--port", "{port}", "1.5"], "argument D: must be in [-1, 1]", 2),
+        (["duty", "--port", "{port}", "0", "0", "0", "0", "0", "0"], "at most 5 duties", 2),
+        (["duty", "--port", "{port}", "0.1", "--period-ms", "150"], "does not beat the board's watchdog", 2),
+        (["info", "--port", "/dev/pentabot-no-such-port"], "no such serial port", 4),
+        (["info"], "no port given", 2),
     ],
 )
-def test_bad_input_gives_a_clear_error_and_exit_2(emu, capsys, monkeypatch, args, message):
+def test_bad_input_gives_a_clear_error_and_exit_2(emu, capsys, monkeypatch, args, message, code):
     monkeypatch.delenv("PENTABOT_PORT", raising=False)
-    assert board(*[a.format(port=emu.port) for a in args]) == 2
+    assert board(*[a.format(port=emu.port) for a in args]) == code  # 2 usage, 4 no board there
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err
     assert emu.applied_counts()[1].tolist() == [0] * 5
@@ -103,7 +103,7 @@ def test_bad_input_gives_a_clear_error_and_exit_2(emu, capsys, monkeypatch, args
 def test_silent_port_is_reported_by_the_cli(capsys):
     master, slave = os.openpty()
     try:
-        assert board("info", "--port", os.ttyname(slave), "--timeout", "0.3") == 2
+        assert board("info", "--port", os.ttyname(slave), "--timeout", "0.3") == 4  # exit 4: nothing answers there
         assert "no answer to identify" in capsys.readouterr().err
     finally:
         os.close(master)

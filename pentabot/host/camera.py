@@ -11,7 +11,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from pentabot.errors import PentabotError
+from pentabot.errors import PentabotError, UsageError
 
 DEFAULT_SIZE = (640, 480)
 
@@ -97,7 +97,7 @@ class OpenCvCamera:
 
         _quiet_opencv()
         if self._is_file and not Path(str(self.source)).is_file():
-            raise PentabotError(f"{self.description} not found; give a device index, an existing file or a URL")
+            raise UsageError(f"{self.description} not found; give a device index, an existing file or a URL")
         if isinstance(self.source, int):
             cap = cv2.VideoCapture(self.source)
             if cap.isOpened():
