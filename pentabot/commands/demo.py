@@ -60,12 +60,12 @@ def run(args: argparse.Namespace) -> int:
     from pentabot.model.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = Path(args.out)  # made by the telemetry log, once the inputs are known to be good
     period_s = args.period_ms * 1e-3 if args.period_ms is not None else None
     res = run_demo(scenario, args.controller, args.firmware, seed=args.seed, switches=args.switches,
                    dwell_s=args.dwell_s, period_s=period_s, log_path=out / "telemetry.csv", baud=args.baud,
                    inject=args.inject, inject_at_s=args.inject_at_s)
+    out.mkdir(parents=True, exist_ok=True)
     print(f"demo: scenario {scenario.name}, controller {res.controller}, firmware {res.firmware}")
     print(f"stop: {res.loop.reason.value}: {res.loop.message} after {res.loop.cycles} cycles")
     if res.final_applied is None:
