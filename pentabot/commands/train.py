@@ -63,7 +63,16 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from pentabot.extras import TRAIN_MODULES, require
+    from pentabot.model.scenario import load_scenario
 
+    # bad input files are refused before torch is even imported (seconds)
+    if args.scenario:
+        load_scenario(args.scenario)
+    if args.config:
+        from pentabot.training.hyperparams import load_hyperparams
+
+        sc = str(args.scenario or "2d").lower()
+        load_hyperparams(args.config, (args.algo or ("sac" if sc.startswith("3d") else "ppo")).lower())
     require("train", TRAIN_MODULES, "pentabot train")
     from pentabot.training.train import TrainOptions, train
 
