@@ -25,6 +25,7 @@ LAYERS: dict[str, int] = {
     "pentabot.config": 0,
     "pentabot.source_tree": 0,
     "pentabot.extras": 0,
+    "pentabot.cli_args": 0,  # the command-line validators every command (and bench) uses
     "pentabot.sim": 1,
     "pentabot.firmware": 1,
     "pentabot.host": 2,

@@ -30,7 +30,13 @@ def run(args: argparse.Namespace) -> int:
     cycles = [r for r in rows if not r.get("event")]
     if not cycles:
         raise UsageError(f"{args.log}: no control cycles in the log (did the run stop before its first cycle?)")
-    dim = int(meta.get("dim", 3 if "pos_z_m" in cycles[0] else 2))
+    try:
+        dim = int(meta.get("dim", 3 if "pos_z_m" in cycles[0] else 2))
+        n_coils = int(meta.get("n_coils", sum(1 for k in cycles[0] if k.startswith("action_"))))
+    except (TypeError, ValueError):
+        raise UsageError(f"{args.log}: corrupt log header (dim / n_coils are not numbers)") from None
+    if dim not in (2, 3) or not 1 <= n_coils <= 5:
+        raise UsageError(f"{args.log}: corrupt log header (dim {dim}, n_coils {n_coils})")
     axes = "xyz"[:dim] if dim == 3 else "xy"
     which = "true_pos" if args.truth else "pos"
 
@@ -46,7 +52,6 @@ def run(args: argparse.Namespace) -> int:
     pos = np.column_stack([col(f"{which}_{a}_m") for a in axes])
     meas = np.column_stack([col(f"pos_{a}_m") for a in axes])
     target = np.column_stack([col(f"target_{a}_m") for a in axes])
-    n_coils = int(meta.get("n_coils", sum(1 for k in cycles[0] if k.startswith("action_"))))
     duty = np.column_stack([col(f"duty_{i}") for i in range(n_coils)])
     extent = np.asarray(meta.get("workspace_size_m") or np.ptp(target, axis=0) + 1e-3, float)
     res = score_trace(str(meta.get("scenario", "?")), extent, t, pos, meas, target, duty,
