@@ -140,3 +140,15 @@ def test_checks_run_in_order_and_the_first_stop_wins(scenario):
     stop = ControlLoop._first_stop(loop.send_checks, _cycle(scenario))
     assert stop is not None and stop.reason is StopReason.CAMERA_ERROR
     assert seen == ["first"]
+
+
+def test_duty_mismatch_stops_on_what_the_link_cross_check_found(scenario):
+    link = _Link()
+    link.duty_mismatch = None
+    loop = _loop(scenario, link=link)
+    assert loop.check_duty_mismatch(_cycle(scenario)) is None
+    link.duty_mismatch = "the board processed a frame this host did not send"
+    stop = loop.check_duty_mismatch(_cycle(scenario))
+    assert isinstance(stop, Stop) and stop.reason is StopReason.DUTY_MISMATCH and stop.reason.is_fault
+    assert "did not send" in stop.detail["detail"]
+    assert loop.check_duty_mismatch in loop.send_checks
