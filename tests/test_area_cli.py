@@ -39,4 +39,4 @@ def test_area_bad_limits_is_a_clear_error(tmp_path, capsys):
     assert main(["area", "--scenario", "2d", "--limits", "1,abc", "--out", str(tmp_path)]) == 2
     assert "--limits" in capsys.readouterr().err
     assert main(["area", "--scenario", "nonexistent", "--out", str(tmp_path)]) == 2
-    assert "not found" in capsys.readouterr().err
+    assert "unknown scenario 'nonexistent'" in capsys.readouterr().err

@@ -11,11 +11,12 @@ from pentabot.cli import main
 from pentabot.extras import MissingExtraError, pyplot, require
 
 
-@pytest.mark.parametrize("command", [["train", "--scenario", "2d"], ["export", "runs/none", "--out", "none.onnx"]])
+@pytest.mark.parametrize("command", [["train", "--scenario", "2d"], ["export", "{tmp}", "--out", "{tmp}/none.onnx"]])
 @pytest.mark.parametrize("hidden", ["torch", "stable_baselines3", "onnx"])
-def test_train_and_export_without_the_train_extra_say_what_to_install(monkeypatch, capsys, command, hidden):
+def test_train_and_export_without_the_train_extra_say_what_to_install(monkeypatch, capsys, tmp_path, command, hidden):
     monkeypatch.setitem(sys.modules, hidden, None)  # `import hidden` now raises ImportError
-    assert main(command) == 2
+    command = [c.format(tmp=tmp_path) for c in command]
+    assert main(command) == 1  # exit 1: the command cannot do its job here (pentabot.errors' table)
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0, err  # one line, no traceback
     assert hidden in err and "pip install 'pentabot[train]'" in err
