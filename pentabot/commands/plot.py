@@ -27,6 +27,9 @@ def run(args: argparse.Namespace) -> int:
     from pentabot.model.results import report
 
     meta, rows = read_log(args.log)
+    if rows and any(c not in rows[0] for c in ("cycle", "t_s")):
+        raise UsageError(f"{args.log}: not a telemetry log of `pentabot run` or `pentabot demo` (no cycle and t_s "
+                         "columns)")
     cycles = [r for r in rows if not r.get("event")]
     if not cycles:
         raise UsageError(f"{args.log}: no control cycles in the log (did the run stop before its first cycle?)")

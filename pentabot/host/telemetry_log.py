@@ -23,7 +23,7 @@ from typing import Any
 from collections.abc import Iterable, Sequence
 
 from pentabot.config import check_input_file, read_text
-from pentabot.errors import UsageError
+from pentabot.errors import ConfigError, UsageError
 
 
 class TelemetryLog:
@@ -95,7 +95,10 @@ def _fmt(value: Any) -> Any:
 def _log_text(p: Path) -> str:
     """The log's text; a torn last line (power loss: cut short, or NUL-filled) is dropped, any
     other binary or non-UTF-8 content is refused with one clear line."""
-    data = check_input_file(p, "telemetry log").read_bytes()
+    try:
+        data = check_input_file(p, "telemetry log").read_bytes()
+    except ConfigError as exc:
+        raise UsageError(str(exc)) from None
     head, _, last = data.rpartition(b"\n")
     for chunk, is_tail in ((head, False), (last, True)):
         try:
@@ -130,10 +133,6 @@ def read_log(path: str | Path) -> tuple[dict[str, Any], list[dict[str, str]]]:
         raise UsageError(f"{p}: empty log (no header row)") from None
     except csv.Error as exc:
         raise UsageError(f"{p}: not a telemetry log (bad CSV: {exc})") from None
-    missing = [c for c in ("cycle", "t_s") if c not in header]
-    if missing:
-        raise UsageError(f"{p}: not a telemetry log of `pentabot run` or `pentabot demo` (no {', '.join(missing)} "
-                         "column)")
     try:
         rows = [dict(zip(header, r, strict=True)) for r in reader if len(r) == len(header)]
     except csv.Error as exc:
