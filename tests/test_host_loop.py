@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from pentabot.sil.demo import run_demo
+from pentabot.host.control_loop import LOCKSTEP_WATCHDOG_MS
 from pentabot.host.safety import StopReason
 from pentabot.host.telemetry_log import read_log
 from pentabot.model.scenario import load_scenario
@@ -107,7 +108,8 @@ def test_run_command_survives_kill_9_with_a_readable_log(tmp_path):
         proc = _start_run_and_wait_for_cycles(emu.port, log)
         proc.kill()
         proc.wait()
-        time.sleep(0.3)  # > the firmware's 100 ms communication watchdog
+        # > the communication watchdog (`run --camera sim` runs in lock step with the demo's)
+        time.sleep(LOCKSTEP_WATCHDOG_MS / 1e3 + 0.2)
         t, applied = emu.applied_duties()
         assert not np.any(applied), "the firmware watchdog switched the coils off"
         _, rows = read_log(log)
@@ -126,14 +128,14 @@ def test_run_command_sigint_stops_with_coils_off(tmp_path):
         proc = _start_run_and_wait_for_cycles(emu.port, log)
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=30)
-        assert proc.returncode == 0, err
+        assert proc.returncode == 130, err  # the exit-code table: stopped by SIGINT
         assert "signal" in out and "coils off" in out
         _, applied = emu.applied_duties()
         assert not np.any(applied)
         _, rows = read_log(log)
-        # the loop's stop row, then `run`'s link statistics (JSON)
-        assert rows[-2]["event"] == "stop" and rows[-2]["detail"].startswith("signal")
-        assert rows[-1]["event"] == "link_stats" and json.loads(rows[-1]["detail"])["frames_sent"] >= 30
+        assert rows[-1]["event"] == "stop" and rows[-1]["detail"].startswith("signal")
+        # the link's statistics (JSON) just before the stop row
+        assert rows[-2]["event"] == "link_stats" and json.loads(rows[-2]["detail"])["frames_sent"] >= 30
     finally:
         emu.stop()
 
@@ -154,7 +156,7 @@ def test_bad_inputs_are_refused_before_any_coil_is_energized(tmp_path):
     r = _cli("run", "--port", "/dev/null-port", "--camera", "sim", "--targets", str(targets))
     assert r.returncode == 2 and "outside the workspace" in r.stderr
     r = _cli("run", "--port", "/dev/nonexistent-port", "--camera", "sim", "--controller", "model")
-    assert r.returncode == 2 and "no such serial port" in r.stderr
+    assert r.returncode == 4 and "no such serial port" in r.stderr  # exit 4: board or link unusable
     # the camera is checked before the board is touched: its error comes first
     from pentabot.host.calibration import calibrate_with_balls, save_calibration
     from pentabot.sil.sim_camera import SimCamera
@@ -166,7 +168,7 @@ def test_bad_inputs_are_refused_before_any_coil_is_energized(tmp_path):
     )
     assert r.returncode == 2 and "video file" in r.stderr and "serial" not in r.stderr
     r = _cli("run", "--port", "/dev/nonexistent-port", "--camera", "sim", "--policy", str(tmp_path / "none.onnx"))
-    assert r.returncode == 2 and "policy file not found" in r.stderr
+    assert r.returncode == 2 and "policy" in r.stderr and "not found" in r.stderr
 
 
 def test_plot_reads_a_log_and_writes_a_figure(scenario_2d, tmp_path):

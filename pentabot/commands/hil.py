@@ -25,36 +25,37 @@ examples:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from pentabot import cli_args as ca
+
     p.description = DESCRIPTION
-    p.add_argument("--scenario", default="2d", help="2d or 3d (default 2d)")
-    p.add_argument("--period-ms", type=float, default=None, help="control period, ms (default: the scenario's)")
-    p.add_argument("--fps", type=float, default=None, help="camera frame rate (default: one frame per period)")
-    p.add_argument("--latency-ms", type=float, default=None,
+    p.add_argument("--scenario", default="2d", type=ca.SCENARIO, help="2d or 3d (default 2d)")
+    p.add_argument("--period-ms", type=ca.number(0.5, 100, unit="ms"), default=None,
+                   help="control period, ms (default: the scenario's)")
+    p.add_argument("--fps", type=ca.number(1, 10000, unit="fps"), default=None,
+                   help="camera frame rate (default: one frame per period)")
+    p.add_argument("--latency-ms", type=ca.number(0, 1000, unit="ms"), default=None,
                    help="camera latency, exposure to delivery (default: the scenario's latency in frames)")
-    p.add_argument("--camera-size", default="640x480", help="frame size WxH (default 640x480)")
-    p.add_argument("--duration-s", type=float, default=10.0, help="length of the run (default 10 s)")
-    p.add_argument("--baud", type=int, default=1_000_000, help="emulated serial baud rate (default 1000000)")
-    p.add_argument("--controller", default=None,
+    p.add_argument("--camera-size", default="640x480", type=ca.CAMERA_SIZE, help="frame size WxH (default 640x480)")
+    p.add_argument("--duration-s", type=ca.number(0, 3600, lo_open=True, unit="s"), default=10.0,
+                   help="length of the run (default 10 s)")
+    p.add_argument("--baud", type=ca.PACED_BAUD, default=1_000_000,
+                   help="emulated serial baud rate (default 1000000; 0 = unpaced)")
+    p.add_argument("--controller", default=None, type=ca.CONTROLLER,
                    help="pid, model or POLICY.onnx (default: the shipped policy at its own period, else model)")
     p.add_argument("--realtime", action="store_true", help="run the host with --realtime and the world real-time too")
-    p.add_argument("--busy", type=int, default=0, help="CPU-bound load processes beside the loop (default 0)")
-    p.add_argument("--out", default="out/hil", help="folder for the logs and report.json (default out/hil)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the world and camera noise")
+    p.add_argument("--busy", type=ca.integer(0, 64), default=0,
+                   help="CPU-bound load processes beside the loop (default 0)")
+    p.add_argument("--out", default="out/hil", type=ca.output_dir("output folder"),
+                   help="folder for the logs and report.json (default out/hil)")
+    p.add_argument("--seed", type=ca.SEED, default=0, help="seed of the world and camera noise")
 
 
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from pentabot.errors import UsageError
     from pentabot.host.camera import parse_size
     from pentabot.sil.hil import HilSettings, run_hil
 
-    if not args.duration_s > 0:
-        raise UsageError(f"--duration-s must be > 0, got {args.duration_s}")
-    if args.fps is not None and not args.fps > 0:
-        raise UsageError(f"--fps must be > 0, got {args.fps}")
-    if args.busy < 0:
-        raise UsageError(f"--busy must be >= 0, got {args.busy}")
     settings = HilSettings(scenario=args.scenario, period_ms=args.period_ms, fps=args.fps, latency_ms=args.latency_ms,
                            size=parse_size(args.camera_size), duration_s=args.duration_s, baud=args.baud,
                            controller=args.controller, realtime=args.realtime, busy=args.busy, out=Path(args.out),

@@ -109,6 +109,7 @@ def run_hil(s: HilSettings, echo: bool = True) -> HilReport:
     """Run one HIL session and return its figures (also written to OUT/report.json)."""
     from pentabot.firmware.emulator import PWM_TOP, EmulatorProcess
     from pentabot.host.calibration import calibrate_with_balls, save_calibration
+    from pentabot.model.controllers.factory import make_controller
     from pentabot.model.scenario import load_scenario
     from pentabot.sil.demo import default_controller
     from pentabot.sil.sim_camera import SimCamera
@@ -119,15 +120,16 @@ def run_hil(s: HilSettings, echo: bool = True) -> HilReport:
     period_s = float(scenario.control_period_s)
     fps = float(s.fps or 1.0 / period_s)
     latency_ms = s.latency_ms if s.latency_ms is not None else 1e3 * scenario.camera.latency_frames / fps
-    out = Path(s.out)
-    out.mkdir(parents=True, exist_ok=True)
-    calib = save_calibration(calibrate_with_balls(SimCamera(scenario, seed=s.seed + 1, size=s.size), scenario),
-                             out / "calibration.json")
     spec = s.controller
     if spec is None:
         # a shipped policy runs at the period it was trained at; at any other, the model-based baseline
         native = s.period_ms is None or np.isclose(s.period_ms * 1e-3, load_scenario(s.scenario).control_period_s)
         spec = default_controller(scenario.name) if native else "model"
+    make_controller(spec, scenario)   # a bad policy is refused now, before anything is started
+    out = Path(s.out)
+    out.mkdir(parents=True, exist_ok=True)
+    calib = save_calibration(calibrate_with_balls(SimCamera(scenario, seed=s.seed + 1, size=s.size), scenario),
+                             out / "calibration.json")
     who = ["--controller", spec] if spec in ("pid", "model") else ["--policy", spec]
     shm_dir = Path("/dev/shm") if Path("/dev/shm").is_dir() else Path(tempfile.gettempdir())
     frames = shm_dir / f"pentabot-hil-{os.getpid()}"
