@@ -12,6 +12,8 @@ from typing import Any
 
 import numpy as np
 
+from pentabot.bench.report import Column, Table, add_json_option, emit
+
 # image conditions: (name, noise gray levels, blur sigma px, lighting gain)
 CONDITIONS = {
     "default": (3.0, 0.8, 1.0),
@@ -107,6 +109,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="image noise/blur/lighting: default (3, 0.8 px, 1.0) or harsh (10, 2 px, 0.6)")
     p.add_argument("--frames", type=ca.integer(1, 10**6), default=500, help="frames per run (default 500)")
     p.add_argument("--seed", type=ca.SEED, default=0)
+    add_json_option(p)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -119,16 +122,21 @@ def run(args: argparse.Namespace) -> int:
     cv2.setNumThreads(1)   # the budget is for one core: no OpenCV worker threads
     scenarios = ("2d", "3d") if args.scenario == "both" else (args.scenario,)
     conditions = tuple(CONDITIONS) if args.condition == "all" else (args.condition,)
-    print(f"vision bench: 640x480 frames, ball on a random path at <= 100 mm/s, {args.frames} frames, seed {args.seed}")
-    print("accuracy: estimated position vs the simulator's truth after calibration; time: one core (cv2 1 thread)")
-    head = (f"{'rig':4} {'images':8} {'rms mm (per axis)':26} {'rms mm':>7} {'max mm':>7} {'lost':>4} "
-            f"{'full p50/p99 us':>16} {'track p50/p99 us':>17} {'estim p50/p99 us':>17}")
-    print(head)
+    table = Table(
+        f"vision bench: 640x480 frames, ball on a random path at <= 100 mm/s, {args.frames} frames, seed {args.seed}\n"
+        "accuracy: estimated position vs the simulator's truth after calibration; time: one core (cv2 1 thread)",
+        [Column("rig", "rig"), Column("images", "images"), Column("rms_mm_per_axis", "rms mm (per axis)"),
+         Column("rms_mm", "rms mm", ".4f"), Column("max_mm", "max mm", ".4f"), Column("lost", "lost"),
+         Column("full_p50_us", "full p50 us", ".0f"), Column("full_p99_us", "p99", ".0f"),
+         Column("track_p50_us", "track p50 us", ".0f"), Column("track_p99_us", "p99", ".0f"),
+         Column("estimate_p50_us", "estim p50 us", ".0f"), Column("estimate_p99_us", "p99", ".0f")],
+    )
     for s in scenarios:
         for c in conditions:
             r = bench_one(s, c, args.frames, args.seed)
-            axes = " ".join(f"{v:.4f}" for v in r.rms_mm)
-            print(f"{s:4} {c:8} {axes:26} {r.rms_total_mm:7.4f} {r.max_mm:7.4f} {r.lost:4d} "
-                  f"{r.full_us[0]:7.0f}/{r.full_us[1]:<8.0f} {r.track_us[0]:7.0f}/{r.track_us[1]:<9.0f} "
-                  f"{r.estimate_us[0]:7.0f}/{r.estimate_us[1]:<9.0f}")
+            table.add(rig=s, images=c, rms_mm_per_axis=" ".join(f"{v:.4f}" for v in r.rms_mm),
+                      rms_mm=r.rms_total_mm, max_mm=r.max_mm, lost=r.lost,
+                      full_p50_us=r.full_us[0], full_p99_us=r.full_us[1], track_p50_us=r.track_us[0],
+                      track_p99_us=r.track_us[1], estimate_p50_us=r.estimate_us[0], estimate_p99_us=r.estimate_us[1])
+    emit(args, table, meta={"bench": "vision", "frames": args.frames, "seed": args.seed})
     return 0
