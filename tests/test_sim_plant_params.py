@@ -99,7 +99,7 @@ def test_scenario_round_trips_through_its_dict():
 def test_multipole_series_matches_the_solenoid_and_the_dipole_is_off():
     shape = coil_field.CoilShape()
     far = np.array([[0.0, 0.3, 0.4], [0.5, 0.0, 0.0]])
-    np.testing.assert_allclose(coil_field.solenoid_field(far, np.zeros(3), [0, 0, 1.0], shape),
+    np.testing.assert_allclose(coil_field.solenoid_field(far, np.zeros(3), np.array([0, 0, 1.0]), shape),
                                field.field_per_amp(far, np.zeros((1, 3)), np.array([[0, 0, 1.0]]))[:, 0],
                                rtol=3e-3, atol=1e-6)
     for name, tol in (("2d", 0.004), ("3d", 0.003)):
@@ -167,6 +167,7 @@ def test_batch_env_runs_the_finite_field_with_randomization():
     sim = BatchSim(s, 16, seed=0, randomize={"k": 0.1, "mass": 0.1, "coil_r": 0.1, "coil_l": 0.1, "drag": 0.2})
     sim.reset()
     hold = sim.prev_action.copy()
+    obs = np.full((16, sim.obs_dim), np.nan)
     for _ in range(5):
         obs, rew, term, trunc = sim.step(hold)
     assert np.isfinite(obs).all() and obs.shape == (16, sim.obs_dim)

@@ -64,7 +64,7 @@ def _geometry(pos_m: np.ndarray, centers_m: np.ndarray, axes: np.ndarray):
     return r, u, s
 
 
-def _radial_terms(r: np.ndarray, s: np.ndarray, coef: np.ndarray | None, derivatives: bool = False):
+def _radial_terms(r: np.ndarray, s: np.ndarray, coef: np.ndarray | None, derivatives: bool = False) -> np.ndarray:
     """A, Bc (N, C) and, with `derivatives`, dA/dr, dA/ds, dBc/dr, dBc/ds."""
     rows = np.asarray(coef if coef is not None else dipole_coef(r.shape[1]), float)
     parts = np.zeros((6,) + r.shape)

@@ -146,10 +146,11 @@ class Scenario:
     field_model: FieldSettings = field(default_factory=FieldSettings)
     # Per-coil plant parameters ([[coils]] k_scale, coil_r_ohm, coil_l_h, octupole_m2); None on
     # construction = the defaults: gain 1, the [driver] R and L (NaN), the field model's octupole (NaN).
-    coil_k_scale: np.ndarray | None = None  # (C,) multiplies k for that coil (its field gain)
-    coil_r_ohm_by_coil: np.ndarray | None = None  # (C,) NaN = driver.coil_r_ohm
-    coil_l_h_by_coil: np.ndarray | None = None  # (C,) NaN = driver.coil_l_h
-    coil_octupole_m2: np.ndarray | None = None  # (C,) NaN = from the field model (0 for the dipole)
+    # Typed as the (C,) arrays __post_init__ always makes of them (None is only the constructor's default).
+    coil_k_scale: np.ndarray = None  # type: ignore[assignment]  # (C,) multiplies k for that coil (its field gain)
+    coil_r_ohm_by_coil: np.ndarray = None  # type: ignore[assignment]  # (C,) NaN = driver.coil_r_ohm
+    coil_l_h_by_coil: np.ndarray = None  # type: ignore[assignment]  # (C,) NaN = driver.coil_l_h
+    coil_octupole_m2: np.ndarray = None  # type: ignore[assignment]  # (C,) NaN = from the field model (0: dipole)
 
     def __post_init__(self) -> None:
         c = int(np.shape(self.coil_centers_m)[0])
