@@ -49,9 +49,13 @@ def module_name(path: Path) -> str:
 
 def owner(module: str) -> str | None:
     """The LAYERS key `module` belongs to (longest prefix), or None for a module outside pentabot."""
+    if module == "pentabot":
+        return module  # the root package alone: a new module under it must be placed in LAYERS
     best = None
     for key in LAYERS:
-        if (module == key or module.startswith(key + ".")) and (best is None or len(key) > len(best)):
+        if key != "pentabot" and (module == key or module.startswith(key + ".")) and (
+            best is None or len(key) > len(best)
+        ):
             best = key
     return best
 
