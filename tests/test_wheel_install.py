@@ -12,6 +12,8 @@ from pathlib import Path
 
 import pytest
 
+from pentabot.errors import EXIT_FAILED
+
 ROOT = Path(__file__).resolve().parents[1]
 
 pytestmark = pytest.mark.slow
@@ -68,12 +70,12 @@ def test_the_wheel_has_no_training_stack_or_matplotlib(installed, tmp_path):
                           env=_clean_env())
     assert proc.stdout.strip() == "[]", proc.stdout + proc.stderr
     train = _run(installed, tmp_path, "train", "--scenario", "2d")
-    assert train.returncode == 2 and "pip install 'pentabot[train]'" in train.stderr, train.stderr[-2000:]
+    assert train.returncode == EXIT_FAILED and "pip install 'pentabot[train]'" in train.stderr, train.stderr[-2000:]
 
 
 def test_a_command_that_needs_the_cpp_sources_says_so_in_one_line(installed, tmp_path):
     proc = _run(installed, tmp_path, "bench", "codec")
-    assert proc.returncode == 2
+    assert proc.returncode == EXIT_FAILED
     err = proc.stderr.strip()
     assert err.count("\n") == 0 and "Traceback" not in err, err
     assert err.startswith("error: ") and "firmware sources of a pentabot checkout" in err
