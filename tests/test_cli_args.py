@@ -14,6 +14,7 @@ import argparse
 import collections
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
@@ -21,9 +22,12 @@ import pytest
 from pentabot import cli_args
 from pentabot.cli import walk_parsers
 
+if TYPE_CHECKING:
+    from pentabot.firmware.emulator import EmulatorProcess
+
 PORT_FILLER = "@PORT@"
 # what each command needs besides the option under test, so that only that option is wrong
-REQUIRED = {
+REQUIRED: dict[tuple[str, ...], list[str]] = {
     ("run",): ["--port", PORT_FILLER, "--camera", "sim", "--controller", "model", "--duration-s", "0.05"],
     ("flash",): ["--port", PORT_FILLER, "--dry-run"],
     ("export",): ["--out", "@TMP@/x.onnx"],
@@ -133,7 +137,7 @@ SLOW: list[tuple[float, str]] = []
 
 
 def _check_one(argv: list[str], names: list[str], tmp: Path, capsys: pytest.CaptureFixture[str],
-               emu: object = None) -> str | None:
+               emu: EmulatorProcess | None = None) -> str | None:
     """Run one bad command line; the reason it fails the contract, or None if it holds."""
     import time
 

@@ -269,17 +269,17 @@ def test_cross_check_unit() -> None:
     replay.arm()
     replay.sent(11, (5, 5, 5, 5, 5))
     assert replay.report(11, (5,) * 5) is None
-    assert "did not send" in replay.report(7, (1999,) * 5)  # an old frame (seq 7) replayed
+    assert "did not send" in (replay.report(7, (1999,) * 5) or "")  # an old frame (seq 7) replayed
     other = DutyCrossCheck(5, 1999)
     other.sent(20)
     other.arm()
     other.sent(21, (5, 0, 0, 0, 0))
-    assert "another program" in other.report(21, (1999, 1999, 0, 0, 0))  # same seq, other duties
+    assert "another program" in (other.report(21, (1999, 1999, 0, 0, 0)) or "")  # same seq, other duties
     reset = DutyCrossCheck(5, 1999)
     reset.sent(30)
     reset.arm()
     assert reset.report(30, (0,) * 5, uptime_ms=5000) is None
-    assert "reset" in reset.report(30, (0,) * 5, uptime_ms=20)
+    assert "reset" in (reset.report(30, (0,) * 5, uptime_ms=20) or "")
 
 
 def _foreign_writer(port: str, stop: threading.Event, sent: list[int]) -> None:
@@ -427,7 +427,9 @@ def test_exit_code_table_is_in_help_and_readme(capsys: pytest.CaptureFixture[str
 
     assert main(["--help"]) == 0
     out = capsys.readouterr().out
-    readme = (checkout_root() / "README.md").read_text()
+    root = checkout_root()
+    assert root is not None, "run from a checkout"
+    readme = (root / "README.md").read_text()
     for code in EXIT_CODES:
         assert f"  {code:<4} " in out
         assert f"| {code} |" in readme
@@ -444,6 +446,7 @@ def test_run_with_the_sim_camera_uses_the_lockstep_watchdog(tmp_path: Path) -> N
         assert main(["run", "--port", emu.port, "--camera", "sim", "--controller", "model", "--duration-s", "0.2",
                      "--log", str(tmp_path / "l.csv")]) == 0
         with BoardLink(emu.port) as link:
+            assert link.identity is not None
             assert link.identity.watchdog_timeout_ms == LOCKSTEP_WATCHDOG_MS == 500
 
 
@@ -455,6 +458,7 @@ def test_emulator_folder_of_a_killed_owner_is_swept(tmp_path: Path) -> None:
     script = ("import sys, time\nfrom pentabot.firmware.emulator import EmulatorProcess\n"
               "e = EmulatorProcess().start()\nprint(e._tmp.name, e._proc.pid, flush=True)\ntime.sleep(60)\n")
     proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
+    assert proc.stdout is not None
     folder, emu_pid = proc.stdout.readline().split()
     assert Path(folder).name.startswith(f"{TMP_PREFIX}{proc.pid}-")
     proc.kill()

@@ -21,6 +21,7 @@ import numpy as np
 
 from pentabot.errors import UsageError
 from pentabot.host.control_loop import LOCKSTEP_WATCHDOG_MS, ControlLoop, LoopConfig, LoopResult
+from pentabot.model.controller import Controller
 
 # shipped policy files per scenario, in order of preference (transport uses the 2D policy:
 # the payload is never seen in training, as in the paper). In 3D the PPO policy tracks far
@@ -115,7 +116,7 @@ def _emulator_duties(board: Any) -> Any:
     return applied
 
 
-def run_demo(scenario: Any, controller_spec: str | None = None, firmware: str = "emulator", seed: int = 0,
+def run_demo(scenario: Any, controller_spec: str | Controller | None = None, firmware: str = "emulator", seed: int = 0,
              switches: int = 6, dwell_s: float = 3.0, period_s: float | None = None, log_path: str | Path | None = None,
              baud: int = 0, path_laps: float = 1.0, inject: str | None = None, inject_at_s: float = 1.0,
              watchdog_ms: int = LOCKSTEP_WATCHDOG_MS) -> DemoResult:
