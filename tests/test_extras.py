@@ -8,7 +8,6 @@ import sys
 import pytest
 
 from pentabot.cli import main
-from pentabot.errors import EXIT_FAILED
 from pentabot.extras import MissingExtraError, pyplot, require
 
 
