@@ -16,11 +16,6 @@ static_assert(pentabot::kPwmTop == 2000, "pwm.cpp programs ICR = 1999: 2000 tick
 
 namespace {
 
-// The hardware watchdog: a hung loop resets the board (coils off at boot). 60 ms sits
-// above the worst healthy pass by orders of magnitude and below the default 100 ms
-// communication timeout.
-constexpr uint8_t kHardwareWatchdog = WDTO_60MS;
-
 // Bytes handed to the core per pass, and at most one frame (its 0x00 delimiter ends the
 // pass's feeding): a burst of queued frames is spread over passes, so no pass does the work
 // (dispatch + reply encoding) of more than one frame.
@@ -36,6 +31,9 @@ class AvrHal final : public pentabot::Hal {
     return pentabot::board::serial_write(data, len);
   }
   uint8_t tx_free() override { return pentabot::board::serial_tx_free(); }
+  bool tx_frame(uint8_t id, uint8_t seq, const uint8_t* payload, uint8_t len) override {
+    return pentabot::board::serial_write_frame(id, seq, payload, len);
+  }
   bool arm_cutoff(uint32_t deadline_ms) override { return pentabot::board::ticker_arm_cutoff(deadline_ms); }
   void disarm_cutoff() override { pentabot::board::ticker_disarm_cutoff(); }
   bool take_cutoff_fired() override { return pentabot::board::ticker_take_fired(); }
@@ -56,9 +54,12 @@ void setup() {
   // losing the first frame of this boot to a CRC error.
   const uint8_t delimiter = 0;
   pentabot::board::serial_write(&delimiter, 1);
-  g_core.begin(static_cast<uint8_t>(pentabot_reset_cause_at_boot & 0x1F));
+  g_core.begin(pentabot_reset_cause_at_boot);
   DDRB |= pentabot::pins::kLoopPinMask;
-  wdt_enable(kHardwareWatchdog);
+  // The hardware watchdog (boot.cpp, 60 ms): a hung loop gets its coils cut by the ticker's
+  // cut-off within the communication timeout, by the ticker's hang check after 20 ms, and
+  // the board reset at 60 ms. Far above the worst healthy pass.
+  pentabot_watchdog_begin();
 }
 
 void loop() {
@@ -67,6 +68,7 @@ void loop() {
   g_first_pass = false;
   g_last_pass_us = now_us;
   PINB = pentabot::pins::kLoopPinMask;  // writing 1 to PINx toggles: loop heartbeat on D13
+  pentabot::board::ticker_note_pass();
 
   for (uint8_t lost = pentabot::board::serial_take_overruns(); lost != 0; --lost) {
     g_core.note_rx_overrun();

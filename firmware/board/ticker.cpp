@@ -5,6 +5,7 @@
 #include <avr/io.h>
 #include <util/atomic.h>
 
+#include "boot.h"
 #include "pwm.h"
 
 namespace pentabot {
@@ -15,6 +16,7 @@ volatile uint32_t g_ms;
 volatile uint32_t g_deadline_ms;
 volatile bool g_armed;
 volatile bool g_fired;
+volatile uint8_t g_ms_since_pass;
 
 }  // namespace
 
@@ -46,6 +48,8 @@ bool ticker_arm_cutoff(uint32_t deadline_ms) {
   return ok;
 }
 
+void ticker_note_pass() { g_ms_since_pass = 0; }  // one byte: atomic by itself
+
 void ticker_disarm_cutoff() { g_armed = false; }  // one byte: atomic by itself
 
 bool ticker_take_fired() {
@@ -64,6 +68,7 @@ using pentabot::board::g_armed;
 using pentabot::board::g_deadline_ms;
 using pentabot::board::g_fired;
 using pentabot::board::g_ms;
+using pentabot::board::g_ms_since_pass;
 
 // Once per PWM period (TOP = 1999 at 2 MHz: 1 kHz), at TOP.
 ISR(TIMER3_OVF_vect) {
@@ -73,5 +78,11 @@ ISR(TIMER3_OVF_vect) {
     pentabot::board::pwm_all_off();
     g_armed = false;
     g_fired = true;
+  }
+  const uint8_t idle = g_ms_since_pass;
+  if (idle < 0xFF) g_ms_since_pass = static_cast<uint8_t>(idle + 1);
+  if (idle == pentabot::board::kLoopHangMs) {  // once per hang
+    pentabot::board::pwm_all_off();
+    pentabot_mark_loop_hung();
   }
 }

@@ -21,5 +21,10 @@ bool ticker_arm_cutoff(uint32_t deadline_ms);
 void ticker_disarm_cutoff();
 bool ticker_take_fired();  // true once after the cut-off fired
 
+// The main loop calls this every pass. If no pass comes for kLoopHangMs, the interrupt
+// switches the coils off and marks the hang for the next boot's reset cause (the hardware
+// watchdog resets the board ~60 ms after the last pass).
+void ticker_note_pass();
+constexpr uint8_t kLoopHangMs = 20;
 }  // namespace board
 }  // namespace pentabot

@@ -57,10 +57,6 @@ void Core::sync_cutoff() {
   if (hal_.take_cutoff_fired()) trip(proto::fault_flags::kCommTimeout);
 }
 
-void Core::feed_byte(uint8_t b) {
-  if (decoder_.feed(b)) dispatch();
-}
-
 void Core::poll() {
   sync_cutoff();
   // Whole milliseconds, no division: a command at m ms trips once millis() - m exceeds the
@@ -258,16 +254,23 @@ void Core::send_nak(uint8_t code, uint8_t id, uint8_t seq) {
   send(n);
 }
 
+bool Hal::tx_frame(uint8_t id, uint8_t seq, const uint8_t* payload, uint8_t len) {
+  uint8_t buf[proto::kMaxFrameBytes];
+  const uint8_t n = encode_frame(id, seq, payload, len, buf, sizeof buf);
+  if (n == 0 || tx_free() < n) return false;
+  return tx_write(buf, n) == n;  // a partial frame (never, after the room check) dies at the CRC
+}
+
 template <class M>
 void Core::send(const M& m) {
-  uint8_t buf[proto::kMaxFrameBytes];
-  const uint8_t n = encode_message(m, tx_seq_, buf, sizeof buf);
-  if (n == 0 || hal_.tx_free() < n) {
+  static_assert(frame_bytes(M::kSize) <= proto::kMaxFrameBytes, "spec.yaml's frame limit");
+  uint8_t payload[M::kSize > 0 ? M::kSize : 1];
+  proto::encode_payload(m, payload);
+  if (!hal_.tx_frame(M::kId, tx_seq_, payload, M::kSize)) {
     ++tx_dropped_;
     return;
   }
   ++tx_seq_;
-  if (hal_.tx_write(buf, n) != n) ++tx_dropped_;  // a partial frame dies at the receiver's CRC
 }
 
 }  // namespace pentabot

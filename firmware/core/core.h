@@ -30,7 +30,10 @@ class Core {
  public:
   explicit Core(Hal& hal);
   void begin(uint8_t reset_cause_flags);  // all coils off first, state init
-  void feed_byte(uint8_t b);              // main loop drains the RX ring into this
+  // The main loop drains the RX ring into this (inline: it runs for every received byte).
+  __attribute__((always_inline)) void feed_byte(uint8_t b) {
+    if (decoder_.feed(b)) dispatch();
+  }
   void poll();                            // comm watchdog, telemetry schedule; every loop
   void note_loop_time_us(uint32_t us);    // board reports each loop's duration
   void note_rx_overrun();                 // one receive overrun event (a run of lost bytes)

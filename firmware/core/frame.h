@@ -42,8 +42,53 @@ __attribute__((always_inline)) inline uint16_t crc16_update(uint16_t crc, uint8_
 // The same CRC over a buffer.
 uint16_t crc16(const uint8_t* data, uint8_t len, uint16_t crc = proto::kCrcInit);
 
-// Encode [id][seq][payload][crc16 LE] as COBS + 0x00 into out. Returns the bytes written, or
-// 0 if the frame does not fit out_cap or the protocol's frame limit.
+// Encoded size of a frame with a `len`-byte payload (COBS adds one code byte below 254 raw
+// bytes, plus the 0x00 delimiter).
+constexpr uint8_t frame_bytes(uint8_t len) { return (uint8_t)(len + proto::kHeaderBytes + proto::kCrcBytes + 2); }
+
+// COBS in one pass (frames are shorter than 254 bytes, so no block ever needs splitting):
+// out[code] waits for the distance to the next zero, written when that zero or the end
+// comes. Out is anything indexable by uint8_t: an array, or a ring whose index wraps.
+template <class Out>
+struct CobsWriter {
+  Out& out;
+  uint8_t code = 0, w = 1;
+  __attribute__((always_inline)) void put(uint8_t b) {
+    if (b == 0) {
+      out[code] = (uint8_t)(w - code);
+      code = w++;
+    } else {
+      out[w++] = b;
+    }
+  }
+  __attribute__((always_inline)) uint8_t finish() {
+    out[code] = (uint8_t)(w - code);
+    out[w++] = 0;
+    return w;
+  }
+};
+
+// Encode [id][seq][payload][crc16 LE] as COBS + 0x00 into out[0 .. frame_bytes(len)), CRC and
+// COBS in one pass. The caller checks the room and the protocol's frame limit.
+template <class Out>
+uint8_t encode_frame_into(Out& out, uint8_t id, uint8_t seq, const uint8_t* payload, uint8_t len) {
+  CobsWriter<Out> cobs{out};
+  uint16_t crc = crc16_update(proto::kCrcInit, id);
+  cobs.put(id);
+  crc = crc16_update(crc, seq);
+  cobs.put(seq);
+  for (uint8_t i = 0; i < len; ++i) {
+    const uint8_t b = payload[i];
+    crc = crc16_update(crc, b);
+    cobs.put(b);
+  }
+  cobs.put((uint8_t)crc);
+  cobs.put((uint8_t)(crc >> 8));
+  return cobs.finish();
+}
+
+// The same into a buffer. Returns the bytes written, or 0 if the frame does not fit out_cap
+// or the protocol's frame limit.
 uint8_t encode_frame(uint8_t id, uint8_t seq, const uint8_t* payload, uint8_t len, uint8_t* out, uint8_t out_cap);
 
 // Typed helper: encode a generated message struct.
@@ -61,14 +106,36 @@ struct FrameCounters {
   uint32_t framing_errors = 0;  // bad COBS, too short, or over-long
 };
 
-// Byte-at-a-time decoder: each byte is COBS-decoded and run through the CRC as it arrives,
-// so the 0x00 that completes a frame costs a comparison, not a pass over the frame. An
+// Byte-at-a-time decoder: each byte is COBS-decoded as it arrives (the inline fast path is a
+// few dozen cycles on the AVR, so a 1 Mbaud stream, a byte every 160 cycles, is kept up
+// with); the 0x00 that completes a frame checks length and CRC over the decoded bytes. An
 // over-long frame is dropped up to the next 0x00. No heap; memory is one decoded frame.
 class FrameDecoder {
  public:
   // Feed one byte. Returns true when a frame with a valid CRC completed; then id(), seq(),
   // payload() and payload_len() describe it until the next feed().
-  bool feed(uint8_t b);
+  __attribute__((always_inline)) bool feed(uint8_t b) {
+    if (b == 0) return end_of_frame();
+    if (overlong_) return false;
+    if (len_ >= proto::kMaxFrameBytes - 1) {  // no room for this byte: drop up to the next 0x00
+      overlong_ = true;
+      return false;
+    }
+    ++len_;
+    if (block_left_ == 0) {  // a code byte: it ends the previous block, which stood for a zero
+      const bool zero = code_ != 0 && code_ != 0xFF;
+      code_ = b;
+      block_left_ = (uint8_t)(b - 1);
+      if (!zero) return false;
+      b = 0;
+    } else {
+      --block_left_;
+    }
+    // Decoded bytes trail the encoded ones by at least the first code byte, so with
+    // len_ <= kMaxFrameBytes - 1 here w_ < kMaxRawBytes.
+    buf_[w_++] = b;
+    return false;
+  }
   void reset();  // drop a partial frame
 
   uint8_t id() const { return buf_[0]; }
@@ -78,6 +145,7 @@ class FrameDecoder {
   const FrameCounters& counters() const { return counters_; }
 
  private:
+  bool end_of_frame();
   bool finish();
   void restart();
   uint8_t buf_[proto::kMaxRawBytes];  // decoded bytes of the frame so far
@@ -85,7 +153,6 @@ class FrameDecoder {
   uint8_t w_ = 0;          // decoded bytes in buf_
   uint8_t block_left_ = 0; // data bytes still due in the current COBS block; 0: a code byte is next
   uint8_t code_ = 0;       // code byte of the current block (0: none yet in this frame)
-  uint16_t crc_ = proto::kCrcInit;  // CRC of buf_[0 .. w_ - 2): the last two may be the CRC
   uint8_t payload_len_ = 0;
   bool overlong_ = false;
   FrameCounters counters_;

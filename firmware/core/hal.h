@@ -17,6 +17,10 @@ struct Hal {
   // Non-blocking: queues up to len bytes, returns how many were queued.
   virtual uint8_t tx_write(const uint8_t* data, uint8_t len) = 0;
   virtual uint8_t tx_free() = 0;  // bytes of TX room
+  // Queue one whole frame ([id][seq][payload] encoded: frame.h), or nothing and false when
+  // it does not fit. The default encodes into a buffer and writes it; a HAL may encode
+  // straight into its transmit ring instead (the board does).
+  virtual bool tx_frame(uint8_t id, uint8_t seq, const uint8_t* payload, uint8_t len);
 
   // The cut-off that does not depend on the main loop (the board: its PWM timer interrupt).
   // Armed, it switches every coil off on its own once (int32_t)(millis() - deadline_ms) >= 0,

@@ -3,21 +3,35 @@
  *
  * Events log lines: 'cycle rx BYTE' (receive complete), 'cycle tx BYTE', 'cycle ocr CH VALUE',
  * 'cycle tccra TIMER VALUE' and 'cycle ddr PORT(ascii) VALUE' (new values), 'cycle reset
- * MCUSR', 'cycle hang PC'.
+ * MCUSR', 'cycle hang PC', 'cycle pass CYCLES' (--log-passes).
  *
  *   harness [--vcd PATH] [--events PATH] [--summary PATH] [--duration-ms N]
  *           [--no-realtime] [--mcu NAME] [--freq HZ]
- *           [--hang-at-ms T --hang-pc ADDR]
- *           [--profile PATH [--profile-min-pass CYCLES]]
+ *           [--hang-at-ms T --hang-pc ADDR [--hang-spin]] [--bootloader HEX]
+ *           [--profile PATH [--profile-min-pass CYCLES]] [--log-passes CYCLES]
  *           [--stack-from ADDR] ELF
  *
  * --hang-at-ms/--hang-pc inject a hung main loop: at simulated time T the CPU jumps to ADDR
  * (e.g. avr-libc's _exit: cli, then a jump to itself), so only the hardware watchdog can
- * bring the board back. Resets are logged as 'reset' events.
+ * bring the board back. --hang-spin instead writes a jump-to-itself at ADDR first (e.g. the
+ * firmware's loop()) and jumps there with interrupts as they were: the main loop hangs while
+ * the interrupts keep running. Resets are logged as 'reset' events.
  *
- * --profile PATH samples the program counter every 16 cycles and writes 'pc count' lines
- * (byte addresses; map them to functions with avr-nm), to find where loop time goes;
- * --profile-min-pass N keeps only the samples of main-loop passes of N cycles or more.
+ * --inject PATH [--inject-period-us P] [--inject-at-ms T] feeds the UART from a file instead
+ * of (beside) the pty, timed in simulated time so a loaded machine changes nothing: from T
+ * (default 10 ms) one frame (the bytes up to and including the next 0x00) every P us, or,
+ * with P = 0, the whole file back to back at the line rate. Bytes enter the UART's receive
+ * FIFO only while it has room (its XON/XOFF), as a USB bridge would send them.
+ *
+ * --bootloader HEX loads an Intel-hex bootloader (e.g. Debian's stock stk500v2 image for the
+ * Mega) beside the firmware and starts it, and every reset, at its first address, as the
+ * BOOTRST fuse of a Mega does.
+ *
+ * --profile PATH counts the cycles spent at every instruction (exactly: the run loop steps
+ * one instruction at a time) and writes 'pc cycles' lines (byte addresses; map them to
+ * functions with avr-nm), to find where loop time goes; --profile-min-pass N keeps only the
+ * cycles of main-loop passes of N cycles or more. --log-passes N logs 'cycle pass CYCLES' for
+ * every pass of N cycles or more (the cycle is where the pass began).
  *
  * --stack-from ADDR paints RAM from ADDR (the end of the static data: avr-nm's _end)
  * to RAMEND before the run; the summary's stack_max_bytes is then the deepest the stack went.
@@ -46,6 +60,7 @@
 #include "sim_avr.h"
 #include "sim_cycle_timers.h"
 #include "sim_elf.h"
+#include "sim_hex.h"
 #include "sim_interrupts.h"
 #include "sim_io.h"
 #include "sim_irq.h"
@@ -98,25 +113,36 @@ static uint64_t g_rx_bytes, g_tx_bytes;
 
 static void (*g_mcu_reset)(struct avr_t *avr);
 
-/* PC samples for --profile: one counter per flash word (256 KiB of flash). Samples of the
- * current main-loop pass wait in g_pass_pc and count only if the pass lasts at least
- * g_profile_min_pass cycles (--profile-min-pass: where do the long passes go?). */
-#define PROFILE_PERIOD 16
-static uint32_t *g_profile;
+/* --inject: the byte stream, where it is, and the frame currently allowed into the UART. */
+static uint8_t *g_inject;
+static size_t g_inject_len, g_inject_pos, g_inject_end;
+static uint64_t g_inject_period, g_inject_next;
+static int g_uart_full;
+#define INJECT_POLL_CYCLES 40
+
+/* --profile: cycles per flash word (256 KiB of flash), counted at every instruction. The
+ * current main-loop pass's instructions wait in g_pass_pc/g_pass_dt and count only if the
+ * pass lasts at least g_profile_min_pass cycles (--profile-min-pass: where do the long
+ * passes go?). */
+#define FLASH_WORDS (128 * 1024)
+#define PASS_STEPS 262144
+static uint64_t *g_profile;
 static uint64_t g_profile_min_pass;
-static uint32_t g_pass_pc[65536];
+static uint32_t g_pass_pc[PASS_STEPS];
+static uint16_t g_pass_dt[PASS_STEPS];
 static unsigned g_pass_n;
 
-static avr_cycle_count_t on_profile_tick(struct avr_t *avr, avr_cycle_count_t when, void *param) {
-  (void)param;
-  if (g_pass_n < sizeof(g_pass_pc) / sizeof(g_pass_pc[0])) g_pass_pc[g_pass_n++] = avr->pc / 2;
-  return when + PROFILE_PERIOD;
+static void profile_step(uint32_t pc_word, uint64_t cycles) {
+  if (g_pass_n < PASS_STEPS) {
+    g_pass_pc[g_pass_n] = pc_word;
+    g_pass_dt[g_pass_n++] = (uint16_t)(cycles > 0xFFFF ? 0xFFFF : cycles);
+  }
 }
 
 static void profile_end_pass(uint64_t pass_cycles) {
   if (g_profile && pass_cycles >= g_profile_min_pass) {
     for (unsigned i = 0; i < g_pass_n; ++i)
-      if (g_pass_pc[i] < 128 * 1024) ++g_profile[g_pass_pc[i]];
+      if (g_pass_pc[i] < FLASH_WORDS) g_profile[g_pass_pc[i]] += g_pass_dt[i];
   }
   g_pass_n = 0;
 }
@@ -207,6 +233,57 @@ static void on_loop_pin(struct avr_irq_t *irq, uint32_t value, void *param) {
   g_loop_last = now;
 }
 
+static void on_uart_xon(struct avr_irq_t *irq, uint32_t value, void *param) {
+  (void)irq;
+  (void)value;
+  (void)param;
+  g_uart_full = 0;
+}
+
+static void on_uart_xoff(struct avr_irq_t *irq, uint32_t value, void *param) {
+  (void)irq;
+  (void)value;
+  (void)param;
+  g_uart_full = 1;
+}
+
+/* Push the allowed bytes into the UART while its FIFO has room; open the next frame on time. */
+static avr_cycle_count_t on_inject_tick(struct avr_t *avr, avr_cycle_count_t when, void *param) {
+  (void)param;
+  if (g_inject_pos >= g_inject_end && g_inject_pos < g_inject_len && when >= g_inject_next) {
+    if (g_inject_period == 0) {
+      g_inject_end = g_inject_len;
+    } else {
+      const uint8_t *z = memchr(g_inject + g_inject_pos, 0, g_inject_len - g_inject_pos);
+      g_inject_end = z ? (size_t)(z - g_inject) + 1 : g_inject_len;
+      g_inject_next += g_inject_period;
+    }
+  }
+  avr_irq_t *in = avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_INPUT);
+  while (g_inject_pos < g_inject_end && !g_uart_full) avr_raise_irq(in, g_inject[g_inject_pos++]);
+  return g_inject_pos < g_inject_len ? when + INJECT_POLL_CYCLES : 0;
+}
+
+static int start_inject(const char *path, double period_us, double at_ms) {
+  FILE *f = fopen(path, "rb");
+  if (!f) {
+    fprintf(stderr, "harness: cannot read %s: %s\n", path, strerror(errno));
+    return 2;
+  }
+  fseek(f, 0, SEEK_END);
+  const long n = ftell(f);
+  fseek(f, 0, SEEK_SET);
+  g_inject = malloc(n > 0 ? (size_t)n : 1);
+  g_inject_len = n > 0 ? fread(g_inject, 1, (size_t)n, f) : 0;
+  fclose(f);
+  g_inject_period = (uint64_t)(period_us * 1e-6 * g_avr->frequency);
+  g_inject_next = (uint64_t)(at_ms * 1e-3 * g_avr->frequency);
+  avr_irq_register_notify(avr_io_getirq(g_avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUT_XON), on_uart_xon, NULL);
+  avr_irq_register_notify(avr_io_getirq(g_avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUT_XOFF), on_uart_xoff, NULL);
+  avr_cycle_timer_register(g_avr, g_inject_next > 0 ? g_inject_next : 1, on_inject_tick, NULL);
+  return 0;
+}
+
 static double wall_s(void) {
   struct timespec ts;
   clock_gettime(CLOCK_MONOTONIC, &ts);
@@ -216,8 +293,10 @@ static double wall_s(void) {
 static void usage(const char *argv0) {
   fprintf(stderr,
           "usage: %s [--vcd PATH] [--events PATH] [--summary PATH] [--duration-ms N]\n"
-          "          [--no-realtime] [--mcu NAME] [--freq HZ] [--hang-at-ms T --hang-pc ADDR]\n"
-          "          [--profile PATH [--profile-min-pass CYCLES]] [--stack-from ADDR] ELF\n",
+          "          [--no-realtime] [--mcu NAME] [--freq HZ] [--hang-at-ms T --hang-pc ADDR [--hang-spin]]\n"
+          "          [--bootloader HEX] [--profile PATH [--profile-min-pass CYCLES]] [--log-passes CYCLES]\n"
+          "          [--inject PATH [--inject-period-us P] [--inject-at-ms T]]\n"
+          "          [--stack-from ADDR] ELF\n",
           argv0);
 }
 
@@ -248,73 +327,122 @@ static void write_summary(const char *path, double sim_s, double wall_elapsed_s,
   fclose(f);
 }
 
-int main(int argc, char **argv) {
-  const char *vcd_path = NULL, *events_path = NULL, *summary_path = NULL, *elf_path = NULL;
-  const char *profile_path = NULL;
-  long stack_from = -1;
-  const char *mcu = "atmega2560";
-  uint32_t freq = 16000000;
-  double duration_ms = 0;
-  int realtime = 1;
-  double hang_at_ms = -1;
-  long hang_pc = -1;
+static void write_profile(const char *path) {
+  FILE *f = fopen(path, "w");
+  if (!f) {
+    fprintf(stderr, "harness: cannot write %s: %s\n", path, strerror(errno));
+    return;
+  }
+  fprintf(f, "# pc cycles  (every instruction counted)\n");
+  for (uint32_t w = 0; w < FLASH_WORDS; ++w)
+    if (g_profile[w]) fprintf(f, "0x%05x %" PRIu64 "\n", w * 2, g_profile[w]);
+  fclose(f);
+}
 
+/* Everything the command line sets. */
+typedef struct options_t {
+  const char *vcd_path, *events_path, *summary_path, *elf_path, *profile_path, *bootloader_path, *inject_path;
+  double inject_period_us, inject_at_ms;
+  const char *mcu;
+  uint32_t freq;
+  double duration_ms, hang_at_ms;
+  long hang_pc, stack_from;
+  int realtime, hang_spin;
+} options_t;
+
+/* Parse argv into *o; returns -1 to go on, else the exit code (0 for --help). */
+static int parse_options(int argc, char **argv, options_t *o) {
+  memset(o, 0, sizeof *o);
+  o->mcu = "atmega2560";
+  o->freq = 16000000;
+  o->realtime = 1;
+  o->hang_at_ms = -1;
+  o->hang_pc = -1;
+  o->stack_from = -1;
+  o->inject_at_ms = 10;
   for (int i = 1; i < argc; ++i) {
     const char *a = argv[i];
     const int has_value = i + 1 < argc;
-    if (!strcmp(a, "--vcd") && has_value) vcd_path = argv[++i];
-    else if (!strcmp(a, "--events") && has_value) events_path = argv[++i];
-    else if (!strcmp(a, "--summary") && has_value) summary_path = argv[++i];
-    else if (!strcmp(a, "--duration-ms") && has_value) duration_ms = atof(argv[++i]);
-    else if (!strcmp(a, "--mcu") && has_value) mcu = argv[++i];
-    else if (!strcmp(a, "--freq") && has_value) freq = (uint32_t)strtoul(argv[++i], NULL, 0);
-    else if (!strcmp(a, "--hang-at-ms") && has_value) hang_at_ms = atof(argv[++i]);
-    else if (!strcmp(a, "--hang-pc") && has_value) hang_pc = strtol(argv[++i], NULL, 0);
-    else if (!strcmp(a, "--profile") && has_value) profile_path = argv[++i];
+    if (!strcmp(a, "--vcd") && has_value) o->vcd_path = argv[++i];
+    else if (!strcmp(a, "--events") && has_value) o->events_path = argv[++i];
+    else if (!strcmp(a, "--summary") && has_value) o->summary_path = argv[++i];
+    else if (!strcmp(a, "--duration-ms") && has_value) o->duration_ms = atof(argv[++i]);
+    else if (!strcmp(a, "--mcu") && has_value) o->mcu = argv[++i];
+    else if (!strcmp(a, "--freq") && has_value) o->freq = (uint32_t)strtoul(argv[++i], NULL, 0);
+    else if (!strcmp(a, "--hang-at-ms") && has_value) o->hang_at_ms = atof(argv[++i]);
+    else if (!strcmp(a, "--hang-pc") && has_value) o->hang_pc = strtol(argv[++i], NULL, 0);
+    else if (!strcmp(a, "--hang-spin")) o->hang_spin = 1;
+    else if (!strcmp(a, "--bootloader") && has_value) o->bootloader_path = argv[++i];
+    else if (!strcmp(a, "--inject") && has_value) o->inject_path = argv[++i];
+    else if (!strcmp(a, "--inject-period-us") && has_value) o->inject_period_us = atof(argv[++i]);
+    else if (!strcmp(a, "--inject-at-ms") && has_value) o->inject_at_ms = atof(argv[++i]);
+    else if (!strcmp(a, "--profile") && has_value) o->profile_path = argv[++i];
     else if (!strcmp(a, "--profile-min-pass") && has_value) g_profile_min_pass = strtoull(argv[++i], NULL, 0);
-    else if (!strcmp(a, "--stack-from") && has_value) stack_from = strtol(argv[++i], NULL, 0);
     else if (!strcmp(a, "--log-passes") && has_value) g_log_passes_from = strtoull(argv[++i], NULL, 0);
-    else if (!strcmp(a, "--no-realtime")) realtime = 0;
-    else if (!strcmp(a, "--realtime")) realtime = 1;
+    else if (!strcmp(a, "--stack-from") && has_value) o->stack_from = strtol(argv[++i], NULL, 0);
+    else if (!strcmp(a, "--no-realtime")) o->realtime = 0;
+    else if (!strcmp(a, "--realtime")) o->realtime = 1;
     else if (!strcmp(a, "-h") || !strcmp(a, "--help")) {
       usage(argv[0]);
       return 0;
-    } else if (a[0] != '-' && !elf_path) elf_path = a;
+    } else if (a[0] != '-' && !o->elf_path) o->elf_path = a;
     else {
       fprintf(stderr, "harness: unknown or incomplete option %s\n", a);
       usage(argv[0]);
       return 2;
     }
   }
-  if (!elf_path) {
+  if (!o->elf_path) {
     usage(argv[0]);
     return 2;
   }
-  if ((hang_at_ms >= 0) != (hang_pc >= 0)) {
+  if ((o->hang_at_ms >= 0) != (o->hang_pc >= 0)) {
     fprintf(stderr, "harness: --hang-at-ms and --hang-pc go together\n");
     return 2;
   }
-  if (access(elf_path, R_OK) != 0) {
+  if (access(o->elf_path, R_OK) != 0) {
     fprintf(stderr, "harness: cannot read the firmware image %s: %s (build it: make -C firmware avr)\n",
-            elf_path, strerror(errno));
+            o->elf_path, strerror(errno));
     return 2;
   }
+  return -1;
+}
 
-  /* simavr prints banners on stdout (firmware loading, uart_pty): stdout is for our one
-   * line, so everything else goes to stderr from here on. */
-  fflush(stdout);
-  const int path_fd = dup(STDOUT_FILENO);
-  dup2(STDERR_FILENO, STDOUT_FILENO);
+/* Copy an Intel-hex bootloader into flash and make its first address the reset vector. */
+static int load_bootloader(const char *path) {
+  ihex_chunk_p chunks = NULL;
+  const int n = read_ihex_chunks(path, &chunks);
+  if (n <= 0) {
+    fprintf(stderr, "harness: cannot read the bootloader %s as Intel hex\n", path);
+    return 2;
+  }
+  uint32_t start = UINT32_MAX;
+  for (int i = 0; i < n; ++i) {
+    if (chunks[i].baseaddr + chunks[i].size > g_avr->flashend + 1) {
+      fprintf(stderr, "harness: the bootloader %s does not fit the flash\n", path);
+      free_ihex_chunks(chunks);
+      return 2;
+    }
+    memcpy(g_avr->flash + chunks[i].baseaddr, chunks[i].data, chunks[i].size);
+    if (chunks[i].baseaddr < start) start = chunks[i].baseaddr;
+  }
+  free_ihex_chunks(chunks);
+  g_avr->reset_pc = start;
+  g_avr->pc = start;
+  fprintf(stderr, "harness: bootloader %s at 0x%05x\n", path, start);
+  return 0;
+}
 
+/* Read the ELF, make the MCU, load the image (and a bootloader), paint the stack. */
+static int load_firmware(const options_t *o) {
   elf_firmware_t fw;
   memset(&fw, 0, sizeof(fw));
-  if (elf_read_firmware(elf_path, &fw) != 0) {
-    fprintf(stderr, "harness: %s is not a readable AVR ELF image\n", elf_path);
+  if (elf_read_firmware(o->elf_path, &fw) != 0) {
+    fprintf(stderr, "harness: %s is not a readable AVR ELF image\n", o->elf_path);
     return 2;
   }
-  strncpy(fw.mmcu, mcu, sizeof(fw.mmcu) - 1);
-  fw.frequency = freq;
-
+  strncpy(fw.mmcu, o->mcu, sizeof(fw.mmcu) - 1);
+  fw.frequency = o->freq;
   g_avr = avr_make_mcu_by_name(fw.mmcu);
   if (!g_avr) {
     fprintf(stderr, "harness: simavr does not know the MCU %s\n", fw.mmcu);
@@ -322,35 +450,22 @@ int main(int argc, char **argv) {
   }
   avr_init(g_avr);
   avr_load_firmware(g_avr, &fw);
-  g_avr->frequency = freq;
-  if (stack_from >= 0) {
-    if (stack_from > (long)g_avr->ramend) {
-      fprintf(stderr, "harness: --stack-from 0x%lx is beyond RAMEND 0x%x\n", stack_from, g_avr->ramend);
+  g_avr->frequency = o->freq;
+  if (o->bootloader_path && load_bootloader(o->bootloader_path) != 0) return 2;
+  if (o->stack_from >= 0) {
+    if (o->stack_from > (long)g_avr->ramend) {
+      fprintf(stderr, "harness: --stack-from 0x%lx is beyond RAMEND 0x%x\n", o->stack_from, g_avr->ramend);
       return 2;
     }
-    memset(g_avr->data + stack_from, STACK_PAINT, g_avr->ramend + 1 - stack_from);
+    memset(g_avr->data + o->stack_from, STACK_PAINT, g_avr->ramend + 1 - o->stack_from);
   }
   g_mcu_reset = g_avr->reset;
   g_avr->reset = on_reset;
+  return 0;
+}
 
-  static uart_pty_t pty;
-  uart_pty_init(g_avr, &pty);
-  uart_pty_connect(&pty, '0');
-  fflush(stdout);
-  if (pty.pty.slavename[0] == 0) {
-    fprintf(stderr, "harness: could not create a pseudo-terminal\n");
-    return 1;
-  }
-
-  if (events_path) {
-    g_events = fopen(events_path, "w");
-    if (!g_events) {
-      fprintf(stderr, "harness: cannot write %s: %s\n", events_path, strerror(errno));
-      return 2;
-    }
-    fprintf(g_events, "# cycle event args  (frequency_hz %" PRIu32 ")\n", freq);
-  }
-
+/* The UART, PWM, DDR and loop-pin observers that feed the events log and the statistics. */
+static void watch_io(void) {
   avr_irq_register_notify(avr_io_getirq(g_avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_INPUT), on_uart_input, NULL);
   avr_irq_register_notify(avr_io_getirq(g_avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT), on_uart_output, NULL);
   avr_irq_register_notify(avr_get_interrupt_irq(g_avr, VECTOR_USART0_RX) + AVR_INT_IRQ_PENDING, on_rx_pending, NULL);
@@ -366,73 +481,116 @@ int main(int argc, char **argv) {
     avr_irq_register_notify(avr_iomem_getirq(g_avr, kDdrAddr[i], NULL, AVR_IOMEM_IRQ_ALL), on_ddr_write,
                             (void *)(intptr_t)i);
   }
+}
 
-  static avr_vcd_t vcd;
-  if (vcd_path) {
-    if (avr_vcd_init(g_avr, vcd_path, &vcd, 1000 /* flush period, us */) != 0) {
-      fprintf(stderr, "harness: cannot write %s\n", vcd_path);
+static int start_vcd(const char *path, avr_vcd_t *vcd) {
+  if (avr_vcd_init(g_avr, path, vcd, 1000 /* flush period, us */) != 0) {
+    fprintf(stderr, "harness: cannot write %s\n", path);
+    return 2;
+  }
+  for (size_t i = 0; i < N_TRACED; ++i) {
+    avr_vcd_add_signal(vcd, avr_io_getirq(g_avr, AVR_IOCTL_IOPORT_GETIRQ(kTracedPins[i].port), kTracedPins[i].bit), 1,
+                       kTracedPins[i].name);
+  }
+  avr_vcd_start(vcd);
+  return 0;
+}
+
+/* The injected hang (--hang-at-ms): jump to the hang address, optionally made a spin first. */
+static void inject_hang(const options_t *o) {
+  if (g_events) fprintf(g_events, "%" PRIu64 " hang %ld\n", g_avr->cycle, o->hang_pc);
+  if (o->hang_spin) {  /* rjmp .-2 (0xCFFF): a jump to itself, the interrupts untouched */
+    g_avr->flash[o->hang_pc] = 0xFF;
+    g_avr->flash[o->hang_pc + 1] = 0xCF;
+  }
+  g_avr->pc = (avr_flashaddr_t)o->hang_pc;
+}
+
+/* Sleep while simulated time is ahead of the wall clock (checked every 0.5 ms simulated). */
+static void pace(double t0) {
+  const double ahead_s = (double)g_avr->cycle / g_avr->frequency - (wall_s() - t0);
+  if (ahead_s > 0.0005) {
+    struct timespec ts = {(time_t)ahead_s, (long)((ahead_s - (time_t)ahead_s) * 1e9)};
+    nanosleep(&ts, NULL);
+  }
+}
+
+/* Run until a signal, the end of --duration-ms, or a crash; returns the last CPU state. */
+static int run(const options_t *o, double t0) {
+  const uint64_t freq = o->freq;
+  const uint64_t end_cycle = o->duration_ms > 0 ? (uint64_t)(o->duration_ms * 1e-3 * freq) : UINT64_MAX;
+  const uint64_t pace_every = freq / 2000;
+  const uint64_t hang_cycle = o->hang_at_ms >= 0 ? (uint64_t)(o->hang_at_ms * 1e-3 * freq) : UINT64_MAX;
+  uint64_t next_pace = pace_every;
+  int hung = 0;
+  int state = cpu_Running;
+  while (!g_stop && g_avr->cycle < end_cycle) {
+    if (!hung && g_avr->cycle >= hang_cycle) {
+      inject_hang(o);
+      hung = 1;
+    }
+    const uint32_t pc_word = g_avr->pc / 2;
+    const uint64_t before = g_avr->cycle;
+    state = avr_run(g_avr);  /* one instruction (or one interrupt entry) */
+    if (g_profile) profile_step(pc_word, g_avr->cycle - before);
+    if (state == cpu_Done || state == cpu_Crashed) break;
+    if (g_avr->cycle >= next_pace) {
+      next_pace = g_avr->cycle + pace_every;
+      if (o->realtime) pace(t0);
+    }
+  }
+  return state;
+}
+
+int main(int argc, char **argv) {
+  options_t o;
+  const int parsed = parse_options(argc, argv, &o);
+  if (parsed >= 0) return parsed;
+
+  /* simavr prints banners on stdout (firmware loading, uart_pty): stdout is for our one
+   * line, so everything else goes to stderr from here on. */
+  fflush(stdout);
+  const int path_fd = dup(STDOUT_FILENO);
+  dup2(STDERR_FILENO, STDOUT_FILENO);
+
+  if (load_firmware(&o) != 0) return 2;
+  static uart_pty_t pty;
+  uart_pty_init(g_avr, &pty);
+  uart_pty_connect(&pty, '0');
+  fflush(stdout);
+  if (pty.pty.slavename[0] == 0) {
+    fprintf(stderr, "harness: could not create a pseudo-terminal\n");
+    return 1;
+  }
+  if (o.events_path) {
+    g_events = fopen(o.events_path, "w");
+    if (!g_events) {
+      fprintf(stderr, "harness: cannot write %s: %s\n", o.events_path, strerror(errno));
       return 2;
     }
-    for (size_t i = 0; i < N_TRACED; ++i) {
-      avr_vcd_add_signal(&vcd, avr_io_getirq(g_avr, AVR_IOCTL_IOPORT_GETIRQ(kTracedPins[i].port), kTracedPins[i].bit),
-                         1, kTracedPins[i].name);
-    }
-    avr_vcd_start(&vcd);
+    fprintf(g_events, "# cycle event args  (frequency_hz %" PRIu32 ")\n", o.freq);
   }
-
-  if (profile_path) {
-    g_profile = calloc(128 * 1024, sizeof(uint32_t));
-    avr_cycle_timer_register(g_avr, PROFILE_PERIOD, on_profile_tick, NULL);
-  }
+  watch_io();
+  static avr_vcd_t vcd;
+  if (o.vcd_path && start_vcd(o.vcd_path, &vcd) != 0) return 2;
+  if (o.profile_path) g_profile = calloc(FLASH_WORDS, sizeof(uint64_t));
+  if (o.inject_path && start_inject(o.inject_path, o.inject_period_us, o.inject_at_ms) != 0) return 2;
 
   /* The path line comes last, once everything is wired: a reader may open it at once. */
   dprintf(path_fd, "%s\n", pty.pty.slavename);
   close(path_fd);
-
   signal(SIGINT, on_signal);
   signal(SIGTERM, on_signal);
   signal(SIGPIPE, SIG_IGN);
 
-  const uint64_t end_cycle = duration_ms > 0 ? (uint64_t)(duration_ms * 1e-3 * freq) : UINT64_MAX;
-  const uint64_t pace_every = freq / 2000; /* check the wall clock every 0.5 ms simulated */
   const double t0 = wall_s();
-  uint64_t next_pace = pace_every;
-  const uint64_t hang_cycle = hang_at_ms >= 0 ? (uint64_t)(hang_at_ms * 1e-3 * freq) : UINT64_MAX;
-  int state = cpu_Running;
-  while (!g_stop && g_avr->cycle < end_cycle) {
-    if (g_avr->cycle >= hang_cycle && hang_pc >= 0) {
-      if (g_events) fprintf(g_events, "%" PRIu64 " hang %ld\n", g_avr->cycle, hang_pc);
-      g_avr->pc = (avr_flashaddr_t)hang_pc;
-      hang_pc = -1;
-    }
-    state = avr_run(g_avr);
-    if (state == cpu_Done || state == cpu_Crashed) break;
-    if (g_avr->cycle >= next_pace) {
-      next_pace = g_avr->cycle + pace_every;
-      if (realtime) {
-        const double ahead_s = (double)g_avr->cycle / freq - (wall_s() - t0);
-        if (ahead_s > 0.0005) {
-          struct timespec ts = {(time_t)ahead_s, (long)((ahead_s - (time_t)ahead_s) * 1e9)};
-          nanosleep(&ts, NULL);
-        }
-      }
-    }
-  }
-  const double sim_s = (double)g_avr->cycle / freq;
+  const int state = run(&o, t0);
+  const double sim_s = (double)g_avr->cycle / o.freq;
   const double wall_elapsed = wall_s() - t0;
-
-  if (vcd_path) avr_vcd_close(&vcd);
+  if (o.vcd_path) avr_vcd_close(&vcd);
   if (g_events) fclose(g_events);
-  if (summary_path) write_summary(summary_path, sim_s, wall_elapsed, stack_max_bytes(stack_from));
-  if (profile_path) {
-    FILE *f = fopen(profile_path, "w");
-    if (f) {
-      fprintf(f, "# pc samples  (one sample every %d cycles)\n", PROFILE_PERIOD);
-      for (uint32_t w = 0; w < 128 * 1024; ++w)
-        if (g_profile[w]) fprintf(f, "0x%05x %u\n", w * 2, g_profile[w]);
-      fclose(f);
-    }
-  }
+  if (o.summary_path) write_summary(o.summary_path, sim_s, wall_elapsed, stack_max_bytes(o.stack_from));
+  if (o.profile_path) write_profile(o.profile_path);
   /* No uart_pty_stop(): in simavr 1.6 its pty thread never leaves its loop, so the join
    * hangs. Returning from main ends that thread with the process. */
   if (state == cpu_Crashed) {

@@ -25,6 +25,8 @@ BUILD = build_dir()
 DEFAULT_HARNESS = BUILD / "simavr" / "harness"
 DEFAULT_ELF = BUILD / "avr" / "pentabot.elf"
 CPU_HZ = 16_000_000
+# The stock Arduino Mega 2560 bootloader as Debian's arduino-core-avr ships it.
+STOCK_MEGA_BOOTLOADER = Path("/usr/share/arduino/hardware/arduino/avr/bootloaders/stk500v2/stk500boot_v2_mega2560.hex")
 
 
 class SimavrError(PentabotError):
@@ -37,7 +39,8 @@ class Event:
 
     cycle: int
     # rx (byte received; -1 if unknown), tx (byte sent), ocr (channel, value written), tccra
-    # (timer, new value), reset (MCUSR before it), hang (pc): see firmware/simavr/harness.c
+    # (timer, new value), reset (MCUSR before it), hang (pc), pass (cycles of a main-loop pass
+    # that began at `cycle`): see firmware/simavr/harness.c
     kind: str
     args: tuple[int, ...]
 
@@ -56,7 +59,16 @@ class SimavrProcess:
 
     hang_at_ms / hang_pc: fault injection. At that simulated time the CPU jumps to byte
     address hang_pc (e.g. avr-libc's `_exit`: interrupts off, a jump to itself), a hung main
-    loop that only the hardware watchdog can end.
+    loop that only the hardware watchdog can end. hang_spin: write a jump-to-itself at
+    hang_pc first (e.g. `loop`), so the main loop hangs while the interrupts run on.
+
+    bootloader: an Intel-hex bootloader (STOCK_MEGA_BOOTLOADER: Debian's stk500v2 image) run
+    first at every reset, as on a Mega. log_passes_from: log a 'pass' event for every main
+    loop pass of at least this many cycles.
+
+    inject_path: bytes the harness itself feeds into the UART in simulated time (one frame
+    every inject_period_us from inject_at_ms; 0 = back to back at the line rate), so rate
+    and loss figures do not depend on how fast the host machine runs the simulation.
 
     stack_from: paint RAM from this address (avr-nm's `_end`, the end of the static
     data) up; the summary's stack_max_bytes is then the deepest the stack went.
@@ -79,6 +91,12 @@ class SimavrProcess:
         realtime: bool = True,
         hang_at_ms: float | None = None,
         hang_pc: int | None = None,
+        hang_spin: bool = False,
+        bootloader: str | Path | None = None,
+        log_passes_from: int | None = None,
+        inject_path: str | Path | None = None,
+        inject_period_us: float = 0.0,
+        inject_at_ms: float = 10.0,
         stack_from: int | None = None,
         profile_path: str | Path | None = None,
         profile_min_pass: int = 0,
@@ -95,6 +113,12 @@ class SimavrProcess:
             raise ValueError("hang_at_ms and hang_pc go together")
         self.hang_at_ms = hang_at_ms
         self.hang_pc = hang_pc
+        self.hang_spin = hang_spin
+        self.bootloader = Path(bootloader) if bootloader else None
+        self.log_passes_from = log_passes_from
+        self.inject_path = Path(inject_path) if inject_path else None
+        self.inject_period_us = float(inject_period_us)
+        self.inject_at_ms = float(inject_at_ms)
         self.stack_from = stack_from
         self.profile_path = Path(profile_path) if profile_path else None
         self.profile_min_pass = int(profile_min_pass)
@@ -117,6 +141,15 @@ class SimavrProcess:
             cmd.append("--no-realtime")
         if self.hang_at_ms is not None and self.hang_pc is not None:  # given together (checked above)
             cmd += ["--hang-at-ms", f"{self.hang_at_ms:g}", "--hang-pc", hex(self.hang_pc)]
+            if self.hang_spin:
+                cmd.append("--hang-spin")
+        if self.bootloader:
+            cmd += ["--bootloader", str(self.bootloader)]
+        if self.log_passes_from is not None:
+            cmd += ["--log-passes", str(int(self.log_passes_from))]
+        if self.inject_path:
+            cmd += ["--inject", str(self.inject_path), "--inject-period-us", f"{self.inject_period_us:g}",
+                    "--inject-at-ms", f"{self.inject_at_ms:g}"]
         if self.stack_from is not None:
             cmd += ["--stack-from", hex(self.stack_from)]
         if self.profile_path:
@@ -218,7 +251,8 @@ def elf_symbol(elf: str | Path, name: str) -> int:
 
 
 def profile_by_function(profile_path: str | Path, elf: str | Path) -> list[tuple[str, float]]:
-    """The harness's PC samples summed per function (avr-nm -S), as (name, share), largest first."""
+    """The harness's per-instruction cycle counts summed per function (avr-nm -S), as (name,
+    share of the profiled cycles), largest first."""
     import bisect
 
     try:
