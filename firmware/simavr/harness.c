@@ -15,7 +15,8 @@
  * (e.g. avr-libc's _exit: cli, then a jump to itself), so only the hardware watchdog can
  * bring the board back. --hang-spin instead writes a jump-to-itself at ADDR first (e.g. the
  * firmware's loop()) and jumps there with interrupts as they were: the main loop hangs while
- * the interrupts keep running. Resets are logged as 'reset' events.
+ * the interrupts keep running (the next reset puts the word back). Resets are logged as
+ * 'reset' events.
  *
  * --inject PATH [--inject-period-us P] [--inject-at-ms T] feeds the UART from a file instead
  * of (beside) the pty, timed in simulated time so a loaded machine changes nothing: from T
@@ -58,6 +59,7 @@
 #include "avr_ioport.h"
 #include "avr_uart.h"
 #include "sim_avr.h"
+#include "sim_core.h"
 #include "sim_cycle_timers.h"
 #include "sim_elf.h"
 #include "sim_hex.h"
@@ -147,10 +149,25 @@ static void profile_end_pass(uint64_t pass_cycles) {
   g_pass_n = 0;
 }
 
+static avr_cycle_count_t on_inject_tick(struct avr_t *avr, avr_cycle_count_t when, void *param);
+
+/* --hang-spin: the flash word the spin replaced, put back at the next reset (a reset ends the
+ * hang; flash keeps what was programmed). */
+static long g_spin_at = -1;
+static uint8_t g_spin_saved[2];
+
 static void on_reset(struct avr_t *avr) {
+  g_uart_full = 0;  /* the reset empties the UART's FIFO (no XON follows) */
+  if (g_spin_at >= 0) {
+    avr->flash[g_spin_at] = g_spin_saved[0];
+    avr->flash[g_spin_at + 1] = g_spin_saved[1];
+    g_spin_at = -1;
+  }
   if (g_events) fprintf(g_events, "%" PRIu64 " reset %u\n", avr->cycle, avr->data[0x54] /* MCUSR */);
   g_loop_last = 0;  /* a pass never spans a reset */
   if (g_mcu_reset) g_mcu_reset(avr);
+  /* A reset clears every cycle timer: the injected stream goes on. */
+  if (g_inject && g_inject_pos < g_inject_len) avr_cycle_timer_register(avr, INJECT_POLL_CYCLES, on_inject_tick, NULL);
 }
 
 static void on_signal(int sig) {
@@ -500,8 +517,14 @@ static int start_vcd(const char *path, avr_vcd_t *vcd) {
 static void inject_hang(const options_t *o) {
   if (g_events) fprintf(g_events, "%" PRIu64 " hang %ld\n", g_avr->cycle, o->hang_pc);
   if (o->hang_spin) {  /* rjmp .-2 (0xCFFF): a jump to itself, the interrupts untouched */
+    g_spin_at = o->hang_pc;
+    g_spin_saved[0] = g_avr->flash[o->hang_pc];
+    g_spin_saved[1] = g_avr->flash[o->hang_pc + 1];
     g_avr->flash[o->hang_pc] = 0xFF;
     g_avr->flash[o->hang_pc + 1] = 0xCF;
+    /* The jump may land inside a cli section: a hung main loop, not a hung CPU, has its
+     * interrupts on. */
+    avr_sreg_set(g_avr, S_I, 1);
   }
   g_avr->pc = (avr_flashaddr_t)o->hang_pc;
 }
