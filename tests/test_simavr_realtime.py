@@ -87,7 +87,8 @@ def test_hung_main_loop_cuts_the_coils_within_the_timeout(simavr_built, tmp_path
     """The main loop spins forever (interrupts on) at 150 ms while commands keep coming: the
     PWM timer's interrupt switches the coils off within the watchdog timeout + 2 ms of the
     last command the loop applied (for long timeouts its 20 ms loop-hang check comes first)."""
-    configure = proto.encode(proto.Configure(watchdog_timeout_ms=timeout_ms, telemetry_period_ms=20, duty_limit=2000), 0)
+    settings = proto.Configure(watchdog_timeout_ms=timeout_ms, telemetry_period_ms=20, duty_limit=2000)
+    configure = proto.encode(settings, 0)
     frames, _ = set_duties_stream(200, first_seq=1)
     elf = elf_for_baud(1000000)
     sim = SimavrProcess(elf, vcd_path=tmp_path / "pins.vcd", events_path=tmp_path / "events.txt",
