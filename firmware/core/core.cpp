@@ -66,6 +66,21 @@ void Core::poll() {
   if (telemetry_period_ms_ != 0 && now - last_telemetry_ms_ >= telemetry_period_ms_) send_telemetry();
 }
 
+uint32_t Core::ms_until_due(uint32_t now_ms) const {
+  uint32_t due = 0xFFFFFFFFUL;
+  if (armed_) {  // poll() trips once now - last > timeout, i.e. at last + timeout + 1
+    const uint32_t since = now_ms - last_command_ms_;
+    const uint32_t at = (uint32_t)watchdog_timeout_ms_ + 1;
+    due = since >= at ? 0 : at - since;
+  }
+  if (telemetry_period_ms_ != 0) {
+    const uint32_t since = now_ms - last_telemetry_ms_;
+    const uint32_t left = since >= telemetry_period_ms_ ? 0 : telemetry_period_ms_ - since;
+    if (left < due) due = left;
+  }
+  return due;
+}
+
 void Core::note_loop_time_us(uint32_t us) {
   if (us > worst_loop_us_) worst_loop_us_ = us;
   // A pass this long means the watchdog could not have switched the coils off in time.

@@ -38,6 +38,10 @@ class Core {
   void note_loop_time_us(uint32_t us);    // board reports each loop's duration
   void note_rx_overrun();                 // one receive overrun event (a run of lost bytes)
   bool healthy() const;                   // main loop feeds the hardware WDT only when true
+  // Milliseconds until poll() has something to do (the watchdog's trip, the next periodic
+  // telemetry) as of now_ms; 0xFFFFFFFF if nothing is scheduled. Lets a host-side loop (the
+  // emulator) sleep until then instead of polling.
+  uint32_t ms_until_due(uint32_t now_ms) const;
 
   // accessors for tests/emulator
   int16_t applied(uint8_t ch) const { return ch < kChannels ? applied_[ch] : 0; }

@@ -390,6 +390,21 @@ TEST(cutoff_disarmed_by_faults_and_clear_fault) {
   CHECK(r.hal.cutoff_armed);
 }
 
+TEST(ms_until_due_names_the_next_watchdog_or_telemetry_deadline) {
+  Rig r;  // t = 1 ms, telemetry every 20 ms, nothing armed
+  CHECK_EQ(r.core.ms_until_due(1), 20u);
+  send(r.core, proto::Configure{30, 0, 2000}, 1);
+  CHECK_EQ(r.core.ms_until_due(1), 0xFFFFFFFFu);  // no telemetry period, not armed: nothing due
+  send(r.core, duties(100, 0), 2);  // armed at 1 ms: trips at 1 + 30 + 1
+  CHECK_EQ(r.core.ms_until_due(11), 21u);
+  r.advance_ms(30);  // t = 31 ms: still on
+  CHECK_EQ(r.core.applied(0), 100);
+  CHECK_EQ(r.core.ms_until_due(31), 1u);
+  r.advance_ms(1);
+  CHECK_EQ(r.core.applied(0), 0);
+  CHECK_EQ(r.core.ms_until_due(32), 0xFFFFFFFFu);
+}
+
 TEST(emergency_stop_latches_and_acks) {
   Rig r;
   send(r.core, duties(1999, 1999, 1999, 1999, 1999), 1);
