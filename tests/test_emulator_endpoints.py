@@ -10,6 +10,7 @@ import signal
 import socket
 import subprocess
 import time
+from pathlib import Path
 
 import pytest
 import serial
@@ -132,7 +133,7 @@ def test_an_idle_emulator_sleeps(tmp_path):
         ticks = os.sysconf("SC_CLK_TCK")
 
         def cpu_s() -> float:
-            fields = open(f"/proc/{proc.pid}/stat").read().rsplit(")", 1)[1].split()
+            fields = Path(f"/proc/{proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
             return (int(fields[11]) + int(fields[12])) / ticks
 
         c0, t0 = cpu_s(), time.monotonic()
