@@ -27,6 +27,7 @@ def _built(build_target):
 
 def start(*args: str) -> tuple[subprocess.Popen, str]:
     proc = subprocess.Popen([str(emulator_binary()), *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    assert proc.stdout is not None
     return proc, proc.stdout.readline().decode().strip()
 
 

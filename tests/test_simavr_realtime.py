@@ -71,7 +71,7 @@ def test_a_replayed_set_duties_is_refused_and_counted(simavr_built):
     first = frames[: frames.index(b"\x00") + 1]  # seq 10 again, after 14 was applied
     r = run_stream(frames + first, 1000000, 1000.0, 60.0, frames_fed=6)
     assert r.acks == 5 and r.naks == {int(proto.NakCode.STALE_SEQ): 1}
-    assert r.telemetry.stale_commands == 1
+    assert r.telemetry is not None and r.telemetry.stale_commands == 1
 
 
 def _coils_off_after(trace, t_from: int) -> int:
