@@ -11,19 +11,18 @@ from __future__ import annotations
 
 import subprocess
 
-import numpy as np
 import pytest
 
 from pentabot import protocol as proto
 from pentabot.firmware.avr_stream import (
-    _board_output,
-    elf_for_baud,
+    bootloader_watchdog_reset,
+    garbage_stream,
+    hung_loop_cutoff,
     run_stream,
     set_duties_stream,
     stream_set_duties,
 )
-from pentabot.firmware.simavr import CPU_HZ, STOCK_MEGA_BOOTLOADER, SimavrProcess, elf_symbol, read_events
-from pentabot.firmware.vcd import parse_vcd
+from pentabot.firmware.simavr import CPU_HZ, STOCK_MEGA_BOOTLOADER
 
 from conftest import BUILD, ROOT
 
@@ -56,8 +55,7 @@ def test_1000_set_duties_per_second_without_loss(simavr_built, baud):
 
 
 def test_continuous_garbage_at_1_mbaud_is_drained_without_overrun(simavr_built):
-    rng = np.random.default_rng(5)
-    garbage = rng.integers(0, 256, size=20000, dtype=np.uint8).tobytes()  # 0.2 s back to back
+    garbage = garbage_stream(20000)  # 0.2 s back to back
     ok, _ = set_duties_stream(1, first_seq=1)
     r = run_stream(garbage + b"\x00" + ok, 1000000, 0.0, 280.0, frames_fed=1)
     t = r.telemetry
@@ -74,43 +72,16 @@ def test_a_replayed_set_duties_is_refused_and_counted(simavr_built):
     assert r.telemetry is not None and r.telemetry.stale_commands == 1
 
 
-def _coils_off_after(trace, t_from: int) -> int:
-    """The first time after t_from at which every PWM and direction pin is low."""
-    pins = [f"pwm{ch}" for ch in range(5)] + [f"in{k}_{ch}" for ch in range(5) for k in (1, 2)]
-    falls = [max(trace[p].edges(False, t_from, None), default=t_from) for p in pins if trace[p].value_at(t_from) == "1"]
-    assert falls, "no coil was driven when the loop hung"
-    return max(falls)
-
-
 @pytest.mark.parametrize("timeout_ms", [10, 100])
 def test_hung_main_loop_cuts_the_coils_within_the_timeout(simavr_built, tmp_path, timeout_ms):
     """The main loop spins forever (interrupts on) at 150 ms while commands keep coming: the
     PWM timer's interrupt switches the coils off within the watchdog timeout + 2 ms of the
     last command the loop applied (for long timeouts its 20 ms loop-hang check comes first)."""
-    settings = proto.Configure(watchdog_timeout_ms=timeout_ms, telemetry_period_ms=20, duty_limit=2000)
-    configure = proto.encode(settings, 0)
-    frames, _ = set_duties_stream(200, first_seq=1)
-    elf = elf_for_baud(1000000)
-    sim = SimavrProcess(elf, vcd_path=tmp_path / "pins.vcd", events_path=tmp_path / "events.txt",
-                        log_path=tmp_path / "harness.log", realtime=False, duration_ms=260,
-                        hang_at_ms=150, hang_pc=elf_symbol(elf, "loop"), hang_spin=True,
-                        inject_path=tmp_path / "stream.bin", inject_period_us=1000.0, inject_at_ms=10)
-    (tmp_path / "stream.bin").write_bytes(configure + frames)
-    sim.start()
-    sim.wait(timeout_s=300)
-    sim.stop()
-    events = read_events(tmp_path / "events.txt")
-    trace = parse_vcd(tmp_path / "pins.vcd")
-    hang = next(e.cycle for e in events if e.kind == "hang")
-    acks = [c for c, m in _board_output(events) if isinstance(m, proto.DutiesAck) and c < hang]
-    last_applied = acks[-1]  # the ack is queued in the pass that applied the command
-    t_off = _coils_off_after(trace, trace.to_units(hang / CPU_HZ))
-    delay_ms = (trace.to_s(t_off) - last_applied / CPU_HZ) * 1e3
-    assert delay_ms <= min(timeout_ms, 20) + 2.0, f"coils off {delay_ms:.2f} ms after the last applied command"
+    r = hung_loop_cutoff(timeout_ms, work=tmp_path)
+    assert r.coils_off_ms <= min(timeout_ms, 20) + 2.0, f"coils off {r.coils_off_ms:.2f} ms after the last command"
     if timeout_ms == 10:
-        assert delay_ms >= timeout_ms - 1.0  # the cut-off, not something earlier
-    resets = [e for e in events if e.kind == "reset" and e.cycle > hang]
-    assert resets, "the hardware watchdog did not reset the hung board"
+        assert r.coils_off_ms >= timeout_ms - 1.0  # the cut-off, not something earlier
+    assert r.reset_after_hang_ms is not None, "the hardware watchdog did not reset the hung board"
 
 
 def test_reset_cause_survives_the_stock_bootloader(simavr_built, tmp_path):
@@ -118,25 +89,11 @@ def test_reset_cause_survives_the_stock_bootloader(simavr_built, tmp_path):
     tells power-on from watchdog. Also measures the recovery time after the watchdog reset."""
     if not STOCK_MEGA_BOOTLOADER.exists():
         pytest.skip(f"{STOCK_MEGA_BOOTLOADER} missing (Debian package arduino-core-avr)")
-    elf = elf_for_baud(115200)
-    # identify at 0.9 s (after the bootloader's ~0.84 s) and at 2.0 s (after the reset).
-    (tmp_path / "stream.bin").write_bytes(proto.encode(proto.Identify(), 1) + proto.encode(proto.Identify(), 2))
-    sim = SimavrProcess(elf, events_path=tmp_path / "events.txt", log_path=tmp_path / "harness.log",
-                        bootloader=STOCK_MEGA_BOOTLOADER, realtime=False, duration_ms=2100,
-                        hang_at_ms=1000, hang_pc=elf_symbol(elf, "loop"), hang_spin=True,
-                        inject_path=tmp_path / "stream.bin", inject_period_us=1.1e6, inject_at_ms=900)
-    sim.start()
-    sim.wait(timeout_s=300)
-    sim.stop()
-    events = read_events(tmp_path / "events.txt")
-    replies = [(c, m) for c, m in _board_output(events) if isinstance(m, proto.IdentifyReply)]
-    assert [m.reset_cause for _c, m in replies] == [proto.ResetCause.POWER_ON, proto.ResetCause.WATCHDOG]
-    reset = next(e.cycle for e in events if e.kind == "reset")
-    first_tx = next(e.cycle for e in events if e.kind == "tx" and e.cycle > reset)
-    recovery_ms = (first_tx - reset) / CPU_HZ * 1e3
+    r = bootloader_watchdog_reset(work=tmp_path)
+    assert r.reset_causes == [proto.ResetCause.POWER_ON, proto.ResetCause.WATCHDOG]
     # The stock image jumps to "address 0" through EIND and runs into erased flash, then waits
     # out its own timeout: ~0.84 s (README: Optiboot for the Mega avoids it).
-    assert 500 < recovery_ms < 1200, f"recovery {recovery_ms:.1f} ms"
+    assert 500 < r.recovery_ms < 1200, f"recovery {r.recovery_ms:.1f} ms"
 
 
 def test_a_baud_rate_more_than_1_percent_off_does_not_compile(tmp_path):

@@ -1,38 +1,49 @@
-"""`pentabot bench avr`: figures of the real AVR firmware: flash and RAM of the build, and, in
-simavr, the worst main-loop pass and the time from a set_duties frame's last byte to the PWM
-registers, in CPU cycles (16 MHz) of simulated time.
+"""`pentabot bench avr`: figures of the real AVR firmware in simavr, next to the figures the
+README recorded before the protocol-2 firmware (issue 10), all in simulated time (CPU cycles
+at 16 MHz), so a loaded machine changes the wall time only.
 
-The host streams set_duties frames with changing duties; the harness stamps the cycle at which
-each frame's delimiter finished arriving (USART0 receive-complete) and every OCR write, and
-the D13 loop heartbeat's toggles give the pass lengths.
+Per UART baud rate it builds the image, has the harness feed set_duties frames at a fixed
+rate (in simulated time) and reads back what the board received, applied and acknowledged:
+the cycles of the main-loop pass that applied each frame, frame-to-PWM latency, and the
+highest rate without a lost command or reply. Then continuous garbage at 1 Mbaud, a hung main
+loop (cut-off time), and a watchdog reset behind the stock Mega bootloader (reset cause,
+recovery time).
 """
 
 from __future__ import annotations
 
 import argparse
-
-from pentabot import cli_args as ca
 import subprocess
-import tempfile
-import time
 from pathlib import Path
 
+from pentabot import cli_args as ca
 from pentabot.errors import PentabotError
 
+BAUDS = (115200, 500000, 1000000)
+RATES_HZ = (250.0, 500.0, 750.0, 1000.0, 1250.0, 1500.0, 2000.0, 2500.0, 3000.0)
+
+# Before (README, protocol 1: telemetry per command, C CRC, Arduino micros, no ISR cut-off).
+BEFORE = {
+    "set_duties pass": "~15,000 cycles (worst main loop 15.4k-17.6k at 115200)",
+    "frame -> OCR p50": "2,978 cycles",
+    "lossless rate": "~750/s at 1 and 2 Mbaud; replies dropped above ~213/s at 115200",
+    "garbage 1 Mbaud": "58 % of the bytes lost",
+    "hung loop": "coils on for 64 ms (until the hardware watchdog), any timeout",
+    "bootloader reset": "reset_cause 0; recovery 0.84 s",
+}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options: how many frames, their spacing, the UART baud rate of the build."""
-    parser.add_argument("--frames", type=ca.integer(1, 1_000_000), default=100,
-                        help="set_duties frames to send (default 100)")
-    parser.add_argument("--period-ms", type=ca.number(0.1, 1000, unit="ms"), default=10.0,
-                        help="host send period in wall ms (default 10, the control period)")
-    parser.add_argument("--baud", type=int, default=115200, choices=(115200, 1000000),
-                        help="UART0 baud rate of the build (default 115200)")
+    """Options: frames per run, the baud rates, skipping the build, a quick run."""
+    parser.add_argument("--frames", type=ca.integer(10, 100_000), default=300,
+                        help="set_duties frames per run (default 300)")
+    parser.add_argument("--bauds", type=ca.integer(9600, 2_000_000, unit="Bd"), nargs="+", default=list(BAUDS),
+                        help="UART baud rates to build and measure (the build refuses one more than 1 %% off at 16 MHz)")
     parser.add_argument("--no-build", action="store_true", help="use the images already built")
+    parser.add_argument("--quick", action="store_true", help="fewer frames, skip the bootloader run")
     parser.add_argument("--profile", type=ca.integer(0, 10**10, unit="cycles"), default=None, metavar="CYCLES",
                         help="also print where main-loop passes of at least CYCLES cycles spend their time "
-                             "(0: all passes)")
+                             "(1 Mbaud, 1 kHz)")
 
 
 def image_size(elf: Path) -> dict[str, int]:
@@ -51,145 +62,93 @@ def image_size(elf: Path) -> dict[str, int]:
     }
 
 
-def _percentile(values: list[int], q: float) -> float:
-    s = sorted(values)
-    if not s:
-        return float("nan")
-    k = (len(s) - 1) * q
-    lo = int(k)
-    hi = min(lo + 1, len(s) - 1)
-    return s[lo] + (s[hi] - s[lo]) * (k - lo)
+def _pct(values: list[int], q: float) -> float:
+    import numpy as np
+
+    return float(np.percentile(values, q)) if values else float("nan")
 
 
-def latencies(events, frames, limit_cycles: int = 64_000) -> tuple[list[int], list[int]]:
-    """Cycles from each set_duties frame's last byte to its first and to its last OCR write.
+def _profile(frames: int, min_pass: int) -> list[tuple[str, float]]:
+    import tempfile
 
-    A write belongs to a frame when it stores the value that frame commands on that channel
-    (|duty| - 1; 0 for off) and is the first such write after the frame's last byte, so frames
-    that queue up behind a long main-loop pass are charged the wait they really saw.
-    """
-    import bisect
+    from pentabot.firmware.avr_stream import BOOT_MS, elf_for_baud, set_duties_stream
+    from pentabot.firmware.simavr import SimavrProcess, profile_by_function
 
-    from pentabot import protocol as proto
-
-    by_ch: dict[int, list[tuple[int, int]]] = {}
-    for e in events:
-        if e.kind == "ocr":
-            by_ch.setdefault(e.args[0], []).append((e.cycle, e.args[1]))
-    cycles = {ch: [c for c, _v in w] for ch, w in by_ch.items()}
-    first, last = [], []
-    prev = (0,) * proto.CHANNELS
-    for cycle, _seq, msg in frames:
-        if not isinstance(msg, proto.SetDuties):
-            continue
-        hits = []
-        for ch, (d, p) in enumerate(zip(msg.duties, prev, strict=True)):
-            if d == p:
-                continue  # unchanged: the firmware writes nothing
-            want = abs(d) - 1 if d else 0
-            writes = by_ch.get(ch, [])
-            i = bisect.bisect_right(cycles.get(ch, []), cycle)
-            while i < len(writes) and writes[i][0] - cycle <= limit_cycles and writes[i][1] != want:
-                i += 1
-            if i < len(writes) and writes[i][0] - cycle <= limit_cycles:
-                hits.append(writes[i][0] - cycle)
-        prev = msg.duties
-        if hits:
-            first.append(min(hits))
-            last.append(max(hits))
-    return first, last
+    data, _ = set_duties_stream(frames)
+    elf = elf_for_baud(1000000)
+    with tempfile.TemporaryDirectory() as tmp_name:
+        tmp = Path(tmp_name)
+        (tmp / "s.bin").write_bytes(data)
+        sim = SimavrProcess(elf, duration_ms=BOOT_MS + frames + 30, realtime=False, inject_path=tmp / "s.bin",
+                            inject_period_us=1000.0, profile_path=tmp / "p.txt", profile_min_pass=min_pass)
+        sim.start()
+        sim.wait(600)
+        sim.stop()
+        return profile_by_function(tmp / "p.txt", elf)
 
 
 def run(args: argparse.Namespace) -> int:
     """Build, measure, print the figures."""
-    import serial
+    from tqdm import tqdm
 
-    from pentabot import protocol as proto
-    from pentabot.firmware.simavr import (
-        BUILD, CPU_HZ, SimavrProcess, elf_symbol, frames_received, profile_by_function, read_events,
+    from pentabot.errors import UsageError
+    from pentabot.firmware.avr_stream import (
+        bootloader_watchdog_reset, elf_for_baud, garbage_stream, highest_lossless_rate, hung_loop_cutoff,
+        run_stream, stream_set_duties,
     )
+    from pentabot.firmware.simavr import CPU_HZ, STOCK_MEGA_BOOTLOADER
 
-    avr_dir = BUILD / ("avr" if args.baud == 115200 else f"avr-{args.baud}")
+    frames = 100 if args.quick else args.frames
+    if frames < 10:
+        raise UsageError(f"--frames must be at least 10, got {frames}")
     if not args.no_build:
         from pentabot.firmware.build import make
 
-        for target in ("avr", "simavr"):
-            make(target, BUILD, tools=("make", "avr-g++"), PENTABOT_BAUD=args.baud)
-    elf = avr_dir / "pentabot.elf"
-    size = image_size(elf)
-    print(f"AVR image {elf}")
-    print(f"  flash  {size['flash_bytes']:7d} bytes  ({100 * size['flash_bytes'] / 253952:.1f}% of 248 KiB usable)")
-    print(f"  RAM    {size['ram_bytes']:7d} bytes  ({100 * size['ram_bytes'] / 8192:.1f}% of 8 KiB; stack not counted)")
-
-    with tempfile.TemporaryDirectory() as tmp:
-        sim = SimavrProcess(
-            elf,
-            events_path=Path(tmp) / "events.txt",
-            summary_path=Path(tmp) / "summary.json",
-            stack_from=elf_symbol(elf, "_end"),
-            profile_path=Path(tmp) / "profile.txt" if args.profile is not None else None,
-            profile_min_pass=args.profile or 0,
-        )
-        sim.start()
-        worst_fw_us = 0
-        naks: dict[int, int] = {}
-        faults = 0
-
-        def note(msg) -> None:
-            nonlocal worst_fw_us, faults
-            if isinstance(msg, proto.Telemetry):
-                worst_fw_us = max(worst_fw_us, msg.worst_loop_us)
-                faults |= msg.faults
-            elif isinstance(msg, proto.Nak):
-                naks[msg.code] = naks.get(msg.code, 0) + 1
-
-        try:
-            ser = serial.Serial(sim.port, args.baud, timeout=0.01)
-            dec = proto.FrameDecoder()
-            deadline = time.monotonic() + 30
-            while not any(isinstance(m, proto.Telemetry) for _s, m in dec.feed(ser.read(256))):
-                if time.monotonic() > deadline:
-                    raise PentabotError("the simavr firmware sent no telemetry within 30 s")
-            for i in range(args.frames):
-                duty = 100 + (i * 37) % 1800
-                ser.write(proto.encode(proto.SetDuties(duties=(duty, -duty, duty // 2, 0, 1999 - duty)), i & 0xFF))
-                t_next = time.monotonic() + args.period_ms / 1000
-                while time.monotonic() < t_next:
-                    for _s, m in dec.feed(ser.read(256)):
-                        note(m)
-            time.sleep(0.05)
-            for _s, m in dec.feed(ser.read(4096)):
-                note(m)
-            # Stopping the stream trips the watchdog by design; that fault is not the run's.
-            ser.close()
-        finally:
-            summary = sim.stop()
-        events = read_events(Path(tmp) / "events.txt")
-        profile = profile_by_function(Path(tmp) / "profile.txt", elf) if args.profile is not None else []
-    frames = frames_received(events)
-    first, last = latencies(events, frames)
-    n_sd = sum(isinstance(f[2], proto.SetDuties) for f in frames)
-    if summary is None or not first:
-        raise PentabotError("the simavr run produced no measurements")
+        make("simavr", tools=("make", "avr-g++"))
+        for baud in args.bauds:
+            make("avr", tools=("make", "avr-g++"), PENTABOT_BAUD=baud)
+    size = image_size(elf_for_baud(args.bauds[0]))
+    print(f"AVR image: flash {size['flash_bytes']} bytes ({100 * size['flash_bytes'] / 253952:.1f}% of 248 KiB), "
+          f"RAM {size['ram_bytes']} bytes static ({100 * size['ram_bytes'] / 8192:.1f}% of 8 KiB)")
+    print("all figures in simulated time (16 MHz cycles); the harness feeds the frames itself, unpaced")
     us = 1e6 / CPU_HZ
-    print(
-        f"simavr run: {summary['sim_s']:.3f} s simulated in {summary['wall_s']:.3f} s wall "
-        f"({summary['sim_s'] / summary['wall_s']:.2f}x real time), {n_sd}/{args.frames} set_duties frames received at "
-        f"{args.baud} baud"
-    )
-    print(f"  main loop  passes {summary['loop_passes']}, mean {summary['loop_mean_cycles']:.0f} cycles "
-          f"({summary['loop_mean_cycles'] * us:.1f} us), worst {summary['loop_max_cycles']} cycles "
-          f"({summary['loop_max_cycles'] * us:.1f} us); firmware's own worst_loop_us {worst_fw_us}")
-    if naks or faults:
-        print(f"  note: the board reported faults 0x{faults:04x} and NAKs {naks} while the frames streamed "
-              "(a host stalled past the watchdog timeout?): frames refused in fault have no latency")
-    stack = summary.get("stack_max_bytes", -1)
-    print(f"  stack      deepest {stack} bytes; static + stack = {size['ram_bytes'] + stack} of 8192 bytes")
-    for name, vals in (("first OCR write", first), ("last OCR write ", last)):
-        print(f"  frame last byte -> {name}: p50 {_percentile(vals, 0.5):.0f}  p99 {_percentile(vals, 0.99):.0f}  "
-              f"max {max(vals)} cycles  (p50 {_percentile(vals, 0.5) * us:.1f} us)  over {len(vals)} frames")
+    rows = []
+    progress = tqdm(args.bauds, desc="baud rates", unit="baud", leave=False)
+    for baud in progress:
+        r = stream_set_duties(frames, 1000.0, baud)
+        best, _ = highest_lossless_rate(baud, list(RATES_HZ), n=frames)
+        rows.append((baud, r, best))
+    print(f"\n{'baud':>8} {'1 kHz lossless':>15} {'set_duties pass p50 / max':>26} {'frame->OCR p50':>15} "
+          f"{'idle pass':>10} {'highest lossless':>17}")
+    for baud, r, best in rows:
+        sd = r.set_duties_pass_cycles
+        print(f"{baud:>8} {'yes' if r.lossless else f'no ({r.acks}/{r.frames_fed})':>15} "
+              f"{_pct(sd, 50):>12.0f} / {max(sd, default=0):<11} {_pct(r.frame_to_ocr_cycles, 50):>15.0f} "
+              f"{r.mean_pass_cycles:>10.0f} {f'{best:.0f}/s' if best else 'none':>17}")
+    print(f"  (rates tried: {', '.join(f'{x:.0f}' for x in RATES_HZ)}/s; at 115200 the 16-byte command alone takes "
+          f"{16 * 10 / 115200 * 1e3:.2f} ms of line time)")
+
+    garbage = run_stream(garbage_stream(20000), 1000000, 0.0, 240.0, frames_fed=0)
+    g = garbage.telemetry
+    print(f"\ngarbage at 1 Mbaud: 20,000 random bytes back to back: overruns {g.overruns if g else '?'}, "
+          f"frames dropped (framing + crc) {g.framing_errors + g.crc_errors if g else '?'}")
+    for timeout_ms in (10, 100):
+        h = hung_loop_cutoff(timeout_ms)
+        print(f"hung main loop, watchdog timeout {timeout_ms} ms: coils off {h.coils_off_ms:.2f} ms after the last "
+              f"applied command (goal <= timeout + 2 ms; 20 ms loop-hang check), board reset "
+              f"{h.reset_after_hang_ms:.1f} ms after the hang")
+    if not args.quick and STOCK_MEGA_BOOTLOADER.exists():
+        b = bootloader_watchdog_reset()
+        cause = b.reset_causes[-1] if b.reset_causes else "?"
+        print(f"stock stk500v2 bootloader: power-on to firmware {b.power_on_boot_ms:.1f} ms; after a watchdog reset "
+              f"reset_cause {cause} (8 = watchdog), recovery {b.recovery_ms:.1f} ms")
+
+    print("\nbefore (README, protocol 1):")
+    for k, v in BEFORE.items():
+        print(f"  {k:<18} {v}")
     if args.profile is not None:
-        print(f"  time in passes of >= {args.profile} cycles, by function:")
-        for name, share in profile[:12]:
-            print(f"    {100 * share:5.1f}%  {name}")
+        print(f"\ntime in passes of >= {args.profile} cycles at 1 Mbaud, 1 kHz, by function "
+              f"({us * 1000:.1f} ns a cycle):")
+        for name, share in _profile(frames, args.profile)[:12]:
+            print(f"  {100 * share:5.1f}%  {name}")
     return 0

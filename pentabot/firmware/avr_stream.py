@@ -63,6 +63,13 @@ class StreamResult:
     def overruns(self) -> int:
         return self.telemetry.overruns if self.telemetry else -1
 
+    @property
+    def lossless(self) -> bool:
+        """Every frame fed was applied and acknowledged in order; no overrun, no dropped reply."""
+        t = self.telemetry
+        return (self.acks == self.frames_fed and self.acked_in_order and t is not None
+                and t.overruns == 0 and t.tx_dropped == 0)
+
 
 def _board_output(events: list[Event]) -> list[tuple[int, proto.Message]]:
     """Frames the AVR sent: (cycle of the frame's last byte, message)."""
@@ -135,3 +142,111 @@ def stream_set_duties(n: int, rate_hz: float, baud: int, elf: Path | None = None
 
 def median(values: list[int]) -> float:
     return float(statistics.median(values)) if values else float("nan")
+
+
+def highest_lossless_rate(baud: int, rates_hz: list[float], n: int = 200) -> tuple[float, dict[float, StreamResult]]:
+    """The highest of `rates_hz` (tried in increasing order, stopping at the first loss) at
+    which every set_duties was received, applied and acknowledged in order, with no overrun
+    and no dropped reply; 0 if none."""
+    best, results = 0.0, {}
+    for rate in sorted(rates_hz):
+        r = stream_set_duties(n, rate, baud)
+        results[rate] = r
+        if not r.lossless:
+            break
+        best = rate
+    return best, results
+
+
+def garbage_stream(n_bytes: int, seed: int = 5) -> bytes:
+    """Seeded random bytes, zeros included (each ends a frame that fails its checks)."""
+    import numpy as np
+
+    return np.random.default_rng(seed).integers(0, 256, size=n_bytes, dtype=np.uint8).tobytes()
+
+
+@dataclass
+class HangResult:
+    """A hung main loop (a spin at loop(), interrupts on) while commands keep coming."""
+
+    timeout_ms: int
+    coils_off_ms: float  # from the last command the loop applied to every coil pin low
+    reset_after_hang_ms: float | None  # when the hardware watchdog reset the board
+
+
+def coils_off_time(trace, t_from: int) -> int:
+    """VCD time at which the last of the PWM and direction pins that were high at t_from fell."""
+    pins = [f"pwm{ch}" for ch in range(5)] + [f"in{k}_{ch}" for ch in range(5) for k in (1, 2)]
+    falls = [max(trace[p].edges(False, t_from, None), default=t_from) for p in pins if trace[p].value_at(t_from) == "1"]
+    if not falls:
+        raise ValueError("no coil was driven at that time")
+    return max(falls)
+
+
+def hung_loop_cutoff(timeout_ms: int, hang_at_ms: float = 150.0, work: Path | None = None) -> HangResult:
+    """Stream set_duties at 1 kHz (1 Mbaud image) with the given watchdog timeout, hang the
+    main loop at hang_at_ms, and time the coils going off from the last applied command."""
+    from pentabot.firmware.simavr import elf_symbol
+    from pentabot.firmware.vcd import parse_vcd
+
+    settings = proto.Configure(watchdog_timeout_ms=timeout_ms, telemetry_period_ms=20, duty_limit=proto.PWM_TOP)
+    frames, _ = set_duties_stream(200, first_seq=1)
+    elf = elf_for_baud(1000000)
+    with tempfile.TemporaryDirectory() as tmp_name:
+        tmp = work or Path(tmp_name)
+        (tmp / "stream.bin").write_bytes(proto.encode(settings, 0) + frames)
+        sim = SimavrProcess(elf, vcd_path=tmp / "pins.vcd", events_path=tmp / "events.txt",
+                            log_path=tmp / "harness.log", realtime=False, duration_ms=hang_at_ms + 110,
+                            hang_at_ms=hang_at_ms, hang_pc=elf_symbol(elf, "loop"), hang_spin=True,
+                            inject_path=tmp / "stream.bin", inject_period_us=1000.0, inject_at_ms=BOOT_MS)
+        sim.start()
+        sim.wait(timeout_s=600)
+        sim.stop()
+        events = read_events(tmp / "events.txt")
+        trace = parse_vcd(tmp / "pins.vcd")
+    hang = next(e.cycle for e in events if e.kind == "hang")
+    acks = [c for c, m in _board_output(events) if isinstance(m, proto.DutiesAck) and c < hang]
+    t_off = coils_off_time(trace, trace.to_units(hang / CPU_HZ))
+    resets = [e.cycle for e in events if e.kind == "reset" and e.cycle > hang]
+    return HangResult(
+        timeout_ms=timeout_ms,
+        coils_off_ms=(trace.to_s(t_off) - acks[-1] / CPU_HZ) * 1e3,  # the ack leaves in the applying pass
+        reset_after_hang_ms=(resets[0] - hang) / CPU_HZ * 1e3 if resets else None,
+    )
+
+
+@dataclass
+class BootloaderResult:
+    """A watchdog reset of the firmware behind the stock Mega bootloader."""
+
+    reset_causes: list[int]  # identify_reply.reset_cause before and after the reset
+    power_on_boot_ms: float  # power-on to the firmware's first byte (through the bootloader)
+    recovery_ms: float  # watchdog reset to the firmware's first byte
+
+
+def bootloader_watchdog_reset(work: Path | None = None) -> BootloaderResult:
+    """Power on through the stock stk500v2 image, identify at 0.9 s, hang the loop at 1.0 s,
+    identify again at 2.0 s (after the bootloader's ~0.84 s); all in simulated time."""
+    from pentabot.firmware.simavr import STOCK_MEGA_BOOTLOADER, elf_symbol
+
+    elf = elf_for_baud(115200)
+    with tempfile.TemporaryDirectory() as tmp_name:
+        tmp = work or Path(tmp_name)
+        (tmp / "stream.bin").write_bytes(proto.encode(proto.Identify(), 1) + proto.encode(proto.Identify(), 2))
+        sim = SimavrProcess(elf, events_path=tmp / "events.txt", log_path=tmp / "harness.log",
+                            bootloader=STOCK_MEGA_BOOTLOADER, realtime=False, duration_ms=2100,
+                            hang_at_ms=1000, hang_pc=elf_symbol(elf, "loop"), hang_spin=True,
+                            inject_path=tmp / "stream.bin", inject_period_us=1.1e6, inject_at_ms=900)
+        sim.start()
+        sim.wait(timeout_s=600)
+        sim.stop()
+        events = read_events(tmp / "events.txt")
+    replies = [m for _c, m in _board_output(events) if isinstance(m, proto.IdentifyReply)]
+    tx = [e.cycle for e in events if e.kind == "tx"]
+    reset = next((e.cycle for e in events if e.kind == "reset"), None)
+    after = next((c for c in tx if reset is not None and c > reset), None)
+    return BootloaderResult(
+        reset_causes=[m.reset_cause for m in replies],
+        power_on_boot_ms=tx[0] / CPU_HZ * 1e3 if tx else float("nan"),
+        recovery_ms=(after - reset) / CPU_HZ * 1e3 if reset is not None and after is not None else float("nan"),
+    )
