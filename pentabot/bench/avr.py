@@ -38,7 +38,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--frames", type=ca.integer(10, 100_000), default=300,
                         help="set_duties frames per run (default 300)")
     parser.add_argument("--bauds", type=ca.integer(9600, 2_000_000, unit="Bd"), nargs="+", default=list(BAUDS),
-                        help="UART baud rates to build and measure (the build refuses one more than 1 %% off at 16 MHz)")
+                        help="UART baud rates to build and measure (one over 1 %% off at 16 MHz fails to build)")
     parser.add_argument("--no-build", action="store_true", help="use the images already built")
     parser.add_argument("--quick", action="store_true", help="fewer frames, skip the bootloader run")
     parser.add_argument("--profile", type=ca.integer(0, 10**10, unit="cycles"), default=None, metavar="CYCLES",
