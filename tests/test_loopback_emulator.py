@@ -351,7 +351,9 @@ def test_a_replayed_set_duties_is_refused_and_counted(emu, link):
     acks = []
     link.on_duties_ack(acks.append)
     sample = link.set_duties_and_wait([0.3, 0, 0, 0, 0])
-    assert link.latest_applied() is sample and acks[-1] is sample
+    assert link.latest_duties_ack() is sample and acks[-1] is sample
+    applied = link.latest_applied()  # the ack, or a periodic telemetry frame right after it
+    assert applied is not None and list(applied.msg.applied) == [600, 0, 0, 0, 0]
     old = (sample.seq - 5) & 0xFF
     link.write_raw(proto.encode(proto.SetDuties(duties=(2000, 2000, 0, 0, 0)), old))
     assert wait_until(lambda: link.link_stats().naks_by_code.get("stale_seq", 0) == 1)
