@@ -89,15 +89,15 @@ def run(args: argparse.Namespace) -> int:
         f"round trip set_duties -> duties_ack through the emulator, N={n} per row (ms)",
         [Column("pacing", "pacing"), Column("p50_ms", "p50", ".3f"), Column("p99_ms", "p99", ".3f"),
          Column("max_ms", "max", ".3f"), Column("wire_floor_ms", "wire floor", ".3f"),
-         Column("p50_over_unpaced", "p50/unpaced", ".2f"), Column("before_ms", "before p50 / p99")],
+         Column("p50_over_unpaced", "p50/unpaced", ".2f")],
         notes=["wire floor = bytes of both frames x 10 bits / baud; the rest is pty, emulator loop and host threads",
-               "before = the README's figures with protocol 1 (a 55-byte telemetry answered each command)"],
+               "before (README, protocol 1: a 55-byte telemetry answered each command), p50 / p99 ms: "
+               + "; ".join(f"{'unpaced' if b == 0 else f'{b} Bd'} {v}" for b, v in BEFORE_MS.items())],
     )
     for baud, rtt in results.items():
         ms = rtt * 1e3
         table.add(pacing="unpaced" if baud == 0 else f"{baud} Bd", p50_ms=float(np.percentile(ms, 50)),
                   p99_ms=float(np.percentile(ms, 99)), max_ms=float(ms.max()), wire_floor_ms=wire_time_s(baud) * 1e3,
-                  p50_over_unpaced=float(np.median(rtt)) / base_p50 if base_p50 else None,
-                  before_ms=BEFORE_MS.get(baud, "-"))
+                  p50_over_unpaced=float(np.median(rtt)) / base_p50 if base_p50 else None)
     emit(args, table, meta={"bench": "link", "n": n, "warmup": args.warmup, "seed": args.seed})
     return 0
