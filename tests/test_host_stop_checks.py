@@ -13,12 +13,13 @@ from pentabot.protocol import FaultFlags
 
 
 class _Link:
-    """The parts of a BoardLink the link check reads: latched fault flags and reconnect()."""
+    """The parts of a BoardLink the checks read: latched fault flags, reconnect(), the duty cross-check."""
 
     def __init__(self, faults: int = 0, reconnects: bool = True) -> None:
         self.faults = faults
         self.reconnects = reconnects
         self.reconnect_calls = 0
+        self.duty_mismatch: str | None = None
 
     def reconnect(self, timeout_s: float) -> None:
         self.reconnect_calls += 1
