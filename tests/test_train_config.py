@@ -89,15 +89,15 @@ def _cli(capsys, *argv: str) -> tuple[int, str]:
 def test_cli_errors_exit_2_with_message_and_make_no_run(capsys, tmp_path):
     runs = tmp_path / "runs"
     cases = [
-        (["--algo", "dqn"], "unknown algorithm 'dqn'"),
+        (["--algo", "dqn"], "argument --algo: invalid choice: 'dqn'"),
         (["--scenario", "4d"], "4d"),
-        (["--config", str(tmp_path / "missing.yaml")], "config file not found"),
-        (["--steps-per-phase", "1000", "--n-envs", "0"], "--n-envs must be >= 1"),
+        (["--config", str(tmp_path / "missing.yaml")], "--config not found"),
+        (["--steps-per-phase", "1000", "--n-envs", "0"], "argument --n-envs: must be a whole number in [1, "),
     ]
     for extra, message in cases:
         code, err = _cli(capsys, "--runs-dir", str(runs), *extra)
         assert code == 2, extra
-        assert err.startswith("error: ") and message in err, (extra, err)
+        assert "error: " in err and message in err and err.count("\n") == 1, (extra, err)
         assert "Traceback" not in err
     assert not runs.exists() or not any(runs.iterdir())
 

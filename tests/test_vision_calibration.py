@@ -120,7 +120,7 @@ def test_missing_and_corrupt_files(tmp_path):
     with pytest.raises(ConfigError, match="invalid JSON at line 1"):
         load_calibration(p)
     p.write_bytes(bytes(range(256)))
-    with pytest.raises(ConfigError, match="not a calibration file"):
+    with pytest.raises(ConfigError, match="is a binary file, not text"):
         load_calibration(p)
     p.write_text("[1, 2]")
     with pytest.raises(ConfigError, match="JSON object"):
