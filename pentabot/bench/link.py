@@ -20,6 +20,8 @@ if TYPE_CHECKING:  # numpy is imported where used: --help stays fast
     import numpy as np
 
 DEFAULT_BAUDS = (0, 115200, 1000000)
+# Before (README, protocol 1: a 55-byte telemetry answered every set_duties), p50 / p99 ms.
+BEFORE_MS = {0: "0.17 / 0.48", 115200: "8.8 / 20", 1000000: "1.1 / 7-13"}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -88,7 +90,9 @@ def run(args: argparse.Namespace) -> int:
         [Column("pacing", "pacing"), Column("p50_ms", "p50", ".3f"), Column("p99_ms", "p99", ".3f"),
          Column("max_ms", "max", ".3f"), Column("wire_floor_ms", "wire floor", ".3f"),
          Column("p50_over_unpaced", "p50/unpaced", ".2f")],
-        notes=["wire floor = bytes of both frames x 10 bits / baud; the rest is pty, emulator loop and host threads"],
+        notes=["wire floor = bytes of both frames x 10 bits / baud; the rest is pty, emulator loop and host threads",
+               "before (README, protocol 1: a 55-byte telemetry answered each command), p50 / p99 ms: "
+               + "; ".join(f"{'unpaced' if b == 0 else f'{b} Bd'} {v}" for b, v in BEFORE_MS.items())],
     )
     for baud, rtt in results.items():
         ms = rtt * 1e3
