@@ -21,7 +21,7 @@ import numpy as np
 
 from pentabot.errors import PentabotError, UsageError
 from pentabot.host.safety import MESSAGES, StopReason, coils_off
-from pentabot.host.telemetry_log import TelemetryLog
+from pentabot.host.telemetry_log import TelemetryLog, telemetry_values
 from pentabot.model.controller import ControlInput, Controller, initial_previous_action, previous_action
 from pentabot.model.observation import ObservationBuilder
 
@@ -452,9 +452,8 @@ class ControlLoop:
         for i, v in enumerate(cyc.duties5):
             row[f"duty_{i}"] = float(v)
         if telem is not None:
-            src = getattr(telem, "msg", telem)  # a link TelemetrySample wraps the decoded message
+            values = telemetry_values(telem)  # one value per column: fw_applied_0 ... fw_applied_4
             for f in self.telemetry_fields:
-                v = getattr(src, f, "")
-                row[f"fw_{f}"] = v if not isinstance(v, (list, tuple)) else " ".join(map(str, v))
+                row[f"fw_{f}"] = values.get(f, "")
         log.row(row)
 

@@ -3,7 +3,6 @@ software): the telemetry log with its header, the target schedule, and the resul
 
 from __future__ import annotations
 
-import dataclasses
 import platform
 import sys
 import time
@@ -15,18 +14,16 @@ import numpy as np
 
 from pentabot import __version__
 from pentabot.host.control_loop import LoopResult, log_columns
-from pentabot.host.telemetry_log import TelemetryLog
+from pentabot.host.run_log import RunLog
+from pentabot.host.telemetry_log import telemetry_fields
+
+__all__ = ["latency_table", "open_log", "schedule", "score_trace", "telemetry_fields"]
 
 
-def telemetry_fields() -> list[str]:
-    """The firmware telemetry fields logged every cycle (from the generated protocol module)."""
-    from pentabot import protocol
-
-    return [f.name for f in dataclasses.fields(protocol.Telemetry)]
-
-
-def open_log(path: str | Path, scenario: Any, controller: Any, obs_dim: int, **meta: Any) -> TelemetryLog:
-    """The session's crash-safe telemetry log, its header holding how the run was made."""
+def open_log(path: str | Path, scenario: Any, controller: Any, obs_dim: int, mcap: bool = True,
+             **meta: Any) -> RunLog:
+    """The session's log, its header holding how the run was made: the crash-safe CSV at
+    `path` and (mcap=True) its MCAP twin next to it (same name, .mcap) for Foxglove/PlotJuggler."""
     header = {
         "pentabot_version": __version__,
         "command": " ".join(sys.argv),
@@ -42,7 +39,7 @@ def open_log(path: str | Path, scenario: Any, controller: Any, obs_dim: int, **m
         **meta,
     }
     cols = log_columns(int(scenario.dim), int(scenario.n_coils), obs_dim, telemetry_fields())
-    return TelemetryLog(path, cols, header)
+    return RunLog.open(path, cols, header, mcap=mcap)
 
 
 def schedule(reference_m: np.ndarray, period_s: float) -> Callable[[float], np.ndarray]:

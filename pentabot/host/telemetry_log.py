@@ -8,7 +8,14 @@ adds durability against power loss at a cost per fsync.
 
 Layout: `<log>.csv` with a header row naming every column (units in the names), and
 `<log>.meta.json` with the resolved run configuration, written before the first cycle.
-Events (start, faults, stop reason) are rows with the `event` column set.
+Events (start, faults, stop reason) are rows with the `event` column set; they carry the
+loop time of the last cycle before them in `t_s` (0 before the first), so every row has a
+time (PlotJuggler needs one). One value per cell: array telemetry fields get one column
+per element (`fw_applied_0` ... `fw_applied_4`).
+
+`read_log` is the one reader of run logs, for every part of the project: it reads this CSV
+and the MCAP twin (pentabot.host.mcap_log) alike, and older CSVs whose `fw_applied` was one
+space-separated cell.
 """
 
 from __future__ import annotations
@@ -39,6 +46,7 @@ class TelemetryLog:
         self._index = {c: i for i, c in enumerate(self.columns)}
         self._fsync_every = fsync_every
         self._rows = 0
+        self.last_t_s = 0.0  # loop time of the last cycle row: the time stamp of the events after it
         meta_path = self.meta_path(self.path)
         meta_path.write_text(json.dumps({"columns": self.columns, **(meta or {})}, indent=2, default=str))
         self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_APPEND, 0o644)
@@ -61,6 +69,10 @@ class TelemetryLog:
     def row(self, values: dict[str, Any]) -> None:
         """Write one cycle; unknown keys are an error (a typo would silently lose data)."""
         out: list[Any] = [""] * len(self.columns)
+        if values.get("event") and values.get("t_s", "") == "" and "t_s" in self._index:
+            values = {**values, "t_s": self.last_t_s}
+        elif values.get("t_s", "") != "":
+            self.last_t_s = values["t_s"]
         for key, value in values.items():
             try:
                 out[self._index[key]] = _fmt(value)
@@ -69,7 +81,7 @@ class TelemetryLog:
         self._write_line(out)
 
     def event(self, name: str, **values: Any) -> None:
-        """Write an event row (start, fault, stop reason...)."""
+        """Write an event row (start, fault, stop reason...), stamped with the last cycle's t_s."""
         self.row({"event": name, **values})
 
     def close(self) -> None:
@@ -90,6 +102,45 @@ def _fmt(value: Any) -> Any:
     if isinstance(value, float):
         return "nan" if math.isnan(value) else repr(value)
     return value
+
+
+def telemetry_fields() -> list[str]:
+    """The firmware telemetry logged every cycle, one name per value: the protocol's Telemetry
+    fields, an array field as name_0, name_1, ... (from the generated protocol module)."""
+    from pentabot import protocol
+
+    names: list[str] = []
+    for f in protocol.Telemetry.FIELDS:
+        names += [f.name] if f.count == 1 else [f"{f.name}_{i}" for i in range(f.count)]
+    return names
+
+
+def telemetry_values(msg: Any) -> dict[str, Any]:
+    """A decoded telemetry message (or a link TelemetrySample) -> {telemetry_fields() name: value}."""
+    src = getattr(msg, "msg", msg)  # a link TelemetrySample wraps the decoded message
+    fields = getattr(type(src), "FIELDS", None)
+    names = [f.name for f in fields] if fields is not None else list(vars(src))
+    out: dict[str, Any] = {}
+    for name in names:
+        v = getattr(src, name)
+        if isinstance(v, (list, tuple)):
+            out.update({f"{name}_{i}": x for i, x in enumerate(v)})
+        else:
+            out[name] = v
+    return out
+
+
+def _split_array_cells(header: list[str], rows: list[dict[str, str]]) -> tuple[list[str], list[dict[str, str]]]:
+    """Older logs wrote an array field as one space-separated cell (`fw_applied`): one column each."""
+    wide = [c for c in header if c.startswith("fw_") and any(" " in r.get(c, "") for r in rows[:50])]
+    for col in wide:
+        n = max(len(r.get(col, "").split()) for r in rows)
+        at = header.index(col)
+        header[at:at + 1] = [f"{col}_{i}" for i in range(n)]
+        for r in rows:
+            parts = r.pop(col, "").split()
+            r.update({f"{col}_{i}": (parts[i] if i < len(parts) else "") for i in range(n)})
+    return header, rows
 
 
 def _log_text(p: Path) -> str:
@@ -114,8 +165,16 @@ def _log_text(p: Path) -> str:
 
 
 def read_log(path: str | Path) -> tuple[dict[str, Any], list[dict[str, str]]]:
-    """Read a telemetry log back: (meta, rows). A truncated last line (power loss) is skipped."""
+    """Read a run log back: (meta, rows), every value a string as in the CSV ("" = empty cell).
+
+    A `.mcap` path is read as the MCAP twin (pentabot.host.mcap_log.read_mcap). A truncated
+    last line (power loss, kill -9) is skipped.
+    """
     p = Path(path)
+    if p.suffix == ".mcap":
+        from pentabot.host.mcap_log import read_mcap
+
+        return read_mcap(p)
     text = _log_text(p)
     meta_file = TelemetryLog.meta_path(p)
     meta: dict[str, Any] = {}
@@ -137,4 +196,6 @@ def read_log(path: str | Path) -> tuple[dict[str, Any], list[dict[str, str]]]:
         rows = [dict(zip(header, r, strict=True)) for r in reader if len(r) == len(header)]
     except csv.Error as exc:
         raise UsageError(f"{p}: not a telemetry log (bad CSV: {exc})") from None
+    header, rows = _split_array_cells(header, rows)
+    meta["columns"] = header
     return meta, rows
