@@ -165,6 +165,8 @@ class McapLog:
 
     def row(self, values: dict[str, Any]) -> None:
         """One cycle or event row (the keys and values the CSV log gets)."""
+        if self._fh.closed:
+            raise ValueError(f"{self.path}: the MCAP log is closed")
         t_s = _number(values.get("t_s", ""))
         t_ns = self._log_time_ns(self._last_t_s if t_s is None else t_s)
         if values.get("event"):
@@ -186,6 +188,8 @@ class McapLog:
 
     def frame(self, jpeg: bytes, t_s: float | None = None) -> None:
         """One camera image (JPEG bytes) as a foxglove.CompressedImage at loop time t_s."""
+        if self._fh.closed:
+            return  # a frame that arrives after the run ended is not part of it
         t_ns = self._log_time_ns(self._last_t_s if t_s is None else float(t_s))
         msg = {"timestamp": {"sec": t_ns // 1_000_000_000, "nsec": t_ns % 1_000_000_000},
                "frame_id": self._camera_frame_id, "format": "jpeg", "data": base64.b64encode(jpeg).decode()}

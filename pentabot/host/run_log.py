@@ -8,6 +8,7 @@ frames (JPEG) go to the MCAP only.
 from __future__ import annotations
 
 import logging
+import threading
 from pathlib import Path
 from typing import Any
 from collections.abc import Callable, Sequence
@@ -27,6 +28,7 @@ class RunLog:
         self.csv = csv
         self.mcap = mcap
         self._listeners: list[Listener] = []
+        self._lock = threading.Lock()  # the loop writes rows while the daemon logs frames and events
 
     @classmethod
     def open(cls, path: str | Path, columns: Sequence[str], meta: dict[str, Any] | None = None,
@@ -54,11 +56,12 @@ class RunLog:
         self._listeners.append(fn)
 
     def row(self, values: dict[str, Any]) -> None:
-        if values.get("event") and values.get("t_s", "") == "":
-            values = {**values, "t_s": self.csv.last_t_s}
-        self.csv.row(values)
-        if self.mcap is not None:
-            self.mcap.row(values)
+        with self._lock:
+            if values.get("event") and values.get("t_s", "") == "":
+                values = {**values, "t_s": self.csv.last_t_s}
+            self.csv.row(values)
+            if self.mcap is not None:
+                self.mcap.row(values)
         for fn in self._listeners:
             try:
                 fn(values)
@@ -70,13 +73,15 @@ class RunLog:
 
     def frame(self, jpeg: bytes, t_s: float | None = None) -> None:
         """A camera image for the MCAP's /camera/image channel."""
-        if self.mcap is not None:
-            self.mcap.frame(jpeg, t_s)
+        with self._lock:
+            if self.mcap is not None:
+                self.mcap.frame(jpeg, t_s)
 
     def close(self) -> None:
-        self.csv.close()
-        if self.mcap is not None:
-            self.mcap.close()
+        with self._lock:
+            self.csv.close()
+            if self.mcap is not None:
+                self.mcap.close()
 
     def __enter__(self) -> RunLog:
         return self

@@ -60,21 +60,34 @@ def _check_length(length_s: float, where: str) -> None:
                           "use fewer points, a shorter dwell/leg time or fewer laps")
 
 
-def load_targets(path: str | Path, scenario: Any) -> tuple[Callable[[float], np.ndarray], float]:
-    """A `--targets` file -> (target_at(t_s), duration_s)."""
-    where = str(path)
-    cfg = validate(load_file(path, "targets file"), TARGETS_SCHEMA, where)
+def targets_from_dict(data: dict[str, Any], scenario: Any, where: str) -> tuple[Callable[[float], np.ndarray], float]:
+    """The contents of a `--targets` file (or the daemon's request) -> (target_at(t_s), duration_s)."""
+    cfg = validate(data, TARGETS_SCHEMA, where)
     pts = _points(cfg["targets_m"], "targets_m", scenario, where)
     dwell = cfg["dwell_s"]
     _check_length(len(pts) * dwell, where)
     return (lambda t: sequence_target_at(t, pts, dwell)), len(pts) * dwell
 
 
-def load_path(path: str | Path, scenario: Any) -> tuple[Callable[[float], np.ndarray], float]:
-    """A `--path` file -> (target_at(t_s), duration_s)."""
-    where = str(path)
-    cfg = validate(load_file(path, "path file"), PATH_SCHEMA, where)
+def path_from_dict(data: dict[str, Any], scenario: Any, where: str) -> tuple[Callable[[float], np.ndarray], float]:
+    """The contents of a `--path` file (or the daemon's request) -> (target_at(t_s), duration_s)."""
+    cfg = validate(data, PATH_SCHEMA, where)
     pts = _points(cfg["waypoints_m"], "waypoints_m", scenario, where)
     leg = cfg["leg_s"]
     _check_length(cfg["laps"] * len(pts) * leg, where)
     return (lambda t: path_target_at(t, pts, leg)), cfg["laps"] * len(pts) * leg
+
+
+def check_point(value: Any, scenario: Any, where: str) -> np.ndarray:
+    """One target position (a live target move): a finite point inside the workspace, else ConfigError."""
+    return _points([value], "target_m", scenario, where)[0]
+
+
+def load_targets(path: str | Path, scenario: Any) -> tuple[Callable[[float], np.ndarray], float]:
+    """A `--targets` file -> (target_at(t_s), duration_s)."""
+    return targets_from_dict(load_file(path, "targets file"), scenario, str(path))
+
+
+def load_path(path: str | Path, scenario: Any) -> tuple[Callable[[float], np.ndarray], float]:
+    """A `--path` file -> (target_at(t_s), duration_s)."""
+    return path_from_dict(load_file(path, "path file"), scenario, str(path))
