@@ -206,18 +206,20 @@ class Daemon:
         with self._lock:
             self._refuse_while_running("reconnect the board")
             old = self.link
-            self.link = None
-            if old is not None:
+            same = old is not None and str(port) == self.config.port
+            if same:  # a reconnect: the port can be open only once
+                self.link = None
                 coils_off(old)
                 old.close()
             try:
                 link = self.rig.open_link(str(port), self.config.baud, self.config.reconnect_s)
-            except PentabotError as exc:
-                self.link_error = str(exc)
+            except Exception as exc:  # PentabotError, or pyserial and OS errors of a misbehaving port
+                if old is None or same:
+                    self.link_error = str(exc)
                 raise RequestError(409, f"cannot connect to {port}: {exc}") from None
-            except Exception as exc:  # pyserial and OS errors: the port exists but misbehaves
-                self.link_error = str(exc)
-                raise RequestError(409, f"cannot connect to {port}: {exc}") from None
+            if old is not None and not same:  # another board: the old one is let go only now
+                coils_off(old)
+                old.close()
             self.link, self.link_error = link, ""
             self.config.port = str(port)
             return self.board_status()
@@ -238,6 +240,7 @@ class Daemon:
             link = self._need_link()
             try:
                 ack = link.clear_fault()
+                link.wait_telemetry(0.5, request=True)  # the counters and duties as they are now
             except Exception as exc:
                 raise RequestError(409, f"the board did not clear its faults: {exc}") from None
             return {"faults": fault_names(int(ack.faults))}
@@ -295,15 +298,18 @@ class Daemon:
             link = self._need_link()
             if self.controller is None:
                 raise RequestError(409, "no controller loaded: POST /api/load")
+            camera, vision, world = self.rig.new_run(link)
             try:
+                # last before the loop: the idle board's watchdog trips again soon after a clear
                 link.prepare_to_drive()  # a latched fault other than a stale watchdog trip refuses
-            except PentabotError as exc:
-                raise RequestError(409, f"{exc}; look at the rig, then POST /api/clear_fault") from None
             except Exception as exc:
+                if camera is not getattr(self.rig, "camera", None):
+                    camera.close()
+                if isinstance(exc, PentabotError):
+                    raise RequestError(409, f"{exc}; look at the rig, then POST /api/clear_fault") from None
                 raise RequestError(409, f"the board is not ready: {exc}") from None
             self.runs += 1
             run_id = time.strftime("%Y%m%d-%H%M%S") + f"-{self.runs}"
-            camera, vision, world = self.rig.new_run(link)
             scn = self.scenario
             run_log = open_log(self.config.log_dir / run_id / "telemetry.csv", scn, self.controller,
                                ObservationBuilder(scn).obs_dim, mcap=self.config.mcap, port=self.config.port,
@@ -324,6 +330,7 @@ class Daemon:
             thread = threading.Thread(target=self._run_main, name=f"daemon-run-{run_id}", daemon=True)
             run = Run(run_id, plan, loop, run_log, camera, thread, time.time())
             holder["run"] = run
+            self.latest_row = {}
             self.run = run
             thread.start()
             return self.run_status()
@@ -397,8 +404,7 @@ class Daemon:
             return "running"
         if self.link is None or not self.link.connected:
             return "disconnected"
-        sample = self.link.latest_telemetry()
-        flags = int(sample.faults) if sample is not None else int(self.link.faults)
+        flags = int(self.link.faults)  # as last reported, by telemetry or by an ack
         # a lone comm_timeout is the idle board's watchdog doing its job (start clears it)
         return "fault" if flags & ~int(proto.FaultFlags.COMM_TIMEOUT) else "idle"
 
@@ -419,7 +425,7 @@ class Daemon:
             out["telemetry"] = {k: (list(v) if isinstance(v, tuple) else v) for k, v in vars(m).items()}
             out["applied_duty"] = np.round(sample.applied_duty, 4).tolist()
             out["coils_off"] = bool(sample.coils_off)
-            out["faults"] = fault_names(int(m.faults))
+            out["faults"] = fault_names(int(link.faults))
             out["telemetry_age_s"] = round(time.perf_counter() - sample.t_host_s, 3)
         out["link_stats"] = {k: v for k, v in vars(link.link_stats()).items() if isinstance(v, (int, float))}
         return out
@@ -437,11 +443,12 @@ class Daemon:
                "cycles": int(self.latest_row.get("cycle", -1)) + 1 if run.thread.is_alive() else None}
         if res is not None:
             out.update(reason=res.reason.value, message=res.message, cycles=res.cycles)
-            if res.reason.value == "signal" and (run.estopped or run.stop_requested):
-                # the loop's stop request is how the daemon stops it: say who asked
-                out.update(reason="emergency_stop" if run.estopped else "stopped",
-                           message="emergency stop (POST /api/estop)" if run.estopped else
-                           "stopped on request (POST /api/run/stop)")
+            # the daemon stops the loop by its stop request (or, e-stop, by the board's latched
+            # fault, whichever the loop sees first): say who asked
+            if run.estopped:
+                out.update(reason="emergency_stop", message=f"emergency stop (POST /api/estop); loop: {res.message}")
+            elif res.reason.value == "signal" and run.stop_requested:
+                out.update(reason="stopped", message="stopped on request (POST /api/run/stop)")
         if run.error:
             out["error"] = run.error
         return out
@@ -488,7 +495,7 @@ class Daemon:
         out = {"seq": self.row_seq, "running": running, "state": self.state(), "t_s": _f(row.get("t_s")) if running else None,
                "pos_m": pos, "target_m": target, "applied_duty": applied,
                "duty": [_f(row.get(f"duty_{i}")) for i in range(5)] if running and row else None,
-               "faults": fault_names(int(sample.faults)) if sample is not None else [],
+               "faults": fault_names(int(link.faults)) if link is not None else [],
                "pos_px": self._px(pos), "target_px": self._px(target)}
         return out
 
