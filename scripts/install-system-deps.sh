@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Installs the Debian packages the firmware build and tests need (avr-gcc, Arduino core,
-# simavr, clang for libFuzzer). Skips apt when everything is already there.
+# simavr, clang for libFuzzer; chromium + its driver for the dashboard's browser test). Skips
+# apt when everything is already there.
 set -euo pipefail
-pkgs=(gcc-avr avr-libc arduino-core-avr simavr libsimavr-dev clang libclang-rt-14-dev avrdude)
+pkgs=(gcc-avr avr-libc arduino-core-avr simavr libsimavr-dev clang libclang-rt-14-dev avrdude chromium chromium-driver)
 missing=()
 for p in "${pkgs[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
