@@ -1,4 +1,4 @@
-"""`pentabot plot LOG`: trajectory and error figures (like the paper's Fig. 8) from a telemetry log."""
+"""`pentabot plot LOG`: trajectory and error figures (like the paper's Fig. 8) from a run log (CSV or MCAP)."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ from pentabot import cli_args as ca
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("log", type=ca.input_file("telemetry log"),
-                   help="telemetry log CSV written by `pentabot run` or `pentabot demo`")
+    p.add_argument("log", type=ca.input_file("run log"),
+                   help="run log written by `pentabot run`, `demo` or the daemon: its .csv or its .mcap")
     p.add_argument("--out", default=None, type=ca.output_file("--out", (".png", ".pdf", ".svg")),
                    help="figure path (default: next to the log, .png)")
     p.add_argument("--truth", action="store_true",

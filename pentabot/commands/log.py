@@ -1,0 +1,78 @@
+"""`pentabot log`: run logs between formats. `pentabot log convert IN OUT` turns a CSV
+telemetry log into its MCAP twin (Foxglove, PlotJuggler) or back; the format is the suffix."""
+
+from __future__ import annotations
+
+import argparse
+
+DESCRIPTION = """\
+Every run (`pentabot run`, `pentabot demo`, the daemon) writes both formats: the crash-safe
+CSV (one row per control cycle, readable after kill -9) and an MCAP file beside it with
+typed channels (/pentabot/state, /target, /action, /duties, /firmware, /timing, /events and
+the camera as foxglove.CompressedImage). `convert` makes one from the other, e.g. to
+rebuild the MCAP of a run that was killed, or to read an MCAP in a spreadsheet.
+
+examples:
+  pentabot log convert out/demo/telemetry.csv out/demo/telemetry.mcap
+  pentabot log convert run.mcap run.csv
+  pentabot log info out/demo/telemetry.mcap
+"""
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.description = DESCRIPTION
+    sub = p.add_subparsers(dest="log_command", metavar="ACTION")
+    c = sub.add_parser("convert", help="CSV -> MCAP or MCAP -> CSV (by the suffixes)")
+    c.add_argument("src", help="a run log: .csv (with its .meta.json) or .mcap")
+    c.add_argument("dst", help="the log to write: .mcap or .csv")
+    c.add_argument("--force", action="store_true", help="overwrite dst if it exists")
+    i = sub.add_parser("info", help="what a run log holds: rows, cycles, events, channels")
+    i.add_argument("src", help="a run log: .csv or .mcap")
+
+
+def convert(src: str, dst: str, force: bool = False) -> tuple[int, str]:
+    """Convert a run log; (rows written, the destination path)."""
+    from pathlib import Path
+
+    from pentabot.errors import UsageError
+    from pentabot.host.mcap_log import McapLog
+    from pentabot.host.telemetry_log import TelemetryLog, read_log
+
+    s, d = Path(src), Path(dst)
+    kinds = {".csv", ".mcap"}
+    if s.suffix not in kinds or d.suffix not in kinds:
+        raise UsageError(f"convert wants .csv or .mcap files, got {s.name} -> {d.name}")
+    if s.suffix == d.suffix:
+        raise UsageError(f"{s.name} and {d.name} are both {s.suffix}: nothing to convert")
+    if d.exists() and not force:
+        raise UsageError(f"{d} exists: pass --force to overwrite it")
+    meta, rows = read_log(s)
+    columns = [c for c in meta.pop("columns") if c != "event"]
+    meta.pop("truncated", None)
+    writer = McapLog(d, ["event", *columns], meta) if d.suffix == ".mcap" else TelemetryLog(d, columns, meta)
+    with writer:
+        for row in rows:
+            writer.row({k: v for k, v in row.items() if v != ""})
+    return len(rows), str(writer.path)
+
+
+def run(args: argparse.Namespace) -> int:
+    from pentabot.errors import UsageError
+    from pentabot.host.telemetry_log import read_log
+
+    if args.log_command == "convert":
+        n, path = convert(args.src, args.dst, args.force)
+        print(f"wrote {path}: {n} rows")
+        return 0
+    if args.log_command == "info":
+        meta, rows = read_log(args.src)
+        cycles = [r for r in rows if not r.get("event")]
+        events = [f"{r['event']}@{r.get('t_s', '')}" for r in rows if r.get("event")]
+        span = f"{float(cycles[-1]['t_s']) - float(cycles[0]['t_s']):.2f} s" if cycles else "-"
+        print(f"{args.src}: {len(cycles)} cycles over {span}, scenario {meta.get('scenario', '?')}, "
+              f"controller {meta.get('controller', '?')}")
+        print(f"  events: {', '.join(events) or 'none'}")
+        if meta.get("truncated"):
+            print(f"  cut short (writer killed?): read up to the last complete chunk ({meta['truncated']})")
+        return 0
+    raise UsageError("choose an action: pentabot log convert SRC DST, or pentabot log info SRC")
