@@ -74,7 +74,8 @@ def test_watchers_cannot_change_anything(rig):
         status, data = _req(watcher, method, path, body)
         assert status == 403 and "control" in data["error"], (path, data)
     after = client.status()
-    assert after["controller"] == before["controller"] and after["run"] is None and after["target_m"] == before["target_m"]
+    assert after["controller"] == before["controller"] and after["run"] is None
+    assert after["target_m"] == before["target_m"]
     assert _coils_never_driven(emu)
 
 

@@ -115,7 +115,7 @@ def test_dashboard_click_moves_the_ball_and_estop_turns_the_coils_off(tmp_path, 
         browser.find_element(By.ID, "estop").click()
         _wait(lambda: not np.any(emu.applied_duties()[1]), 2, "coils off after the e-stop click")
         t_emu, duties = emu.duty_history()
-        off = [t + epoch for t, d in zip(t_emu, duties) if t + epoch >= t_click and not np.any(d)]
+        off = [t + epoch for t, d in zip(t_emu, duties, strict=True) if t + epoch >= t_click and not np.any(d)]
         assert off, "the duty log shows the coils switched off after the click"
         latency_ms = (off[0] - t_click) * 1e3
         print(f"e-stop click -> coils off (emulator duty log): {latency_ms:.1f} ms")

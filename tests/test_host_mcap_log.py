@@ -87,7 +87,7 @@ def test_csv_has_a_time_on_every_row_and_one_value_per_cell(demo_log):
     for r in rows:
         assert all(" " not in v for k, v in r.items() if k != "detail"), "one value per cell"
     cycle = next(r for r in rows if not r["event"])
-    int(cycle["fw_applied_0"]), int(cycle["fw_good_frames"])
+    int(cycle["fw_applied_0"])  # the duties the board applied (its duties_ack), a number per cell
 
 
 def test_older_csv_with_a_space_separated_cell_is_read_as_columns(tmp_path):

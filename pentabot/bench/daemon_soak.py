@@ -63,6 +63,7 @@ class SoakReport:
     frames_in_mcap: int = 0
     alive: bool = True
     target_moves: int = 0
+    start_s: list[float] = field(default_factory=list)   # time to answer each start request
 
     def rss_mb(self) -> np.ndarray:
         return np.array([s.rss_kb for s in self.samples]) / 1024
@@ -112,7 +113,8 @@ def soak(minutes: float, run_s: float = 20.0, fast: bool = True, seed: int = 0, 
     t0 = time.monotonic()
     try:
         with spawned_daemon(folder, ("--sim-fast",) if fast else ()) as (client, emu, proc):
-            watcher = DaemonClient(client.base_url)
+            client.timeout_s = 60.0  # a loaded machine answers slowly; a hang still ends the soak
+            watcher = DaemonClient(client.base_url, timeout_s=60.0)
             client.take_control("soak")
             rep.samples.append(proc_sample(proc.pid, t0))
             period = float(scn.control_period_s)
@@ -127,7 +129,9 @@ def soak(minutes: float, run_s: float = 20.0, fast: bool = True, seed: int = 0, 
                 else:
                     plan = {"path": {"waypoints_m": rng.uniform(inner_lo, inner_hi, (4, 2)).tolist(),
                                      "leg_s": run_s / 8, "laps": 2}}
+                t_req = time.monotonic()
                 client.post("/api/run/start", plan)
+                rep.start_s.append(time.monotonic() - t_req)
                 rep.runs += 1
                 stop_at = rng.uniform(0.4, 0.9) * run_s / period if how != "done" else None
                 moves_at = sorted(rng.uniform(0.1, 0.8, 2) * run_s / period) if kind == 0 else []
@@ -201,6 +205,8 @@ def report(rep: SoakReport) -> str:
         f"  CPU: {rep.cpu_percent():.0f}% of one core on average (the machine's other load included in wall time)",
         f"  e-stop, request to board ack (ms): median {np.nanmedian(ack):.1f}, max {np.nanmax(ack):.1f} "
         f"over {len(rep.estop_ack_ms)}",
+        f"  start request answered in (s): median {np.median(rep.start_s or [np.nan]):.2f}, "
+        f"max {np.max(rep.start_s or [np.nan]):.2f}",
         f"  logs per simulated minute of run: CSV {rep.csv_bytes / per_min / 1e6:.2f} MB, "
         f"MCAP {rep.mcap_bytes / per_min / 1e6:.2f} MB (with camera frames at 2/s wall)",
     ]

@@ -18,7 +18,7 @@ BENCHES: dict[str, tuple[str, ...]] = {
     "vision": ("pentabot.bench.vision", "detector accuracy (mm RMS vs simulator truth) and time per frame"),
     "area": ("pentabot.bench.area", "time of the controllable-region scan: exact 2D scan vs the paper's current grid"),
     "latency": ("pentabot.bench.latency", "per-cycle latency budget of the host control loop"),
-    "daemon-soak": ("pentabot.bench.daemon_soak", "the daemon for simulated minutes on the emulator: leaks, missed stops"),
+    "daemon-soak": ("pentabot.bench.daemon_soak", "the daemon for simulated minutes: leaks, missed stops"),
 }
 
 

@@ -29,7 +29,7 @@ examples:
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.description = DESCRIPTION
     p.add_argument("--port", default=None,
-                   help="serial port of the board (or an emulator's pty); without it, connect later (POST /api/connect)")
+                   help="the board's serial port (or an emulator's pty); without it, connect later (POST /api/connect)")
     p.add_argument("--baud", type=int, default=115200, help="serial baud rate (default 115200)")
     p.add_argument("--camera", default="0", help="camera: a device index, a video file, a URL, or 'sim'")
     p.add_argument("--camera-size", default="640x480", help="frame size WxH the calibration was made at")
@@ -41,7 +41,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1; others need --token)")
     p.add_argument("--http-port", type=int, default=8765, help="TCP port of the API and dashboard (default 8765)")
     p.add_argument("--token", default=None, help="API token (default: $PENTABOT_DAEMON_TOKEN); required off loopback")
-    p.add_argument("--log-dir", default="out/daemon", help="one folder per run with its CSV and MCAP (default out/daemon)")
+    p.add_argument("--log-dir", default="out/daemon", help="a folder per run: CSV + MCAP (default out/daemon)")
     p.add_argument("--log-frames-hz", type=float, default=2.0,
                    help="camera frames per second into the MCAP log (0: none; default 2)")
     p.add_argument("--lost-frames", type=int, default=10, help="frames without a ball before a safe stop (default 10)")

@@ -29,7 +29,7 @@ class Rig(Protocol):
         """Open and handshake the board (coils untouched)."""
 
     def new_run(self, link: BoardLink) -> tuple[TappedCamera, VisionPipeline, Any]:
-        """(camera, vision, world or None) for one run."""
+        """(camera, vision, world or None) for one run; the rig owns and closes them."""
 
     def idle_frame(self) -> Frame:
         """A frame to show while no run owns the camera."""
@@ -87,13 +87,15 @@ class CameraRig:
         self.camera = TappedCamera(OpenCvCamera(source, size=size))
         self.camera.open()
         # checked before the board is touched: frames of the calibrated size, a ball found or not
-        VisionPipeline(self.camera, calibration, scenario).measure()
+        self.vision = VisionPipeline(self.camera, calibration, scenario)
+        self.vision.measure()
 
     def open_link(self, port: str, baud: int, reconnect_s: float) -> BoardLink:
         return open_board(port, baud, reconnect_s)
 
     def new_run(self, link: BoardLink) -> tuple[TappedCamera, VisionPipeline, Any]:
-        return self.camera, VisionPipeline(self.camera, self.calibration, self.scenario), None
+        self.vision.reset()
+        return self.camera, self.vision, None
 
     def idle_frame(self) -> Frame:
         return self.camera.read()

@@ -284,7 +284,8 @@ class Daemon:
                 what = "path"
             else:
                 hold = check_point(body.get("hold_m", self.pending_target_m.tolist()), self.scenario, "hold_m")
-                target_at, length, what = (lambda t, p=hold: p), DEFAULT_HOLD_S, f"hold {np.round(hold * 1e3, 1).tolist()} mm"
+                target_at, length = (lambda t, p=hold: p), DEFAULT_HOLD_S
+                what = f"hold {np.round(hold * 1e3, 1).tolist()} mm"
         except PentabotError as exc:
             raise RequestError(400, str(exc)) from None
         length = float(duration) if duration is not None else min(length, MAX_RUN_S)
@@ -303,8 +304,6 @@ class Daemon:
                 # last before the loop: the idle board's watchdog trips again soon after a clear
                 link.prepare_to_drive()  # a latched fault other than a stale watchdog trip refuses
             except Exception as exc:
-                if camera is not getattr(self.rig, "camera", None):
-                    camera.close()
                 if isinstance(exc, PentabotError):
                     raise RequestError(409, f"{exc}; look at the rig, then POST /api/clear_fault") from None
                 raise RequestError(409, f"the board is not ready: {exc}") from None
@@ -492,7 +491,8 @@ class Daemon:
         link = self.link
         sample = link.latest_telemetry() if link is not None else None
         applied = np.round(sample.applied_duty, 4).tolist() if sample is not None else None
-        out = {"seq": self.row_seq, "running": running, "state": self.state(), "t_s": _f(row.get("t_s")) if running else None,
+        out = {"seq": self.row_seq, "running": running, "state": self.state(),
+               "t_s": _f(row.get("t_s")) if running else None,
                "pos_m": pos, "target_m": target, "applied_duty": applied,
                "duty": [_f(row.get(f"duty_{i}")) for i in range(5)] if running and row else None,
                "faults": fault_names(int(link.faults)) if link is not None else [],
@@ -550,9 +550,6 @@ class Daemon:
             run.ended_unix_s = time.time()
             with contextlib.suppress(Exception):
                 run.log.close()
-            if run.camera is not getattr(self.rig, "camera", None):
-                with contextlib.suppress(Exception):
-                    run.camera.close()
 
     def _monitor_main(self) -> None:
         next_poll = 0.0

@@ -37,6 +37,8 @@ class SimRig:
         self._runs = 0
         self._idle = TappedCamera(SimCamera(scenario, seed=seed + 2, size=size, state_fn=self._idle_state))
         self._idle.open()
+        self._run_camera = TappedCamera(SimCamera.for_scenario(scenario, seed=seed + 3, size=size))
+        self._run_vision = VisionPipeline(self._run_camera, self.calibration, scenario)
 
     def _idle_state(self) -> tuple[np.ndarray | None, float]:
         if self.world is None:
@@ -56,13 +58,16 @@ class SimRig:
                 start = pos
         self._runs += 1
         self.world = SimWorld(self.scenario, reported_duties(link), start_pos_m=start, seed=self.seed + self._runs)
-        camera = TappedCamera(SimCamera.for_scenario(self.scenario, seed=self.seed + self._runs, size=self.size,
-                                                     state_fn=self.world.camera_state))
-        camera.open()
-        return camera, VisionPipeline(camera, self.calibration, self.scenario), self.world
+        # one camera and one vision pipeline for every run (a renderer is costly to make): the
+        # camera looks at the new world, the pipeline forgets the last run's track
+        self._run_camera.camera.state_fn = self.world.camera_state
+        self._run_camera.open()
+        self._run_vision.reset()
+        return self._run_camera, self._run_vision, self.world
 
     def idle_frame(self) -> Frame:
         return self._idle.read()
 
     def close(self) -> None:
         self._idle.close()
+        self._run_camera.close()

@@ -289,8 +289,11 @@ def read_mcap(path: str | Path, with_frames: bool = False) -> tuple[dict[str, An
                 elif isinstance(rec, (Schema, Chunk)):
                     continue
         except (McapError, EOFError, ValueError, json.JSONDecodeError) as exc:
-            # a torn tail after kill -9: keep what was complete
+            # a torn tail after kill -9: keep what was complete (the last row may lack the
+            # channels of its cycle that fell into the lost chunk: it goes too)
             meta.setdefault("truncated", str(exc) or type(exc).__name__)
+            if rows:
+                rows.pop()
     if not columns:
         raise UsageError(f"{p}: not a pentabot MCAP log (no '{META_NAME}' metadata record)")
     if "event" not in columns:
