@@ -32,12 +32,20 @@ LAYERS: dict[str, int] = {
     "pentabot.training": 2,
     "pentabot.sil": 3,
     "pentabot.bench": 3,
+    "pentabot.daemon": 3,
+    "pentabot.daemon.rig": 3,       # listed on their own for FORBIDDEN below
+    "pentabot.daemon.service": 3,
+    "pentabot.daemon.api": 3,
     "pentabot.cli": 4,
     "pentabot.commands": 4,
 }
 # Imports that the layer numbers allow but the architecture does not.
 FORBIDDEN: dict[str, tuple[str, ...]] = {
     "pentabot.host": ("pentabot.sim", "pentabot.firmware", "pentabot.sil"),  # the rig runs without them
+    # the daemon's rig-facing modules; only sim_rig (--camera sim) and client (tests) may reach further
+    "pentabot.daemon.rig": ("pentabot.sim", "pentabot.firmware", "pentabot.sil"),
+    "pentabot.daemon.service": ("pentabot.sim", "pentabot.firmware", "pentabot.sil"),
+    "pentabot.daemon.api": ("pentabot.sim", "pentabot.firmware", "pentabot.sil"),
 }
 
 
