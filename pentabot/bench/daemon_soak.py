@@ -108,7 +108,7 @@ def soak(minutes: float, run_s: float = 20.0, fast: bool = True, seed: int = 0, 
     inner_lo, inner_hi = lo + 0.25 * (hi - lo), hi - 0.25 * (hi - lo)
     rep = SoakReport()
     holder = tempfile.TemporaryDirectory(prefix="pentabot-soak-") if out is None else None
-    folder = Path(out if out is not None else holder.name)
+    folder = Path(holder.name) if holder is not None else Path(str(out))
     endings = ["stop", "estop", "done"]
     t0 = time.monotonic()
     try:

@@ -107,7 +107,7 @@ def create_app(daemon: Daemon, token: str | None = None) -> Starlette:
             given = auth[7:].strip()
         return hmac.compare_digest(given.encode(), token.encode())
 
-    def endpoint(fn: Callable[[dict[str, Any]], Any], control: bool = False,
+    def endpoint(fn: Callable[[dict[str, Any], str | None], Any], control: bool = False,
                  keys: tuple[str, ...] | None = ()) -> Callable[[Request], Awaitable[Response]]:
         async def handler(request: Request) -> Response:
             if not authorized(request.headers, request.query_params):
@@ -121,10 +121,7 @@ def create_app(daemon: Daemon, token: str | None = None) -> Starlette:
                                                                               else "; this takes no body"))
                 if control:
                     daemon.check_control(request.headers.get(CONTROL_HEADER))
-                if fn is take_control:
-                    result = await run_in_threadpool(fn, body, request.headers.get(CONTROL_HEADER))
-                else:
-                    result = await run_in_threadpool(fn, body)
+                result = await run_in_threadpool(fn, body, request.headers.get(CONTROL_HEADER))
             except RequestError as exc:
                 return _error(exc.status, str(exc))
             if isinstance(result, Response):
@@ -141,20 +138,20 @@ def create_app(daemon: Daemon, token: str | None = None) -> Starlette:
         return {"control": lease.token, "client": lease.client, "lease_s": daemon.config.lease_s,
                 "header": "X-Pentabot-Control"}
 
-    def camera_jpg(_: dict[str, Any]) -> Response:
+    def camera_jpg(*_: Any) -> Response:
         got = daemon.frame_jpeg()
         if got is None:
             raise RequestError(404, "no camera frame yet")
         return Response(got[1], media_type="image/jpeg", headers={"X-Frame-Index": str(got[0]),
                                                                    "Cache-Control": "no-store"})
 
-    def connect(body: dict[str, Any]) -> Any:
+    def connect(body: dict[str, Any], _: str | None) -> Any:
         port = body.get("port")
         if port is not None and not isinstance(port, str):
             raise RequestError(400, "'port' must be a string such as /dev/ttyACM0")
         return daemon.connect(port)
 
-    def load(body: dict[str, Any]) -> Any:
+    def load(body: dict[str, Any], _: str | None) -> Any:
         if "controller" not in body:
             raise RequestError(400, "missing 'controller': pid, model, a shipped policy's name or an .onnx path")
         return daemon.load(body["controller"])
@@ -205,26 +202,26 @@ def create_app(daemon: Daemon, token: str | None = None) -> Starlette:
         except (WebSocketDisconnect, RuntimeError, ConnectionError):
             return
 
-    def listing(_: dict[str, Any]) -> Any:
+    def listing(*_: Any) -> Any:
         return {"endpoints": [{"method": m, "path": p, "needs_control": c, "does": d} for m, p, c, d in ENDPOINTS]}
 
     routes = [
         Route("/", index),
         Route("/api", endpoint(listing), methods=["GET"]),
-        Route("/api/status", endpoint(lambda _: daemon.status()), methods=["GET"]),
-        Route("/api/live", endpoint(lambda _: daemon.live()), methods=["GET"]),
+        Route("/api/status", endpoint(lambda *_: daemon.status()), methods=["GET"]),
+        Route("/api/live", endpoint(lambda *_: daemon.live()), methods=["GET"]),
         Route("/api/camera.jpg", endpoint(camera_jpg), methods=["GET"]),
         Route("/api/control", endpoint(take_control, keys=("client",)), methods=["POST"]),
-        Route("/api/control", endpoint(lambda _: daemon.release(), control=True),
+        Route("/api/control", endpoint(lambda *_: daemon.release(), control=True),
               methods=["DELETE"]),
         Route("/api/connect", endpoint(connect, control=True, keys=("port",)), methods=["POST"]),
-        Route("/api/disconnect", endpoint(lambda _: daemon.disconnect(), control=True), methods=["POST"]),
+        Route("/api/disconnect", endpoint(lambda *_: daemon.disconnect(), control=True), methods=["POST"]),
         Route("/api/load", endpoint(load, control=True, keys=("controller",)), methods=["POST"]),
-        Route("/api/run/start", endpoint(daemon.start, control=True, keys=None), methods=["POST"]),
-        Route("/api/run/stop", endpoint(lambda _: daemon.stop(), control=True), methods=["POST"]),
-        Route("/api/target", endpoint(lambda b: daemon.set_target(b.get("target_m"), b.get("pixel")), control=True,
+        Route("/api/run/start", endpoint(lambda b, _: daemon.start(b), control=True, keys=None), methods=["POST"]),
+        Route("/api/run/stop", endpoint(lambda *_: daemon.stop(), control=True), methods=["POST"]),
+        Route("/api/target", endpoint(lambda b, _: daemon.set_target(b.get("target_m"), b.get("pixel")), control=True,
                                       keys=("target_m", "pixel")), methods=["POST"]),
-        Route("/api/clear_fault", endpoint(lambda _: daemon.clear_fault(), control=True), methods=["POST"]),
+        Route("/api/clear_fault", endpoint(lambda *_: daemon.clear_fault(), control=True), methods=["POST"]),
         Route("/api/estop", estop, methods=["POST"]),
         WebSocketRoute("/ws/telemetry", telemetry_ws),
         WebSocketRoute("/ws/camera", camera_ws),

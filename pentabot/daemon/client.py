@@ -82,8 +82,9 @@ class DaemonClient:
         return self.get("/api/status")
 
     def take_control(self, client: str = "python") -> str:
-        self.control = self.post("/api/control", {"client": client})["control"]
-        return self.control
+        token = str(self.post("/api/control", {"client": client})["control"])
+        self.control = token
+        return token
 
     def estop(self) -> dict[str, Any]:
         return self.post("/api/estop")

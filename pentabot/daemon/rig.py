@@ -27,12 +27,15 @@ class Rig(Protocol):
 
     def open_link(self, port: str, baud: int, reconnect_s: float) -> BoardLink:
         """Open and handshake the board (coils untouched)."""
+        ...
 
     def new_run(self, link: BoardLink) -> tuple[TappedCamera, VisionPipeline, Any]:
         """(camera, vision, world or None) for one run; the rig owns and closes them."""
+        ...
 
     def idle_frame(self) -> Frame:
         """A frame to show while no run owns the camera."""
+        ...
 
     def close(self) -> None: ...
 

@@ -19,7 +19,7 @@ import logging
 import threading
 import time
 import uuid
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -207,7 +207,7 @@ class Daemon:
             self._refuse_while_running("reconnect the board")
             old = self.link
             same = old is not None and str(port) == self.config.port
-            if same:  # a reconnect: the port can be open only once
+            if old is not None and same:  # a reconnect: the port can be open only once
                 self.link = None
                 coils_off(old)
                 old.close()
@@ -291,7 +291,7 @@ class Daemon:
         length = float(duration) if duration is not None else min(length, MAX_RUN_S)
         return Plan(target_at, length, what)
 
-    def start(self, body: dict[str, Any]) -> dict[str, Any]:
+    def start(self, body: dict[str, Any]) -> dict[str, Any] | None:
         """Start a run: the only request that energizes coils."""
         plan = self.plan(body)
         with self._lock:
@@ -334,7 +334,7 @@ class Daemon:
             thread.start()
             return self.run_status()
 
-    def stop(self) -> dict[str, Any]:
+    def stop(self) -> dict[str, Any] | None:
         """Stop the run (coils off, nothing latched) and wait for it to end."""
         run = self.run
         if run is None or not run.thread.is_alive():
@@ -519,7 +519,7 @@ class Daemon:
         return frame.index, self._jpeg_cache[1]
 
     # -- internals -------------------------------------------------------------------------
-    def _px(self, pos: list[float] | None) -> list[float] | None:
+    def _px(self, pos: Sequence[float | None] | None) -> list[float] | None:
         if pos is None or any(v is None for v in pos):
             return None
         return np.round(self.rig.calibration.world_to_pixel(np.asarray(pos, float)[None])[0], 1).tolist()
@@ -557,7 +557,7 @@ class Daemon:
             run = self.run
             running = run is not None and run.thread.is_alive()
             try:
-                if running:
+                if running and run is not None:
                     self._log_frame(run)
                 else:
                     m = self._idle_vision.measure()

@@ -21,7 +21,7 @@ import numpy as np
 
 from pentabot.errors import PentabotError, UsageError
 from pentabot.host.safety import MESSAGES, StopReason, coils_off
-from pentabot.host.telemetry_log import TelemetryLog, telemetry_values
+from pentabot.host.telemetry_log import RowLog, telemetry_values
 from pentabot.model.controller import ControlInput, Controller, initial_previous_action, previous_action
 from pentabot.model.observation import ObservationBuilder
 
@@ -171,7 +171,7 @@ class ControlLoop:
 
     def __init__(self, scenario: Any, vision: Vision, controller: Controller, link: Any,
                  target_at: Callable[[float], np.ndarray], config: LoopConfig,
-                 log: TelemetryLog | None = None, world: World | None = None,
+                 log: RowLog | None = None, world: World | None = None,
                  telemetry_fields: list[str] | None = None,
                  on_cycle: Callable[[int, float], None] | None = None) -> None:
         self.scenario = scenario
@@ -434,7 +434,7 @@ class ControlLoop:
         flags = int(getattr(telem, "faults", 0) or 0)
         return ControlLoop._decode(flags) if flags else []
 
-    def _log_cycle(self, log: TelemetryLog, cyc: Cycle, true_pos: np.ndarray) -> None:
+    def _log_cycle(self, log: RowLog, cyc: Cycle, true_pos: np.ndarray) -> None:
         m, telem = cyc.m, cyc.telem
         ax = "xyz" if self.dim == 3 else "xy"
         row: dict[str, Any] = {"cycle": cyc.k, "t_s": cyc.t_s, "t_capture": m.t_capture, "t_detect": m.t_detect,

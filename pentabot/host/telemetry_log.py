@@ -26,11 +26,18 @@ import json
 import math
 import os
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 from collections.abc import Iterable, Sequence
 
 from pentabot.config import check_input_file, read_text
 from pentabot.errors import ConfigError, UsageError
+
+
+class RowLog(Protocol):
+    """What the control loop writes to: a TelemetryLog, or a RunLog (CSV + MCAP + listeners)."""
+
+    def row(self, values: dict[str, Any]) -> None: ...
+    def event(self, name: str, **values: Any) -> None: ...
 
 
 class TelemetryLog:
