@@ -126,6 +126,7 @@ class Daemon:
         self.runs = 0
         self.lease: Lease | None = None
         self.estops: list[dict[str, Any]] = []
+        self._estop_count = 0
         self.pending_target_m = np.asarray(self.scenario.workspace_center_m, float).copy()
         self.latest_row: dict[str, Any] = {}
         self.row_seq = 0
@@ -300,8 +301,8 @@ class Daemon:
             if self.controller is None:
                 raise RequestError(409, "no controller loaded: POST /api/load")
             camera, vision, world = self.rig.new_run(link)
+            estops_before = self._estop_count
             try:
-                # last before the loop: the idle board's watchdog trips again soon after a clear
                 link.prepare_to_drive()  # a latched fault other than a stale watchdog trip refuses
             except Exception as exc:
                 if isinstance(exc, PentabotError):
@@ -331,6 +332,21 @@ class Daemon:
             holder["run"] = run
             self.latest_row = {}
             self.run = run
+            try:
+                # The last stop's zero duties armed the board's watchdog: disarm it (nothing else is
+                # latched: prepare_to_drive checked), or it trips before a slow first cycle.
+                link.clear_fault()
+            except Exception as exc:
+                run_log.close()
+                self.run = None
+                raise RequestError(409, f"the board is not ready: {exc}") from None
+            if self._estop_count != estops_before:  # an e-stop came in meanwhile: it wins
+                with contextlib.suppress(Exception):
+                    link.emergency_stop()
+                run_log.event("stop", detail="emergency_stop: refused to start, an emergency stop came in")
+                run_log.close()
+                self.run = None
+                raise RequestError(409, "an emergency stop came in while the run was starting: not started")
             thread.start()
             return self.run_status()
 
@@ -373,6 +389,7 @@ class Daemon:
     def estop(self, client: str = "") -> dict[str, Any]:
         """Emergency stop: coils off now and latched, from any client, ahead of everything."""
         t0 = time.monotonic()
+        self._estop_count += 1  # seen by a start in progress, which then refuses
         run = self.run
         if run is not None and run.thread.is_alive():
             run.estopped = True
