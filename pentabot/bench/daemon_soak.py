@@ -25,19 +25,25 @@ from typing import Any
 
 import numpy as np
 
+from pentabot import cli_args as ca
+
 PAGE_KB = 4096 / 1024
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--minutes", type=float, default=10.0, help="simulated minutes of runs (default 10)")
-    p.add_argument("--run-s", type=float, default=20.0, help="length of each run, simulated s (default 20)")
+    p.add_argument("--minutes", type=ca.number(0, 1440, lo_open=True, unit="min"), default=10.0,
+                   help="simulated minutes of runs (default 10)")
+    p.add_argument("--run-s", type=ca.number(2, 1800, unit="s"), default=20.0,
+                   help="length of each run, simulated s (default 20)")
     pace = p.add_mutually_exclusive_group()
     pace.add_argument("--fast", dest="fast", action="store_true", default=True,
                       help="step the world as fast as the machine allows (default)")
     pace.add_argument("--realtime", dest="fast", action="store_false", help="run the loop at its real period")
-    p.add_argument("--seed", type=int, default=0, help="seed of the targets and of the stop order")
-    p.add_argument("--out", default=None, help="folder for the daemon's logs (default: a temporary one)")
-    p.add_argument("--wall-limit-s", type=float, default=3600.0, help="give up after this much wall time")
+    p.add_argument("--seed", type=ca.SEED, default=0, help="seed of the targets and of the stop order")
+    p.add_argument("--out", default=None, type=ca.output_dir("--out"),
+                   help="folder for the daemon's logs (default: a temporary one)")
+    p.add_argument("--wall-limit-s", type=ca.number(1, 86400, unit="s"), default=3600.0,
+                   help="give up after this much wall time")
 
 
 @dataclass
@@ -214,11 +220,6 @@ def report(rep: SoakReport) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from pentabot.errors import UsageError
-
-    if not args.minutes > 0 or not args.run_s > 1:
-        raise UsageError("--minutes must be > 0 and --run-s > 1")
-
     def progress(rep: SoakReport) -> None:
         rss = rep.rss_mb()
         print(f"  {rep.sim_s / 60:5.1f}/{args.minutes:g} sim min, {rep.runs} runs, rss {rss[-1]:.1f} MB, "

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import argparse
 
+from pentabot import cli_args as ca
+
 DESCRIPTION = """\
 A service for a rig left powered for hours: it owns the board and the camera, keeps every
 coil off until a client starts a run, and serves a local API (HTTP + WebSocket) and a web
@@ -28,27 +30,38 @@ examples:
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.description = DESCRIPTION
-    p.add_argument("--port", default=None,
+    p.add_argument("--port", default=None, type=ca.SERIAL_PORT,
                    help="the board's serial port (or an emulator's pty); without it, connect later (POST /api/connect)")
-    p.add_argument("--baud", type=int, default=115200, help="serial baud rate (default 115200)")
-    p.add_argument("--camera", default="0", help="camera: a device index, a video file, a URL, or 'sim'")
-    p.add_argument("--camera-size", default="640x480", help="frame size WxH the calibration was made at")
-    p.add_argument("--calibration", help="calibration file from `pentabot calibrate` (not needed with --camera sim)")
+    p.add_argument("--baud", type=ca.BAUD, default=115200, help="serial baud rate (default 115200)")
+    p.add_argument("--camera", default="0", type=ca.text("--camera", 1000),
+                   help="camera: a device index, a video file, a URL, or 'sim'")
+    p.add_argument("--camera-size", default="640x480", type=ca.CAMERA_SIZE,
+                   help="frame size WxH the calibration was made at")
+    p.add_argument("--calibration", type=ca.input_file("calibration file", text=True),
+                   help="calibration file from `pentabot calibrate` (not needed with --camera sim)")
     who = p.add_mutually_exclusive_group()
-    who.add_argument("--policy", help="policy loaded at start (.onnx or a shipped name); change it with POST /api/load")
+    who.add_argument("--policy", type=ca.POLICY,
+                     help="policy loaded at start (.onnx or a shipped name); change it with POST /api/load")
     who.add_argument("--controller", choices=("pid", "model"), help="a classical baseline instead (default model)")
-    p.add_argument("--scenario", default="2d", help="2d, 3d, transport or a scenario .toml (default 2d)")
-    p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1; others need --token)")
-    p.add_argument("--http-port", type=int, default=8765, help="TCP port of the API and dashboard (default 8765)")
-    p.add_argument("--token", default=None, help="API token (default: $PENTABOT_DAEMON_TOKEN); required off loopback")
-    p.add_argument("--log-dir", default="out/daemon", help="a folder per run: CSV + MCAP (default out/daemon)")
-    p.add_argument("--log-frames-hz", type=float, default=2.0,
+    p.add_argument("--scenario", default="2d", type=ca.SCENARIO,
+                   help="2d, 3d, transport or a scenario .toml (default 2d)")
+    p.add_argument("--host", default="127.0.0.1", type=ca.text("--host", 255, pattern=r"[0-9A-Za-z.:\-]+"),
+                   help="address to bind (default 127.0.0.1; others need --token)")
+    p.add_argument("--http-port", type=ca.integer(1, 65535), default=8765,
+                   help="TCP port of the API and dashboard (default 8765)")
+    p.add_argument("--token", default=None, type=ca.text("--token", 256, pattern=r"[!-~]{8,}"),
+                   help="API token, 8+ printable characters (default: $PENTABOT_DAEMON_TOKEN); required off loopback")
+    p.add_argument("--log-dir", default="out/daemon", type=ca.output_dir("--log-dir"),
+                   help="a folder per run: CSV + MCAP (default out/daemon)")
+    p.add_argument("--log-frames-hz", type=ca.number(0, 30, unit="Hz"), default=2.0,
                    help="camera frames per second into the MCAP log (0: none; default 2)")
-    p.add_argument("--lost-frames", type=int, default=10, help="frames without a ball before a safe stop (default 10)")
-    p.add_argument("--reconnect-s", type=float, default=2.0, help="time a lost link may take to come back (default 2)")
-    p.add_argument("--lease-s", type=float, default=15.0,
+    p.add_argument("--lost-frames", type=ca.integer(1, 10000), default=10,
+                   help="frames without a ball before a safe stop (default 10)")
+    p.add_argument("--reconnect-s", type=ca.number(0, 600, unit="s"), default=2.0,
+                   help="time a lost link may take to come back (default 2)")
+    p.add_argument("--lease-s", type=ca.number(1, 3600, unit="s"), default=15.0,
                    help="a controlling client's lease, renewed by each of its requests (default 15 s)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the simulated ball and camera (--camera sim)")
+    p.add_argument("--seed", type=ca.SEED, default=0, help="seed of the simulated ball and camera (--camera sim)")
     p.add_argument("--sim-fast", action="store_true",
                    help="--camera sim only: step the simulated world as fast as the machine allows (soak tests)")
 
@@ -72,14 +85,9 @@ def build_daemon(args: argparse.Namespace):
     from pentabot.model.controllers.factory import make_controller
     from pentabot.model.scenario import load_scenario
 
-    for name in ("log_frames_hz", "reconnect_s", "lease_s"):
-        if not getattr(args, name) >= 0:
-            raise UsageError(f"--{name.replace('_', '-')} must be >= 0, got {getattr(args, name)}")
-    if args.lost_frames < 1:
-        raise UsageError(f"--lost-frames must be >= 1, got {args.lost_frames}")
-    if not 0 < args.http_port < 65536:
-        raise UsageError(f"--http-port must be in 1..65535, got {args.http_port}")
     scenario = load_scenario(args.scenario)
+    spec = args.policy or args.controller or "model"
+    make_controller(spec, scenario)  # checked before the camera and the board are touched
     size = parse_size(args.camera_size)
     if args.camera == "sim":
         from pentabot.daemon.sim_rig import SimRig
@@ -94,7 +102,7 @@ def build_daemon(args: argparse.Namespace):
         from pentabot.host.calibration import load_calibration
 
         rig = CameraRig(scenario, load_calibration(args.calibration), args.camera, size)
-    config = DaemonConfig(port=args.port, baud=args.baud, controller=args.policy or args.controller or "model",
+    config = DaemonConfig(port=args.port, baud=args.baud, controller=spec,
                           log_dir=Path(args.log_dir), lost_frames=args.lost_frames, reconnect_s=args.reconnect_s,
                           lease_s=args.lease_s, log_frames_hz=args.log_frames_hz)
     try:
@@ -115,6 +123,8 @@ def run(args: argparse.Namespace) -> int:
     from pentabot.errors import UsageError
 
     token = args.token or os.environ.get("PENTABOT_DAEMON_TOKEN") or None
+    if token is not None and not (len(token) >= 8 and all(33 <= ord(c) <= 126 for c in token)):
+        raise UsageError("the API token must be 8 or more printable characters without spaces")
     check_bind(args.host, token)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     try:

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import argparse
 
+from pentabot import cli_args as ca
+
 DESCRIPTION = """\
 Every run (`pentabot run`, `pentabot demo`, the daemon) writes both formats: the crash-safe
 CSV (one row per control cycle, readable after kill -9) and an MCAP file beside it with
@@ -13,8 +15,8 @@ the camera as foxglove.CompressedImage). `convert` makes one from the other, e.g
 rebuild the MCAP of a run that was killed, or to read an MCAP in a spreadsheet.
 
 examples:
-  pentabot log convert out/demo/telemetry.csv out/demo/telemetry.mcap
-  pentabot log convert run.mcap run.csv
+  pentabot log convert out/demo/telemetry.csv          # -> out/demo/telemetry.mcap
+  pentabot log convert run.mcap --out /tmp/run.csv
   pentabot log info out/demo/telemetry.mcap
 """
 
@@ -22,15 +24,16 @@ examples:
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.description = DESCRIPTION
     sub = p.add_subparsers(dest="log_command", metavar="ACTION")
-    c = sub.add_parser("convert", help="CSV -> MCAP or MCAP -> CSV (by the suffixes)")
-    c.add_argument("src", help="a run log: .csv (with its .meta.json) or .mcap")
-    c.add_argument("dst", help="the log to write: .mcap or .csv")
+    c = sub.add_parser("convert", help="CSV -> MCAP or MCAP -> CSV (by the suffix)")
+    c.add_argument("src", type=ca.input_file("run log"), help="a run log: .csv (with its .meta.json) or .mcap")
+    c.add_argument("--out", default=None, type=ca.output_file("--out", (".csv", ".mcap")),
+                   help="the log to write, .mcap or .csv (default: next to SRC with the other suffix)")
     c.add_argument("--force", action="store_true", help="overwrite dst if it exists")
     i = sub.add_parser("info", help="what a run log holds: rows, cycles, events, channels")
-    i.add_argument("src", help="a run log: .csv or .mcap")
+    i.add_argument("src", type=ca.input_file("run log"), help="a run log: .csv or .mcap")
 
 
-def convert(src: str, dst: str, force: bool = False) -> tuple[int, str]:
+def convert(src: str, dst: str | None = None, force: bool = False) -> tuple[int, str]:
     """Convert a run log; (rows written, the destination path)."""
     from pathlib import Path
 
@@ -38,10 +41,13 @@ def convert(src: str, dst: str, force: bool = False) -> tuple[int, str]:
     from pentabot.host.mcap_log import McapLog
     from pentabot.host.telemetry_log import TelemetryLog, read_log
 
-    s, d = Path(src), Path(dst)
+    s = Path(src)
+    d = Path(dst) if dst else s.with_suffix(".mcap" if s.suffix == ".csv" else ".csv")
     kinds = {".csv", ".mcap"}
-    if s.suffix not in kinds or d.suffix not in kinds:
-        raise UsageError(f"convert wants .csv or .mcap files, got {s.name} -> {d.name}")
+    if s.suffix not in kinds:
+        raise UsageError(f"{s}: a run log is a .csv or a .mcap file, not {s.suffix or 'a file without suffix'}")
+    if d.suffix not in kinds:
+        raise UsageError(f"--out {d}: write a .csv or a .mcap file")
     if s.suffix == d.suffix:
         raise UsageError(f"{s.name} and {d.name} are both {s.suffix}: nothing to convert")
     if d.exists() and not force:
@@ -61,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
     from pentabot.host.telemetry_log import read_log
 
     if args.log_command == "convert":
-        n, path = convert(args.src, args.dst, args.force)
+        n, path = convert(args.src, args.out, args.force)
         print(f"wrote {path}: {n} rows")
         return 0
     if args.log_command == "info":
