@@ -33,13 +33,29 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     i.add_argument("src", type=ca.input_file("run log"), help="a run log: .csv or .mcap")
 
 
+def read_run_log(src: str) -> tuple[dict, list[dict[str, str]]]:
+    """A run log's (meta, rows), or a UsageError when SRC is no run log (suffix, columns)."""
+    from pathlib import Path
+
+    from pentabot.errors import UsageError
+    from pentabot.host.telemetry_log import read_log
+
+    p = Path(src)
+    if p.suffix not in (".csv", ".mcap"):
+        raise UsageError(f"{p}: a run log is a .csv or a .mcap file, not {p.suffix or 'a file without suffix'}")
+    meta, rows = read_log(p)
+    if any(c not in meta.get("columns", []) for c in ("cycle", "t_s")):
+        raise UsageError(f"{p}: not a run log of `pentabot run`, `demo` or the daemon (no cycle and t_s columns)")
+    return meta, rows
+
+
 def convert(src: str, dst: str | None = None, force: bool = False) -> tuple[int, str]:
     """Convert a run log; (rows written, the destination path)."""
     from pathlib import Path
 
     from pentabot.errors import UsageError
     from pentabot.host.mcap_log import McapLog
-    from pentabot.host.telemetry_log import TelemetryLog, read_log
+    from pentabot.host.telemetry_log import TelemetryLog
 
     s = Path(src)
     d = Path(dst) if dst else s.with_suffix(".mcap" if s.suffix == ".csv" else ".csv")
@@ -52,7 +68,7 @@ def convert(src: str, dst: str | None = None, force: bool = False) -> tuple[int,
         raise UsageError(f"{s.name} and {d.name} are both {s.suffix}: nothing to convert")
     if d.exists() and not force:
         raise UsageError(f"{d} exists: pass --force to overwrite it")
-    meta, rows = read_log(s)
+    meta, rows = read_run_log(src)
     columns = [c for c in meta.pop("columns") if c != "event"]
     meta.pop("truncated", None)
     writer = McapLog(d, ["event", *columns], meta) if d.suffix == ".mcap" else TelemetryLog(d, columns, meta)
@@ -64,14 +80,13 @@ def convert(src: str, dst: str | None = None, force: bool = False) -> tuple[int,
 
 def run(args: argparse.Namespace) -> int:
     from pentabot.errors import UsageError
-    from pentabot.host.telemetry_log import read_log
 
     if args.log_command == "convert":
         n, path = convert(args.src, args.out, args.force)
         print(f"wrote {path}: {n} rows")
         return 0
     if args.log_command == "info":
-        meta, rows = read_log(args.src)
+        meta, rows = read_run_log(args.src)
         cycles = [r for r in rows if not r.get("event")]
         events = [f"{r['event']}@{r.get('t_s', '')}" for r in rows if r.get("event")]
         span = f"{float(cycles[-1]['t_s']) - float(cycles[0]['t_s']):.2f} s" if cycles else "-"
