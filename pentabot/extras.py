@@ -1,7 +1,7 @@
 """Optional dependencies (pyproject extras): import them or say in one line which extra to install.
 
 The host's runtime install (`pip install pentabot`) has neither the training stack (`train`:
-torch, stable-baselines3, onnx, tensorboard) nor matplotlib (`plot`); the commands that need
+torch, stable-baselines3, onnx, tensorboard) nor matplotlib (`plot`), nor the daemon's web stack (`daemon`: starlette, uvicorn, websockets); the commands that need
 them call `require` / `pyplot` first, so a missing one is one clear line, not a traceback.
 """
 
@@ -13,6 +13,7 @@ from types import ModuleType
 from pentabot.errors import PentabotError
 
 TRAIN_MODULES = ("torch", "stable_baselines3", "onnx", "tensorboard")
+DAEMON_MODULES = ("starlette", "uvicorn", "websockets")
 
 
 class MissingExtraError(PentabotError):

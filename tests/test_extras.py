@@ -1,4 +1,4 @@
-"""Optional dependencies: without the `train` or `plot` extra, the commands that need them say in
+"""Optional dependencies: without the `train`, `plot` or `daemon` extra, the commands that need them say in
 one line which extra to install (simulated by hiding the module from the import system)."""
 
 from __future__ import annotations
@@ -21,6 +21,15 @@ def test_train_and_export_without_the_train_extra_say_what_to_install(monkeypatc
     assert err.count("\n") == 0, err  # one line, no traceback
     assert hidden in err and "pip install 'pentabot[train]'" in err
     assert err.startswith(f"error: pentabot {command[0]} needs")
+
+
+@pytest.mark.parametrize("hidden", ["starlette", "uvicorn"])
+def test_daemon_without_the_daemon_extra_says_what_to_install(monkeypatch, capsys, hidden):
+    monkeypatch.setitem(sys.modules, hidden, None)
+    assert main(["daemon", "--port", "/dev/pentabot-none", "--camera", "sim"]) == 1
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0, err
+    assert hidden in err and "pip install 'pentabot[daemon]'" in err
 
 
 def test_plot_without_matplotlib_names_the_plot_extra(monkeypatch):

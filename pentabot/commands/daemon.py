@@ -116,6 +116,9 @@ def run(args: argparse.Namespace) -> int:
     import logging
     import os
 
+    from pentabot.extras import DAEMON_MODULES, require
+
+    require("daemon", DAEMON_MODULES, "pentabot daemon")
     import uvicorn
 
     from pentabot.daemon.api import create_app
