@@ -11,6 +11,8 @@ from pentabot.cli import first_positional
 # default to add_arguments(parser) and run(args).
 BENCHES: dict[str, tuple[str, ...]] = {
     "control": ("pentabot.bench.control", "control accuracy on a seeded target sequence (paper's metrics)"),
+    "robust": ("pentabot.bench.robust", "one controller on a matrix of plants and sensors it was not built for"),
+    "field": ("pentabot.bench.field", "finite-coil field: force error of dipole and series vs the exact coil"),
     "env": ("pentabot.bench.env", "simulator throughput: env-steps/s, single and batched"),
     "codec": ("pentabot.bench.codec", "protocol encode/decode time per frame, Python and C++"),
     "avr": ("pentabot.bench.avr", "flash/RAM of the AVR build; loop time and frame-to-PWM latency in simavr cycles"),

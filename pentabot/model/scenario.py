@@ -306,8 +306,9 @@ class Scenario:
             return np.full(self.n_coils, self.remap.reference_distance_m)
         return np.linalg.norm(self.coil_centers_m - self.workspace_center_m, axis=1)
 
-    def with_overrides(self, **kw: Any) -> Scenario:
-        """A modified, re-checked copy.
+    def with_overrides(self, check: bool = True, **kw: Any) -> Scenario:
+        """A modified, re-checked copy (`check=False`: without the geometry and reachability
+        checks, for plants that are meant to be infeasible, as the robustness bench builds).
 
         Top-level fields by name (`coil_r_ohm=25.0`); nested settings by `group__key`
         (`camera__noise_m=1e-3`, `fluid__viscosity_pa_s=0.0`) or a whole dataclass;
@@ -351,7 +352,8 @@ class Scenario:
             if group == "fluid" and "medium" not in subs:
                 subs = {**subs, "medium": "custom"}
             out = dataclasses.replace(out, **{group: dataclasses.replace(old, **subs)})
-        check_geometry(out, where="with_overrides")
+        if check:
+            check_geometry(out, where="with_overrides")
         return out
 
     def describe(self) -> str:

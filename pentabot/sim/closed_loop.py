@@ -62,6 +62,7 @@ def run_bench(
     hold_s: float = 0.5,
     path_laps: float = 2.0,
     gains_path: str | Path | None = None,
+    start: str = "hold",
 ) -> BenchResult:
     """Run `controller` (a Controller, or 'pid' / 'model' / 'X.onnx') on `scenario` (a Scenario or a
     name) and score it. `noise_m` / `latency_frames` override the scenario's camera; a controller
@@ -69,7 +70,12 @@ def run_bench(
 
     A policy-like controller may expose `remap` (bool: trained with action remapping) and
     `last_action` ((C,) its output before remapping): the observation's "previous action" is
-    then built as the envs build it (OnnxPolicy has both; classical controllers need neither)."""
+    then built as the envs build it (OnnxPolicy has both; classical controllers need neither).
+
+    `start`: "hold" (the ball at rest at the start point with the coils at its hold currents) or
+    "floor" (lift-off: the ball at rest on the workspace floor below the start point, coils off).
+    A controller object keeps whatever model it was built with: pass one built on another
+    scenario to run it on a plant it does not know (the robustness bench does)."""
     import numpy as np
 
     from pentabot.errors import PentabotError
@@ -87,7 +93,12 @@ def run_bench(
         raise PentabotError(f"--dwell-s must be > 0, got {dwell_s}")
     scn = _resolve(scenario, noise_m, latency_frames)
     ctl = make_controller(controller, scn, gains_path) if isinstance(controller, str) else controller
+    if start not in ("hold", "floor"):
+        raise PentabotError(f"start must be 'hold' or 'floor', got {start!r}")
     mode, ref, starts, start_pos = reference(scn, seed, switches, dwell_s, path_laps)
+    if start == "floor":
+        start_pos = start_pos.copy()
+        start_pos[-1] = scn.workspace_lo_m[-1]
     n_steps, dim, n_coils, period = len(ref), scn.dim, scn.n_coils, scn.control_period_s
 
     # Separate seeded streams for the physics and the camera noise: same seed, same run.
@@ -96,6 +107,8 @@ def run_bench(
     phys = BallPhysics(scn, 1, seed=phys_seed)
     cam = CameraModel(scn, 1, seed=cam_seed)
     hold, _ = hold_currents(start_pos[None, :], scn)
+    if start == "floor":
+        hold = np.zeros_like(hold)
     phys.reset(None, start_pos[None, :], None, hold)
     cam.reset(None, start_pos[None, :], 0.0)
     builder = ObservationBuilder(scn)

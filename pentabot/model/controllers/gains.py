@@ -51,6 +51,11 @@ PID_SCHEMA = {
 
 MODEL_SCHEMA = {
     "kp_1_s2": Field(list, required=True, doc="proportional gain per axis, 1/s^2", check=_axes_list),
+    "ki_1_s3": Field(list, default=None, doc="integral gain per axis, 1/s^3 (default none)", check=_axes_list),
+    "integral_limit_m_s": Field(
+        float, default=0.0, min=0.0, max=10.0, doc="anti-windup cap of the error integral, m s"
+    ),
+    "integral_zone_m": Field(float, default=0.005, min=0.0, max=1.0, doc="integrate only while |e| is below this, m"),
     "kd_1_s": Field(list, required=True, doc="derivative gain per axis, 1/s", check=_axes_list),
     "accel_limit_m_s2": Field(
         float, default=40.0, min=0.1, max=1e4, doc="cap of the commanded acceleration per axis, m/s^2"
@@ -114,7 +119,7 @@ def load_gains(kind: str, scenario, path: str | Path | None = None) -> Gains:
     where = str(p)
     values = validate(tables[name], SCHEMAS[kind], where=where, prefix=f"{kind}.{name}.")
     for key in ("kp_1_s2", "kd_1_s", "ki_1_s3"):
-        if key in values and len(values[key]) != scenario.dim:
+        if values.get(key) is not None and len(values[key]) != scenario.dim:
             raise ConfigError(
                 f"{where}: '{kind}.{name}.{key}' has {len(values[key])} entries, scenario '{scenario.name}' has "
                 f"{scenario.dim} axes"
@@ -125,6 +130,6 @@ def load_gains(kind: str, scenario, path: str | Path | None = None) -> Gains:
         table=f"{kind}.{name}",
         kp_1_s2=np.asarray(values["kp_1_s2"], float),
         kd_1_s=np.asarray(values["kd_1_s"], float),
-        ki_1_s3=np.asarray(values.get("ki_1_s3", [0.0] * dim), float),
+        ki_1_s3=np.asarray(values.get("ki_1_s3") or [0.0] * dim, float),
         values=values,
     )

@@ -1,10 +1,13 @@
 """Model-based baseline: a PD law gives the wanted force, the currents come from inverting the field model.
 
 Per period: the measured position is extrapolated over the camera latency (p + v * latency),
-a PD law with feed-forward gives F_w = m_eff (kp e - kd v) - (gravity + buoyancy) - drag(v),
-and damped Gauss-Newton on the dipole model's F(I) = F_w within the current and polarity
-limits (allocation.py, OctoMag-style inversion) gives the currents; duty = I R / V.
-No integrator: it trusts the model (the scenario, payload included).
+a PID law with feed-forward gives F_w = m_eff (kp e + ki integral(e) - kd v) - (gravity +
+buoyancy) - drag(v), and damped Gauss-Newton on the scenario's field model F(I) = F_w within
+the current and polarity limits (allocation.py, OctoMag-style inversion) gives the currents;
+duty = I R_i / V per coil. It assumes the scenario it is given (the nominal one, or an
+identified rig.toml): field model and per-coil gains, weight, drag, R, camera latency; the
+integrator (zone and cap in gains.toml) absorbs what that model gets wrong in the weight or
+the gain, up to about 40 % of the weight.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ import numpy as np
 from pentabot.model.controller import ControlInput
 from pentabot.model.controllers import allocation
 from pentabot.model.controllers.gains import Gains, load_gains
+from pentabot.model.controllers.integrator import ErrorIntegrator
 
 
 class ModelBasedController:
@@ -31,10 +35,12 @@ class ModelBasedController:
         self.allocator = allocation.Allocator(scenario, g["damping"], g["reg"], g["restart_tol_rel"])
         cam = scenario.camera
         self.latency_s = cam.latency_frames / cam.fps if g["predict_latency"] else 0.0
+        self.integrator = ErrorIntegrator(scenario.dim, g["integral_zone_m"], g["integral_limit_m_s"])
         self.reset()
 
     def reset(self) -> None:
         self.allocator.reset()
+        self.integrator.reset()
         self._vel_m_s: np.ndarray | None = None
 
     def drag_n(self, vel_m_s: np.ndarray) -> np.ndarray:
@@ -52,7 +58,10 @@ class ModelBasedController:
         # The prediction must not leave the box: the model is only trusted inside it.
         pos = np.clip(pos, self.scenario.workspace_lo_m, self.scenario.workspace_hi_m)
         err = np.asarray(inp.target_m, float) - pos
-        accel = np.clip(g.kp_1_s2 * err - g.kd_1_s * vel, -g["accel_limit_m_s2"], g["accel_limit_m_s2"])
+        integral = self.integrator.update(np.asarray(inp.target_m, float) - np.asarray(inp.pos_m, float),
+                                          self.scenario.control_period_s)
+        accel = g.kp_1_s2 * err + g.ki_1_s3 * integral - g.kd_1_s * vel
+        accel = np.clip(accel, -g["accel_limit_m_s2"], g["accel_limit_m_s2"])
         force = self.mass_kg * accel - self.load_n
         if g["drag_feedforward"]:
             force = force - self.drag_n(vel)

@@ -17,6 +17,7 @@ import numpy as np
 from pentabot.model.controller import ControlInput
 from pentabot.model.controllers import allocation
 from pentabot.model.controllers.gains import Gains, load_gains
+from pentabot.model.controllers.integrator import ErrorIntegrator
 
 
 class PidController:
@@ -30,10 +31,11 @@ class PidController:
         self.mass_kg = scenario.effective_mass_kg
         self.load_n = allocation.static_load_n(scenario)
         self.allocator = allocation.Allocator(scenario, g["damping"], g["reg"], g["restart_tol_rel"])
+        self.integrator = ErrorIntegrator(scenario.dim, g["integral_zone_m"], g["integral_limit_m_s"])
         self.reset()
 
     def reset(self) -> None:
-        self.integral_m_s = np.zeros(self.scenario.dim)
+        self.integrator.reset()
         self.allocator.reset()
         self._vel_m_s: np.ndarray | None = None
         self._last_t_s: float | None = None
@@ -52,11 +54,9 @@ class PidController:
         err = np.asarray(inp.target_m, float) - pos
         dt = self.scenario.control_period_s if self._last_t_s is None else max(inp.t_s - self._last_t_s, 0.0)
         self._last_t_s = inp.t_s
-        near = np.abs(err) <= g["integral_zone_m"]
-        lim = g["integral_limit_m_s"]
-        self.integral_m_s = np.clip(self.integral_m_s + np.where(near, err * dt, 0.0), -lim, lim)
+        integral = self.integrator.update(err, dt)
         vel = self._filter_velocity(inp.vel_m_s)
-        accel = g.kp_1_s2 * err + g.ki_1_s3 * self.integral_m_s - g.kd_1_s * vel
+        accel = g.kp_1_s2 * err + g.ki_1_s3 * integral - g.kd_1_s * vel
         accel = np.clip(accel, -g["accel_limit_m_s2"], g["accel_limit_m_s2"])
         force = self.mass_kg * accel - self.load_n
         # `iterations` linearizations per period (1: the classical single linearized solve).

@@ -1,0 +1,310 @@
+"""`pentabot bench robust`: one controller on a matrix of plants and sensors it was not built
+for, each on several seeded target sequences, scored with the paper's metrics.
+
+The controller keeps only what it was given: its nominal scenario, or the scenario passed as
+--model-scenario (an identified rig); the plant of each condition is the nominal scenario
+changed as the conditions file says (pentabot/bench/robust_conditions.toml, or --conditions
+FILE). Each condition runs the closed loop (pentabot.sim.closed_loop.run_bench) per seed.
+Whether a condition is physically feasible (every target of its sequences can be held on
+that plant within the current limit, field not near-null, ball clear of the coils:
+pentabot.sim.area.feasible_points) is printed beside it. Output: a table, a heat-map figure
+(success, relative error, time in band), a CSV and one summary line naming the worst cell.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+DEFAULT_CONDITIONS = Path(__file__).resolve().parent / "robust_conditions.toml"
+KEYS = {
+    "name": str, "k_scale": float, "k_scatter": float, "coil_r_scale": float, "coil_l_scale": float,
+    "mass_scale": float, "drag_scale": float, "tilt_deg": float, "shift_mm": float, "noise_mm": float,
+    "latency_frames": int, "drop_prob": float, "outlier_prob": float, "start": str, "field": str,
+    "scenario": str, "dims": list,
+}
+
+
+@dataclass
+class Condition:
+    """One row of the matrix: a change to the plant or the sensor (see the conditions file)."""
+
+    name: str
+    settings: dict[str, Any] = field(default_factory=dict)
+
+    def applies_to(self, dim: int) -> bool:
+        return dim in self.settings.get("dims", [2, 3])
+
+
+@dataclass
+class Cell:
+    """The results of one condition over the seeds."""
+
+    condition: str
+    reached: int
+    switches: int
+    rel_error: float  # mean over axes and seeds
+    time_in_band: float
+    contacts: int
+    feasible_fraction: float  # of the targets (and the start) the plant can hold
+    wall_s: float
+
+    @property
+    def success(self) -> float:
+        return self.reached / self.switches if self.switches else float("nan")
+
+    @property
+    def feasible(self) -> bool:
+        return self.feasible_fraction >= 1.0
+
+
+def load_conditions(path: str | Path) -> list[Condition]:
+    """The conditions of a TOML file, validated (one clear line naming a bad key)."""
+    from pentabot.config import load_file
+    from pentabot.errors import ConfigError
+
+    data = load_file(path)
+    rows = data.get("condition")
+    if set(data) - {"condition"} or not isinstance(rows, list) or not rows:
+        raise ConfigError(f"{path}: needs one or more [[condition]] tables and nothing else")
+    out = []
+    for i, row in enumerate(rows):
+        where = f"{path}: condition[{i}]"
+        if not isinstance(row, dict) or "name" not in row:
+            raise ConfigError(f"{where} needs a 'name'")
+        for key, value in row.items():
+            want = KEYS.get(key)
+            if want is None:
+                raise ConfigError(f"{where}: unknown key '{key}' (known: {', '.join(sorted(KEYS))})")
+            ok = isinstance(value, want) or (want is float and isinstance(value, int) and not isinstance(value, bool))
+            if not ok or (want is float and not math.isfinite(float(value))):
+                raise ConfigError(f"{where}: '{key}' must be {want.__name__}, got {value!r}")
+        if row.get("start", "hold") not in ("hold", "floor"):
+            raise ConfigError(f"{where}: 'start' must be 'hold' or 'floor', got {row['start']!r}")
+        if row.get("field", "dipole") not in ("dipole", "finite"):
+            raise ConfigError(f"{where}: 'field' must be 'dipole' or 'finite', got {row['field']!r}")
+        for key in ("k_scale", "coil_r_scale", "coil_l_scale", "mass_scale", "drag_scale"):
+            if key in row and not 0.05 <= row[key] <= 20:
+                raise ConfigError(f"{where}: '{key}' = {row[key]} must be within [0.05, 20]")
+        settings = {k: v for k, v in row.items() if k != "name"}
+        out.append(Condition(str(row["name"]), settings))
+    return out
+
+
+def _rotate(axis, angle_rad: float, rng):
+    """`axis` (D,) tilted by `angle_rad` about a random direction perpendicular to it."""
+    import numpy as np
+
+    a = np.asarray(axis, float)
+    if a.size == 2:
+        c, s = math.cos(angle_rad), math.sin(angle_rad) * rng.choice([-1.0, 1.0])
+        return np.array([c * a[0] - s * a[1], s * a[0] + c * a[1]])
+    perp = np.cross(a, rng.standard_normal(3))
+    perp /= np.linalg.norm(perp)
+    return math.cos(angle_rad) * a + math.sin(angle_rad) * perp
+
+
+def plant_for(condition: Condition, nominal, seed: int = 0):
+    """The plant scenario of a condition: the nominal one (or the condition's own scenario) changed."""
+    import numpy as np
+
+    from pentabot.model.scenario import load_scenario
+
+    s = condition.settings
+    base = load_scenario(s["scenario"]) if "scenario" in s else nominal
+    rng = np.random.default_rng([seed, sum(map(ord, condition.name))])
+    c = base.n_coils
+    over: dict[str, Any] = {}
+    gain = base.coil_k_scale * s.get("k_scale", 1.0)
+    if "k_scatter" in s:
+        gain = gain * (1.0 + s["k_scatter"] * rng.choice([-1.0, 1.0], c) * rng.uniform(0.5, 1.0, c))
+    if not np.allclose(gain, base.coil_k_scale):
+        over["coil_k_scale"] = gain
+    if "coil_r_scale" in s:
+        over["coil_r_ohm_by_coil"] = base.coil_r_each_ohm * s["coil_r_scale"]
+    if "coil_l_scale" in s:
+        over["coil_l_h_by_coil"] = base.coil_l_each_h * s["coil_l_scale"]
+    if "mass_scale" in s:
+        over["ball_mass_kg"] = base.ball_mass_kg * s["mass_scale"]
+    if "drag_scale" in s:
+        over["fluid__drag_scale"] = base.fluid.drag_scale * s["drag_scale"]
+    if "tilt_deg" in s:
+        over["coil_axes"] = np.array([_rotate(a, math.radians(s["tilt_deg"]), rng) for a in base.coil_axes])
+    if "shift_mm" in s:
+        d = rng.standard_normal((c, base.dim))
+        shift = d / np.linalg.norm(d, axis=1, keepdims=True) * s["shift_mm"] * 1e-3
+        over["coil_centers_m"] = base.coil_centers_m + shift
+    if "noise_mm" in s:
+        over["camera__noise_m"] = s["noise_mm"] * 1e-3
+    for key in ("latency_frames", "drop_prob", "outlier_prob"):
+        if key in s:
+            over[f"camera__{key}"] = s[key]
+    if "field" in s:
+        over["field_model__model"] = s["field"]
+    # unchecked: a plant no current can hold is a result (flagged infeasible), not an error
+    return base.with_overrides(check=False, **over) if over else base
+
+
+def run_condition(condition: Condition, nominal, model, controller_spec: str, seeds: list[int], switches: int,
+                  dwell_s: float, laps: float, gains_path: str | None) -> Cell:
+    """All seeds of one condition; the controller is rebuilt on its model for each run."""
+    import numpy as np
+
+    from pentabot.model.controllers.factory import make_controller
+    from pentabot.model.targets import target_sequence
+    from pentabot.sim.area import feasible_points
+    from pentabot.sim.closed_loop import run_bench
+
+    t0 = time.perf_counter()
+    plant = plant_for(condition, nominal)
+    start = condition.settings.get("start", "hold")
+    reached = total = contacts = 0
+    errs, bands, pts = [], [], []
+    for seed in seeds:
+        ctl = make_controller(controller_spec, model, gains_path)  # on its model, not the plant
+        res = run_bench(plant, ctl, seed=seed, switches=switches, dwell_s=dwell_s, path_laps=laps, start=start)
+        m = res.metrics
+        reached += sum(s.reached for s in m.switches)
+        total += len(m.switches)
+        contacts += int(np.count_nonzero(res.contact))
+        errs.append(float(np.mean(m.rel_error)))
+        bands.append(float(m.time_in_band))
+        if plant.episode.target_mode == "path":
+            pts.append(np.asarray(plant.episode.path_waypoints_m))
+        else:
+            pts.append(target_sequence(plant, switches, seed=seed, margin=0.8))
+    targets = np.unique(np.concatenate(pts), axis=0)
+    feasible = feasible_points(targets, plant)
+    return Cell(condition.name, reached, total, float(np.mean(errs)), float(np.mean(bands)), contacts,
+                float(np.mean(feasible)), time.perf_counter() - t0)
+
+
+def worst(cells: list[Cell]) -> Cell:
+    """The worst feasible cell: lowest success (time in band for a path), then largest error."""
+    pool = [c for c in cells if c.feasible] or cells
+    return min(pool, key=lambda c: (c.success if c.switches else c.time_in_band, c.time_in_band, -c.rel_error))
+
+
+def table(cells: list[Cell]) -> str:
+    """The printed matrix, one row per condition."""
+    lines = [f"{'condition':<24} {'success':>9} {'rel err %':>9} {'in band %':>9} {'contacts':>8} "
+             f"{'feasible':>9} {'wall s':>7}"]
+    for c in cells:
+        succ = f"{c.reached}/{c.switches}" if c.switches else "path"
+        feas = "yes" if c.feasible else f"NO {c.feasible_fraction * 100:.0f}%"
+        lines.append(f"{c.condition:<24} {succ:>9} {c.rel_error * 100:>9.2f} {c.time_in_band * 100:>9.1f} "
+                     f"{c.contacts:>8d} {feas:>9} {c.wall_s:>7.1f}")
+    return "\n".join(lines)
+
+
+def write_csv(path: Path, cells: list[Cell], scenario: str, controller: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["scenario", "controller", "condition", "reached", "switches", "success", "rel_error",
+                    "time_in_band", "contacts", "feasible_fraction", "wall_s"])
+        for c in cells:
+            w.writerow([scenario, controller, c.condition, c.reached, c.switches, f"{c.success:.4f}",
+                        f"{c.rel_error:.5f}", f"{c.time_in_band:.4f}", c.contacts, f"{c.feasible_fraction:.3f}",
+                        f"{c.wall_s:.2f}"])
+
+
+def plot(path: Path, cells: list[Cell], title: str) -> None:
+    """Heat map: one row per condition; columns success, relative error, time in band."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    cols = [("success", [c.success for c in cells], "RdYlGn", 0.0, 1.0),
+            ("rel. error %", [c.rel_error * 100 for c in cells], "RdYlGn_r", 0.0, 10.0),
+            ("time in band %", [c.time_in_band * 100 for c in cells], "RdYlGn", 0.0, 100.0)]
+    fig, axes = plt.subplots(1, 3, figsize=(9, 0.32 * len(cells) + 1.4), sharey=True)
+    for ax, (label, vals, cmap, lo, hi) in zip(axes, cols, strict=True):
+        v = np.array(vals, float)[:, None]
+        ax.imshow(np.where(np.isfinite(v), v, np.nan), cmap=cmap, vmin=lo, vmax=hi, aspect="auto")
+        for i, x in enumerate(v[:, 0]):
+            text = "-" if not np.isfinite(x) else (f"{x:.2f}" if label == "success" else f"{x:.1f}")
+            ax.text(0, i, text + ("" if cells[i].feasible else " (inf.)"), ha="center", va="center", fontsize=7)
+        ax.set_xticks([0])
+        ax.set_xticklabels([label])
+        ax.xaxis.tick_top()
+    axes[0].set_yticks(range(len(cells)))
+    axes[0].set_yticklabels([c.condition for c in cells], fontsize=7)
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Options of `pentabot bench robust`."""
+    p.add_argument("--scenario", default="2d", help="nominal rig: 2d, 3d or a scenario .toml (default 2d)")
+    p.add_argument("--controller", default="model",
+                   help="pid, model, a shipped policy (e.g. pentabot2d_ppo) or POLICY.onnx (default model)")
+    p.add_argument("--model-scenario", default=None,
+                   help="the scenario the controller is built on, e.g. an identified rig.toml (default --scenario)")
+    p.add_argument("--conditions", default=str(DEFAULT_CONDITIONS),
+                   help="conditions file (default pentabot/bench/robust_conditions.toml); copy it to add your own")
+    p.add_argument("--only", default=None, help="comma-separated condition names to run (default all)")
+    p.add_argument("--seeds", type=int, default=4, help="target sequences per condition (default 4)")
+    p.add_argument("--switches", type=int, default=5, help="target switches per sequence (default 5: 20 per cell)")
+    p.add_argument("--dwell-s", type=float, default=2.0, help="time each target is held, s (default 2)")
+    p.add_argument("--laps", type=float, default=1.0, help="laps of the transport path (default 1)")
+    p.add_argument("--gains", default=None, help="gains file for pid/model")
+    p.add_argument("--out", default=None, help="output folder (default out/bench/robust_SCENARIO_CONTROLLER)")
+    p.add_argument("--no-figure", action="store_true", help="skip the heat map")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the matrix, print the table and the summary line, write CSV and figure."""
+    from tqdm import tqdm
+
+    from pentabot.errors import UsageError
+    from pentabot.model.controllers.factory import make_controller
+    from pentabot.model.scenario import load_scenario
+
+    if args.seeds < 1 or args.switches < 1 or not args.dwell_s > 0:
+        raise UsageError("--seeds and --switches must be >= 1 and --dwell-s > 0")
+    nominal = load_scenario(args.scenario)
+    model = load_scenario(args.model_scenario) if args.model_scenario else nominal
+    make_controller(args.controller, model, args.gains)  # refuse a bad controller before the long run
+    conds = [c for c in load_conditions(args.conditions) if c.applies_to(nominal.dim)]
+    if args.only:
+        want = {x.strip() for x in args.only.split(",") if x.strip()}
+        unknown = want - {c.name for c in conds}
+        if unknown:
+            raise UsageError(f"--only: unknown condition(s) {sorted(unknown)}; known: {[c.name for c in conds]}")
+        conds = [c for c in conds if c.name in want]
+    label = Path(args.controller).stem
+    out = Path(args.out) if args.out else Path("out") / "bench" / f"robust_{nominal.name}_{label}"
+    t0 = time.perf_counter()
+    cells = []
+    for cond in tqdm(conds, desc=f"robust {nominal.name} {label}", leave=False):
+        cells.append(run_condition(cond, nominal, model, args.controller, list(range(args.seeds)), args.switches,
+                                   args.dwell_s, args.laps, args.gains))
+    wall = time.perf_counter() - t0
+    print(f"bench robust: scenario {nominal.name}, controller {label} "
+          f"(model: {model.name}, {model.source or 'built-in'}), "
+          f"{args.seeds} seeds x {args.switches} switches x {args.dwell_s:g} s per condition")
+    print(table(cells))
+    infeasible = [c.condition for c in cells if not c.feasible]
+    if infeasible:
+        print("physically infeasible (some target cannot be held on that plant within the current limit, "
+              "area.feasible_points): " + ", ".join(infeasible))
+    write_csv(out / "robust.csv", cells, nominal.name, label)
+    if not args.no_figure:
+        plot(out / "robust.png", cells, f"bench robust: {nominal.name}, {label}")
+    w = worst(cells)
+    score = f"{w.reached}/{w.switches} reached" if w.switches else "path"
+    print(f"worst cell: {nominal.name} {label}: '{w.condition}' {score}, {w.time_in_band * 100:.1f} % in band, "
+          f"rel error {w.rel_error * 100:.2f} %; wall time {wall:.0f} s ({len(cells)} conditions)")
+    print(f"wrote {out / 'robust.csv'}" + ("" if args.no_figure else f", {out / 'robust.png'}"))
+    return 0
