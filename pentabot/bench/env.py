@@ -22,6 +22,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--action-noise", type=ca.number(0, 10), default=0.05,
                    help="std of the noise on the hold action; more noise, shorter episodes, more resets")
     p.add_argument("--seed", type=ca.SEED, default=0)
+    p.add_argument("--field", choices=("scenario", "dipole", "finite", "both"), default="scenario",
+                   help="coil field model: the scenario's (default), dipole, finite, or both one after the other")
+
+
+def _scenario(spec: str):
+    """'2d', a path, or 'NAME@finite' / 'NAME@dipole' (the field model overridden)."""
+    from pentabot.model.scenario import load_scenario
+
+    name, _, model = spec.partition("@")
+    scn = load_scenario(name)
+    return scn.with_overrides(field_model__model=model) if model else scn
 
 
 def _policy_actions(sim, rng, count: int, noise: float):
@@ -39,7 +50,7 @@ def _time_vec(scenario: str, n: int, steps: int, repeats: int, dtype, seed: int,
 
     from pentabot.sim.vec_env import PentabotVecEnv
 
-    env = PentabotVecEnv(scenario, n, seed=seed, dtype=dtype)
+    env = PentabotVecEnv(_scenario(scenario), n, seed=seed, dtype=dtype)
     env.reset()
     acts = _policy_actions(env.sim, np.random.default_rng(seed), 8, noise)
     for k in range(3):
@@ -62,7 +73,7 @@ def _time_single(scenario: str, steps: int, repeats: int, seed: int, noise: floa
 
     from pentabot.sim.envs import PentabotEnv
 
-    env = PentabotEnv(scenario)
+    env = PentabotEnv(_scenario(scenario))
     env.reset(seed=seed)
     acts = _policy_actions(env.sim, np.random.default_rng(seed), 8, noise)
     rates, cpu_rates = [], []
@@ -98,7 +109,8 @@ def run(args: argparse.Namespace) -> int:
         f"{'scenario':<10}{'env':<18}{'N':>6}{'env-steps/s':>14}{'per CPU-s':>14}{'vs single':>11}{'resets/step':>13}"
     )
     shares: list[tuple[str, int, dict[str, float]]] = []
-    for scen in args.scenario:
+    models = {"scenario": [""], "dipole": ["@dipole"], "finite": ["@finite"], "both": ["@dipole", "@finite"]}
+    for scen in [s + m for s in args.scenario for m in models[args.field]]:
         single_steps = max(200, min(args.env_steps // 20, 1000))
         single, single_cpu = _time_single(scen, single_steps, args.repeats, args.seed, args.action_noise)
         print(f"{scen:<10}{'gym (1 env)':<18}{1:>6}{single:>14,.0f}{single_cpu:>14,.0f}{1.0:>10.1f}x{'':>13}")
