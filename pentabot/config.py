@@ -155,3 +155,39 @@ def validate(data: dict[str, Any], schema: dict[str, Any], where: str = "", pref
                 raise ConfigError(f"{loc}'{path}': {msg}")
         out[key] = value
     return out
+
+
+def _toml_value(value: Any, key: str) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float)):
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ConfigError(f"dumps_toml: '{key}' = {value!r} is not finite")
+        return repr(value) if isinstance(value, float) else str(value)
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v, key) for v in value) + "]"
+    raise ConfigError(f"dumps_toml: '{key}' has a value of type {type(value).__name__}, "
+                      "which TOML files here do not hold")
+
+
+def dumps_toml(data: dict[str, Any]) -> str:
+    """A config dict as TOML text: scalars and lists first, then [tables] (one level of nesting)
+    and [[arrays of tables]]; what `load_file` reads back to the same dict."""
+    lines: list[str] = []
+    tables: list[tuple[str, dict[str, Any]]] = []
+    arrays: list[tuple[str, list[dict[str, Any]]]] = []
+    for key, value in data.items():
+        if isinstance(value, dict):
+            tables.append((key, value))
+        elif isinstance(value, list) and value and all(isinstance(v, dict) for v in value):
+            arrays.append((key, value))
+        else:
+            lines.append(f"{key} = {_toml_value(value, key)}")
+    for key, rows in arrays:
+        for row in rows:
+            lines += ["", f"[[{key}]]"] + [f"{k} = {_toml_value(v, f'{key}.{k}')}" for k, v in row.items()]
+    for key, table in tables:
+        lines += ["", f"[{key}]"] + [f"{k} = {_toml_value(v, f'{key}.{k}')}" for k, v in table.items()]
+    return "\n".join(lines) + "\n"

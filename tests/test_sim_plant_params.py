@@ -191,3 +191,14 @@ def test_area_weight_keepout_and_feasibility():
     assert mask.tolist() == [True, False, False]
     ok = area.feasible_points(np.array([s.workspace_center_m, [0.0, -0.13]]), s)
     assert ok.tolist() == [True, False]  # 130 mm below the coils: beyond 2 A
+
+
+def test_scenario_saves_to_a_file_every_command_loads(tmp_path):
+    s = load_scenario("3d").with_overrides(coil_k_scale=[1.0, 0.92, 1.05, 1.0, 1.1], coil_l_h_by_coil=[0.04] * 5,
+                                           camera__latency_frames=2)
+    path = s.save(tmp_path / "rig.toml", header="identified from log.csv\nby a test")
+    assert path.read_text().startswith("# identified from log.csv\n# by a test\n")
+    t = load_scenario(str(path))
+    np.testing.assert_allclose(t.coil_k_scale, s.coil_k_scale)
+    np.testing.assert_allclose(t.coil_l_each_h, 0.04)
+    assert t.camera.latency_frames == 2 and t.field_model == s.field_model

@@ -383,6 +383,16 @@ class Scenario:
             parts.append(f"drag x{self.fluid.drag_scale:g}")
         return (", " + ", ".join(parts)) if parts else ""
 
+    def save(self, path: str | Path, header: str = "") -> Path:
+        """Write the scenario as a TOML file every command accepts (`load_scenario(path)`);
+        `header` lines become comments at the top (e.g. how it was identified)."""
+        from pentabot.config import dumps_toml
+
+        out = Path(path)
+        comments = "".join(f"# {line}\n" for line in header.splitlines())
+        out.write_text(comments + dumps_toml(self.to_dict()), encoding="utf-8")
+        return out
+
     def to_dict(self) -> dict[str, Any]:
         """The scenario as a scenario-file dict (the schema's layout; `from_dict` reads it back)."""
         coils = []
