@@ -7,13 +7,22 @@ from __future__ import annotations
 import argparse
 import time
 
+from pentabot import cli_args as ca
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Options of `pentabot bench field`."""
-    p.add_argument("--scenario", nargs="+", default=["2d", "3d"], help="scenarios (default: 2d 3d)")
-    p.add_argument("--points", type=int, default=7, help="grid points per workspace axis (default 7)")
-    p.add_argument("--n", type=int, default=4096, help="batch size of the kernel timing (default 4096)")
-    p.add_argument("--repeats", type=int, default=5, help="timed repeats of 100 kernel calls; the median is reported")
+    p.add_argument("--scenario", nargs="+", default=["2d", "3d"], type=ca.SCENARIO, help="scenarios (default: 2d 3d)")
+    p.add_argument("--points", type=ca.integer(2, 50), default=7, help="grid points per workspace axis (default 7)")
+    p.add_argument(
+        "--n", type=ca.integer(1, 65536), default=4096, help="batch size of the kernel timing (default 4096)"
+    )
+    p.add_argument(
+        "--repeats",
+        type=ca.integer(1, 1000),
+        default=5,
+        help="timed repeats of 100 kernel calls; the median is reported",
+    )
 
 
 def exact_force(pos_m, currents_a, scenario, h_m: float = 1e-6):
@@ -27,8 +36,9 @@ def exact_force(pos_m, currents_a, scenario, h_m: float = 1e-6):
     def b_norm(p):
         total = 0.0
         for i in range(scenario.n_coils):
-            total = total + currents_a[:, i:i + 1] * scenario.coil_k_scale[i] * solenoid_field(
-                p, scenario.coil_centers_m[i], scenario.coil_axes[i], shape)
+            total = total + currents_a[:, i : i + 1] * scenario.coil_k_scale[i] * solenoid_field(
+                p, scenario.coil_centers_m[i], scenario.coil_axes[i], shape
+            )
         return np.linalg.norm(total, axis=1)
 
     out = np.zeros_like(pos_m)
@@ -84,17 +94,23 @@ def run(args: argparse.Namespace) -> int:
 
     from pentabot.model.scenario import load_scenario
 
-    print(f"field fidelity: force on the ball at the dipole's hold currents over a {args.points}^D workspace grid, "
-          "against the exact finite coil (Biot-Savart, winding from [field]); kernel time per CPU-s, "
-          f"load {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
-    print(f"{'scenario':<10} {'dipole err median':>18} {'max':>8} {'series err median':>18} {'max':>8} "
-          f"{'kernel dipole us':>17} {'finite us':>10} {'ratio':>6}")
+    print(
+        f"field fidelity: force on the ball at the dipole's hold currents over a {args.points}^D workspace grid, "
+        "against the exact finite coil (Biot-Savart, winding from [field]); kernel time per CPU-s, "
+        f"load {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs"
+    )
+    print(
+        f"{'scenario':<10} {'dipole err median':>18} {'max':>8} {'series err median':>18} {'max':>8} "
+        f"{'kernel dipole us':>17} {'finite us':>10} {'ratio':>6}"
+    )
     for name in args.scenario:
         s = load_scenario(name)
         err_d, err_s = force_errors(s, args.points)
         t_d = kernel_time_us(s.with_overrides(field_model__model="dipole"), args.n, args.repeats)
         t_f = kernel_time_us(s.with_overrides(field_model__model="finite"), args.n, args.repeats)
-        print(f"{s.name:<10} {np.median(err_d) * 100:>17.1f}% {err_d.max() * 100:>7.1f}% "
-              f"{np.median(err_s) * 100:>17.2f}% {err_s.max() * 100:>7.2f}% {t_d:>17.0f} {t_f:>10.0f} "
-              f"{t_f / t_d:>6.2f}")
+        print(
+            f"{s.name:<10} {np.median(err_d) * 100:>17.1f}% {err_d.max() * 100:>7.1f}% "
+            f"{np.median(err_s) * 100:>17.2f}% {err_s.max() * 100:>7.2f}% {t_d:>17.0f} {t_f:>10.0f} "
+            f"{t_f / t_d:>6.2f}"
+        )
     return 0

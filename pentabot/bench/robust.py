@@ -21,12 +21,27 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from pentabot import cli_args as ca
+
 DEFAULT_CONDITIONS = Path(__file__).resolve().parent / "robust_conditions.toml"
 KEYS = {
-    "name": str, "k_scale": float, "k_scatter": float, "coil_r_scale": float, "coil_l_scale": float,
-    "mass_scale": float, "drag_scale": float, "tilt_deg": float, "shift_mm": float, "noise_mm": float,
-    "latency_frames": int, "drop_prob": float, "outlier_prob": float, "start": str, "field": str,
-    "scenario": str, "dims": list,
+    "name": str,
+    "k_scale": float,
+    "k_scatter": float,
+    "coil_r_scale": float,
+    "coil_l_scale": float,
+    "mass_scale": float,
+    "drag_scale": float,
+    "tilt_deg": float,
+    "shift_mm": float,
+    "noise_mm": float,
+    "latency_frames": int,
+    "drop_prob": float,
+    "outlier_prob": float,
+    "start": str,
+    "field": str,
+    "scenario": str,
+    "dims": list,
 }
 
 
@@ -150,8 +165,17 @@ def plant_for(condition: Condition, nominal, seed: int = 0):
     return base.with_overrides(check=False, **over) if over else base
 
 
-def run_condition(condition: Condition, nominal, model, controller_spec: str, seeds: list[int], switches: int,
-                  dwell_s: float, laps: float, gains_path: str | None) -> Cell:
+def run_condition(
+    condition: Condition,
+    nominal,
+    model,
+    controller_spec: str,
+    seeds: list[int],
+    switches: int,
+    dwell_s: float,
+    laps: float,
+    gains_path: str | None,
+) -> Cell:
     """All seeds of one condition; the controller is rebuilt on its model for each run."""
     import numpy as np
 
@@ -180,8 +204,16 @@ def run_condition(condition: Condition, nominal, model, controller_spec: str, se
             pts.append(target_sequence(plant, switches, seed=seed, margin=0.8))
     targets = np.unique(np.concatenate(pts), axis=0)
     feasible = feasible_points(targets, plant)
-    return Cell(condition.name, reached, total, float(np.mean(errs)), float(np.mean(bands)), contacts,
-                float(np.mean(feasible)), time.perf_counter() - t0)
+    return Cell(
+        condition.name,
+        reached,
+        total,
+        float(np.mean(errs)),
+        float(np.mean(bands)),
+        contacts,
+        float(np.mean(feasible)),
+        time.perf_counter() - t0,
+    )
 
 
 def worst(cells: list[Cell]) -> Cell:
@@ -192,13 +224,17 @@ def worst(cells: list[Cell]) -> Cell:
 
 def table(cells: list[Cell]) -> str:
     """The printed matrix, one row per condition."""
-    lines = [f"{'condition':<24} {'success':>9} {'rel err %':>9} {'in band %':>9} {'contacts':>8} "
-             f"{'feasible':>9} {'wall s':>7}"]
+    lines = [
+        f"{'condition':<24} {'success':>9} {'rel err %':>9} {'in band %':>9} {'contacts':>8} "
+        f"{'feasible':>9} {'wall s':>7}"
+    ]
     for c in cells:
         succ = f"{c.reached}/{c.switches}" if c.switches else "path"
         feas = "yes" if c.feasible else f"NO {c.feasible_fraction * 100:.0f}%"
-        lines.append(f"{c.condition:<24} {succ:>9} {c.rel_error * 100:>9.2f} {c.time_in_band * 100:>9.1f} "
-                     f"{c.contacts:>8d} {feas:>9} {c.wall_s:>7.1f}")
+        lines.append(
+            f"{c.condition:<24} {succ:>9} {c.rel_error * 100:>9.2f} {c.time_in_band * 100:>9.1f} "
+            f"{c.contacts:>8d} {feas:>9} {c.wall_s:>7.1f}"
+        )
     return "\n".join(lines)
 
 
@@ -206,12 +242,37 @@ def write_csv(path: Path, cells: list[Cell], scenario: str, controller: str) -> 
     path.parent.mkdir(parents=True, exist_ok=True)
     with path.open("w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["scenario", "controller", "condition", "reached", "switches", "success", "rel_error",
-                    "time_in_band", "contacts", "feasible_fraction", "wall_s"])
+        w.writerow(
+            [
+                "scenario",
+                "controller",
+                "condition",
+                "reached",
+                "switches",
+                "success",
+                "rel_error",
+                "time_in_band",
+                "contacts",
+                "feasible_fraction",
+                "wall_s",
+            ]
+        )
         for c in cells:
-            w.writerow([scenario, controller, c.condition, c.reached, c.switches, f"{c.success:.4f}",
-                        f"{c.rel_error:.5f}", f"{c.time_in_band:.4f}", c.contacts, f"{c.feasible_fraction:.3f}",
-                        f"{c.wall_s:.2f}"])
+            w.writerow(
+                [
+                    scenario,
+                    controller,
+                    c.condition,
+                    c.reached,
+                    c.switches,
+                    f"{c.success:.4f}",
+                    f"{c.rel_error:.5f}",
+                    f"{c.time_in_band:.4f}",
+                    c.contacts,
+                    f"{c.feasible_fraction:.3f}",
+                    f"{c.wall_s:.2f}",
+                ]
+            )
 
 
 def plot(path: Path, cells: list[Cell], title: str) -> None:
@@ -222,9 +283,11 @@ def plot(path: Path, cells: list[Cell], title: str) -> None:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    cols = [("success", [c.success for c in cells], "RdYlGn", 0.0, 1.0),
-            ("rel. error %", [c.rel_error * 100 for c in cells], "RdYlGn_r", 0.0, 10.0),
-            ("time in band %", [c.time_in_band * 100 for c in cells], "RdYlGn", 0.0, 100.0)]
+    cols = [
+        ("success", [c.success for c in cells], "RdYlGn", 0.0, 1.0),
+        ("rel. error %", [c.rel_error * 100 for c in cells], "RdYlGn_r", 0.0, 10.0),
+        ("time in band %", [c.time_in_band * 100 for c in cells], "RdYlGn", 0.0, 100.0),
+    ]
     fig, axes = plt.subplots(1, 3, figsize=(9, 0.32 * len(cells) + 1.4), sharey=True)
     for ax, (label, vals, cmap, lo, hi) in zip(axes, cols, strict=True):
         v = np.array(vals, float)[:, None]
@@ -246,20 +309,55 @@ def plot(path: Path, cells: list[Cell], title: str) -> None:
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Options of `pentabot bench robust`."""
-    p.add_argument("--scenario", default="2d", help="nominal rig: 2d, 3d or a scenario .toml (default 2d)")
-    p.add_argument("--controller", default="model",
-                   help="pid, model, a shipped policy (e.g. pentabot2d_ppo) or POLICY.onnx (default model)")
-    p.add_argument("--model-scenario", default=None,
-                   help="the scenario the controller is built on, e.g. an identified rig.toml (default --scenario)")
-    p.add_argument("--conditions", default=str(DEFAULT_CONDITIONS),
-                   help="conditions file (default pentabot/bench/robust_conditions.toml); copy it to add your own")
-    p.add_argument("--only", default=None, help="comma-separated condition names to run (default all)")
-    p.add_argument("--seeds", type=int, default=4, help="target sequences per condition (default 4)")
-    p.add_argument("--switches", type=int, default=5, help="target switches per sequence (default 5: 20 per cell)")
-    p.add_argument("--dwell-s", type=float, default=2.0, help="time each target is held, s (default 2)")
-    p.add_argument("--laps", type=float, default=1.0, help="laps of the transport path (default 1)")
-    p.add_argument("--gains", default=None, help="gains file for pid/model")
-    p.add_argument("--out", default=None, help="output folder (default out/bench/robust_SCENARIO_CONTROLLER)")
+    p.add_argument(
+        "--scenario", default="2d", type=ca.SCENARIO, help="nominal rig: 2d, 3d or a scenario .toml (default 2d)"
+    )
+    p.add_argument(
+        "--controller",
+        default="model",
+        type=ca.CONTROLLER,
+        help="pid, model, a shipped policy (e.g. pentabot2d_ppo) or POLICY.onnx (default model)",
+    )
+    p.add_argument(
+        "--model-scenario",
+        default=None,
+        type=ca.SCENARIO,
+        help="the scenario the controller is built on, e.g. an identified rig.toml (default --scenario)",
+    )
+    p.add_argument(
+        "--conditions",
+        default=str(DEFAULT_CONDITIONS),
+        type=ca.input_file("conditions file", text=True),
+        help="conditions file (default pentabot/bench/robust_conditions.toml); copy it to add your own",
+    )
+    p.add_argument(
+        "--only",
+        default=None,
+        type=ca.text("condition names", max_len=2000),
+        help="comma-separated condition names to run (default all)",
+    )
+    p.add_argument("--seeds", type=ca.integer(1, 1000), default=4, help="target sequences per condition (default 4)")
+    p.add_argument(
+        "--switches", type=ca.integer(1, 1000), default=5, help="target switches per sequence (default 5: 20 per cell)"
+    )
+    p.add_argument(
+        "--dwell-s",
+        type=ca.number(0.0, 600.0, lo_open=True),
+        default=2.0,
+        help="time each target is held, s (default 2)",
+    )
+    p.add_argument(
+        "--laps", type=ca.number(0.0, 100.0, lo_open=True), default=1.0, help="laps of the transport path (default 1)"
+    )
+    p.add_argument(
+        "--gains", default=None, type=ca.input_file("gains file", text=True), help="gains file for pid/model"
+    )
+    p.add_argument(
+        "--out",
+        default=None,
+        type=ca.output_dir("output folder"),
+        help="output folder (default out/bench/robust_SCENARIO_CONTROLLER)",
+    )
     p.add_argument("--no-figure", action="store_true", help="skip the heat map")
 
 
@@ -288,23 +386,40 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     cells = []
     for cond in tqdm(conds, desc=f"robust {nominal.name} {label}", leave=False):
-        cells.append(run_condition(cond, nominal, model, args.controller, list(range(args.seeds)), args.switches,
-                                   args.dwell_s, args.laps, args.gains))
+        cells.append(
+            run_condition(
+                cond,
+                nominal,
+                model,
+                args.controller,
+                list(range(args.seeds)),
+                args.switches,
+                args.dwell_s,
+                args.laps,
+                args.gains,
+            )
+        )
     wall = time.perf_counter() - t0
-    print(f"bench robust: scenario {nominal.name}, controller {label} "
-          f"(model: {model.name}, {model.source or 'built-in'}), "
-          f"{args.seeds} seeds x {args.switches} switches x {args.dwell_s:g} s per condition")
+    print(
+        f"bench robust: scenario {nominal.name}, controller {label} "
+        f"(model: {model.name}, {model.source or 'built-in'}), "
+        f"{args.seeds} seeds x {args.switches} switches x {args.dwell_s:g} s per condition"
+    )
     print(table(cells))
     infeasible = [c.condition for c in cells if not c.feasible]
     if infeasible:
-        print("physically infeasible (some target cannot be held on that plant within the current limit, "
-              "area.feasible_points): " + ", ".join(infeasible))
+        print(
+            "physically infeasible (some target cannot be held on that plant within the current limit, "
+            "area.feasible_points): " + ", ".join(infeasible)
+        )
     write_csv(out / "robust.csv", cells, nominal.name, label)
     if not args.no_figure:
         plot(out / "robust.png", cells, f"bench robust: {nominal.name}, {label}")
     w = worst(cells)
     score = f"{w.reached}/{w.switches} reached" if w.switches else "path"
-    print(f"worst cell: {nominal.name} {label}: '{w.condition}' {score}, {w.time_in_band * 100:.1f} % in band, "
-          f"rel error {w.rel_error * 100:.2f} %; wall time {wall:.0f} s ({len(cells)} conditions)")
+    print(
+        f"worst cell: {nominal.name} {label}: '{w.condition}' {score}, {w.time_in_band * 100:.1f} % in band, "
+        f"rel error {w.rel_error * 100:.2f} %; wall time {wall:.0f} s ({len(cells)} conditions)"
+    )
     print(f"wrote {out / 'robust.csv'}" + ("" if args.no_figure else f", {out / 'robust.png'}"))
     return 0
