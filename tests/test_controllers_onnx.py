@@ -16,14 +16,15 @@ from pentabot.sim.closed_loop import run_bench
 from pentabot.model.controller import ControlInput
 from pentabot.model.controllers.factory import make_controller
 from pentabot.model.controllers.onnx_policy import OnnxPolicy
-from pentabot.model.observation import OBS_LAYOUT_VERSION, ObservationBuilder
+from pentabot.model.observation import OBS_LAYOUT_VERSION, SUPPORTED_VERSIONS, ObservationBuilder
 from pentabot.model.remap import remap_weight
 from pentabot.model.scenario import load_scenario
 
 
 def make_policy(path: Path, scn, weight: np.ndarray | None = None, **meta: str) -> np.ndarray:
     """Write obs -> tanh(obs @ W) with pentabot metadata (overridable by keyword); return W."""
-    obs_dim = ObservationBuilder(scn).obs_dim
+    version = int(meta.get("obs_layout_version", 1))
+    obs_dim = ObservationBuilder(scn, version=version if version in SUPPORTED_VERSIONS else 1).obs_dim
     w = weight if weight is not None else np.random.default_rng(0).normal(0, 0.3, (obs_dim, scn.n_coils))
     w = w.astype(np.float32)
     graph = helper.make_graph(
@@ -37,7 +38,7 @@ def make_policy(path: Path, scn, weight: np.ndarray | None = None, **meta: str) 
     model.ir_version = 8
     props = {
         "pentabot.scenario": scn.name,
-        "pentabot.obs_layout_version": str(OBS_LAYOUT_VERSION),
+        "pentabot.obs_layout_version": "1",
         "pentabot.control_period_s": str(scn.control_period_s),
         "pentabot.remap": "0",
         "pentabot.n_coils": str(scn.n_coils),
@@ -87,11 +88,33 @@ def test_a_2d_policy_runs_the_transport_rig(tmp_path):
     assert pol.trained_scenario == "2d"
 
 
-def test_other_obs_layout_version_is_refused_naming_both(tmp_path):
+def test_unknown_obs_layout_version_is_refused_naming_both(tmp_path):
     s = load_scenario("2d")
-    make_policy(tmp_path / "p.onnx", s, obs_layout_version=str(OBS_LAYOUT_VERSION + 1))
-    with pytest.raises(PentabotError, match=rf"version {OBS_LAYOUT_VERSION + 1}.*version {OBS_LAYOUT_VERSION}"):
+    newer = max(SUPPORTED_VERSIONS) + 1
+    make_policy(tmp_path / "p.onnx", s, obs_layout_version=str(newer))
+    with pytest.raises(PentabotError, match=rf"version {newer}.*versions 1, 2 \(newest {OBS_LAYOUT_VERSION}\)"):
         OnnxPolicy(tmp_path / "p.onnx", s)
+
+
+@pytest.mark.parametrize("version", SUPPORTED_VERSIONS)
+def test_every_supported_layout_runs_from_the_version_1_observation(tmp_path, version):
+    # The bench and the host hand over the version-1 observation; a version-2 policy extends it
+    # itself, exactly as the training env's version-2 builder does.
+    s = load_scenario("2d")
+    w = make_policy(tmp_path / "p.onnx", s, obs_layout_version=str(version))
+    pol = OnnxPolicy(tmp_path / "p.onnx", s)
+    assert pol.obs_dim == ObservationBuilder(s, version=version).obs_dim
+    base, own = ObservationBuilder(s), ObservationBuilder(s, version=version)
+    base.reset(1)
+    own.reset(1)
+    pol.reset()
+    rng = np.random.default_rng(3)
+    for k in range(20):
+        pos = s.workspace_center_m + rng.uniform(-0.5, 0.5, (1, 2)) * s.workspace_half_m
+        args = (pos, rng.normal(0, 0.05, (1, 2)), k * 0.01, rng.uniform(-1, 1, (1, 2)), s.workspace_center_m[None])
+        inp = ControlInput(pos[0], np.zeros(2), s.workspace_center_m.copy(), k * 0.01, base.push(*args)[0])
+        got = pol.act(inp)
+        np.testing.assert_allclose(got, np.tanh(own.push(*args) @ w)[0], atol=1e-5)
 
 
 @pytest.mark.parametrize(

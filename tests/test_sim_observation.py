@@ -56,7 +56,7 @@ def test_velocity_estimator_recovers_constant_velocity():
 
 def test_observation_layout_and_normalization(s2):
     b = ObservationBuilder(s2)
-    assert OBS_LAYOUT_VERSION == 1
+    assert OBS_LAYOUT_VERSION == 2 and b.version == 1  # the bench and the host build version 1
     assert b.obs_dim == len(observation_layout(s2)) == 23
     assert b.obs_dim == len(observation_layout(load_scenario("3d"))) - 16
     b.reset(1)
@@ -96,3 +96,35 @@ def test_reward_units(s2):
     fast = np.array([[0.05, 0.0]])  # 50 mm/s = sigma_v
     assert reward(tgt, fast, tgt, s2, sigma_v_mm_s=50.0)[0] == pytest.approx(np.exp(-0.5))
     assert reward(off, fast, tgt, s2, 0.05, 10.0)[0] < reward(off, fast, tgt, s2, 0.15, 50.0)[0]
+
+
+def test_version_2_appends_the_error_integral_and_the_average_action(s2):
+    from pentabot.model.observation import EMA_TAU_S, INT_ERR_CLIP, INT_GAIN_S, INT_LEAK_S
+
+    b1, b2 = ObservationBuilder(s2), ObservationBuilder(s2, version=2)
+    assert b2.obs_dim == b1.obs_dim + 4 == len(observation_layout(s2, 2)) == 27
+    assert observation_layout(s2, 2)[-4:] == ["int_x", "int_y", "ema_act_0", "ema_act_1"]
+    b1.reset(2)
+    b2.reset(2)
+    dt = s2.control_period_s
+    target = s2.workspace_center_m[None].repeat(2, 0)
+    pos = target.copy()
+    pos[:, 0] -= 0.1 * s2.workspace_half_m[0]  # err_x = +0.1 (relative to the half size)
+    pos[1, 1] -= 1.0 * s2.workspace_half_m[1]  # env 1: err_y = 1.0, clipped in the integral
+    act = np.array([[0.5, -0.5], [0.2, 0.1]])
+    integ, ema = np.zeros(2), act[:, 0].copy()
+    for k in range(50):
+        o1 = b1.push(pos, np.zeros((2, 2)), k * dt, act, target)
+        o2 = b2.push(pos, np.zeros((2, 2)), k * dt, act, target)
+        np.testing.assert_array_equal(o2[:, :23], o1)  # version 2 starts with version 1
+        if k:
+            integ = integ * np.exp(-dt / INT_LEAK_S) + 0.1 * dt / INT_GAIN_S
+        np.testing.assert_allclose(o2[:, 23], integ, rtol=1e-4)
+        np.testing.assert_allclose(o2[1, 24], 0.0 if k == 0 else o2[0, 23] * INT_ERR_CLIP / 0.1, rtol=1e-4)
+        np.testing.assert_allclose(o2[:, 25], ema, rtol=1e-5)
+    o2 = b2.push(pos, np.zeros((2, 2)), 50 * dt, act + 1.0, target)  # an action step: the average moves by alpha
+    np.testing.assert_allclose(o2[:, 25] - ema, 1.0 - np.exp(-dt / EMA_TAU_S), rtol=1e-4)
+    # reset_envs restarts env 0 only: its integral is 0 again, env 1 keeps its own
+    b2.reset_envs(np.array([0]))
+    o2 = b2.push(pos, np.zeros((2, 2)), 51 * dt, act, target)
+    assert o2[0, 23] == 0.0 and o2[1, 23] > 0.0

@@ -179,3 +179,58 @@ def test_same_seed_same_policy(tmp_path):
         model = PPO.load(str(tmp_path / "runs" / f"2d-ppo-{name}" / "final" / "model.zip"), device="cpu")
         params.append(torch.nn.utils.parameters_to_vector(model.policy.parameters()).detach())
     assert torch.equal(params[0], params[1])
+
+
+def test_fine_tune_from_a_shipped_style_archive_on_an_identified_rig(tmp_path, capsys):
+    # A tiny robust (domain-randomized, version-2 observation) run, packed as the shipped run
+    # checkpoints are, then continued with --from on a rig scenario whose k is 10 % low.
+    import torch
+    from stable_baselines3 import PPO
+
+    from pentabot.model.scenario import load_scenario
+    from pentabot.training.export import read_metadata
+    from pentabot.training.run_archive import pack_run
+
+    data = yaml.safe_load((HYPERPARAMS_DIR / "ppo_2d_robust.yaml").read_text())
+    data.update(n_envs=8, checkpoint_every_steps=1000, net_arch=[16, 16])
+    data["ppo"].update(n_steps=64, batch_size=256, n_epochs=2)
+    data["eval"].update(every_steps=100_000, n_targets=2, dwell_s=0.5, extra_scenarios=[])
+    cfg = tmp_path / "robust.yaml"
+    cfg.write_text(yaml.safe_dump(data), encoding="utf-8")
+    runs = tmp_path / "runs"
+    assert main(["train", "--scenario", "2d", "--algo", "ppo", "--config", str(cfg), "--steps-per-phase", "512",
+                 "--runs-dir", str(runs), "--name", "src", "--no-progress"]) == 0
+    archive = pack_run(runs / "2d-ppo-src", tmp_path / "shipped" / "pentabot2d_tiny.zip")
+    rig = tmp_path / "rig.toml"
+    nominal = Path(load_scenario("2d").source).read_text()
+    rig_text = nominal.replace('name = "2d"', 'name = "rig"').replace("k = 1.3e-7", "k = 1.17e-7")
+    rig.write_text(rig_text, encoding="utf-8")
+    assert load_scenario(str(rig)).k == pytest.approx(1.17e-7)
+
+    capsys.readouterr()
+    assert main(["train", "--scenario", str(rig), "--from", str(archive), "--steps", "512", "--runs-dir", str(runs),
+                 "--name", "tuned", "--no-progress"]) == 0
+    run = runs / "rig-ppo-tuned"
+    meta = json.loads((run / "meta.json").read_text())
+    assert meta["scenario"] == "rig" and meta["phases"] == [[0.05, 10.0]] and str(archive) in meta["finetuned_from"]
+    assert meta["obs_layout_version"] == 2 and meta["obs_dim"] == 27
+    assert yaml.safe_load((run / "config.yaml").read_text())["domain"] == yaml.safe_load(
+        (runs / "2d-ppo-src" / "config.yaml").read_text())["domain"]
+    assert json.loads((run / "summary.json").read_text())["total_steps"] == 512
+    # It continued the source's weights (one small update away), not a fresh network.
+    src = PPO.load(str(runs / "2d-ppo-src" / "best" / "model.zip"), device="cpu").policy.state_dict()
+    tuned = PPO.load(str(run / "final" / "model.zip"), device="cpu").policy.state_dict()
+    fresh = PPO("MlpPolicy", "Pendulum-v1", policy_kwargs={"net_arch": [16, 16]}, device="cpu").policy.state_dict()
+    key = "mlp_extractor.policy_net.0.weight"
+    moved = torch.max(torch.abs(tuned[key] - src[key]))
+    assert moved < 0.05 < torch.max(torch.abs(fresh[key][:, :3] - src[key][:, :3]))
+    out = tmp_path / "rig.onnx"
+    assert main(["export", str(run), "--out", str(out)]) == 0
+    assert read_metadata(out)["pentabot.scenario"] == "rig" and read_metadata(out)["pentabot.obs_layout_version"] == "2"
+
+    # Flags that would contradict the source's settings are refused with one line.
+    argv = ["train", "--scenario", str(rig), "--from", str(archive), "--config", str(cfg), "--runs-dir", str(runs)]
+    code = main(argv)
+    assert code == 2 and "--from keeps the source run's" in capsys.readouterr().err
+    code = main(["train", "--scenario", "3d", "--from", str(archive), "--runs-dir", str(runs)])
+    assert code == 2 and "fine-tune a run of the same rig" in capsys.readouterr().err

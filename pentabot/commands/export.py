@@ -24,6 +24,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--card-notes", metavar="TEXT", default="",
                         type=ca.text("--card-notes", 10000, allow_empty=True),
                         help="a Notes section for the model card")
+    parser.add_argument(
+        "--no-robust", action="store_true", help="leave the robustness matrix (`pentabot bench robust`) out of the card"
+    )
+    parser.add_argument(
+        "--robust-args",
+        metavar="ARGS",
+        default="",
+        help="extra flags for the card's `pentabot bench robust`, e.g. '--seeds 4'",
+    )
+    parser.add_argument(
+        "--archive",
+        metavar="RUN.zip",
+        default=None,
+        help="also pack the exported model's run checkpoint (model, config, meta) here, for `pentabot train --from` "
+        "(shipped ones live in pentabot/policies/runs/)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -55,6 +71,19 @@ def run(args: argparse.Namespace) -> int:
     if args.card:
         from pentabot.training.model_card import write_model_card
 
-        card = write_model_card(args.run_dir, out, args.card, notes=args.card_notes)
+        import shlex
+
+        card = write_model_card(
+            args.run_dir,
+            out,
+            args.card,
+            notes=args.card_notes,
+            robust=not args.no_robust,
+            robust_extra=shlex.split(args.robust_args),
+        )
         print(f"wrote {card}")
+    if args.archive:
+        from pentabot.training.run_archive import pack_run
+
+        print(f"wrote {pack_run(args.run_dir, args.archive, args.model)}")
     return 0

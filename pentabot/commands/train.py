@@ -1,4 +1,5 @@
-"""`pentabot train`: train a policy (PPO 2D, SAC 3D) with the three-phase curriculum into a run folder."""
+"""`pentabot train`: train a policy (PPO 2D, SAC 3D) with the three-phase curriculum into a run folder,
+or fine-tune a run (`--from`) on another scenario, e.g. an identified rig."""
 
 from __future__ import annotations
 
@@ -30,6 +31,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="run folder suffix (default a timestamp)")
     parser.add_argument("--resume", metavar="RUN", default=None, type=ca.input_dir("--resume run folder"),
                         help="continue RUN from its latest checkpoint with its own settings")
+    parser.add_argument(
+        "--from",
+        dest="from_run",
+        metavar="RUN",
+        default=None,
+        help="fine-tune: start a new run from RUN (a run folder, a run archive .zip, or a shipped run checkpoint "
+        "such as pentabot2d_robust) on --scenario (e.g. the rig.toml `pentabot identify` wrote), with RUN's "
+        "hyperparameters and randomization, now centred on that scenario; trains --steps env steps in the "
+        "curriculum's last phase",
+    )
+    parser.add_argument(
+        "--steps",
+        type=STEPS,
+        default=1_000_000,
+        help="env steps of a --from fine-tune (default 1e6: minutes on 2 cores)",
+    )
     parser.add_argument("--n-envs", type=ca.integer(1, 4096), default=None, help="override the number of parallel envs")
     parser.add_argument("--eval-every", type=STEPS, default=None, help="override env steps between bench evaluations")
     parser.add_argument("--threads", type=ca.integer(1, 1024), default=None, help="override torch threads")
@@ -41,6 +58,28 @@ def _command_line(args: argparse.Namespace, algo: str | None) -> list[str]:
     """The canonical `pentabot train` command line of these arguments (recorded in the run folder)."""
     if args.resume:
         return ["pentabot", "train", "--resume", str(args.resume)]
+    if args.from_run:
+        argv = [
+            "pentabot",
+            "train",
+            "--scenario",
+            str(args.scenario),
+            "--from",
+            str(args.from_run),
+            "--steps",
+            str(args.steps),
+        ]
+        for flag, value in (
+            ("--n-envs", args.n_envs),
+            ("--eval-every", args.eval_every),
+            ("--threads", args.threads),
+            ("--name", args.name),
+        ):
+            if value is not None:
+                argv += [flag, str(value)]
+        if args.runs_dir != "runs":
+            argv += ["--runs-dir", str(args.runs_dir)]
+        return argv + ["--seed", str(args.seed)]
     argv = ["pentabot", "train", "--scenario", str(args.scenario), "--algo", str(algo)]
     argv += ["--steps-per-phase", str(args.steps_per_phase), "--seed", str(args.seed)]
     for flag, value in (
@@ -94,8 +133,24 @@ def run(args: argparse.Namespace) -> int:
         ]
         given += ["--no-remap"] if args.no_remap else []
         given += ["--steps-per-phase"] if args.steps_per_phase != 5_000_000 else []
+        given += ["--from"] if args.from_run else []
         if given:
             raise UsageError(f"--resume continues a run with its own saved settings; drop {', '.join(given)}")
+    if args.from_run:
+        given = [flag for flag, value in (("--algo", args.algo), ("--config", args.config)) if value is not None]
+        given += ["--no-remap"] if args.no_remap else []
+        given += ["--steps-per-phase"] if args.steps_per_phase != 5_000_000 else []
+        if given:
+            raise UsageError(
+                f"--from keeps the source run's algorithm and hyperparameters; drop {', '.join(given)} "
+                "(budget: --steps)"
+            )
+    elif args.steps != 1_000_000:
+        raise UsageError("--steps is the budget of a --from fine-tune; a new run uses --steps-per-phase")
+    if args.from_run and args.scenario is None:
+        raise UsageError(
+            "--from needs --scenario: the scenario to fine-tune on (e.g. the rig.toml `pentabot identify` wrote)"
+        )
     args.scenario = args.scenario or "2d"
     algo = args.algo
     if algo is None and not args.resume:
@@ -110,6 +165,8 @@ def run(args: argparse.Namespace) -> int:
         runs_dir=Path(args.runs_dir),
         name=args.name,
         resume=args.resume,
+        from_run=args.from_run,
+        finetune_steps=args.steps,
         n_envs=args.n_envs,
         eval_every=args.eval_every,
         torch_threads=args.threads,

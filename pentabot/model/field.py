@@ -228,6 +228,11 @@ class ForceKernel:
             self._acc = [z(c, n) for _ in range(6)]  # A, Bc, X, A_s, Y, Bc_s
             self._w, self._rho, self._ss, self._p, self._tmp = (z(c, n) for _ in range(5))
 
+    def set_geometry(self, centers_m: np.ndarray, axes: np.ndarray) -> None:
+        """Per-env coil centres and unit axes, (N, C, D) each (domain randomization: coil position and tilt)."""
+        self.c_t = np.ascontiguousarray(np.transpose(centers_m, (2, 1, 0)), dtype=self.dtype)  # (D, C, N)
+        self.n_t = np.ascontiguousarray(np.transpose(axes, (2, 1, 0)), dtype=self.dtype)
+
     def _geometry(self, pos_t: np.ndarray) -> None:
         """Per coil: d = r - c (D, C, N), r2, 1/r (in _inv_r), u = d / r and n.u (in _s3)."""
         d, u, t = self._d, self._u, self._t

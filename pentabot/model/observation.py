@@ -12,6 +12,15 @@ every index:
     act   the previous policy action as is (before remapping)      per coil, [-1, 1]
   then err = (target - p_newest) / workspace_half_size             per axis
 obs_dim = 3 (2D + 1 + C) + D: 23 for the 2D rig, 39 for the 3D rig.
+
+Version 2 (the adaptive policies) appends, after version 1's entries, what a memoryless policy
+needs to adapt to a plant that differs from the nominal one (weaker field, heavier ball, ...):
+    int   leaky integral of err (clipped to +-INT_ERR_CLIP per step), in units of
+          err * INT_GAIN_S / s, decaying with INT_LEAK_S, clipped to +-INT_MAX   per axis
+    ema   exponential moving average of the previous action over EMA_TAU_S      per coil
+so obs_dim = v1 + D + C: 27 in 2D, 47 in 3D. Version 2's first entries ARE version 1's: the
+extension (ObservationExtension) is a function of the sequence of version-1 observations, so a
+controller can build it from the version-1 observation the bench and the host hand it.
 """
 
 from __future__ import annotations
@@ -20,15 +29,29 @@ import numpy as np
 
 from pentabot.model.scenario import Scenario
 
-OBS_LAYOUT_VERSION: int = 1
+OBS_LAYOUT_VERSION: int = 2  # the newest layout (what training builds by default)
+SUPPORTED_VERSIONS: tuple[int, ...] = (1, 2)
+BASE_VERSION = 1  # what ObservationBuilder builds unless told otherwise (bench, host): v2 extends it
 N_FRAMES = 3
+INT_GAIN_S = 0.5  # the integral gains err * dt / INT_GAIN_S per step: a steady error e settles at e * LEAK / GAIN
+INT_LEAK_S = 5.0  # leak time constant: old errors (a transit between targets) are forgotten within seconds
+INT_ERR_CLIP = 0.25  # per-step error clip (relative to the half workspace): transits do not wind it up
+INT_MAX = 3.0
+EMA_TAU_S = 0.3
 VEL_SCALE_M_S = 0.25  # velocities are divided by this; the paper's ball moves at ~0.06-0.1 m/s on average
 AXES = ("x", "y", "z")
 OBS_ABS_MAX = 100.0  # the observation space bound: no entry reaches it with walls on (|v| < 25 m/s)
 
 
-def observation_layout(scenario: Scenario) -> list[str]:
-    """The name of every observation index, e.g. 'f0.pos_x', 'f2.act_1', 'err_y'."""
+def _check_version(version: int) -> int:
+    if int(version) not in SUPPORTED_VERSIONS:
+        raise ValueError(f"observation layout version {version} is not one of {SUPPORTED_VERSIONS}")
+    return int(version)
+
+
+def observation_layout(scenario: Scenario, version: int = BASE_VERSION) -> list[str]:
+    """The name of every observation index, e.g. 'f0.pos_x', 'f2.act_1', 'err_y' ('int_x', 'ema_act_0' in v2)."""
+    version = _check_version(version)
     dim, c = scenario.dim, scenario.n_coils
     axes = ("x", "y") if dim == 2 else AXES
     names: list[str] = []
@@ -39,20 +62,111 @@ def observation_layout(scenario: Scenario) -> list[str]:
         names += [f"f{f}.act_{i}" for i in range(c)]
     names += [f"err_{a}" for a in axes]
     assert len(names) == N_FRAMES * (2 * dim + 1 + c) + dim
+    if version >= 2:
+        names += [f"int_{a}" for a in axes]
+        names += [f"ema_act_{i}" for i in range(c)]
     return names
 
 
-def observation_metadata(scenario: Scenario) -> dict[str, str]:
+def observation_metadata(scenario: Scenario, version: int = OBS_LAYOUT_VERSION) -> dict[str, str]:
     """Strings to store beside a policy (ONNX metadata): version, layout and normalization."""
     return {
-        "obs_layout_version": str(OBS_LAYOUT_VERSION),
-        "obs_layout": ",".join(observation_layout(scenario)),
+        "obs_layout_version": str(version),
+        "obs_layout": ",".join(observation_layout(scenario, version)),
         "obs_pos_center_m": ",".join(f"{x:.6g}" for x in scenario.workspace_center_m),
         "obs_pos_half_m": ",".join(f"{x:.6g}" for x in scenario.workspace_half_m),
         "obs_vel_scale_m_s": f"{VEL_SCALE_M_S:g}",
         "obs_age_unit_s": f"{scenario.control_period_s:g}",
+        **({"obs_int": f"gain {INT_GAIN_S:g} s, leak {INT_LEAK_S:g} s, err clip {INT_ERR_CLIP:g}, max {INT_MAX:g}",
+            "obs_ema_tau_s": f"{EMA_TAU_S:g}"} if version >= 2 else {}),
         "scenario": scenario.name,
     }
+
+
+def observation_dim(scenario: Scenario, version: int = BASE_VERSION) -> int:
+    """The observation width of a layout version for a scenario."""
+    return len(observation_layout(scenario, version))
+
+
+class ObservationExtension:
+    """Version 2's extra entries (integral of the error, moving average of the action) for N envs,
+    computed from the version-1 observations alone, one `extend` per control step.
+
+    The first `extend` after `reset` (all envs) or `reset_envs(idx)` starts the integral at 0 and
+    the average at that observation's previous action.
+    """
+
+    def __init__(self, scenario: Scenario, n_envs: int = 1):
+        self.dim, self.n_coils = scenario.dim, scenario.n_coils
+        self.base_dim = observation_dim(scenario, 1)
+        self.extra_dim = self.dim + self.n_coils
+        self._err0 = self.base_dim - self.dim
+        self._act0 = 2 * self.dim + 1
+        dt = scenario.control_period_s
+        self._int_step = np.float32(dt / INT_GAIN_S)
+        self._leak = np.float32(np.exp(-dt / INT_LEAK_S))
+        self._alpha = np.float32(1.0 - np.exp(-dt / EMA_TAU_S))
+        self.reset(n_envs)
+
+    def reset(self, n_envs: int) -> None:
+        """Start over for `n_envs` envs."""
+        self.n_envs = int(n_envs)
+        self.integral = np.zeros((self.n_envs, self.dim), dtype=np.float32)
+        self.ema = np.zeros((self.n_envs, self.n_coils), dtype=np.float32)
+        self._fresh = np.ones(self.n_envs, dtype=bool)
+
+    def reset_envs(self, idx: np.ndarray) -> None:
+        """Envs `idx` start over at their next `extend`."""
+        self._fresh[idx] = True
+
+    def extend(self, base_obs: np.ndarray, idx: np.ndarray | None = None) -> np.ndarray:
+        """Version-1 observations (n, base_dim) of all envs (or of envs `idx`) -> version-2 (n, base_dim + D + C)."""
+        base = np.asarray(base_obs, dtype=np.float32)
+        if base.ndim != 2 or base.shape[1] != self.base_dim:
+            raise ValueError(f"expected version-1 observations of width {self.base_dim}, got shape {base.shape}")
+        sel = slice(None) if idx is None else idx
+        integ, ema, fresh = self.integral[sel], self.ema[sel], self._fresh[sel]
+        err = np.clip(base[:, self._err0:self._err0 + self.dim], -INT_ERR_CLIP, INT_ERR_CLIP)
+        act = base[:, self._act0:self._act0 + self.n_coils]
+        integ *= self._leak
+        integ += err * self._int_step
+        np.clip(integ, -INT_MAX, INT_MAX, out=integ)
+        ema += self._alpha * (act - ema)
+        if fresh.any():
+            integ[fresh] = 0.0
+            ema[fresh] = act[fresh]
+        self.integral[sel], self.ema[sel] = integ, ema
+        self._fresh[sel] = False
+        return np.concatenate([base, integ, ema], axis=1)
+
+
+class PolicyObservation:
+    """A policy's observation (1, obs_dim) of its layout `version` from what a caller hands it:
+    the version-1 observation (bench, host), extended here, or one already of that version.
+    `reset()` before each run (it restarts the version-2 integral and average)."""
+
+    def __init__(self, scenario: Scenario, version: int):
+        self.version = _check_version(version)
+        self.obs_dim = observation_dim(scenario, self.version)
+        self.base_dim = observation_dim(scenario, 1)
+        self._extension = ObservationExtension(scenario) if self.version >= 2 else None
+
+    def reset(self) -> None:
+        """Forget the history (a new run)."""
+        if self._extension is not None:
+            self._extension.reset(1)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        """(1, width) float32 -> (1, obs_dim) float32; ValueError for a width it cannot use."""
+        obs = np.asarray(obs, np.float32).reshape(1, -1)
+        width = obs.shape[1]
+        if width == self.obs_dim:
+            return obs
+        if self._extension is not None and width == self.base_dim:
+            return self._extension.extend(obs)
+        if self._extension is None and width > self.base_dim:
+            return obs[:, :self.base_dim]  # a newer layout starts with version 1's entries
+        raise ValueError(f"observation has {width} values, expected {self.obs_dim} or {self.base_dim}")
 
 
 class ObservationBuilder:
@@ -60,15 +174,19 @@ class ObservationBuilder:
 
     `reset(n_envs)` forgets all frames; the first push after a reset (of all envs, or of
     `idx` via `reset_envs`) fills all three frames with that frame, as if the ball had been
-    seen there before.
+    seen there before. `version` picks the layout (module docstring); the bench and the host
+    build version 1, which a version-2 policy extends itself (ObservationExtension).
     """
 
-    def __init__(self, scenario: Scenario):
+    def __init__(self, scenario: Scenario, version: int = BASE_VERSION):
         self.scenario = scenario
+        self.version = _check_version(version)
         self.dim, self.n_coils = scenario.dim, scenario.n_coils
         self.frame_dim = 2 * self.dim + 1 + self.n_coils
-        self.obs_dim = N_FRAMES * self.frame_dim + self.dim
-        self.layout = observation_layout(scenario)
+        self.base_dim = N_FRAMES * self.frame_dim + self.dim
+        self.layout = observation_layout(scenario, self.version)
+        self.obs_dim = len(self.layout)
+        self.extension = ObservationExtension(scenario) if self.version >= 2 else None
         self._center = scenario.workspace_center_m.astype(float)
         self._inv_half = 1.0 / scenario.workspace_half_m.astype(float)
         self._inv_period = 1.0 / scenario.control_period_s
@@ -77,15 +195,19 @@ class ObservationBuilder:
     def reset(self, n_envs: int) -> None:
         """Start over for `n_envs` envs (all frames empty)."""
         self.n_envs = int(n_envs)
-        self._obs = np.zeros((self.n_envs, self.obs_dim), dtype=np.float32)
+        self._obs = np.zeros((self.n_envs, self.base_dim), dtype=np.float32)
         self._t = np.zeros((N_FRAMES, self.n_envs))  # frame times, frame-major for 1-D ops
         self._fresh = np.ones(self.n_envs, dtype=bool)
         self._any_fresh = True
+        if self.extension is not None:
+            self.extension.reset(self.n_envs)
 
     def reset_envs(self, idx: np.ndarray) -> None:
         """Forget the frames of envs `idx` (their next push fills all three frames)."""
         self._fresh[idx] = True
         self._any_fresh = True
+        if self.extension is not None:
+            self.extension.reset_envs(idx)
 
     def push(self, pos_m: np.ndarray, vel_m_s: np.ndarray, t_s: np.ndarray | float, prev_action: np.ndarray,
              target_m: np.ndarray, idx: np.ndarray | None = None, copy: bool = True) -> np.ndarray:
@@ -137,4 +259,6 @@ class ObservationBuilder:
         if idx is not None:
             self._obs[idx] = obs
             self._t[:, idx] = times
+        if self.extension is not None:
+            return self.extension.extend(obs, idx)  # a new array
         return obs.copy() if (copy and idx is None) else obs

@@ -24,6 +24,7 @@ from numpy.typing import DTypeLike
 from pentabot.errors import UsageError
 from pentabot.model.field import hold_current_table
 from pentabot.model.observation import ObservationBuilder
+from pentabot.sim.domain import DomainRandomizer, domain_active
 from pentabot.sim.physics import BallPhysics
 from pentabot.model.remap import remap_weight
 from pentabot.sim.reward import reward as reward_fn
@@ -38,6 +39,9 @@ def _lap(prof: dict[str, float], stage: str, t0: float) -> float:
     return now
 
 
+LIFTED_M = 0.003  # a lift-off episode counts as lifted (contacts end it again) 3 mm above the floor
+
+
 class InvalidActionError(UsageError, ValueError):
     """An action with NaN/inf or the wrong shape: refused before it reaches the state."""
 
@@ -47,7 +51,8 @@ class BatchSim:
 
     def __init__(self, scenario: Scenario, n_envs: int, seed: int | None = None, remap: bool | None = None,
                  sigma_p: float | None = None, sigma_v_mm_s: float | None = None, dtype: DTypeLike = np.float64,
-                 randomize: dict[str, float] | None = None):
+                 randomize: dict[str, float] | None = None, domain: dict[str, float] | None = None,
+                 obs_version: int = 1):
         self.scenario = s = scenario
         self.n_envs = n = int(n_envs)
         self.dtype: np.dtype[Any] = np.dtype(dtype)
@@ -55,11 +60,14 @@ class BatchSim:
         self.sigma_p = s.reward.sigma_p if sigma_p is None else float(sigma_p)
         self.sigma_v_mm_s = s.reward.sigma_v_mm_s if sigma_v_mm_s is None else float(sigma_v_mm_s)
         self.randomize = dict(randomize or {})
+        self.domain_cfg = dict(domain) if domain_active(domain) else None
         self.hold_table = hold_current_table(s)
-        self.builder = ObservationBuilder(s)
+        self.builder = ObservationBuilder(s, version=obs_version)
         self.obs_dim = self.builder.obs_dim
         self.seed(seed)
         self.prev_action = np.zeros((n, s.n_coils), dtype=np.float32)
+        # Lift-off episodes (domain floor_start_frac): touching the floor does not end them until the ball has left it.
+        self.lifting = np.zeros(n, dtype=bool)
         self.target_m = self.targets.target_m
         self.profile: dict[str, float] | None = None  # set to {} to accumulate seconds per stage (bench)
 
@@ -67,9 +75,14 @@ class BatchSim:
         """Re-create all random streams from `seed` (physics, camera, targets, starts)."""
         s, n = self.scenario, self.n_envs
         root = np.random.SeedSequence(seed)
-        phys_ss, cam_ss, tgt_ss, start_ss = root.spawn(4)
+        phys_ss, cam_ss, tgt_ss, start_ss, dom_ss = root.spawn(5)  # the first four as before the domain stream
         self.physics = BallPhysics(s, n, seed=phys_ss, dtype=self.dtype)
-        self.camera = CameraModel(s, n, rng=np.random.default_rng(cam_ss), dtype=self.dtype)
+        self.domain = (DomainRandomizer(s, self.domain_cfg, np.random.default_rng(dom_ss))
+                       if self.domain_cfg is not None else None)
+        max_latency = self.domain.max_latency_frames if self.domain is not None else 0
+        self.camera = CameraModel(
+            s, n, rng=np.random.default_rng(cam_ss), dtype=self.dtype, max_latency_frames=max_latency
+        )
         self.targets = TargetSchedule(s, n, np.random.default_rng(tgt_ss), dtype=self.dtype)
         self.rng = np.random.default_rng(start_ss)
         self.target_m = self.targets.target_m
@@ -92,13 +105,21 @@ class BatchSim:
         phys = self.physics
         if self.randomize:
             phys.randomize(self.randomize, idx)
+        floor = self.domain.apply(idx, phys, self.camera) if self.domain is not None else None
         half = s.workspace_half_m * s.episode.start_margin
         pos = s.workspace_center_m + self.rng.uniform(-1.0, 1.0, size=(n, s.dim)) * half
         vel = self.rng.standard_normal((n, s.dim)) * s.episode.start_speed_m_s
         cur = self.hold_table.lookup(pos)
-        if self.randomize:
+        if self.randomize or self.domain is not None:
             cur *= phys.hold_scale(idx)[:, None]
         cur = np.clip(cur, -s.current_limit_a, s.current_limit_a)
+        if floor is not None and floor.any():
+            # Lift-off episodes: the ball rests on the floor (the lowest face of the box), coils off.
+            pos[floor, -1] = s.workspace_lo_m[-1]
+            vel[floor] = 0.0
+            cur[floor] = 0.0
+        if self.domain is not None:
+            self.lifting[idx] = False if floor is None else floor
         phys.reset(idx, pos_m=pos, vel_m_s=vel, current_a=cur)
         duty = cur / phys.amp_per_duty_env(idx)
         w = remap_weight(pos, s) if self.remap else 1.0
@@ -149,6 +170,9 @@ class BatchSim:
         pos, vel = phys.pos_m, phys.vel_m_s
         rew = reward_fn(pos, vel, target, s, self.sigma_p, self.sigma_v_mm_s)
         terminated = contact.copy() if s.episode.terminate_on_contact else np.zeros(self.n_envs, dtype=bool)
+        if self.domain is not None and self.lifting.any():
+            terminated &= ~self.lifting
+            self.lifting &= phys.pos_m[:, -1] < s.workspace_lo_m[-1] + LIFTED_M
         if not s.walls:
             terminated |= np.any((pos < s.workspace_lo_m) | (pos > s.workspace_hi_m), axis=1)
         finite = np.isfinite(phys._pos).all(axis=0)

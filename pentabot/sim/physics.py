@@ -121,7 +121,7 @@ class BallPhysics:
     def randomize(self, rel_std: dict[str, float], idx: np.ndarray | None = None) -> None:
         """Domain randomization: scale per-env mass, field constant k, coil R, L or drag by
         (1 + rel_std * normal) (clipped to +-3 std). Keys: mass, k, coil_r, coil_l, drag."""
-        s, n = self.scenario, self.n_envs
+        n = self.n_envs
         known = {"mass", "k", "coil_r", "coil_l", "drag"}
         bad = set(rel_std) - known
         if bad:
@@ -131,22 +131,34 @@ class BallPhysics:
             z = np.clip(self.rng.standard_normal(n), -3, 3)
             return np.maximum(1.0 + rel_std.get(key, 0.0) * z, 0.05)
 
-        mass = draw("mass")
-        m_eff = s.effective_mass_kg * mass
-        net_w = s.net_weight_n + (mass - 1.0) * s.total_mass_kg * 9.81
-        drag = draw("drag")
-        r_scale, l_scale = draw("coil_r"), draw("coil_l")
+        self.set_variation(idx, mass_scale=draw("mass"), drag_scale=draw("drag"), r_scale=draw("coil_r"),
+                           l_scale=draw("coil_l"), k_scale=draw("k"))
+
+    def set_variation(self, idx: np.ndarray | None, mass_scale: np.ndarray, drag_scale: np.ndarray, r_scale: np.ndarray,
+                      l_scale: np.ndarray, k_scale: np.ndarray, payload_kg: np.ndarray | float = 0.0,
+                      coil_gain: np.ndarray | None = None, centers_m: np.ndarray | None = None,
+                      axes: np.ndarray | None = None) -> None:
+        """Set the plant of envs `idx` (all if None) off its nominal values: factors (N,) on the
+        mass, drag, coil R and L and the field constant k; an extra point mass `payload_kg` (N,)
+        (weight and inertia, no volume); per-coil field gains (N, C); per-env coil centres and axes
+        (N, C, D). Every argument is indexed over all N envs; only rows `idx` are applied."""
+        s, n = self.scenario, self.n_envs
+        mass_scale = np.asarray(mass_scale, dtype=float)
+        payload = np.broadcast_to(np.asarray(payload_kg, dtype=float), (n,))
+        m_eff = s.effective_mass_kg * mass_scale + payload
+        net_w = s.net_weight_n + ((mass_scale - 1.0) * s.total_mass_kg + payload) * 9.81
         fresh = {
             "inv_mass": 1.0 / m_eff,
             "weight_acc": net_w / m_eff,
-            "lin_drag_acc": s.linear_drag_n_s_m * drag / m_eff,
-            "quad_drag_acc": s.quadratic_drag_n_s2_m2 * drag / m_eff,
+            "lin_drag_acc": s.linear_drag_n_s_m * drag_scale / m_eff,
+            "quad_drag_acc": s.quadratic_drag_n_s2_m2 * drag_scale / m_eff,
         }
+        r_scale, l_scale = np.asarray(r_scale, dtype=float), np.asarray(l_scale, dtype=float)
         per_coil = {  # (C, N): the scenario's per-coil values times the per-env draw
             "amp_per_duty": s.amp_per_duty_each[:, None] / r_scale[None, :],
             "tau_s": s.coil_tau_each_s[:, None] * l_scale[None, :] / r_scale[None, :],
         }
-        k_new = s.k * draw("k")
+        k_new = s.k * np.asarray(k_scale, dtype=float)
         sel = slice(None) if idx is None else idx
         for name, value in fresh.items():
             cur = np.broadcast_to(np.asarray(getattr(self, name), dtype=float), (n,)).copy()
@@ -156,9 +168,23 @@ class BallPhysics:
             cur = np.broadcast_to(np.asarray(getattr(self, name), dtype=float), (self.n_coils, n)).copy()
             cur[:, sel] = value[:, sel]
             setattr(self, name, cur.astype(self.dtype))
-        k_all = np.broadcast_to(np.asarray(self._kernel.k, dtype=float), (n,)).copy()
+        kern = self._kernel
+        k_all = np.broadcast_to(np.asarray(kern.k, dtype=float), (n,)).copy()
         k_all[sel] = k_new[sel]
-        self._kernel.k = k_all.astype(self.dtype)
+        kern.k = k_all.astype(self.dtype)
+        if coil_gain is not None:  # on top of the scenario's own per-coil gains ([[coils]] k_scale)
+            base = s.field_coef[:, 0].astype(float)[:, None]
+            gain = np.broadcast_to(base if kern.gain_t is None else kern.gain_t, (self.n_coils, n)).astype(self.dtype)
+            gain[:, sel] = (base * np.asarray(coil_gain, dtype=float).T)[:, sel]
+            kern.gain_t = gain
+        if centers_m is not None or axes is not None:
+            c_all = np.broadcast_to(np.transpose(kern.c_t, (2, 1, 0)), (n, self.n_coils, self.dim)).copy()
+            a_all = np.broadcast_to(np.transpose(kern.n_t, (2, 1, 0)), (n, self.n_coils, self.dim)).copy()
+            if centers_m is not None:
+                c_all[sel] = np.asarray(centers_m)[sel]
+            if axes is not None:
+                a_all[sel] = np.asarray(axes)[sel]
+            kern.set_geometry(c_all, a_all)
 
     def amp_per_duty_env(self, idx: np.ndarray | slice | None = None) -> np.ndarray:
         """Steady-state current per unit duty (n, C) of envs `idx` (all by default), A."""
@@ -174,6 +200,10 @@ class BallPhysics:
         sel = slice(None) if idx is None else idx
         weight = self._per_env(self.weight_acc) / self._per_env(self.inv_mass)
         k_rel = self._per_env(self._kernel.k) / self.scenario.k
+        if self._kernel.gain_t is not None:  # per-env coil gains relative to the scenario's own
+            base = self.scenario.field_coef[:, 0].astype(float)[:, None]
+            rel = np.broadcast_to(self._kernel.gain_t / base, (self.n_coils, self.n_envs))
+            k_rel = k_rel * rel.mean(axis=0)
         return (weight / self.scenario.net_weight_n / k_rel)[sel]
 
     def step(self, duty: np.ndarray | None, duration_s: float | None = None) -> np.ndarray:

@@ -28,7 +28,8 @@ class CameraModel:
     """
 
     def __init__(self, scenario: Scenario, n_envs: int, seed: int | None = None,
-                 rng: np.random.Generator | None = None, dtype: DTypeLike = np.float64):
+                 rng: np.random.Generator | None = None, dtype: DTypeLike = np.float64,
+                 max_latency_frames: int = 0):
         cam = scenario.camera
         self.scenario = scenario
         self.n_envs, self.dim = n_envs, scenario.dim
@@ -42,8 +43,11 @@ class CameraModel:
         self.frame_steps = max(1, int(round(1.0 / (cam.fps * scenario.control_period_s))))
         self.delay_steps = int(cam.latency_frames) * self.frame_steps
         self.latency_s = self.delay_steps * scenario.control_period_s
+        # Per-env camera (domain randomization, set_variation): None = every env as the scenario says.
+        self._var: dict[str, np.ndarray] | None = None
+        size = max(self.delay_steps, int(max_latency_frames) * self.frame_steps) + 1
         # Component-major (D, N) storage: copies from the physics state are contiguous.
-        self._hist = np.zeros((self.delay_steps + 1, self.dim, n_envs), dtype=self.dtype)
+        self._hist = np.zeros((size, self.dim, n_envs), dtype=self.dtype)
         self._k = 0
         self._steps = np.zeros(n_envs, dtype=np.int64)
         self._pos = np.zeros((self.dim, n_envs), dtype=self.dtype)
@@ -62,6 +66,26 @@ class CameraModel:
         noise = self.rng.standard_normal(shape, dtype=np.float32)
         noise *= np.float32(self.noise_m)
         return noise.astype(self.dtype, copy=False)
+
+    def set_variation(self, idx: np.ndarray, noise_m: np.ndarray, latency_frames: np.ndarray, drop_prob: np.ndarray,
+                      outlier_prob: np.ndarray, outlier_m: float) -> None:
+        """Give envs `idx` their own camera (arrays of len(idx)): noise std (m), latency (frames,
+        at most the constructor's max_latency_frames), the chance that a frame is dropped (the last
+        measurement is held, its age grows) and that a detection is an outlier (off by up to
+        +-outlier_m per axis). Call before `reset` of those envs."""
+        n = self.n_envs
+        if self._var is None:
+            self._var = {
+                "noise_m": np.full(n, self.noise_m), "delay": np.full(n, self.delay_steps, dtype=np.int64),
+                "drop": np.zeros(n), "outlier": np.zeros(n), "outlier_m": np.zeros(1),
+            }
+        v = self._var
+        delay = np.asarray(latency_frames, dtype=np.int64) * self.frame_steps
+        if delay.max(initial=0) >= self._hist.shape[0]:
+            raise ValueError(f"latency {int(delay.max()) // self.frame_steps} frames exceeds max_latency_frames")
+        v["noise_m"][idx], v["delay"][idx] = noise_m, delay
+        v["drop"][idx], v["outlier"][idx] = drop_prob, outlier_prob
+        v["outlier_m"][0] = outlier_m
 
     def reset(self, idx: np.ndarray | slice | None, pos_m: np.ndarray, t_s: float | np.ndarray = 0.0,
               vel_m_s: np.ndarray | float = 0.0) -> None:
@@ -82,6 +106,8 @@ class CameraModel:
         self._k += 1
         self._hist[self._k % size] = np.asarray(true_pos_m).T
         self._steps += 1
+        if self._var is not None:
+            return self._observe_varied(t_s)
         src = self._hist[(self._k - self.delay_steps) % size]
         t_frame = np.asarray(t_s, dtype=float) - self.latency_s
         if self.frame_steps == 1 and not (self.drop_prob or self.outlier_prob):
@@ -101,5 +127,26 @@ class CameraModel:
                         meas[:, false] = spot.astype(self.dtype)
                 self._pos[:, new] = meas
                 self.frame_t_s[new] = np.broadcast_to(t_frame, new.shape)[new]
+        vel = self.estimator.update(self._pos.T, self.frame_t_s, new)
+        return self._pos.T, vel, new
+
+    def _observe_varied(self, t_s: np.ndarray | float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """observe() for cameras that differ per env (set_variation)."""
+        v, n, size = self._var, self.n_envs, self._hist.shape[0]
+        cols = np.arange(n)
+        delay = v["delay"]  # reset() filled the whole history, so a young env sees its start position
+        src = self._hist[(self._k - delay) % size, :, cols].T  # (D, N)
+        new = np.ones(n, dtype=bool) if self.frame_steps == 1 else (self._steps % self.frame_steps) == 0
+        new &= self.rng.random(n) >= v["drop"]
+        noise = self.rng.standard_normal((self.dim, n)) * v["noise_m"]
+        out = self.rng.random(n) < v["outlier"]
+        if out.any():
+            noise[:, out] += self.rng.uniform(-1.0, 1.0, (self.dim, int(out.sum()))) * v["outlier_m"][0]
+        meas = src + noise
+        self._pos[:, new] = meas[:, new]
+        # Frames from before a reset carry the reset's time stamp (the estimator then holds its estimate).
+        t_now = np.broadcast_to(np.asarray(t_s, dtype=float), (n,))
+        t_frame = np.maximum(t_now - delay * self.scenario.control_period_s, 0.0)
+        self.frame_t_s[new] = t_frame[new]
         vel = self.estimator.update(self._pos.T, self.frame_t_s, new)
         return self._pos.T, vel, new

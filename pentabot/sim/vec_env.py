@@ -44,10 +44,12 @@ class PentabotVecEnv(VecEnv):
         dtype: DTypeLike = np.float32,
         randomize: dict[str, float] | None = None,
         render_mode: str | None = None,
+        domain: dict[str, float] | None = None,
+        obs_version: int = 1,
     ):
         self.scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
         self.sim = BatchSim(self.scenario, n_envs, seed=seed, remap=remap, sigma_p=sigma_p, sigma_v_mm_s=sigma_v,
-                            dtype=dtype, randomize=randomize)
+                            dtype=dtype, randomize=randomize, domain=domain, obs_version=obs_version)
         self.render_mode = render_mode
         c = self.scenario.n_coils
         super().__init__(

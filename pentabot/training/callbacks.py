@@ -24,9 +24,16 @@ class ProgressCallback(BaseCallback):
     """
 
     def __init__(
-        self, run: Any, total_steps: int, steps_per_phase: int, prior_wall_s: float = 0.0, enabled: bool = True
+        self,
+        run: Any,
+        total_steps: int,
+        steps_per_phase: int,
+        prior_wall_s: float = 0.0,
+        enabled: bool = True,
+        n_phases: int = 3,
     ) -> None:
         super().__init__(0)
+        self.n_phases = int(n_phases)
         self.run = run
         self.total = int(total_steps)
         self.steps_per_phase = int(steps_per_phase)
@@ -61,9 +68,9 @@ class ProgressCallback(BaseCallback):
         if self.bar is not None and steps - self.shown >= 1000:
             self.bar.update(steps - self.shown)
             self.shown = steps
-            phase = phase_at(steps, self.steps_per_phase) + 1
+            phase = phase_at(steps, self.steps_per_phase, self.n_phases) + 1
             rate = (steps - self.start_steps) / max(now - (self.t_start or now), 1e-9)
-            self.bar.set_postfix_str(f"phase {phase}/3, {rate:,.0f} env steps/s", refresh=False)
+            self.bar.set_postfix_str(f"phase {phase}/{self.n_phases}, {rate:,.0f} env steps/s", refresh=False)
         if now - self.last_row_t >= PROGRESS_ROW_EVERY_S:
             self._row(now, steps)
         return True
@@ -77,7 +84,7 @@ class ProgressCallback(BaseCallback):
                 "step": steps,
                 "train_wall_s": self.train_wall_s(),
                 "env_steps_per_s": rate,
-                "phase": phase_at(steps, self.steps_per_phase) + 1,
+                "phase": phase_at(steps, self.steps_per_phase, self.n_phases) + 1,
             },
         )
         self.last_row_t, self.last_row_steps = now, steps

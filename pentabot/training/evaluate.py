@@ -24,8 +24,13 @@ from pentabot.training.policy_graph import PolicyGraph, build_policy_graph
 class PolicyGraphController:
     """A Controller (pentabot.model.controller) running a PolicyGraph in torch, with remapping if trained with it."""
 
-    def __init__(self, graph: PolicyGraph, scenario: Any, remap: bool, name: str = "policy") -> None:
+    def __init__(
+        self, graph: PolicyGraph, scenario: Any, remap: bool, name: str = "policy", obs_version: int = 1
+    ) -> None:
+        from pentabot.model.observation import PolicyObservation
+
         self.graph = graph
+        self._observation = PolicyObservation(scenario, obs_version)
         self.scenario = scenario
         self.remap = bool(remap)
         self.name = name
@@ -33,11 +38,12 @@ class PolicyGraphController:
         self.last_action = np.zeros(int(scenario.n_coils), np.float32)
 
     def reset(self) -> None:
-        """The observation builder carries the frame history; only the last action is reset."""
+        """The observation builder carries the frame history; the last action and the v2 extension are reset."""
         self.last_action = np.zeros(int(self.scenario.n_coils), np.float32)
+        self._observation.reset()
 
     def act(self, inp: Any) -> np.ndarray:
-        obs = torch.as_tensor(np.asarray(inp.obs, dtype=np.float32).reshape(1, -1))
+        obs = torch.as_tensor(self._observation(inp.obs))
         with torch.no_grad():
             action = self.graph(obs).numpy()[0].astype(np.float64)
         self.last_action = action.astype(np.float32)
@@ -86,24 +92,32 @@ def bench_score(rel_error: np.ndarray, success_rate: float, success_weight: floa
 
 
 def evaluate_on_bench(controller: Any, scenario: Any, eval_cfg: dict[str, Any]) -> EvalResult:
-    """Run the control bench once with `controller` on the evaluation's fixed target sequence."""
+    """Run the control bench once with `controller` on the evaluation's fixed target sequence
+    (figures of that run); with eval.extra_scenarios the score is the mean over it and those."""
+    from pentabot.model.scenario import load_scenario
     from pentabot.sim.closed_loop import run_bench
 
     t0 = time.perf_counter()
-    result = run_bench(
-        scenario,
-        controller,
-        seed=int(eval_cfg["seed"]),
-        switches=int(eval_cfg["n_targets"]),
-        dwell_s=float(eval_cfg["dwell_s"]),
-    )
+    scores: list[float] = []
+    first = None
+    for scn in [scenario, *eval_cfg.get("extra_scenarios", [])]:
+        scn = scn if not isinstance(scn, str) else load_scenario(scn)
+        result = run_bench(
+            scn,
+            controller,
+            seed=int(eval_cfg["seed"]),
+            switches=int(eval_cfg["n_targets"]),
+            dwell_s=float(eval_cfg["dwell_s"]),
+        )
+        m = _metrics_of(result)
+        rel = np.asarray(m.rel_error, dtype=float)
+        succ = float(m.success_rate) if math.isfinite(float(m.success_rate)) else 0.0
+        scores.append(bench_score(rel, succ, float(eval_cfg["success_weight"])))
+        if first is None:
+            first = (rel, float(m.success_rate), float(m.mean_speed_m_s) * 1000.0)
     wall = time.perf_counter() - t0
-    m = _metrics_of(result)
-    rel = np.asarray(m.rel_error, dtype=float)
-    succ = float(m.success_rate)
-    speed = float(m.mean_speed_m_s) * 1000.0
-    score = bench_score(rel, succ, float(eval_cfg["success_weight"]))
-    return EvalResult(score, [float(x) for x in rel], succ, speed, wall)
+    rel, succ, speed = first
+    return EvalResult(float(np.mean(scores)), [float(x) for x in rel], succ, speed, wall)
 
 
 class BenchEvalCallback(BaseCallback):
@@ -121,8 +135,10 @@ class BenchEvalCallback(BaseCallback):
         save_model: Any,
         wall_clock: Any = None,
         verbose: int = 0,
+        obs_version: int = 1,
     ) -> None:
         super().__init__(verbose)
+        self.obs_version = int(obs_version)
         self.wall_clock = wall_clock  # callable -> training wall time so far (s), for evals.csv
         self.run = run
         self.scenario = scenario
@@ -150,7 +166,7 @@ class BenchEvalCallback(BaseCallback):
 
         vecnorm = self.model.get_vec_normalize_env() if self.model is not None else None
         graph = build_policy_graph(self.model, vecnorm if isinstance(vecnorm, VecNormalize) else None)
-        ctrl = PolicyGraphController(graph, self.scenario, self.remap)
+        ctrl = PolicyGraphController(graph, self.scenario, self.remap, obs_version=self.obs_version)
         res = evaluate_on_bench(ctrl, self.scenario, self.eval_cfg)
         self.last = res
         for k, v in res.as_row().items():

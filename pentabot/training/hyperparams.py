@@ -12,6 +12,8 @@ from typing import Any
 
 from pentabot.config import Field, load_file, validate
 from pentabot.errors import ConfigError, UsageError
+from pentabot.model.observation import SUPPORTED_VERSIONS
+from pentabot.sim.domain import DOMAIN_KEYS
 
 ALGOS = ("ppo", "sac")
 HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
@@ -56,6 +58,14 @@ COMMON_SCHEMA: dict[str, Any] = {
     "net_arch": Field(list, default=[64, 64], check=_positive_int_list, doc="hidden layer widths of actor and critic"),
     "activation": Field(str, default="tanh", choices=("tanh", "relu", "elu"), doc="hidden-layer activation"),
     "checkpoint_every_steps": Field(int, default=500_000, min=1, doc="env steps between checkpoints"),
+    "obs_version": Field(
+        int,
+        default=1,
+        choices=SUPPORTED_VERSIONS,
+        doc="observation layout version (pentabot.model.observation); 2 adds the error integral and average action",
+    ),
+    # Uniform domain randomization over the robustness bench's ranges (pentabot.sim.domain); defaults = off.
+    "domain": {key: Field(float, default=d, min=lo, max=hi, doc=doc) for key, (d, lo, hi, doc) in DOMAIN_KEYS.items()},
     "randomize": {
         # Domain randomization (pentabot.sim.physics.BallPhysics.randomize): per-env relative std, 0 = off.
         "mass": Field(float, default=0.0, min=0.0, max=1.0, doc="relative std of the ball (+payload) mass"),
@@ -73,6 +83,9 @@ COMMON_SCHEMA: dict[str, Any] = {
         ),
         "success_weight": Field(
             float, default=0.05, min=0.0, doc="score = mean relative error - success_weight * success fraction"
+        ),
+        "extra_scenarios": Field(
+            list, default=[], doc="more scenarios (names or files) the score averages over, e.g. [transport]"
         ),
     },
 }

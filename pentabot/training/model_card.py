@@ -1,7 +1,9 @@
 """Model cards for shipped policies (policies/<name>.md): how the policy was made and what the control bench measures.
 
 The bench section is the verbatim output of `pentabot bench control --controller <policy>`,
-run by `write_model_card`, so anyone can rerun the printed command and compare.
+run by `write_model_card`, so anyone can rerun the printed command and compare; where the
+`pentabot bench robust` benchmark exists, its robustness matrix follows (for a fine-tuned run,
+on the scenario it was tuned on), so a policy's card always carries the matrix it was shipped with.
 """
 
 from __future__ import annotations
@@ -21,6 +23,18 @@ def bench_command(scenario: str, onnx_path: Path, extra: list[str] | None = None
     return ["pentabot", "bench", "control", "--scenario", scenario, "--controller", str(onnx_path), *(extra or [])]
 
 
+def robust_command(scenario: str, onnx_path: Path, extra: list[str] | None = None) -> list[str]:
+    """The `pentabot bench robust` command line for a policy."""
+    return ["pentabot", "bench", "robust", "--scenario", scenario, "--controller", str(onnx_path), *(extra or [])]
+
+
+def robust_bench_available() -> bool:
+    """Whether this build has `pentabot bench robust`."""
+    from pentabot.commands.bench import BENCHES
+
+    return "robust" in BENCHES
+
+
 def run_bench_command(argv: list[str], timeout_s: float = 900.0) -> str:
     """Run a `pentabot ...` command line in this Python and return what it printed."""
     proc = subprocess.run(
@@ -38,7 +52,13 @@ def _fmt_s(seconds: float | None) -> str:
     return f"{seconds:.0f} s ({seconds / 60:.1f} min)"
 
 
-def card_text(run_path: Path, onnx_path: Path, benches: list[tuple[list[str], str]], notes: str = "") -> str:
+def card_text(
+    run_path: Path,
+    onnx_path: Path,
+    benches: list[tuple[list[str], str]],
+    notes: str = "",
+    robust: list[tuple[list[str], str]] | None = None,
+) -> str:
     """The markdown of a model card."""
     from pentabot.training.export import read_metadata
 
@@ -104,9 +124,28 @@ def card_text(run_path: Path, onnx_path: Path, benches: list[tuple[list[str], st
     ]
     for argv, output in benches:
         lines += ["```", "$ " + " ".join(argv), output, "```", ""]
+    if robust:
+        lines += [
+            "## Robustness matrix",
+            "",
+            "Each condition changes the plant or the camera; the policy keeps what it was trained with.",
+            "",
+        ]
+        for argv, output in robust:
+            lines += ["```", "$ " + " ".join(argv), output, "```", ""]
+    if meta.get("finetuned_from"):
+        lines.insert(4, f"Fine-tuned from `{meta['finetuned_from']}` on scenario `{meta.get('scenario_source')}`.\n")
     if notes:
         lines += ["## Notes", "", notes.strip(), ""]
     return "\n".join(lines)
+
+
+def card_scenario(meta: dict[str, Any]) -> str:
+    """What to pass as --scenario for a run's benches: its name, or its file for a scenario file (a rig)."""
+    from pentabot.model.scenario import BUILTIN_SCENARIOS
+
+    name, source = str(meta["scenario"]), str(meta.get("scenario_source", meta["scenario"]))
+    return name if name in BUILTIN_SCENARIOS or source == name else source
 
 
 def write_model_card(
@@ -115,18 +154,25 @@ def write_model_card(
     card_path: str | Path,
     bench_extra: list[list[str]] | None = None,
     notes: str = "",
+    robust: bool = True,
+    robust_extra: list[str] | None = None,
 ) -> Path:
-    """Run the bench on the exported policy and write its model card."""
+    """Run the bench (and, where it exists and `robust`, the robustness bench) on the policy; write its card."""
     run = open_run(run_path, check_versions=False)
     onnx_path = Path(onnx_path)
     runs = []
-    scenarios = [run.meta["scenario"]]
+    base = card_scenario(run.meta)
+    scenarios = [base]
     if run.meta["scenario"] == "2d":
         scenarios.append("transport")  # the paper's generalization test: the 2D policy carries a payload it never saw
     for scenario in scenarios:
         for extra in bench_extra or [[]]:
             argv = bench_command(scenario, onnx_path, extra)
             runs.append((argv, run_bench_command(argv)))
+    matrix = []
+    if robust and robust_bench_available():
+        argv = robust_command(base, onnx_path, robust_extra)
+        matrix.append((argv, run_bench_command(argv, timeout_s=7200.0)))
     out = Path(card_path)
-    out.write_text(card_text(run.path, onnx_path, runs, notes), encoding="utf-8")
+    out.write_text(card_text(run.path, onnx_path, runs, notes, matrix), encoding="utf-8")
     return out

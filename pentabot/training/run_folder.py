@@ -192,7 +192,11 @@ def open_run(path: str | Path, check_versions: bool = True) -> RunFolder:
             "obs_layout_version": "observation layout version",
             "pentabot_version": "pentabot version",
         }
+        from pentabot.model.observation import SUPPORTED_VERSIONS
+
         for key, label in labels.items():
+            if key == "obs_layout_version" and meta.get(key) in SUPPORTED_VERSIONS:
+                continue  # every supported layout still builds (the run's config names it)
             if meta.get(key) != now[key]:
                 raise UsageError(
                     f"{p} was made with {label} {meta.get(key)!r} but this is {label} {now[key]!r}; "

@@ -49,6 +49,11 @@ class TrainOptions:
     """override eval.every_steps"""
     torch_threads: int | None = None
     """override torch_threads"""
+    from_run: str | None = None
+    """fine-tune: start from this run folder, run archive (.zip) or shipped run checkpoint name, on `scenario`
+    (e.g. an identified rig.toml) with the source's hyperparameters and randomization centred on that scenario"""
+    finetune_steps: int = 1_000_000
+    """env steps of a fine-tune (--from), all in the curriculum's last phase"""
     progress: bool = True
     """show a tqdm progress bar"""
     verbose: int = 0
@@ -95,6 +100,14 @@ class _Prepared:
     run: RunFolder | None  # None until created (a new run is created only after all checks pass)
     resume_dir: Path | None
     config_source: str = ""  # the hyperparameter file the config came from
+    phases: tuple[tuple[float, float], ...] = ()  # the curriculum (default: the paper's three phases)
+    source: tuple[RunFolder, str] | None = None  # fine-tune: the run and model kind to start from
+
+    def __post_init__(self) -> None:
+        if not self.phases:
+            from pentabot.training.curriculum import PAPER_PHASES
+
+            self.phases = PAPER_PHASES
 
 
 def _prepare(opts: TrainOptions) -> _Prepared:
@@ -110,6 +123,7 @@ def _prepare(opts: TrainOptions) -> _Prepared:
         run.find_model("latest")
         scenario_arg = str(meta.get("scenario_source", meta["scenario"]))
         scenario = load_scenario(scenario_arg)
+        phases = tuple(tuple(float(x) for x in ph) for ph in meta.get("phases", ())) or ()
         return _Prepared(
             scenario,
             scenario_arg,
@@ -120,7 +134,10 @@ def _prepare(opts: TrainOptions) -> _Prepared:
             int(meta["steps_per_phase"]),
             run,
             run.path,
+            phases=phases,
         )
+    if opts.from_run:
+        return _prepare_finetune(opts)
     if opts.algo not in ALGOS:
         raise UsageError(f"unknown algorithm {opts.algo!r}; choose one of {', '.join(ALGOS)}")
     if opts.steps_per_phase <= 0:
@@ -128,18 +145,7 @@ def _prepare(opts: TrainOptions) -> _Prepared:
     scenario = load_scenario(opts.scenario)
     path = Path(opts.config) if opts.config else resolve_config_path(scenario, opts.scenario, opts.algo)
     cfg = load_hyperparams(path, opts.algo)
-    if opts.n_envs is not None:
-        if opts.n_envs < 1:
-            raise UsageError(f"--n-envs must be >= 1, got {opts.n_envs}")
-        cfg["n_envs"] = int(opts.n_envs)
-    if opts.eval_every is not None:
-        if opts.eval_every < 1:
-            raise UsageError(f"--eval-every must be >= 1, got {opts.eval_every}")
-        cfg["eval"]["every_steps"] = int(opts.eval_every)
-    if opts.torch_threads is not None:
-        cfg["torch_threads"] = int(opts.torch_threads)
-    # Recheck cross-field rules after overrides (e.g. PPO batch size vs rollout size).
-    validate_hyperparams(cfg, opts.algo, where=f"{path} (with command-line overrides)")
+    _override(cfg, opts, opts.algo, str(path))
     return _Prepared(
         scenario,
         opts.scenario,
@@ -154,13 +160,69 @@ def _prepare(opts: TrainOptions) -> _Prepared:
     )
 
 
+def _override(cfg: dict[str, Any], opts: TrainOptions, algo: str, where: str) -> None:
+    """Apply the command line's --n-envs / --eval-every / --threads to a config and recheck it."""
+    if opts.n_envs is not None:
+        if opts.n_envs < 1:
+            raise UsageError(f"--n-envs must be >= 1, got {opts.n_envs}")
+        cfg["n_envs"] = int(opts.n_envs)
+    if opts.eval_every is not None:
+        if opts.eval_every < 1:
+            raise UsageError(f"--eval-every must be >= 1, got {opts.eval_every}")
+        cfg["eval"]["every_steps"] = int(opts.eval_every)
+    if opts.torch_threads is not None:
+        cfg["torch_threads"] = int(opts.torch_threads)
+    # Recheck cross-field rules after overrides (e.g. PPO batch size vs rollout size).
+    validate_hyperparams(cfg, algo, where=f"{where} (with command-line overrides)")
+
+
+def _prepare_finetune(opts: TrainOptions) -> _Prepared:
+    """--from: the source run's settings on the given scenario, in the curriculum's last phase."""
+    from pentabot.model.observation import observation_dim
+    from pentabot.model.scenario import load_scenario
+    from pentabot.training.curriculum import PAPER_PHASES
+    from pentabot.training.run_archive import open_source
+
+    if opts.finetune_steps <= 0:
+        raise UsageError(f"--steps must be positive, got {opts.finetune_steps}")
+    source, kind = open_source(opts.from_run, Path(opts.runs_dir) / ".from")
+    meta = source.meta
+    algo = str(meta["algo"])
+    cfg = validate_hyperparams(source.config(), algo, where=str(source.config_path))
+    _override(cfg, opts, algo, str(source.config_path))
+    scenario_arg = opts.scenario or str(meta.get("scenario_source", meta["scenario"]))
+    scenario = load_scenario(scenario_arg)
+    version = int(cfg["obs_version"])
+    want_obs = int(meta.get("obs_dim", observation_dim(scenario, version)))
+    if observation_dim(scenario, version) != want_obs or int(meta.get("n_coils", scenario.n_coils)) != scenario.n_coils:
+        raise UsageError(
+            f"--from {opts.from_run}: it was trained on a {meta.get('n_coils')}-coil rig ({meta['scenario']}); "
+            "scenario "
+            f"'{scenario.name}' has {scenario.n_coils} coils and {scenario.dim} axes: fine-tune a run of the same rig"
+        )
+    source.find_model(kind)
+    return _Prepared(
+        scenario,
+        scenario_arg,
+        algo,
+        cfg,
+        int(opts.seed),
+        bool(meta.get("remap", True)),
+        int(opts.finetune_steps),
+        None,
+        None,
+        f"{source.config_path} (from {opts.from_run})",
+        phases=PAPER_PHASES[-1:],
+        source=(source, kind),
+    )
+
+
 def _make_env(p: _Prepared) -> Any:
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from pentabot.sim.vec_env import PentabotVecEnv
-    from pentabot.training.curriculum import PAPER_PHASES
 
-    sigma_p, sigma_v = PAPER_PHASES[0]
+    sigma_p, sigma_v = p.phases[0]
     randomize = {k: float(v) for k, v in p.cfg["randomize"].items() if v > 0} or None
     env: Any = PentabotVecEnv(
         p.scenario,
@@ -170,6 +232,8 @@ def _make_env(p: _Prepared) -> Any:
         sigma_p=sigma_p,
         sigma_v=sigma_v,
         randomize=randomize,
+        domain=p.cfg["domain"],
+        obs_version=int(p.cfg["obs_version"]),
     )
     env = VecMonitor(env)
     if p.cfg["normalize_obs"]:
@@ -217,11 +281,11 @@ def _new_model(p: _Prepared, env: Any, tb_dir: Path) -> Any:
     )
 
 
-def _load_model(p: _Prepared, run: RunFolder, env: Any) -> Any:
+def _load_model(p: _Prepared, run: RunFolder, env: Any, kind: str = "latest", tb_dir: Path | None = None) -> Any:
     from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.vec_env import VecNormalize
 
-    latest = run.model_dir("latest")
+    latest = run.model_dir(kind)
     if isinstance(env, VecNormalize):
         assert env.venv is not None  # a VecNormalize always wraps an env
         stats = latest / "vecnormalize.pkl"
@@ -229,7 +293,7 @@ def _load_model(p: _Prepared, run: RunFolder, env: Any) -> Any:
             raise UsageError(f"{run.path}: the run normalizes observations but {stats} is missing")
         loaded = VecNormalize.load(str(stats), env.venv)
         env.obs_rms, env.ret_rms = loaded.obs_rms, loaded.ret_rms
-    kw: dict[str, Any] = dict(env=env, device="cpu", tensorboard_log=str(run.tb_dir))
+    kw: dict[str, Any] = dict(env=env, device="cpu", tensorboard_log=str(tb_dir or run.tb_dir))
     if p.algo == "ppo":
         return PPO.load(str(latest / "model.zip"), **kw)
     model = SAC.load(str(latest / "model.zip"), **kw)
@@ -263,12 +327,12 @@ def train(opts: TrainOptions) -> TrainResult:
     from stable_baselines3.common.utils import set_random_seed
 
     from pentabot.training.callbacks import CheckpointCallback, ProgressCallback
-    from pentabot.training.curriculum import PAPER_PHASES, CurriculumCallback
+    from pentabot.training.curriculum import CurriculumCallback
     from pentabot.training.evaluate import BenchEvalCallback
 
     torch.set_num_threads(int(p.cfg["torch_threads"]))
     set_random_seed(p.seed)
-    total = p.steps_per_phase * len(PAPER_PHASES)
+    total = p.steps_per_phase * len(p.phases)
     n_coils = int(len(p.scenario.coil_centers_m))
 
     env = _make_env(p)
@@ -282,15 +346,24 @@ def train(opts: TrainOptions) -> TrainResult:
                 "seed": p.seed,
                 "remap": p.remap,
                 "steps_per_phase": p.steps_per_phase,
-                "phases": [list(ph) for ph in PAPER_PHASES],
+                "phases": [list(ph) for ph in p.phases],
                 "total_steps": total,
                 "n_coils": n_coils,
-                "obs_dim": int(ObservationBuilder(p.scenario).obs_dim),
+                "obs_layout_version": int(p.cfg["obs_version"]),
+                "obs_dim": int(ObservationBuilder(p.scenario, version=int(p.cfg["obs_version"])).obs_dim),
                 "control_period_s": float(p.scenario.control_period_s),
             }
+            if p.source is not None:
+                meta_extra["finetuned_from"] = (
+                    f"{opts.from_run} ({p.source[0].meta.get('total_steps')} steps, {p.source[1]} model)"
+                )
             run = create_run(opts.runs_dir, str(p.scenario.name), p.algo, opts.name, meta_extra)
             run.write_config(p.cfg)
-            model = _new_model(p, env, run.tb_dir)
+            if p.source is None:
+                model = _new_model(p, env, run.tb_dir)
+            else:
+                model = _load_model(p, p.source[0], env, p.source[1], tb_dir=run.tb_dir)
+                model.num_timesteps = 0  # the fine-tune counts its own steps (its curriculum is the last phase only)
             prior_wall_s = 0.0
         else:
             run = p.run
@@ -302,13 +375,22 @@ def train(opts: TrainOptions) -> TrainResult:
         start_steps = int(model.num_timesteps)
         remaining = max(total - start_steps, 0)
 
-        progress = ProgressCallback(run, total, p.steps_per_phase, prior_wall_s, enabled=opts.progress)
+        progress = ProgressCallback(
+            run, total, p.steps_per_phase, prior_wall_s, enabled=opts.progress, n_phases=len(p.phases)
+        )
         evaluator = BenchEvalCallback(
-            run, p.scenario, p.remap, p.cfg["eval"], save, wall_clock=progress.train_wall_s, verbose=opts.verbose
+            run,
+            p.scenario,
+            p.remap,
+            p.cfg["eval"],
+            save,
+            wall_clock=progress.train_wall_s,
+            verbose=opts.verbose,
+            obs_version=int(p.cfg["obs_version"]),
         )
         ckpt = CheckpointCallback(run, save, int(p.cfg["checkpoint_every_steps"]), progress)
         callbacks = CallbackList(
-            [CurriculumCallback(p.steps_per_phase, PAPER_PHASES, verbose=opts.verbose), progress, evaluator, ckpt]
+            [CurriculumCallback(p.steps_per_phase, p.phases, verbose=opts.verbose), progress, evaluator, ckpt]
         )
         t0 = time.perf_counter()
         try:

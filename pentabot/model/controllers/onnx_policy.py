@@ -12,6 +12,11 @@ observation layout, coil count or control period differs from the scenario it is
 (a payload alone does not change the rig: the 2D policy runs the transport scenario, as in the
 paper). If it was trained with action remapping, the same remapping (pentabot.model.remap) is
 applied here, so the returned duty is what the coils get.
+
+Observation layouts: every version in pentabot.model.observation.SUPPORTED_VERSIONS loads. The
+bench and the host hand over the version-1 observation; a version-2 policy extends it here
+with its own ObservationExtension (integral of the error, average action), reset by `reset()`,
+so the callers need not know which version a policy uses.
 """
 
 from __future__ import annotations
@@ -96,11 +101,13 @@ class OnnxPolicy:
             period_s = float(meta["pentabot.control_period_s"])
         except ValueError:
             raise ConfigError(f"{where} has malformed metadata {meta!r}") from None
-        if version != observation.OBS_LAYOUT_VERSION:
+        if version not in observation.SUPPORTED_VERSIONS:
             raise ConfigError(
-                f"{where} uses observation layout version {version}, this build uses version "
-                f"{observation.OBS_LAYOUT_VERSION}: re-export or retrain the policy"
+                f"{where} uses observation layout version {version}, this build reads versions "
+                f"{', '.join(map(str, observation.SUPPORTED_VERSIONS))} (newest {observation.OBS_LAYOUT_VERSION}): "
+                "use a newer pentabot or retrain the policy"
             )
+        self.obs_version = version
         n_scn = len(scenario.polarity)
         if n_coils != n_scn:
             raise ConfigError(f"{where} drives {n_coils} coils, scenario '{scenario.name}' has {n_scn}")
@@ -119,7 +126,8 @@ class OnnxPolicy:
             raise ConfigError(
                 f"{where} must have input 'obs' and output 'action', has inputs {list(inputs)} and outputs {outputs}"
             )
-        self.obs_dim = observation.ObservationBuilder(scenario).obs_dim
+        self._observation = observation.PolicyObservation(scenario, version)
+        self.obs_dim = self._observation.obs_dim
         shape = inputs[INPUT_NAME].shape
         if len(shape) != 2 or (isinstance(shape[1], int) and shape[1] != self.obs_dim):
             raise ConfigError(f"{where} takes observations of shape {shape}, scenario '{scenario.name}' gives "
@@ -154,11 +162,13 @@ class OnnxPolicy:
 
     def reset(self) -> None:
         self.last_action[:] = 0.0
+        self._observation.reset()
 
     def act(self, inp: ControlInput) -> np.ndarray:
-        obs = np.asarray(inp.obs)
-        if obs.size != self.obs_dim:
-            raise PentabotError(f"{self.name}: observation has {obs.size} values, expected {self.obs_dim}")
+        try:
+            obs = self._observation(inp.obs)  # a version-1 observation extended to the policy's layout
+        except ValueError as exc:
+            raise PentabotError(f"{self.name}: {exc}") from None
         self._obs[0] = obs.reshape(-1)  # into the bound input buffer (cast to float32)
         self._session.run_with_iobinding(self._binding)
         action = self._out[0]

@@ -1,0 +1,49 @@
+# PPO 2D, robust and adaptive: uniform domain randomization over the robustness bench's ranges
+# (pentabot bench robust) and the version-2 observation (integral of the error, average action).
+# The payload never exceeds +20 % of the ball's mass, so the 1 g transport payload stays unseen.
+algo: ppo
+scenario: 2d
+n_envs: 256
+torch_threads: 1
+normalize_obs: false
+obs_version: 2
+net_arch: [128, 128]
+activation: tanh
+checkpoint_every_steps: 1000000
+domain:
+  k_range: 0.2             # k +-20 % on all coils ...
+  k_coil_range: 0.1        # ... and +-10 % scatter per coil
+  coil_r_range: 0.2
+  coil_l_range: 0.3
+  mass_range: 0.2
+  payload_max: 0.2         # at most +20 % of the ball's mass (the 1 g transport is +125 %: unseen)
+  drag_min: 0.6
+  drag_max: 1.5
+  tilt_deg: 3.0
+  coil_pos_mm: 2.0
+  noise_max_mm: 1.0
+  latency_max_frames: 3
+  drop_max: 0.08
+  outlier_max: 0.02
+  outlier_mm: 5.0
+  floor_start_frac: 0.1
+eval:
+  every_steps: 500000
+  n_targets: 8
+  dwell_s: 2.0
+  seed: 12345
+  success_weight: 0.05
+  extra_scenarios: [transport]
+ppo:
+  learning_rate: 3.0e-4
+  n_steps: 64              # rollout 256 x 64 = 16384 env steps
+  batch_size: 4096
+  n_epochs: 5
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  target_kl: 0.0
+  log_std_init: -1.0
