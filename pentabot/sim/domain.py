@@ -55,9 +55,12 @@ def domain_defaults() -> dict[str, float]:
 
 
 def domain_active(cfg: dict[str, float] | None) -> bool:
-    """Whether a domain table randomizes anything."""
+    """Whether a domain table randomizes anything (UsageError for a key it does not know)."""
     if not cfg:
         return False
+    unknown = sorted(set(cfg) - set(DOMAIN_KEYS))
+    if unknown:
+        raise UsageError(f"domain: unknown key(s) {unknown}; use {sorted(DOMAIN_KEYS)}")
     base = domain_defaults()
     return any(float(cfg.get(k, base[k])) != base[k] for k in DOMAIN_KEYS if k != "outlier_mm")
 
