@@ -25,9 +25,9 @@ def test_draws_stay_in_the_shipped_ranges(name):
     assert 0.8 <= k_rel.min() < 0.82 and 1.18 < k_rel.max() <= 1.2
     assert 0.9 <= kern.gain.min() < 0.91 and 1.09 < kern.gain.max() <= 1.1
     r_rel = s.supply_v / s.coil_r_ohm / np.asarray(phys.amp_per_duty)
-    assert 0.8 <= r_rel.min() and r_rel.max() <= 1.2
+    assert r_rel.min() >= 0.8 and r_rel.max() <= 1.2
     tau_rel = np.asarray(phys.tau_s) / (s.coil_l_h / s.coil_r_ohm) * r_rel
-    assert 0.7 - 1e-9 <= tau_rel.min() and tau_rel.max() <= 1.3 + 1e-9
+    assert tau_rel.min() >= 0.7 - 1e-9 and tau_rel.max() <= 1.3 + 1e-9
     # mass x [0.8, 1.2] plus a payload of at most 0.2 ball masses: never the transport's 1 g on a 0.8 g ball
     extra_weight_n = np.asarray(phys.weight_acc) / np.asarray(phys.inv_mass) - s.net_weight_n
     assert extra_weight_n.max() <= (0.2 * s.total_mass_kg + 0.2 * s.ball_mass_kg) * 9.81 + 1e-12
