@@ -95,6 +95,8 @@ class DomainRandomizer:
         self.varies_camera = bool(c["noise_max_mm"] or c["latency_max_frames"] or c["drop_max"] or c["outlier_max"])
         self.varies_geometry = bool(c["tilt_deg"] or c["coil_pos_mm"])
         self.varies_gain = bool(c["k_coil_range"])
+        # 0..1: every range at this fraction of its width (a curriculum widens them during training)
+        self.scale = 1.0
 
     def _uniform(self, half: float, n: int) -> np.ndarray:
         return 1.0 + self.rng.uniform(-half, half, n) if half else np.ones(n)
@@ -102,15 +104,18 @@ class DomainRandomizer:
     def apply(self, idx: np.ndarray, physics: Any, camera: Any) -> np.ndarray:
         """Draw new plants and cameras for envs `idx` (applied to `physics` and `camera`);
         returns a bool mask over idx of the envs that start on the floor."""
-        s, c, rng, n = self.scenario, self.cfg, self.rng, len(idx)
+        s, rng, n = self.scenario, self.rng, len(idx)
         n_all, n_coils, dim = physics.n_envs, s.n_coils, s.dim
+        f = self.scale
+        unscaled = ("drag_min", "drag_max", "noise_max_mm", "latency_max_frames", "outlier_mm")  # scaled below
+        c = {k: (v if k in unscaled else v * f) for k, v in self.cfg.items()}
 
         def full(values: np.ndarray, shape_tail: tuple[int, ...] = ()) -> np.ndarray:
             out = np.ones((n_all, *shape_tail))
             out[idx] = values
             return out
 
-        drag = np.exp(rng.uniform(np.log(c["drag_min"]), np.log(c["drag_max"]), n))
+        drag = np.exp(rng.uniform(np.log(c["drag_min"]) * f, np.log(c["drag_max"]) * f, n))
         kw: dict[str, Any] = {
             "mass_scale": full(self._uniform(c["mass_range"], n)),
             "drag_scale": full(drag),
@@ -137,12 +142,14 @@ class DomainRandomizer:
         physics.set_variation(idx, **kw)
         if self.varies_camera:
             noise_lo = float(s.camera.noise_m)
-            noise_hi = max(noise_lo, c["noise_max_mm"] * 1e-3)
-            latency = (
-                rng.integers(0, self.max_latency_frames + 1, n)
-                if self.max_latency_frames
-                else np.full(n, int(s.camera.latency_frames))
-            )
+            noise_hi = noise_lo + f * max(0.0, c["noise_max_mm"] * 1e-3 - noise_lo)
+            nominal = int(s.camera.latency_frames)
+            if self.max_latency_frames:  # 0 .. max around the scenario's latency, at the scale's fraction
+                lat_lo = int(round(nominal * (1.0 - f)))
+                lat_hi = int(round(nominal + f * (self.max_latency_frames - nominal)))
+                latency = rng.integers(min(lat_lo, lat_hi), max(lat_lo, lat_hi) + 1, n)
+            else:
+                latency = np.full(n, nominal)
             camera.set_variation(
                 idx,
                 noise_m=rng.uniform(noise_lo, noise_hi, n),

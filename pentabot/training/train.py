@@ -190,6 +190,8 @@ def _prepare_finetune(opts: TrainOptions) -> _Prepared:
     algo = str(meta["algo"])
     cfg = validate_hyperparams(source.config(), algo, where=str(source.config_path))
     _override(cfg, opts, algo, str(source.config_path))
+    # The source already learned the full ranges: no warm start, no ramp from zero again.
+    cfg.update(init_policy="", actor_warmup_steps=0, domain_ramp_steps=0)
     scenario_arg = opts.scenario or str(meta.get("scenario_source", meta["scenario"]))
     scenario = load_scenario(scenario_arg)
     version = int(cfg["obs_version"])
@@ -361,6 +363,10 @@ def train(opts: TrainOptions) -> TrainResult:
             run.write_config(p.cfg)
             if p.source is None:
                 model = _new_model(p, env, run.tb_dir)
+                if p.cfg["init_policy"]:
+                    from pentabot.training.warm_start import actor_from_onnx, resolve_policy
+
+                    actor_from_onnx(model, resolve_policy(p.cfg["init_policy"]))
             else:
                 model = _load_model(p, p.source[0], env, p.source[1], tb_dir=run.tb_dir)
                 model.num_timesteps = 0  # the fine-tune counts its own steps (its curriculum is the last phase only)
@@ -389,8 +395,11 @@ def train(opts: TrainOptions) -> TrainResult:
             obs_version=int(p.cfg["obs_version"]),
         )
         ckpt = CheckpointCallback(run, save, int(p.cfg["checkpoint_every_steps"]), progress)
+        from pentabot.training.warm_start import WarmStartCallback
+
+        warm = WarmStartCallback(int(p.cfg["actor_warmup_steps"]), int(p.cfg["domain_ramp_steps"]))
         callbacks = CallbackList(
-            [CurriculumCallback(p.steps_per_phase, p.phases, verbose=opts.verbose), progress, evaluator, ckpt]
+            [CurriculumCallback(p.steps_per_phase, p.phases, verbose=opts.verbose), warm, progress, evaluator, ckpt]
         )
         t0 = time.perf_counter()
         try:

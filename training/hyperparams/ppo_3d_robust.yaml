@@ -7,7 +7,10 @@ n_envs: 256
 torch_threads: 1
 normalize_obs: false
 obs_version: 2
-net_arch: [128, 128]
+net_arch: [64, 64]       # the shipped nominal policy's widths: its actor is the warm start
+init_policy: pentabot3d_ppo   # copy its actor (zero weights on the version-2 entries it never had) ...
+actor_warmup_steps: 300000   # ... and train the critic alone first, so PPO's first advantages are not noise
+domain_ramp_steps: 3000000   # widen the ranges from 0 to full over 3 M steps
 activation: tanh
 checkpoint_every_steps: 1000000
 domain:
@@ -46,4 +49,4 @@ ppo:
   vf_coef: 0.5
   max_grad_norm: 0.5
   target_kl: 0.0
-  log_std_init: -1.0
+  log_std_init: -1.6       # the warm-started actor needs less exploration noise
