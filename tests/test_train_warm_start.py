@@ -47,8 +47,8 @@ def test_the_actor_is_frozen_during_the_warm_up_and_the_domain_widens():
     critic0 = [p.detach().clone() for p in model.policy.value_net.parameters()]
     cb = WarmStartCallback(actor_warmup_steps=10_000, ramp_steps=1_000)
     model.learn(total_timesteps=128, callback=cb)
-    assert all(torch.equal(a, p) for a, p in zip(actor0, model.policy.action_net.parameters()))
-    assert not all(torch.equal(c, p) for c, p in zip(critic0, model.policy.value_net.parameters()))
+    assert all(torch.equal(a, p) for a, p in zip(actor0, model.policy.action_net.parameters(), strict=True))
+    assert not all(torch.equal(c, p) for c, p in zip(critic0, model.policy.value_net.parameters(), strict=True))
     assert 0.0 < env.sim.domain.scale < 1.0  # ramped by the steps so far
     k_rel = np.asarray(env.sim.physics._kernel.k) / env.scenario.k
     env.sim.domain.scale = 0.0
@@ -57,5 +57,5 @@ def test_the_actor_is_frozen_during_the_warm_up_and_the_domain_widens():
     assert np.ptp(k_rel) > 0
     model.num_timesteps = 20_000  # past the warm-up: the actor learns again
     model.learn(total_timesteps=128, callback=cb, reset_num_timesteps=False)
-    assert not all(torch.equal(a, p) for a, p in zip(actor0, model.policy.action_net.parameters()))
+    assert not all(torch.equal(a, p) for a, p in zip(actor0, model.policy.action_net.parameters(), strict=True))
     assert env.sim.domain.scale == 1.0

@@ -67,7 +67,9 @@ COMMON_SCHEMA: dict[str, Any] = {
     # Warm start (pentabot.training.warm_start): a shipped policy's actor, a critic-only warm-up, a domain ramp.
     "init_policy": Field(str, default="", doc="PPO: copy this exported policy's actor (path or shipped name) first"),
     "actor_warmup_steps": Field(int, default=0, min=0, doc="PPO: env steps with the actor frozen (the critic learns)"),
-    "domain_ramp_steps": Field(int, default=0, min=0, doc="env steps over which the domain ranges widen from 0 to full"),
+    "domain_ramp_steps": Field(
+        int, default=0, min=0, doc="env steps over which the domain ranges widen from 0 to full"
+    ),
     # Uniform domain randomization over the robustness bench's ranges (pentabot.sim.domain); defaults = off.
     "domain": {key: Field(float, default=d, min=lo, max=hi, doc=doc) for key, (d, lo, hi, doc) in DOMAIN_KEYS.items()},
     "randomize": {

@@ -51,7 +51,10 @@ def actor_from_onnx(model: Any, onnx_path: str | Path) -> list[str]:
     graph = onnx.load(str(onnx_path)).graph
     weights = {i.name: numpy_helper.to_array(i) for i in graph.initializer}
     state = model.policy.state_dict()
-    mapping: dict[str, str] = {"actor.action_net.weight": "action_net.weight", "actor.action_net.bias": "action_net.bias"}
+    mapping: dict[str, str] = {
+        "actor.action_net.weight": "action_net.weight",
+        "actor.action_net.bias": "action_net.bias",
+    }
     for name in weights:
         if name.startswith("actor.latent."):
             i = name.split(".")[2]
@@ -59,13 +62,17 @@ def actor_from_onnx(model: Any, onnx_path: str | Path) -> list[str]:
             mapping[name] = _ONNX_TO_SB3[f"actor.latent.{{i}}.{kind}"].format(i=i)
     missing = [k for k in mapping.values() if k not in state]
     if missing or "actor.action_net.weight" not in weights:
-        raise UsageError(f"{onnx_path}: not a PPO policy export with this network's layers ({missing or 'no action_net'})")
+        raise UsageError(
+            f"{onnx_path}: not a PPO policy export with this network's layers ({missing or 'no action_net'})"
+        )
     done = []
     for src, dst in mapping.items():
         value = weights[src]
         target = state[dst]
         if dst == "mlp_extractor.policy_net.0.weight" and value.shape[1] < target.shape[1]:
-            value = np.concatenate([value, np.zeros((value.shape[0], target.shape[1] - value.shape[1]), value.dtype)], 1)
+            value = np.concatenate(
+                [value, np.zeros((value.shape[0], target.shape[1] - value.shape[1]), value.dtype)], 1
+            )
         if tuple(value.shape) != tuple(target.shape):
             raise UsageError(
                 f"{onnx_path}: layer {src} has shape {value.shape}, the new network's {dst} has {tuple(target.shape)}: "
