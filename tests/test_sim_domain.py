@@ -53,7 +53,7 @@ def test_camera_latency_drops_and_outliers_per_env():
     s = load_scenario("2d")
     cam = CameraModel(s, 3, seed=0, max_latency_frames=3)
     cam.set_variation(np.arange(3), noise_m=np.zeros(3), latency_frames=np.array([0, 2, 3]),
-                      drop_prob=np.array([0.0, 0.0, 0.0]), outlier_prob=np.zeros(3), outlier_m=0.0)
+                      drop_prob=np.array([0.0, 0.0, 0.0]), outlier_prob=np.zeros(3))
     start = np.zeros((3, 2))
     cam.reset(None, start, 0.0)
     for k in range(1, 6):
@@ -61,17 +61,18 @@ def test_camera_latency_drops_and_outliers_per_env():
         assert new.all()
         np.testing.assert_allclose(meas[:, 0], [k, max(k - 2, 0), max(k - 3, 0)])
     cam.set_variation(np.array([0]), noise_m=np.zeros(1), latency_frames=np.zeros(1, int), drop_prob=np.ones(1),
-                      outlier_prob=np.zeros(1), outlier_m=0.0)
+                      outlier_prob=np.zeros(1))
     t_before = cam.frame_t_s[0]
     meas, _, new = cam.observe(np.full((3, 2), 9.0), 0.06)
     assert not new[0] and meas[0, 0] == 5.0 and cam.frame_t_s[0] == t_before  # dropped: held, older
     cam.set_variation(np.array([1]), noise_m=np.zeros(1), latency_frames=np.zeros(1, int), drop_prob=np.zeros(1),
-                      outlier_prob=np.ones(1), outlier_m=0.005)
+                      outlier_prob=np.ones(1))
     meas, _, _ = cam.observe(np.full((3, 2), 10.0), 0.07)
-    assert 0 < np.max(np.abs(meas[1] - 10.0)) <= 0.005
+    s_lo, s_hi = s.workspace_lo_m, s.workspace_hi_m
+    assert np.all((meas[1] >= s_lo) & (meas[1] <= s_hi))  # a false detection somewhere in the box
     with pytest.raises(ValueError, match="max_latency_frames"):
         cam.set_variation(np.array([2]), noise_m=np.zeros(1), latency_frames=np.array([4]), drop_prob=np.zeros(1),
-                          outlier_prob=np.zeros(1), outlier_m=0.0)
+                          outlier_prob=np.zeros(1))
 
 
 def test_bad_domain_tables_are_refused():

@@ -14,8 +14,7 @@ What varies (all uniform, independently per env; 0 turns a line off):
   noise_max_mm       camera noise std uniform in [scenario's, noise_max_mm]
   latency_max_frames camera latency uniform in {0 .. latency_max_frames} frames
   drop_max           chance a camera frame is dropped, uniform in [0, drop_max]
-  outlier_max        chance a detection is an outlier, uniform in [0, outlier_max] ...
-  outlier_mm         ... off by up to +-outlier_mm per axis
+  outlier_max        chance a detection is a false one (anywhere in the workspace box), uniform in [0, outlier_max]
   floor_start_frac   this fraction of episodes starts with the ball at rest on the floor, coils off (lift-off)
 """
 
@@ -44,7 +43,6 @@ DOMAIN_KEYS: dict[str, tuple[float, float, float, str]] = {
     "latency_max_frames": (0.0, 0.0, 10.0, "camera latency uniform in 0..this many frames (0: the scenario's)"),
     "drop_max": (0.0, 0.0, 0.5, "chance of a dropped camera frame, uniform in [0, drop_max]"),
     "outlier_max": (0.0, 0.0, 0.5, "chance of an outlier detection, uniform in [0, outlier_max]"),
-    "outlier_mm": (5.0, 0.0, 100.0, "outlier offset up to this, mm per axis"),
     "floor_start_frac": (0.0, 0.0, 1.0, "fraction of episodes starting at rest on the floor with the coils off"),
 }
 
@@ -62,7 +60,7 @@ def domain_active(cfg: dict[str, float] | None) -> bool:
     if unknown:
         raise UsageError(f"domain: unknown key(s) {unknown}; use {sorted(DOMAIN_KEYS)}")
     base = domain_defaults()
-    return any(float(cfg.get(k, base[k])) != base[k] for k in DOMAIN_KEYS if k != "outlier_mm")
+    return any(float(cfg.get(k, base[k])) != base[k] for k in DOMAIN_KEYS)
 
 
 def _perpendicular_unit(axis: np.ndarray, rng: np.random.Generator, n: int) -> np.ndarray:
@@ -107,7 +105,7 @@ class DomainRandomizer:
         s, rng, n = self.scenario, self.rng, len(idx)
         n_all, n_coils, dim = physics.n_envs, s.n_coils, s.dim
         f = self.scale
-        unscaled = ("drag_min", "drag_max", "noise_max_mm", "latency_max_frames", "outlier_mm")  # scaled below
+        unscaled = ("drag_min", "drag_max", "noise_max_mm", "latency_max_frames")  # scaled below
         c = {k: (v if k in unscaled else v * f) for k, v in self.cfg.items()}
 
         def full(values: np.ndarray, shape_tail: tuple[int, ...] = ()) -> np.ndarray:
@@ -156,6 +154,5 @@ class DomainRandomizer:
                 latency_frames=latency,
                 drop_prob=rng.uniform(0.0, c["drop_max"], n),
                 outlier_prob=rng.uniform(0.0, c["outlier_max"], n),
-                outlier_m=c["outlier_mm"] * 1e-3,
             )
         return rng.random(n) < c["floor_start_frac"]

@@ -68,16 +68,16 @@ class CameraModel:
         return noise.astype(self.dtype, copy=False)
 
     def set_variation(self, idx: np.ndarray, noise_m: np.ndarray, latency_frames: np.ndarray, drop_prob: np.ndarray,
-                      outlier_prob: np.ndarray, outlier_m: float) -> None:
+                      outlier_prob: np.ndarray) -> None:
         """Give envs `idx` their own camera (arrays of len(idx)): noise std (m), latency (frames,
         at most the constructor's max_latency_frames), the chance that a frame is dropped (the last
-        measurement is held, its age grows) and that a detection is an outlier (off by up to
-        +-outlier_m per axis). Call before `reset` of those envs."""
+        measurement is held, its age grows) and that a detection is a false one, uniform over the
+        workspace box (a reflection, a speck). Call before `reset` of those envs."""
         n = self.n_envs
         if self._var is None:
             self._var = {
                 "noise_m": np.full(n, self.noise_m), "delay": np.full(n, self.delay_steps, dtype=np.int64),
-                "drop": np.zeros(n), "outlier": np.zeros(n), "outlier_m": np.zeros(1),
+                "drop": np.zeros(n), "outlier": np.zeros(n),
             }
         v = self._var
         delay = np.asarray(latency_frames, dtype=np.int64) * self.frame_steps
@@ -85,7 +85,6 @@ class CameraModel:
             raise ValueError(f"latency {int(delay.max()) // self.frame_steps} frames exceeds max_latency_frames")
         v["noise_m"][idx], v["delay"][idx] = noise_m, delay
         v["drop"][idx], v["outlier"][idx] = drop_prob, outlier_prob
-        v["outlier_m"][0] = outlier_m
 
     def reset(self, idx: np.ndarray | slice | None, pos_m: np.ndarray, t_s: float | np.ndarray = 0.0,
               vel_m_s: np.ndarray | float = 0.0) -> None:
@@ -139,10 +138,11 @@ class CameraModel:
         new = np.ones(n, dtype=bool) if self.frame_steps == 1 else (self._steps % self.frame_steps) == 0
         new &= self.rng.random(n) >= v["drop"]
         noise = self.rng.standard_normal((self.dim, n)) * v["noise_m"]
+        meas = src + noise
         out = self.rng.random(n) < v["outlier"]
         if out.any():
-            noise[:, out] += self.rng.uniform(-1.0, 1.0, (self.dim, int(out.sum()))) * v["outlier_m"][0]
-        meas = src + noise
+            lo, box = self.scenario.workspace_lo_m[:, None], self.scenario.workspace_size_m[:, None]
+            meas[:, out] = lo + box * self.rng.random((self.dim, int(out.sum())))
         self._pos[:, new] = meas[:, new]
         # Frames from before a reset carry the reset's time stamp (the estimator then holds its estimate).
         t_now = np.broadcast_to(np.asarray(t_s, dtype=float), (n,))

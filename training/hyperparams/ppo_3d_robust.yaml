@@ -28,7 +28,6 @@ domain:
   latency_max_frames: 3
   drop_max: 0.08
   outlier_max: 0.02
-  outlier_mm: 5.0
   floor_start_frac: 0.1
 eval:
   every_steps: 500000
