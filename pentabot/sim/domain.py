@@ -15,6 +15,8 @@ What varies (all uniform, independently per env; 0 turns a line off):
   latency_max_frames camera latency uniform in {0 .. latency_max_frames} frames
   drop_max           chance a camera frame is dropped, uniform in [0, drop_max]
   outlier_max        chance a detection is a false one (anywhere in the workspace box), uniform in [0, outlier_max]
+  corner_frac        this fraction of the plant draws (k, gains, R, L, mass, payload, drag) sits at an end of its
+                     range instead of inside it: the bench tests the ends
   floor_start_frac   this fraction of episodes starts with the ball at rest on the floor, coils off (lift-off)
 """
 
@@ -43,6 +45,7 @@ DOMAIN_KEYS: dict[str, tuple[float, float, float, str]] = {
     "latency_max_frames": (0.0, 0.0, 10.0, "camera latency uniform in 0..this many frames (0: the scenario's)"),
     "drop_max": (0.0, 0.0, 0.5, "chance of a dropped camera frame, uniform in [0, drop_max]"),
     "outlier_max": (0.0, 0.0, 0.5, "chance of an outlier detection, uniform in [0, outlier_max]"),
+    "corner_frac": (0.0, 0.0, 1.0, "fraction of plant draws at an end of their range (the bench's cells)"),
     "floor_start_frac": (0.0, 0.0, 1.0, "fraction of episodes starting at rest on the floor with the coils off"),
 }
 
@@ -96,8 +99,15 @@ class DomainRandomizer:
         # 0..1: every range at this fraction of its width (a curriculum widens them during training)
         self.scale = 1.0
 
-    def _uniform(self, half: float, n: int) -> np.ndarray:
-        return 1.0 + self.rng.uniform(-half, half, n) if half else np.ones(n)
+    def _unit(self, shape: int | tuple[int, ...]) -> np.ndarray:
+        """Draws in [0, 1]: uniform, or (corner_frac of them) exactly 0 or 1."""
+        u = self.rng.random(shape)
+        corner = self.rng.random(shape) < self.cfg["corner_frac"]
+        u[corner] = np.round(u[corner])
+        return u
+
+    def _uniform(self, half: float, n: int | tuple[int, ...]) -> np.ndarray:
+        return 1.0 + half * (2.0 * self._unit(n) - 1.0) if half else np.ones(n)
 
     def apply(self, idx: np.ndarray, physics: Any, camera: Any) -> np.ndarray:
         """Draw new plants and cameras for envs `idx` (applied to `physics` and `camera`);
@@ -113,7 +123,8 @@ class DomainRandomizer:
             out[idx] = values
             return out
 
-        drag = np.exp(rng.uniform(np.log(c["drag_min"]) * f, np.log(c["drag_max"]) * f, n))
+        lo, hi = np.log(c["drag_min"]) * f, np.log(c["drag_max"]) * f
+        drag = np.exp(lo + (hi - lo) * self._unit(n))
         kw: dict[str, Any] = {
             "mass_scale": full(self._uniform(c["mass_range"], n)),
             "drag_scale": full(drag),
@@ -122,9 +133,9 @@ class DomainRandomizer:
             "k_scale": full(self._uniform(c["k_range"], n)),
             "payload_kg": np.zeros(n_all),
         }
-        kw["payload_kg"][idx] = rng.uniform(0.0, c["payload_max"], n) * s.ball_mass_kg
+        kw["payload_kg"][idx] = self._unit(n) * c["payload_max"] * s.ball_mass_kg
         if self.varies_gain:
-            kw["coil_gain"] = full(1.0 + rng.uniform(-c["k_coil_range"], c["k_coil_range"], (n, n_coils)), (n_coils,))
+            kw["coil_gain"] = full(self._uniform(c["k_coil_range"], (n, n_coils)), (n_coils,))
         if self.varies_geometry:
             centers = np.broadcast_to(s.coil_centers_m, (n, n_coils, dim)).copy()
             axes = np.broadcast_to(s.coil_axes, (n, n_coils, dim)).copy()

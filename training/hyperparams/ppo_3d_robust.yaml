@@ -28,6 +28,7 @@ domain:
   latency_max_frames: 3
   drop_max: 0.08
   outlier_max: 0.02
+  corner_frac: 0.4         # 40 % of plant draws at an end of the range: the bench tests the ends
   floor_start_frac: 0.1
 eval:
   every_steps: 500000
