@@ -36,8 +36,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         dest="from_run",
         metavar="RUN",
         default=None,
-        help="fine-tune: start a new run from RUN (a run folder, a run archive .zip, or a shipped run checkpoint "
-        "such as pentabot2d_robust) on --scenario (e.g. the rig.toml `pentabot identify` wrote), with RUN's "
+        help="fine-tune: start a new run from RUN (a run folder, its best|final|latest subfolder, a run archive .zip, "
+        "or a shipped run checkpoint such as pentabot2d_robust) on --scenario (e.g. the rig.toml `pentabot identify` wrote), with RUN's "
         "hyperparameters and randomization, now centred on that scenario; trains --steps env steps in the "
         "curriculum's last phase",
     )

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from pentabot.errors import UsageError
 from pentabot.policies import POLICY_DIR
-from pentabot.training.run_folder import RunFolder, open_run
+from pentabot.training.run_folder import MODEL_KINDS, RunFolder, open_run
 
 SHIPPED_RUNS_DIR = POLICY_DIR / "runs"
 
@@ -37,7 +37,7 @@ def pack_run(run_path: str | Path, out_zip: str | Path, kind: str = "best") -> P
 
 
 def resolve_source(source: str | Path) -> Path:
-    """A run folder, an archive file, or the name of a shipped archive (e.g. pentabot2d_robust)."""
+    """A run folder (or RUN/best|final|latest), an archive file, or a shipped archive's name (e.g. pentabot2d_robust)."""
     p = Path(source)
     if p.exists():
         return p
@@ -51,6 +51,10 @@ def resolve_source(source: str | Path) -> Path:
 def open_source(source: str | Path, unpack_dir: Path) -> tuple[RunFolder, str]:
     """(the run folder, the model kind to continue) of a run folder or archive (unpacked into `unpack_dir`)."""
     p = resolve_source(source)
+    if p.is_dir() and p.name in MODEL_KINDS and (p.parent / "meta.json").is_file():
+        run = open_run(p.parent)  # RUN/final, RUN/latest, RUN/best: that model of the run
+        run.find_model(p.name)
+        return run, p.name
     if p.is_dir():
         run = open_run(p)
         kind = "best" if (run.path / "best" / "model.zip").is_file() else "latest"
