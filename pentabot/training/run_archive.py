@@ -37,7 +37,7 @@ def pack_run(run_path: str | Path, out_zip: str | Path, kind: str = "best") -> P
 
 
 def resolve_source(source: str | Path) -> Path:
-    """A run folder (or RUN/best|final|latest), an archive file, or a shipped archive's name (e.g. pentabot2d_robust)."""
+    """A run folder (or RUN/best|final|latest), an archive file, or a shipped archive's name (pentabot2d_robust)."""
     p = Path(source)
     if p.exists():
         return p
