@@ -25,7 +25,7 @@ def test_draws_stay_in_the_shipped_ranges(name):
     assert 0.8 <= k_rel.min() < 0.82 and 1.18 < k_rel.max() <= 1.2
     at_ends = np.isclose(k_rel, 0.8) | np.isclose(k_rel, 1.2)  # corner_frac 0.4: the bench's cells are common
     assert 0.35 < at_ends.mean() < 0.45
-    assert 0.9 <= kern.gain.min() < 0.91 and 1.09 < kern.gain.max() <= 1.1
+    assert 0.9 <= kern.gain_t.min() < 0.91 and 1.09 < kern.gain_t.max() <= 1.1
     r_rel = s.supply_v / s.coil_r_ohm / np.asarray(phys.amp_per_duty)
     assert r_rel.min() >= 0.8 and r_rel.max() <= 1.2
     tau_rel = np.asarray(phys.tau_s) / (s.coil_l_h / s.coil_r_ohm) * r_rel

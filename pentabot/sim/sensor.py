@@ -122,12 +122,16 @@ class CameraModel:
                 if self.outlier_prob:
                     false = self.rng.random(meas.shape[1]) < self.outlier_prob
                     if false.any():
-                        spot = self._lo + self._size * self.rng.random((self.dim, int(false.sum())))
+                        spot = self._false_detections(int(false.sum()))
                         meas[:, false] = spot.astype(self.dtype)
                 self._pos[:, new] = meas
                 self.frame_t_s[new] = np.broadcast_to(t_frame, new.shape)[new]
         vel = self.estimator.update(self._pos.T, self.frame_t_s, new)
         return self._pos.T, vel, new
+
+    def _false_detections(self, count: int) -> np.ndarray:
+        """`count` false detections (D, count), uniform over the workspace box."""
+        return self._lo + self._size * self.rng.random((self.dim, count))
 
     def _observe_varied(self, t_s: np.ndarray | float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """observe() for cameras that differ per env (set_variation)."""
@@ -141,8 +145,7 @@ class CameraModel:
         meas = src + noise
         out = self.rng.random(n) < v["outlier"]
         if out.any():
-            lo, box = self.scenario.workspace_lo_m[:, None], self.scenario.workspace_size_m[:, None]
-            meas[:, out] = lo + box * self.rng.random((self.dim, int(out.sum())))
+            meas[:, out] = self._false_detections(int(out.sum()))
         self._pos[:, new] = meas[:, new]
         # Frames from before a reset carry the reset's time stamp (the estimator then holds its estimate).
         t_now = np.broadcast_to(np.asarray(t_s, dtype=float), (n,))
