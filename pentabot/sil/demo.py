@@ -26,7 +26,10 @@ from pentabot.model.controller import Controller
 # shipped policy files per scenario, in order of preference (transport uses the 2D policy:
 # the payload is never seen in training, as in the paper). In 3D the PPO policy tracks far
 # better than the SAC one, whose training budget here was a fifth of the paper's (model cards).
-SHIPPED = {"2d": ("pentabot2d_ppo.onnx",), "3d": ("pentabot3d_ppo.onnx", "pentabot3d_sac.onnx"),
+# 3D: the robust policy reaches 20/20 on the nominal bench (pentabot3d_ppo 18/20) and survives off-nominal plants;
+# 2D: the nominal policy is the more accurate on the demo's nominal plant (pentabot2d_robust: see its card).
+SHIPPED = {"2d": ("pentabot2d_ppo.onnx",),
+           "3d": ("pentabot3d_robust.onnx", "pentabot3d_ppo.onnx", "pentabot3d_sac.onnx"),
            "transport": ("pentabot2d_ppo.onnx",)}
 
 # fault -> what happens at inject_at_s (and the stop reason it must lead to)
