@@ -192,7 +192,7 @@ def test_fine_tune_from_a_shipped_style_archive_on_an_identified_rig(tmp_path, c
     from pentabot.training.run_archive import pack_run
 
     data = yaml.safe_load((HYPERPARAMS_DIR / "ppo_2d_robust.yaml").read_text())
-    data.update(n_envs=8, checkpoint_every_steps=1000, net_arch=[16, 16])
+    data.update(n_envs=8, checkpoint_every_steps=1000, net_arch=[16, 16], init_policy="", actor_warmup_steps=0)
     data["ppo"].update(n_steps=64, batch_size=256, n_epochs=2)
     data["eval"].update(every_steps=100_000, n_targets=2, dwell_s=0.5, extra_scenarios=[])
     cfg = tmp_path / "robust.yaml"
