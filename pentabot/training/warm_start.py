@@ -104,7 +104,7 @@ class WarmStartCallback(BaseCallback):
         from pentabot.training.curriculum import base_env
 
         frozen = self.num_timesteps < self.actor_warmup_steps
-        if frozen != self._frozen:
+        if self.actor_warmup_steps > 0 and frozen != self._frozen:  # PPO only (the hyperparameter is PPO's)
             for p in _actor_parameters(self.model.policy):
                 p.requires_grad_(not frozen)
             self._frozen = frozen
