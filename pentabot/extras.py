@@ -1,7 +1,8 @@
 """Optional dependencies (pyproject extras): import them or say in one line which extra to install.
 
 The host's runtime install (`pip install pentabot`) has neither the training stack (`train`:
-torch, stable-baselines3, onnx, tensorboard) nor matplotlib (`plot`), nor the daemon's web stack (`daemon`: starlette, uvicorn, websockets); the commands that need
+torch, stable-baselines3, onnx, tensorboard) nor matplotlib (`plot`), nor the daemon's web
+stack (`daemon`: starlette, uvicorn, websockets); the commands that need
 them call `require` / `pyplot` first, so a missing one is one clear line, not a traceback.
 """
 
