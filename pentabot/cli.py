@@ -28,6 +28,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "calibrate": ("calibrate", "fit the camera's pixel-to-workspace mapping and save it"),
     "plot": ("plot", "draw trajectory and error figures from a telemetry log (CSV or MCAP)"),
     "log": ("log", "run logs: convert CSV <-> MCAP (Foxglove, PlotJuggler)"),
+    "identify": ("identify", "system identification: a rig's field gains, coil lag, weight, drag, latency from a log"),
     "area": ("area", "controllable-region analysis (paper Fig. 3)"),
     "scale": ("scale", "the scaling-law calculator (control radius ~ moment^(2/7))"),
     "bench": ("bench", "benchmarks: control accuracy, env throughput, codec, link latency"),

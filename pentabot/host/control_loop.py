@@ -97,8 +97,10 @@ LOCKSTEP_WATCHDOG_MS = 500
 MAX_CYCLES = 2_000_000
 
 
-def log_columns(dim: int, n_coils: int, obs_dim: int, telemetry_fields: list[str]) -> list[str]:
-    """Column names of the telemetry log, units in the names."""
+def log_columns(dim: int, n_coils: int, obs_dim: int, telemetry_fields: list[str],
+                extra: tuple[str, ...] | list[str] = ()) -> list[str]:
+    """Column names of the telemetry log, units in the names; `extra`: the controller's own
+    per-cycle values (its `log_values()`, e.g. the excitation of an identification run)."""
     ax = "xyz"[:dim] if dim == 3 else "xy"
     cols = ["cycle", "t_s", "t_capture", "t_detect", "t_estimate", "t_observe", "t_infer", "t_send"]
     cols += [f"pos_{a}_m" for a in ax] + [f"vel_{a}_m_s" for a in ax] + [f"target_{a}_m" for a in ax]
@@ -106,6 +108,7 @@ def log_columns(dim: int, n_coils: int, obs_dim: int, telemetry_fields: list[str
     cols += [f"obs_{i}" for i in range(obs_dim)]
     cols += [f"action_{i}" for i in range(n_coils)] + [f"duty_{i}" for i in range(5)]
     cols += [f"fw_{f}" for f in telemetry_fields]
+    cols += list(extra)
     cols += ["detail"]
     return cols
 
@@ -473,5 +476,8 @@ class ControlLoop:
             values = telemetry_values(telem)  # one value per column: fw_applied_0 ... fw_applied_4
             for f in self.telemetry_fields:
                 row[f"fw_{f}"] = values.get(f, "")
+        extra = getattr(self.controller, "log_values", None)
+        if callable(extra):
+            row.update(extra())
         log.row(row)
 

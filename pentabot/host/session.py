@@ -38,7 +38,9 @@ def open_log(path: str | Path, scenario: Any, controller: Any, obs_dim: int, mca
         "controller": getattr(controller, "name", str(controller)),
         **meta,
     }
-    cols = log_columns(int(scenario.dim), int(scenario.n_coils), obs_dim, telemetry_fields())
+    extra = getattr(controller, "log_columns", None)
+    cols = log_columns(int(scenario.dim), int(scenario.n_coils), obs_dim, telemetry_fields(),
+                       extra=extra() if callable(extra) else ())
     return RunLog.open(path, cols, header, mcap=mcap)
 
 

@@ -1,0 +1,221 @@
+"""Excitation for system identification: a conservative controller holds the ball while a
+small PRBS or chirp is added to the duties.
+
+`ExcitingController` wraps any classical controller (the model-based baseline by default):
+
+- an outer integrator shifts the target the inner controller sees, so the hold survives a rig
+  whose field gain or weight differs from the nominal model by tens of percent (the force is
+  homogeneous in the currents: a gain error is a steady force error, which the integrator
+  removes);
+- the excitation, per coil independent and within `amplitude` (duty), is added to the inner
+  duties; the sum is kept within the polarity and duty limits;
+- a safety gate: when the ball strays more than `safe_frac` of the workspace half-extent from
+  the target, the excitation pauses until it is back within half of that;
+- the feedback takes a fresh measurement only every `fresh_every` cycles ("fresh" rows) and
+  runs on its own prediction in between (the PD law's acceleration integrated over the
+  period). Why: a closed loop feeds the camera noise into the duties, and a fit that uses the
+  same measurements both to estimate the ball's state and to explain the response to those
+  duties is biased (by ~20 % of the field gain at 1 mm noise, measured here). With fresh rows,
+  every duty depends only on fresh measurements, and identification leaves those out of its
+  residuals: the rest are independent of the duties that explain them.
+
+`log_values()` gives the per-cycle excitation for the telemetry log (columns `excite_i`) and
+whether the cycle's measurement was fresh (`excite_fresh`).
+"""
+
+from __future__ import annotations
+
+import collections
+from dataclasses import dataclass
+
+import numpy as np
+
+from pentabot.errors import UsageError
+from pentabot.model.controller import ControlInput
+
+KINDS = ("prbs", "chirp")
+
+# The hold's gains: softer than the bench's tuned 400 / 30 and with a derivative filter, so it
+# holds on a rig whose noise, latency and gains are all off by the bench's ranges (checked on
+# seeded synthetic rigs: tests/test_ident.py).
+HOLD_KP_1_S2, HOLD_KD_1_S, HOLD_VEL_FILTER = 150.0, 16.0, 0.5
+OBS_ALPHA, OBS_BETA = 0.7, 0.4   # the fresh-row observer's position and velocity corrections
+
+
+def hold_controller(scenario, kind: str = "model"):
+    """The conservative stabilizing controller of an excitation run: the model-based (or PID)
+    baseline of the nominal scenario with the hold's softer gains."""
+    import dataclasses
+
+    from pentabot.model.controllers.gains import load_gains
+
+    g = load_gains(kind, scenario)
+    dim = scenario.dim
+    g = dataclasses.replace(g, kp_1_s2=np.full(dim, HOLD_KP_1_S2), kd_1_s=np.full(dim, HOLD_KD_1_S),
+                            values={**g.values, "vel_filter": HOLD_VEL_FILTER})
+    if kind == "model":
+        from pentabot.model.controllers.model_based import ModelBasedController
+
+        return ModelBasedController(scenario, gains=g)
+    if kind == "pid":
+        from pentabot.model.controllers.pid import PidController
+
+        return PidController(scenario, gains=g)
+    raise UsageError(f"the excitation's hold controller must be 'model' or 'pid', got {kind!r}")
+
+
+@dataclass(frozen=True)
+class ExcitationSpec:
+    """What is added to the duties: a PRBS (random +-amplitude held for 1..max_hold periods,
+    independent per coil) or a chirp (a sine sweeping f_lo..f_hi, each coil phase-shifted)."""
+
+    kind: str = "prbs"
+    amplitude: float = 0.1       # duty (~25 % of the 2D hold duty)
+    max_hold: int = 3            # PRBS: longest hold of one level, periods
+    f_lo_hz: float = 0.5         # chirp start
+    f_hi_hz: float = 20.0        # chirp end
+    sweep_s: float = 10.0        # chirp: one sweep, then it repeats
+    seed: int = 0
+    safe_frac: float = 0.5       # pause when |error| > safe_frac * half extent
+    ki_1_s3: float = 300.0       # outer integrator (acceleration per m s)
+    fresh_every: int = 1         # feedback from a fresh measurement every this many cycles
+
+    def check(self) -> ExcitationSpec:
+        """Raise a UsageError naming the bad setting."""
+        if self.kind not in KINDS:
+            raise UsageError(f"--excite-kind must be one of {', '.join(KINDS)}, got {self.kind!r}")
+        if not 0.0 < self.amplitude <= 0.3:
+            raise UsageError(f"--excite-amplitude must be within (0, 0.3] duty, got {self.amplitude}")
+        if self.max_hold < 1:
+            raise UsageError(f"excitation max_hold must be >= 1 period, got {self.max_hold}")
+        if not 1 <= self.fresh_every <= 10:
+            raise UsageError(f"excitation fresh_every must be within [1, 10] cycles, got {self.fresh_every}")
+        if not 0 < self.f_lo_hz < self.f_hi_hz:
+            raise UsageError(f"chirp needs 0 < f_lo_hz < f_hi_hz, got {self.f_lo_hz}, {self.f_hi_hz}")
+        return self
+
+    def as_dict(self) -> dict:
+        """For the log header."""
+        return dict(self.__dict__)
+
+
+class ExcitationSignal:
+    """The excitation sequence of `spec` for `n_coils` coils, one sample per control period."""
+
+    def __init__(self, spec: ExcitationSpec, n_coils: int, period_s: float) -> None:
+        self.spec, self.n_coils, self.period_s = spec.check(), int(n_coils), float(period_s)
+        self.reset()
+
+    def reset(self) -> None:
+        self._rng = np.random.default_rng(self.spec.seed)
+        self._level = self._rng.choice([-1.0, 1.0], self.n_coils)
+        self._left = self._rng.integers(1, self.spec.max_hold + 1, self.n_coils)
+        self._k = 0
+
+    def next(self) -> np.ndarray:
+        """The next period's excitation (C,), duty."""
+        s = self.spec
+        if s.kind == "prbs":
+            out = self._level * s.amplitude
+            self._left -= 1
+            flip = self._left <= 0
+            if flip.any():
+                self._level[flip] *= -1.0
+                self._left[flip] = self._rng.integers(1, s.max_hold + 1, int(flip.sum()))
+        else:
+            t = (self._k * self.period_s) % s.sweep_s
+            rate = (s.f_hi_hz - s.f_lo_hz) / s.sweep_s
+            phase = 2 * np.pi * (s.f_lo_hz * t + 0.5 * rate * t * t)
+            # coils in quadrature/spread phases so their effects can be told apart
+            out = s.amplitude * np.sin(phase + np.arange(self.n_coils) * np.pi / max(self.n_coils, 2))
+        self._k += 1
+        return out
+
+
+class ExcitingController:
+    """A holding controller plus excitation; implements pentabot.model.controller.Controller."""
+
+    def __init__(self, inner, scenario, spec: ExcitationSpec | None) -> None:
+        # spec None: the hold with its outer integrator only (a plain run on an unknown rig)
+        self.inner, self.scenario = inner, scenario
+        self.excites = spec is not None
+        self.spec = spec.check() if spec is not None else ExcitationSpec()
+        kind = self.spec.kind if self.excites else "hold"
+        self.name = f"{getattr(inner, 'name', 'controller')}+{kind}"
+        self.signal = ExcitationSignal(self.spec, scenario.n_coils, scenario.control_period_s)
+        self.half_m = np.asarray(scenario.workspace_size_m, float) / 2
+        gains = getattr(inner, "gains", None)
+        self._kp = np.broadcast_to(np.asarray(getattr(gains, "kp_1_s2", 400.0), float), self.half_m.shape).astype(float)
+        self._kd = np.broadcast_to(np.asarray(getattr(gains, "kd_1_s", 30.0), float), self.half_m.shape).astype(float)
+        self._acc_cap = float(gains["accel_limit_m_s2"]) if gains is not None else 20.0
+        self.reset()
+
+    def reset(self) -> None:
+        self.inner.reset()
+        self.signal.reset()
+        self._integral = np.zeros(self.scenario.dim)
+        self._paused = False
+        self._k = 0
+        self._pos = self._vel = None
+        # the camera shows the ball latency frames late: that image moved with the acceleration
+        # asked for that many cycles ago
+        lat = int(self.scenario.camera.latency_frames)
+        self._latency_s = lat / self.scenario.camera.fps
+        self._acc_hist = collections.deque([np.zeros(self.scenario.dim)] * (lat + 1), maxlen=lat + 1)
+        self.fresh = True
+        self.last_excitation = np.zeros(self.scenario.n_coils)
+
+    def act(self, inp: ControlInput) -> np.ndarray:
+        s, scn = self.spec, self.scenario
+        period = scn.control_period_s
+        self.fresh = self._k % s.fresh_every == 0 or self._pos is None
+        self._k += 1
+        if self._pos is None:
+            pos, vel = np.asarray(inp.pos_m, float), np.asarray(inp.vel_m_s, float)
+        else:  # the prediction: the (camera-delayed) ball follows the acceleration the PD law asked for
+            acc = self._acc_hist[0]
+            pos = self._pos + self._vel * period + 0.5 * acc * period**2
+            vel = self._vel + acc * period
+            if self.fresh:  # an alpha-beta correction from fresh measurements only (not the camera's velocity)
+                innov = np.asarray(inp.pos_m, float) - pos
+                pos = pos + OBS_ALPHA * innov
+                vel = vel + OBS_BETA * innov / (period * s.fresh_every)
+        if self.fresh:
+            err = np.asarray(inp.target_m, float) - np.asarray(inp.pos_m, float)
+            rel = float(np.max(np.abs(err) / self.half_m))
+            # anti-windup by a cap: the shift is at most what 60 % of g needs (a ball stuck at a
+            # wall far from the target must still be pulled back by it)
+            self._integral += (np.asarray(inp.target_m, float) - pos) * period * s.fresh_every
+            cap = 0.6 * 9.81 / (s.ki_1_s3 + 1e-12)
+            np.clip(self._integral, -cap, cap, out=self._integral)
+            if self._paused and rel < 0.5 * s.safe_frac:
+                self._paused = False
+            elif rel > s.safe_frac:
+                self._paused = True
+        shifted = np.asarray(inp.target_m, float) + s.ki_1_s3 * self._integral / self._kp
+        self._pos, self._vel = pos, vel
+        # what the inner law asks for (it extrapolates over the latency itself)
+        lead = pos + vel * self._latency_s
+        self._acc_hist.append(np.clip(self._kp * (shifted - lead) - self._kd * vel, -self._acc_cap, self._acc_cap))
+        duty = np.asarray(self.inner.act(ControlInput(pos, vel, shifted, inp.t_s, inp.obs)), float)
+        exc = self.signal.next()
+        if self._paused or not self.excites:
+            exc = np.zeros_like(exc)
+        out = duty + exc
+        # keep each coil on its preferred sign and within the driver's duty cap
+        pol = np.asarray(scn.polarity, float)
+        lo = np.where(pol > 0, 0.0, -scn.max_duty)
+        hi = np.where(pol > 0, scn.max_duty, 0.0)
+        out = np.clip(out, lo, hi)
+        self.last_excitation = out - duty
+        return out
+
+    def log_values(self) -> dict[str, float]:
+        """This cycle's excitation per coil, for the telemetry log."""
+        out = {f"excite_{i}": float(v) for i, v in enumerate(self.last_excitation)}
+        out["excite_fresh"] = int(self.fresh)
+        return out
+
+    def log_columns(self) -> list[str]:
+        """The columns `log_values` fills."""
+        return [f"excite_{i}" for i in range(self.scenario.n_coils)] + ["excite_fresh"]

@@ -1,0 +1,406 @@
+"""Identification by multiple shooting: the log is cut into short windows; in each window the
+model of the ball (rig.py's module docstring) is simulated from a free initial position and
+velocity with the logged duties, and all windows share the rig's constants. A Levenberg-
+Marquardt fit minimizes the measured-minus-simulated positions over everything; the windows'
+initial states are eliminated per window (Schur complement), so the fit costs little more
+than the simulation. The camera latency is the whole number of frames that fits best.
+
+Why windows: the held ball is open-loop unstable, so one simulation over the whole log diverges;
+a window of ~0.15 s is long enough for the duties' effect to show against 1 mm camera noise
+and short enough for the unstable motion to stay near-linear. Why simulate positions instead of
+differentiating them: 1 mm of noise differentiated twice at 100 Hz is ~g of acceleration noise.
+
+Parameters, in the fit's own units: log gain_i, log tau_i per coil, gnet / 10 m/s^2, log of the
+drag factor on the nominal drag-per-mass. The currents are those the duties drive through the
+R-L lag (the rig measures none).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pentabot.errors import UsageError
+from pentabot.ident.log_data import IdentData
+from pentabot.ident.rig import Dynamics, RigParams, dynamics_of
+from pentabot.model.field import ForceKernel
+from pentabot.model.scenario import Scenario
+
+POS_SCALE_M = 1e-3      # fit units of the window states
+VEL_SCALE_M_S = 1e-2
+GNET_SCALE = 10.0
+WALL_MARGIN_M = 1.5e-3  # a window with the ball this close to a wall is not used (contact is not modelled)
+WARMUP_S = 0.5
+MIN_WINDOWS = 15        # below this the log is too short (15 windows of 0.4 s: 6 s of hold)
+MAX_REL_STD = 0.10      # a field gain or the net weight less certain than this: refuse
+TAU_FLOOR = 0.2         # a fitted coil lag below this fraction of nominal: not identified
+MAX_PARAM_STEP = 0.15   # largest change of a fit parameter per iteration (log units: 15 %)
+
+
+class IdentificationError(UsageError):
+    """A log identification cannot use (too short, unexcited): one clear reason."""
+
+
+@dataclass
+class Windows:
+    """The fit's data: W windows of S steps starting at measurement rows `start`."""
+
+    start: np.ndarray        # (W,) row of each window's first measurement
+    steps: int               # S
+
+
+@dataclass
+class FitResult:
+    """One identification: estimates, their standard deviations, the fit's residuals."""
+
+    dynamics: Dynamics
+    rel_std: dict[str, np.ndarray]           # gain, tau (per coil), gnet, drag: relative std
+    latency_cost: dict[int, float]           # candidate latency -> cost (sum of squared residuals / sigma^2)
+    latency_margin: float                    # cost of the second best latency minus the best, in noise units
+    noise_m: float
+    n_windows: int
+    duration_s: float
+    excited: bool                            # the log carries an excitation
+    tau_identified: bool = True              # False: the coil lag was not identifiable, nominal kept
+    t_s: np.ndarray = field(repr=False, default=None)       # (W, S+1) times of the residuals
+    resid_m: np.ndarray = field(repr=False, default=None)   # (W, S+1, D)
+    meas_m: np.ndarray = field(repr=False, default=None)
+    sim_m: np.ndarray = field(repr=False, default=None)
+
+
+    def latency_frames_text(self) -> str:
+        """How sure the latency is: the runner-up's extra cost in noise units (chi^2)."""
+        return f"{'clear' if self.latency_margin >= 25 else 'weak'}, dchi2 {self.latency_margin:.0f}"
+
+
+class ShootingModel:
+    """Simulates many windows (and perturbed copies) at once, as pentabot.sim.physics steps."""
+
+    def __init__(self, scn: Scenario, data: IdentData, windows: Windows, latency: int) -> None:
+        self.scn = scn
+        self.dim, self.n_coils = scn.dim, scn.n_coils
+        self.period = scn.control_period_s
+        self.n_sub = scn.substeps
+        self.dt = self.period / self.n_sub
+        self.steps = windows.steps
+        self.horizon = windows.steps   # steps simulated and compared (shorter while starting up)
+        self.latency = latency
+        start = windows.start
+        self.w = len(start)
+        rows = start[:, None] + np.arange(self.steps + 1)[None, :]
+        self.meas = data.pos_m[rows]                                  # (W, S+1, D)
+        # rows whose measurement fed the duties (an excitation run's fresh rows when its feedback
+        # was decimated) are left out of the residuals: see pentabot.ident.excite
+        fresh = data.fresh if data.fresh is not None and not data.fresh.all() else np.zeros(len(data.t_s), bool)
+        self.weight = (~fresh[rows]).astype(float)[:, :, None]        # (W, S+1, 1)
+        self.t = data.t_s[rows]
+        self.duty_rows = (start - latency)[:, None] + np.arange(self.steps)[None, :]   # (W, S)
+        self.duty_all = np.clip(data.duty, -scn.max_duty, scn.max_duty)
+        self.duty = self.duty_all[self.duty_rows]                     # (W, S, C)
+        m_eff = scn.effective_mass_kg
+        self.lin0 = scn.linear_drag_n_s_m / m_eff
+        self.quad0 = scn.quadratic_drag_n_s2_m2 / m_eff
+        self._kernels: dict[int, ForceKernel] = {}
+
+    def kernel(self, n: int) -> ForceKernel:
+        if n not in self._kernels:
+            self._kernels[n] = ForceKernel(self.scn.coil_centers_m, self.scn.coil_axes, 1.0, n)
+        return self._kernels[n]
+
+    def start_currents(self, tau_s: np.ndarray) -> np.ndarray:
+        """u (W, C) at each window's start: the duty history through the exact R-L lag per period."""
+        from scipy.signal import lfilter
+
+        a = np.exp(-self.period / np.asarray(tau_s, float))
+        d = self.duty_all
+        u = np.empty_like(d)
+        for i in range(self.n_coils):
+            zi = np.array([a[i] * d[0, i]])  # start in steady state at the first duty
+            u[:, i] = lfilter([1.0 - a[i]], [1.0, -a[i]], d[:, i], zi=zi)[0]
+        # u[k] is after period k; the window's first period starts with u after period k-1
+        prev = np.vstack([d[:1], u[:-1]])
+        return prev[self.duty_rows[:, 0]]
+
+    def simulate(self, z_state: np.ndarray, theta: np.ndarray) -> np.ndarray:
+        """Positions (V, W, S+1, D) for window states (V, W, 2D) and parameters (V, P)."""
+        v_n, w = z_state.shape[0], self.w
+        D, C = self.dim, self.n_coils
+        n = v_n * w
+        gain = np.exp(theta[:, :C])                   # (V, C)
+        tau = np.exp(theta[:, C:2 * C])
+        gnet = theta[:, 2 * C] * GNET_SCALE
+        drag = np.exp(theta[:, 2 * C + 1])
+        pos = np.ascontiguousarray((z_state[..., :D] * POS_SCALE_M).reshape(n, D).T)
+        vel = np.ascontiguousarray((z_state[..., D:] * VEL_SCALE_M_S).reshape(n, D).T)
+        u = np.concatenate([self.start_currents(tau[j])[None] for j in range(v_n)]).reshape(n, C).T.copy()
+        gain_n = np.repeat(gain, w, axis=0).T          # (C, N)
+        decay = np.repeat(np.exp(-self.dt / tau), w, axis=0).T
+        g_dt = np.repeat(gnet, w) * self.dt
+        lin_dt = np.repeat(drag, w) * self.lin0 * self.dt
+        quad_dt = np.repeat(drag, w) * self.quad0 * self.dt
+        duty = np.tile(self.duty, (v_n, 1, 1)).transpose(1, 2, 0)   # (S, C, N)
+        kern = self.kernel(n)
+        f = np.empty((D, n))
+        cur = np.empty((C, n))
+        h = self.horizon
+        out = np.empty((h + 1, D, n))
+        out[0] = pos
+        # a wild trial step must not send a simulated ball into a coil (singular field)
+        lo = (self.scn.workspace_lo_m - 0.01)[:, None]
+        hi = (self.scn.workspace_hi_m + 0.01)[:, None]
+        for s in range(h):
+            d = duty[s]
+            for _ in range(self.n_sub):
+                u -= d
+                u *= decay
+                u += d
+                np.multiply(u, gain_n, out=cur)
+                kern.force(pos, cur, f)
+                f *= self.dt
+                f[-1] -= g_dt
+                speed = np.sqrt(np.sum(vel * vel, axis=0))
+                f -= (lin_dt + quad_dt * speed) * vel
+                vel += f
+                np.clip(vel, -2.0, 2.0, out=vel)
+                pos = np.clip(pos + vel * self.dt, lo, hi)
+            out[s + 1] = pos
+        return out.reshape(h + 1, D, v_n, w).transpose(2, 3, 0, 1)
+
+    def residuals(self, z_state: np.ndarray, theta: np.ndarray) -> np.ndarray:
+        """(V, W, (S+1) D) simulated minus measured, in units of POS_SCALE_M."""
+        sim = self.simulate(z_state, theta)
+        h = self.horizon + 1
+        r = (sim - self.meas[None, :, :h]) * (self.weight[None, :, :h] / POS_SCALE_M)
+        return r.reshape(sim.shape[0], self.w, -1)
+
+
+def _initial_states(model: ShootingModel) -> np.ndarray:
+    """Window states from a quadratic fit of each window's measurements (W, 2D), fit units."""
+    S = model.steps
+    t = np.arange(S + 1) * model.period
+    basis = np.stack([np.ones_like(t), t, 0.5 * t * t], axis=1)
+    coef = np.linalg.lstsq(basis, model.meas.transpose(1, 0, 2).reshape(S + 1, -1), rcond=None)[0]
+    coef = coef.reshape(3, model.w, model.dim)
+    return np.concatenate([coef[0] / POS_SCALE_M, coef[1] / VEL_SCALE_M_S], axis=1)
+
+
+def _normal_blocks(model: ShootingModel, z: np.ndarray, theta: np.ndarray, h_state: float = 1e-4,
+                   h_param: float = 1e-5):
+    """Residuals and the Gauss-Newton blocks (forward differences, one batched simulation)."""
+    ns, npar = z.shape[1], theta.size
+    v_n = 1 + ns + npar
+    zs = np.repeat(z[None], v_n, axis=0)
+    th = np.repeat(theta[None], v_n, axis=0)
+    for j in range(ns):
+        zs[1 + j, :, j] += h_state
+    for j in range(npar):
+        th[1 + ns + j, j] += h_param
+    r = model.residuals(zs, th)                          # (V, W, R)
+    r0 = r[0]
+    js = (r[1:1 + ns] - r0[None]) / h_state              # (ns, W, R)
+    jp = (r[1 + ns:] - r0[None]) / h_param               # (P, W, R)
+    a = np.einsum("iwr,jwr->wij", js, js)                # (W, ns, ns)
+    b = np.einsum("iwr,pwr->wip", js, jp)                # (W, ns, P)
+    c = np.einsum("pwr,qwr->pq", jp, jp)                 # (P, P)
+    gs = np.einsum("iwr,wr->wi", js, r0)
+    gp = np.einsum("pwr,wr->p", jp, r0)
+    return r0, a, b, c, gs, gp
+
+
+def _solve_step(a, b, c, gs, gp, lam, fixed=None):
+    """The LM step with the window states eliminated (Schur complement); `fixed` (P,) bool
+    holds parameters where they are."""
+    ns = a.shape[1]
+    if fixed is not None and fixed.any():
+        b = b.copy()
+        b[:, :, fixed] = 0.0
+        c = c.copy()
+        c[fixed, :] = 0.0
+        c[:, fixed] = 0.0
+        c[fixed, fixed] = 1.0
+        gp = np.where(fixed, 0.0, gp)
+    a_d = a + lam * (np.einsum("wii->wi", a)[:, :, None] * np.eye(ns) + 1e-9 * np.eye(ns))
+    a_inv = np.linalg.inv(a_d)
+    c_d = c + lam * (np.diag(np.diag(c)) + 1e-9 * np.eye(c.shape[0]))
+    schur = c_d - np.einsum("wip,wij,wjq->pq", b, a_inv, b)
+    rhs = gp - np.einsum("wip,wij,wj->p", b, a_inv, gs)
+    dp = -np.linalg.solve(schur, rhs)
+    # a trust region on the shared constants (a wild step sends every window astray); the
+    # window states then follow the shortened step
+    big = np.max(np.abs(dp)) / MAX_PARAM_STEP
+    if big > 1.0:
+        dp = dp / big
+    ds = -np.einsum("wij,wj->wi", a_inv, gs + np.einsum("wip,p->wi", b, dp))
+    return ds, dp
+
+
+def fit_staged(model: ShootingModel, z: np.ndarray, theta: np.ndarray, iters: int = 30, fixed=None):
+    """Fit over growing horizons (6 steps, then double, up to the window): each stage starts the
+    next one's window states where the unstable motion is still near-linear."""
+    h = min(6, model.steps)
+    while True:
+        model.horizon = h
+        last = h >= model.steps
+        z, theta, cost, blocks = fit_latency(model, z, theta, iters=iters if last else 8, fixed=fixed)
+        if last:
+            return z, theta, cost, blocks
+        h = min(2 * h, model.steps)
+
+
+def _clip_params(theta: np.ndarray, n_coils: int) -> None:
+    """Keep the parameters physical (in place): tau within 6 us..0.14 s, drag factor 0.05..20."""
+    theta[n_coils:2 * n_coils] = np.clip(theta[n_coils:2 * n_coils], -12.0, -2.0)
+    theta[2 * n_coils + 1] = np.clip(theta[2 * n_coils + 1], -3.0, 3.0)
+
+
+def fit_latency(model: ShootingModel, z: np.ndarray, theta: np.ndarray, iters: int = 30, tol: float = 1e-7,
+                fixed=None):
+    """Levenberg-Marquardt from (z, theta); returns (z, theta, cost, blocks at the solution)."""
+    r0, a, b, c, gs, gp = _normal_blocks(model, z, theta)
+    cost = float(np.sum(r0 * r0))
+    for _ in range(iters):
+        improved, rel = False, 0.0
+        lam = 1e-3  # restarted every iteration: a damping grown on one bad step stalls the next ones
+        for _ in range(8):
+            ds, dp = _solve_step(a, b, c, gs, gp, lam, fixed)
+            z_new, th_new = z + ds, theta + dp
+            _clip_params(th_new, model.n_coils)
+            r_new = model.residuals(z_new[None], th_new[None])[0]
+            new_cost = float(np.sum(r_new * r_new))
+            if np.isfinite(new_cost) and new_cost < cost:
+                improved = True
+                rel = (cost - new_cost) / max(cost, 1e-30)
+                z, theta, cost = z_new, th_new, new_cost
+                break
+            lam *= 10
+        if not improved:
+            break
+        r0, a, b, c, gs, gp = _normal_blocks(model, z, theta)
+        if rel < tol:
+            break
+    r0, a, b, c, gs, gp = _normal_blocks(model, z, theta)
+    return z, theta, float(np.sum(r0 * r0)), (r0, a, b, c)
+
+
+def choose_windows(scn: Scenario, data: IdentData, steps: int, max_latency: int) -> Windows:
+    """Non-overlapping windows whose measurements are valid and clear of the walls."""
+    lo = scn.workspace_lo_m + WALL_MARGIN_M
+    hi = scn.workspace_hi_m - WALL_MARGIN_M
+    ok = data.valid & np.all((data.pos_m > lo) & (data.pos_m < hi), axis=1) & np.all(np.isfinite(data.duty), axis=1)
+    first = max(int(round(WARMUP_S / scn.control_period_s)), max_latency)
+    starts = []
+    k = first
+    n = len(data.t_s)
+    while k + steps < n:
+        if ok[k:k + steps + 1].all():
+            starts.append(k)
+            k += steps
+        else:
+            k += 1
+    return Windows(np.asarray(starts, int), steps)
+
+
+def check_data(scn: Scenario, data: IdentData, windows: Windows) -> None:
+    """Refuse a log identification cannot use, with the one reason."""
+    period = scn.control_period_s
+    if abs(data.period_s - period) > 0.05 * period:
+        raise IdentificationError(
+            f"{data.path}: the log's control period is {data.period_s * 1e3:.2f} ms, the scenario's "
+            f"{period * 1e3:.2f} ms: identify with the scenario the run used (--scenario)")
+    usable_s = len(windows.start) * windows.steps * period
+    if len(windows.start) < MIN_WINDOWS:
+        raise IdentificationError(
+            f"{data.path}: too short: {usable_s:.1f} s of the ball held clear of the walls "
+            f"({len(data.t_s) * period:.1f} s logged), need at least {MIN_WINDOWS * windows.steps * period:.1f} s; "
+            f"record a longer run, e.g. `pentabot run ... --excite --duration-s 60`")
+    rows = (windows.start[:, None] + np.arange(windows.steps)[None, :]).ravel()
+    spread = np.std(data.duty[rows], axis=0)
+    flat = np.flatnonzero(spread < 2e-3)
+    if flat.size:
+        raise IdentificationError(
+            f"{data.path}: unexcited: the duty of coil {int(flat[0])} barely changes (std {spread[flat[0]]:.1e}) "
+            f"while the ball is held, so its field gain cannot be told from the weight; record a run with "
+            f"`--excite` (or one that moves the ball between targets)")
+
+
+def identify_dynamics(scn: Scenario, data: IdentData, steps: int = 40, max_latency: int = 4,
+                      progress=None) -> FitResult:
+    """Fit the rig's Dynamics to a log made on the scenario `scn`'s geometry."""
+    if data.pos_m.shape[1] != scn.dim or data.duty.shape[1] != scn.n_coils:
+        raise IdentificationError(f"{data.path}: the log does not match scenario {scn.name} "
+                                  f"({data.pos_m.shape[1]}D, {data.duty.shape[1]} coils)")
+    windows = choose_windows(scn, data, steps, max_latency)
+    check_data(scn, data, windows)
+    nominal = dynamics_of(scn, RigParams.nominal(scn))
+    C = scn.n_coils
+    theta0 = np.concatenate([np.log(nominal.gain), np.log(nominal.tau_s), [nominal.gnet_m_s2 / GNET_SCALE], [0.0]])
+    best = None
+    costs: dict[int, float] = {}
+    # Pick the latency on a subset of windows (cheap), then fit all windows at that latency.
+    sub = Windows(windows.start[:: max(1, len(windows.start) // 36)], steps)
+    for lat in range(max_latency + 1):
+        model = ShootingModel(scn, data, sub, lat)
+        z, th, cost, _ = fit_staged(model, _initial_states(model), theta0.copy(), iters=10)
+        costs[lat] = cost
+        if best is None or cost < best[0]:
+            best = (cost, lat, th)
+        if progress:
+            progress(lat)
+    _, lat, th_sub = best
+    model = ShootingModel(scn, data, windows, lat)
+    z, theta, cost, (r0, a, b, c) = fit_staged(model, _initial_states(model), th_sub.copy(), iters=30)
+    tau_fit = np.exp(theta[C:2 * C])
+    tau_identified = bool(np.all(tau_fit > TAU_FLOOR * nominal.tau_s))
+    if not tau_identified:
+        # the coil lag ran to zero: under feedback the camera noise in the duties pulls it there
+        # (see the module docstring); keep the nominal lag and fit the rest with it
+        fixed = np.zeros(theta.size, bool)
+        fixed[C:2 * C] = True
+        theta[C:2 * C] = theta0[C:2 * C]
+        z, theta, cost, (r0, a, b, c) = fit_staged(model, _initial_states(model), theta, iters=30, fixed=fixed)
+    n_obs = int(np.count_nonzero(np.broadcast_to(model.weight, model.meas.shape)))
+    n_par = z.size + theta.size
+    s2 = cost / max(n_obs - n_par, 1)
+    noise_m = float(np.sqrt(s2) * POS_SCALE_M)
+    a_inv = np.linalg.inv(a + 1e-9 * np.eye(a.shape[1]))
+    schur = c - np.einsum("wip,wij,wjq->pq", b, a_inv, b)
+    if not tau_identified:
+        schur[C:2 * C, :] = 0.0
+        schur[:, C:2 * C] = 0.0
+        schur[C:2 * C, C:2 * C] = np.eye(C) * 1e30
+    cov = s2 * np.linalg.pinv(schur)
+    std = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    s2_sub = {k: v / max(costs[lat], 1e-30) for k, v in costs.items()}
+    others = sorted(v for k, v in costs.items() if k != lat)
+    # in units of the noise: how much worse the runner-up latency fits (over the subset)
+    n_sub = max(sub.start.size * (steps + 1) * scn.dim, 1)
+    margin = (others[0] - costs[lat]) / max(costs[lat] / n_sub, 1e-30) if others else float("inf")
+    del s2_sub
+    dyn = Dynamics(
+        gain=np.exp(theta[:C]), tau_s=np.exp(theta[C:2 * C]), gnet_m_s2=float(theta[2 * C] * GNET_SCALE),
+        drag_lin_1_s=float(np.exp(theta[2 * C + 1]) * model.lin0),
+        drag_quad_1_m=float(np.exp(theta[2 * C + 1]) * model.quad0), latency_frames=int(lat), noise_m=noise_m,
+    )
+    rel_std = {"gain": std[:C], "tau": std[C:2 * C] if tau_identified else np.full(C, np.nan),
+               "gnet": np.array([std[2 * C] * GNET_SCALE / abs(dyn.gnet_m_s2)]), "drag": np.array([std[2 * C + 1]])}
+    sim = model.simulate(z[None], theta[None])[0]
+    resid = sim - model.meas
+    excited = data.excitation is not None and bool(np.any(np.abs(data.excitation) > 1e-6))
+    return FitResult(dynamics=dyn, rel_std=rel_std, latency_cost=costs, latency_margin=float(margin),
+                     noise_m=noise_m, n_windows=len(windows.start),
+                     duration_s=float(len(windows.start) * steps * scn.control_period_s), excited=excited,
+                     tau_identified=tau_identified,
+                     t_s=model.t, resid_m=resid, meas_m=model.meas, sim_m=sim)
+
+
+def check_identifiable(fit: FitResult, path: str) -> None:
+    """Refuse when the log did not pin down the field gains or the net weight."""
+    worst = int(np.argmax(fit.rel_std["gain"]))
+    if fit.rel_std["gain"][worst] > MAX_REL_STD:
+        raise IdentificationError(
+            f"{path}: unexcited: the field gain of coil {worst} is only known within +-{fit.rel_std['gain'][worst]:.0%} "
+            f"(need < {MAX_REL_STD:.0%}); record a run with `--excite`, or a longer one")
+    if fit.rel_std["gnet"][0] > MAX_REL_STD:
+        raise IdentificationError(
+            f"{path}: unexcited: the net weight is only known within +-{fit.rel_std['gnet'][0]:.0%}; record a run with `--excite`")
