@@ -19,6 +19,8 @@ examples:
   pentabot demo --scenario 3d --controller pid
   pentabot demo --firmware simavr --switches 3    # the real AVR firmware in simavr
   pentabot demo --period-ms 1                     # a 10x faster loop than the paper's
+  pentabot demo --excite --duration-s 40 --out out/excite   # an identification log, fully in software
+                                                  # (then: pentabot identify out/excite/telemetry.csv)
 """
 
 
@@ -45,6 +47,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="when the fault is injected, s (default 1)")
     p.add_argument("--out", default="out/demo", type=ca.output_dir("output folder"),
                    help="folder for the figure, CSV and telemetry log (default out/demo)")
+    p.add_argument("--duration-s", type=ca.number(1.0, ca.MAX_RUN_S, unit="s"), default=None,
+                   help="with --excite: length of the run, s (one target held; default 40)")
+    p.add_argument("--rig", default=None, type=ca.SCENARIO,
+                   help="a scenario .toml the simulated rig is made of, when it differs from --scenario "
+                        "(the controller knows only --scenario): e.g. a rig to identify")
+    from pentabot.commands.run import add_excite_arguments
+
+    add_excite_arguments(p)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -62,9 +72,16 @@ def run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     out = Path(args.out)  # made by the telemetry log, once the inputs are known to be good
     period_s = args.period_ms * 1e-3 if args.period_ms is not None else None
-    res = run_demo(scenario, args.controller, args.firmware, seed=args.seed, switches=args.switches,
-                   dwell_s=args.dwell_s, period_s=period_s, log_path=out / "telemetry.csv", baud=args.baud,
-                   inject=args.inject, inject_at_s=args.inject_at_s)
+    from pentabot.commands.run import exciting_controller
+
+    controller = exciting_controller(args, scenario) or args.controller
+    switches, dwell_s = args.switches, args.dwell_s
+    if args.excite:
+        switches, dwell_s = 1, args.duration_s or 40.0
+    rig = load_scenario(args.rig) if args.rig else None
+    res = run_demo(scenario, controller, args.firmware, seed=args.seed, switches=switches,
+                   dwell_s=dwell_s, period_s=period_s, log_path=out / "telemetry.csv", baud=args.baud,
+                   inject=args.inject, inject_at_s=args.inject_at_s, rig=rig)
     out.mkdir(parents=True, exist_ok=True)
     print(f"demo: scenario {scenario.name}, controller {res.controller}, firmware {res.firmware}")
     print(f"stop: {res.loop.reason.value}: {res.loop.message} after {res.loop.cycles} cycles")

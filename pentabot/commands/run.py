@@ -24,6 +24,12 @@ examples:
                --policy pentabot/policies/pentabot2d_ppo.onnx --targets targets.toml
   pentabot emulate &    # then, against the emulator with the simulated camera and ball:
   pentabot run --port /dev/pts/7 --camera sim --controller model --duration-s 5
+
+system identification (then `pentabot identify LOG --scenario S --out rig.toml`):
+  pentabot run --port /dev/ttyACM0 --camera 0 --calibration calib.json --excite --duration-s 60
+  --excite holds the ball at the workspace centre (or --targets) with a soft model-based (or
+  --controller pid) hold and adds a PRBS (or chirp) of --excite-amplitude duty to every coil;
+  the excitation pauses while the ball is off target by more than half the workspace.
 """
 
 
@@ -66,6 +72,33 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="SCHED_FIFO priority with --realtime (1..99, default 50)")
     p.add_argument("--cpu", type=ca.integer(0, 4095), default=None,
                    help="CPU to pin to with --realtime (default: an isolated CPU, else the last one)")
+    add_excite_arguments(p)
+
+
+def add_excite_arguments(p: argparse.ArgumentParser) -> None:
+    """The excitation options (shared with `pentabot demo`)."""
+    g = p.add_argument_group("excitation for system identification")
+    g.add_argument("--excite", action="store_true",
+                   help="hold the ball with a soft baseline and add a PRBS/chirp to the duties (log for `identify`)")
+    g.add_argument("--excite-kind", choices=("prbs", "chirp"), default="prbs", help="excitation signal (default prbs)")
+    g.add_argument("--excite-amplitude", type=ca.number(0.0, 0.3, lo_open=True, unit="duty"), default=0.1,
+                   help="excitation amplitude, duty (default 0.1)")
+    g.add_argument("--excite-seed", type=ca.SEED, default=0, help="seed of the PRBS (default 0)")
+
+
+def exciting_controller(args: argparse.Namespace, scenario):
+    """The excitation run's controller from the options (None without --excite)."""
+    if not getattr(args, "excite", False):
+        return None
+    from pentabot.errors import UsageError
+    from pentabot.ident.excite import ExcitationSpec, ExcitingController, hold_controller
+
+    kind = getattr(args, "controller", None) or "model"
+    if getattr(args, "policy", None) or kind not in ("model", "pid"):
+        raise UsageError("--excite holds the ball with a classical baseline: use --controller model or pid, "
+                         "not a policy")
+    spec = ExcitationSpec(kind=args.excite_kind, amplitude=args.excite_amplitude, seed=args.excite_seed)
+    return ExcitingController(hold_controller(scenario, kind), scenario, spec)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -91,14 +124,14 @@ def run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     if args.period_ms:
         scenario = scenario.with_overrides(control_period_s=args.period_ms * 1e-3)
-    controller = make_controller(args.policy or args.controller or "model", scenario)
+    controller = exciting_controller(args, scenario) or make_controller(args.policy or args.controller or "model", scenario)
     if args.targets:
         target_at, length_s = load_targets(args.targets, scenario)
     elif args.path:
         target_at, length_s = load_path(args.path, scenario)
     else:
         center = np.asarray(scenario.workspace_center_m, float)
-        target_at, length_s = (lambda t: center), 30.0
+        target_at, length_s = (lambda t: center), (60.0 if args.excite else 30.0)
     duration = args.duration_s or length_s
     size = parse_size(args.camera_size)
     sim = args.camera == "sim"
@@ -135,7 +168,8 @@ def run(args: argparse.Namespace) -> int:
                 camera.open()
                 vision = VisionPipeline(camera, calibration, scenario)
             log = open_log(args.log, scenario, controller, ObservationBuilder(scenario).obs_dim,
-                           port=port, camera=args.camera, firmware=str(link.identity))
+                           port=port, camera=args.camera, firmware=str(link.identity),
+                           excitation=controller.spec.as_dict() if args.excite else None)
             config = LoopConfig(period_s=scenario.control_period_s, duration_s=duration,
                                 lost_frames_limit=args.lost_frames, realtime=not sim, lockstep=sim,
                                 reconnect_timeout_s=args.reconnect_s)

@@ -96,7 +96,7 @@ class ShootingModel:
         self.weight = (~fresh[rows]).astype(float)[:, :, None]        # (W, S+1, 1)
         self.t = data.t_s[rows]
         self.duty_rows = (start - latency)[:, None] + np.arange(self.steps)[None, :]   # (W, S)
-        self.duty_all = np.clip(data.duty, -scn.max_duty, scn.max_duty)
+        self.duty_all = np.clip(data.duty, -scn.max_duty_each, scn.max_duty_each)
         self.duty = self.duty_all[self.duty_rows]                     # (W, S, C)
         m_eff = scn.effective_mass_kg
         self.lin0 = scn.linear_drag_n_s_m / m_eff
@@ -105,7 +105,8 @@ class ShootingModel:
 
     def kernel(self, n: int) -> ForceKernel:
         if n not in self._kernels:
-            self._kernels[n] = ForceKernel(self.scn.coil_centers_m, self.scn.coil_axes, 1.0, n)
+            # the nominal scenario's field model (dipole or finite coil): gains are relative to it
+            self._kernels[n] = ForceKernel(self.scn.coil_centers_m, self.scn.coil_axes, 1.0, n, coef=self.scn.field_coef)
         return self._kernels[n]
 
     def start_currents(self, tau_s: np.ndarray) -> np.ndarray:
@@ -335,21 +336,27 @@ def identify_dynamics(scn: Scenario, data: IdentData, steps: int = 40, max_laten
     nominal = dynamics_of(scn, RigParams.nominal(scn))
     C = scn.n_coils
     theta0 = np.concatenate([np.log(nominal.gain), np.log(nominal.tau_s), [nominal.gnet_m_s2 / GNET_SCALE], [0.0]])
-    best = None
     costs: dict[int, float] = {}
+    subs: dict[int, np.ndarray] = {}
     # Pick the latency on a subset of windows (cheap), then fit all windows at that latency.
     sub = Windows(windows.start[:: max(1, len(windows.start) // 36)], steps)
     for lat in range(max_latency + 1):
         model = ShootingModel(scn, data, sub, lat)
         z, th, cost, _ = fit_staged(model, _initial_states(model), theta0.copy(), iters=10)
         costs[lat] = cost
-        if best is None or cost < best[0]:
-            best = (cost, lat, th)
+        subs[lat] = th
         if progress:
             progress(lat)
-    _, lat, th_sub = best
-    model = ShootingModel(scn, data, windows, lat)
-    z, theta, cost, (r0, a, b, c) = fit_staged(model, _initial_states(model), th_sub.copy(), iters=30)
+    # the two best latencies of the subset, each fitted on all windows: the better one wins
+    ranked = sorted(costs, key=costs.get)[:2]
+    fits = {}
+    for lat in ranked:
+        model = ShootingModel(scn, data, windows, lat)
+        fits[lat] = (model, *fit_staged(model, _initial_states(model), subs[lat].copy(), iters=30))
+    lat = min(fits, key=lambda k: fits[k][3])
+    if len(fits) > 1:
+        costs.update({k: v[3] for k, v in fits.items()})
+    model, z, theta, cost, (r0, a, b, c) = fits[lat]
     tau_fit = np.exp(theta[C:2 * C])
     tau_identified = bool(np.all(tau_fit > TAU_FLOOR * nominal.tau_s))
     if not tau_identified:
@@ -365,18 +372,14 @@ def identify_dynamics(scn: Scenario, data: IdentData, steps: int = 40, max_laten
     noise_m = float(np.sqrt(s2) * POS_SCALE_M)
     a_inv = np.linalg.inv(a + 1e-9 * np.eye(a.shape[1]))
     schur = c - np.einsum("wip,wij,wjq->pq", b, a_inv, b)
+    free = np.ones(theta.size, bool)
     if not tau_identified:
-        schur[C:2 * C, :] = 0.0
-        schur[:, C:2 * C] = 0.0
-        schur[C:2 * C, C:2 * C] = np.eye(C) * 1e30
-    cov = s2 * np.linalg.pinv(schur)
-    std = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    s2_sub = {k: v / max(costs[lat], 1e-30) for k, v in costs.items()}
-    others = sorted(v for k, v in costs.items() if k != lat)
-    # in units of the noise: how much worse the runner-up latency fits (over the subset)
-    n_sub = max(sub.start.size * (steps + 1) * scn.dim, 1)
-    margin = (others[0] - costs[lat]) / max(costs[lat] / n_sub, 1e-30) if others else float("inf")
-    del s2_sub
+        free[C:2 * C] = False
+    std = np.zeros(theta.size)
+    std[free] = np.sqrt(np.maximum(np.diag(s2 * np.linalg.pinv(schur[np.ix_(free, free)])), 0.0))
+    # in units of the noise: how much worse the runner-up latency fits (on all windows)
+    others = sorted(v for k, v in costs.items() if k != lat and k in fits)
+    margin = (others[0] - costs[lat]) / max(s2, 1e-30) if others else float("inf")
     dyn = Dynamics(
         gain=np.exp(theta[:C]), tau_s=np.exp(theta[C:2 * C]), gnet_m_s2=float(theta[2 * C] * GNET_SCALE),
         drag_lin_1_s=float(np.exp(theta[2 * C + 1]) * model.lin0),

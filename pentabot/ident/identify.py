@@ -21,7 +21,7 @@ from pentabot.errors import UsageError
 from pentabot.ident.fit import FitResult, check_identifiable, identify_dynamics
 from pentabot.ident.log_data import load_ident_data
 from pentabot.ident.rig import Dynamics, RigParams
-from pentabot.ident.scenario_file import write_rig_scenario
+from pentabot.ident.scenario_file import write_scenario
 from pentabot.model.scenario import GRAVITY_M_S2, Scenario
 
 
@@ -35,6 +35,10 @@ class Identification:
     warnings: list[str]
     anchors: str                    # which anchors were used, in words
 
+    def scenario(self, nominal: Scenario) -> Scenario:
+        """The identified rig as a scenario (what the file holds)."""
+        return self.params.scenario(nominal, self.ball_density_kg_m3)
+
 
 def to_physical(nominal: Scenario, dyn: Dynamics, ball_mass_kg: float | None = None,
                 coil_r_ohm: np.ndarray | float | None = None) -> tuple[RigParams, float, list[str]]:
@@ -42,7 +46,8 @@ def to_physical(nominal: Scenario, dyn: Dynamics, ball_mass_kg: float | None = N
     warnings: list[str] = []
     c = nominal.n_coils
     mass = float(ball_mass_kg) if ball_mass_kg is not None else nominal.ball_mass_kg
-    r = np.broadcast_to(np.asarray(coil_r_ohm if coil_r_ohm is not None else nominal.coil_r_ohm, float), (c,)).copy()
+    r = np.broadcast_to(np.asarray(coil_r_ohm if coil_r_ohm is not None else nominal.coil_r_each_ohm, float),
+                        (c,)).copy()
     rho_f = nominal.fluid.density_kg_m3
     m_pay, v_pay = nominal.payload_mass_kg, nominal.payload_volume_m3
     m_tot = mass + m_pay
@@ -102,7 +107,7 @@ def report(ident: Identification, nominal: Scenario) -> str:
              f"  {'parameter':<28}{'estimate':>14}{'+- (1 sigma)':>16}{'nominal':>12}"]
 
     def row(name: str, value: float, rel: float | None, nom: float, fmt: str = "{:.4g}") -> None:
-        unc = f"{rel:.1%}" if rel is not None else "-"
+        unc = f"{rel:.2%}" if rel is not None and np.isfinite(rel) else "-"
         lines.append(f"  {name:<28}{fmt.format(value):>14}{unc:>16}{fmt.format(nom):>12}")
 
     for i in range(nominal.n_coils):
@@ -117,7 +122,7 @@ def report(ident: Identification, nominal: Scenario) -> str:
         p.ball_mass_kg / ident.ball_density_kg_m3 + nominal.payload_volume_m3)
     row("net weight, mN", dyn.gnet_m_s2 * m_eff * 1e3, rs["gnet"][0], nominal.net_weight_n * 1e3, "{:.4f}")
     row("drag factor (drag_scale)", p.drag_scale, rs["drag"][0], 1.0, "{:.3f}")
-    lines.append(f"  {'camera latency, frames':<28}{dyn.latency_frames:>14d}{fit.latency_frames_text():>16}"
+    lines.append(f"  {'camera latency, frames':<28}{dyn.latency_frames:>14d}{fit.latency_frames_text():>22}"
                  f"{nominal.camera.latency_frames:>12d}")
     row("camera noise, mm", dyn.noise_m * 1e3, None, nominal.camera.noise_m * 1e3, "{:.3f}")
     lines += [f"warning: {w}" for w in ident.warnings]
@@ -164,7 +169,6 @@ def write_outputs(ident: Identification, nominal: Scenario, out: str | Path, log
                   plot_path: str | Path | None = None) -> tuple[Path, Path | None]:
     """Write the scenario file (with the report as its header) and the residual figure."""
     header = f"Identified by `pentabot identify` from {log_path} (nominal scenario {nominal.name}).\n" + report(ident, nominal)
-    scn_path = write_rig_scenario(out, nominal, ident.params, header=header,
-                                  ball_density_kg_m3=ident.ball_density_kg_m3)
+    scn_path = write_scenario(out, ident.scenario(nominal), header=header)
     fig = plot_residuals(ident.fit, plot_path) if plot_path else None
     return scn_path, fig

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pentabot.model.scenario import GRAVITY_M_S2, Scenario
+from pentabot.model.scenario import Scenario
 
 # The robustness bench's ranges (issue 9): what a synthetic rig may differ by.
 RANGES = {
@@ -60,11 +60,16 @@ class RigParams:
         return RigParams(np.ones(c), np.full(c, scn.coil_r_ohm), np.full(c, scn.coil_l_h), scn.ball_mass_kg, 1.0,
                          int(scn.camera.latency_frames), float(scn.camera.noise_m))
 
-    def mass_scenario(self, scn: Scenario) -> Scenario:
-        """The scenario with this ball mass at the nominal ball volume (density follows) and this camera."""
-        volume = scn.ball_volume_m3
-        return scn.with_overrides(ball_mass_kg=self.ball_mass_kg, ball_density_kg_m3=self.ball_mass_kg / volume,
-                                  camera__latency_frames=int(self.latency_frames), camera__noise_m=float(self.noise_m))
+    def scenario(self, scn: Scenario, ball_density_kg_m3: float | None = None) -> Scenario:
+        """The rig as a scenario: `scn` with these per-coil k_scale, R, L, this ball mass (at the
+        nominal ball volume unless a density is given), drag factor and camera."""
+        density = ball_density_kg_m3 if ball_density_kg_m3 is not None else self.ball_mass_kg / scn.ball_volume_m3
+        return scn.with_overrides(
+            ball_mass_kg=float(self.ball_mass_kg), ball_density_kg_m3=float(density),
+            coil_k_scale=np.asarray(self.k_scale, float) * scn.coil_k_scale,
+            coil_r_ohm_by_coil=np.asarray(self.coil_r_ohm, float), coil_l_h_by_coil=np.asarray(self.coil_l_h, float),
+            fluid__drag_scale=float(self.drag_scale) * scn.fluid.drag_scale,
+            camera__latency_frames=int(self.latency_frames), camera__noise_m=float(min(self.noise_m, 0.01)))
 
 
 @dataclass(frozen=True, eq=False)
@@ -80,18 +85,23 @@ class Dynamics:
     noise_m: float
 
 
+def scenario_dynamics(rig: Scenario, reference: Scenario | None = None) -> Dynamics:
+    """The identifiable constants of the rig scenario `rig`; the field gains are relative to
+    `reference`'s coil field rows (its k_scale), which the identification model uses."""
+    ref = reference if reference is not None else rig
+    m_eff = rig.effective_mass_kg
+    rel = rig.coil_k_scale / ref.coil_k_scale
+    gain = rig.k * rel * rig.supply_v / (rig.coil_r_each_ohm * m_eff)
+    return Dynamics(
+        gain=gain, tau_s=rig.coil_tau_each_s.copy(), gnet_m_s2=rig.net_weight_n / m_eff,
+        drag_lin_1_s=rig.linear_drag_n_s_m / m_eff, drag_quad_1_m=rig.quadratic_drag_n_s2_m2 / m_eff,
+        latency_frames=int(rig.camera.latency_frames), noise_m=float(rig.camera.noise_m),
+    )
+
+
 def dynamics_of(scn: Scenario, params: RigParams) -> Dynamics:
     """The identifiable constants of the rig `params` beside the nominal scenario `scn`."""
-    ms = params.mass_scenario(scn)
-    m_eff = ms.effective_mass_kg
-    gain = scn.k * np.asarray(params.k_scale) * scn.supply_v / (np.asarray(params.coil_r_ohm) * m_eff)
-    return Dynamics(
-        gain=gain, tau_s=np.asarray(params.coil_l_h) / np.asarray(params.coil_r_ohm),
-        gnet_m_s2=ms.net_weight_n / m_eff,
-        drag_lin_1_s=params.drag_scale * ms.linear_drag_n_s_m / m_eff,
-        drag_quad_1_m=params.drag_scale * ms.quadratic_drag_n_s2_m2 / m_eff,
-        latency_frames=int(params.latency_frames), noise_m=float(params.noise_m),
-    )
+    return scenario_dynamics(params.scenario(scn), scn)
 
 
 def draw_rig(scn: Scenario, seed: int) -> RigParams:
@@ -113,26 +123,6 @@ def draw_rig(scn: Scenario, seed: int) -> RigParams:
     )
 
 
-def plant_physics(scn: Scenario, params: RigParams, n_envs: int = 1, seed: int | None = None):
-    """The simulator's BallPhysics of the rig `params`.
-
-    Built on the nominal geometry; the per-coil field gain and R enter as a per-coil amps-per-duty
-    (the force is homogeneous in the currents, so a coil k_scale times stronger is the same as k_scale
-    times its current), L and R as a per-coil time constant; mass and drag as the physics' per-mass
-    coefficients. Its `current_a` is then k_scale * I per coil.
-    """
-    from pentabot.sim.physics import BallPhysics
-
-    ms = params.mass_scenario(scn)
-    phys = BallPhysics(ms, n_envs, seed=seed)
-    r = np.asarray(params.coil_r_ohm, float)
-    phys.amp_per_duty = (ms.supply_v / r * np.asarray(params.k_scale, float))[:, None]
-    phys.tau_s = (np.asarray(params.coil_l_h, float) / r)[:, None]
-    phys.lin_drag_acc = phys.lin_drag_acc * params.drag_scale
-    phys.quad_drag_acc = phys.quad_drag_acc * params.drag_scale
-    return phys
-
-
 def relative_errors(est: Dynamics, true: Dynamics) -> dict[str, np.ndarray]:
     """Per-parameter relative error (latency: error in frames; noise: relative)."""
     return {
@@ -148,7 +138,3 @@ def relative_errors(est: Dynamics, true: Dynamics) -> dict[str, np.ndarray]:
 def replace(params: RigParams, **kw) -> RigParams:
     """A copy of `params` with fields replaced."""
     return dataclasses.replace(params, **kw)
-
-
-__all__ = ["RANGES", "RigParams", "Dynamics", "dynamics_of", "draw_rig", "plant_physics", "relative_errors",
-           "GRAVITY_M_S2"]

@@ -21,10 +21,11 @@ from pentabot import protocol
 from pentabot.host.control_loop import ControlLoop, LoopConfig, LoopResult, Measurement
 from pentabot.host.session import open_log, schedule, telemetry_fields
 from pentabot.ident.excite import ExcitationSpec, ExcitingController, hold_controller
-from pentabot.ident.rig import RigParams, plant_physics
+from pentabot.ident.rig import RigParams
 from pentabot.model.field import hold_currents
 from pentabot.model.observation import ObservationBuilder
 from pentabot.model.scenario import Scenario
+from pentabot.sim.physics import BallPhysics
 from pentabot.sim.sensor import CameraModel
 
 
@@ -60,11 +61,11 @@ class PlantWorld:
         s_phys, s_cam = (int(s.generate_state(1)[0]) for s in ss.spawn(2))
         self.scenario = nominal
         self.board = board
-        self.physics = plant_physics(nominal, params, 1, seed=s_phys)
-        self.camera = CameraModel(params.mass_scenario(nominal), 1, seed=s_cam)
+        self.rig = rig = params.scenario(nominal)
+        self.physics = BallPhysics(rig, 1, seed=s_phys)
+        self.camera = CameraModel(rig, 1, seed=s_cam)
         # start held at rest: the coils carry the currents that hold this rig there
-        # (the physics' current_a is k_scale * I: the nominal geometry's hold for this weight)
-        hold, _ = hold_currents(start_m[None, :], params.mass_scenario(nominal))
+        hold, _ = hold_currents(start_m[None, :], rig)
         self.physics.reset(None, start_m[None, :], None, hold)
         self.camera.reset(None, start_m[None, :], 0.0)
         self.t_s = 0.0

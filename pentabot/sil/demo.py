@@ -122,12 +122,14 @@ def _emulator_duties(board: Any) -> Any:
 def run_demo(scenario: Any, controller_spec: str | Controller | None = None, firmware: str = "emulator", seed: int = 0,
              switches: int = 6, dwell_s: float = 3.0, period_s: float | None = None, log_path: str | Path | None = None,
              baud: int = 0, path_laps: float = 1.0, inject: str | None = None, inject_at_s: float = 1.0,
-             watchdog_ms: int = LOCKSTEP_WATCHDOG_MS) -> DemoResult:
+             watchdog_ms: int = LOCKSTEP_WATCHDOG_MS, rig: Any = None) -> DemoResult:
     """Run the software-closed loop once and score it; the coils are off when it returns.
 
     The simulated world advances in lock step with the loop, which on a slow or busy machine
     runs slower than real time while the firmware's watchdog counts wall time: hence a longer
-    communication watchdog than a rig's 100 ms default (`watchdog_ms`).
+    communication watchdog than a rig's 100 ms default (`watchdog_ms`). `rig`: a scenario the
+    simulated ball, coils and camera follow instead of `scenario` (which the controller and the
+    vision know), e.g. a rig with other field gains to identify.
     """
     from pentabot.host.calibration import calibrate_with_balls
     from pentabot.sil.sim_camera import SimCamera
@@ -167,14 +169,14 @@ def run_demo(scenario: Any, controller_spec: str | Controller | None = None, fir
             # the emulated H-bridges' registers; simavr: what the AVR reports it applied
             applied = _emulator_duties(board) if firmware == "emulator" else reported_duties(link)
 
-            world = SimWorld(scn, applied, start_pos_m=start_pos, seed=seed)
+            world = SimWorld(rig if rig is not None else scn, applied, start_pos_m=start_pos, seed=seed)
             hidden = {"on": False}
 
             def camera_state() -> tuple[np.ndarray | None, float]:
                 pos, t = world.camera_state()
                 return (None if hidden["on"] else pos), t
 
-            camera = SimCamera.for_scenario(scn, seed=seed, state_fn=camera_state)
+            camera = SimCamera.for_scenario(rig if rig is not None else scn, seed=seed, state_fn=camera_state)
             vision = VisionPipeline(camera, calibration, scn)
             fired = {"done": False}
 

@@ -1,0 +1,67 @@
+"""`pentabot bench ident`: system identification on seeded synthetic rigs (pentabot.ident.study).
+
+Each rig's hidden parameters are drawn from the robustness bench's ranges (k +-20 % on all
+coils and +-10 % per coil, R +-20 %, L +-30 %, ball mass +-20 %, drag x0.6-1.5, latency 0-3
+frames, camera noise up to 1 mm); the host's control loop makes an excitation log on it,
+`identify` fits it knowing only the nominal scenario, and the estimates are compared with the
+truth in the identifiable terms (field gain and net weight per effective mass, L/R, drag per
+mass, latency, noise). Then the model-based controller built from the identified file and the
+one built from the true parameters each run the control bench on the true rig.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scenario", default="2d", help="nominal scenario (default 2d)")
+    p.add_argument("--rigs", type=int, default=10, help="number of synthetic rigs (default 10)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the first rig (default 0)")
+    p.add_argument("--duration-s", type=float, default=30.0, help="length of each excitation log, s (default 30)")
+    p.add_argument("--switches", type=int, default=6, help="target switches of the control check (default 6)")
+    p.add_argument("--no-control", action="store_true", help="skip the control check")
+    p.add_argument("--out", default="out/bench/ident", help="folder for the logs (default out/bench/ident)")
+
+
+def run(args: argparse.Namespace) -> int:
+    import numpy as np
+    from tqdm import tqdm
+
+    from pentabot.errors import UsageError
+    from pentabot.ident.study import study_rig, summary_table
+    from pentabot.model.scenario import load_scenario
+
+    if args.rigs < 1:
+        raise UsageError(f"--rigs must be >= 1, got {args.rigs}")
+    nominal = load_scenario(args.scenario)
+    outcomes, refused = [], []
+    print(f"bench ident: {args.rigs} synthetic rigs around scenario {nominal.name}, {args.duration_s:g} s excitation logs")
+    head = f"  {'rig':>4}{'gain err':>18}{'gnet err':>10}{'tau err':>16}{'lat':>8}{'noise':>8}"
+    if not args.no_control:
+        head += f"{'model ctl true':>18}{'identified':>14}"
+    print(head)
+    for seed in tqdm(range(args.seed, args.seed + args.rigs), desc="rigs", leave=False):
+        try:
+            o = study_rig(nominal, seed, args.out, args.duration_s, args.switches, not args.no_control)
+        except UsageError as exc:  # a refused log is a result too
+            refused.append((seed, str(exc)))
+            tqdm.write(f"  {seed:>4}  refused: {exc}")
+            continue
+        outcomes.append(o)
+        e, t = o.errors, o.truth
+        line = (f"  {seed:>4}{' '.join(f'{v:+.1%}' for v in e['gain']):>18}{e['gnet'][0]:>+10.1%}"
+                f"{' '.join('-' if not np.isfinite(v) else f'{v:+.0%}' for v in e['tau']):>16}"
+                f"{o.ident.fit.dynamics.latency_frames:>4}/{t.latency_frames:<3}{e['noise'][0]:>+8.0%}")
+        if o.control:
+            (s_t, b_t), (s_i, b_i) = o.control["true"], o.control["identified"]
+            line += f"{f'{s_t:.0%} / {b_t:.0%}':>18}{f'{s_i:.0%} / {b_i:.0%}':>14}"
+        tqdm.write(line)
+    print("errors over the identified rigs (estimate vs truth):")
+    print(summary_table(outcomes))
+    if outcomes and not args.no_control:
+        same = sum(o.control["identified"][0] >= o.control["true"][0] for o in outcomes)
+        print(f"model-based controller from the identified file: success >= with the true parameters on {same}/"
+              f"{len(outcomes)} rigs (success / time in band per rig above)")
+    print(f"refused logs: {len(refused)}")
+    return 0
