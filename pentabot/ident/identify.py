@@ -122,7 +122,7 @@ def report(ident: Identification, nominal: Scenario) -> str:
         p.ball_mass_kg / ident.ball_density_kg_m3 + nominal.payload_volume_m3)
     row("net weight, mN", dyn.gnet_m_s2 * m_eff * 1e3, rs["gnet"][0], nominal.net_weight_n * 1e3, "{:.4f}")
     row("drag factor (drag_scale)", p.drag_scale, rs["drag"][0], 1.0, "{:.3f}")
-    lines.append(f"  {'camera latency, frames':<28}{dyn.latency_frames:>14d}{fit.latency_frames_text():>22}"
+    lines.append(f"  {'camera latency, frames':<28}{dyn.latency_frames:>14d}   {fit.latency_frames_text():>19}"
                  f"{nominal.camera.latency_frames:>12d}")
     row("camera noise, mm", dyn.noise_m * 1e3, None, nominal.camera.noise_m * 1e3, "{:.3f}")
     lines += [f"warning: {w}" for w in ident.warnings]

@@ -1,7 +1,7 @@
 """Telemetry logs of synthetic rigs, made by the host's real control loop.
 
 The host's ControlLoop (pentabot.host.control_loop) runs unchanged, with the rig replaced
-in-process: the world is the simulator's physics with the hidden parameters (rig.plant_physics),
+in-process: the world is the simulator's physics of the hidden rig (RigParams.scenario),
 the camera is the simulator's state-level camera model (latency, noise; pentabot.sim.sensor)
 and the board is a duty quantizer that answers every command with a protocol Telemetry
 message of the applied duty counts, as the firmware does. So the log has the rig's format
