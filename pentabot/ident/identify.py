@@ -142,13 +142,14 @@ def plot_residuals(fit: FitResult, path: str | Path) -> Path:
     names = "xyz" if dim == 3 else "xy"
     fig, axes = plt.subplots(3, 1, figsize=(10, 9))
     n_show = min(6, fit.meas_m.shape[0])
+    offset = np.mean(fit.meas_m[:n_show], axis=(0, 1))  # each axis about its mean: one scale for all
     for a in range(dim):
         for w in range(n_show):
             lab_m = f"measured {names[a]}" if w == 0 else None
             lab_s = f"model {names[a]}" if w == 0 else None
-            axes[0].plot(fit.t_s[w], fit.meas_m[w, :, a] * 1e3, ".", ms=3, color=f"C{a}", label=lab_m)
-            axes[0].plot(fit.t_s[w], fit.sim_m[w, :, a] * 1e3, "-", lw=1.2, color=f"C{a}", label=lab_s)
-    axes[0].set_ylabel("position, mm")
+            axes[0].plot(fit.t_s[w], (fit.meas_m[w, :, a] - offset[a]) * 1e3, ".", ms=3, color=f"C{a}", label=lab_m)
+            axes[0].plot(fit.t_s[w], (fit.sim_m[w, :, a] - offset[a]) * 1e3, "-", lw=1.2, color=f"C{a}", label=lab_s)
+    axes[0].set_ylabel("position about its mean, mm")
     axes[0].set_title("measured positions and the identified model simulated from each window's start")
     axes[0].legend(fontsize=8, ncol=2 * dim)
     for a in range(dim):
