@@ -124,16 +124,19 @@ def test_cli_refusal_is_one_line(nominal, rig, tmp_path, capsys):
 
 
 def test_log_reader_takes_both_applied_duty_layouts(tmp_path):
-    for cols, row in ((["t_s", "pos_x_m", "pos_y_m", "fw_applied"], {"fw_applied": "1999 -1000 0 0 0"}),
+    from pentabot import protocol
+
+    full = protocol.PWM_TOP
+    for cols, row in ((["t_s", "pos_x_m", "pos_y_m", "fw_applied"], {"fw_applied": f"{full} -{full // 2} 0 0 0"}),
                       (["t_s", "pos_x_m", "pos_y_m", "fw_applied_0", "fw_applied_1"],
-                       {"fw_applied_0": 1999, "fw_applied_1": -1000})):
+                       {"fw_applied_0": full, "fw_applied_1": -(full // 2)})):
         path = tmp_path / f"{len(cols)}.csv"
         with TelemetryLog(path, cols) as log:
             log.event("start")
             for k in range(3):
                 log.row({"t_s": k * 0.01, "pos_x_m": 0.0, "pos_y_m": -0.07, **row})
         data = load_ident_data(path, 2, 2)
-        assert data.duty_source == "fw_applied" and np.allclose(data.duty[0], [1.0, -1000 / 1999])
+        assert data.duty_source == "fw_applied" and np.allclose(data.duty[0], [1.0, -(full // 2) / full])
         assert len(data.t_s) == 3
 
 
