@@ -21,7 +21,6 @@ from pentabot.errors import UsageError
 from pentabot.ident.fit import FitResult, check_identifiable, identify_dynamics
 from pentabot.ident.log_data import load_ident_data
 from pentabot.ident.rig import Dynamics, RigParams
-from pentabot.ident.scenario_file import write_scenario
 from pentabot.model.scenario import GRAVITY_M_S2, Scenario
 
 
@@ -170,6 +169,7 @@ def write_outputs(ident: Identification, nominal: Scenario, out: str | Path, log
                   plot_path: str | Path | None = None) -> tuple[Path, Path | None]:
     """Write the scenario file (with the report as its header) and the residual figure."""
     header = f"Identified by `pentabot identify` from {log_path} (nominal scenario {nominal.name}).\n" + report(ident, nominal)
-    scn_path = write_scenario(out, ident.scenario(nominal), header=header)
+    Path(out).parent.mkdir(parents=True, exist_ok=True)
+    scn_path = ident.scenario(nominal).save(out, header=header)
     fig = plot_residuals(ident.fit, plot_path) if plot_path else None
     return scn_path, fig
