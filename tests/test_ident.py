@@ -56,7 +56,8 @@ def test_recovers_gains_weight_time_constants_and_latency(nominal, rig, excited)
     assert est.latency_frames == true.latency_frames
     assert abs(est.noise_m / true.noise_m - 1) < 0.2
     # the uncertainties are stated and cover the errors
-    assert np.all(ident.fit.rel_std["gain"] > 0) and np.all(np.abs(est.gain / true.gain - 1) < 5 * ident.fit.rel_std["gain"] + 0.005)
+    err = np.abs(est.gain / true.gain - 1)
+    assert np.all(ident.fit.rel_std["gain"] > 0) and np.all(err < 5 * ident.fit.rel_std["gain"] + 0.005)
 
 
 def test_scenario_file_loads_and_holds_the_identified_rig(nominal, excited, tmp_path):

@@ -36,7 +36,8 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--rigs must be >= 1, got {args.rigs}")
     nominal = load_scenario(args.scenario)
     outcomes, refused = [], []
-    print(f"bench ident: {args.rigs} synthetic rigs around scenario {nominal.name}, {args.duration_s:g} s excitation logs")
+    print(f"bench ident: {args.rigs} synthetic rigs around scenario {nominal.name}, "
+          f"{args.duration_s:g} s excitation logs")
     head = f"  {'rig':>4}{'gain err':>18}{'gnet err':>10}{'tau err':>16}{'lat':>8}{'noise':>8}"
     if not args.no_control:
         head += f"{'model ctl true':>18}{'identified':>14}"

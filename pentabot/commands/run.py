@@ -124,7 +124,8 @@ def run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     if args.period_ms:
         scenario = scenario.with_overrides(control_period_s=args.period_ms * 1e-3)
-    controller = exciting_controller(args, scenario) or make_controller(args.policy or args.controller or "model", scenario)
+    controller = exciting_controller(args, scenario) or make_controller(args.policy or args.controller or "model",
+                                                                        scenario)
     if args.targets:
         target_at, length_s = load_targets(args.targets, scenario)
     elif args.path:

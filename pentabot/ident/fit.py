@@ -106,7 +106,8 @@ class ShootingModel:
     def kernel(self, n: int) -> ForceKernel:
         if n not in self._kernels:
             # the nominal scenario's field model (dipole or finite coil): gains are relative to it
-            self._kernels[n] = ForceKernel(self.scn.coil_centers_m, self.scn.coil_axes, 1.0, n, coef=self.scn.field_coef)
+            self._kernels[n] = ForceKernel(self.scn.coil_centers_m, self.scn.coil_axes, 1.0, n,
+                                           coef=self.scn.field_coef)
         return self._kernels[n]
 
     def start_currents(self, tau_s: np.ndarray) -> np.ndarray:
@@ -402,8 +403,10 @@ def check_identifiable(fit: FitResult, path: str) -> None:
     worst = int(np.argmax(fit.rel_std["gain"]))
     if fit.rel_std["gain"][worst] > MAX_REL_STD:
         raise IdentificationError(
-            f"{path}: unexcited: the field gain of coil {worst} is only known within +-{fit.rel_std['gain'][worst]:.0%} "
+            f"{path}: unexcited: the field gain of coil {worst} is only known within "
+            f"+-{fit.rel_std['gain'][worst]:.0%} "
             f"(need < {MAX_REL_STD:.0%}); record a run with `--excite`, or a longer one")
     if fit.rel_std["gnet"][0] > MAX_REL_STD:
         raise IdentificationError(
-            f"{path}: unexcited: the net weight is only known within +-{fit.rel_std['gnet'][0]:.0%}; record a run with `--excite`")
+            f"{path}: unexcited: the net weight is only known within +-{fit.rel_std['gnet'][0]:.0%}; "
+            f"record a run with `--excite`")

@@ -113,8 +113,9 @@ def report(ident: Identification, nominal: Scenario) -> str:
         row(f"coil {i} k_scale", p.k_scale[i], rs["gain"][i], 1.0, "{:.3f}")
     for i in range(nominal.n_coils):
         tau_unc = rs["tau"][i] if fit.tau_identified else None
-        row(f"coil {i} tau = L/R, ms", dyn.tau_s[i] * 1e3, tau_unc, nominal.coil_l_h / nominal.coil_r_ohm * 1e3, "{:.3f}")
-        row(f"coil {i} L, mH (R {p.coil_r_ohm[i]:.3g} ohm)", p.coil_l_h[i] * 1e3, tau_unc, nominal.coil_l_h * 1e3, "{:.2f}")
+        row(f"coil {i} tau = L/R, ms", dyn.tau_s[i] * 1e3, tau_unc, nominal.coil_tau_each_s[i] * 1e3, "{:.3f}")
+        row(f"coil {i} L, mH (R {p.coil_r_ohm[i]:.3g} ohm)", p.coil_l_h[i] * 1e3, tau_unc,
+            nominal.coil_l_each_h[i] * 1e3, "{:.2f}")
     nom_gnet = nominal.net_weight_n / nominal.effective_mass_kg
     row("net weight / eff. mass, m/s^2", dyn.gnet_m_s2, rs["gnet"][0], nom_gnet, "{:.4f}")
     m_eff = p.ball_mass_kg + nominal.payload_mass_kg + 0.5 * nominal.fluid.density_kg_m3 * (
@@ -168,7 +169,8 @@ def plot_residuals(fit: FitResult, path: str | Path) -> Path:
 def write_outputs(ident: Identification, nominal: Scenario, out: str | Path, log_path: str | Path,
                   plot_path: str | Path | None = None) -> tuple[Path, Path | None]:
     """Write the scenario file (with the report as its header) and the residual figure."""
-    header = f"Identified by `pentabot identify` from {log_path} (nominal scenario {nominal.name}).\n" + report(ident, nominal)
+    header = (f"Identified by `pentabot identify` from {log_path} (nominal scenario {nominal.name}).\n"
+              + report(ident, nominal))
     Path(out).parent.mkdir(parents=True, exist_ok=True)
     scn_path = ident.scenario(nominal).save(out, header=header)
     fig = plot_residuals(ident.fit, plot_path) if plot_path else None

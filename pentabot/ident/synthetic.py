@@ -29,6 +29,9 @@ from pentabot.sim.physics import BallPhysics
 from pentabot.sim.sensor import CameraModel
 
 
+DEFAULT_EXCITATION = ExcitationSpec()
+
+
 class DutyBoard:
     """The board in-process: duties quantized to PWM counts, answered with a Telemetry message."""
 
@@ -107,7 +110,7 @@ def hold_targets(scn: Scenario, duration_s: float, seed: int, moves: int = 0) ->
 
 
 def make_log(nominal: Scenario, params: RigParams, path: str | Path, duration_s: float = 30.0, seed: int = 0,
-             excite: ExcitationSpec | None = ExcitationSpec(), controller: str = "model",
+             excite: ExcitationSpec | None = DEFAULT_EXCITATION, controller: str = "model",
              moves: int = 0) -> LoopResult:
     """Run the host loop on the hidden rig `params` and write its telemetry log to `path`.
 
