@@ -30,6 +30,7 @@ LAYERS: dict[str, int] = {
     "pentabot.firmware": 1,
     "pentabot.host": 2,
     "pentabot.training": 2,
+    "pentabot.ident": 2,  # system identification: the host's log reader, the model and the simulator
     "pentabot.sil": 3,
     "pentabot.bench": 3,
     "pentabot.daemon": 3,

@@ -13,15 +13,20 @@ from __future__ import annotations
 
 import argparse
 
+from pentabot import cli_args as ca
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--scenario", default="2d", help="nominal scenario (default 2d)")
-    p.add_argument("--rigs", type=int, default=10, help="number of synthetic rigs (default 10)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the first rig (default 0)")
-    p.add_argument("--duration-s", type=float, default=30.0, help="length of each excitation log, s (default 30)")
-    p.add_argument("--switches", type=int, default=6, help="target switches of the control check (default 6)")
+    p.add_argument("--scenario", default="2d", type=ca.SCENARIO, help="nominal scenario (default 2d)")
+    p.add_argument("--rigs", type=ca.integer(1, 1000), default=10, help="number of synthetic rigs (default 10)")
+    p.add_argument("--seed", type=ca.SEED, default=0, help="seed of the first rig (default 0)")
+    p.add_argument("--duration-s", type=ca.number(5.0, 3600.0, unit="s"), default=30.0,
+                   help="length of each excitation log, s (default 30)")
+    p.add_argument("--switches", type=ca.integer(1, 100), default=6,
+                   help="target switches of the control check (default 6)")
     p.add_argument("--no-control", action="store_true", help="skip the control check")
-    p.add_argument("--out", default="out/bench/ident", help="folder for the logs (default out/bench/ident)")
+    p.add_argument("--out", default="out/bench/ident", type=ca.output_dir("output folder"),
+                   help="folder for the logs (default out/bench/ident)")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from pentabot import cli_args as ca
+
 DESCRIPTION = """\
 Fits what the log reveals about the rig that made it: each coil's field gain (k_scale) and
 time constant L/R, the ball's net weight, the drag, the camera's latency (whole frames) and
@@ -28,12 +30,16 @@ examples:
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.description = DESCRIPTION
-    p.add_argument("log", help="telemetry log (CSV) of a run on the rig")
-    p.add_argument("--scenario", default="2d", help="the nominal scenario the run used (2d, 3d, transport or a .toml)")
-    p.add_argument("--out", default="rig.toml", help="scenario file to write (default rig.toml)")
-    p.add_argument("--plot", default=None, help="residual figure (default: next to --out, *_residuals.png)")
-    p.add_argument("--ball-mass-kg", type=float, default=None, help="the ball's weighed mass, kg (default nominal)")
-    p.add_argument("--coil-r-ohm", type=float, nargs="+", default=None,
+    p.add_argument("log", type=ca.input_file("telemetry log", text=True), help="telemetry log (CSV) of a run on the rig")
+    p.add_argument("--scenario", default="2d", type=ca.SCENARIO,
+                   help="the nominal scenario the run used (2d, 3d, transport or a .toml)")
+    p.add_argument("--out", default="rig.toml", type=ca.output_file("scenario file", suffixes=(".toml",)),
+                   help="scenario file to write (default rig.toml)")
+    p.add_argument("--plot", default=None, type=ca.output_file("residual figure", suffixes=(".png",)),
+                   help="residual figure (default: next to --out, *_residuals.png)")
+    p.add_argument("--ball-mass-kg", type=ca.number(1e-6, 1.0, unit="kg"), default=None,
+                   help="the ball's weighed mass, kg (default nominal)")
+    p.add_argument("--coil-r-ohm", type=ca.number(0.1, 1e4, unit="ohm"), nargs="+", default=None,
                    help="measured coil resistance(s), ohm: one for all or one per coil (default nominal)")
 
 
