@@ -49,7 +49,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="folder for the figure, CSV and telemetry log (default out/demo)")
     p.add_argument("--duration-s", type=ca.number(1.0, ca.MAX_RUN_S, unit="s"), default=None,
                    help="with --excite: length of the run, s (one target held; default 40)")
-    p.add_argument("--rig", default=None, type=ca.SCENARIO, type=ca.SCENARIO,
+    p.add_argument("--rig", default=None, type=ca.SCENARIO,
                    help="a scenario .toml the simulated rig is made of, when it differs from --scenario "
                         "(the controller knows only --scenario): e.g. a rig to identify")
     from pentabot.commands.run import add_excite_arguments

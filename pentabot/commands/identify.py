@@ -30,7 +30,8 @@ examples:
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.description = DESCRIPTION
-    p.add_argument("log", type=ca.input_file("telemetry log", text=True), help="telemetry log (CSV) of a run on the rig")
+    p.add_argument("log", type=ca.input_file("telemetry log", text=True),
+                   help="telemetry log (CSV) of a run on the rig")
     p.add_argument("--scenario", default="2d", type=ca.SCENARIO,
                    help="the nominal scenario the run used (2d, 3d, transport or a .toml)")
     p.add_argument("--out", default="rig.toml", type=ca.output_file("scenario file", suffixes=(".toml",)),
