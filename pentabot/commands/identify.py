@@ -30,7 +30,7 @@ examples:
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.description = DESCRIPTION
-    p.add_argument("log", type=ca.input_file("telemetry log", text=True),
+    p.add_argument("log", nargs="?", type=ca.input_file("telemetry log", text=True),
                    help="telemetry log (CSV) of a run on the rig")
     p.add_argument("--scenario", default="2d", type=ca.SCENARIO,
                    help="the nominal scenario the run used (2d, 3d, transport or a .toml)")
@@ -53,6 +53,8 @@ def run(args: argparse.Namespace) -> int:
     from pentabot.ident.identify import identify_log, report, write_outputs
     from pentabot.model.scenario import load_scenario
 
+    if not args.log:
+        raise UsageError("give the telemetry log to identify: pentabot identify LOG --scenario S --out rig.toml")
     if args.ball_mass_kg is not None and not 1e-6 <= args.ball_mass_kg <= 1.0:
         raise UsageError(f"--ball-mass-kg must be within [1e-6, 1] kg, got {args.ball_mass_kg}")
     if args.coil_r_ohm is not None and not all(0.1 <= r <= 1e4 for r in args.coil_r_ohm):
