@@ -20,6 +20,7 @@ import numpy as np
 from pentabot.errors import UsageError
 from pentabot.ident.fit import FitResult, check_identifiable, identify_dynamics
 from pentabot.ident.log_data import load_ident_data
+from pentabot.ident.scenario_file import write_scenario
 from pentabot.ident.rig import Dynamics, RigParams
 from pentabot.model.scenario import GRAVITY_M_S2, Scenario
 
@@ -172,6 +173,6 @@ def write_outputs(ident: Identification, nominal: Scenario, out: str | Path, log
     header = (f"Identified by `pentabot identify` from {log_path} (nominal scenario {nominal.name}).\n"
               + report(ident, nominal))
     Path(out).parent.mkdir(parents=True, exist_ok=True)
-    scn_path = ident.scenario(nominal).save(out, header=header)
+    scn_path = write_scenario(out, ident.scenario(nominal), header=header)
     fig = plot_residuals(ident.fit, plot_path) if plot_path else None
     return scn_path, fig
