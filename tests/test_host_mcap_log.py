@@ -132,6 +132,7 @@ def test_both_logs_are_readable_after_kill_9(tmp_path):
     path = tmp_path / "crash.csv"
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     proc = subprocess.Popen([sys.executable, "-c", WRITER, str(path)], stdout=subprocess.PIPE, env=env)
+    assert proc.stdout is not None
     try:
         assert proc.stdout.readline().strip() == b"ready"
         time.sleep(0.2)

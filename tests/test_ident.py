@@ -69,7 +69,7 @@ def test_scenario_file_loads_and_holds_the_identified_rig(nominal, excited, tmp_
     assert np.allclose(back.gain, est.gain, rtol=1e-6) and np.isclose(back.gnet_m_s2, est.gnet_m_s2, rtol=1e-6)
     assert np.allclose(back.tau_s, est.tau_s, rtol=1e-6) and back.latency_frames == est.latency_frames
     assert np.isclose(back.drag_lin_1_s, est.drag_lin_1_s, rtol=1e-6)
-    assert fig.stat().st_size > 10_000
+    assert fig is not None and fig.stat().st_size > 10_000
 
 
 def test_model_based_controller_from_the_identified_file_passes_as_with_the_truth(nominal, rig, excited):

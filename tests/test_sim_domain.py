@@ -25,6 +25,7 @@ def test_draws_stay_in_the_shipped_ranges(name):
     assert 0.8 <= k_rel.min() < 0.82 and 1.18 < k_rel.max() <= 1.2
     at_ends = np.isclose(k_rel, 0.8) | np.isclose(k_rel, 1.2)  # corner_frac 0.4: the bench's cells are common
     assert 0.35 < at_ends.mean() < 0.45
+    assert kern.gain_t is not None
     assert 0.9 <= kern.gain_t.min() < 0.91 and 1.09 < kern.gain_t.max() <= 1.1
     r_rel = s.supply_v / s.coil_r_ohm / np.asarray(phys.amp_per_duty)
     assert r_rel.min() >= 0.8 and r_rel.max() <= 1.2
@@ -40,6 +41,7 @@ def test_draws_stay_in_the_shipped_ranges(name):
     offset = np.abs(np.transpose(kern.c_t, (2, 1, 0)) - s.coil_centers_m[None])
     assert offset.max() <= 2e-3 + 1e-9
     cam = sim.camera._var
+    assert cam is not None
     assert set(np.unique(cam["delay"])) == {0, 1, 2, 3}
     assert cam["noise_m"].max() <= 1e-3 and cam["drop"].max() <= 0.08 and cam["outlier"].max() <= 0.02
     # one in ten episodes lifts off: at rest on the floor, coils off, not ended by the floor contact

@@ -33,7 +33,7 @@ def test_the_copied_actor_acts_as_the_exported_policy():
     got, _ = model.predict(obs, deterministic=True)
     sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     (want,) = sess.run(["action"], {"obs": obs[:, :23]})  # the version-1 entries; the new ones weigh 0
-    np.testing.assert_allclose(got, want, atol=1e-5)
+    np.testing.assert_allclose(np.asarray(got), np.asarray(want), atol=1e-5)
     with pytest.raises(UsageError, match="same net_arch"):
         actor_from_onnx(_ppo(env, (32, 32)), path)
     with pytest.raises(UsageError, match="no such file or shipped policy"):
@@ -49,13 +49,15 @@ def test_the_actor_is_frozen_during_the_warm_up_and_the_domain_widens():
     model.learn(total_timesteps=128, callback=cb)
     assert all(torch.equal(a, p) for a, p in zip(actor0, model.policy.action_net.parameters(), strict=True))
     assert not all(torch.equal(c, p) for c, p in zip(critic0, model.policy.value_net.parameters(), strict=True))
-    assert 0.0 < env.sim.domain.scale < 1.0  # ramped by the steps so far
+    domain = env.sim.domain
+    assert domain is not None
+    assert 0.0 < domain.scale < 1.0  # ramped by the steps so far
     k_rel = np.asarray(env.sim.physics._kernel.k) / env.scenario.k
-    env.sim.domain.scale = 0.0
+    domain.scale = 0.0
     env.sim.reset()
     np.testing.assert_allclose(np.asarray(env.sim.physics._kernel.k), env.scenario.k)  # scale 0: the nominal plant
     assert np.ptp(k_rel) > 0
     model.num_timesteps = 20_000  # past the warm-up: the actor learns again
     model.learn(total_timesteps=128, callback=cb, reset_num_timesteps=False)
     assert not all(torch.equal(a, p) for a, p in zip(actor0, model.policy.action_net.parameters(), strict=True))
-    assert env.sim.domain.scale == 1.0
+    assert domain.scale == 1.0

@@ -170,7 +170,7 @@ def run(args: argparse.Namespace) -> int:
                 vision = VisionPipeline(camera, calibration, scenario)
             log = open_log(args.log, scenario, controller, ObservationBuilder(scenario).obs_dim,
                            port=port, camera=args.camera, firmware=str(link.identity),
-                           excitation=controller.spec.as_dict() if args.excite else None)
+                           excitation=getattr(controller, "spec").as_dict() if args.excite else None)  # noqa: B009 (the excite wrapper's)
             config = LoopConfig(period_s=scenario.control_period_s, duration_s=duration,
                                 lost_frames_limit=args.lost_frames, realtime=not sim, lockstep=sim,
                                 reconnect_timeout_s=args.reconnect_s)

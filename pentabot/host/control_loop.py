@@ -478,6 +478,6 @@ class ControlLoop:
                 row[f"fw_{f}"] = values.get(f, "")
         extra = getattr(self.controller, "log_values", None)
         if callable(extra):
-            row.update(extra())
+            row.update(dict(extra()))  # type: ignore[arg-type]  # the controller's own columns
         log.row(row)
 

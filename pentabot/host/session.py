@@ -40,7 +40,7 @@ def open_log(path: str | Path, scenario: Any, controller: Any, obs_dim: int, mca
     }
     extra = getattr(controller, "log_columns", None)
     cols = log_columns(int(scenario.dim), int(scenario.n_coils), obs_dim, telemetry_fields(),
-                       extra=extra() if callable(extra) else ())
+                       extra=tuple(extra()) if callable(extra) else ())  # type: ignore[arg-type]
     return RunLog.open(path, cols, header, mcap=mcap)
 
 

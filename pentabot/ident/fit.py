@@ -63,10 +63,10 @@ class FitResult:
     duration_s: float
     excited: bool                            # the log carries an excitation
     tau_identified: bool = True              # False: the coil lag was not identifiable, nominal kept
-    t_s: np.ndarray = field(repr=False, default=None)       # (W, S+1) times of the residuals
-    resid_m: np.ndarray = field(repr=False, default=None)   # (W, S+1, D)
-    meas_m: np.ndarray = field(repr=False, default=None)
-    sim_m: np.ndarray = field(repr=False, default=None)
+    t_s: np.ndarray = field(repr=False, default=None)  # type: ignore[assignment]  # set by the fit       # (W, S+1) times of the residuals
+    resid_m: np.ndarray = field(repr=False, default=None)  # type: ignore[assignment]  # set by the fit   # (W, S+1, D)
+    meas_m: np.ndarray = field(repr=False, default=None)  # type: ignore[assignment]  # set by the fit
+    sim_m: np.ndarray = field(repr=False, default=None)  # type: ignore[assignment]  # set by the fit
 
 
     def latency_frames_text(self) -> str:
@@ -349,7 +349,7 @@ def identify_dynamics(scn: Scenario, data: IdentData, steps: int = 40, max_laten
         if progress:
             progress(lat)
     # the two best latencies of the subset, each fitted on all windows: the better one wins
-    ranked = sorted(costs, key=costs.get)[:2]
+    ranked = sorted(costs, key=lambda lat: costs[lat])[:2]
     fits = {}
     for lat in ranked:
         model = ShootingModel(scn, data, windows, lat)

@@ -20,7 +20,6 @@ import numpy as np
 from pentabot.errors import UsageError
 from pentabot.ident.fit import FitResult, check_identifiable, identify_dynamics
 from pentabot.ident.log_data import load_ident_data
-from pentabot.ident.scenario_file import write_scenario
 from pentabot.ident.rig import Dynamics, RigParams
 from pentabot.model.scenario import GRAVITY_M_S2, Scenario
 
@@ -82,7 +81,8 @@ def identify_log(log_path: str | Path, nominal: Scenario, ball_mass_kg: float | 
     check_identifiable(fit, str(log_path))
     if coil_r_ohm is not None and np.size(coil_r_ohm) not in (1, nominal.n_coils):
         raise UsageError(f"--coil-r-ohm needs 1 or {nominal.n_coils} values, got {np.size(coil_r_ohm)}")
-    params, density, warnings = to_physical(nominal, fit.dynamics, ball_mass_kg, coil_r_ohm)
+    r_ohm = None if coil_r_ohm is None else np.asarray(coil_r_ohm, dtype=float)
+    params, density, warnings = to_physical(nominal, fit.dynamics, ball_mass_kg, r_ohm)
     if not fit.excited:
         warnings.append("no excitation in this log (a plain run): the estimates rest on the target moves and the "
                         "controller's own noise, so they are wider and may be biased; prefer `pentabot run --excite`")
@@ -173,6 +173,7 @@ def write_outputs(ident: Identification, nominal: Scenario, out: str | Path, log
     header = (f"Identified by `pentabot identify` from {log_path} (nominal scenario {nominal.name}).\n"
               + report(ident, nominal))
     Path(out).parent.mkdir(parents=True, exist_ok=True)
-    scn_path = write_scenario(out, ident.scenario(nominal), header=header)
+    Path(out).parent.mkdir(parents=True, exist_ok=True)
+    scn_path = ident.scenario(nominal).save(out, header=header)
     fig = plot_residuals(ident.fit, plot_path) if plot_path else None
     return scn_path, fig

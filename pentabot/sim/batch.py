@@ -60,7 +60,7 @@ class BatchSim:
         self.sigma_p = s.reward.sigma_p if sigma_p is None else float(sigma_p)
         self.sigma_v_mm_s = s.reward.sigma_v_mm_s if sigma_v_mm_s is None else float(sigma_v_mm_s)
         self.randomize = dict(randomize or {})
-        self.domain_cfg = dict(domain) if domain_active(domain) else None
+        self.domain_cfg: dict[str, Any] | None = dict(domain) if domain is not None and domain_active(domain) else None
         self.hold_table = hold_current_table(s)
         self.builder = ObservationBuilder(s, version=obs_version)
         self.obs_dim = self.builder.obs_dim

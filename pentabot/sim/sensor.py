@@ -136,6 +136,7 @@ class CameraModel:
     def _observe_varied(self, t_s: np.ndarray | float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """observe() for cameras that differ per env (set_variation)."""
         v, n, size = self._var, self.n_envs, self._hist.shape[0]
+        assert v is not None, "set_variation() first"
         cols = np.arange(n)
         delay = v["delay"]  # reset() filled the whole history, so a young env sees its start position
         src = self._hist[(self._k - delay) % size, :, cols].T  # (D, N)

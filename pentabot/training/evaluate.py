@@ -116,6 +116,7 @@ def evaluate_on_bench(controller: Any, scenario: Any, eval_cfg: dict[str, Any]) 
         if first is None:
             first = (rel, float(m.success_rate), float(m.mean_speed_m_s) * 1000.0)
     wall = time.perf_counter() - t0
+    assert first is not None, "evaluation needs at least one seed"
     rel, succ, speed = first
     return EvalResult(float(np.mean(scores)), [float(x) for x in rel], succ, speed, wall)
 

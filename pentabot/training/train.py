@@ -123,7 +123,7 @@ def _prepare(opts: TrainOptions) -> _Prepared:
         run.find_model("latest")
         scenario_arg = str(meta.get("scenario_source", meta["scenario"]))
         scenario = load_scenario(scenario_arg)
-        phases = tuple(tuple(float(x) for x in ph) for ph in meta.get("phases", ())) or ()
+        phases: tuple[tuple[float, float], ...] = tuple((float(a), float(b)) for a, b in meta.get("phases", ()))
         return _Prepared(
             scenario,
             scenario_arg,
@@ -185,7 +185,7 @@ def _prepare_finetune(opts: TrainOptions) -> _Prepared:
 
     if opts.finetune_steps <= 0:
         raise UsageError(f"--steps must be positive, got {opts.finetune_steps}")
-    source, kind = open_source(opts.from_run, Path(opts.runs_dir) / ".from")
+    source, kind = open_source(str(opts.from_run), Path(opts.runs_dir) / ".from")
     meta = source.meta
     algo = str(meta["algo"])
     cfg = validate_hyperparams(source.config(), algo, where=str(source.config_path))
