@@ -31,12 +31,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--robust-args",
         metavar="ARGS",
         default="",
+        type=ca.text("--robust-args", 1000, allow_empty=True),
         help="extra flags for the card's `pentabot bench robust`, e.g. '--seeds 4'",
     )
     parser.add_argument(
         "--archive",
         metavar="RUN.zip",
         default=None,
+        type=ca.output_file("--archive", suffixes=(".zip",)),
         help="also pack the exported model's run checkpoint (model, config, meta) here, for `pentabot train --from` "
         "(shipped ones live in pentabot/policies/runs/)",
     )

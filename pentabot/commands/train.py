@@ -36,6 +36,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         dest="from_run",
         metavar="RUN",
         default=None,
+        type=ca.text("--from", 1000),
         help="fine-tune: start a new run from RUN (a run folder, its best|final|latest subfolder, a run archive .zip, "
         "or a shipped run checkpoint such as pentabot2d_robust) on --scenario (e.g. the rig.toml `pentabot identify` "
         "wrote), with RUN's hyperparameters and randomization, now centred on that scenario; trains --steps env "

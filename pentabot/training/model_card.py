@@ -30,9 +30,9 @@ def robust_command(scenario: str, onnx_path: Path, extra: list[str] | None = Non
 
 def robust_bench_available() -> bool:
     """Whether this build has `pentabot bench robust`."""
-    from pentabot.commands.bench import BENCHES
+    import importlib.util
 
-    return "robust" in BENCHES
+    return importlib.util.find_spec("pentabot.bench.robust") is not None
 
 
 def run_bench_command(argv: list[str], timeout_s: float = 900.0) -> str:
