@@ -143,15 +143,20 @@ def text(what: str, max_len: int = 200, pattern: str | None = None, allow_empty:
     return _mark(parse, "text", max_len=max_len, allow_empty=allow_empty)
 
 
+def _check_readable(value: str, what: str, hint: str, text: bool) -> None:
+    """A readable regular file (UTF-8 text without NUL bytes if `text`), else ConfigError."""
+    if text:
+        read_text(value, what, hint)
+    else:
+        check_input_file(value, what, hint)
+
+
 def input_file(what: str, text: bool = False, hint: str = "") -> Callable[[str], str]:
     """An existing, readable regular file (UTF-8 text without NUL bytes if `text`)."""
 
     def parse(value: str) -> str:
         try:
-            if text:
-                read_text(value, what, hint)
-            else:
-                check_input_file(value, what, hint)
+            _check_readable(value, what, hint, text)
         except ConfigError as exc:
             raise argparse.ArgumentTypeError(str(exc)) from None
         return value
@@ -256,10 +261,7 @@ def name_or_file(what: str, names: Callable[[], Iterable[str]], text: bool = Tru
             raise argparse.ArgumentTypeError(f"{what}: an empty name was given")
         known = ", ".join(sorted(names()))
         try:
-            if text:
-                read_text(value, what, hint)
-            else:
-                check_input_file(value, what, hint)
+            _check_readable(value, what, hint, text)
         except ConfigError as exc:
             msg = str(exc)
             if "not found" in msg:

@@ -55,6 +55,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-v", "--verbose", action="count", default=0, help="print curriculum switches and evaluations")
 
 
+def _optional_flags(args: argparse.Namespace, *first: tuple[str, object]) -> list[str]:
+    """The optional flags given (after any `first` ones), then --runs-dir if not the default."""
+    argv: list[str] = []
+    for flag, value in (*first, ("--n-envs", args.n_envs), ("--eval-every", args.eval_every),
+                        ("--threads", args.threads), ("--name", args.name)):
+        if value is not None:
+            argv += [flag, str(value)]
+    if args.runs_dir != "runs":
+        argv += ["--runs-dir", str(args.runs_dir)]
+    return argv
+
+
 def _command_line(args: argparse.Namespace, algo: str | None) -> list[str]:
     """The canonical `pentabot train` command line of these arguments (recorded in the run folder)."""
     if args.resume:
@@ -70,30 +82,10 @@ def _command_line(args: argparse.Namespace, algo: str | None) -> list[str]:
             "--steps",
             str(args.steps),
         ]
-        for flag, value in (
-            ("--n-envs", args.n_envs),
-            ("--eval-every", args.eval_every),
-            ("--threads", args.threads),
-            ("--name", args.name),
-        ):
-            if value is not None:
-                argv += [flag, str(value)]
-        if args.runs_dir != "runs":
-            argv += ["--runs-dir", str(args.runs_dir)]
-        return argv + ["--seed", str(args.seed)]
+        return argv + _optional_flags(args) + ["--seed", str(args.seed)]
     argv = ["pentabot", "train", "--scenario", str(args.scenario), "--algo", str(algo)]
     argv += ["--steps-per-phase", str(args.steps_per_phase), "--seed", str(args.seed)]
-    for flag, value in (
-        ("--config", args.config),
-        ("--n-envs", args.n_envs),
-        ("--eval-every", args.eval_every),
-        ("--threads", args.threads),
-        ("--name", args.name),
-    ):
-        if value is not None:
-            argv += [flag, str(value)]
-    if args.runs_dir != "runs":
-        argv += ["--runs-dir", str(args.runs_dir)]
+    argv += _optional_flags(args, ("--config", args.config))
     if args.no_remap:
         argv.append("--no-remap")
     return argv
