@@ -10,12 +10,12 @@ constexpr uint8_t kVersionMajor = 2;
 constexpr uint8_t kVersionMinor = 0;
 constexpr uint32_t kSpecHash = 0x9B523501UL;
 constexpr uint8_t kMaxFrameBytes = 64;  // encoded, incl. delimiter
-constexpr uint8_t kMaxRawBytes = 62;    // id + seq + payload + crc
+constexpr uint8_t kMaxRawBytes = 62;  // id + seq + payload + crc
 constexpr uint8_t kHeaderBytes = 2;
 constexpr uint8_t kCrcBytes = 2;
 constexpr uint16_t kCrcPoly = 0x1021;  // CRC-16/CCITT-FALSE
 constexpr uint16_t kCrcInit = 0xFFFF;
-constexpr uint16_t kCrcCheck = 0x29B1;  // CRC of "123456789"
+constexpr uint16_t kCrcCheck = 0x29B1;  // CRC of the ASCII bytes 123456789
 constexpr uint8_t kChannels = 5;  // H-bridge channels on the board; a 2D rig uses 0 and 1 and keeps 2..4 at zero
 constexpr uint16_t kPwmTop = 2000;  // Full drive in duty counts: the PWM timer counts 2000 ticks per period (ICR = 1999) and a duty of n counts is high for n ticks, so 2000 = always on
 constexpr uint16_t kPwmFrequencyHz = 1000;  // PWM frequency of every channel

@@ -188,37 +188,68 @@ def _enum_members(enum: dict[str, Any]) -> list[tuple[str, int, str]]:
     return members
 
 
+def _scalar_constants(spec: dict[str, Any]) -> list[tuple[str, int, int, str]]:
+    """(snake_case name, value, hex digits or 0 for decimal, doc) of every framing and spec constant.
+
+    Both generated languages take their scalar constants from this one list, so the C++ header and
+    the Python module cannot disagree on a name or a value.
+    """
+    fr = spec["framing"]
+    crc = fr["crc"]
+    rows = [
+        ("max_frame_bytes", fr["max_frame_bytes"], 0, "encoded, incl. delimiter"),
+        ("max_raw_bytes", fr["max_raw_bytes"], 0, "id + seq + payload + crc"),
+        ("header_bytes", fr["header_bytes"], 0, ""),
+        ("crc_bytes", fr["crc_bytes"], 0, ""),
+        ("crc_poly", crc["poly"], 4, crc["name"]),
+        ("crc_init", crc["init"], 4, ""),
+        ("crc_check", crc["check"], 4, "CRC of the ASCII bytes 123456789"),
+    ]
+    rows += [(key, c["value"], 0, c["doc"]) for key, c in spec["constants"].items()]
+    return rows
+
+
+_CPP_PREAMBLE = """\
+// Generated from protocol/spec.yaml by protocol/codegen.py: do not edit; regenerate.
+// Protocol constants, enums and packed little-endian codecs of every message (no heap).
+#pragma once
+#include <stdint.h>
+
+namespace pentabot {
+namespace proto {
+"""
+
+_PY_PREAMBLE = '''\
+"""Generated from protocol/spec.yaml by protocol/codegen.py: do not edit; regenerate.
+
+Protocol constants, enums and one dataclass per message with its little-endian struct layout.
+"""
+
+from __future__ import annotations
+
+import enum
+import struct
+from dataclasses import dataclass
+from typing import ClassVar
+'''
+
+
 # ----------------------------------------------------------------------------- C++
 
 
 def render_cpp(spec: dict[str, Any]) -> str:
     """The firmware header: constants, enums, one struct + encode/decode per message."""
     h = spec_hash(spec)
-    fr = spec["framing"]
     msgs = parse_messages(spec)
-    L: list[str] = []
+    L: list[str] = _CPP_PREAMBLE.split("\n")
     w = L.append
-    w("// Generated from protocol/spec.yaml by protocol/codegen.py: do not edit; regenerate.")
-    w("// Protocol constants, enums and packed little-endian codecs of every message (no heap).")
-    w("#pragma once")
-    w("#include <stdint.h>")
-    w("")
-    w("namespace pentabot {")
-    w("namespace proto {")
-    w("")
     w(f"constexpr uint8_t kVersionMajor = {spec['version']['major']};")
     w(f"constexpr uint8_t kVersionMinor = {spec['version']['minor']};")
     w(f"constexpr uint32_t kSpecHash = 0x{h:08X}UL;")
-    w(f"constexpr uint8_t kMaxFrameBytes = {fr['max_frame_bytes']};  // encoded, incl. delimiter")
-    w(f"constexpr uint8_t kMaxRawBytes = {fr['max_raw_bytes']};    // id + seq + payload + crc")
-    w(f"constexpr uint8_t kHeaderBytes = {fr['header_bytes']};")
-    w(f"constexpr uint8_t kCrcBytes = {fr['crc_bytes']};")
-    w(f"constexpr uint16_t kCrcPoly = 0x{fr['crc']['poly']:04X};  // {fr['crc']['name']}")
-    w(f"constexpr uint16_t kCrcInit = 0x{fr['crc']['init']:04X};")
-    w(f"constexpr uint16_t kCrcCheck = 0x{fr['crc']['check']:04X};  // CRC of \"123456789\"")
-    for key, c in spec["constants"].items():
-        ctype = "uint16_t" if c["value"] > 0xFF else "uint8_t"
-        w(f"constexpr {ctype} k{camel(key)} = {c['value']};  // {c['doc']}")
+    for key, value, hex_digits, doc in _scalar_constants(spec):
+        ctype = "uint16_t" if value > 0xFF else "uint8_t"
+        text = f"0x{value:0{hex_digits}X}" if hex_digits else str(value)
+        w(f"constexpr {ctype} k{camel(key)} = {text};" + (f"  // {doc}" if doc else ""))
     w("")
     for ename, enum in spec["enums"].items():
         ctype = TYPES[enum["type"]][2]
@@ -318,33 +349,14 @@ def render_cpp(spec: dict[str, Any]) -> str:
 def render_python(spec: dict[str, Any]) -> str:
     """The host module: constants, enums, one dataclass per message with struct layout."""
     h = spec_hash(spec)
-    fr = spec["framing"]
     msgs = parse_messages(spec)
-    L: list[str] = []
+    L: list[str] = _PY_PREAMBLE.split("\n")
     w = L.append
-    w('"""Generated from protocol/spec.yaml by protocol/codegen.py: do not edit; regenerate.')
-    w("")
-    w("Protocol constants, enums and one dataclass per message with its little-endian struct layout.")
-    w('"""')
-    w("")
-    w("from __future__ import annotations")
-    w("")
-    w("import enum")
-    w("import struct")
-    w("from dataclasses import dataclass")
-    w("from typing import ClassVar")
-    w("")
     w(f"PROTOCOL_VERSION = ({spec['version']['major']}, {spec['version']['minor']})")
     w(f"SPEC_HASH = 0x{h:08X}")
-    w(f"MAX_FRAME_BYTES = {fr['max_frame_bytes']}  # encoded, incl. delimiter")
-    w(f"MAX_RAW_BYTES = {fr['max_raw_bytes']}  # id + seq + payload + crc")
-    w(f"HEADER_BYTES = {fr['header_bytes']}")
-    w(f"CRC_BYTES = {fr['crc_bytes']}")
-    w(f"CRC_POLY = 0x{fr['crc']['poly']:04X}  # {fr['crc']['name']}")
-    w(f"CRC_INIT = 0x{fr['crc']['init']:04X}")
-    w(f"CRC_CHECK = 0x{fr['crc']['check']:04X}  # CRC of b\"123456789\"")
-    for key, c in spec["constants"].items():
-        w(f"{key.upper()} = {c['value']}  # {c['doc']}")
+    for key, value, hex_digits, doc in _scalar_constants(spec):
+        text = f"0x{value:0{hex_digits}X}" if hex_digits else str(value)
+        w(f"{key.upper()} = {text}" + (f"  # {doc}" if doc else ""))
     w("")
     for ename, enum in spec["enums"].items():
         base = "enum.IntFlag" if enum["kind"] == "bitfield" else "enum.IntEnum"

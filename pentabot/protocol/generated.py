@@ -18,7 +18,7 @@ HEADER_BYTES = 2
 CRC_BYTES = 2
 CRC_POLY = 0x1021  # CRC-16/CCITT-FALSE
 CRC_INIT = 0xFFFF
-CRC_CHECK = 0x29B1  # CRC of b"123456789"
+CRC_CHECK = 0x29B1  # CRC of the ASCII bytes 123456789
 CHANNELS = 5  # H-bridge channels on the board; a 2D rig uses 0 and 1 and keeps 2..4 at zero
 PWM_TOP = 2000  # Full drive in duty counts: the PWM timer counts 2000 ticks per period (ICR = 1999) and a duty of n counts is high for n ticks, so 2000 = always on
 PWM_FREQUENCY_HZ = 1000  # PWM frequency of every channel
