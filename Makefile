@@ -27,7 +27,7 @@ typecheck-baseline: setup $(PYRIGHT)
 $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
-	$(BIN)/pip install -q -c constraints.txt -e ".[train,plot,daemon,dev]"
+	$(BIN)/pip install -q -c constraints.txt -e ".[train,plot,daemon,sweep,dev]"
 	touch $@
 
 system-deps:

@@ -33,6 +33,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "scale": ("scale", "the scaling-law calculator (control radius ~ moment^(2/7))"),
     "bench": ("bench", "benchmarks: control accuracy, env throughput, codec, link latency"),
     "train": ("train", "train a policy (PPO for 2D, SAC for 3D) with the three-phase curriculum"),
+    "sweep": ("sweep", "many training runs (seeds x hyperparameters) on Ray: one table with 95 % intervals"),
     "export": ("export", "export a trained run to ONNX with normalization inside the graph"),
     "experiments": ("experiments", "run the paper's experiments and write a report with figures"),
 }

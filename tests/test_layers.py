@@ -34,6 +34,7 @@ LAYERS: dict[str, int] = {
     "pentabot.sil": 3,
     "pentabot.bench": 3,
     "pentabot.daemon": 3,
+    "pentabot.sweep": 3,  # sweeps on Ray: trains through pentabot.training, benches through sim and bench robust
     "pentabot.daemon.rig": 3,       # listed on their own for FORBIDDEN below
     "pentabot.daemon.service": 3,
     "pentabot.daemon.api": 3,

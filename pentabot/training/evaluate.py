@@ -137,8 +137,11 @@ class BenchEvalCallback(BaseCallback):
         wall_clock: Any = None,
         verbose: int = 0,
         obs_version: int = 1,
+        on_eval: Any = None,
     ) -> None:
         super().__init__(verbose)
+        self.on_eval = on_eval  # callable(step, EvalResult) -> True to stop training (a sweep's early stopping)
+        self.stop_requested = False
         self.obs_version = int(obs_version)
         self.wall_clock = wall_clock  # callable -> training wall time so far (s), for evals.csv
         self.run = run
@@ -159,7 +162,7 @@ class BenchEvalCallback(BaseCallback):
         if self.next_eval is not None and self.num_timesteps >= self.next_eval:
             self.evaluate_now()
             self.next_eval = (self.num_timesteps // self.every + 1) * self.every
-        return True
+        return not self.stop_requested
 
     def evaluate_now(self) -> EvalResult:
         """Evaluate the model as it is now; keep it as best/ if its score is the lowest so far."""
@@ -191,4 +194,7 @@ class BenchEvalCallback(BaseCallback):
                 f"eval @ {self.num_timesteps}: rel_error {rel} success {res.success_rate:.2f} score "
                 f"{res.score:.4f}{' (best)' if improved else ''}"
             )
+        # after a stop, the run's closing evaluation is not reported again
+        if self.on_eval is not None and not self.stop_requested and self.on_eval(int(self.num_timesteps), res):
+            self.stop_requested = True
         return res

@@ -59,6 +59,9 @@ class TrainOptions:
     verbose: int = 0
     argv: list[str] | None = field(default=None, repr=False)
     """the command line to record (default sys.argv)"""
+    on_eval: Callable[[int, Any], bool] | None = field(default=None, repr=False)
+    """called after each training-time evaluation with (env steps, EvalResult); returning True stops the run
+    early (it still gets its final evaluation, final/ and latest/): `pentabot sweep`'s early stopping"""
 
 
 @dataclass
@@ -70,6 +73,7 @@ class TrainResult:
     wall_s: float
     env_steps_per_s: float
     best_score: float
+    stopped_early: bool = False
 
 
 def resolve_config_path(scenario: Any, scenario_arg: str, algo: str) -> Path:
@@ -393,6 +397,7 @@ def train(opts: TrainOptions) -> TrainResult:
             wall_clock=progress.train_wall_s,
             verbose=opts.verbose,
             obs_version=int(p.cfg["obs_version"]),
+            on_eval=opts.on_eval,
         )
         ckpt = CheckpointCallback(run, save, int(p.cfg["checkpoint_every_steps"]), progress)
         from pentabot.training.warm_start import WarmStartCallback
@@ -432,10 +437,13 @@ def train(opts: TrainOptions) -> TrainResult:
             "train_wall_s": prior_wall_s + wall,
             "env_steps_per_s": rate,
             "best_score": evaluator.best_score,
+            "stopped_early": evaluator.stop_requested,
             "time_to_paper_2d_accuracy_s": _time_to_paper_accuracy(run) if p.scenario.dim == 2 else None,
         }
         (run.path / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
-        return TrainResult(run, int(model.num_timesteps), prior_wall_s + wall, rate, evaluator.best_score)
+        return TrainResult(
+            run, int(model.num_timesteps), prior_wall_s + wall, rate, evaluator.best_score, evaluator.stop_requested
+        )
     finally:
         env.close()
 

@@ -1,0 +1,228 @@
+"""`pentabot sweep`: the sweep file's checks, the stopping rules, the interval, and tiny sweeps run through Ray for
+real (2 workers, one Ray instance for the module): the table's rows and intervals, early stopping of a hopeless
+trial (learning rate 0), resume keeping finished trials, and a trial continuing from its checkpoint."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from pentabot.cli import main
+from pentabot.errors import ConfigError
+from pentabot.model.stats import t_interval, t_quantile_975
+from pentabot.sweep.config import load_sweep
+from pentabot.sweep.stopping import Stopper
+
+# A trial of seconds: 3 x 1000 env steps on 8 envs, evaluations on 2 targets, a 2-switch bench.
+TINY = """\
+base = "ppo_2d.yaml"
+seeds = {seeds}
+steps_per_phase = 1000
+max_concurrent = 2
+[overrides]
+n_envs = 8
+checkpoint_every_steps = 500
+"ppo.n_steps" = 64
+"ppo.batch_size" = 256
+"ppo.n_epochs" = 2
+eval = {{every_steps = {every}, n_targets = 2, dwell_s = 0.5}}
+[grid]
+"ppo.learning_rate" = {lrs}
+[bench]
+switches = 2
+dwell_s = 1.0
+baselines = ["pid"]
+{extra}
+"""
+
+
+def _write(tmp_path: Path, name: str = "tiny", seeds: str = "[0, 1]", lrs: str = "[1e-3, 3e-3]",
+           every: int = 1000, extra: str = "") -> Path:
+    p = tmp_path / f"{name}.toml"
+    p.write_text(TINY.format(seeds=seeds, lrs=lrs, every=every, extra=extra), encoding="utf-8")
+    return p
+
+
+# ---- no Ray: the file, the rules, the interval ---------------------------------------------------------------
+
+
+def test_expands_grid_variants_and_seeds(tmp_path):
+    extra = '[[variants]]\nlabel = "on"\n[[variants]]\nlabel = "off"\nremap = false\n"randomize.mass" = 0.2\n'
+    sweep = load_sweep(_write(tmp_path, extra=extra))
+    assert [c.label for c in sweep.configurations] == [
+        "on, ppo.learning_rate=0.001", "on, ppo.learning_rate=0.003",
+        "off, ppo.learning_rate=0.001", "off, ppo.learning_rate=0.003",
+    ]
+    off = sweep.configurations[2]
+    assert off.remap is False and off.cfg["randomize"]["mass"] == 0.2 and off.cfg["ppo"]["learning_rate"] == 1e-3
+    assert off.cfg["n_envs"] == 8 and off.cfg["eval"]["n_targets"] == 2
+    assert len(sweep.trials) == 8 and [t.seed for t in sweep.trials[:4]] == [0, 0, 0, 0]  # seed-major
+    assert len({t.name for t in sweep.trials}) == 8
+    again = load_sweep(_write(tmp_path, extra=extra))
+    assert [c.key for c in again.configurations] == [c.key for c in sweep.configurations]  # resume finds them
+
+
+def test_random_draws_are_seeded_and_in_range(tmp_path):
+    extra = (
+        '[random]\nsamples = 3\nseed = 4\nranges = {"randomize.k" = [0.0, 0.2], "ppo.gamma" = {log = [0.9, 0.99]}}\n'
+    )
+    a = load_sweep(_write(tmp_path, lrs="[1e-3]", extra=extra))
+    b = load_sweep(_write(tmp_path, lrs="[1e-3]", extra=extra))
+    ks = [c.cfg["randomize"]["k"] for c in a.configurations]
+    assert len(ks) == 3 and all(0.0 <= k <= 0.2 for k in ks) and len(set(ks)) == 3
+    assert all(0.9 <= c.cfg["ppo"]["gamma"] <= 0.99 for c in a.configurations)
+    assert ks == [c.cfg["randomize"]["k"] for c in b.configurations]
+
+
+@pytest.mark.parametrize(
+    "extra, lrs, message",
+    [
+        ("bogus = 1", "[1e-3]", "unknown key 'bench.bogus'"),
+        ('[[variants]]\n"ppo.learnin_rate" = 1.0', "[1e-3]", "'ppo.learnin_rate' is not a hyperparameter"),
+        ("", "[-1.0]", "'ppo.learning_rate' = -1.0 is below its minimum"),
+        ("", "[]", "grid 'ppo.learning_rate' must be a non-empty list"),
+        ("[early_stop]\npatience = -1", "[1e-3]", "'early_stop.patience' = -1 is below its minimum"),
+        ('[robust]\nconditions = ["moon gravity"]', "[1e-3]", "'robust.conditions': unknown ['moon gravity']"),
+        ("[random]\nsamples = 2", "[1e-3]", "'random.samples' > 0 needs 'random.ranges'"),
+    ],
+)
+def test_bad_sweep_files_name_the_key(tmp_path, extra, lrs, message):
+    with pytest.raises(ConfigError) as exc:
+        load_sweep(_write(tmp_path, lrs=lrs, extra=extra))
+    assert message in str(exc.value), str(exc.value)
+    assert str(tmp_path) in str(exc.value)
+
+
+def test_cli_bad_file_is_one_line(tmp_path, capsys):
+    code = main(["sweep", str(_write(tmp_path, lrs="[1e-3]", extra="steps = 3")), "--dry-run"])
+    err = capsys.readouterr().err
+    assert code == 2 and "unknown key 'bench.steps'" in err and err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_help_teaches_with_an_example(capsys):
+    assert main(["sweep", "--help"]) == 0
+    out = capsys.readouterr().out
+    assert "example:" in out and "[[variants]]" in out and "--address" in out and "kill -9" in out
+
+
+def test_stopping_rules():
+    flat = Stopper({"patience": 2})
+    assert [flat.report("a", s, 0.4).stop for s in (1, 2, 3)] == [False, False, True]
+    improving = Stopper({"patience": 2})
+    assert not any(improving.report("a", s, 0.5 - 0.01 * s).stop for s in range(1, 8))
+    bar = Stopper({"max_score": 0.3, "grace_steps": 2})
+    assert [bar.report("a", s, 0.35).stop for s in (1, 2)] == [False, True]
+    med = Stopper({"median": True, "min_trials": 2})
+    for t, score in (("good1", 0.1), ("good2", 0.12)):
+        med.report(t, 10, score)
+    assert med.report("bad", 10, 0.3).stop
+    assert not med.report("fine", 10, 0.11).stop
+    assert not Stopper({"median": True, "min_trials": 2}).report("first", 10, 9.0).stop  # no one to compare with
+
+
+def test_t_interval_matches_scipy():
+    stats = pytest.importorskip("scipy.stats")
+    for df in (1, 4, 9, 30, 31, 60, 200):
+        assert t_quantile_975(df) == pytest.approx(float(stats.t.ppf(0.975, df)), abs=2e-4)
+    iv = t_interval([1.0, 2.0, 3.0, 4.0, float("nan")])
+    lo, hi = stats.t.interval(0.95, 3, loc=2.5, scale=stats.sem([1.0, 2.0, 3.0, 4.0]))
+    assert iv.n == 4 and iv.mean == 2.5
+    assert iv.lo == pytest.approx(lo, abs=1e-3) and iv.hi == pytest.approx(hi, abs=1e-3)
+    assert t_interval([2.0]).n == 1 and math.isnan(t_interval([2.0]).lo) and t_interval([]).format() == "n/a"
+
+
+def test_trial_continues_from_its_checkpoint(tmp_path):
+    """An interrupted trial (here: interrupted at its second evaluation) continues from latest/, not from 0."""
+    from pentabot.sweep.runner import trial_spec
+    from pentabot.sweep.trial import run_trial
+
+    sweep = load_sweep(_write(tmp_path, seeds="[0]", lrs="[1e-3]", every=500))
+    from pentabot.sweep.runner import _write_configs
+
+    _write_configs(sweep, tmp_path / "out")
+    spec = trial_spec(sweep, sweep.trials[0], tmp_path / "out")
+
+    def interrupt(trial, step, score):
+        if step >= 1000:
+            raise KeyboardInterrupt
+        return False, ""
+
+    with pytest.raises(KeyboardInterrupt):
+        run_trial(spec, interrupt)
+    run = Path(spec["runs_dir"]) / f"2d-ppo-{spec['name']}"
+    saved = json.loads((run / "latest" / "state.json").read_text())["num_timesteps"]
+    assert 1000 <= saved < 3000 and not (run / "summary.json").exists()
+    record = run_trial(spec)
+    assert record["start"] == "checkpoint" and record["status"] == "finished" and record["total_steps"] >= 3000
+    assert (run / "command.txt").read_text().count("pentabot train") == 2  # the run and its --resume
+    assert record["metrics"]["2d.success_rate"] and (run / "policy.onnx").is_file()
+
+
+# ---- through Ray ----------------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def ray_2_workers():
+    ray = pytest.importorskip("ray")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
+    yield ray
+    ray.shutdown()
+
+
+def _table(out: Path) -> dict[str, dict[str, str]]:
+    with open(out / "table.csv", encoding="utf-8") as f:
+        return {row["configuration"]: row for row in csv.DictReader(f)}
+
+
+@pytest.mark.slow
+def test_sweep_table_and_resume(ray_2_workers, tmp_path):
+    from pentabot.sweep.runner import run_sweep
+
+    out = tmp_path / "out"
+    first = run_sweep(load_sweep(_write(tmp_path, seeds="[0]")), out)  # a subset: seed 0 only
+    assert first.ran == 2 and first.kept == 0 and not first.failed
+    kept = {r["trial"]: r for r in first.records}
+    assert all(r["status"] == "finished" for r in kept.values())
+
+    second = run_sweep(load_sweep(_write(tmp_path, seeds="[0, 1]")), out)  # rerun with all seeds
+    assert second.kept == 2 and second.ran == 2 and len(second.records) == 4
+    for r in second.records:
+        if r["trial"] in kept:
+            assert json.dumps(r, sort_keys=True) == json.dumps(kept[r["trial"]], sort_keys=True)  # kept, not retrained
+    assert len(list((out / "runs").iterdir())) == 4
+    for r in second.records:
+        run = Path(r["run"])
+        assert (run / "meta.json").is_file() and (run / "best" / "model.zip").is_file()  # ordinary run folders
+        assert "--config" in (run / "command.txt").read_text()
+
+    table = _table(out)
+    assert set(table) == {"ppo.learning_rate=0.001", "ppo.learning_rate=0.003", "PID"}
+    for label in ("ppo.learning_rate=0.001", "ppo.learning_rate=0.003"):
+        row = table[label]
+        assert row["finished"] == "2" and row["2d.rel_error_x.n"] == "2"
+        for metric in ("2d.rel_error_x", "2d.rel_error_y", "2d.time_in_band", "train.best_score"):
+            lo, mean, hi = (float(row[f"{metric}.{s}"]) for s in ("lo95", "mean", "hi95"))
+            assert math.isfinite(lo) and math.isfinite(hi) and lo <= mean <= hi, (label, metric)
+    assert table["PID"]["kind"] == "baseline" and float(table["PID"]["2d.rel_error_x.mean"]) < 0.2
+    md = (out / "table.md").read_text()
+    assert "ppo.learning_rate=0.003 | 2/2 |" in md and "95 % interval" in md
+    assert (out / "figure.png").stat().st_size > 10_000
+
+
+@pytest.mark.slow
+def test_early_stopping_stops_a_hopeless_trial(ray_2_workers, tmp_path):
+    from pentabot.sweep.runner import run_sweep
+
+    extra = "[early_stop]\npatience = 2\n"
+    sweep = load_sweep(_write(tmp_path, name="hopeless", seeds="[0]", lrs="[0.0, 3e-3]", every=500, extra=extra))
+    outcome = run_sweep(sweep, tmp_path / "out")
+    by_lr = {r["label"]: r for r in outcome.records}
+    dead = by_lr["ppo.learning_rate=0"]
+    assert dead["status"] == "stopped" and "no improvement over 2 evaluations" in dead["stop_reason"]
+    assert dead["total_steps"] < 3 * sweep.steps_per_phase and not dead["metrics"]
+    assert json.loads((Path(dead["run"]) / "summary.json").read_text())["stopped_early"] is True
+    assert "(1 stopped)" in (tmp_path / "out" / "table.md").read_text()
