@@ -35,6 +35,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "train": ("train", "train a policy (PPO for 2D, SAC for 3D) with the three-phase curriculum"),
     "sweep": ("sweep", "many training runs (seeds x hyperparameters) on Ray: one table with 95 % intervals"),
     "export": ("export", "export a trained run to ONNX with normalization inside the graph"),
+    "card": ("card", "a shipped policy's card as a recipe: its training config file, the command to reproduce it"),
     "experiments": ("experiments", "run the paper's experiments and write a report with figures"),
 }
 

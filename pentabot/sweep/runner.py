@@ -219,7 +219,7 @@ def run_sweep(
             f"seeds, {3 * sweep.steps_per_phase:,} env steps each), {len(records)} finished and kept, "
             f"{len(todo)} to run, {limit} at a time on {where}; folder {out}",
         )
-        stopper = ray.remote(_StopperActor).options(num_cpus=0).remote(
+        stopper: Any = ray.remote(_StopperActor).options(num_cpus=0).remote(
             sweep.early_stop, _prior_history(sweep, out)
         )
         trial_fn = ray.remote(_trial_task)

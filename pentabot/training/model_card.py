@@ -9,6 +9,7 @@ on the scenario it was tuned on), so a policy's card always carries the matrix i
 from __future__ import annotations
 
 import json
+import shlex
 import subprocess
 import sys
 import time
@@ -58,8 +59,9 @@ def card_text(
     benches: list[tuple[list[str], str]],
     notes: str = "",
     robust: list[tuple[list[str], str]] | None = None,
+    intervals: dict[str, Any] | None = None,
 ) -> str:
-    """The markdown of a model card."""
+    """The markdown of a model card; `intervals` (reproduce.bench_interval) go into its Reproduce section."""
     from pentabot.training.export import read_metadata
 
     run = open_run(run_path, check_versions=False)
@@ -119,9 +121,21 @@ def card_text(
         *[f"{k} = {v}" for k, v in onnx_meta.items()],
         "```",
         "",
-        "## Bench results",
-        "",
     ]
+    train_lines = [line.split("  ", 1)[-1] for line in commands.splitlines() if " train " in f" {line} "]
+    if train_lines:
+        from pentabot.training.reproduce import reproduce_section
+
+        lines += reproduce_section(
+            onnx_path.name,
+            shlex.split(train_lines[0]),
+            str(meta.get("git_rev")),
+            meta.get("git_dirty"),
+            summary.get("train_wall_s"),
+            card_scenario(meta),
+            intervals or {},
+        )
+    lines += ["## Bench results", ""]
     for argv, output in benches:
         lines += ["```", "$ " + " ".join(argv), output, "```", ""]
     if robust:
@@ -173,6 +187,9 @@ def write_model_card(
     if robust and robust_bench_available():
         argv = robust_command(base, onnx_path, robust_extra)
         matrix.append((argv, run_bench_command(argv, timeout_s=7200.0)))
+    from pentabot.training.reproduce import bench_interval
+
+    intervals = bench_interval(onnx_path, base)
     out = Path(card_path)
-    out.write_text(card_text(run.path, onnx_path, runs, notes, matrix), encoding="utf-8")
+    out.write_text(card_text(run.path, onnx_path, runs, notes, matrix, intervals), encoding="utf-8")
     return out

@@ -26,7 +26,7 @@ def pack_run(run_path: str | Path, out_zip: str | Path, kind: str = "best") -> P
     out = Path(out_zip)
     out.parent.mkdir(parents=True, exist_ok=True)
     with zipfile.ZipFile(out, "w", compression=zipfile.ZIP_DEFLATED) as z:
-        for name in ("meta.json", "config.yaml", "summary.json", "command.txt"):
+        for name in ("meta.json", "config.yaml", "summary.json", "command.txt", "code.diff"):
             if (run.path / name).is_file():
                 z.write(run.path / name, name)
         for f in sorted(model.parent.iterdir()):

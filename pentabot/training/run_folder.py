@@ -12,6 +12,7 @@ Layout of runs/<scenario>-<algo>-<name>/:
   evals.csv        every periodic bench evaluation
   progress.csv     training speed (env steps/s) over time
   summary.json     total steps, wall time, env steps/s, best score, time to the paper's 2D accuracy
+  code.diff        the uncommitted changes of the checkout the run started from (only if it had any)
 """
 
 from __future__ import annotations
@@ -44,6 +45,24 @@ def git_revision(cwd: Path | None = None) -> str:
         return "unknown"
     rev = out.stdout.strip()
     return rev if out.returncode == 0 and rev else "unknown"
+
+
+def uncommitted_code(cwd: Path | None = None) -> str | None:
+    """`git diff HEAD` of the package and the training files (the code a run trains with beyond its commit):
+    "" for a clean tree, None outside a git checkout."""
+    root = cwd or Path(__file__).resolve().parent
+    try:
+        top = subprocess.run(["git", "rev-parse", "--show-toplevel"], cwd=root, capture_output=True, text=True,
+                             timeout=10)
+        if top.returncode != 0:
+            return None
+        out = subprocess.run(
+            ["git", "diff", "HEAD", "--", "pentabot", "training"], cwd=top.stdout.strip(), capture_output=True,
+            text=True, timeout=30,
+        )
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout if out.returncode == 0 else None
 
 
 def machine_description() -> str:
@@ -156,9 +175,12 @@ def create_run(
     path.mkdir(parents=True)
     for sub in ("tb", "checkpoints"):
         (path / sub).mkdir()
+    diff = uncommitted_code()
     meta = {
         **current_versions(),
         "git_rev": git_revision(),
+        # whether the checkout had uncommitted changes; they are kept in code.diff beside meta.json
+        "git_dirty": None if diff is None else bool(diff),
         "scenario": scenario_name,
         "algo": algo,
         "created": time.strftime("%Y-%m-%dT%H:%M:%S"),
@@ -168,6 +190,8 @@ def create_run(
     }
     run = RunFolder(path, meta)
     run.write_meta()
+    if diff:
+        (path / "code.diff").write_text(diff, encoding="utf-8")
     return run
 
 
