@@ -98,6 +98,8 @@ def run(args: argparse.Namespace) -> int:
     where = "SCHED_FIFO if granted" if args.realtime else ("all cores" if args.all_cores else "one core")
     print(f"bench latency: scenario {scn.name}, {size[0]}x{size[1]} frames, controller {controller.name}, "
           f"{result.cycles} cycles ({result.reason.value}), {where}")
+    if result.reason.is_fault:
+        print(f"  stopped early: {result.message}")
     print(latency_table(result, skip=20))
     total = result.timings_s["total"][20:]
     p99 = np.percentile(total, 99)

@@ -17,6 +17,10 @@ is accepted. A latched fault (applied all zero) is the fault path's business, no
 `DutyCrossCheck` is fed by the link: `sent()` under the write lock before each frame goes
 out, `report()` from the reader for each telemetry (or ack carrying the applied duties). The
 first mismatch is kept in `.mismatch` (a sentence) until `reset()` (a new handshake).
+
+A reader thread that falls behind (its reports arrive hundreds of frames late, after the seq
+numbers have wrapped) is not a mismatch: a report names the oldest unconfirmed frame with its
+seq, which is the one the board processed, since the board answers in order.
 """
 
 from __future__ import annotations
@@ -26,7 +30,10 @@ from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-WINDOW = 64  # frames remembered; far fewer than the 256 seq numbers, so a seq is unambiguous
+# Frames sent and not yet confirmed by a report, at most: far more than a healthy link ever has in
+# flight (a few), so a long backlog (a board or a reader thread that fell behind) is still checked.
+# Past it the record restarts from the next report (counted in `resyncs`), never a false mismatch.
+MAX_PENDING = 4096
 
 
 @dataclass(frozen=True)
@@ -39,13 +46,21 @@ class _Sent:
 
 
 class DutyCrossCheck:
-    """See the module docstring. Thread-safe: the writer and the reader thread both call it."""
+    """See the module docstring. Thread-safe: the writer and the reader thread both call it.
+
+    Reports come in the order the board processed the frames, so a report's seq names the
+    OLDEST unconfirmed frame with that seq: with more than 256 frames in flight (a reader that
+    fell behind) a seq appears twice in the record, and only the oldest is the one the board
+    means. Frames a report confirms leave the record; the last one is kept for the periodic
+    telemetry that repeats its seq.
+    """
 
     def __init__(self, channels: int, duty_limit: int) -> None:
         self._lock = threading.Lock()
         self.channels = int(channels)
-        self._sent: deque[_Sent] = deque(maxlen=WINDOW)
+        self._pending: deque[_Sent] = deque()
         self._index = 0
+        self.resyncs = 0
         self.reset(duty_limit)
 
     def reset(self, duty_limit: int | None = None, channels: int | None = None) -> None:
@@ -55,10 +70,11 @@ class DutyCrossCheck:
                 self._limit = int(duty_limit)
             if channels is not None:
                 self.channels = int(channels)
-            self._sent.clear()
-            self._confirmed_index = self._index  # frames before this are not ours to check
+            self._pending.clear()
+            self._confirmed: _Sent | None = None
             self._applied: tuple[int, ...] = (0,) * self.channels
             self._known = False                  # _applied is not known until the first report
+            self._resync = False                 # the record overflowed: learn from the next report
             self._uptime_ms: int | None = None
             self.mismatch: str | None = None
             self.armed = False
@@ -80,7 +96,17 @@ class DutyCrossCheck:
         with self._lock:
             self._index += 1
             c = None if counts is None else tuple(int(x) for x in counts)
-            self._sent.append(_Sent(self._index, int(seq) & 0xFF, c, zeroes, duty_limit))
+            if len(self._pending) >= MAX_PENDING:
+                # nothing confirmed for thousands of frames: start over at the next report
+                self._pending.clear()
+                self._confirmed, self._known, self._resync = None, False, True
+                self.resyncs += 1
+            self._pending.append(_Sent(self._index, int(seq) & 0xFF, c, zeroes, duty_limit))
+
+    @property
+    def in_flight(self) -> int:
+        """Frames sent that no report has confirmed yet."""
+        return len(self._pending)
 
     def _clamp(self, counts: tuple[int, ...], limit: int) -> tuple[int, ...]:
         return tuple(max(-limit, min(limit, c)) for c in counts)
@@ -98,52 +124,77 @@ class DutyCrossCheck:
                                      f"{uptime_ms} ms): its state is not what this host commanded")
                     return self.mismatch
                 self._uptime_ms = uptime_ms
-            frames = [s for s in self._sent if s.index > self._confirmed_index]
-            at = None
-            for j in range(len(frames) - 1, -1, -1):
-                if frames[j].seq == (int(last_seq) & 0xFF):
-                    at = j
-                    break
-            if at is None:
-                confirmed = [s for s in self._sent if s.index == self._confirmed_index]
-                if confirmed and confirmed[0].seq == (int(last_seq) & 0xFF):
-                    frames, at = [], -1  # a periodic report: nothing new since the last one
-                elif not self._sent and self._confirmed_index == self._index:
-                    return None  # nothing sent since the handshake: nothing to compare with
-                else:
-                    self.mismatch = (f"the board processed a frame this host did not send (its last seq {last_seq} "
-                                     "is none of this host's recent frames): another program is writing to the "
-                                     "port, or old frames were replayed")
-                    return self.mismatch
-            # every duty the board may apply now: the confirmed one, or one left by any of our
-            # frames since (frames can be lost on the wire), clamped to the limit in effect
+            seq = int(last_seq) & 0xFF
+            pending = self._pending
+            if self._resync:
+                at = next((j for j, s in enumerate(pending) if s.seq == seq), None)
+                if at is None:
+                    return None   # a frame from before the overflow: wait for one in the record
+                self._confirm(at, applied_t, self._limit)
+                self._resync = False
+                return None
+            zero = (0,) * self.channels
+            # Walk the unconfirmed frames oldest first, keeping every duty the board may apply
+            # after each: the confirmed one, or one left by any of our frames since (frames can
+            # be lost on the wire), clamped to the limit in effect. The report names the first
+            # frame with its seq whose duties fit; a later one with the same seq only when the
+            # 256 frames between were all lost or unanswered (a reader that fell far behind).
             limit = self._limit
             state = self._applied if self._known else None
             candidates = set() if state is None else {self._clamp(state, limit)}
-            for s in frames[: at + 1]:
+            first_state: tuple[int, ...] | None = None
+            seen = False
+            for j, s in enumerate(pending):
                 if s.duty_limit is not None:
                     limit = s.duty_limit
                     candidates = {self._clamp(c, limit) for c in candidates}
                     if state is not None:
                         state = self._clamp(state, limit)
                 if s.zeroes:
-                    state = (0,) * self.channels
+                    state = zero
                     candidates.add(state)
                 if s.counts is not None:
                     state = self._clamp(s.counts, limit)
                     candidates.add(state)
-            if faults:
-                candidates.add((0,) * self.channels)  # a latched fault switches every coil off
-            if state is None and not candidates:
-                candidates = {applied_t}  # only non-duty frames so far: learn the board's state
-            if applied_t not in candidates:
-                sent = state if state is not None else "nothing"
-                self.mismatch = (f"the board applies duty counts {list(applied_t)} after frame seq {last_seq}, "
-                                 f"this host commanded {list(sent) if state is not None else sent}: another "
-                                 "program is driving the coils, or frames were replayed")
-                return self.mismatch
-            if at >= 0:
-                self._confirmed_index = frames[at].index
-            self._limit = limit
-            self._applied, self._known = applied_t, True
-            return None
+                if s.seq != seq:
+                    continue
+                if not seen:
+                    seen, first_state = True, state
+                if self._fits(applied_t, candidates, state, faults):
+                    self._confirm(j, applied_t, limit)
+                    return None
+            if not seen:
+                if self._confirmed is not None and self._confirmed.seq == seq:
+                    # a periodic report: nothing new since the last one
+                    limit, state = self._limit, self._applied if self._known else None
+                    if self._fits(applied_t, set() if state is None else {self._clamp(state, limit)}, state, faults):
+                        self._confirm(-1, applied_t, limit)
+                        return None
+                    first_state = state
+                elif self._confirmed is None and not pending:
+                    return None  # nothing sent since the handshake: nothing to compare with
+                else:
+                    self.mismatch = (f"the board processed a frame this host did not send (its last seq {last_seq} "
+                                     "is none of this host's recent frames): another program is writing to the "
+                                     "port, or old frames were replayed")
+                    return self.mismatch
+            self.mismatch = (f"the board applies duty counts {list(applied_t)} after frame seq {last_seq}, "
+                             f"this host commanded {list(first_state) if first_state is not None else 'nothing'}: "
+                             "another program is driving the coils, or frames were replayed")
+            return self.mismatch
+
+    def _fits(self, applied: tuple[int, ...], candidates: set[tuple[int, ...]], state: tuple[int, ...] | None,
+              faults: int) -> bool:
+        """Whether `applied` is a duty the board may apply (a latched fault: all off too)."""
+        if applied in candidates:
+            return True
+        if faults and applied == (0,) * self.channels:
+            return True   # a latched fault switches every coil off
+        return state is None and not candidates   # only non-duty frames so far: learn the board's state
+
+    def _confirm(self, at: int, applied: tuple[int, ...], limit: int) -> None:
+        """Frames pending[0..at] are confirmed (drop them); the board applies `applied` under `limit`."""
+        for _ in range(at + 1):
+            self._confirmed = self._pending.popleft()
+        self._limit = limit
+        self._applied, self._known = applied, True
