@@ -66,3 +66,35 @@ def test_no_publisher_and_a_stopped_publisher_are_errors(tmp_path):
         cam.read()
     cam.close()
     w.close()
+
+
+def test_wait_frame_sleeps_until_a_new_frame_is_published(tmp_path):
+    """The loop synced to frame arrival: wait_frame returns a frame not read yet, once it is out
+    (woken through the notification FIFO), takes a frame that came early only at not_before,
+    and returns None when none comes by the deadline."""
+    import threading
+
+    from pentabot.host.shm_camera import notify_path
+
+    path = tmp_path / "frames"
+    w = SharedFrameWriter(path, (64, 48), frame_period_s=0.01)
+    assert notify_path(path).exists()
+    with SharedFrameCamera(path, (64, 48)) as cam:
+        w.publish(image(0), t_exposure_s=1.0, index=0)
+        f0 = cam.wait_frame(None, 0.0, time.perf_counter() + 1.0)
+        assert f0 is not None and f0.index == 0
+        t = time.perf_counter()
+        assert cam.wait_frame(0, 0.0, t + 0.05) is None          # nothing new: None at the deadline
+        assert time.perf_counter() - t >= 0.05
+        timer = threading.Timer(0.05, lambda: w.publish(image(1), t_exposure_s=2.0, index=1))
+        timer.start()
+        f1 = cam.wait_frame(0, 0.0, time.perf_counter() + 2.0)
+        timer.join()
+        assert f1 is not None and f1.index == 1
+        np.testing.assert_array_equal(f1.image, image(1))
+        w.publish(image(2), t_exposure_s=3.0, index=2)           # early: taken at not_before
+        t = time.perf_counter()
+        f2 = cam.wait_frame(1, t + 0.03, t + 1.0)
+        assert f2 is not None and f2.index == 2 and time.perf_counter() - t >= 0.03
+    w.close()
+    assert not notify_path(path).exists()

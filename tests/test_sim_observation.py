@@ -128,3 +128,75 @@ def test_version_2_appends_the_error_integral_and_the_average_action(s2):
     b2.reset_envs(np.array([0]))
     o2 = b2.push(pos, np.zeros((2, 2)), 51 * dt, act, target)
     assert o2[0, 23] == 0.0 and o2[1, 23] > 0.0
+
+
+def test_few_env_block_path_gives_the_same_bits_as_the_many_env_column_path() -> None:
+    """ObservationBuilder.push computes few envs (the host's one) in blocks and many column by
+    column: the same observations, bit for bit, through resets and pushes of a subset."""
+    from pentabot.model import observation as ob
+    from pentabot.model.scenario import load_scenario
+
+    for name in ("2d", "3d"):
+        scn = load_scenario(name)
+        n = ob.BLOCK_MAX_ENVS + 9
+        rng = np.random.default_rng(7)
+        many = ob.ObservationBuilder(scn, version=2)
+        many.reset(n)
+        ones = [ob.ObservationBuilder(scn, version=2) for _ in range(n)]
+        for b in ones:
+            b.reset(1)
+        for step in range(6):
+            pos = scn.workspace_center_m + rng.uniform(-0.02, 0.02, (n, scn.dim))
+            vel = rng.normal(0, 0.1, (n, scn.dim))
+            t = step * scn.control_period_s + rng.uniform(0, 1e-3, n)
+            act = rng.uniform(-1, 1, (n, scn.n_coils))
+            tgt = scn.workspace_center_m + rng.uniform(-0.02, 0.02, (n, scn.dim))
+            if step == 3:
+                many.reset_envs(np.array([2, 5]))
+                ones[2].reset_envs(np.array([0]))
+                ones[5].reset_envs(np.array([0]))
+            got = many.push(pos, vel, t, act, tgt)
+            for i, b in enumerate(ones):
+                one = b.push(pos[i:i + 1], vel[i:i + 1], t[i:i + 1], act[i:i + 1], tgt[i:i + 1])
+                assert one.dtype == np.float32
+                np.testing.assert_array_equal(one[0], got[i], err_msg=f"{name} step {step} env {i}")
+        # a subset of envs (idx) takes the block path in a many-env builder
+        idx = np.array([1, 4, 7])
+        sub = many.push(pos[idx], vel[idx], t[idx] + 0.01, act[idx], tgt[idx], idx=idx)
+        for j, i in enumerate(idx):
+            one = ones[i].push(pos[i:i + 1], vel[i:i + 1], t[i:i + 1] + 0.01, act[i:i + 1], tgt[i:i + 1])
+            np.testing.assert_array_equal(one[0], sub[j])
+
+
+def test_velocity_estimator_one_track_path_gives_the_same_bits() -> None:
+    """update_one (the host's plain-float path) against update (the batched path), with
+    smoothing, repeated time stamps and irregular frame times."""
+    rng = np.random.default_rng(3)
+    for smoothing in (0.0, 0.37):
+        a = VelocityEstimator(1, 3, smoothing=smoothing)
+        b = VelocityEstimator(1, 3, smoothing=smoothing)
+        p0 = rng.normal(size=3)
+        a.reset(None, p0[None], 0.0)
+        b.reset(None, p0[None], 0.0)
+        t = 0.0
+        for k in range(40):
+            t += 0.0 if k % 7 == 3 else rng.uniform(0.5e-3, 12e-3)
+            p = rng.normal(size=3)
+            want = a.update(p[None], t)[0].copy()
+            got = b.update_one(p, t)
+            np.testing.assert_array_equal(got, want)
+            np.testing.assert_array_equal(b.prev_pos, a.prev_pos)
+            np.testing.assert_array_equal(b.prev_t, a.prev_t)
+
+
+def test_2d_pixel_to_world_in_floats_matches_the_inverse_homography() -> None:
+    from pentabot.host.calibration import calibrate_with_balls
+    from pentabot.model.scenario import load_scenario
+    from pentabot.sil.sim_camera import SimCamera
+
+    scn = load_scenario("2d")
+    cal = calibrate_with_balls(SimCamera(scn, seed=2, size=(320, 240)), scn)
+    inv = np.linalg.inv(cal.views[0].matrix)
+    for u, v in ((10.5, 20.25), (160.0, 120.0), (300.9, 5.1)):
+        h = inv @ np.array([u, v, 1.0])
+        np.testing.assert_allclose(cal.pixel_to_world([(u, v)]), h[:2] / h[2], rtol=1e-12, atol=1e-15)

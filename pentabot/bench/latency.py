@@ -1,10 +1,12 @@
 """`pentabot bench latency`: the host's per-cycle latency budget on 640x480 frames, one core.
 
 Frames are rendered by the simulated camera beforehand (rendering is the camera's work, not
-the host's) and replayed; each cycle then times, as the control loop does: detection,
-estimation, observation, controller inference, and encode + write of set-duties to the
-firmware emulator's pty. Prints p50/p99/max per stage and the total, against a p99 aim of
-500 µs. `--realtime` asks for what `run --realtime` asks for and says what it got.
+the host's) and replayed as a camera delivers them, one every `--period-ms` on the wall clock
+(default 1 ms, the period the aim is for); the control loop runs as `pentabot run` does, each
+cycle started by a frame's arrival, and times detection, estimation, observation, controller
+inference, and encode + write of set-duties to the firmware emulator's pty. Prints p50/p99/max
+per stage and the total, against a p99 aim of 500 µs, with the deadline figures and the load
+average. `--realtime` asks for what `run --realtime` asks for and says what it got.
 """
 
 from __future__ import annotations
@@ -21,25 +23,57 @@ AIM_S = 500e-6   # the host's share of a 1 ms period: the rest is the link, the 
 
 
 class FrameReplay:
-    """A CameraSource that replays recorded frames in a loop (benchmarks, log replays)."""
+    """A CameraSource that replays recorded frames in a loop (benchmarks, log replays).
 
-    def __init__(self, frames: list[Any], size: tuple[int, int]) -> None:
+    `read()` gives the next frame at once; `wait_frame()` as a camera with `frame_period_s`
+    delivers them: frame i arrives at t0 + i * period on the wall clock (t0: the first call),
+    stamped with that time, so a loop synced to frame arrival waits for it.
+    """
+
+    def __init__(self, frames: list[Any], size: tuple[int, int], frame_period_s: float = 0.01) -> None:
         self.frames = frames
         self.size = size
+        self.frame_period_s = float(frame_period_s)
         self._i = 0
+        self._t0: float | None = None
 
     def open(self) -> None:
         self._i = 0
+        self._t0 = None
 
     def close(self) -> None:
         pass
 
-    def read(self) -> Any:
+    def _frame(self, i: int, t_s: float) -> Any:
         from pentabot.host.camera import Frame
 
-        f = self.frames[self._i % len(self.frames)]
+        f = self.frames[i % len(self.frames)]
+        return Frame(f.image, t_s, i, f.truth_m)
+
+    def read(self) -> Any:
         self._i += 1
-        return Frame(f.image, self._i * 0.01, self._i, f.truth_m)
+        return self._frame(self._i, self._i * self.frame_period_s)
+
+    def wait_frame(self, after_index: int | None, not_before: float, until: float) -> Any:
+        """The newest frame due by max(now, not_before) if it is not `after_index`, else the next
+        one, sleeping until it is due; None when that is after `until`."""
+        import math
+        import time
+
+        now = time.perf_counter()
+        if self._t0 is None:
+            self._t0 = now - self._i * self.frame_period_s
+        i = int(math.floor((max(now, not_before) - self._t0) / self.frame_period_s))
+        if i == after_index:
+            i += 1
+        due = max(self._t0 + i * self.frame_period_s, not_before)
+        if due > until:
+            time.sleep(max(0.0, until - now))
+            return None
+        if due > now:
+            time.sleep(due - now)
+        self._i = i
+        return self._frame(i, self._t0 + i * self.frame_period_s)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -47,6 +81,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--controller", default=None, type=ca.CONTROLLER,
                    help="pid, model or POLICY.onnx (default: shipped policy, else model)")
     p.add_argument("--cycles", type=ca.integer(1, 10**7), default=2000, help="timed cycles (default 2000)")
+    p.add_argument("--period-ms", type=ca.number(0.0, 100.0), default=1.0,
+                   help="control period, one replayed camera frame per period (default 1 ms); 0: cycles back to "
+                        "back, no waiting (warm caches: the host's work alone)")
     p.add_argument("--camera-size", default="640x480", type=ca.CAMERA_SIZE, help="frame size WxH (default 640x480)")
     p.add_argument("--all-cores", action="store_true", help="do not pin the process to one core")
     p.add_argument("--realtime", action="store_true",
@@ -87,20 +124,27 @@ def run(args: argparse.Namespace) -> int:
     pts = target_sequence(scn, 8, seed=0)
     walk = np.concatenate([np.linspace(a, b, 50) for a, b in zip(pts[:-1], pts[1:], strict=True)])
     frames = [cam.grab(p, i * 0.01) for i, p in enumerate(walk)]
-    replay = FrameReplay(frames, size)
+    paced = args.period_ms > 0
+    period_s = args.period_ms * 1e-3 if paced else scn.control_period_s
+    replay = FrameReplay(frames, size, frame_period_s=period_s)
     vision = VisionPipeline(replay, calibration, scn)
     with EmulatorProcess() as emu, BoardLink(emu.port) as link:
-        config = LoopConfig(period_s=scn.control_period_s, duration_s=args.cycles * scn.control_period_s,
-                            realtime=False, lost_frames_limit=10**9, workspace_margin_m=1.0)
+        config = LoopConfig(period_s=period_s, duration_s=args.cycles * period_s,
+                            realtime=paced, lost_frames_limit=10**9, workspace_margin_m=1.0)
         center = np.asarray(scn.workspace_center_m, float)
         loop = ControlLoop(scn, vision, controller, link, lambda t: center, config)
         result = loop.run()
     where = "SCHED_FIFO if granted" if args.realtime else ("all cores" if args.all_cores else "one core")
+    pacing = f"at {args.period_ms:g} ms, " if paced else "back to back, "
     print(f"bench latency: scenario {scn.name}, {size[0]}x{size[1]} frames, controller {controller.name}, "
-          f"{result.cycles} cycles ({result.reason.value}), {where}")
+          f"{result.cycles} cycles ({result.reason.value}) {pacing}"
+          f"{'synced to frame arrival' if result.frame_synced else 'not waiting for frames'}, {where}")
     if result.reason.is_fault:
         print(f"  stopped early: {result.message}")
     print(latency_table(result, skip=20))
+    if paced:
+        print(f"  deadlines: {result.overruns} overruns (command later than frame + period), {result.late_frames} "
+              f"late frames in {result.cycles} cycles")
     total = result.timings_s["total"][20:]
     p99 = np.percentile(total, 99)
     print(f"  total p99 {p99 * 1e6:.0f} us against the {AIM_S * 1e6:.0f} us aim "

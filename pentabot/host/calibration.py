@@ -95,6 +95,7 @@ class Calibration:
     scenario: str = ""
     method: str = ""
     _inv: np.ndarray | None = field(default=None, repr=False)   # cached inverse / stacked matrices
+    _inv_rows: list[list[float]] = field(default_factory=list, repr=False)   # 2D: the inverse as floats
 
     def world_to_pixel(self, pos_m: np.ndarray, view: int = 0) -> np.ndarray:
         """(N,D) positions -> (N,2) pixels in one view."""
@@ -111,9 +112,12 @@ class Calibration:
                 return None
             if self._inv is None:
                 self._inv = np.linalg.inv(self.views[0].matrix)
-            u, v = pixels[0]
-            h = self._inv @ np.array([u, v, 1.0])
-            return h[:2] / h[2]
+                self._inv_rows = self._inv.tolist()
+            # plain floats: a 3x3 product is cheaper than numpy's call overhead on it (every frame)
+            u, v = float(pixels[0][0]), float(pixels[0][1])
+            (a, b, c), (d, e, f), (g, h, i) = self._inv_rows
+            w = g * u + h * v + i
+            return np.array([(a * u + b * v + c) / w, (d * u + e * v + f) / w])
         seen = [i for i, px in enumerate(pixels) if px is not None]
         if len(seen) < 2:
             return None

@@ -102,6 +102,22 @@ class _LatestFrame:
             self._taken = True
             return self._frame
 
+    def wait_newer(self, after_index: int | None, not_before: float, until: float) -> Frame | None | str:
+        """The newest frame whose index is not `after_index`, taken at perf_counter time
+        `not_before` at the earliest; None when none came by `until`; the grabber's error text."""
+        with self._cv:
+            while True:
+                if self._error is not None:
+                    return self._error
+                now = time.perf_counter()
+                f = self._frame
+                if now >= not_before and f is not None and f.index != after_index:
+                    self._taken = True
+                    return f
+                if now >= until:
+                    return None
+                self._cv.wait((until if now >= not_before else not_before) - now)
+
     def error(self) -> str | None:
         return self._error
 
@@ -119,6 +135,9 @@ class OpenCvCamera:
 
     A file read without live plays once frame by frame (or loops with loop=True), stamped with
     the video's clock.
+
+    Live sources can also be waited on: `wait_frame()` sleeps until a frame not read yet is
+    delivered (the control loop synced to frame arrival, at `frame_period_s`).
     """
 
     def __init__(self, source: int | str, size: tuple[int, int] = DEFAULT_SIZE, loop: bool = False,
@@ -147,6 +166,21 @@ class OpenCvCamera:
         if isinstance(self.source, int):
             return f"camera device {self.source}"
         return f"video file {self.source}" if self._is_file else f"camera stream {self.source}"
+
+    @property
+    def frame_period_s(self) -> float:
+        """The source's frame period (1 / its frame rate), 0 when unknown or not live."""
+        return 1.0 / self._fps if (self.live and self._fps > 0) else 0.0
+
+    def wait_frame(self, after_index: int | None, not_before: float, until: float) -> Frame | None:
+        """Live sources: the newest frame whose index is not `after_index`, taken no earlier than
+        perf_counter time `not_before`; None when none came by `until`. Otherwise: read()."""
+        if self._buffer is None:
+            return self.read()
+        got = self._buffer.wait_newer(after_index, not_before, until)
+        if isinstance(got, str):
+            raise PentabotError(got)
+        return got
 
     @property
     def dropped_frames(self) -> int:

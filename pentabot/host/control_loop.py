@@ -5,11 +5,25 @@ One loop serves a real rig (paced by the wall clock) and the closed loop in soft
 firmware actually applied, in lock step, so it runs as fast as the machine allows and at
 any control period, 1 ms included).
 
+On the wall clock the cycle starts when a frame arrives, not on a free-running timer, where
+the camera can be waited on (a live OpenCV camera, the shared-memory camera of `pentabot hil`)
+and delivers a frame at least once per control period: after cycle k, whose frame arrived at
+A_k, the loop sleeps until a frame newer than the last one is there, taken no earlier than
+A_k + T - F/2 (T the control period, F the frame period: a faster camera's frames in between
+are skipped) and waited for until A_k + 1.5 T. A frame that has not come by then is late: the
+cycle runs on the last measurement (the board is still commanded, its watchdog fed) and the
+next one re-anchors. Every cycle's deadline is its start + T: a command written later is an
+overrun. Both are counted (LoopResult.overruns, .late_frames), logged as `deadline` events
+(the first MAX_DEADLINE_EVENTS) and summed up in a `timing` event at the end. Other cameras
+(a video file, a camera that cannot be waited on, one slower than the loop) run on the timer
+(`t_next += T`, sleep until then).
+
 Every exit path ends with the coils off and a final event row in the telemetry log.
 """
 
 from __future__ import annotations
 
+import math
 import signal
 import threading
 import time
@@ -53,6 +67,7 @@ class Measurement:
     t_capture: float           # perf_counter when the frame was available
     t_detect: float            # after detection
     t_estimate: float          # after estimation
+    new_frame: bool = True     # False: no new frame came in time, the last measurement again
 
 
 @dataclass
@@ -67,6 +82,7 @@ class LoopConfig:
     workspace_margin_m: float = 0.002  # tolerance outside the box before OUT_OF_WORKSPACE
     lockstep: bool = False            # wait for the board's answer to each command (closed sim loop)
     lockstep_timeout_s: float = 0.5
+    frame_sync: bool = True           # on the wall clock: start each cycle at a frame's arrival (module docstring)
 
 
 @dataclass
@@ -83,6 +99,9 @@ class LoopResult:
     duty: np.ndarray
     timings_s: dict[str, np.ndarray] = field(default_factory=dict)
     signal: int | None = None  # the signal number that stopped it (reason SIGNAL)
+    frame_synced: bool = False  # cycles started at frame arrival (else on the timer or in lock step)
+    overruns: int = 0           # cycles whose command was written later than start + period
+    late_frames: int = 0        # frame-synced cycles that ran on the last measurement (no frame in time)
 
     @property
     def ok(self) -> bool:
@@ -95,6 +114,8 @@ TIMING_KEYS = ("detect", "estimate", "observe", "infer", "send", "total")
 LOCKSTEP_WATCHDOG_MS = 500
 # The traces are preallocated: a run may last at most this many cycles (5.6 h at 10 ms).
 MAX_CYCLES = 2_000_000
+MAX_DEADLINE_EVENTS = 1000   # deadline events logged per run (the counts go on)
+SYNC_TOLERANCE = 1.05        # a camera frame period up to this x the control period is synced to
 
 
 def log_columns(dim: int, n_coils: int, obs_dim: int, telemetry_fields: list[str],
@@ -198,8 +219,12 @@ class ControlLoop:
         hi = np.asarray(scenario.workspace_center_m) + np.asarray(scenario.workspace_size_m) / 2
         self._lo = lo - config.workspace_margin_m
         self._hi = hi + config.workspace_margin_m
+        self._bounds = list(zip(self._lo.tolist(), self._hi.tolist(), strict=True))   # per axis, plain floats
         self._prev_action: np.ndarray | None = None
         self._lost, self._last_frame_t = 0, float("nan")
+        self._wait: tuple[float, float] | None = None   # the next cycle's frame wait (not_before, until)
+        self._t_start = 0.0                              # perf_counter when this cycle's frame was read
+        self.overruns = self.late_frames = 0
         # The stop checks, in order, by the stage of the cycle after which they run. To add one,
         # write a method `(Cycle) -> Stop | None` and append it to the right list.
         self.measurement_checks: list[StopCheck] = [self.check_ball_lost, self.check_out_of_workspace]
@@ -244,12 +269,17 @@ class ControlLoop:
             self.log.event("start", detail=f"period_s={cfg.period_s} controller={self.controller.name}")
         k = 0
         t_next = time.perf_counter()
+        frame_period = self._sync_period()
+        self._wait, self.overruns, self.late_frames = None, 0, 0
         try:
             for k in range(n_max):
                 stop = self._cycle(k, trace)
                 if stop is not None:
                     break
-                if cfg.realtime:
+                if frame_period:
+                    a = self._t_start
+                    self._wait = (a + cfg.period_s - frame_period / 2, a + 1.5 * cfg.period_s)
+                elif cfg.realtime:
                     t_next += cfg.period_s
                     delay = t_next - time.perf_counter()
                     if delay > 0:
@@ -271,12 +301,38 @@ class ControlLoop:
         signame = signal.Signals(self._signum).name if self._signum else "signal"
         message = MESSAGES[reason].format(**{"n": self._lost, "pos_mm": "?", "action": "?", "detail": "",
                                              "signal": signame, **detail})
+        n_done = k if reason is not StopReason.DONE else n_max
         if self.log:
             self._log_link_stats()
+            if cfg.realtime:
+                self.log.event("timing", detail=(f"frame_synced={int(bool(frame_period))} cycles={n_done} "
+                                                 f"overruns={self.overruns} late_frames={self.late_frames}"))
             self.log.event("stop", detail=f"{reason.value}: {message}")
-        result = trace.result(reason, message, k if reason is not StopReason.DONE else n_max)
+        result = trace.result(reason, message, n_done)
         result.signal = self._signum if reason is StopReason.SIGNAL else None
+        result.frame_synced, result.overruns, result.late_frames = bool(frame_period), self.overruns, self.late_frames
         return result
+
+    def _sync_period(self) -> float:
+        """The camera's frame period when this run's cycles start at frame arrival, else 0."""
+        cfg = self.config
+        if not (cfg.realtime and cfg.frame_sync and callable(getattr(self.vision, "measure_next", None))):
+            return 0.0
+        fp = float(getattr(self.vision, "frame_period_s", 0.0) or 0.0)
+        return fp if 0.0 < fp <= SYNC_TOLERANCE * cfg.period_s else 0.0
+
+    def _check_deadline(self, cyc: Cycle) -> None:
+        """Count (and log, the first MAX_DEADLINE_EVENTS) an overrun or a late frame."""
+        work = cyc.t_send - cyc.m.t_capture
+        late = self._wait is not None and not cyc.m.new_frame
+        over = work > self.config.period_s
+        if not (late or over):
+            return
+        self.overruns += int(over)
+        self.late_frames += int(late)
+        if self.log and self.overruns + self.late_frames <= MAX_DEADLINE_EVENTS:
+            what = "overrun" if over else "late_frame"
+            self.log.event("deadline", detail=f"{what} cycle={cyc.k} work_ms={work * 1e3:.3f}")
 
     def _cycle(self, k: int, trace: _Trace) -> Stop | None:
         """One control cycle: measure, act, send, each stage followed by its stop checks."""
@@ -286,9 +342,11 @@ class ControlLoop:
         if self._stop_signal.is_set():
             return Stop(StopReason.SIGNAL)
         try:
-            m = self.vision.measure()
+            wait = self._wait
+            m = self.vision.measure_next(*wait) if wait is not None else self.vision.measure()  # pyright: ignore[reportAttributeAccessIssue]
         except Exception as exc:  # a camera that stops giving frames
             return Stop(StopReason.CAMERA_ERROR, {"detail": str(exc)})
+        self._t_start = m.t_capture
         t_s = k * cfg.period_s if not cfg.realtime else m.t_s
         cyc = Cycle(k=k, t_s=t_s, m=m, target=np.asarray(self.target_at(t_s), dtype=float))
         if (stop := self._first_stop(self.measurement_checks, cyc)) is not None:
@@ -308,7 +366,7 @@ class ControlLoop:
         cyc.t_infer = time.perf_counter()
         if (stop := self._first_stop(self.action_checks, cyc)) is not None:
             return stop
-        cyc.duties5[: self.n_coils] = np.clip(cyc.action, -1.0, 1.0)
+        np.minimum(np.maximum(cyc.action, -1.0, out=cyc.duties5[: self.n_coils]), 1.0, out=cyc.duties5[: self.n_coils])
         try:
             cyc.telem = self._send(cyc.duties5)
         except Exception as exc:
@@ -317,6 +375,8 @@ class ControlLoop:
         if (stop := self._first_stop(self.send_checks, cyc)) is not None:
             return stop
         self._prev_action = previous_action(self.controller, cyc.action)
+        if cfg.realtime:
+            self._check_deadline(cyc)
         true_pos = self.world.true_pos_m if self.world is not None else None
         trace.record(cyc, self.n_coils, true_pos)
         if self.log:
@@ -349,15 +409,18 @@ class ControlLoop:
 
     def check_out_of_workspace(self, cyc: Cycle) -> Stop | None:
         """OUT_OF_WORKSPACE when a valid estimate is outside the box by more than the margin."""
+        if not cyc.m.valid:
+            return None
         pos = cyc.m.pos_m
-        if cyc.m.valid and (np.any(pos < self._lo) or np.any(pos > self._hi)):
+        # plain floats: two numpy reductions on three values cost more than the comparisons
+        if any(not lo <= p <= hi for p, (lo, hi) in zip(pos.tolist(), self._bounds, strict=True)):
             return Stop(StopReason.OUT_OF_WORKSPACE, {"pos_mm": np.round(pos * 1e3, 1).tolist()})
         return None
 
     def check_action_finite(self, cyc: Cycle) -> Stop | None:
         """POLICY_NAN when the controller's action has the wrong shape or a NaN/inf in it."""
         action = cyc.action
-        if action is None or action.shape != (self.n_coils,) or not np.all(np.isfinite(action)):
+        if action is None or action.shape != (self.n_coils,) or not all(map(math.isfinite, action.tolist())):
             return Stop(StopReason.POLICY_NAN, {"action": None if action is None else action.tolist()})
         return None
 

@@ -4,6 +4,7 @@ simulator's own VelocityEstimator), time stamps, lost-frame count; and the visio
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -54,7 +55,7 @@ class StateEstimator:
         """One frame's detections (one per view) taken at t_s -> the estimate."""
         pixels = [(d.u_px, d.v_px) if d.found else None for d in detections]
         pos = self.calibration.pixel_to_world(pixels) if any(p is not None for p in pixels) else None
-        if pos is None or not np.all(np.isfinite(pos)):
+        if pos is None or not all(map(math.isfinite, pos.tolist())):
             self.lost_frames += 1
             last = self._last
             return Estimate(last.pos_m.copy(), last.vel_m_s.copy(), float(t_s), False, self.lost_frames)
@@ -63,7 +64,7 @@ class StateEstimator:
             vel = np.zeros(self.dim)
             self._started = True
         else:
-            vel = self._vel.update(pos[None, :], float(t_s))[0].copy()
+            vel = self._vel.update_one(pos, float(t_s))
         self.lost_frames = 0
         self._last = Estimate(pos, vel, float(t_s), True, 0)
         return self._last
@@ -88,19 +89,46 @@ class VisionPipeline:
         self._last_index: int | None = None
         self._last: Any = None
 
+    @property
+    def frame_period_s(self) -> float:
+        """The camera's frame period when it can be waited on (frame-synced loop), else 0."""
+        if not callable(getattr(self.camera, "wait_frame", None)):
+            return 0.0
+        return float(getattr(self.camera, "frame_period_s", 0.0) or 0.0)
+
     def measure(self) -> Any:
         """Read a frame, detect, estimate; a control_loop.Measurement with perf_counter stamps.
 
         A frame seen before (a camera slower than the loop) is not processed again: the last
         measurement is returned with its frame time, new perf_counter stamps.
         """
+        frame = self.camera.read()
+        return self._process(frame, time.perf_counter())
+
+    def measure_next(self, not_before: float, until: float) -> Any:
+        """Wait for a frame not measured yet (taken no earlier than `not_before`, perf_counter),
+        then measure it; when none comes by `until`, the last measurement again (`new_frame`
+        False), so the loop still commands the board on time. Cameras with `wait_frame` only."""
+        frame = self.camera.wait_frame(self._last_index, not_before, until)
+        t_capture = time.perf_counter()
+        if frame is None:
+            if self._last is None:
+                return self.measure()
+            m = self._last
+            return self._repeat(m, t_capture)
+        return self._process(frame, t_capture)
+
+    @staticmethod
+    def _repeat(m: Any, t_capture: float) -> Any:
         from pentabot.host.control_loop import Measurement
 
-        frame = self.camera.read()
-        t_capture = time.perf_counter()
+        return Measurement(m.pos_m, m.vel_m_s, m.valid, m.t_s, t_capture, t_capture, t_capture, new_frame=False)
+
+    def _process(self, frame: Any, t_capture: float) -> Any:
+        from pentabot.host.control_loop import Measurement
+
         if self._last is not None and frame.index == self._last_index:
-            m = self._last
-            return Measurement(m.pos_m, m.vel_m_s, m.valid, m.t_s, t_capture, t_capture, t_capture)
+            return self._repeat(self._last, t_capture)
         dets = self.detector.detect(frame.image)
         t_detect = time.perf_counter()
         est = self.estimator.update(dets, frame.t_capture_s)

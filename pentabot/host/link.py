@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import errno
 import logging
+import math
 import os
 import stat
 import termios
@@ -105,15 +106,15 @@ def duties_to_counts(duties: Sequence[float], channels: int, pwm_top: int) -> tu
     Returns (counts, n_clamped): values outside [-1, 1] are clipped and counted; NaN or inf
     raises ValueError, since no sane duty can be made of it.
     """
-    d = np.asarray(duties, dtype=float).reshape(-1)
-    if d.size == 0 or d.size > channels:
-        raise ValueError(f"expected 1..{channels} duties (one per channel), got {d.size}")
-    if not np.all(np.isfinite(d)):
-        raise ValueError(f"duties must be finite numbers in [-1, 1], got {d.tolist()}")
-    n_clamped = int(np.count_nonzero(np.abs(d) > 1.0))
-    counts = np.rint(np.clip(d, -1.0, 1.0) * pwm_top).astype(int)
-    out = [0] * channels
-    out[: d.size] = counts.tolist()
+    # plain floats: for five values, numpy's per-call overhead is most of the cost (every cycle)
+    d = np.ravel(duties).tolist() if isinstance(duties, np.ndarray) else [float(x) for x in np.ravel(duties)]
+    if not d or len(d) > channels:
+        raise ValueError(f"expected 1..{channels} duties (one per channel), got {len(d)}")
+    if not all(math.isfinite(x) for x in d):
+        raise ValueError(f"duties must be finite numbers in [-1, 1], got {d}")
+    n_clamped = sum(1 for x in d if abs(x) > 1.0)
+    # round() rounds halves to even, as np.rint does
+    out = [round(max(-1.0, min(1.0, x)) * pwm_top) for x in d] + [0] * (channels - len(d))
     return tuple(out), n_clamped
 
 

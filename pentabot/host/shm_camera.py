@@ -15,12 +15,21 @@ Layout (little-endian), a header then `n_slots` slots:
 The writer fills slot seq % n_slots (seq_begin first, seq_end last) and then sets `latest`;
 a reader copies the newest slot and keeps the copy only if seq_begin == seq_end == the seq it
 read (a seqlock: it never needs a lock, and a writer never waits for a slow reader).
+
+Frame arrival: beside the buffer the writer makes a FIFO (PATH.notify) and writes one byte into
+it per published frame, never blocking (with no reader, or a full FIFO, the byte is dropped).
+A reader that waits for the next frame (`wait_frame`, the control loop synced to frame
+arrival) sleeps in select() on it and wakes when the frame is out, instead of polling the
+header; without the FIFO (another publisher) it polls every 100 µs.
 """
 
 from __future__ import annotations
 
+import contextlib
 import mmap
 import os
+import select
+import stat
 import struct
 import time
 from pathlib import Path
@@ -40,6 +49,13 @@ SLOT_HEAD = struct.Struct("<QQQdd3d")   # seq_begin, seq_end, index, t_exposure,
 SLOT_HEAD_BYTES = 128
 DEFAULT_SLOTS = 4
 SCHEME = "shm:"
+POLL_S = 100e-6   # header polling interval of a frame wait without the notification FIFO
+
+
+def notify_path(path: str | Path) -> Path:
+    """The frame-arrival FIFO beside the shared frame buffer at `path`."""
+    p = Path(path)
+    return p.with_name(p.name + ".notify")
 
 
 def _slot_bytes(width: int, height: int, channels: int) -> int:
@@ -70,10 +86,23 @@ class SharedFrameWriter:
         HEADER.pack_into(self._mm, 0, MAGIC, self.width, self.height, self.channels, self.n_slots, 3, 0)
         struct.pack_into("<d", self._mm, PERIOD_AT, float(frame_period_s))
         struct.pack_into("<I", self._mm, PID_AT, os.getpid())
+        self._notify_fd = self._make_fifo()
         os.replace(tmp, self.path)   # readers never see a half-made header
         self._seq = 0
         self._images = [np.ndarray((self.height, self.width, self.channels), np.uint8, self._mm,
                                    HEADER_BYTES + i * self._slot + SLOT_HEAD_BYTES) for i in range(self.n_slots)]
+
+    def _make_fifo(self) -> int | None:
+        """The notification FIFO, opened read-write so a write never blocks and never fails
+        for want of a reader; None where FIFOs cannot be made (readers then poll)."""
+        fifo = notify_path(self.path)
+        with contextlib.suppress(FileNotFoundError):
+            fifo.unlink()
+        try:
+            os.mkfifo(fifo, 0o600)
+            return os.open(fifo, os.O_RDWR | os.O_NONBLOCK)
+        except OSError:
+            return None
 
     def publish(self, image: np.ndarray, t_exposure_s: float, index: int, truth_m: np.ndarray | None = None) -> float:
         """Make `image` (H, W, C) uint8 the newest frame; returns its publication time."""
@@ -96,6 +125,9 @@ class SharedFrameWriter:
         t_pub = time.perf_counter()
         SLOT_HEAD.pack_into(mm, base, seq, seq, int(index), float(t_exposure_s), t_pub, *truth)
         struct.pack_into("<Q", mm, LATEST_AT, seq)
+        if self._notify_fd is not None:
+            with contextlib.suppress(BlockingIOError):   # a reader that does not drain: its loss
+                os.write(self._notify_fd, b"\x01")
         return t_pub
 
     def close(self, unlink: bool = True) -> None:
@@ -103,8 +135,12 @@ class SharedFrameWriter:
             self._images = []
             self._mm.close()
             self._mm = None
+        if self._notify_fd is not None:
+            os.close(self._notify_fd)
+            self._notify_fd = None
         if unlink:
             self.path.unlink(missing_ok=True)
+            notify_path(self.path).unlink(missing_ok=True)
 
 
 class SharedFrameCamera:
@@ -112,7 +148,9 @@ class SharedFrameCamera:
 
     `read()` returns the newest frame at once (the same one again, same index, when the loop is
     faster than the publisher); it waits up to timeout_s for the first frame, and raises when
-    the newest frame is older than timeout_s (the publisher stopped).
+    the newest frame is older than timeout_s (the publisher stopped). `wait_frame()` waits for
+    a frame not read yet (the loop synced to frame arrival). `frame_period_s` is the
+    publisher's frame period (0: unknown).
     """
 
     def __init__(self, path: str | Path, size: tuple[int, int], timeout_s: float = 2.0) -> None:
@@ -121,6 +159,8 @@ class SharedFrameCamera:
         self.timeout_s = float(timeout_s)
         self._mm: mmap.mmap | None = None
         self.frame_period_s = 0.0
+        self._notify_fd: int | None = None
+        self._last_seq = 0
 
     @property
     def description(self) -> str:
@@ -158,6 +198,47 @@ class SharedFrameCamera:
         self._images = [np.ndarray((h, w, c), np.uint8, self._mm, HEADER_BYTES + i * self._slot + SLOT_HEAD_BYTES)
                         for i in range(n)]
         self.frame_period_s = struct.unpack_from("<d", self._mm, PERIOD_AT)[0]
+        self._open_fifo()
+
+    def _open_fifo(self) -> None:
+        fifo = notify_path(self.path)
+        try:
+            if stat.S_ISFIFO(os.stat(fifo).st_mode):
+                self._notify_fd = os.open(fifo, os.O_RDONLY | os.O_NONBLOCK)
+        except OSError:
+            self._notify_fd = None   # no FIFO (another publisher): wait_frame polls
+
+    def _drain(self) -> None:
+        fd = self._notify_fd
+        if fd is None:
+            return
+        with contextlib.suppress(BlockingIOError):
+            while os.read(fd, 4096):
+                pass
+
+    def wait_frame(self, after_index: int | None, not_before: float, until: float) -> Frame | None:
+        """The newest frame not read yet (its index differs from `after_index`), taken no earlier
+        than perf_counter time `not_before` (a frame that came before is taken then); None when
+        none came by `until`. Sleeps meanwhile (select on the notification FIFO)."""
+        if self._mm is None:
+            raise PentabotError(f"{self.description} is not open; call open() first")
+        while True:
+            now = time.perf_counter()
+            if now >= not_before:
+                self._drain()
+                if self._latest() != self._last_seq:
+                    frame = self.read()
+                    if frame.index != after_index:
+                        return frame
+            if now >= until:
+                return None
+            wake = (until if now >= not_before else not_before) - now
+            if self._notify_fd is not None:
+                select.select([self._notify_fd], [], [], max(0.0, wake))
+                if time.perf_counter() < not_before:
+                    self._drain()   # a frame before its time: it is taken at not_before
+            else:
+                time.sleep(min(POLL_S, max(0.0, wake)))
 
     def _latest(self) -> int:
         assert self._mm is not None
@@ -176,6 +257,7 @@ class SharedFrameCamera:
                 image = self._images[seq % self._n].copy()
                 _, end, index, t_exp, t_pub, *truth = SLOT_HEAD.unpack_from(self._mm, base)
                 if begin == end == seq:
+                    self._last_seq = seq
                     break
                 continue   # the writer lapped us while we copied: take the newer frame
             if time.perf_counter() > deadline:
@@ -194,6 +276,9 @@ class SharedFrameCamera:
             self._images = []
             self._mm.close()
             self._mm = None
+        if self._notify_fd is not None:
+            os.close(self._notify_fd)
+            self._notify_fd = None
 
     def __enter__(self) -> SharedFrameCamera:
         self.open()

@@ -67,3 +67,24 @@ class VelocityEstimator:
             np.copyto(self._prev, pos_t, where=fresh, casting="same_kind")
             np.copyto(self.prev_t, t, where=fresh)
         return self._vel.T
+
+    def update_one(self, pos_m: np.ndarray, t_s: float) -> np.ndarray:
+        """`update` for one track (N = 1, float64), in plain floats: the same arithmetic in the
+        same order, so the same bits, without numpy's per-call overhead on a few values (the
+        host calls it every frame). Returns the velocity estimate (D,), m/s (a new array)."""
+        if self._vel.shape[1] != 1 or self._vel.dtype != np.float64:
+            return self.update(np.asarray(pos_m, float).reshape(1, -1), t_s)[0].copy()
+        t = float(t_s)
+        dt = t - float(self.prev_t[0])
+        if not dt > 0:
+            return self._vel[:, 0].copy()   # a repeated time stamp: keep the estimate
+        inv = 1.0 / dt
+        pos = np.asarray(pos_m, float).ravel().tolist()
+        fd = [(p - q) * inv for p, q in zip(pos, self._prev[:, 0].tolist(), strict=True)]
+        if self.smoothing:
+            s, keep = self.smoothing, 1.0 - self.smoothing
+            fd = [f * keep + s * v for f, v in zip(fd, self._vel[:, 0].tolist(), strict=True)]
+        self._vel[:, 0] = fd
+        self._prev[:, 0] = pos
+        self.prev_t[0] = t
+        return np.array(fd)

@@ -41,6 +41,7 @@ EMA_TAU_S = 0.3
 VEL_SCALE_M_S = 0.25  # velocities are divided by this; the paper's ball moves at ~0.06-0.1 m/s on average
 AXES = ("x", "y", "z")
 OBS_ABS_MAX = 100.0  # the observation space bound: no entry reaches it with walls on (|v| < 25 m/s)
+BLOCK_MAX_ENVS = 16  # ObservationBuilder.push: up to this many envs in whole blocks, more column by column
 
 
 def _check_version(version: int) -> int:
@@ -126,11 +127,13 @@ class ObservationExtension:
             raise ValueError(f"expected version-1 observations of width {self.base_dim}, got shape {base.shape}")
         sel = slice(None) if idx is None else idx
         integ, ema, fresh = self.integral[sel], self.ema[sel], self._fresh[sel]
-        err = np.clip(base[:, self._err0:self._err0 + self.dim], -INT_ERR_CLIP, INT_ERR_CLIP)
+        # np.minimum/np.maximum, not np.clip: the same values (NaN too), without np.clip's Python
+        # overhead, which is most of the cost for one env (the host, every cycle)
+        err = np.minimum(np.maximum(base[:, self._err0:self._err0 + self.dim], -INT_ERR_CLIP), INT_ERR_CLIP)
         act = base[:, self._act0:self._act0 + self.n_coils]
         integ *= self._leak
         integ += err * self._int_step
-        np.clip(integ, -INT_MAX, INT_MAX, out=integ)
+        np.minimum(np.maximum(integ, -INT_MAX, out=integ), INT_MAX, out=integ)
         ema += self._alpha * (act - ema)
         if fresh.any():
             integ[fresh] = 0.0
@@ -188,8 +191,8 @@ class ObservationBuilder:
         self.obs_dim = len(self.layout)
         self.extension = ObservationExtension(scenario) if self.version >= 2 else None
         self._center = scenario.workspace_center_m.astype(float)
-        self._inv_half = 1.0 / scenario.workspace_half_m.astype(float)
-        self._inv_period = 1.0 / scenario.control_period_s
+        self._inv_half32 = (1.0 / scenario.workspace_half_m.astype(float)).astype(np.float32)
+        self._inv_period32 = np.float32(1.0 / scenario.control_period_s)
         self.reset(1)
 
     def reset(self, n_envs: int) -> None:
@@ -219,26 +222,35 @@ class ObservationBuilder:
             obs, times, n = self._obs, self._t, self.n_envs
         else:
             obs, times, n = self._obs[idx], self._t[:, idx], len(idx)
-        t = np.broadcast_to(np.asarray(t_s, dtype=float), (n,))
         obs[:, fd:N_FRAMES * fd] = obs[:, 0:(N_FRAMES - 1) * fd]
         times[1:] = times[:-1]
-        times[0] = t
-        # Column by column: a 1-D strided op per column is several times faster than an
-        # (N, D) block op with a short inner axis when N is large.
+        times[0] = t_s   # a scalar or (n,): broadcast on assignment
         pos, vel, act, tgt = np.asarray(pos_m), np.asarray(vel_m_s), np.asarray(prev_action), np.asarray(target_m)
-        inv_v = 1.0 / VEL_SCALE_M_S
         err0 = N_FRAMES * fd
-        for a in range(dim):
-            col = obs[:, a]
-            np.subtract(pos[:, a], self._center[a], out=col, casting="same_kind")
-            col *= np.float32(self._inv_half[a])
-            col = obs[:, dim + a]
-            np.multiply(vel[:, a], inv_v, out=col, casting="same_kind")
-            col = obs[:, err0 + a]
-            np.subtract(tgt[:, a], pos[:, a], out=col, casting="same_kind")
-            col *= np.float32(self._inv_half[a])
-        for i in range(self.n_coils):
-            obs[:, 2 * dim + 1 + i] = act[:, i]
+        if n <= BLOCK_MAX_ENVS:
+            # Few envs (the host: one): whole blocks, a handful of numpy calls in all. Same
+            # arithmetic, same order and same casts as the column path below: the same bits.
+            np.subtract(pos, self._center, out=obs[:, 0:dim], casting="same_kind")
+            obs[:, 0:dim] *= self._inv_half32
+            np.multiply(vel, 1.0 / VEL_SCALE_M_S, out=obs[:, dim:2 * dim], casting="same_kind")
+            obs[:, 2 * dim + 1:fd] = act
+            np.subtract(tgt, pos, out=obs[:, err0:err0 + dim], casting="same_kind")
+            obs[:, err0:err0 + dim] *= self._inv_half32
+        else:
+            # Many envs: column by column. A 1-D strided op per column is several times faster
+            # than an (N, D) block op with a short inner axis when N is large.
+            inv_v = 1.0 / VEL_SCALE_M_S
+            for a in range(dim):
+                col = obs[:, a]
+                np.subtract(pos[:, a], self._center[a], out=col, casting="same_kind")
+                col *= self._inv_half32[a]
+                col = obs[:, dim + a]
+                np.multiply(vel[:, a], inv_v, out=col, casting="same_kind")
+                col = obs[:, err0 + a]
+                np.subtract(tgt[:, a], pos[:, a], out=col, casting="same_kind")
+                col *= self._inv_half32[a]
+            for i in range(self.n_coils):
+                obs[:, 2 * dim + 1 + i] = act[:, i]
         fresh = self._fresh if idx is None else self._fresh[idx]
         if self._any_fresh and fresh.any():
             rows = np.flatnonzero(fresh)
@@ -252,10 +264,15 @@ class ObservationBuilder:
                 self._fresh[idx] = False
             self._any_fresh = bool(self._fresh.any())
         obs[:, 2 * dim] = 0.0
-        for f in range(1, N_FRAMES):
-            col = obs[:, f * fd + 2 * dim]
-            np.subtract(times[f], times[0], out=col, casting="same_kind")
-            col *= np.float32(self._inv_period)
+        if n <= BLOCK_MAX_ENVS:
+            ages = obs[:, fd + 2 * dim:N_FRAMES * fd:fd]   # the age entries of frames 1, 2
+            np.subtract(times[1:].T, times[0][:, None], out=ages, casting="same_kind")
+            ages *= self._inv_period32
+        else:
+            for f in range(1, N_FRAMES):
+                col = obs[:, f * fd + 2 * dim]
+                np.subtract(times[f], times[0], out=col, casting="same_kind")
+                col *= self._inv_period32
         if idx is not None:
             self._obs[idx] = obs
             self._t[:, idx] = times
