@@ -145,6 +145,7 @@ def test_few_env_block_path_gives_the_same_bits_as_the_many_env_column_path() ->
         ones = [ob.ObservationBuilder(scn, version=2) for _ in range(n)]
         for b in ones:
             b.reset(1)
+        pos = vel = t = act = tgt = np.zeros(0)
         for step in range(6):
             pos = scn.workspace_center_m + rng.uniform(-0.02, 0.02, (n, scn.dim))
             vel = rng.normal(0, 0.1, (n, scn.dim))
@@ -199,4 +200,20 @@ def test_2d_pixel_to_world_in_floats_matches_the_inverse_homography() -> None:
     inv = np.linalg.inv(cal.views[0].matrix)
     for u, v in ((10.5, 20.25), (160.0, 120.0), (300.9, 5.1)):
         h = inv @ np.array([u, v, 1.0])
-        np.testing.assert_allclose(cal.pixel_to_world([(u, v)]), h[:2] / h[2], rtol=1e-12, atol=1e-15)
+        got = cal.pixel_to_world([(u, v)])
+        assert got is not None
+        np.testing.assert_allclose(got, h[:2] / h[2], rtol=1e-12, atol=1e-15)
+
+
+def test_field_polynomials_by_horner_are_numpys_polyval() -> None:
+    """The field model evaluates its multipole polynomials by its own Horner rule (no
+    numpy.polynomial objects per call): the same bits as numpy's polyval."""
+    from numpy.polynomial import polynomial as npoly
+
+    from pentabot.model import field
+
+    s = np.linspace(-1.0, 1.0, 41).reshape(1, -1)
+    for _order, alpha, beta in field._POLYS:
+        for poly in (alpha, beta, alpha.deriv(), beta.deriv()):
+            np.testing.assert_array_equal(field._polyval(poly.coef, s), npoly.polyval(s, poly.coef))
+            np.testing.assert_array_equal(field._polyval(poly.coef, s), poly(s))

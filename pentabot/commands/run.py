@@ -175,6 +175,10 @@ def run(args: argparse.Namespace) -> int:
                                 lost_frames_limit=args.lost_frames, realtime=not sim, lockstep=sim,
                                 reconnect_timeout_s=args.reconnect_s)
             assert vision is not None  # made above for either kind of camera
+            if args.realtime:
+                from pentabot.host.log_writer import BackgroundLog
+
+                log = BackgroundLog(log)   # rows written off the control thread (pentabot.host.log_writer)
             with log:
                 loop = ControlLoop(scenario, vision, controller, link, target_at, config, log=log, world=world,
                                    telemetry_fields=telemetry_fields())

@@ -380,7 +380,13 @@ class ControlLoop:
         true_pos = self.world.true_pos_m if self.world is not None else None
         trace.record(cyc, self.n_coils, true_pos)
         if self.log:
-            self._log_cycle(self.log, cyc, trace.true_pos_m[k])
+            extra = getattr(self.controller, "log_values", None)
+            values: dict[str, Any] | None = dict(extra()) if callable(extra) else None  # type: ignore[arg-type]  # now
+            defer = getattr(self.log, "defer", None)
+            if defer is not None:   # a background log builds the row in its writer thread
+                defer(self._cycle_row, cyc, trace.true_pos_m[k].copy(), values)
+            else:
+                self.log.row(self._cycle_row(cyc, trace.true_pos_m[k], values))
         if self.world is not None:
             self.world.advance(cfg.period_s)
         return None
@@ -518,7 +524,8 @@ class ControlLoop:
         flags = int(getattr(telem, "faults", 0) or 0)
         return ControlLoop._decode(flags) if flags else []
 
-    def _log_cycle(self, log: RowLog, cyc: Cycle, true_pos: np.ndarray) -> None:
+    def _cycle_row(self, cyc: Cycle, true_pos: np.ndarray, extra: dict[str, Any] | None) -> dict[str, Any]:
+        """The telemetry row of one cycle; `extra`: the controller's own values at that cycle."""
         m, telem = cyc.m, cyc.telem
         ax = "xyz" if self.dim == 3 else "xy"
         row: dict[str, Any] = {"cycle": cyc.k, "t_s": cyc.t_s, "t_capture": m.t_capture, "t_detect": m.t_detect,
@@ -539,8 +546,7 @@ class ControlLoop:
             values = telemetry_values(telem)  # one value per column: fw_applied_0 ... fw_applied_4
             for f in self.telemetry_fields:
                 row[f"fw_{f}"] = values.get(f, "")
-        extra = getattr(self.controller, "log_values", None)
-        if callable(extra):
-            row.update(dict(extra()))  # type: ignore[arg-type]  # the controller's own columns
-        log.row(row)
+        if extra:
+            row.update(extra)   # the controller's own columns
+        return row
 

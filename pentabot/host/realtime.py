@@ -11,7 +11,8 @@ a running loop, and a line saying why it may miss deadlines):
   - mlockall(MCL_CURRENT | MCL_FUTURE): no page fault can stall a cycle (needs the memlock
     limit: `ulimit -l unlimited`, or `memlock` in limits.d).
 Python's cyclic garbage collector is also frozen (gc.freeze: what exists now is never scanned
-again), which removes most of its pauses from the loop.
+again), which removes most of its pauses from the loop, and the GIL switch interval shortened
+to 0.1 ms, so a loop woken while a helper thread holds the GIL gets it back at once.
 
 Threads started afterwards (the serial link's reader) inherit the policy and the affinity.
 """
@@ -23,10 +24,12 @@ import ctypes.util
 import gc
 import os
 import resource
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
 MCL_CURRENT, MCL_FUTURE = 1, 2  # <sys/mman.h> on Linux
+SWITCH_INTERVAL_S = 1e-4        # the GIL switch interval under --realtime (see request_realtime)
 DEFAULT_PRIORITY = 50           # the threaded IRQ handlers' level; below the kernel's watchdogs (99)
 
 
@@ -38,12 +41,13 @@ class RealtimeReport:
     affinity: str = "not requested"
     memory: str = "not requested"
     gc: str = "not requested"
+    gil: str = "not requested"
     granted: list[str] = field(default_factory=list)
     refused: list[str] = field(default_factory=list)
 
     def lines(self) -> list[str]:
         return [f"realtime: scheduler {self.scheduler}", f"realtime: cpu {self.affinity}",
-                f"realtime: memory {self.memory}", f"realtime: gc {self.gc}"]
+                f"realtime: memory {self.memory}", f"realtime: gc {self.gc}", f"realtime: gil {self.gil}"]
 
 
 def _isolated_cpus() -> set[int]:
@@ -154,4 +158,9 @@ def request_realtime(priority: int = DEFAULT_PRIORITY, cpu: int | None = None,
     gc.collect()
     gc.freeze()
     report.gc = f"frozen ({gc.get_freeze_count()} objects exempt from collection)"
+    # A thread waiting for the GIL asks its holder to let go only after this interval (5 ms by
+    # default): the loop, woken by a frame while a helper thread (the link's reader, the log
+    # writer) holds it, would wait that long.
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
+    report.gil = f"switch interval {SWITCH_INTERVAL_S * 1e3:g} ms"
     return report

@@ -47,6 +47,19 @@ def _order_polys() -> list[tuple[int, np.polynomial.Polynomial, np.polynomial.Po
 
 
 _POLYS = _order_polys()
+# The same polynomials as coefficient arrays (alpha, beta, alpha', beta'), evaluated by _polyval:
+# Polynomial.__call__ maps its domain and builds the derivative anew on every call, which was
+# most of the cost of one force Jacobian (the model-based controller solves several per period).
+_POLY_COEFS = [(order, alpha.coef, beta.coef, alpha.deriv().coef, beta.deriv().coef)
+               for order, alpha, beta in _POLYS]
+
+
+def _polyval(c: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """sum_k c[k] x^k by Horner's rule, as numpy.polynomial.polynomial.polyval (the same bits)."""
+    c0 = c[-1] + x * 0
+    for i in range(2, len(c) + 1):
+        c0 = c[-i] + c0 * x
+    return c0
 
 
 def dipole_coef(n_coils: int) -> np.ndarray:
@@ -68,19 +81,19 @@ def _radial_terms(r: np.ndarray, s: np.ndarray, coef: np.ndarray | None, derivat
     """A, Bc (N, C) and, with `derivatives`, dA/dr, dA/ds, dBc/dr, dBc/ds."""
     rows = np.asarray(coef if coef is not None else dipole_coef(r.shape[1]), float)
     parts = np.zeros((6,) + r.shape)
-    for j, (order, alpha, beta) in enumerate(_POLYS):
+    for j, (order, alpha, beta, d_alpha, d_beta) in enumerate(_POLY_COEFS):
         c = rows[:, j]
         if not np.any(c):
             continue
         rho = c[None, :] * r ** -(order + 2)
-        a_val, b_val = alpha(s), beta(s)
+        a_val, b_val = _polyval(alpha, s), _polyval(beta, s)
         parts[0] += rho * a_val
         parts[1] += rho * b_val
         if derivatives:
             parts[2] -= (order + 2) * rho * a_val / r
-            parts[3] += rho * alpha.deriv()(s)
+            parts[3] += rho * _polyval(d_alpha, s)
             parts[4] -= (order + 2) * rho * b_val / r
-            parts[5] += rho * beta.deriv()(s)
+            parts[5] += rho * _polyval(d_beta, s)
     return parts
 
 
@@ -99,17 +112,24 @@ def field_jacobian_per_amp(pos_m: np.ndarray, centers_m: np.ndarray, axes: np.nd
     With dA/dr_j = A_r u_j + A_s (n_j - s u_j) / r and du_a/dr_j = (delta_aj - u_a u_j) / r:
     J_aj = dA/dr_j u_a + A (delta_aj - u_a u_j) / r - dBc/dr_j n_a.
     """
+    return _field_and_jacobian(pos_m, centers_m, axes, coef)[1]
+
+
+def _field_and_jacobian(pos_m: np.ndarray, centers_m: np.ndarray, axes: np.ndarray,
+                        coef: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """field_per_amp and field_jacobian_per_amp from one geometry and one series evaluation."""
     r, u, s = _geometry(pos_m, centers_m, axes)
     a, bc, a_r, a_s, b_r, b_s = _radial_terms(r, s, coef, derivatives=True)
+    field = a[..., None] * u - bc[..., None] * axes[None]
     n = np.broadcast_to(axes[None], u.shape)
     dim = u.shape[-1]
     tang = (n - s[..., None] * u) / r[..., None]
     grad_a = a_r[..., None] * u + a_s[..., None] * tang
     grad_b = b_r[..., None] * u + b_s[..., None] * tang
     eye = np.eye(dim)
-    return (u[..., :, None] * grad_a[..., None, :]
-            + (a / r)[..., None, None] * (eye - u[..., :, None] * u[..., None, :])
-            - n[..., :, None] * grad_b[..., None, :])
+    return field, (u[..., :, None] * grad_a[..., None, :]
+                   + (a / r)[..., None, None] * (eye - u[..., :, None] * u[..., None, :])
+                   - n[..., :, None] * grad_b[..., None, :])
 
 
 # An order of the series is kept where it changes some coil-sum field in the workspace by more
@@ -420,8 +440,8 @@ def force_current_jacobian(pos_m: np.ndarray, currents_a: np.ndarray, scenario: 
     pos = np.atleast_2d(np.asarray(pos_m, dtype=float))
     cur = np.atleast_2d(np.asarray(currents_a, dtype=float))
     coef = scenario.field_coef
-    b = field_per_amp(pos, scenario.coil_centers_m, scenario.coil_axes, coef)  # (N, C, D)
-    jb = field_jacobian_per_amp(pos, scenario.coil_centers_m, scenario.coil_axes, coef)  # (N, C, D, D)
+    # b (N, C, D) and jb (N, C, D, D) from one evaluation of the series
+    b, jb = _field_and_jacobian(pos, scenario.coil_centers_m, scenario.coil_axes, coef)
     big_b = np.einsum("nc,ncd->nd", cur, b)
     big_j = np.einsum("nc,ncaj->naj", cur, jb)
     bn = np.maximum(np.linalg.norm(big_b, axis=-1), _TINY)

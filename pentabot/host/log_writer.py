@@ -1,0 +1,104 @@
+"""Writing the run's log off the control thread (`pentabot run --realtime`).
+
+A telemetry row costs the loop ~35 µs to format as CSV and ~100 µs with its MCAP twin, and a
+write now and then stalls for milliseconds (a full page cache, a compressed MCAP chunk): at a
+1 ms period that alone misses deadlines. `BackgroundLog` takes rows, events and deferred rows
+(`defer(fn, *args)`: the row is built by the writer too) into a queue in O(1) and a writer
+thread formats and writes them, in order. The writer runs at the normal scheduler: pinned with
+the loop to its CPU it only runs while the loop waits for its next frame, so it never delays a
+cycle except for the GIL, which it hands back between rows (and `request_realtime` shortens
+the interpreter's switch interval, so a waiting loop gets it within ~0.1 ms).
+
+The queue is bounded (MAX_PENDING rows); rows beyond it are dropped, counted, and said in a
+`log_overflow` event, so a writer starved of CPU costs log rows, never the loop's memory.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from typing import Any
+
+MAX_PENDING = 100_000   # rows waiting for the writer (100 s at 1 ms)
+POLL_S = 0.005          # the writer looks for new rows this often
+
+
+class BackgroundLog:
+    """A RowLog (row, event, close) whose writing is done by a writer thread; see the module
+    docstring. Any other attribute is the wrapped log's (path, mcap_path, add_listener, ...)."""
+
+    def __init__(self, inner: Any, max_pending: int = MAX_PENDING, poll_s: float = POLL_S) -> None:
+        self.inner = inner
+        self.max_pending = int(max_pending)
+        self.poll_s = float(poll_s)
+        self.dropped = 0
+        self._queue: deque[tuple[Callable[..., dict[str, Any]] | None, Any]] = deque()
+        self._stop = threading.Event()
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._main, name="run log writer", daemon=True)
+        self._thread.start()
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.inner, name)
+
+    def _put(self, item: tuple[Callable[..., dict[str, Any]] | None, Any]) -> None:
+        if len(self._queue) >= self.max_pending:
+            self.dropped += 1
+            return
+        self._queue.append(item)
+
+    def row(self, values: dict[str, Any]) -> None:
+        self._put((None, values))
+
+    def event(self, name: str, **values: Any) -> None:
+        self._put((None, {"event": name, **values}))
+
+    def defer(self, fn: Callable[..., dict[str, Any]], *args: Any) -> None:
+        """A row that `fn(*args)` builds, in the writer (its arguments must not change after)."""
+        self._put((fn, args))
+
+    def _main(self) -> None:
+        if hasattr(os, "sched_setscheduler"):
+            with contextlib.suppress(OSError):   # this thread only: below the loop it serves
+                os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        reported = 0
+        while True:
+            stopping = self._stop.is_set()
+            self._drain()
+            if self.dropped > reported:
+                self.inner.event("log_overflow", detail=f"{self.dropped - reported} rows dropped: the log writer "
+                                                        "got too little CPU")
+                reported = self.dropped
+            if stopping:
+                return
+            self._stop.wait(self.poll_s)
+
+    def _drain(self) -> None:
+        q = self._queue
+        while q:
+            fn, payload = q.popleft()
+            try:
+                self.inner.row(fn(*payload) if fn is not None else payload)
+            except BaseException as exc:   # kept for close(): the loop must not die of its log
+                if self._error is None:
+                    self._error = exc
+            time.sleep(0)   # hand the GIL to the loop if it is waiting for it
+
+    def close(self) -> None:
+        """Write what is queued, stop the writer and close the wrapped log; raises the first
+        error the writer met."""
+        self._stop.set()
+        self._thread.join()
+        self.inner.close()
+        if self._error is not None:
+            raise self._error
+
+    def __enter__(self) -> BackgroundLog:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

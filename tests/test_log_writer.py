@@ -1,0 +1,69 @@
+"""The background log writer: rows, events and deferred rows written in order by its thread,
+everything written on close, a bounded queue that drops and says so, writer errors raised."""
+
+from __future__ import annotations
+
+import pytest
+
+from pentabot.host.log_writer import BackgroundLog
+
+
+class _Log:
+    def __init__(self, fail_at: int = -1) -> None:
+        self.rows: list[dict] = []
+        self.closed = False
+        self.fail_at = fail_at
+        self.path = "here.csv"
+
+    def row(self, values: dict) -> None:
+        if len(self.rows) == self.fail_at:
+            self.fail_at = -1
+            raise OSError("disk full")
+        self.rows.append(values)
+
+    def event(self, name: str, **values) -> None:
+        self.row({"event": name, **values})
+
+    def close(self) -> None:
+        self.closed = True
+
+
+def test_rows_events_and_deferred_rows_arrive_in_order_by_close() -> None:
+    inner = _Log()
+    log = BackgroundLog(inner, poll_s=0.001)
+    for k in range(500):
+        if k % 100 == 0:
+            log.event("mark", detail=str(k))
+        if k % 2:
+            log.defer(lambda i, sq: {"cycle": i, "sq": sq}, k, k * k)
+        else:
+            log.row({"cycle": k})
+    assert log.path == "here.csv"          # other attributes are the wrapped log's
+    log.close()
+    assert inner.closed
+    cycles = [r["cycle"] for r in inner.rows if "cycle" in r]
+    assert cycles == list(range(500))
+    assert [r["sq"] for r in inner.rows if "sq" in r] == [k * k for k in range(1, 500, 2)]
+    marks = [i for i, r in enumerate(inner.rows) if r.get("event") == "mark"]
+    assert [inner.rows[i + 1]["cycle"] for i in marks] == [0, 100, 200, 300, 400]
+
+
+def test_a_full_queue_drops_rows_and_says_so() -> None:
+    inner = _Log()
+    log = BackgroundLog(inner, max_pending=10, poll_s=10.0)   # the writer sleeps: the queue fills
+    for k in range(25):
+        log.row({"cycle": k})
+    assert log.dropped >= 15 - 1
+    log.close()
+    over = [r for r in inner.rows if r.get("event") == "log_overflow"]
+    assert len(over) == 1 and f"{log.dropped} rows dropped" in over[0]["detail"]
+
+
+def test_a_writer_error_is_raised_on_close_and_later_rows_still_written() -> None:
+    inner = _Log(fail_at=3)
+    log = BackgroundLog(inner, poll_s=0.001)
+    for k in range(10):
+        log.row({"cycle": k})
+    with pytest.raises(OSError, match="disk full"):
+        log.close()
+    assert [r["cycle"] for r in inner.rows] == [0, 1, 2, 4, 5, 6, 7, 8, 9]
