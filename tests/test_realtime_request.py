@@ -13,7 +13,8 @@ import json, os, sys
 from pentabot.host.realtime import request_realtime
 r = request_realtime(priority=5, cpu=int(sys.argv[1]), lock_memory=False)
 print(json.dumps({"lines": r.lines(), "granted": r.granted, "refused": r.refused,
-                  "affinity": sorted(os.sched_getaffinity(0)), "policy": os.sched_getscheduler(0)}))
+                  "affinity": sorted(os.sched_getaffinity(0)), "policy": os.sched_getscheduler(0),
+                  "switch_s": sys.getswitchinterval()}))
 """
 
 
@@ -26,9 +27,11 @@ def child(cpu: int) -> dict:
 def test_each_request_is_reported_granted_or_refused_with_the_outcome_in_force():
     cpu = sorted(os.sched_getaffinity(0))[0]
     got = child(cpu)
-    assert len(got["lines"]) == 4 and all(line.startswith("realtime: ") for line in got["lines"])
+    assert len(got["lines"]) == 5 and all(line.startswith("realtime: ") for line in got["lines"])
+    assert got["lines"][4] == "realtime: gil switch interval 0.1 ms"
     assert set(got["granted"]) | set(got["refused"]) == {"scheduler", "affinity"}
     assert "affinity" in got["granted"] and got["affinity"] == [cpu]
+    assert abs(got["switch_s"] - 1e-4) < 1e-9
     if "scheduler" in got["granted"]:
         assert got["policy"] == os.SCHED_FIFO and "SCHED_FIFO priority 5" in got["lines"][0]
     else:
