@@ -40,7 +40,7 @@ AVR_ARDUINO_FLAGS := $(AVR_COMMON) -w -DDECIMAL_DIG=__DECIMAL_DIG__
 AVR_FW_FLAGS := $(AVR_COMMON) -O2 -flto -Wall -Wextra -I$(AVR_FW_DIR)/core -I$(AVR_FW_DIR)/board \
   -DPENTABOT_BAUD=$(PENTABOT_BAUD)UL -DPENTABOT_BUILD_ID=0x$(AVR_BUILD_ID)UL
 AVR_CXXSTD := -std=gnu++14 -fno-exceptions -fno-rtti -fno-threadsafe-statics
-AVR_LDFLAGS := -mmcu=$(AVR_MCU) -O2 -flto -Wl,--gc-sections
+AVR_LDFLAGS := -mmcu=$(AVR_MCU) -O2 -g -flto -Wl,--gc-sections
 
 AVR_FW_SRCS := $(sort $(wildcard $(AVR_FW_DIR)/core/*.cpp) $(wildcard $(AVR_FW_DIR)/board/*.cpp))
 AVR_FW_OBJS := $(patsubst $(AVR_FW_DIR)/%.cpp,$(AVR_BUILD)/fw/%.o,$(AVR_FW_SRCS))

@@ -227,8 +227,9 @@ def test_new_duties_reach_the_pwm_registers_within_a_millisecond(session):
 
 
 def test_main_loop_never_blocks(session):
+    """The loop sleeps between passes but passes at least once per 1 ms tick (and per frame)."""
     s = session.summary
-    assert s is not None and s["loop_passes"] > 1000
+    assert s is not None and s["loop_passes"] >= 0.9 * s["sim_s"] * 1000, s
     # Well under the 60 ms hardware watchdog and the 10 ms control period.
     assert s["loop_max_cycles"] < 2 * CPU_HZ // 1000, f"worst pass {s['loop_max_cycles']} cycles"
 

@@ -1,10 +1,12 @@
 // Arduino Mega 2560 entry points: wires the portable core to the board (PWM, UART0, clock)
-// and runs the non-blocking main loop under the AVR hardware watchdog.
+// and runs the non-blocking main loop under the AVR hardware watchdog. Between its passes the
+// CPU sleeps (idle mode: timers and UART run), woken by interrupts.
 #include <Arduino.h>
+#include <avr/sleep.h>
 #include <avr/wdt.h>
 
 #include "boot.h"
-#include "core.h"
+#include "core_impl.h"
 #include "hal.h"
 #include "pins.h"
 #include "pwm.h"
@@ -21,35 +23,54 @@ namespace {
 // (dispatch + reply encoding) of more than one frame.
 constexpr uint8_t kMaxBytesPerPass = 64;
 
-class AvrHal final : public pentabot::Hal {
- public:
-  void set_channel(uint8_t ch, uint16_t counts, bool reverse) override {
-    pentabot::board::pwm_set(ch, counts, reverse);
-  }
-  uint32_t millis() override { return pentabot::board::ticker_ms(); }
-  uint8_t tx_write(const uint8_t* data, uint8_t len) override {
-    return pentabot::board::serial_write(data, len);
-  }
-  uint8_t tx_free() override { return pentabot::board::serial_tx_free(); }
-  bool tx_frame(uint8_t id, uint8_t seq, const uint8_t* payload, uint8_t len) override {
+// The core's hardware layer as plain inline calls (no virtual dispatch: the core is a
+// template on it, core.h), so LTO inlines them into the set_duties path.
+struct AvrHal {
+  void set_channel(uint8_t ch, uint16_t counts, bool reverse) { pentabot::board::pwm_set(ch, counts, reverse); }
+  uint32_t millis() { return pentabot::board::ticker_ms(); }
+  bool tx_frame(uint8_t id, uint8_t seq, const uint8_t* payload, uint8_t len) {
     return pentabot::board::serial_write_frame(id, seq, payload, len);
   }
-  bool arm_cutoff(uint32_t deadline_ms) override { return pentabot::board::ticker_arm_cutoff(deadline_ms); }
-  void disarm_cutoff() override { pentabot::board::ticker_disarm_cutoff(); }
-  bool take_cutoff_fired() override { return pentabot::board::ticker_take_fired(); }
+  bool arm_cutoff(uint32_t deadline_ms) { return pentabot::board::ticker_arm_cutoff(deadline_ms); }
+  void disarm_cutoff() { pentabot::board::ticker_disarm_cutoff(); }
+  bool take_cutoff_fired() { return pentabot::board::ticker_take_fired(); }
 };
 
 AvrHal g_hal;
-pentabot::Core g_core(g_hal);
-uint32_t g_last_pass_us;
-bool g_first_pass = true;
+pentabot::BasicCore<AvrHal> g_core(g_hal);
+
+// Sleep until there is work: a complete frame (or a full-ish ring) to decode, or the 1 ms
+// tick. Any interrupt wakes the CPU; one that brings no work (a byte in mid-frame, a sent
+// byte) costs only its ISR and this check. sei() and sleep_cpu() are back to back: the
+// instruction after sei always runs first, so an interrupt that makes work between the
+// check and the sleep wakes the CPU at once instead of being slept through.
+void idle_until_work() {
+  for (;;) {
+    cli();
+    if (pentabot::board::serial_rx_ready() || pentabot::board::ticker_take_tick_locked()) break;
+    sleep_enable();
+    sei();
+    sleep_cpu();
+    sleep_disable();
+  }
+  sei();
+}
 
 }  // namespace
 
 void setup() {
+  // The Arduino core's init() started Timer0 (millis/micros, an interrupt every 1.024 ms)
+  // and Timers 1, 2, 5 for analogWrite: none is used here, so each is stopped: fewer
+  // wake-ups from sleep (and less for simavr to simulate).
+  TIMSK0 = 0;
+  TCCR0B = 0;
+  TCCR1B = 0;
+  TCCR2B = 0;
+  TCCR5B = 0;
   pentabot::board::pwm_begin();
   pentabot::board::ticker_begin();
   pentabot::board::serial_begin();
+  set_sleep_mode(SLEEP_MODE_IDLE);
   // A lone delimiter first: the host drops whatever half frame a reset cut off, instead of
   // losing the first frame of this boot to a CRC error.
   const uint8_t delimiter = 0;
@@ -62,22 +83,18 @@ void setup() {
   pentabot_watchdog_begin();
 }
 
+// One pass: after every 1 ms tick and every complete frame. Its duration (sleep excluded)
+// goes to the core's worst_loop_us.
 void loop() {
-  const uint32_t now_us = ::micros();
-  if (!g_first_pass) g_core.note_loop_time_us(now_us - g_last_pass_us);
-  g_first_pass = false;
-  g_last_pass_us = now_us;
-  PINB = pentabot::pins::kLoopPinMask;  // writing 1 to PINx toggles: loop heartbeat on D13
+  const pentabot::board::PassClock start = pentabot::board::ticker_now();
+  PINB = pentabot::pins::kLoopPinMask;  // writing 1 to PINx toggles: pass heartbeat on D13
   pentabot::board::ticker_note_pass();
 
   for (uint8_t lost = pentabot::board::serial_take_overruns(); lost != 0; --lost) {
     g_core.note_rx_overrun();
   }
-  uint8_t b;
-  for (uint8_t n = 0; n < kMaxBytesPerPass && pentabot::board::serial_read(&b); ++n) {
-    g_core.feed_byte(b);
-    if (b == 0) break;  // a frame ended: leave the rest for the next pass
-  }
+  // A frame ended: the rest waits for the next pass.
+  pentabot::board::serial_drain(kMaxBytesPerPass, [](uint8_t b) { g_core.feed_byte(b); });
   g_core.poll();
 
   if (g_core.healthy()) {
@@ -86,4 +103,6 @@ void loop() {
     // Coils off now; the starved watchdog then resets the board into a clean boot.
     pentabot::board::pwm_all_off();
   }
+  g_core.note_loop_time_us(pentabot::board::ticker_us_since(start));
+  idle_until_work();
 }

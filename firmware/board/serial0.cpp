@@ -1,4 +1,5 @@
-// UART0 driver: RX ISR into a 256-byte ring (overruns counted), TX ring drained by UDRE.
+// UART0 driver: RX ISR into a 256-byte ring (overruns and frame ends counted), TX ring drained
+// by the UDRE interrupt.
 // Replaces Arduino's HardwareSerial (never referenced, so its ISRs are not linked).
 #include "serial0.h"
 
@@ -14,10 +15,14 @@ namespace detail {
 
 // 256-entry rings indexed by uint8_t: the index wraps by itself, no modulo. One slot is
 // kept empty to tell full from empty. Head is written by the producer only, tail by the
-// consumer only, so single-byte index reads need no lock.
-volatile uint8_t g_rx[256];
+// consumer only, so single-byte index reads need no lock. The ring bytes themselves are
+// plain memory, ordered against the index by compiler barriers (serial0.h): volatile bytes
+// would cost a reload on every COBS step.
+uint8_t g_rx[256] __attribute__((aligned(256)));  // aligned: the ISR's pointer is (ring page, index)
 volatile uint8_t g_rx_head;
 volatile uint8_t g_rx_tail;
+volatile uint8_t g_rx_frames;
+uint8_t g_rx_frames_taken;
 
 }  // namespace detail
 
@@ -26,11 +31,13 @@ namespace {
 using detail::g_rx;
 using detail::g_rx_head;
 using detail::g_rx_tail;
+using detail::g_rx_frames;
+using detail::g_rx_frames_taken;
 
 volatile uint8_t g_rx_lost;      // overrun events not yet taken
 volatile bool g_rx_dropping;      // the ring was full for the last byte
 
-volatile uint8_t g_tx[256];
+uint8_t g_tx[256] __attribute__((aligned(256)));
 volatile uint8_t g_tx_head;
 volatile uint8_t g_tx_tail;
 
@@ -52,6 +59,7 @@ static_assert(kBaudError * 100UL <= PENTABOT_BAUD || PENTABOT_BAUD == 115200UL,
 void serial_begin() {
   ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
     g_rx_head = g_rx_tail = 0;
+    g_rx_frames = g_rx_frames_taken = 0;
     g_tx_head = g_tx_tail = 0;
     g_rx_lost = 0;
     g_rx_dropping = false;
@@ -83,7 +91,7 @@ namespace {
 // The transmit ring from `head` on, indexed like an array: the uint8_t index wraps by itself.
 struct TxRingFrom {
   uint8_t head;
-  __attribute__((always_inline)) volatile uint8_t& operator[](uint8_t i) { return g_tx[static_cast<uint8_t>(head + i)]; }
+  __attribute__((always_inline)) uint8_t& operator[](uint8_t i) { return g_tx[static_cast<uint8_t>(head + i)]; }
 };
 
 void start_transmit() {
@@ -98,6 +106,7 @@ bool serial_write_frame(uint8_t id, uint8_t seq, const uint8_t* payload, uint8_t
   if (len > proto::kMaxRawBytes - proto::kHeaderBytes - proto::kCrcBytes || serial_tx_free() < n) return false;
   TxRingFrom ring{g_tx_head};
   encode_frame_into(ring, id, seq, payload, len);
+  detail::barrier();  // the bytes are in the ring before the head says so
   g_tx_head = static_cast<uint8_t>(ring.head + n);  // publish the whole frame at once
   start_transmit();
   return true;
@@ -110,6 +119,7 @@ uint8_t serial_write(const uint8_t* data, uint8_t len) {
     g_tx[head] = data[n++];
     head = static_cast<uint8_t>(head + 1);
   }
+  detail::barrier();
   g_tx_head = head;
   if (n != 0) start_transmit();
   return n;
@@ -121,38 +131,105 @@ uint8_t serial_write(const uint8_t* data, uint8_t len) {
 using pentabot::board::g_rx_dropping;
 using pentabot::board::g_rx_lost;
 using pentabot::board::detail::g_rx;
+using pentabot::board::detail::g_rx_frames;
 using pentabot::board::detail::g_rx_head;
 using pentabot::board::detail::g_rx_tail;
 using pentabot::board::g_tx;
 using pentabot::board::g_tx_head;
 using pentabot::board::g_tx_tail;
 
-ISR(USART0_RX_vect) {
-  // Read the status before UDR0: reading UDR0 clears the data-overrun flag.
-  const bool hw_overrun = (UCSR0A & _BV(DOR0)) != 0;
-  const uint8_t b = UDR0;
-  const uint8_t head = g_rx_head;
-  const uint8_t next = static_cast<uint8_t>(head + 1);
-  // One count per overrun event: a run of bytes lost to a full ring counts once (g_rx_dropping
-  // until a byte fits again); a UART data overrun (bytes lost in hardware) counts once.
-  bool lost = hw_overrun;
-  if (next == g_rx_tail) {
-    lost = lost || !g_rx_dropping;
-    g_rx_dropping = true;
-  } else {
-    g_rx[head] = b;
-    g_rx_head = next;
-    g_rx_dropping = false;
-  }
-  if (lost && g_rx_lost != 0xFF) ++g_rx_lost;
+// Both UART interrupts in assembly: they run for every byte (at 1 Mbaud one every 160 cycles),
+// and the compiler's versions save registers they never need (~90 and ~47 cycles; these ~60
+// and ~40, entry and reti included). The rings are 256-aligned, so a slot's address is the
+// ring's page in ZH and the index in ZL. r1 is not assumed zero (an interrupt may land
+// between a MUL and the compiler's clr r1).
+//
+// RX, as C: lost = UART data overrun; if the ring is full { lost |= !dropping; dropping = 1 }
+// else { ring[head++] = byte; if (byte == 0) ++frames; dropping = 0 }; if (lost && g_rx_lost
+// != 255) ++g_rx_lost. One count per overrun event: a run of bytes lost to a full ring counts
+// once; a UART data overrun (bytes lost in hardware) counts once. UCSR0A is read before UDR0:
+// reading UDR0 clears the overrun flag.
+ISR(USART0_RX_vect, ISR_NAKED) {
+  __asm__ __volatile__(
+      "push r24\n\t"
+      "in r24, __SREG__\n\t"
+      "push r24\n\t"
+      "push r25\n\t"
+      "push r30\n\t"
+      "push r31\n\t"
+      "lds r25, %[ucsra]\n\t"
+      "lds r24, %[udr]\n\t"
+      "lds r30, %[head]\n\t"
+      "lds r31, %[tail]\n\t"
+      "inc r30\n\t"
+      "cp r30, r31\n\t"
+      "breq 3f\n\t"             // full
+      "dec r30\n\t"
+      "ldi r31, hi8(%[ring])\n\t"
+      "st Z, r24\n\t"
+      "inc r30\n\t"
+      "sts %[head], r30\n\t"
+      "tst r24\n\t"
+      "brne 1f\n\t"
+      "lds r31, %[frames]\n\t"
+      "inc r31\n\t"
+      "sts %[frames], r31\n\t"
+      "1: ldi r31, 0\n\t"
+      "sts %[dropping], r31\n\t"
+      "2: sbrs r25, %[dor]\n\t"  // lost = UART overrun
+      "rjmp 5f\n\t"
+      "4: lds r31, %[lost]\n\t"   // lost: count it, saturating
+      "cpi r31, 0xFF\n\t"
+      "breq 5f\n\t"
+      "inc r31\n\t"
+      "sts %[lost], r31\n\t"
+      "5: pop r31\n\t"
+      "pop r30\n\t"
+      "pop r25\n\t"
+      "pop r24\n\t"
+      "out __SREG__, r24\n\t"
+      "pop r24\n\t"
+      "reti\n\t"
+      "3: lds r31, %[dropping]\n\t"  // full: the first byte of a run is the event
+      "tst r31\n\t"
+      "brne 2b\n\t"
+      "ldi r31, 1\n\t"
+      "sts %[dropping], r31\n\t"
+      "rjmp 4b\n\t"
+      :
+      : [ucsra] "i"(&UCSR0A), [udr] "i"(&UDR0), [head] "i"(&g_rx_head), [tail] "i"(&g_rx_tail),
+        [ring] "i"(g_rx), [frames] "i"(&g_rx_frames), [dropping] "i"(&g_rx_dropping), [lost] "i"(&g_rx_lost),
+        [dor] "n"(DOR0));
 }
 
-ISR(USART0_UDRE_vect) {
-  const uint8_t tail = g_tx_tail;
-  if (tail == g_tx_head) {
-    UCSR0B &= static_cast<uint8_t>(~_BV(UDRIE0));
-    return;
-  }
-  UDR0 = g_tx[tail];
-  g_tx_tail = static_cast<uint8_t>(tail + 1);
+// TX, as C: if (tail == head) UDRIE0 off (ring empty) else UDR0 = ring[tail++].
+ISR(USART0_UDRE_vect, ISR_NAKED) {
+  __asm__ __volatile__(
+      "push r24\n\t"
+      "in r24, __SREG__\n\t"
+      "push r24\n\t"
+      "push r30\n\t"
+      "push r31\n\t"
+      "lds r30, %[tail]\n\t"
+      "lds r24, %[head]\n\t"
+      "cp r30, r24\n\t"
+      "breq 2f\n\t"
+      "ldi r31, hi8(%[ring])\n\t"
+      "ld r24, Z\n\t"
+      "sts %[udr], r24\n\t"
+      "inc r30\n\t"
+      "sts %[tail], r30\n\t"
+      "1: pop r31\n\t"
+      "pop r30\n\t"
+      "pop r24\n\t"
+      "out __SREG__, r24\n\t"
+      "pop r24\n\t"
+      "reti\n\t"
+      "2: lds r24, %[ucsrb]\n\t"
+      "andi r24, %[no_udrie]\n\t"
+      "sts %[ucsrb], r24\n\t"
+      "rjmp 1b\n\t"
+      :
+      : [tail] "i"(&g_tx_tail), [head] "i"(&g_tx_head), [ring] "i"(g_tx), [udr] "i"(&UDR0),
+        [ucsrb] "i"(&UCSR0B), [no_udrie] "n"(0xFF & ~_BV(UDRIE0)));
 }

@@ -14,19 +14,47 @@ namespace board {
 void serial_begin();
 
 namespace detail {
-extern volatile uint8_t g_rx[256];
+extern uint8_t g_rx[256];
 extern volatile uint8_t g_rx_head;
 extern volatile uint8_t g_rx_tail;
+extern volatile uint8_t g_rx_frames;  // frame delimiters (0x00) stored by the RX ISR, wraps
+extern uint8_t g_rx_frames_taken;     // ... and read by the main loop
+// Orders plain ring-byte accesses against the volatile indices (no instruction).
+__attribute__((always_inline)) inline void barrier() { __asm__ __volatile__("" ::: "memory"); }
 }  // namespace detail
 
-// Next received byte into *b; false when the receive ring is empty. Inline: it runs for
-// every received byte (a call would cost a fifth of a byte time at 1 Mbaud).
-__attribute__((always_inline)) inline bool serial_read(uint8_t* b) {
-  const uint8_t tail = detail::g_rx_tail;
-  if (tail == detail::g_rx_head) return false;
-  *b = detail::g_rx[tail];
-  detail::g_rx_tail = static_cast<uint8_t>(tail + 1);
-  return true;
+// Fill level at which the main loop drains the ring without a complete frame in it (a long
+// run of garbage has no 0x00 to end it).
+constexpr uint8_t kRxDrainAt = 96;
+
+// Hand received bytes to feed(b), at most `max`, stopping after a frame's 0x00 (a frame
+// taken, for serial_rx_ready). Inline with the indices in registers: it runs for every
+// received byte. The ring slots are freed before the 0x00 is fed (and its frame dispatched).
+template <class Feed>
+__attribute__((always_inline)) inline void serial_drain(uint8_t max, Feed feed) {
+  uint8_t tail = detail::g_rx_tail;
+  const uint8_t head = detail::g_rx_head;
+  detail::barrier();
+  for (uint8_t n = 0; n < max && tail != head; ++n) {
+    const uint8_t b = detail::g_rx[tail];
+    tail = static_cast<uint8_t>(tail + 1);
+    if (b == 0) {
+      ++detail::g_rx_frames_taken;
+      detail::g_rx_tail = tail;
+      feed(b);
+      return;
+    }
+    feed(b);
+  }
+  detail::g_rx_tail = tail;
+}
+
+// True when the main loop has receive work: a whole frame (its 0x00 arrived) in the ring, or
+// the ring kRxDrainAt full. The loop sleeps otherwise: single bytes wake the CPU for the RX
+// interrupt only, and a frame is decoded in one go once it is complete.
+__attribute__((always_inline)) inline bool serial_rx_ready() {
+  return detail::g_rx_frames != detail::g_rx_frames_taken ||
+         static_cast<uint8_t>(detail::g_rx_head - detail::g_rx_tail) >= kRxDrainAt;
 }
 
 // Overrun events since the last call (a run of bytes lost to a full receive ring counts once,

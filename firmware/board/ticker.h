@@ -26,5 +26,19 @@ bool ticker_take_fired();  // true once after the cut-off fired
 // watchdog resets the board ~60 ms after the last pass).
 void ticker_note_pass();
 constexpr uint8_t kLoopHangMs = 20;
+
+// True once per tick since the last call (the main loop's reason to wake up for its
+// millisecond work: the watchdogs, telemetry). Call with interrupts off (idle_until_work).
+bool ticker_take_tick_locked();
+
+// A point in time at the PWM timer's resolution (0.5 us), for the main loop's pass time
+// without Arduino's micros() (whose Timer0 interrupt is switched off: one wake-up less per ms).
+struct PassClock {
+  uint32_t ms;
+  uint16_t ticks;  // TCNT3, 0..1999 within the ms
+};
+PassClock ticker_now();
+// Microseconds since `start` (saturates at ~60 s; a pass that long is long reset).
+uint32_t ticker_us_since(const PassClock& start);
 }  // namespace board
 }  // namespace pentabot

@@ -26,9 +26,16 @@ static_assert(kPwmTop == proto::kPwmTop, "hal.h and spec.yaml disagree on PWM TO
 //  - telemetry: on request_telemetry and whenever telemetry_period_ms passed since the last
 //    telemetry frame (0 = never on its own).
 //  - TX never blocks: a frame without room is dropped and counted (tx_dropped).
-class Core {
+//
+// H is the hardware layer: anything with Hal's member functions. Native builds (tests, the
+// emulator, the fuzzer) use Core = BasicCore<Hal>, virtual calls into a test or emulator HAL;
+// the board instantiates BasicCore<AvrHal> on a HAL of plain inline functions, so the hot path
+// (every set_duties) has no virtual dispatch and LTO inlines the register writes.
+// Definitions: core_impl.h (included by core.cpp for Core and by the board for its own).
+template <class H>
+class BasicCore {
  public:
-  explicit Core(Hal& hal);
+  explicit BasicCore(H& hal);
   void begin(uint8_t reset_cause_flags);  // all coils off first, state init
   // The main loop drains the RX ring into this (inline: it runs for every received byte).
   __attribute__((always_inline)) void feed_byte(uint8_t b) {
@@ -74,7 +81,7 @@ class Core {
   template <class M>
   void send(const M& m);
 
-  Hal& hal_;
+  H& hal_;
   FrameDecoder decoder_;
   int16_t applied_[kChannels];
   uint16_t faults_ = 0;
@@ -100,5 +107,8 @@ class Core {
   uint8_t reported_minor_ = proto::kVersionMinor;
   uint32_t reported_hash_ = proto::kSpecHash;
 };
+
+using Core = BasicCore<Hal>;
+extern template class BasicCore<Hal>;  // instantiated once, in core.cpp
 
 }  // namespace pentabot

@@ -3,7 +3,8 @@
 
 namespace pentabot {
 
-const CrcTable kCrcTable PENTABOT_FLASH = make_crc_table();
+const CrcHalfTable kCrcHigh PENTABOT_FLASH __attribute__((aligned(256))) = make_crc_half(true);
+const CrcHalfTable kCrcLow PENTABOT_FLASH __attribute__((aligned(256))) = make_crc_half(false);
 
 uint16_t crc16(const uint8_t* data, uint8_t len, uint16_t crc) {
   for (uint8_t i = 0; i < len; ++i) crc = crc16_update(crc, data[i]);

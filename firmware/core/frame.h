@@ -13,29 +13,49 @@
 
 namespace pentabot {
 
-// CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, no xorout), table-driven:
-// one lookup per byte (~15 cycles on the AVR, where the 512-byte table lives in flash).
-struct CrcTable {
-  uint16_t v[256];
+// CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, no xorout), table-driven: one
+// lookup per byte. The 256 entries are split into a high-byte and a low-byte table, each
+// 256-aligned, so on the AVR an entry is two `lpm` from (table page, index) (~11 cycles a
+// byte with the XORs, where one word table costs ~16); the tables live in flash.
+struct CrcHalfTable {
+  uint8_t v[256];
 };
-constexpr CrcTable make_crc_table() {
-  CrcTable t{};
+constexpr uint16_t crc_table_entry(unsigned byte) {
+  uint16_t crc = (uint16_t)(byte << 8);
+  for (int bit = 0; bit < 8; ++bit) crc = (uint16_t)((crc & 0x8000) ? (crc << 1) ^ proto::kCrcPoly : crc << 1);
+  return crc;
+}
+constexpr CrcHalfTable make_crc_half(bool high) {
+  CrcHalfTable t{};
   for (unsigned byte = 0; byte < 256; ++byte) {
-    uint16_t crc = (uint16_t)(byte << 8);
-    for (int bit = 0; bit < 8; ++bit) crc = (uint16_t)((crc & 0x8000) ? (crc << 1) ^ proto::kCrcPoly : crc << 1);
-    t.v[byte] = crc;
+    const uint16_t e = crc_table_entry(byte);
+    t.v[byte] = (uint8_t)(high ? e >> 8 : e);
   }
   return t;
 }
-extern const CrcTable kCrcTable PENTABOT_FLASH;
+extern const CrcHalfTable kCrcHigh PENTABOT_FLASH __attribute__((aligned(256)));
+extern const CrcHalfTable kCrcLow PENTABOT_FLASH __attribute__((aligned(256)));
 
 // One byte; always inlined: -Os would otherwise pay a call per byte, more than the lookup.
+// crc' = (crc << 8) ^ T[(crc >> 8) ^ b]: the new high byte is the old low byte ^ T.hi, the
+// new low byte T.lo.
 __attribute__((always_inline)) inline uint16_t crc16_update(uint16_t crc, uint8_t b) {
   const uint8_t i = (uint8_t)((crc >> 8) ^ b);
 #if defined(__AVR__)
-  return (uint16_t)((crc << 8) ^ pgm_read_word(&kCrcTable.v[i]));
+  uint8_t hi, lo;
+  // Z = (page of the table, i): no 16-bit address arithmetic. Both tables are below 64 KiB
+  // (progmem comes first in .text), where plain lpm reaches.
+  __asm__("mov r30, %[i]\n\t"
+          "ldi r31, hi8(%[th])\n\t"
+          "lpm %[hi], Z\n\t"
+          "ldi r31, hi8(%[tl])\n\t"
+          "lpm %[lo], Z"
+          : [hi] "=&r"(hi), [lo] "=&r"(lo)
+          : [i] "r"(i), [th] "i"(&kCrcHigh), [tl] "i"(&kCrcLow)
+          : "r30", "r31");
+  return (uint16_t)(((uint16_t)(uint8_t)((uint8_t)crc ^ hi) << 8) | lo);
 #else
-  return (uint16_t)((crc << 8) ^ kCrcTable.v[i]);
+  return (uint16_t)((crc << 8) ^ ((uint16_t)kCrcHigh.v[i] << 8 | kCrcLow.v[i]));
 #endif
 }
 

@@ -9,7 +9,7 @@
  *           [--no-realtime] [--mcu NAME] [--freq HZ]
  *           [--hang-at-ms T --hang-pc ADDR [--hang-spin]] [--bootloader HEX]
  *           [--profile PATH [--profile-min-pass CYCLES]] [--log-passes CYCLES]
- *           [--stack-from ADDR] ELF
+ *           [--stack-from ADDR] [--log-isrs] [--duty-log PATH] ELF
  *
  * --hang-at-ms/--hang-pc inject a hung main loop: at simulated time T the CPU jumps to ADDR
  * (e.g. avr-libc's _exit: cli, then a jump to itself), so only the hardware watchdog can
@@ -34,16 +34,33 @@
  * cycles of main-loop passes of N cycles or more. --log-passes N logs 'cycle pass CYCLES' for
  * every pass of N cycles or more (the cycle is where the pass began).
  *
+ * --trace FROM TO logs 'cycle pc ADDR CYCLES' for every instruction that starts in that cycle
+ * range (to read one frame's path instruction by instruction).
+ *
  * --stack-from ADDR paints RAM from ADDR (the end of the static data: avr-nm's _end)
  * to RAMEND before the run; the summary's stack_max_bytes is then the deepest the stack went.
+ *
+ * CPU accounting (always on, in the summary): cycles asleep (the firmware's SLEEP, which simavr
+ * skips to the next timer event) and awake, and the cycles spent in each interrupt vector
+ * (entry to reti). --log-isrs also logs 'cycle isr VECTOR CYCLES' for every interrupt
+ * (cycle = entry), so a frame's share of the interrupt load can be counted, and 'cycle txq'
+ * when the main line enables the UDRE interrupt (a frame queued for transmission).
+ *
+ * --duty-log PATH writes the applied duty of the five channels, decoded from the registers
+ * (compare value, compare output connected, PWM port bit, IN1/IN2 pins), on every change:
+ * 't_s,d0,d1,d2,d3,d4,faults' lines (signed PWM counts; faults is always 0, the harness
+ * cannot see them), the format of the firmware emulator's --duty-log, after a first line
+ * '# epoch_monotonic_ns N' (CLOCK_MONOTONIC at t_s = 0). t_s is the wall clock since that
+ * epoch when the run is paced (when the change reached the outside world), else simulated time.
  *
  * First stdout line: the pty path (open it like a board's serial port). Everything simavr
  * prints afterwards goes to stderr. SIGINT/SIGTERM (or the end of --duration-ms) stop the
  * run cleanly: VCD closed, events flushed, summary written, exit 0.
  *
- * Time: simavr runs a busy loop faster than real time, so by default the simulation is paced
- * to the wall clock (it sleeps whenever simulated time is ahead), which keeps the host's
- * serial timing meaningful. Every measurement is in simulated time: cycle stamps (16 MHz)
+ * Time: by default the simulation is paced to the wall clock (it sleeps whenever simulated time
+ * is ahead), which keeps the host's serial timing meaningful; when the machine cannot keep up,
+ * the summary says how far behind it fell (max_behind_ms, behind_fraction: share of the pacing
+ * checks more than 1 ms behind) and sim_s / wall_s is the speed ratio. Every measurement is in simulated time: cycle stamps (16 MHz)
  * in the events log and the summary, simulated nanoseconds in the VCD.
  */
 #define _GNU_SOURCE
@@ -56,6 +73,7 @@
 #include <time.h>
 #include <unistd.h>
 
+#include "avr_extint.h"
 #include "avr_ioport.h"
 #include "avr_uart.h"
 #include "sim_avr.h"
@@ -115,6 +133,27 @@ static uint64_t g_rx_bytes, g_tx_bytes;
 
 static void (*g_mcu_reset)(struct avr_t *avr);
 
+/* CPU accounting: asleep vs awake, and per interrupt vector (ATmega2560: 57 vectors of 4 bytes). */
+#define N_VECTORS 57
+#define VECTOR_BYTES 4
+#define OPCODE_RETI 0x9518
+static uint64_t g_sleep_cycles, g_isr_cycles[N_VECTORS], g_isr_count[N_VECTORS];
+static int g_isr_vec = -1; /* the vector being serviced, -1 in the main line */
+static uint64_t g_isr_start;
+static int g_log_isrs;
+
+/* --duty-log: the decoded duties as last written, the file, and the wall-clock epoch. */
+static FILE *g_duty_log;
+static int g_duty_last[5] = {0, 0, 0, 0, 0};
+static int g_duty_realtime;
+static double g_epoch_s;
+static double wall_s(void);
+static void duty_check(void);
+
+/* Pacing: how far behind the wall clock the simulation fell. */
+static double g_max_behind_s;
+static uint64_t g_pace_checks, g_pace_behind;
+
 /* --inject: the byte stream, where it is, and the frame currently allowed into the UART. */
 static uint8_t *g_inject;
 static size_t g_inject_len, g_inject_pos, g_inject_end;
@@ -165,6 +204,7 @@ static void on_reset(struct avr_t *avr) {
   }
   if (g_events) fprintf(g_events, "%" PRIu64 " reset %u\n", avr->cycle, avr->data[0x54] /* MCUSR */);
   g_loop_last = 0;  /* a pass never spans a reset */
+  g_isr_vec = -1;   /* nor does an interrupt */
   if (g_mcu_reset) g_mcu_reset(avr);
   /* A reset clears every cycle timer: the injected stream goes on. */
   if (g_inject && g_inject_pos < g_inject_len) avr_cycle_timer_register(avr, INJECT_POLL_CYCLES, on_inject_tick, NULL);
@@ -206,6 +246,7 @@ static void on_ocr_write(struct avr_irq_t *irq, uint32_t value, void *param) {
   /* avr-gcc writes the high byte first; this fires on the low byte, completing the write. */
   const unsigned ocr = (value & 0xFF) | ((unsigned)g_avr->data[kOcrAddr[ch] + 1] << 8);
   if (g_events) fprintf(g_events, "%" PRIu64 " ocr %d %u\n", g_avr->cycle, ch, ocr);
+  duty_check();
 }
 
 static void on_tccra_write(struct avr_irq_t *irq, uint32_t value, void *param) {
@@ -213,6 +254,7 @@ static void on_tccra_write(struct avr_irq_t *irq, uint32_t value, void *param) {
   /* simavr raises this IRQ on reads of the register too: log changes only. */
   static int last[8] = {-1, -1, -1, -1, -1, -1, -1, -1};
   const int timer = (int)(intptr_t)param;
+  duty_check();
   if ((int)(value & 0xFF) == last[timer]) return;
   last[timer] = (int)(value & 0xFF);
   if (g_events) fprintf(g_events, "%" PRIu64 " tccra %d %u\n", g_avr->cycle, timer, value & 0xFF);
@@ -229,7 +271,73 @@ static void on_ddr_write(struct avr_irq_t *irq, uint32_t value, void *param) {
   if (g_events) fprintf(g_events, "%" PRIu64 " ddr %d %u\n", g_avr->cycle, kPort[i], value & 0xFF);
 }
 
-static uint64_t g_log_passes_from = UINT64_MAX; /* --log-passes N: 'pass' events of >= N cycles */
+/* The channel wiring of firmware/board/pins.h as data-space addresses and bits. */
+#define ADDR_PORTA 0x22
+#define ADDR_PORTC 0x28
+#define ADDR_PORTE 0x2E
+#define ADDR_PORTH 0x102
+typedef struct channel_regs_t {
+  uint16_t tccra, pwm_port, in1_port, in2_port;
+  uint8_t com_bit, pwm_bit, in1_bit, in2_bit;
+} channel_regs_t;
+static const channel_regs_t kChannelRegs[5] = {
+    {ADDR_TCCR3A, ADDR_PORTE, ADDR_PORTA, ADDR_PORTA, 7 /* COM3A1 */, 3, 0, 1},
+    {ADDR_TCCR3A, ADDR_PORTE, ADDR_PORTA, ADDR_PORTA, 5 /* COM3B1 */, 4, 2, 3},
+    {ADDR_TCCR3A, ADDR_PORTE, ADDR_PORTA, ADDR_PORTA, 3 /* COM3C1 */, 5, 4, 5},
+    {ADDR_TCCR4A, ADDR_PORTH, ADDR_PORTA, ADDR_PORTA, 7 /* COM4A1 */, 3, 6, 7},
+    {ADDR_TCCR4A, ADDR_PORTH, ADDR_PORTC, ADDR_PORTC, 5 /* COM4B1 */, 4, 7, 6},
+};
+#define PWM_TOP_COUNTS 2000
+
+/* One channel's drive as the bridge sees it: signed counts of PWM_TOP_COUNTS. */
+static int channel_duty(const avr_t *avr, int ch) {
+  const channel_regs_t *c = &kChannelRegs[ch];
+  const int in1 = (avr->data[c->in1_port] >> c->in1_bit) & 1, in2 = (avr->data[c->in2_port] >> c->in2_bit) & 1;
+  if (in1 == in2) return 0; /* both low: off (both high would be a brake; the firmware never does it) */
+  int counts;
+  if ((avr->data[c->tccra] >> c->com_bit) & 1) {
+    counts = (avr->data[kOcrAddr[ch]] | (avr->data[kOcrAddr[ch] + 1] << 8)) + 1;
+    if (counts > PWM_TOP_COUNTS) counts = PWM_TOP_COUNTS;
+  } else {
+    counts = ((avr->data[c->pwm_port] >> c->pwm_bit) & 1) ? PWM_TOP_COUNTS : 0;
+  }
+  return in2 ? -counts : counts;
+}
+
+/* A register of the coil outputs was written: log the duties if they changed. */
+static void duty_check(void) {
+  if (!g_duty_log) return;
+  int d[5], changed = 0;
+  for (int ch = 0; ch < 5; ++ch) {
+    d[ch] = channel_duty(g_avr, ch);
+    changed |= d[ch] != g_duty_last[ch];
+  }
+  if (!changed) return;
+  memcpy(g_duty_last, d, sizeof d);
+  const double t = g_duty_realtime ? wall_s() - g_epoch_s : (double)g_avr->cycle / g_avr->frequency;
+  fprintf(g_duty_log, "%.6f,%d,%d,%d,%d,%d,0\n", t, d[0], d[1], d[2], d[3], d[4]);
+  fflush(g_duty_log); /* the HIL world follows the file as it grows */
+}
+
+static void on_coil_reg(struct avr_irq_t *irq, uint32_t value, void *param) {
+  (void)irq;
+  (void)value;
+  (void)param;
+  duty_check();
+}
+
+/* --log-isrs also logs 'cycle txq' when the main line sets UDRIE0 (a frame queued for
+ * transmission: the firmware's start_transmit). simavr raises this on the read of the
+ * read-modify-write too, 2 cycles earlier. */
+#define ADDR_UCSR0B 0xC1
+static void on_ucsr0b(struct avr_irq_t *irq, uint32_t value, void *param) {
+  (void)irq;
+  (void)param;
+  if (g_isr_vec < 0 && (value & 0x20) && g_events && g_log_isrs) fprintf(g_events, "%" PRIu64 " txq\n", g_avr->cycle);
+}
+
+static uint64_t g_log_passes_from = UINT64_MAX;
+static uint64_t g_trace_from = UINT64_MAX, g_trace_to; /* --trace FROM TO: 'cycle pc' per instruction */ /* --log-passes N: 'pass' events of >= N cycles */
 
 static void on_loop_pin(struct avr_irq_t *irq, uint32_t value, void *param) {
   (void)irq;
@@ -313,7 +421,7 @@ static void usage(const char *argv0) {
           "          [--no-realtime] [--mcu NAME] [--freq HZ] [--hang-at-ms T --hang-pc ADDR [--hang-spin]]\n"
           "          [--bootloader HEX] [--profile PATH [--profile-min-pass CYCLES]] [--log-passes CYCLES]\n"
           "          [--inject PATH [--inject-period-us P] [--inject-at-ms T]]\n"
-          "          [--stack-from ADDR] ELF\n",
+          "          [--stack-from ADDR] [--log-isrs] [--duty-log PATH] ELF\n",
           argv0);
 }
 
@@ -337,10 +445,20 @@ static void write_summary(const char *path, double sim_s, double wall_elapsed_s,
           "{\"frequency_hz\": %" PRIu32 ", \"cycles\": %" PRIu64 ", \"sim_s\": %.6f, \"wall_s\": %.6f,\n"
           " \"loop_passes\": %" PRIu64 ", \"loop_max_cycles\": %" PRIu64 ", \"loop_max_at_cycle\": %" PRIu64
           ", \"loop_mean_cycles\": %.1f,\n"
-          " \"rx_bytes\": %" PRIu64 ", \"tx_bytes\": %" PRIu64 ", \"stack_max_bytes\": %ld, \"state\": %d}\n",
+          " \"rx_bytes\": %" PRIu64 ", \"tx_bytes\": %" PRIu64 ", \"stack_max_bytes\": %ld, \"state\": %d,\n"
+          " \"sleep_cycles\": %" PRIu64 ", \"awake_cycles\": %" PRIu64
+          ", \"max_behind_ms\": %.3f, \"behind_fraction\": %.6f,\n \"isr_cycles\": {",
           g_avr->frequency, g_avr->cycle, sim_s, wall_elapsed_s, g_loop_count, g_loop_max, g_loop_max_at,
           g_loop_count ? (double)g_loop_sum / (double)g_loop_count : 0.0, g_rx_bytes, g_tx_bytes,
-          stack_bytes, g_avr->state);
+          stack_bytes, g_avr->state, g_sleep_cycles, g_avr->cycle - g_sleep_cycles, g_max_behind_s * 1e3,
+          g_pace_checks ? (double)g_pace_behind / (double)g_pace_checks : 0.0);
+  const char *sep = "";
+  for (int v = 0; v < N_VECTORS; ++v) {
+    if (!g_isr_count[v]) continue;
+    fprintf(f, "%s\"%d\": [%" PRIu64 ", %" PRIu64 "]", sep, v, g_isr_count[v], g_isr_cycles[v]);
+    sep = ", ";
+  }
+  fprintf(f, "}}\n");
   fclose(f);
 }
 
@@ -359,6 +477,7 @@ static void write_profile(const char *path) {
 /* Everything the command line sets. */
 typedef struct options_t {
   const char *vcd_path, *events_path, *summary_path, *elf_path, *profile_path, *bootloader_path, *inject_path;
+  const char *duty_log_path;
   double inject_period_us, inject_at_ms;
   const char *mcu;
   uint32_t freq;
@@ -397,6 +516,12 @@ static int parse_options(int argc, char **argv, options_t *o) {
     else if (!strcmp(a, "--profile-min-pass") && has_value) g_profile_min_pass = strtoull(argv[++i], NULL, 0);
     else if (!strcmp(a, "--log-passes") && has_value) g_log_passes_from = strtoull(argv[++i], NULL, 0);
     else if (!strcmp(a, "--stack-from") && has_value) o->stack_from = strtol(argv[++i], NULL, 0);
+    else if (!strcmp(a, "--log-isrs")) g_log_isrs = 1;
+    else if (!strcmp(a, "--trace") && i + 2 < argc) {
+      g_trace_from = strtoull(argv[++i], NULL, 0);
+      g_trace_to = strtoull(argv[++i], NULL, 0);
+    }
+    else if (!strcmp(a, "--duty-log") && has_value) o->duty_log_path = argv[++i];
     else if (!strcmp(a, "--no-realtime")) o->realtime = 0;
     else if (!strcmp(a, "--realtime")) o->realtime = 1;
     else if (!strcmp(a, "-h") || !strcmp(a, "--help")) {
@@ -450,6 +575,11 @@ static int load_bootloader(const char *path) {
   return 0;
 }
 
+static void on_avr_sleep(avr_t *avr, avr_cycle_count_t how_long) {
+  (void)avr;
+  (void)how_long;
+}
+
 /* Read the ELF, make the MCU, load the image (and a bootloader), paint the stack. */
 static int load_firmware(const options_t *o) {
   elf_firmware_t fw;
@@ -478,6 +608,15 @@ static int load_firmware(const options_t *o) {
   }
   g_mcu_reset = g_avr->reset;
   g_avr->reset = on_reset;
+  /* simavr's own sleep callback paces the AVR's sleep to the wall clock (a usleep and a
+   * clock_gettime per sleep step), even with --no-realtime: replaced by one that only lets
+   * simavr skip to its next timer event. Pacing is pace()'s job. */
+  g_avr->sleep = on_avr_sleep;
+  /* simavr polls a level-triggered external interrupt pin every cycle while it is low, even
+   * with the interrupt disabled; INT4/INT5 share PE4/PE5 with two coil PWM outputs, low
+   * whenever a coil is off, which pinned a sleeping AVR to 2-cycle steps. The firmware uses no
+   * external interrupt, so the strict level emulation is off. */
+  for (uint8_t i = 0; i < 8; ++i) avr_extint_set_strict_lvl_trig(g_avr, i, 0);
   return 0;
 }
 
@@ -493,6 +632,13 @@ static void watch_io(void) {
   avr_irq_register_notify(avr_iomem_getirq(g_avr, ADDR_TCCR3A, NULL, AVR_IOMEM_IRQ_ALL), on_tccra_write, (void *)3);
   avr_irq_register_notify(avr_iomem_getirq(g_avr, ADDR_TCCR4A, NULL, AVR_IOMEM_IRQ_ALL), on_tccra_write, (void *)4);
   avr_irq_register_notify(avr_io_getirq(g_avr, AVR_IOCTL_IOPORT_GETIRQ('B'), 7), on_loop_pin, NULL);
+  if (g_log_isrs)
+    avr_irq_register_notify(avr_iomem_getirq(g_avr, ADDR_UCSR0B, NULL, AVR_IOMEM_IRQ_ALL), on_ucsr0b, NULL);
+  if (g_duty_log) {
+    static const uint16_t kPortAddr[4] = {ADDR_PORTA, ADDR_PORTC, ADDR_PORTE, ADDR_PORTH};
+    for (int i = 0; i < 4; ++i)
+      avr_irq_register_notify(avr_iomem_getirq(g_avr, kPortAddr[i], NULL, AVR_IOMEM_IRQ_ALL), on_coil_reg, NULL);
+  }
   static const uint16_t kDdrAddr[4] = {ADDR_DDRA, ADDR_DDRC, ADDR_DDRE, ADDR_DDRH};
   for (int i = 0; i < 4; ++i) {
     avr_irq_register_notify(avr_iomem_getirq(g_avr, kDdrAddr[i], NULL, AVR_IOMEM_IRQ_ALL), on_ddr_write,
@@ -532,10 +678,28 @@ static void inject_hang(const options_t *o) {
 /* Sleep while simulated time is ahead of the wall clock (checked every 0.5 ms simulated). */
 static void pace(double t0) {
   const double ahead_s = (double)g_avr->cycle / g_avr->frequency - (wall_s() - t0);
+  ++g_pace_checks;
+  if (-ahead_s > g_max_behind_s) g_max_behind_s = -ahead_s;
+  if (ahead_s < -0.001) ++g_pace_behind;
   if (ahead_s > 0.0005) {
     struct timespec ts = {(time_t)ahead_s, (long)((ahead_s - (time_t)ahead_s) * 1e9)};
     nanosleep(&ts, NULL);
   }
+}
+
+/* Interrupt accounting: an interrupt entry lands the PC on its vector; reti ends it. AVR
+ * interrupts do not nest (the firmware has no ISR_NOBLOCK). */
+static void isr_begin(int vec) {
+  g_isr_vec = vec;
+  g_isr_start = g_avr->cycle;
+}
+
+static void isr_end(void) {
+  const uint64_t n = g_avr->cycle - g_isr_start;
+  g_isr_cycles[g_isr_vec] += n;
+  ++g_isr_count[g_isr_vec];
+  if (g_log_isrs && g_events) fprintf(g_events, "%" PRIu64 " isr %d %" PRIu64 "\n", g_isr_start, g_isr_vec, n);
+  g_isr_vec = -1;
 }
 
 /* Run until a signal, the end of --duration-ms, or a crash; returns the last CPU state. */
@@ -545,6 +709,7 @@ static int run(const options_t *o, double t0) {
   const uint64_t pace_every = freq / 2000;
   const uint64_t hang_cycle = o->hang_at_ms >= 0 ? (uint64_t)(o->hang_at_ms * 1e-3 * freq) : UINT64_MAX;
   uint64_t next_pace = pace_every;
+  const avr_cycle_count_t sleep_limit = freq / 1000;
   int hung = 0;
   int state = cpu_Running;
   while (!g_stop && g_avr->cycle < end_cycle) {
@@ -552,10 +717,27 @@ static int run(const options_t *o, double t0) {
       inject_hang(o);
       hung = 1;
     }
-    const uint32_t pc_word = g_avr->pc / 2;
+    const uint32_t pc = g_avr->pc;
     const uint64_t before = g_avr->cycle;
+    const int was_sleeping = g_avr->state == cpu_Sleeping;
+    /* simavr's run_cycle_limit bounds both a sleep's skip to the next timer event and the
+     * instructions one avr_run() may execute: one instruction per step while awake (exact
+     * profile and interrupt accounting), up to 1 ms of skipped sleep while asleep. */
+    g_avr->run_cycle_limit = was_sleeping ? sleep_limit : 1;
+    if (!was_sleeping) g_avr->run_cycle_count = 1;
+    const int reti = g_isr_vec >= 0 && (g_avr->flash[pc] | (g_avr->flash[pc + 1] << 8)) == OPCODE_RETI;
     state = avr_run(g_avr);  /* one instruction (or one interrupt entry) */
-    if (g_profile) profile_step(pc_word, g_avr->cycle - before);
+    const uint64_t dt = g_avr->cycle - before;
+    if (g_profile) profile_step(pc / 2, dt);
+    if (before >= g_trace_from && before < g_trace_to && g_events)
+      fprintf(g_events, "%" PRIu64 " pc %u %" PRIu64 "\n", before, pc, dt);
+    /* A SLEEP and the skip to the next timer event come in one step: 1 cycle awake. */
+    if (was_sleeping) g_sleep_cycles += dt;
+    else if (g_avr->state == cpu_Sleeping && dt > 1) g_sleep_cycles += dt - 1;
+    if (reti) isr_end();
+    /* (simavr may service the next interrupt in the step of the previous one's reti) */
+    if (g_isr_vec < 0 && g_avr->pc < N_VECTORS * VECTOR_BYTES && g_avr->pc != 0 && g_avr->pc % VECTOR_BYTES == 0)
+      isr_begin(g_avr->pc / VECTOR_BYTES);
     if (state == cpu_Done || state == cpu_Crashed) break;
     if (g_avr->cycle >= next_pace) {
       next_pace = g_avr->cycle + pace_every;
@@ -593,6 +775,14 @@ int main(int argc, char **argv) {
     }
     fprintf(g_events, "# cycle event args  (frequency_hz %" PRIu32 ")\n", o.freq);
   }
+  if (o.duty_log_path) {
+    g_duty_log = fopen(o.duty_log_path, "w");
+    if (!g_duty_log) {
+      fprintf(stderr, "harness: cannot write %s: %s\n", o.duty_log_path, strerror(errno));
+      return 2;
+    }
+    g_duty_realtime = o.realtime;
+  }
   watch_io();
   static avr_vcd_t vcd;
   if (o.vcd_path && start_vcd(o.vcd_path, &vcd) != 0) return 2;
@@ -607,11 +797,18 @@ int main(int argc, char **argv) {
   signal(SIGPIPE, SIG_IGN);
 
   const double t0 = wall_s();
+  g_epoch_s = t0;
+  if (g_duty_log) {
+    fprintf(g_duty_log, "# epoch_monotonic_ns %.0f\nt_s,d0,d1,d2,d3,d4,faults\n", t0 * 1e9);
+    fprintf(g_duty_log, "0.000000,0,0,0,0,0,0\n");
+    fflush(g_duty_log);
+  }
   const int state = run(&o, t0);
   const double sim_s = (double)g_avr->cycle / o.freq;
   const double wall_elapsed = wall_s() - t0;
   if (o.vcd_path) avr_vcd_close(&vcd);
   if (g_events) fclose(g_events);
+  if (g_duty_log) fclose(g_duty_log);
   if (o.summary_path) write_summary(o.summary_path, sim_s, wall_elapsed, stack_max_bytes(o.stack_from));
   if (o.profile_path) write_profile(o.profile_path);
   /* No uart_pty_stop(): in simavr 1.6 its pty thread never leaves its loop, so the join

@@ -21,6 +21,7 @@ examples:
   pentabot hil --duration-s 60                                    # 10 ms, 100 fps camera
   pentabot hil --period-ms 1 --fps 1000 --camera-size 320x240 --baud 1000000 --duration-s 60
   pentabot hil --duration-s 60 --realtime --busy 2                # SCHED_FIFO, a busy machine
+  pentabot hil --board simavr --duration-s 60                     # the real AVR image in simavr
 """
 
 
@@ -47,6 +48,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="CPU-bound load processes beside the loop (default 0)")
     p.add_argument("--out", default="out/hil", type=ca.output_dir("output folder"),
                    help="folder for the logs and report.json (default out/hil)")
+    p.add_argument("--board", choices=("emulator", "simavr"), default="emulator",
+                   help="the board behind the pty: the firmware emulator (default), or the real AVR image "
+                        "in simavr paced to the wall clock (built for --baud)")
     p.add_argument("--seed", type=ca.SEED, default=0, help="seed of the world and camera noise")
 
 
@@ -59,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
     settings = HilSettings(scenario=args.scenario, period_ms=args.period_ms, fps=args.fps, latency_ms=args.latency_ms,
                            size=parse_size(args.camera_size), duration_s=args.duration_s, baud=args.baud,
                            controller=args.controller, realtime=args.realtime, busy=args.busy, out=Path(args.out),
-                           seed=args.seed)
+                           seed=args.seed, board=args.board)
     report = run_hil(settings)
     for line in report.lines():
         print(line)

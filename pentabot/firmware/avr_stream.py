@@ -19,6 +19,16 @@ from pentabot import protocol as proto
 from pentabot.firmware.simavr import BUILD, CPU_HZ, Event, SimavrProcess, frames_received, read_events
 
 BOOT_MS = 10.0  # the harness starts feeding after this (the firmware is up after ~1 ms)
+# ATmega2560 interrupt vectors (datasheet table 14-1): the UART's receive and data-register-empty
+VECTOR_USART0_RX, VECTOR_USART0_UDRE = 25, 26
+
+# What the set_duties figures count (`pentabot bench avr` prints this):
+PASS_DEFINITION = (
+    "set_duties pass = main-line cycles from the frame complete in the RX ring (its 0x00 "
+    "received) to its duties_ack queued in the TX ring (the UDRE interrupt enabled), interrupts "
+    "excluded; ISR = the RX interrupts of the frame's bytes + the UDRE interrupts that send its "
+    "ack; all-in = awake cycles per frame above the idle firmware's (everything the frame cost)"
+)
 
 
 def elf_for_baud(baud: int) -> Path:
@@ -48,11 +58,20 @@ class StreamResult:
     acked_in_order: bool
     telemetry: proto.Telemetry | None  # the last telemetry frame (counters)
     naks: dict[int, int] = field(default_factory=dict)
-    set_duties_pass_cycles: list[int] = field(default_factory=list)  # the pass that applied each frame
+    # per acknowledged set_duties (PASS_DEFINITION): main-line cycles frame complete -> ack queued
+    set_duties_pass_cycles: list[int] = field(default_factory=list)
+    rx_isr_cycles: list[int] = field(default_factory=list)  # the RX interrupts of the frame's bytes
+    tx_isr_cycles: list[int] = field(default_factory=list)  # the UDRE interrupts that sent its ack
     frame_to_ocr_cycles: list[int] = field(default_factory=list)  # frame's last byte -> its first OCR write
     worst_pass_cycles: int = 0
     mean_pass_cycles: float = 0.0
     sim_s: float = 0.0
+    awake_cycles: int = 0  # the whole run's cycles not asleep
+    cycles: int = 0
+
+    @property
+    def awake_fraction(self) -> float:
+        return self.awake_cycles / self.cycles if self.cycles else float("nan")
 
     @property
     def lost(self) -> int:
@@ -71,21 +90,63 @@ class StreamResult:
                 and t.overruns == 0 and t.tx_dropped == 0)
 
 
-def _board_output(events: list[Event]) -> list[tuple[int, proto.Message]]:
-    """Frames the AVR sent: (cycle of the frame's last byte, message)."""
+def _board_output(events: list[Event]) -> list[tuple[int, int, proto.Message]]:
+    """Frames the AVR sent: (cycle of the frame's first byte, of its last byte, message)."""
     dec = proto.FrameDecoder()
     out = []
+    first = None
     for e in events:
         if e.kind == "tx":
-            out += [(e.cycle, m) for _s, m in dec.feed(bytes([e.args[0]]))]
+            first = e.cycle if first is None else first
+            msgs = dec.feed(bytes([e.args[0]]))
+            out += [(first, e.cycle, m) for _s, m in msgs]
+            if e.args[0] == 0:
+                first = None
     return out
 
 
-def _pass_at(passes: list[tuple[int, int]], starts: list[int], cycle: int) -> int | None:
-    j = bisect.bisect_right(starts, cycle) - 1
-    if j >= 0 and passes[j][0] <= cycle < passes[j][0] + passes[j][1]:
-        return passes[j][1]
-    return None
+class _Isrs:
+    """The harness's 'isr' events of one vector, to sum the cycles inside a window."""
+
+    def __init__(self, events: list[Event], vector: int | None = None) -> None:
+        isrs = sorted((e.cycle, e.args[1]) for e in events if e.kind == "isr" and vector in (None, e.args[0]))
+        self.starts = [c for c, _n in isrs]
+        self.cycles = [n for _c, n in isrs]
+
+    def within(self, lo: int, hi: int) -> int:
+        """Cycles of the interrupts that began in [lo, hi), clipped at hi."""
+        i, j = bisect.bisect_left(self.starts, lo), bisect.bisect_left(self.starts, hi)
+        return sum(min(self.cycles[k], hi - self.starts[k]) for k in range(i, j))
+
+    def first_after(self, cycle: int) -> int:
+        """Cycles of the first interrupt that began at or after `cycle` (0 if none)."""
+        i = bisect.bisect_left(self.starts, cycle)
+        return self.cycles[i] if i < len(self.starts) else 0
+
+
+def _frame_costs(events: list[Event], got: list[tuple[int, proto.Message]],
+                 sent: list[tuple[int, int, proto.Message]], baud: int) -> tuple[list[int], list[int], list[int]]:
+    """Per acknowledged set_duties: main-line pass cycles, RX-ISR cycles, UDRE-ISR cycles (PASS_DEFINITION)."""
+    all_isrs, rx_isrs, tx_isrs = _Isrs(events), _Isrs(events, VECTOR_USART0_RX), _Isrs(events, VECTOR_USART0_UDRE)
+    rx_bytes = [e.cycle for e in events if e.kind == "rx"]
+    acks = [(c0, c1) for c0, c1, m in sent if isinstance(m, proto.DutiesAck)]
+    ack_starts = [c0 for c0, _c1 in acks]
+    queued_at = [e.cycle for e in events if e.kind == "txq"]
+    byte_cycles = int(10 * CPU_HZ / baud)
+    passes, rx_cost, tx_cost = [], [], []
+    frame_bytes = len(proto.encode(proto.SetDuties(duties=(0,) * 5), 0))
+    for done, _m in got:
+        k = bisect.bisect_right(ack_starts, done)
+        if k >= len(acks) or acks[k][0] - done > CPU_HZ // 1000:
+            continue
+        first, last = acks[k]
+        q = bisect.bisect_right(queued_at, done)
+        queued = queued_at[q] if q < len(queued_at) and queued_at[q] <= first else first
+        passes.append(queued - done - all_isrs.within(done, queued))
+        j = bisect.bisect_right(rx_bytes, done)
+        rx_cost.append(sum(rx_isrs.first_after(c) for c in rx_bytes[max(0, j - frame_bytes):j]))
+        tx_cost.append(tx_isrs.within(first - byte_cycles, last + 2 * byte_cycles))
+    return passes, rx_cost, tx_cost
 
 
 def run_stream(data: bytes, baud: int, period_us: float, duration_ms: float, *, frames_fed: int,
@@ -97,7 +158,7 @@ def run_stream(data: bytes, baud: int, period_us: float, duration_ms: float, *, 
         stream.write_bytes(data)
         sim = SimavrProcess(
             elf or elf_for_baud(baud), events_path=tmp / "events.txt", summary_path=tmp / "summary.json",
-            log_path=tmp / "harness.log", duration_ms=duration_ms, realtime=False, log_passes_from=0,
+            log_path=tmp / "harness.log", duration_ms=duration_ms, realtime=False, log_isrs=True,
             inject_path=stream, inject_period_us=period_us, inject_at_ms=BOOT_MS,
         )
         sim.start()
@@ -105,32 +166,41 @@ def run_stream(data: bytes, baud: int, period_us: float, duration_ms: float, *, 
         summary = sim.stop() or {}
         events = read_events(tmp / "events.txt")
     sent = _board_output(events)
-    acks = [m for _c, m in sent if isinstance(m, proto.DutiesAck)]
-    tele = [m for _c, m in sent if isinstance(m, proto.Telemetry)]
+    acks = [m for _c0, _c1, m in sent if isinstance(m, proto.DutiesAck)]
+    tele = [m for _c0, _c1, m in sent if isinstance(m, proto.Telemetry)]
     naks: dict[int, int] = {}
-    for _c, m in sent:
+    for _c0, _c1, m in sent:
         if isinstance(m, proto.Nak):
             naks[m.code] = naks.get(m.code, 0) + 1
     got = [(c, m) for c, _s, m in frames_received(events) if isinstance(m, proto.SetDuties)]
-    passes = sorted((e.cycle, e.args[0]) for e in events if e.kind == "pass")
-    starts = [c for c, _n in passes]
     ocr = sorted(e.cycle for e in events if e.kind == "ocr")
-    pass_cycles, latency = [], []
+    latency = []
     for cycle, _m in got:
         i = bisect.bisect_right(ocr, cycle)
         if i < len(ocr) and ocr[i] - cycle < CPU_HZ // 1000:
             latency.append(ocr[i] - cycle)
-            n = _pass_at(passes, starts, ocr[i])
-            if n is not None:
-                pass_cycles.append(n)
+    pass_cycles, rx_cost, tx_cost = _frame_costs(events, got, sent, baud)
     seqs = [a.acked_seq for a in acks]
     in_order = all((b - a) & 0xFF == 1 for a, b in zip(seqs, seqs[1:], strict=False))
     return StreamResult(
         frames_fed=frames_fed, frames_received=len(got), acks=len(acks), acked_in_order=in_order,
         telemetry=tele[-1] if tele else None, naks=naks, set_duties_pass_cycles=pass_cycles,
+        rx_isr_cycles=rx_cost, tx_isr_cycles=tx_cost,
         frame_to_ocr_cycles=latency, worst_pass_cycles=int(summary.get("loop_max_cycles", 0)),
         mean_pass_cycles=float(summary.get("loop_mean_cycles", 0.0)), sim_s=float(summary.get("sim_s", 0.0)),
+        awake_cycles=int(summary.get("awake_cycles", 0)), cycles=int(summary.get("cycles", 0)),
     )
+
+
+def idle_awake_fraction(baud: int, duration_ms: float = 200.0) -> float:
+    """Share of the cycles the firmware is awake with nothing to do (no input), after boot."""
+    r = run_stream(b"", baud, 0.0, duration_ms, frames_fed=0)
+    return r.awake_fraction
+
+
+def all_in_cycles(r: StreamResult, idle_fraction: float) -> float:
+    """Awake cycles per set_duties above the idle firmware's: everything the frames cost."""
+    return (r.awake_cycles - idle_fraction * r.cycles) / r.frames_fed if r.frames_fed else float("nan")
 
 
 def stream_set_duties(n: int, rate_hz: float, baud: int, elf: Path | None = None) -> StreamResult:
@@ -205,7 +275,7 @@ def hung_loop_cutoff(timeout_ms: int, hang_at_ms: float = 150.0, work: Path | No
         events = read_events(tmp / "events.txt")
         trace = parse_vcd(tmp / "pins.vcd")
     hang = next(e.cycle for e in events if e.kind == "hang")
-    acks = [c for c, m in _board_output(events) if isinstance(m, proto.DutiesAck) and c < hang]
+    acks = [c for _c0, c, m in _board_output(events) if isinstance(m, proto.DutiesAck) and c < hang]
     t_off = coils_off_time(trace, trace.to_units(hang / CPU_HZ))
     resets = [e.cycle for e in events if e.kind == "reset" and e.cycle > hang]
     return HangResult(
@@ -241,7 +311,7 @@ def bootloader_watchdog_reset(work: Path | None = None) -> BootloaderResult:
         sim.wait(timeout_s=600)
         sim.stop()
         events = read_events(tmp / "events.txt")
-    replies = [m for _c, m in _board_output(events) if isinstance(m, proto.IdentifyReply)]
+    replies = [m for _c0, _c1, m in _board_output(events) if isinstance(m, proto.IdentifyReply)]
     tx = [e.cycle for e in events if e.kind == "tx"]
     reset = next((e.cycle for e in events if e.kind == "reset"), None)
     after = next((c for c in tx if reset is not None and c > reset), None)

@@ -73,9 +73,14 @@ class SimavrProcess:
     stack_from: paint RAM from this address (avr-nm's `_end`, the end of the static
     data) up; the summary's stack_max_bytes is then the deepest the stack went.
 
-    profile_path: sample the program counter every 16 cycles into this file ('pc count'
-    lines), keeping only main-loop passes of at least profile_min_pass cycles; see
+    profile_path: count the cycles of every instruction into this file ('pc cycles' lines),
+    keeping only main-loop passes of at least profile_min_pass cycles; see
     `profile_by_function`.
+
+    log_isrs: an 'isr VECTOR CYCLES' event for every interrupt (the summary always has the
+    totals per vector, and the cycles asleep and awake). duty_log_path: the applied duties,
+    decoded from the registers, on every change, in the emulator's --duty-log format (see
+    `read_duty_log`).
     """
 
     def __init__(
@@ -100,6 +105,8 @@ class SimavrProcess:
         stack_from: int | None = None,
         profile_path: str | Path | None = None,
         profile_min_pass: int = 0,
+        log_isrs: bool = False,
+        duty_log_path: str | Path | None = None,
     ) -> None:
         self.elf = Path(elf) if elf else DEFAULT_ELF
         self.harness = Path(harness) if harness else DEFAULT_HARNESS
@@ -122,6 +129,8 @@ class SimavrProcess:
         self.stack_from = stack_from
         self.profile_path = Path(profile_path) if profile_path else None
         self.profile_min_pass = int(profile_min_pass)
+        self.log_isrs = log_isrs
+        self.duty_log_path = Path(duty_log_path) if duty_log_path else None
         self.port: str | None = None
         self._proc: subprocess.Popen | None = None
         self._log: IO[str] | None = None  # the harness's stderr, when log_path is given
@@ -154,6 +163,10 @@ class SimavrProcess:
             cmd += ["--stack-from", hex(self.stack_from)]
         if self.profile_path:
             cmd += ["--profile", str(self.profile_path), "--profile-min-pass", str(self.profile_min_pass)]
+        if self.log_isrs:
+            cmd.append("--log-isrs")
+        if self.duty_log_path:
+            cmd += ["--duty-log", str(self.duty_log_path)]
         cmd.append(str(self.elf))
         return cmd
 
@@ -234,6 +247,30 @@ class SimavrProcess:
 
     def __exit__(self, *exc: object) -> None:
         self.stop()
+
+
+def duty_log_epoch_s(path: str | Path, timeout_s: float = 10.0) -> float:
+    """CLOCK_MONOTONIC (time.monotonic()) at t_s = 0 of a harness --duty-log, from its first
+    line; waits for the harness to write it."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if Path(path).exists():
+            first = Path(path).read_text().split("\n", 1)[0].split()
+            if len(first) == 3 and first[1] == "epoch_monotonic_ns":
+                return int(first[2]) * 1e-9
+        time.sleep(0.01)
+    raise SimavrError(f"the simavr harness wrote no epoch line to {path} within {timeout_s:g} s")
+
+
+def read_duty_log(path: str | Path) -> tuple[list[float], list[tuple[int, ...]]]:
+    """Every change in a --duty-log: times (s from the epoch) and signed counts of the 5 channels."""
+    times, counts = [], []
+    for line in Path(path).read_text().splitlines():
+        parts = line.split(",")
+        if len(parts) == 7 and parts[0][:1].isdigit():
+            times.append(float(parts[0]))
+            counts.append(tuple(int(p) for p in parts[1:6]))
+    return times, counts
 
 
 def elf_symbol(elf: str | Path, name: str) -> int:

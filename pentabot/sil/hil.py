@@ -1,6 +1,7 @@
 """`pentabot hil`: wall-clock hardware-in-the-loop. Three processes, each on the wall clock:
 
-  board   the firmware emulator behind a pty, at a real baud rate (bytes paced as a UART);
+  board   the firmware emulator behind a pty, at a real baud rate (bytes paced as a UART), or
+          (--board simavr) the real AVR image in simavr paced to the wall clock (hil_simavr);
   world   pentabot.sil.hil_world: the ball, its coils at the duties the board applies, and a
           camera publishing frames in shared memory at its frame rate and latency;
   host    an unchanged `pentabot run --port PTY --camera shm:FRAMES --calibration FILE`, exactly
@@ -49,6 +50,18 @@ class HilSettings:
     busy: int = 0                      # CPU-bound processes beside the loop (a training-like load)
     out: Path = Path("out/hil")
     seed: int = 0
+    board: str = "emulator"            # or "simavr": the real AVR image (pentabot.sil.hil_simavr)
+
+
+def _open_board(s: HilSettings):
+    """The board process: the firmware emulator, or the AVR image in simavr (same interface)."""
+    if s.board == "simavr":
+        from pentabot.sil.hil_simavr import SimavrBoard
+
+        return SimavrBoard(s.baud)
+    from pentabot.firmware.emulator import EmulatorProcess
+
+    return EmulatorProcess(baud=s.baud)
 
 
 def _busy_worker(stop: Any, seed: int) -> None:
@@ -107,7 +120,7 @@ def _wait_line(proc: subprocess.Popen, want: str, timeout_s: float, what: str) -
 
 def run_hil(s: HilSettings, echo: bool = True) -> HilReport:
     """Run one HIL session and return its figures (also written to OUT/report.json)."""
-    from pentabot.firmware.emulator import PWM_TOP, EmulatorProcess
+    from pentabot.firmware.emulator import PWM_TOP
     from pentabot.host.calibration import calibrate_with_balls, save_calibration
     from pentabot.model.controllers.factory import make_controller
     from pentabot.model.scenario import load_scenario
@@ -141,10 +154,11 @@ def run_hil(s: HilSettings, echo: bool = True) -> HilReport:
             for i in range(s.busy)]
     for b in busy:
         b.start()
+    board = _open_board(s)
     world = host = None
     report_lines: list[str] = []
     try:
-        with EmulatorProcess(baud=s.baud) as emu:
+        with board as emu:
             epoch = emu.epoch_monotonic_s()
             cpus = sorted(os.sched_getaffinity(0))
             # the host takes the last CPU (run --realtime's default), the world and the board another
@@ -208,6 +222,9 @@ def run_hil(s: HilSettings, echo: bool = True) -> HilReport:
                fmt=["%.6f"] + ["%d"] * 5, header="t_monotonic_s,d0,d1,d2,d3,d4", comments="")
     report = analyze(log, rec, t_rel + epoch, counts, period_s, int(scenario.n_coils), PWM_TOP)
     report.notes += report_lines
+    speed = getattr(board, "speed", None)
+    if speed is not None:
+        report.notes.append(speed())
     report.notes += [line for line in run_text.splitlines() if line.startswith("realtime:")]
     report.notes += [line for line in world_err.splitlines() if line.startswith("world realtime:")]
     if s.busy:
