@@ -110,10 +110,10 @@ $(AVR_BUILD)/arduino/%.S.o: $(AVR_ARDUINO_CORE)/%.S
 # ---- simavr harness: the AVR image above, run on libsimavr with UART0 on a pty ----------
 SIMAVR_BUILD := $(BUILD)/simavr
 SIMAVR_HARNESS := $(SIMAVR_BUILD)/harness
-SIMAVR_CFLAGS := -O2 -g -Wall -Wextra -std=gnu11 -I/usr/include/simavr -I/usr/include/simavr/parts
+SIMAVR_CFLAGS := -O2 -g -Wall -Wextra -std=gnu11 -I/usr/include/simavr
 # libelf: Debian ships the runtime (libelf1) without the libelf.so dev link, so name the
 # soname; libsimavr.a only needs its symbols.
-SIMAVR_LIBS := -lsimavrparts -lsimavr -l:libelf.so.1 -lpthread -lutil -lm
+SIMAVR_LIBS := -lsimavr -l:libelf.so.1 -lpthread -lm
 
 .PHONY: simavr simavr-check-tools
 simavr: avr simavr-check-tools $(SIMAVR_HARNESS)

@@ -42,9 +42,11 @@ def link(board):
 
 
 def recover(link: BoardLink) -> None:
-    """Leave the board without faults and with the configuration it boots with."""
-    if link.faults:
-        link.clear_fault(ANSWER_S)
+    """Leave the board without faults, its watchdog disarmed (clear_fault disarms it: a
+    previous test's last set_duties must not trip it in the next test; simavr now runs at
+    real time, so that trip comes within the default timeout), and with the configuration
+    it boots with."""
+    link.clear_fault(ANSWER_S)
     link.configure(watchdog_timeout_ms=proto.DEFAULT_WATCHDOG_TIMEOUT_MS,
                    telemetry_period_ms=proto.DEFAULT_TELEMETRY_PERIOD_MS, duty_limit=1.0, timeout_s=ANSWER_S)
 

@@ -93,8 +93,10 @@ void loop() {
   for (uint8_t lost = pentabot::board::serial_take_overruns(); lost != 0; --lost) {
     g_core.note_rx_overrun();
   }
-  // A frame ended: the rest waits for the next pass.
-  pentabot::board::serial_drain(kMaxBytesPerPass, [](uint8_t b) { g_core.feed_byte(b); });
+  // Through one frame's end at most: the rest waits for the next pass.
+  pentabot::board::serial_drain([](const uint8_t* ring, uint8_t& tail, uint8_t head) {
+    return g_core.feed_ring(ring, tail, head, kMaxBytesPerPass);
+  });
   g_core.poll();
 
   if (g_core.healthy()) {

@@ -37,31 +37,57 @@
 namespace pentabot {
 namespace pins {
 
-// One channel's registers: the PWM output's port bit and its timer's compare register and
-// COM bits, and the two direction outputs.
-struct Channel {
-  volatile uint8_t* pwm_port;
-  volatile uint8_t* pwm_ddr;
-  uint8_t pwm_bit;
-  volatile uint16_t* ocr;      // OCRnx: high for `ocr + 1` of kPwmTop + 1 timer ticks
-  volatile uint8_t* tccr_a;    // TCCRnA: holds the COMnx1 bit that connects the pin
-  uint8_t com_bit;             // COMnx1 position in TCCRnA
-  volatile uint8_t* in1_port;
-  volatile uint8_t* in1_ddr;
-  uint8_t in1_bit;
-  volatile uint8_t* in2_port;
-  volatile uint8_t* in2_ddr;
-  uint8_t in2_bit;
-};
+// One channel's registers, by channel number, as compile-time accessors: code templated on
+// the channel compiles to single sbi/cbi/sts instructions at fixed addresses (the PWM path
+// runs for every set_duties). Members: ocr (OCRnx: high for `ocr + 1` of kPwmTop + 1 timer
+// ticks), tccr_a + com_bit (TCCRnA and its COMnx1 bit, which connects the pin to the
+// timer), the PWM pin's port/ddr/bit, and the IN1 and IN2 pins'.
+template <uint8_t N>
+struct Channel;
+
+#define PENTABOT_CHANNEL(N, OCR, TCCRA, COM, PWM_PORT, PWM_DDR, PWM_BIT, IN1_PORT, IN1_DDR, IN1_BIT, IN2_PORT, \
+                         IN2_DDR, IN2_BIT)                                                                  \
+  template <>                                                                                              \
+  struct Channel<N> {                                                                                      \
+    static volatile uint16_t& ocr() { return OCR; }                                                        \
+    static volatile uint8_t& tccr_a() { return TCCRA; }                                                    \
+    static constexpr uint8_t com_bit = COM;                                                                \
+    static volatile uint8_t& pwm_port() { return PWM_PORT; }                                               \
+    static volatile uint8_t& pwm_ddr() { return PWM_DDR; }                                                 \
+    static constexpr uint8_t pwm_bit = PWM_BIT;                                                            \
+    static volatile uint8_t& in1_port() { return IN1_PORT; }                                               \
+    static volatile uint8_t& in1_ddr() { return IN1_DDR; }                                                 \
+    static constexpr uint8_t in1_bit = IN1_BIT;                                                            \
+    static volatile uint8_t& in2_port() { return IN2_PORT; }                                               \
+    static volatile uint8_t& in2_ddr() { return IN2_DDR; }                                                 \
+    static constexpr uint8_t in2_bit = IN2_BIT;                                                            \
+  }
 
 // The wiring table above as registers (pwm.cpp drives the channels through it).
-static const Channel kChannel[5] = {
-    {&PORTE, &DDRE, PE3, &OCR3A, &TCCR3A, COM3A1, &PORTA, &DDRA, PA0, &PORTA, &DDRA, PA1},
-    {&PORTE, &DDRE, PE4, &OCR3B, &TCCR3A, COM3B1, &PORTA, &DDRA, PA2, &PORTA, &DDRA, PA3},
-    {&PORTE, &DDRE, PE5, &OCR3C, &TCCR3A, COM3C1, &PORTA, &DDRA, PA4, &PORTA, &DDRA, PA5},
-    {&PORTH, &DDRH, PH3, &OCR4A, &TCCR4A, COM4A1, &PORTA, &DDRA, PA6, &PORTA, &DDRA, PA7},
-    {&PORTH, &DDRH, PH4, &OCR4B, &TCCR4A, COM4B1, &PORTC, &DDRC, PC7, &PORTC, &DDRC, PC6},
+PENTABOT_CHANNEL(0, OCR3A, TCCR3A, COM3A1, PORTE, DDRE, PE3, PORTA, DDRA, PA0, PORTA, DDRA, PA1);
+PENTABOT_CHANNEL(1, OCR3B, TCCR3A, COM3B1, PORTE, DDRE, PE4, PORTA, DDRA, PA2, PORTA, DDRA, PA3);
+PENTABOT_CHANNEL(2, OCR3C, TCCR3A, COM3C1, PORTE, DDRE, PE5, PORTA, DDRA, PA4, PORTA, DDRA, PA5);
+PENTABOT_CHANNEL(3, OCR4A, TCCR4A, COM4A1, PORTH, DDRH, PH3, PORTA, DDRA, PA6, PORTA, DDRA, PA7);
+PENTABOT_CHANNEL(4, OCR4B, TCCR4A, COM4B1, PORTH, DDRH, PH4, PORTC, DDRC, PC7, PORTC, DDRC, PC6);
+#undef PENTABOT_CHANNEL
+
+// f(Num<ch>()) for channel ch 0..4 (nothing for another ch): the generic lambda f gets the
+// channel number as a compile-time constant, decltype(n)::value, for Channel<>.
+template <uint8_t N>
+struct Num {
+  static constexpr uint8_t value = N;
 };
+template <class F>
+__attribute__((always_inline)) inline void with_channel(uint8_t ch, F f) {
+  switch (ch) {
+    case 0: f(Num<0>()); break;
+    case 1: f(Num<1>()); break;
+    case 2: f(Num<2>()); break;
+    case 3: f(Num<3>()); break;
+    case 4: f(Num<4>()); break;
+    default: break;
+  }
+}
 
 // The same pins as per-port masks, for the boot code: it runs in .init3, before .data is
 // copied to RAM, so it cannot read the table above. Keep both in step with the wiring table.

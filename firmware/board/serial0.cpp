@@ -73,6 +73,7 @@ void serial_begin() {
 }
 
 uint8_t serial_take_overruns() {
+  if (g_rx_lost == 0) return 0;  // the common case, without the atomic block (dropping is false then)
   uint8_t n;
   ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
     n = g_rx_lost;
@@ -91,7 +92,10 @@ namespace {
 // The transmit ring from `head` on, indexed like an array: the uint8_t index wraps by itself.
 struct TxRingFrom {
   uint8_t head;
-  __attribute__((always_inline)) uint8_t& operator[](uint8_t i) { return g_tx[static_cast<uint8_t>(head + i)]; }
+  // The ring is 256-aligned: a slot's address is (ring page, index), no 16-bit addition.
+  __attribute__((always_inline)) uint8_t& operator[](uint8_t i) {
+    return *reinterpret_cast<uint8_t*>((reinterpret_cast<uintptr_t>(g_tx) & 0xFF00u) | static_cast<uint8_t>(head + i));
+  }
 };
 
 void start_transmit() {

@@ -27,25 +27,16 @@ __attribute__((always_inline)) inline void barrier() { __asm__ __volatile__("" :
 // run of garbage has no 0x00 to end it).
 constexpr uint8_t kRxDrainAt = 96;
 
-// Hand received bytes to feed(b), at most `max`, stopping after a frame's 0x00 (a frame
-// taken, for serial_rx_ready). Inline with the indices in registers: it runs for every
-// received byte. The ring slots are freed before the 0x00 is fed (and its frame dispatched).
-template <class Feed>
-__attribute__((always_inline)) inline void serial_drain(uint8_t max, Feed feed) {
+// Hand the received bytes to sink(ring, tail, head) -> bool, which consumes ring[tail ..
+// head) (advancing tail, through at most one frame's 0x00) and says whether a frame ended
+// (a frame taken, for serial_rx_ready). The ring slots it consumed are freed afterwards.
+template <class Sink>
+__attribute__((always_inline)) inline void serial_drain(Sink sink) {
   uint8_t tail = detail::g_rx_tail;
   const uint8_t head = detail::g_rx_head;
   detail::barrier();
-  for (uint8_t n = 0; n < max && tail != head; ++n) {
-    const uint8_t b = detail::g_rx[tail];
-    tail = static_cast<uint8_t>(tail + 1);
-    if (b == 0) {
-      ++detail::g_rx_frames_taken;
-      detail::g_rx_tail = tail;
-      feed(b);
-      return;
-    }
-    feed(b);
-  }
+  if (sink(detail::g_rx, tail, head)) ++detail::g_rx_frames_taken;
+  detail::barrier();
   detail::g_rx_tail = tail;
 }
 

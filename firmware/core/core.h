@@ -41,6 +41,15 @@ class BasicCore {
   __attribute__((always_inline)) void feed_byte(uint8_t b) {
     if (decoder_.feed(b)) dispatch();
   }
+  // The same over a receive ring (FrameDecoder::feed_run: from ring[tail] up to head, at most
+  // `budget` bytes, through the first 0x00, which is dispatched if valid). Returns true when
+  // a frame ended (tail is past its 0x00).
+  template <class Ring>
+  __attribute__((always_inline)) bool feed_ring(const Ring& ring, uint8_t& tail, uint8_t head, uint8_t budget) {
+    const uint8_t r = decoder_.feed_run(ring, tail, head, budget);
+    if (r == FrameDecoder::kFrameValid) dispatch();
+    return r != FrameDecoder::kNoFrameEnd;
+  }
   void poll();                            // comm watchdog, telemetry schedule; every loop
   void note_loop_time_us(uint32_t us);    // board reports each loop's duration
   void note_rx_overrun();                 // one receive overrun event (a run of lost bytes)

@@ -40,21 +40,22 @@ extern const CrcHalfTable kCrcLow PENTABOT_FLASH __attribute__((aligned(256)));
 // crc' = (crc << 8) ^ T[(crc >> 8) ^ b]: the new high byte is the old low byte ^ T.hi, the
 // new low byte T.lo.
 __attribute__((always_inline)) inline uint16_t crc16_update(uint16_t crc, uint8_t b) {
-  const uint8_t i = (uint8_t)((crc >> 8) ^ b);
 #if defined(__AVR__)
-  uint8_t hi, lo;
-  // Z = (page of the table, i): no 16-bit address arithmetic. Both tables are below 64 KiB
-  // (progmem comes first in .text), where plain lpm reaches.
-  __asm__("mov r30, %[i]\n\t"
+  // Z = (page of the table, i): no 16-bit address arithmetic; 11 cycles. Both tables are
+  // below 64 KiB (progmem comes first in .text), where plain lpm reaches.
+  __asm__("eor %B[crc], %[b]\n\t"    // i = crc.hi ^ b
+          "mov r30, %B[crc]\n\t"
           "ldi r31, hi8(%[th])\n\t"
-          "lpm %[hi], Z\n\t"
+          "lpm %B[crc], Z\n\t"       // crc.hi = T.hi[i] ^ crc.lo
+          "eor %B[crc], %A[crc]\n\t"
           "ldi r31, hi8(%[tl])\n\t"
-          "lpm %[lo], Z"
-          : [hi] "=&r"(hi), [lo] "=&r"(lo)
-          : [i] "r"(i), [th] "i"(&kCrcHigh), [tl] "i"(&kCrcLow)
+          "lpm %A[crc], Z"            // crc.lo = T.lo[i]
+          : [crc] "+r"(crc)
+          : [b] "r"(b), [th] "i"(&kCrcHigh), [tl] "i"(&kCrcLow)
           : "r30", "r31");
-  return (uint16_t)(((uint16_t)(uint8_t)((uint8_t)crc ^ hi) << 8) | lo);
+  return crc;
 #else
+  const uint8_t i = (uint8_t)((crc >> 8) ^ b);
   return (uint16_t)((crc << 8) ^ ((uint16_t)kCrcHigh.v[i] << 8 | kCrcLow.v[i]));
 #endif
 }
@@ -135,27 +136,57 @@ class FrameDecoder {
   // Feed one byte. Returns true when a frame with a valid CRC completed; then id(), seq(),
   // payload() and payload_len() describe it until the next feed().
   __attribute__((always_inline)) bool feed(uint8_t b) {
-    if (b == 0) return end_of_frame();
-    if (overlong_) return false;
-    if (len_ >= proto::kMaxFrameBytes - 1) {  // no room for this byte: drop up to the next 0x00
-      overlong_ = true;
-      return false;
-    }
-    ++len_;
-    if (block_left_ == 0) {  // a code byte: it ends the previous block, which stood for a zero
-      const bool zero = code_ != 0 && code_ != 0xFF;
-      code_ = b;
-      block_left_ = (uint8_t)(b - 1);
-      if (!zero) return false;
-      b = 0;
-    } else {
-      --block_left_;
-    }
-    // Decoded bytes trail the encoded ones by at least the first code byte, so with
-    // len_ <= kMaxFrameBytes - 1 here w_ < kMaxRawBytes.
-    buf_[w_++] = b;
-    return false;
+    const OneByte one{b};
+    uint8_t tail = 0, budget = 1;
+    return feed_run(one, tail, 1, budget) == kFrameValid;
   }
+
+  // Feed ring[tail], ring[tail + 1] ... (a uint8_t index that wraps, as in a 256-byte ring)
+  // up to `head`, at most `budget` bytes, stopping after the first 0x00; tail and budget
+  // advance past what was fed. Returns kFrameValid when that 0x00 completed a frame with a
+  // valid CRC (then id() ... describe it), kFrameDropped when it ended a bad one, else
+  // kNoFrameEnd. The decoder's state lives in registers for the run: the board drains its
+  // whole receive ring through this (~15 cycles a byte on the AVR).
+  template <class Ring>
+  __attribute__((always_inline)) uint8_t feed_run(const Ring& ring, uint8_t& tail, uint8_t head, uint8_t& budget) {
+    uint8_t len = len_, w = w_, left = block_left_, code = code_;
+    bool overlong = overlong_, ended = false;
+    while (tail != head && budget != 0) {
+      uint8_t b = ring[tail];
+      tail = (uint8_t)(tail + 1);
+      --budget;
+      if (b == 0) {
+        ended = true;
+        break;
+      }
+      if (overlong) continue;
+      if (len >= proto::kMaxFrameBytes - 1) {  // no room for this byte: drop up to the next 0x00
+        overlong = true;
+        continue;
+      }
+      ++len;
+      if (left == 0) {  // a code byte: it ends the previous block, which stood for a zero
+        const bool zero = code != 0 && code != 0xFF;
+        code = b;
+        left = (uint8_t)(b - 1);
+        if (!zero) continue;
+        b = 0;
+      } else {
+        --left;
+      }
+      // Decoded bytes trail the encoded ones by at least the first code byte, so with
+      // len <= kMaxFrameBytes - 1 here w < kMaxRawBytes.
+      buf_[w++] = b;
+    }
+    len_ = len;
+    w_ = w;
+    block_left_ = left;
+    code_ = code;
+    overlong_ = overlong;
+    if (!ended) return kNoFrameEnd;
+    return end_of_frame() ? kFrameValid : kFrameDropped;
+  }
+  static constexpr uint8_t kNoFrameEnd = 0, kFrameDropped = 1, kFrameValid = 2;
   void reset();  // drop a partial frame
 
   uint8_t id() const { return buf_[0]; }
@@ -165,6 +196,10 @@ class FrameDecoder {
   const FrameCounters& counters() const { return counters_; }
 
  private:
+  struct OneByte {
+    uint8_t b;
+    uint8_t operator[](uint8_t) const { return b; }
+  };
   bool end_of_frame();
   bool finish();
   void restart();

@@ -40,7 +40,8 @@
  * --stack-from ADDR paints RAM from ADDR (the end of the static data: avr-nm's _end)
  * to RAMEND before the run; the summary's stack_max_bytes is then the deepest the stack went.
  *
- * CPU accounting (always on, in the summary): cycles asleep (the firmware's SLEEP, which simavr
+ * CPU accounting (in the summary, with --profile, --log-isrs or --trace: null otherwise, when
+ * simavr runs batches of instructions per step for speed): cycles asleep (the firmware's SLEEP, which simavr
  * skips to the next timer event) and awake, and the cycles spent in each interrupt vector
  * (entry to reti). --log-isrs also logs 'cycle isr VECTOR CYCLES' for every interrupt
  * (cycle = entry), so a frame's share of the interrupt load can be counted, and 'cycle txq'
@@ -65,6 +66,9 @@
  */
 #define _GNU_SOURCE
 #include <errno.h>
+#include <fcntl.h>
+#include <poll.h>
+#include <termios.h>
 #include <inttypes.h>
 #include <signal.h>
 #include <stdio.h>
@@ -85,7 +89,6 @@
 #include "sim_io.h"
 #include "sim_irq.h"
 #include "sim_vcd_file.h"
-#include "uart_pty.h"
 
 /* ATmega2560 data-space addresses and vectors (datasheet register summary). */
 #define ADDR_TCCR3A 0x90
@@ -141,6 +144,7 @@ static uint64_t g_sleep_cycles, g_isr_cycles[N_VECTORS], g_isr_count[N_VECTORS];
 static int g_isr_vec = -1; /* the vector being serviced, -1 in the main line */
 static uint64_t g_isr_start;
 static int g_log_isrs;
+static int g_exact; /* one instruction per step: the accounting below is valid */
 
 /* --duty-log: the decoded duties as last written, the file, and the wall-clock epoch. */
 static FILE *g_duty_log;
@@ -403,8 +407,6 @@ static int start_inject(const char *path, double period_us, double at_ms) {
   fclose(f);
   g_inject_period = (uint64_t)(period_us * 1e-6 * g_avr->frequency);
   g_inject_next = (uint64_t)(at_ms * 1e-3 * g_avr->frequency);
-  avr_irq_register_notify(avr_io_getirq(g_avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUT_XON), on_uart_xon, NULL);
-  avr_irq_register_notify(avr_io_getirq(g_avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUT_XOFF), on_uart_xoff, NULL);
   avr_cycle_timer_register(g_avr, g_inject_next > 0 ? g_inject_next : 1, on_inject_tick, NULL);
   return 0;
 }
@@ -436,6 +438,11 @@ static long stack_max_bytes(long stack_from) {
 }
 
 static void write_summary(const char *path, double sim_s, double wall_elapsed_s, long stack_bytes) {
+  char sleep_s[24] = "null", awake_s[24] = "null";
+  if (g_exact) {
+    snprintf(sleep_s, sizeof sleep_s, "%" PRIu64, g_sleep_cycles);
+    snprintf(awake_s, sizeof awake_s, "%" PRIu64, g_avr->cycle - g_sleep_cycles);
+  }
   FILE *f = fopen(path, "w");
   if (!f) {
     fprintf(stderr, "harness: cannot write %s: %s\n", path, strerror(errno));
@@ -446,19 +453,22 @@ static void write_summary(const char *path, double sim_s, double wall_elapsed_s,
           " \"loop_passes\": %" PRIu64 ", \"loop_max_cycles\": %" PRIu64 ", \"loop_max_at_cycle\": %" PRIu64
           ", \"loop_mean_cycles\": %.1f,\n"
           " \"rx_bytes\": %" PRIu64 ", \"tx_bytes\": %" PRIu64 ", \"stack_max_bytes\": %ld, \"state\": %d,\n"
-          " \"sleep_cycles\": %" PRIu64 ", \"awake_cycles\": %" PRIu64
-          ", \"max_behind_ms\": %.3f, \"behind_fraction\": %.6f,\n \"isr_cycles\": {",
+          " \"sleep_cycles\": %s, \"awake_cycles\": %s"
+          ", \"max_behind_ms\": %.3f, \"behind_fraction\": %.6f,\n \"isr_cycles\": %s",
           g_avr->frequency, g_avr->cycle, sim_s, wall_elapsed_s, g_loop_count, g_loop_max, g_loop_max_at,
           g_loop_count ? (double)g_loop_sum / (double)g_loop_count : 0.0, g_rx_bytes, g_tx_bytes,
-          stack_bytes, g_avr->state, g_sleep_cycles, g_avr->cycle - g_sleep_cycles, g_max_behind_s * 1e3,
-          g_pace_checks ? (double)g_pace_behind / (double)g_pace_checks : 0.0);
-  const char *sep = "";
-  for (int v = 0; v < N_VECTORS; ++v) {
-    if (!g_isr_count[v]) continue;
-    fprintf(f, "%s\"%d\": [%" PRIu64 ", %" PRIu64 "]", sep, v, g_isr_count[v], g_isr_cycles[v]);
-    sep = ", ";
+          stack_bytes, g_avr->state, sleep_s, awake_s, g_max_behind_s * 1e3,
+          g_pace_checks ? (double)g_pace_behind / (double)g_pace_checks : 0.0, g_exact ? "{" : "null");
+  if (g_exact) {
+    const char *sep = "";
+    for (int v = 0; v < N_VECTORS; ++v) {
+      if (!g_isr_count[v]) continue;
+      fprintf(f, "%s\"%d\": [%" PRIu64 ", %" PRIu64 "]", sep, v, g_isr_count[v], g_isr_cycles[v]);
+      sep = ", ";
+    }
+    fprintf(f, "}");
   }
-  fprintf(f, "}}\n");
+  fprintf(f, "}\n");
   fclose(f);
 }
 
@@ -675,15 +685,77 @@ static void inject_hang(const options_t *o) {
   g_avr->pc = (avr_flashaddr_t)o->hang_pc;
 }
 
-/* Sleep while simulated time is ahead of the wall clock (checked every 0.5 ms simulated). */
+/* The pseudo-terminal bridge, in the simulation's own thread (simavr's uart_pty moves bytes
+ * in a thread of its own that wakes about once a millisecond each way, which added ~2 ms to
+ * every round trip): bytes the host writes enter UART0's receive FIFO while simavr has room
+ * for them (its XON/XOFF; the UART then delivers them at its baud rate), bytes the AVR sends
+ * are written to the pty at the next pump, at most PUMP_US of simulated time later. */
+#define PUMP_US 50
+static int g_pty_fd = -1, g_pty_slave = -1;
+static char g_pty_name[128];
+static uint8_t g_host_in[4096];
+static unsigned g_host_in_head, g_host_in_tail;
+static uint8_t g_host_out[16384];
+static unsigned g_host_out_head, g_host_out_tail;
+
+static int pty_open(void) {
+  g_pty_fd = posix_openpt(O_RDWR | O_NOCTTY);
+  if (g_pty_fd < 0 || grantpt(g_pty_fd) != 0 || unlockpt(g_pty_fd) != 0) return -1;
+  const char *name = ptsname(g_pty_fd);
+  if (!name) return -1;
+  snprintf(g_pty_name, sizeof g_pty_name, "%s", name);
+  /* The slave stays open here too: the master never sees a hang-up while the host
+   * reconnects. Raw, like a USB serial port. */
+  g_pty_slave = open(name, O_RDWR | O_NOCTTY);
+  if (g_pty_slave < 0) return -1;
+  struct termios t;
+  if (tcgetattr(g_pty_slave, &t) == 0) {
+    cfmakeraw(&t);
+    tcsetattr(g_pty_slave, TCSANOW, &t);
+  }
+  fcntl(g_pty_fd, F_SETFL, fcntl(g_pty_fd, F_GETFL) | O_NONBLOCK);
+  return 0;
+}
+
+static void on_uart_to_host(struct avr_irq_t *irq, uint32_t value, void *param) {
+  (void)irq;
+  (void)param;
+  if (g_host_out_head - g_host_out_tail < sizeof g_host_out)
+    g_host_out[g_host_out_head++ % sizeof g_host_out] = (uint8_t)value;
+}
+
+/* Move bytes both ways without blocking. */
+static void pty_pump(void) {
+  if (g_pty_fd < 0) return;
+  while (g_host_out_tail != g_host_out_head) {
+    const unsigned at = g_host_out_tail % sizeof g_host_out;
+    unsigned n = g_host_out_head - g_host_out_tail;
+    if (n > sizeof g_host_out - at) n = sizeof g_host_out - at;
+    const ssize_t w = write(g_pty_fd, g_host_out + at, n);
+    if (w <= 0) break; /* full (nobody reads) or closed: the bytes wait */
+    g_host_out_tail += (unsigned)w;
+  }
+  if (g_host_in_head - g_host_in_tail < sizeof g_host_in / 2) {
+    uint8_t buf[1024];
+    const ssize_t r = read(g_pty_fd, buf, sizeof buf);
+    for (ssize_t i = 0; i < r; ++i) g_host_in[g_host_in_head++ % sizeof g_host_in] = buf[i];
+  }
+  avr_irq_t *in = avr_io_getirq(g_avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_INPUT);
+  while (g_host_in_tail != g_host_in_head && !g_uart_full) avr_raise_irq(in, g_host_in[g_host_in_tail++ % sizeof g_host_in]);
+}
+
+/* Sleep while simulated time is ahead of the wall clock (checked every PUMP_US simulated),
+ * waking early when the host writes. */
 static void pace(double t0) {
   const double ahead_s = (double)g_avr->cycle / g_avr->frequency - (wall_s() - t0);
   ++g_pace_checks;
   if (-ahead_s > g_max_behind_s) g_max_behind_s = -ahead_s;
   if (ahead_s < -0.001) ++g_pace_behind;
-  if (ahead_s > 0.0005) {
+  if (ahead_s > 0.0002) {
     struct timespec ts = {(time_t)ahead_s, (long)((ahead_s - (time_t)ahead_s) * 1e9)};
-    nanosleep(&ts, NULL);
+    struct pollfd pfd = {g_pty_fd, POLLIN, 0};
+    if (g_pty_fd >= 0 && g_host_in_head - g_host_in_tail < sizeof g_host_in / 2) ppoll(&pfd, 1, &ts, NULL);
+    else nanosleep(&ts, NULL);
   }
 }
 
@@ -706,42 +778,53 @@ static void isr_end(void) {
 static int run(const options_t *o, double t0) {
   const uint64_t freq = o->freq;
   const uint64_t end_cycle = o->duration_ms > 0 ? (uint64_t)(o->duration_ms * 1e-3 * freq) : UINT64_MAX;
-  const uint64_t pace_every = freq / 2000;
+  const uint64_t pace_every = freq / (1000000 / PUMP_US);
   const uint64_t hang_cycle = o->hang_at_ms >= 0 ? (uint64_t)(o->hang_at_ms * 1e-3 * freq) : UINT64_MAX;
   uint64_t next_pace = pace_every;
   const avr_cycle_count_t sleep_limit = freq / 1000;
   int hung = 0;
   int state = cpu_Running;
+  /* Exact mode (--profile, --log-isrs, --trace): one instruction per avr_run(), so every
+   * instruction, interrupt and sleep is accounted for. Otherwise (the HIL path) simavr runs
+   * up to PUMP_US of instructions per call, several times faster; the summary then has no
+   * interrupt or sleep figures (null). */
+  g_exact = g_profile || g_log_isrs || g_trace_from != UINT64_MAX;
+  if (!g_exact) g_avr->run_cycle_limit = pace_every;
   while (!g_stop && g_avr->cycle < end_cycle) {
     if (!hung && g_avr->cycle >= hang_cycle) {
       inject_hang(o);
       hung = 1;
     }
-    const uint32_t pc = g_avr->pc;
-    const uint64_t before = g_avr->cycle;
-    const int was_sleeping = g_avr->state == cpu_Sleeping;
-    /* simavr's run_cycle_limit bounds both a sleep's skip to the next timer event and the
-     * instructions one avr_run() may execute: one instruction per step while awake (exact
-     * profile and interrupt accounting), up to 1 ms of skipped sleep while asleep. */
-    g_avr->run_cycle_limit = was_sleeping ? sleep_limit : 1;
-    if (!was_sleeping) g_avr->run_cycle_count = 1;
-    const int reti = g_isr_vec >= 0 && (g_avr->flash[pc] | (g_avr->flash[pc + 1] << 8)) == OPCODE_RETI;
-    state = avr_run(g_avr);  /* one instruction (or one interrupt entry) */
-    const uint64_t dt = g_avr->cycle - before;
-    if (g_profile) profile_step(pc / 2, dt);
-    if (before >= g_trace_from && before < g_trace_to && g_events)
-      fprintf(g_events, "%" PRIu64 " pc %u %" PRIu64 "\n", before, pc, dt);
-    /* A SLEEP and the skip to the next timer event come in one step: 1 cycle awake. */
-    if (was_sleeping) g_sleep_cycles += dt;
-    else if (g_avr->state == cpu_Sleeping && dt > 1) g_sleep_cycles += dt - 1;
-    if (reti) isr_end();
-    /* (simavr may service the next interrupt in the step of the previous one's reti) */
-    if (g_isr_vec < 0 && g_avr->pc < N_VECTORS * VECTOR_BYTES && g_avr->pc != 0 && g_avr->pc % VECTOR_BYTES == 0)
-      isr_begin(g_avr->pc / VECTOR_BYTES);
+    if (!g_exact) {
+      state = avr_run(g_avr);
+    } else {
+      const uint32_t pc = g_avr->pc;
+      const uint64_t before = g_avr->cycle;
+      const int was_sleeping = g_avr->state == cpu_Sleeping;
+      /* simavr's run_cycle_limit bounds both a sleep's skip to the next timer event and the
+       * instructions one avr_run() may execute: one instruction per step while awake, up to
+       * 1 ms of skipped sleep while asleep. */
+      g_avr->run_cycle_limit = was_sleeping ? sleep_limit : 1;
+      if (!was_sleeping) g_avr->run_cycle_count = 1;
+      const int reti = g_isr_vec >= 0 && (g_avr->flash[pc] | (g_avr->flash[pc + 1] << 8)) == OPCODE_RETI;
+      state = avr_run(g_avr); /* one instruction (or one interrupt entry) */
+      const uint64_t dt = g_avr->cycle - before;
+      if (g_profile) profile_step(pc / 2, dt);
+      if (before >= g_trace_from && before < g_trace_to && g_events)
+        fprintf(g_events, "%" PRIu64 " pc %u %" PRIu64 "\n", before, pc, dt);
+      /* A SLEEP and the skip to the next timer event come in one step: 1 cycle awake. */
+      if (was_sleeping) g_sleep_cycles += dt;
+      else if (g_avr->state == cpu_Sleeping && dt > 1) g_sleep_cycles += dt - 1;
+      if (reti) isr_end();
+      /* (simavr may service the next interrupt in the step of the previous one's reti) */
+      if (g_isr_vec < 0 && g_avr->pc < N_VECTORS * VECTOR_BYTES && g_avr->pc != 0 && g_avr->pc % VECTOR_BYTES == 0)
+        isr_begin(g_avr->pc / VECTOR_BYTES);
+    }
     if (state == cpu_Done || state == cpu_Crashed) break;
     if (g_avr->cycle >= next_pace) {
       next_pace = g_avr->cycle + pace_every;
       if (o->realtime) pace(t0);
+      pty_pump();
     }
   }
   return state;
@@ -759,14 +842,14 @@ int main(int argc, char **argv) {
   dup2(STDERR_FILENO, STDOUT_FILENO);
 
   if (load_firmware(&o) != 0) return 2;
-  static uart_pty_t pty;
-  uart_pty_init(g_avr, &pty);
-  uart_pty_connect(&pty, '0');
-  fflush(stdout);
-  if (pty.pty.slavename[0] == 0) {
-    fprintf(stderr, "harness: could not create a pseudo-terminal\n");
+  if (pty_open() != 0) {
+    fprintf(stderr, "harness: could not create a pseudo-terminal: %s\n", strerror(errno));
     return 1;
   }
+  avr_irq_register_notify(avr_io_getirq(g_avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT), on_uart_to_host, NULL);
+  avr_irq_register_notify(avr_io_getirq(g_avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUT_XON), on_uart_xon, NULL);
+  avr_irq_register_notify(avr_io_getirq(g_avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUT_XOFF), on_uart_xoff, NULL);
+  fflush(stdout);
   if (o.events_path) {
     g_events = fopen(o.events_path, "w");
     if (!g_events) {
@@ -790,7 +873,7 @@ int main(int argc, char **argv) {
   if (o.inject_path && start_inject(o.inject_path, o.inject_period_us, o.inject_at_ms) != 0) return 2;
 
   /* The path line comes last, once everything is wired: a reader may open it at once. */
-  dprintf(path_fd, "%s\n", pty.pty.slavename);
+  dprintf(path_fd, "%s\n", g_pty_name);
   close(path_fd);
   signal(SIGINT, on_signal);
   signal(SIGTERM, on_signal);
@@ -811,8 +894,7 @@ int main(int argc, char **argv) {
   if (g_duty_log) fclose(g_duty_log);
   if (o.summary_path) write_summary(o.summary_path, sim_s, wall_elapsed, stack_max_bytes(o.stack_from));
   if (o.profile_path) write_profile(o.profile_path);
-  /* No uart_pty_stop(): in simavr 1.6 its pty thread never leaves its loop, so the join
-   * hangs. Returning from main ends that thread with the process. */
+  pty_pump(); /* the last bytes out */
   if (state == cpu_Crashed) {
     fprintf(stderr, "harness: the AVR crashed at pc 0x%06x after %.6f s simulated\n", g_avr->pc, sim_s);
     return 1;
