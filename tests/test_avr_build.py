@@ -71,7 +71,8 @@ def test_boot_code_runs_before_the_c_runtime(avr_build):
     """Coils off and the watchdog stopped in .init3, before .data/.bss init (.init4) and main."""
     syms = symbols(ELF)
     boot = syms["pentabot_boot_init3"]
-    assert boot < syms["__do_copy_data"] and boot < syms["__do_clear_bss"] and boot < syms["main"]
+    # (no __do_copy_data when the image has no initialized data: the pin table is code now)
+    assert boot < syms.get("__do_copy_data", boot + 1) and boot < syms["__do_clear_bss"] and boot < syms["main"]
     dis = subprocess.run([need_tool("avr-objdump"), "-d", str(ELF)], capture_output=True, text=True, check=True).stdout
     body = dis.split("<pentabot_boot_init3>:", 1)[1].split("\n\n", 1)[0]
     assert "out\t0x34, r1" in body  # MCUSR = 0 (clears WDRF, else the watchdog cannot be stopped)

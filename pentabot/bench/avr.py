@@ -162,7 +162,8 @@ def run(args: argparse.Namespace) -> int:
         sd = r.set_duties_pass_cycles
         print(f"{baud:>8} {'yes' if r.lossless else f'no ({r.acks}/{r.frames_fed})':>15} "
               f"{_pct(sd, 50):>7.0f} / {max(sd, default=0):<5} {_pct(r.rx_isr_cycles, 50):>7.0f} "
-              f"{_pct(r.tx_isr_cycles, 50):>9.0f} {all_in_cycles(r, idle):>7.0f} {_pct(r.frame_to_ocr_cycles, 50):>11.0f} "
+              f"{_pct(r.tx_isr_cycles, 50):>9.0f} {all_in_cycles(r, idle):>7.0f} "
+              f"{_pct(r.frame_to_ocr_cycles, 50):>11.0f} "
               f"{100 * idle:>6.1f}%/{100 * r.awake_fraction:>5.1f}% {f'{best:.0f}/s' if best else 'none':>17}")
     print("  cycles per set_duties at 1 kHz (p50 over the frames; 16 MHz): " + PASS_DEFINITION)
     print(f"  rates tried: {', '.join(f'{x:.0f}' for x in RATES_HZ)}/s (stops at the first loss); the 24-byte "

@@ -124,7 +124,7 @@ class _Isrs:
         return self.cycles[i] if i < len(self.starts) else 0
 
 
-def _frame_costs(events: list[Event], got: list[tuple[int, proto.Message]],
+def _frame_costs(events: list[Event], got: list[tuple[int, proto.SetDuties]],
                  sent: list[tuple[int, int, proto.Message]], baud: int) -> tuple[list[int], list[int], list[int]]:
     """Per acknowledged set_duties: main-line pass cycles, RX-ISR cycles, UDRE-ISR cycles (PASS_DEFINITION)."""
     all_isrs, rx_isrs, tx_isrs = _Isrs(events), _Isrs(events, VECTOR_USART0_RX), _Isrs(events, VECTOR_USART0_UDRE)

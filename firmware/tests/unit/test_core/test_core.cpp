@@ -483,4 +483,47 @@ TEST(rx_overruns_are_counted) {
   CHECK_EQ(r.core.telemetry().overruns, 2);
 }
 
+// The board drains its 256-byte receive ring through feed_ring: at most one frame per call,
+// the ring index wrapping, garbage and a frame split over calls handled as byte-wise feeding.
+TEST(feed_ring_handles_frames_like_feed_byte) {
+  uint8_t ring[256] = {};
+  uint8_t head = 250;  // the frames wrap around the ring's end
+  std::vector<uint8_t> stream = {0x13, 0x37, 0x00};  // garbage, then two commands
+  for (uint8_t seq = 1; seq <= 2; ++seq) {
+    const std::vector<uint8_t> f = frame_of(duties((int16_t)(100 * seq), -5), seq);
+    stream.insert(stream.end(), f.begin(), f.end());
+  }
+  for (uint8_t b : stream) ring[head++] = b;
+  Rig byte_wise, ring_wise;
+  feed(byte_wise.core, stream);
+  uint8_t tail = 250;
+  const uint8_t split = (uint8_t)(tail + 8);  // the first command arrives in two parts
+  CHECK(ring_wise.core.feed_ring(ring, tail, (uint8_t)(tail + 3), 64));  // the garbage frame ends
+  CHECK(!ring_wise.core.feed_ring(ring, tail, split, 64));                // no 0x00 yet
+  CHECK_EQ(tail, split);
+  CHECK(ring_wise.core.feed_ring(ring, tail, head, 64));  // the first command, and only it
+  CHECK_EQ(ring_wise.core.applied(0), 100);
+  CHECK(ring_wise.core.feed_ring(ring, tail, head, 64));
+  CHECK_EQ(tail, head);
+  CHECK(!ring_wise.core.feed_ring(ring, tail, head, 64));  // nothing left
+  CHECK_EQ(ring_wise.core.applied(0), byte_wise.core.applied(0));
+  CHECK_EQ(ring_wise.core.applied(1), -5);
+  CHECK_EQ(ring_wise.core.frame_counters().good_frames, byte_wise.core.frame_counters().good_frames);
+  CHECK_EQ(ring_wise.core.frame_counters().framing_errors, byte_wise.core.frame_counters().framing_errors);
+  CHECK(take_replies(ring_wise.hal).size() == take_replies(byte_wise.hal).size());
+}
+
+TEST(feed_ring_stops_at_its_budget) {
+  uint8_t ring[256] = {};
+  const std::vector<uint8_t> f = frame_of(duties(700, 0), 1);
+  uint8_t head = 0;
+  for (uint8_t b : f) ring[head++] = b;
+  Rig r;
+  uint8_t tail = 0;
+  CHECK(!r.core.feed_ring(ring, tail, head, 5));
+  CHECK_EQ(tail, 5);
+  CHECK(r.core.feed_ring(ring, tail, head, 64));
+  CHECK_EQ(r.core.applied(0), 700);
+}
+
 int main(int argc, char** argv) { return check::run_all(argc, argv); }
