@@ -18,7 +18,10 @@ from test_simavr_firmware import COIL_PIN_MASKS, coil_pins_made_outputs
 
 pytestmark = pytest.mark.avr
 
-HANG_AT_MS = 400
+# Simulated ms; simavr now keeps up with the wall clock, so this is also the host's time to get
+# its configure and set_duties in on a loaded machine (the 2 s communication timeout it
+# configures must not trip before the hang either).
+HANG_AT_MS = 1500
 WALL_TIMEOUT_S = 30.0
 DUTIES = (800, 0, 0, 0, -1200)
 
