@@ -37,10 +37,12 @@ AVR_COMMON := -mmcu=$(AVR_MCU) -DF_CPU=$(AVR_F_CPU) -DARDUINO=10807 -DARDUINO_AV
   -I$(AVR_ARDUINO_CORE) -I$(AVR_ARDUINO_VARIANT)
 # gcc-avr 5.4's float.h lacks DECIMAL_DIG, which the Arduino core's WString.cpp needs.
 AVR_ARDUINO_FLAGS := $(AVR_COMMON) -w -DDECIMAL_DIG=__DECIMAL_DIG__
-AVR_FW_FLAGS := $(AVR_COMMON) -O2 -flto -Wall -Wextra -I$(AVR_FW_DIR)/core -I$(AVR_FW_DIR)/board \
+# -O3 for the firmware's own code: ~5 % fewer cycles per set_duties than -O2 in simavr (bench
+# avr), for ~2 KB more flash (of 248 KB).
+AVR_FW_FLAGS := $(AVR_COMMON) -O3 -flto -Wall -Wextra -I$(AVR_FW_DIR)/core -I$(AVR_FW_DIR)/board \
   -DPENTABOT_BAUD=$(PENTABOT_BAUD)UL -DPENTABOT_BUILD_ID=0x$(AVR_BUILD_ID)UL
 AVR_CXXSTD := -std=gnu++14 -fno-exceptions -fno-rtti -fno-threadsafe-statics
-AVR_LDFLAGS := -mmcu=$(AVR_MCU) -O2 -g -flto -Wl,--gc-sections
+AVR_LDFLAGS := -mmcu=$(AVR_MCU) -O3 -g -flto -Wl,--gc-sections
 
 AVR_FW_SRCS := $(sort $(wildcard $(AVR_FW_DIR)/core/*.cpp) $(wildcard $(AVR_FW_DIR)/board/*.cpp))
 AVR_FW_OBJS := $(patsubst $(AVR_FW_DIR)/%.cpp,$(AVR_BUILD)/fw/%.o,$(AVR_FW_SRCS))

@@ -112,3 +112,20 @@ def test_a_short_wall_clock_run_holds_the_ball_and_reports_its_figures(tmp_path)
     assert rep.frames_exposed >= 280
     saved = json.loads((tmp_path / "report.json").read_text())
     assert saved["cycles"] == 299 and (tmp_path / "telemetry.csv").exists()
+
+
+@pytest.mark.avr
+@pytest.mark.skipif(not hasattr(os, "sched_setscheduler") or not _fifo_permitted(),
+                    reason="a wall-clock loop on a shared machine needs SCHED_FIFO (root or CAP_SYS_NICE)")
+def test_the_same_loop_through_the_avr_image_in_simavr(tmp_path):
+    """--board simavr: the real AVR image behind the pty, its applied duties decoded from the
+    registers by the harness; the world takes them and the report matches the host's commands
+    to them (a wrong decoding or clock would match none)."""
+    from pentabot.sil.hil import HilSettings, run_hil
+
+    rep = run_hil(HilSettings(scenario="2d", duration_s=3.0, realtime=True, out=tmp_path, seed=1, board="simavr"),
+                  echo=False)
+    assert rep.cycles == 299 and rep.stop.startswith("done"), rep.lines()
+    assert rep.e2e_n >= 200 and 10.0 < rep.e2e_p50_ms < 10.0 + 10.0 + 10.0, rep.lines()
+    assert rep.rtt_count >= 250
+    assert any(n.startswith("simavr: ") and "x real time" in n for n in rep.notes), rep.notes

@@ -82,15 +82,13 @@ class SimavrBoard:
             self._tmp = None
 
     def speed(self) -> str:
-        """One line: simulated vs wall time, how far behind the wall clock it fell, CPU asleep."""
+        """One line: simulated vs wall time, and how far behind the wall clock it fell."""
         s = self.summary
         if not s or not s.get("wall_s"):
             return "simavr: no summary"
-        awake = s.get("awake_cycles", 0) / max(1, s.get("cycles", 1))
         return (f"simavr: {s['sim_s'] / s['wall_s']:.3f}x real time (simulated {s['sim_s']:.2f} s in "
                 f"{s['wall_s']:.2f} s wall), max {s.get('max_behind_ms', float('nan')):.1f} ms behind, "
-                f"{100 * s.get('behind_fraction', 0):.1f}% of the pacing checks > 1 ms behind; "
-                f"AVR awake {100 * awake:.1f}% of its cycles")
+                f"{100 * s.get('behind_fraction', 0):.1f}% of the pacing checks (every 50 us) > 1 ms behind")
 
     def __enter__(self) -> SimavrBoard:
         return self.start()
