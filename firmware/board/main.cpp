@@ -94,7 +94,7 @@ void loop() {
     g_core.note_rx_overrun();
   }
   // Through one frame's end at most: the rest waits for the next pass.
-  pentabot::board::serial_drain([](const uint8_t* ring, uint8_t& tail, uint8_t head) {
+  pentabot::board::serial_drain([](const pentabot::board::RxRing& ring, uint8_t& tail, uint8_t head) {
     return g_core.feed_ring(ring, tail, head, kMaxBytesPerPass);
   });
   g_core.poll();

@@ -30,12 +30,20 @@ constexpr uint8_t kRxDrainAt = 96;
 // Hand the received bytes to sink(ring, tail, head) -> bool, which consumes ring[tail ..
 // head) (advancing tail, through at most one frame's 0x00) and says whether a frame ended
 // (a frame taken, for serial_rx_ready). The ring slots it consumed are freed afterwards.
+// The receive ring as sink sees it: ring[i] for a uint8_t i. 256-aligned, so a slot's address
+// is (ring page, index): no 16-bit addition per byte.
+struct RxRing {
+  __attribute__((always_inline)) uint8_t operator[](uint8_t i) const {
+    return *reinterpret_cast<const uint8_t*>((reinterpret_cast<uintptr_t>(detail::g_rx) & 0xFF00u) | i);
+  }
+};
+
 template <class Sink>
 __attribute__((always_inline)) inline void serial_drain(Sink sink) {
   uint8_t tail = detail::g_rx_tail;
   const uint8_t head = detail::g_rx_head;
   detail::barrier();
-  if (sink(detail::g_rx, tail, head)) ++detail::g_rx_frames_taken;
+  if (sink(RxRing(), tail, head)) ++detail::g_rx_frames_taken;
   detail::barrier();
   detail::g_rx_tail = tail;
 }

@@ -167,8 +167,14 @@ void BasicCore<H>::dispatch() {
       if (id == proto::EmergencyStop::kId) {
         trip(proto::fault_flags::kEmergencyStop);
       } else {
+        // Coils off and both watchdogs disarmed until the next set_duties (the spec): a
+        // clear_fault while driving must not leave coils on with no watchdog, nor the HAL's
+        // cut-off armed to fire later and latch a fault the host did not cause.
+        hal_.disarm_cutoff();
+        hal_.take_cutoff_fired();
+        all_off();
         faults_ = 0;
-        armed_ = false;  // coils are already off; the next set_duties re-arms
+        armed_ = false;
         seq_checked_ = false;
       }
       proto::Ack a;

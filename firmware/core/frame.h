@@ -149,12 +149,16 @@ class FrameDecoder {
   // whole receive ring through this (~15 cycles a byte on the AVR).
   template <class Ring>
   __attribute__((always_inline)) uint8_t feed_run(const Ring& ring, uint8_t& tail, uint8_t head, uint8_t& budget) {
-    uint8_t len = len_, w = w_, left = block_left_, code = code_;
+    uint8_t len = len_, left = block_left_, code = code_;
+    uint8_t* out = buf_ + w_;
     bool overlong = overlong_, ended = false;
-    while (tail != head && budget != 0) {
+    const uint8_t start = tail;
+    uint8_t n = (uint8_t)(head - tail);
+    if (n > budget) n = budget;
+    const uint8_t stop = (uint8_t)(tail + n);
+    while (tail != stop) {
       uint8_t b = ring[tail];
       tail = (uint8_t)(tail + 1);
-      --budget;
       if (b == 0) {
         ended = true;
         break;
@@ -175,9 +179,11 @@ class FrameDecoder {
         --left;
       }
       // Decoded bytes trail the encoded ones by at least the first code byte, so with
-      // len <= kMaxFrameBytes - 1 here w < kMaxRawBytes.
-      buf_[w++] = b;
+      // len <= kMaxFrameBytes - 1 here out < buf_ + kMaxRawBytes.
+      *out++ = b;
     }
+    budget = (uint8_t)(budget - (uint8_t)(tail - start));
+    const uint8_t w = (uint8_t)(out - buf_);
     len_ = len;
     w_ = w;
     block_left_ = left;

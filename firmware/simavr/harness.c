@@ -809,7 +809,7 @@ static int run(const options_t *o, double t0) {
       const int reti = g_isr_vec >= 0 && (g_avr->flash[pc] | (g_avr->flash[pc + 1] << 8)) == OPCODE_RETI;
       state = avr_run(g_avr); /* one instruction (or one interrupt entry) */
       const uint64_t dt = g_avr->cycle - before;
-      if (g_profile) profile_step(pc / 2, dt);
+      if (g_profile && !was_sleeping) profile_step(pc / 2, dt); /* asleep is not time spent anywhere */
       if (before >= g_trace_from && before < g_trace_to && g_events)
         fprintf(g_events, "%" PRIu64 " pc %u %" PRIu64 "\n", before, pc, dt);
       /* A SLEEP and the skip to the next timer event come in one step: 1 cycle awake. */

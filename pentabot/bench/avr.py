@@ -55,8 +55,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-build", action="store_true", help="use the images already built")
     parser.add_argument("--quick", action="store_true", help="fewer frames, skip the bootloader run")
     parser.add_argument("--profile", type=ca.integer(0, 10**10, unit="cycles"), default=None, metavar="CYCLES",
-                        help="also print where main-loop passes of at least CYCLES cycles spend their time "
-                             "(1 Mbaud, 1 kHz)")
+                        help="also print where the awake cycles go, by function, in main-loop passes of at "
+                             "least CYCLES cycles (a pass runs from one D13 toggle to the next, its sleep "
+                             "included; 0: all) at 1 Mbaud, 1 kHz")
 
 
 def image_size(elf: Path) -> dict[str, int]:
@@ -195,8 +196,8 @@ def run(args: argparse.Namespace) -> int:
     for k, v in PREVIOUS.items():
         print(f"  {k:<18} {v}")
     if args.profile is not None:
-        print(f"\ntime in passes of >= {args.profile} cycles at 1 Mbaud, 1 kHz, by function "
-              f"({us * 1000:.1f} ns a cycle):")
+        print(f"\nawake time in passes of >= {args.profile} cycles at 1 Mbaud, 1 kHz, by function "
+              f"({us * 1000:.1f} ns a cycle; sleep not counted):")
         for name, share in _profile(frames, args.profile)[:12]:
             print(f"  {100 * share:5.1f}%  {name}")
     return 0

@@ -483,6 +483,24 @@ TEST(rx_overruns_are_counted) {
   CHECK_EQ(r.core.telemetry().overruns, 2);
 }
 
+// clear_fault while driving (no fault latched): coils off, the HAL's cut-off disarmed, so it
+// cannot fire later and latch a comm_timeout into the next session.
+TEST(clear_fault_while_driving_turns_coils_off_and_disarms_the_cutoff) {
+  Rig r;
+  send(r.core, duties(800, -300), 1);
+  CHECK(r.hal.cutoff_armed);
+  send(r.core, proto::ClearFault{}, 2);
+  CHECK(!r.hal.cutoff_armed);
+  CHECK_EQ(r.core.applied(0), 0);
+  CHECK_EQ(r.hal.channel[1], 0);
+  r.hal.now_us += 1000000;  // long past the old deadline
+  r.hal.isr_tick();
+  r.core.poll();
+  CHECK_EQ(r.core.faults(), 0);
+  send(r.core, duties(10, 0), 3);
+  CHECK_EQ(r.core.applied(0), 10);
+}
+
 // The board drains its 256-byte receive ring through feed_ring: at most one frame per call,
 // the ring index wrapping, garbage and a frame split over calls handled as byte-wise feeding.
 TEST(feed_ring_handles_frames_like_feed_byte) {
