@@ -1,4 +1,4 @@
-"""`pentabot train`: train a policy (PPO 2D, SAC 3D) with the three-phase curriculum into a run folder,
+"""`pentabot train`: train a policy (PPO 2D, SAC 3D; TQC and CrossQ from sb3-contrib) with the three-phase curriculum into a run folder,
 or fine-tune a run (`--from`) on another scenario, e.g. an identified rig."""
 
 from __future__ import annotations
@@ -11,11 +11,20 @@ from pentabot import cli_args as ca
 STEPS = ca.integer(1, 10**10, unit="env steps")  # accepts 5e6, 5000000 or 5_000_000
 
 
+def _file_algo(path: str) -> str | None:
+    """The `algo` a hyperparameter file names (checked in full by load_hyperparams), or None."""
+    from pentabot.config import load_file
+    from pentabot.training.hyperparams import ALGOS
+
+    algo = load_file(path).get("algo")
+    return algo.lower() if isinstance(algo, str) and algo.lower() in ALGOS else None
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", default=None, type=ca.SCENARIO,
                         help="2d, 3d, transport or a scenario TOML path (default 2d)")
-    parser.add_argument("--algo", default=None, type=str.lower, choices=("ppo", "sac"),
-                        help="ppo or sac (default: ppo for 2D, sac for 3D)")
+    parser.add_argument("--algo", default=None, type=str.lower, choices=("ppo", "sac", "tqc", "crossq"),
+                        help="ppo, sac, tqc or crossq (default: the --config file's algo; else ppo for 2D, sac for 3D)")
     parser.add_argument("--config", default=None, type=ca.input_file("--config", text=True),
                         help="hyperparameter YAML (default training/hyperparams/<algo>_<scenario>.yaml)")
     parser.add_argument(
@@ -103,6 +112,8 @@ def run(args: argparse.Namespace) -> int:
     if args.config:
         from pentabot.training.hyperparams import load_hyperparams
 
+        if args.algo is None:
+            args.algo = _file_algo(args.config)
         sc = str(args.scenario or "2d").lower()
         load_hyperparams(args.config, (args.algo or ("sac" if sc.startswith("3d") else "ppo")).lower())
     require("train", TRAIN_MODULES, "pentabot train")

@@ -628,3 +628,32 @@ def hold_current_table(scenario: Scenario) -> HoldCurrentTable:
         table = HoldCurrentTable(scenario)
         object.__setattr__(scenario, "_hold_table", table)
     return table
+
+
+class MinPowerStartPool:
+    """Minimum-power holds (`hold_currents`, the solution the bench starts from) on a grid over the
+    start box (episode.start_margin of the workspace, its centre included).
+
+    Why a pool and not a table: the least-power coil set switches across the 3D workspace (the
+    central coil alone on the axis), so it cannot be interpolated, and a fresh solve per reset
+    costs ~0.15 s. Resets that should look like the bench's start draw a grid point instead.
+    Points whose solve left a residual above 1e-6 of the weight are dropped.
+    """
+
+    def __init__(self, scenario: Scenario, points_per_axis: int = 7) -> None:
+        half = scenario.workspace_half_m * scenario.episode.start_margin
+        axes = [np.linspace(c - h, c + h, points_per_axis) for c, h in zip(scenario.workspace_center_m, half, strict=True)]
+        grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, scenario.dim)
+        cur, residual = hold_currents(grid, scenario)
+        good = residual < 1e-6
+        self.pos_m = grid[good]
+        self.current_a = cur[good]
+
+
+def min_power_start_pool(scenario: Scenario) -> MinPowerStartPool:
+    """The scenario's MinPowerStartPool, built once per Scenario object and cached on it."""
+    pool = scenario.__dict__.get("_min_power_pool")
+    if pool is None:
+        pool = MinPowerStartPool(scenario)
+        object.__setattr__(scenario, "_min_power_pool", pool)
+    return pool

@@ -91,6 +91,7 @@ class EpisodeSettings:
     target_margin: float = 0.8  # targets lie in this inner fraction of the workspace (per axis)
     start_margin: float = 0.6  # starts lie in this inner fraction of the workspace (per axis)
     start_speed_m_s: float = 0.0  # std of the random start velocity per axis
+    min_power_start_frac: float = 0.5  # resets from the minimum-power hold (the bench's start) instead of the smooth branch
     terminate_on_contact: bool = True
     path_waypoints_m: tuple[tuple[float, ...], ...] = ()  # closed loop visited in order (target_mode="path")
     path_leg_s: float = 3.0  # time for one leg between consecutive waypoints
@@ -520,6 +521,11 @@ SCHEMA: dict[str, Any] = {
         "target_margin": Field(float, default=0.8, min=0.0, max=1.0, doc="inner fraction of the workspace for targets"),
         "start_margin": Field(float, default=0.6, min=0.0, max=1.0, doc="inner fraction of the workspace for starts"),
         "start_speed_m_s": Field(float, default=0.0, min=0.0, max=1.0, doc="std of the start velocity per axis, m/s"),
+        "min_power_start_frac": Field(
+            float, default=0.5, min=0.0, max=1.0,
+            doc="fraction of resets at the minimum-power hold (the bench's start) rather than the smooth hold branch "
+            "(only where coils outnumber axes, i.e. 3D)",
+        ),
         "terminate_on_contact": Field(bool, default=True, doc="end the episode when the ball touches a wall"),
         "path_waypoints_m": Field(list, default=[], doc="closed path of targets for target_mode='path', m"),
         "path_leg_s": Field(float, default=3.0, min=0.01, max=3600.0, doc="time per path leg, s"),
@@ -631,6 +637,7 @@ def from_dict(data: dict[str, Any], where: str = "") -> Scenario:
             target_margin=ep["target_margin"],
             start_margin=ep["start_margin"],
             start_speed_m_s=ep["start_speed_m_s"],
+            min_power_start_frac=ep["min_power_start_frac"],
             terminate_on_contact=ep["terminate_on_contact"],
             path_waypoints_m=tuple(tuple(float(x) for x in w) for w in waypoints),
             path_leg_s=ep["path_leg_s"],

@@ -9,7 +9,10 @@ Resets: the ball starts at rest (or with episode.start_speed_m_s) uniformly in t
 episode.start_margin of the workspace, with the coils already carrying that point's hold
 current (interpolated from a table; residual force < 1 % of the weight) and the previous
 action set to the action that commands it, so an episode starts near a (unstable) equilibrium
-and is learnable.
+and is learnable. Where coils outnumber axes (3D) the table is one smooth branch of the many holds
+(outer coils), while the bench starts from the minimum-power hold (central coil alone at the centre):
+a fraction episode.min_power_start_frac of resets starts at a minimum-power hold instead
+(pentabot.model.field.MinPowerStartPool), so a policy meets both starts in training.
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ import numpy as np
 from numpy.typing import DTypeLike
 
 from pentabot.errors import UsageError
-from pentabot.model.field import hold_current_table
+from pentabot.model.field import hold_current_table, min_power_start_pool
 from pentabot.model.observation import ObservationBuilder
 from pentabot.sim.domain import DomainRandomizer, domain_active
 from pentabot.sim.physics import BallPhysics
@@ -62,6 +65,9 @@ class BatchSim:
         self.randomize = dict(randomize or {})
         self.domain_cfg: dict[str, Any] | None = dict(domain) if domain is not None and domain_active(domain) else None
         self.hold_table = hold_current_table(s)
+        frac = s.episode.min_power_start_frac if s.n_coils > s.dim else 0.0
+        self.min_power_frac = float(frac)
+        self.min_power_pool = min_power_start_pool(s) if frac > 0 else None
         self.builder = ObservationBuilder(s, version=obs_version)
         self.obs_dim = self.builder.obs_dim
         self.seed(seed)
@@ -110,6 +116,11 @@ class BatchSim:
         pos = s.workspace_center_m + self.rng.uniform(-1.0, 1.0, size=(n, s.dim)) * half
         vel = self.rng.standard_normal((n, s.dim)) * s.episode.start_speed_m_s
         cur = self.hold_table.lookup(pos)
+        pool = self.min_power_pool
+        if pool is not None and len(pool.pos_m):
+            mp = self.rng.random(n) < self.min_power_frac
+            j = self.rng.integers(len(pool.pos_m), size=int(mp.sum()))
+            pos[mp], cur[mp] = pool.pos_m[j], pool.current_a[j]
         if self.randomize or self.domain is not None:
             cur *= phys.hold_scale(idx)[:, None]
         cur = np.clip(cur, -s.current_limit_a, s.current_limit_a)

@@ -81,13 +81,14 @@ def load_run_model(run: Any, kind: str = "best") -> tuple[Any, Any]:
     """Load the SB3 model (and VecNormalize statistics, or None) of a run folder's best/final/latest model."""
     import pickle
 
-    from stable_baselines3 import PPO, SAC
+    from pentabot.training.algorithms import algo_class
+    from pentabot.training.hyperparams import ALGOS
 
     model_path = run.find_model(kind)
     algo = run.meta["algo"]
-    cls = {"ppo": PPO, "sac": SAC}.get(algo)
-    if cls is None:
+    if algo not in ALGOS:
         raise UsageError(f"{run.path}: unknown algorithm {algo!r} in meta.json")
+    cls = algo_class(algo)
     try:
         model = cls.load(str(model_path), device="cpu")
     except Exception as exc:  # a corrupt or foreign zip: say which file

@@ -1,8 +1,10 @@
 """Hyperparameter files (training/hyperparams/<algo>_<scenario>.yaml): schema, loading, validation.
 
-A file holds the settings common to both algorithms at the top level and the algorithm's own
-settings in a table named after it (`ppo:` or `sac:`); an unknown key anywhere is an error that
-names it.
+A file holds the settings common to all algorithms at the top level and the algorithm's own
+settings in a table named after it (`ppo:`, `sac:`, `tqc:` or `crossq:`); an unknown key anywhere
+is an error that names it. SAC, TQC and CrossQ (the last two from sb3-contrib) share the
+off-policy keys; TQC adds its quantile critics, CrossQ drops the target network (no `tau`) and
+adds batch renormalization and a policy delay.
 """
 
 from __future__ import annotations
@@ -15,7 +17,8 @@ from pentabot.errors import ConfigError, UsageError
 from pentabot.model.observation import SUPPORTED_VERSIONS
 from pentabot.sim.domain import DOMAIN_KEYS
 
-ALGOS = ("ppo", "sac")
+ALGOS = ("ppo", "sac", "tqc", "crossq")
+OFF_POLICY_ALGOS = ("sac", "tqc", "crossq")
 HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
 
 
@@ -39,6 +42,12 @@ def _ent_coef(value: Any) -> str | None:
     return None
 
 
+def _target_entropy(value: Any) -> str | None:
+    if isinstance(value, str):
+        return None if value == "auto" else "must be a number (e.g. -10: less exploration noise) or 'auto' (-n_coils)"
+    return None
+
+
 def _is_float(s: str) -> bool:
     try:
         float(s)
@@ -48,7 +57,7 @@ def _is_float(s: str) -> bool:
 
 
 COMMON_SCHEMA: dict[str, Any] = {
-    "algo": Field(str, required=True, choices=ALGOS, doc="ppo or sac"),
+    "algo": Field(str, required=True, choices=ALGOS, doc="ppo, sac, tqc or crossq"),
     "scenario": Field(str, required=True, doc="scenario the file is tuned for: 2d, 3d, transport or a path"),
     "n_envs": Field(int, default=64, min=1, max=4096, doc="parallel environments in the batched VecEnv"),
     "torch_threads": Field(int, default=1, min=1, max=64, doc="torch.set_num_threads during training"),
@@ -65,8 +74,12 @@ COMMON_SCHEMA: dict[str, Any] = {
         doc="observation layout version (pentabot.model.observation); 2 adds the error integral and average action",
     ),
     # Warm start (pentabot.training.warm_start): a shipped policy's actor, a critic-only warm-up, a domain ramp.
-    "init_policy": Field(str, default="", doc="PPO: copy this exported policy's actor (path or shipped name) first"),
-    "actor_warmup_steps": Field(int, default=0, min=0, doc="PPO: env steps with the actor frozen (the critic learns)"),
+    "init_policy": Field(
+        str, default="", doc="PPO, SAC, TQC: copy this exported PPO policy's actor (path or shipped name) first"
+    ),
+    "actor_warmup_steps": Field(
+        int, default=0, min=0, doc="PPO, SAC, TQC: env steps with the actor frozen (the critic learns)"
+    ),
     "domain_ramp_steps": Field(
         int, default=0, min=0, doc="env steps over which the domain ranges widen from 0 to full"
     ),
@@ -96,6 +109,25 @@ COMMON_SCHEMA: dict[str, Any] = {
     },
 }
 
+# The keys SAC, TQC and CrossQ share (stable-baselines3 OffPolicyAlgorithm and SAC's entropy tuning).
+_OFF_POLICY: dict[str, Any] = {
+    "learning_rate": Field(float, default=3e-4, min=0.0, doc="Adam step size"),
+    "buffer_size": Field(int, default=300_000, min=1, doc="replay buffer transitions"),
+    "learning_starts": Field(int, default=10_000, min=0, doc="env steps of uniform random actions before the first update"),
+    "batch_size": Field(int, default=256, min=1, doc="minibatch size"),
+    "tau": Field(float, default=0.005, min=0.0, max=1.0, doc="target network soft-update rate"),
+    "gamma": Field(float, default=0.98, min=0.0, max=1.0, doc="discount"),
+    "train_freq": Field(int, default=1, min=1, doc="VecEnv steps between updates"),
+    "gradient_steps": Field(
+        int, default=4, min=-1, doc="gradient steps per update (-1: as many as env steps); UTD = this / (n_envs*train_freq)"
+    ),
+    "ent_coef": Field((str, float), default="auto", check=_ent_coef, doc="entropy coefficient or 'auto'"),
+    "target_entropy": Field(
+        (str, float), default="auto", check=_target_entropy, doc="entropy target of ent_coef auto: 'auto' or a number"
+    ),
+    "log_std_init": Field(float, default=-3.0, doc="initial log std (gSDE; and a warm-started actor's noise)"),
+}
+
 ALGO_SCHEMAS: dict[str, dict[str, Any]] = {
     "ppo": {
         "learning_rate": Field(float, default=3e-4, min=0.0, doc="Adam step size"),
@@ -111,17 +143,24 @@ ALGO_SCHEMAS: dict[str, dict[str, Any]] = {
         "target_kl": Field(float, default=0.0, min=0.0, doc="early-stop KL per update; 0 turns it off"),
         "log_std_init": Field(float, default=-0.5, doc="initial log standard deviation of the Gaussian policy"),
     },
-    "sac": {
-        "learning_rate": Field(float, default=3e-4, min=0.0, doc="Adam step size"),
-        "buffer_size": Field(int, default=300_000, min=1, doc="replay buffer transitions"),
-        "learning_starts": Field(int, default=10_000, min=0, doc="env steps before the first update"),
-        "batch_size": Field(int, default=256, min=1, doc="minibatch size"),
-        "tau": Field(float, default=0.005, min=0.0, max=1.0, doc="target network soft-update rate"),
-        "gamma": Field(float, default=0.98, min=0.0, max=1.0, doc="discount"),
-        "train_freq": Field(int, default=1, min=1, doc="VecEnv steps between updates"),
-        "gradient_steps": Field(int, default=4, min=-1, doc="gradient steps per update (-1: as many as env steps)"),
-        "ent_coef": Field((str, float), default="auto", check=_ent_coef, doc="entropy coefficient or 'auto'"),
-        "log_std_init": Field(float, default=-3.0, doc="initial log standard deviation (SB3 uses it only with gSDE)"),
+    "sac": _OFF_POLICY,
+    "tqc": {
+        **_OFF_POLICY,
+        "n_quantiles": Field(int, default=25, min=2, max=200, doc="quantiles per critic network"),
+        "n_critics": Field(int, default=2, min=1, max=10, doc="critic networks"),
+        "top_quantiles_to_drop_per_net": Field(
+            int, default=2, min=0, doc="largest quantiles dropped per net from the target (overestimation control)"
+        ),
+    },
+    "crossq": {
+        **{k: v for k, v in _OFF_POLICY.items() if k != "tau"},  # no target network
+        "learning_rate": Field(float, default=1e-3, min=0.0, doc="Adam step size (Adam beta1 0.5 as in CrossQ)"),
+        "policy_delay": Field(int, default=3, min=1, doc="critic updates per actor update"),
+        "critic_net_arch": Field(
+            list, default=[256, 256], check=_positive_int_list, doc="critic widths (CrossQ likes them wide)"
+        ),
+        "batch_norm_momentum": Field(float, default=0.01, min=0.0, max=1.0, doc="BatchRenorm statistics rate"),
+        "renorm_warmup_steps": Field(int, default=100_000, min=0, doc="BatchRenorm steps before running statistics"),
     },
 }
 
@@ -154,6 +193,10 @@ def validate_hyperparams(data: dict[str, Any], algo: str, where: str = "") -> di
     cfg = validate(data, schema_for(algo), where=where)
     if cfg["algo"] != algo:
         raise ConfigError(f"{where}: 'algo' is {cfg['algo']!r} but training asked for {algo!r}")
+    if cfg["init_policy"] and algo == "crossq":
+        raise ConfigError(f"{where}: 'init_policy' is not supported for crossq (its actor has batch-renorm layers)")
+    if algo == "tqc" and cfg["tqc"]["top_quantiles_to_drop_per_net"] >= cfg["tqc"]["n_quantiles"]:
+        raise ConfigError(f"{where}: 'tqc.top_quantiles_to_drop_per_net' must be below 'tqc.n_quantiles'")
     if algo == "ppo":
         rollout = cfg["n_envs"] * cfg["ppo"]["n_steps"]
         if cfg["ppo"]["batch_size"] > rollout:

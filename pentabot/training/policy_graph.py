@@ -86,7 +86,7 @@ class _PpoActor(nn.Module):
 
 
 class _SacActor(nn.Module):
-    """Deterministic SAC actor: features -> latent_pi -> mu (pre-tanh mean)."""
+    """Deterministic SAC/TQC/CrossQ actor: features -> latent_pi -> mu (pre-tanh mean)."""
 
     def __init__(self, policy: Any) -> None:
         super().__init__()
@@ -100,19 +100,24 @@ class _SacActor(nn.Module):
 
 
 def build_policy_graph(model: Any, vecnormalize: Any | None = None) -> PolicyGraph:
-    """Wrap a trained SB3 PPO or SAC model (and its VecNormalize, if any) as a PolicyGraph on CPU."""
-    from stable_baselines3 import PPO, SAC
+    """Wrap a trained SB3 PPO or SAC-family (SAC, TQC, CrossQ) model (and its VecNormalize, if any) as a
+    PolicyGraph on CPU (eval mode: CrossQ's batch renormalization uses its running statistics)."""
+    from stable_baselines3 import PPO
+
+    from pentabot.training.algorithms import has_squashed_actor
 
     if isinstance(model, PPO):
         if getattr(model.policy, "use_sde", False):
             raise UsageError("export of gSDE PPO policies is not supported; train with use_sde: false")
         actor: nn.Module = _PpoActor(model.policy)
         squash = False
-    elif isinstance(model, SAC):
+    elif has_squashed_actor(model):
         actor = _SacActor(model.policy)
         squash = True
     else:
-        raise UsageError(f"cannot export a {type(model).__name__} model: only PPO and SAC are supported")
+        raise UsageError(
+            f"cannot export a {type(model).__name__} model: only PPO and SAC-family (SAC, TQC, CrossQ) are supported"
+        )
     space = model.action_space
     if not isinstance(space, gym.spaces.Box):
         raise UsageError(f"only a continuous (Box) action space can be exported, got {space}")

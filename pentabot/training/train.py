@@ -1,4 +1,4 @@
-"""Training a policy with stable-baselines3 on the batched simulator: PPO (2D) or SAC (3D), three-phase curriculum.
+"""Training a policy with stable-baselines3 on the batched simulator: PPO (2D), SAC/TQC/CrossQ (3D), three-phase curriculum.
 
 `train(TrainOptions(...))` is what `pentabot train` runs. Everything that can be wrong with the
 input (scenario, algorithm, hyperparameter file, a run folder to resume) is checked before the
@@ -21,6 +21,8 @@ from pentabot.training.run_folder import RunFolder, create_run, open_run
 
 # The paper's 2D accuracy (SPEC section 6): relative mean error per axis.
 PAPER_2D_REL_ERROR = (0.05, 0.0608)
+# The paper gives no 3D figure: its 2D one per axis, the horizontal limit on x and y, the vertical one on z.
+PAPER_3D_REL_ERROR = (0.05, 0.05, 0.0608)
 
 
 @dataclass
@@ -30,7 +32,7 @@ class TrainOptions:
     scenario: str = "2d"
     """scenario name (2d, 3d, transport) or path of a scenario TOML file"""
     algo: str = "ppo"
-    """ppo or sac"""
+    """ppo, sac, tqc or crossq"""
     config: str | None = None
     """hyperparameter YAML; default training/hyperparams/<algo>_<scenario>.yaml"""
     steps_per_phase: int = 5_000_000
@@ -254,42 +256,23 @@ def _activation(name: str) -> Any:
 
 
 def _new_model(p: _Prepared, env: Any, tb_dir: Path) -> Any:
-    from stable_baselines3 import PPO, SAC
+    from pentabot.training.algorithms import algo_class, model_arguments
 
-    arch = list(p.cfg["net_arch"])
-    act = _activation(p.cfg["activation"])
-    if p.algo == "ppo":
-        kw = dict(p.cfg["ppo"])
-        log_std_init = kw.pop("log_std_init")
-        target_kl = kw.pop("target_kl") or None
-        return PPO(
-            "MlpPolicy",
-            env,
-            policy_kwargs={"net_arch": {"pi": arch, "vf": arch}, "activation_fn": act, "log_std_init": log_std_init},
-            target_kl=target_kl,
-            seed=p.seed,
-            tensorboard_log=str(tb_dir),
-            device="cpu",
-            verbose=0,
-            **kw,
-        )
-    kw = dict(p.cfg["sac"])
-    log_std_init = kw.pop("log_std_init")
-    return SAC(
+    return algo_class(p.algo)(
         "MlpPolicy",
         env,
-        policy_kwargs={"net_arch": {"pi": arch, "qf": arch}, "activation_fn": act, "log_std_init": log_std_init},
         seed=p.seed,
         tensorboard_log=str(tb_dir),
         device="cpu",
         verbose=0,
-        **kw,
+        **model_arguments(p.algo, p.cfg, _activation(p.cfg["activation"])),
     )
 
 
 def _load_model(p: _Prepared, run: RunFolder, env: Any, kind: str = "latest", tb_dir: Path | None = None) -> Any:
-    from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.vec_env import VecNormalize
+
+    from pentabot.training.algorithms import algo_class
 
     latest = run.model_dir(kind)
     if isinstance(env, VecNormalize):
@@ -300,9 +283,9 @@ def _load_model(p: _Prepared, run: RunFolder, env: Any, kind: str = "latest", tb
         loaded = VecNormalize.load(str(stats), env.venv)
         env.obs_rms, env.ret_rms = loaded.obs_rms, loaded.ret_rms
     kw: dict[str, Any] = dict(env=env, device="cpu", tensorboard_log=str(tb_dir or run.tb_dir))
+    model = algo_class(p.algo).load(str(latest / "model.zip"), **kw)
     if p.algo == "ppo":
-        return PPO.load(str(latest / "model.zip"), **kw)
-    model = SAC.load(str(latest / "model.zip"), **kw)
+        return model
     replay = latest / "replay_buffer.pkl"
     if replay.is_file():
         model.load_replay_buffer(str(replay))
@@ -370,7 +353,8 @@ def train(opts: TrainOptions) -> TrainResult:
                 if p.cfg["init_policy"]:
                     from pentabot.training.warm_start import actor_from_onnx, resolve_policy
 
-                    actor_from_onnx(model, resolve_policy(p.cfg["init_policy"]))
+                    log_std = float(p.cfg[p.algo]["log_std_init"]) if p.algo != "ppo" else -3.0
+                    actor_from_onnx(model, resolve_policy(p.cfg["init_policy"]), log_std_init=log_std)
             else:
                 model = _load_model(p, p.source[0], env, p.source[1], tb_dir=run.tb_dir)
                 model.num_timesteps = 0  # the fine-tune counts its own steps (its curriculum is the last phase only)
@@ -439,6 +423,7 @@ def train(opts: TrainOptions) -> TrainResult:
             "best_score": evaluator.best_score,
             "stopped_early": evaluator.stop_requested,
             "time_to_paper_2d_accuracy_s": _time_to_paper_accuracy(run) if p.scenario.dim == 2 else None,
+            "time_to_paper_accuracy_s": _time_to_paper_accuracy(run, int(p.scenario.dim)),
         }
         (run.path / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
         return TrainResult(
@@ -471,19 +456,21 @@ def _term_as_interrupt() -> Iterator[None]:
         signal.signal(signal.SIGTERM, old)
 
 
-def _time_to_paper_accuracy(run: RunFolder) -> float | None:
-    """Training wall time (s) of the first evaluation at or under the paper's 2D relative error on both axes."""
+def _time_to_paper_accuracy(run: RunFolder, dim: int = 2) -> float | None:
+    """Training wall time (s) of the first evaluation at or under the paper's accuracy on every axis
+    (PAPER_2D_REL_ERROR in 2D, PAPER_3D_REL_ERROR in 3D)."""
     import csv
 
+    limits = PAPER_2D_REL_ERROR if dim == 2 else PAPER_3D_REL_ERROR
     p = run.path / "evals.csv"
     if not p.is_file():
         return None
     with open(p, encoding="utf-8") as f:
         for row in csv.DictReader(f):
             try:
-                ex, ey = float(row["rel_error_x"]), float(row["rel_error_y"])
+                errors = [float(row[f"rel_error_{axis}"]) for axis in "xyz"[: len(limits)]]
             except (KeyError, ValueError):
                 continue
-            if ex <= PAPER_2D_REL_ERROR[0] and ey <= PAPER_2D_REL_ERROR[1]:
+            if all(e <= lim for e, lim in zip(errors, limits, strict=True)):
                 return float(row.get("train_wall_s", "nan"))
     return None

@@ -1,12 +1,15 @@
-"""Warm starts for PPO: the actor of a new run taken from an exported policy, then the critic
-trained alone for a while, and domain randomization widened gradually.
+"""Warm starts for PPO, SAC and TQC: the actor of a new run taken from an exported PPO policy, then the
+critic trained alone for a while, and domain randomization widened gradually.
 
 Why: on 2 shared cores a robust run from scratch spends millions of steps relearning to hold the
 ball at all. A shipped nominal policy already holds it; its actor (same layer widths) is copied
 in, with zero weights on the observation entries it never had (a version-1 policy on the
 version-2 observation acts exactly as before). PPO's advantages come from the critic, which
 starts random: for `actor_warmup_steps` the actor (and its log std) is frozen so the critic
-learns the warm-started policy's values first. `domain_ramp_steps` scales every domain range
+learns the warm-started policy's values first. SAC and TQC get the same hidden layers and the PPO mean
+layer as their pre-tanh mean `mu` (tanh(m) ~ clip(m) for the small drives a hold needs; the first
+evaluation shows how close), with the state-dependent log std set to the config's log_std_init.
+`domain_ramp_steps` scales every domain range
 from 0 to its full width over that many steps (pentabot.sim.domain.DomainRandomizer.scale).
 """
 
@@ -40,8 +43,9 @@ def resolve_policy(path_or_name: str) -> Path:
     return shipped
 
 
-def actor_from_onnx(model: Any, onnx_path: str | Path) -> list[str]:
-    """Copy an exported PPO policy's actor into `model` (SB3 PPO, same hidden widths); returns the names set.
+def actor_from_onnx(model: Any, onnx_path: str | Path, log_std_init: float = -3.0) -> list[str]:
+    """Copy an exported PPO policy's actor into `model` (SB3 PPO, SAC or TQC, same hidden widths); returns the
+    names set. `log_std_init`: the SAC/TQC actor's log std after the copy (its log-std layer: zero weights).
 
     Observation columns the exported policy lacks (a newer layout appends them) get zero weights."""
     import onnx
@@ -51,15 +55,17 @@ def actor_from_onnx(model: Any, onnx_path: str | Path) -> list[str]:
     graph = onnx.load(str(onnx_path)).graph
     weights = {i.name: numpy_helper.to_array(i) for i in graph.initializer}
     state = model.policy.state_dict()
+    squashed = "actor.mu.weight" in state  # SAC / TQC
+    latent = "actor.latent_pi.{i}.{kind}" if squashed else "mlp_extractor.policy_net.{i}.{kind}"
+    first = latent.format(i=0, kind="weight")
     mapping: dict[str, str] = {
-        "actor.action_net.weight": "action_net.weight",
-        "actor.action_net.bias": "action_net.bias",
+        "actor.action_net.weight": "actor.mu.weight" if squashed else "action_net.weight",
+        "actor.action_net.bias": "actor.mu.bias" if squashed else "action_net.bias",
     }
     for name in weights:
         if name.startswith("actor.latent."):
-            i = name.split(".")[2]
-            kind = name.split(".")[3]
-            mapping[name] = _ONNX_TO_SB3[f"actor.latent.{{i}}.{kind}"].format(i=i)
+            i, kind = name.split(".")[2], name.split(".")[3]
+            mapping[name] = latent.format(i=i, kind=kind)
     missing = [k for k in mapping.values() if k not in state]
     if missing or "actor.action_net.weight" not in weights:
         raise UsageError(
@@ -69,7 +75,7 @@ def actor_from_onnx(model: Any, onnx_path: str | Path) -> list[str]:
     for src, dst in mapping.items():
         value = weights[src]
         target = state[dst]
-        if dst == "mlp_extractor.policy_net.0.weight" and value.shape[1] < target.shape[1]:
+        if dst == first and value.shape[1] < target.shape[1]:
             value = np.concatenate(
                 [value, np.zeros((value.shape[0], target.shape[1] - value.shape[1]), value.dtype)], 1
             )
@@ -80,11 +86,18 @@ def actor_from_onnx(model: Any, onnx_path: str | Path) -> list[str]:
             )
         state[dst] = torch.as_tensor(np.array(value), dtype=target.dtype)
         done.append(dst)
+    if squashed and "actor.log_std.weight" in state:
+        # A state-independent, small exploration noise to start from: the copied policy already holds the ball.
+        state["actor.log_std.weight"] = torch.zeros_like(state["actor.log_std.weight"])
+        state["actor.log_std.bias"] = torch.full_like(state["actor.log_std.bias"], float(log_std_init))
+        done += ["actor.log_std.weight", "actor.log_std.bias"]
     model.policy.load_state_dict(state)
     return done
 
 
 def _actor_parameters(policy: Any) -> list[Any]:
+    if hasattr(policy, "actor"):  # SAC / TQC: the whole actor (mean and log std layers)
+        return list(policy.actor.parameters())
     params = list(policy.mlp_extractor.policy_net.parameters()) + list(policy.action_net.parameters())
     if hasattr(policy, "log_std"):
         params.append(policy.log_std)
@@ -104,7 +117,7 @@ class WarmStartCallback(BaseCallback):
         from pentabot.training.curriculum import base_env
 
         frozen = self.num_timesteps < self.actor_warmup_steps
-        if self.actor_warmup_steps > 0 and frozen != self._frozen:  # PPO only (the hyperparameter is PPO's)
+        if self.actor_warmup_steps > 0 and frozen != self._frozen:
             for p in _actor_parameters(self.model.policy):
                 p.requires_grad_(not frozen)
             self._frozen = frozen
