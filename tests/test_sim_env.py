@@ -175,3 +175,27 @@ def test_vec_env_trains_with_sb3_ppo_briefly():
     model.learn(total_timesteps=512)
     action, _ = model.predict(venv.reset(), deterministic=True)
     assert action.shape == (16, 2)
+
+
+def test_3d_resets_cover_the_benchs_minimum_power_hold_and_the_smooth_branch():
+    # The bench starts 3D runs at the minimum-power hold (central coil alone at the centre); the
+    # interpolated table is the outer-coil branch. Resets mix both, each an equilibrium at its start.
+    from pentabot.model.field import hold_current_table, hold_currents, min_power_start_pool
+
+    scn = load_scenario("3d")
+    pool = min_power_start_pool(scn)
+    assert len(pool.pos_m) > 300 and np.any(np.all(np.isclose(pool.pos_m, scn.workspace_center_m), axis=1))
+    sim = PentabotVecEnv(scn, 400, seed=5).sim
+    sim.reset()
+    pos, cur = sim.physics.pos_m.astype(float), sim.physics.current_a.astype(float)
+    want, _ = hold_currents(pos, scn)
+    from_pool = np.asarray(np.all(np.abs(cur - want) < 1e-3, axis=1), bool)
+    table = hold_current_table(scn).lookup(pos)
+    from_table = np.asarray(np.all(np.abs(cur - table) < 1e-3, axis=1), bool)
+    assert 0.4 < from_pool.mean() < 0.6 and bool(np.all(np.logical_or(from_pool, from_table)))
+    # the pooled starts are the low-power ones the bench uses: far less coil power than the branch
+    assert np.median(np.sum(cur[from_pool] ** 2, 1)) < 0.5 * np.median(np.sum(table[from_pool] ** 2, 1))
+    none = PentabotVecEnv(scn.with_overrides(episode__min_power_start_frac=0.0), 50, seed=5).sim
+    none.reset()
+    np.testing.assert_allclose(none.physics.current_a, hold_current_table(none.scenario).lookup(none.physics.pos_m),
+                               atol=1e-5)

@@ -86,7 +86,7 @@ def test_a_tiny_run_of_each_new_algorithm_trains_exports_and_acts(tmp_path, algo
     assert main(["export", str(run), "--out", str(out)]) == 0
     sess = ort.InferenceSession(str(out))
     obs = np.zeros((1, sess.get_inputs()[0].shape[1]), np.float32)
-    action = sess.run(None, {sess.get_inputs()[0].name: obs})[0]
+    action = np.asarray(sess.run(None, {sess.get_inputs()[0].name: obs})[0])
     assert action.shape == (1, 5) and np.all(np.abs(action) <= 1.0)
 
 
@@ -106,7 +106,7 @@ def test_sac_warm_start_copies_the_ppo_actor_as_its_pre_tanh_mean(tmp_path):
 
     sess = ort.InferenceSession(str(onnx_path))
     obs = env.reset()[:2].astype(np.float32)
-    ppo = sess.run(None, {sess.get_inputs()[0].name: obs})[0]
+    ppo = np.asarray(sess.run(None, {sess.get_inputs()[0].name: obs})[0])
     with torch.no_grad():
         mean, log_std, _ = model.policy.actor.get_action_dist_params(torch.as_tensor(obs))
     # the PPO mean is clipped to [-1, 1]; the SAC actor's mu before tanh is that same mean where it is inside
@@ -114,3 +114,19 @@ def test_sac_warm_start_copies_the_ppo_actor_as_its_pre_tanh_mean(tmp_path):
     assert inside.any()
     np.testing.assert_allclose(mean.numpy()[inside], ppo[inside], atol=1e-4)
     np.testing.assert_allclose(log_std.numpy(), -2.5, atol=1e-6)
+
+
+def test_a_wall_budget_ends_the_run_with_its_summary_and_the_curriculum_can_start_late(tmp_path):
+    from pentabot.cli import main
+
+    cfg = _tiny(tmp_path, "sac", {"curriculum_from_phase": 3})
+    argv = ["train", "--scenario", "3d", "--config", str(cfg), "--steps-per-phase", "1000000", "--seed", "1",
+            "--runs-dir", str(tmp_path / "runs"), "--name", "w", "--no-progress", "--max-wall-min", "0.05"]
+    assert main(argv) == 0
+    run = tmp_path / "runs" / "3d-sac-w"
+    summary = json.loads((run / "summary.json").read_text())
+    meta = json.loads((run / "meta.json").read_text())
+    assert 0 < summary["total_steps"] < 1_000_000 and meta["total_steps"] == 1_000_000
+    assert meta["phases"] == [[0.05, 10.0]]  # the paper's last phase only
+    assert (run / "final" / "model.zip").is_file()
+    assert "--max-wall-min 0.05" in (run / "command.txt").read_text()

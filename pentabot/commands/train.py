@@ -1,4 +1,5 @@
-"""`pentabot train`: train a policy (PPO 2D, SAC 3D; TQC and CrossQ from sb3-contrib) with the three-phase curriculum into a run folder,
+"""`pentabot train`: train a policy (PPO 2D, SAC 3D; TQC and CrossQ from sb3-contrib) with the three-phase
+curriculum into a run folder,
 or fine-tune a run (`--from`) on another scenario, e.g. an identified rig."""
 
 from __future__ import annotations
@@ -60,6 +61,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--n-envs", type=ca.integer(1, 4096), default=None, help="override the number of parallel envs")
     parser.add_argument("--eval-every", type=STEPS, default=None, help="override env steps between bench evaluations")
     parser.add_argument("--threads", type=ca.integer(1, 1024), default=None, help="override torch threads")
+    parser.add_argument(
+        "--max-wall-min",
+        type=ca.number(0.0, 1e6, lo_open=True),
+        default=None,
+        help="wall-clock budget in minutes: training stops there with its final evaluation, model and summary "
+        "(default: the step budget only)",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar (for logs)")
     parser.add_argument("-v", "--verbose", action="count", default=0, help="print curriculum switches and evaluations")
 
@@ -68,7 +76,8 @@ def _optional_flags(args: argparse.Namespace, *first: tuple[str, object]) -> lis
     """The optional flags given (after any `first` ones), then --runs-dir if not the default."""
     argv: list[str] = []
     for flag, value in (*first, ("--n-envs", args.n_envs), ("--eval-every", args.eval_every),
-                        ("--threads", args.threads), ("--name", args.name)):
+                        ("--threads", args.threads), ("--name", args.name),
+                        ("--max-wall-min", getattr(args, "max_wall_min", None))):
         if value is not None:
             argv += [flag, str(value)]
     if args.runs_dir != "runs":
@@ -171,6 +180,7 @@ def run(args: argparse.Namespace) -> int:
         resume=args.resume,
         from_run=args.from_run,
         finetune_steps=args.steps,
+        max_wall_s=None if args.max_wall_min is None else float(args.max_wall_min) * 60.0,
         n_envs=args.n_envs,
         eval_every=args.eval_every,
         torch_threads=args.threads,

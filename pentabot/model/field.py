@@ -642,7 +642,8 @@ class MinPowerStartPool:
 
     def __init__(self, scenario: Scenario, points_per_axis: int = 7) -> None:
         half = scenario.workspace_half_m * scenario.episode.start_margin
-        axes = [np.linspace(c - h, c + h, points_per_axis) for c, h in zip(scenario.workspace_center_m, half, strict=True)]
+        centre = scenario.workspace_center_m
+        axes = [np.linspace(c - h, c + h, points_per_axis) for c, h in zip(centre, half, strict=True)]
         grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, scenario.dim)
         cur, residual = hold_currents(grid, scenario)
         good = residual < 1e-6

@@ -91,7 +91,7 @@ class EpisodeSettings:
     target_margin: float = 0.8  # targets lie in this inner fraction of the workspace (per axis)
     start_margin: float = 0.6  # starts lie in this inner fraction of the workspace (per axis)
     start_speed_m_s: float = 0.0  # std of the random start velocity per axis
-    min_power_start_frac: float = 0.5  # resets from the minimum-power hold (the bench's start) instead of the smooth branch
+    min_power_start_frac: float = 0.5  # resets at the minimum-power hold (the bench's start), not the smooth branch
     terminate_on_contact: bool = True
     path_waypoints_m: tuple[tuple[float, ...], ...] = ()  # closed loop visited in order (target_mode="path")
     path_leg_s: float = 3.0  # time for one leg between consecutive waypoints

@@ -133,3 +133,21 @@ class CheckpointCallback(BaseCallback):
             "saved": time.strftime("%Y-%m-%dT%H:%M:%S"),
         }
         (folder / "state.json").write_text(json.dumps(state, indent=2) + "\n", encoding="utf-8")
+
+
+class WallBudgetCallback(BaseCallback):
+    """Ends `learn()` once this session of training has run `max_wall_s` (None: never), so a run
+    on a wall-clock budget still gets its final evaluation, final model and summary."""
+
+    def __init__(self, max_wall_s: float | None, train_wall_s: Callable[[], float], prior_wall_s: float = 0.0) -> None:
+        super().__init__(0)
+        self.max_wall_s = max_wall_s
+        self.train_wall_s = train_wall_s
+        self.prior_wall_s = float(prior_wall_s)
+        self.stopped_at: int | None = None
+
+    def _on_step(self) -> bool:
+        if self.max_wall_s is None or self.train_wall_s() - self.prior_wall_s < self.max_wall_s:
+            return True
+        self.stopped_at = int(self.num_timesteps)
+        return False

@@ -80,6 +80,9 @@ COMMON_SCHEMA: dict[str, Any] = {
     "actor_warmup_steps": Field(
         int, default=0, min=0, doc="PPO, SAC, TQC: env steps with the actor frozen (the critic learns)"
     ),
+    "curriculum_from_phase": Field(
+        int, default=1, min=1, max=3, doc="start the 3-phase reward curriculum here (a warm-started actor: 3)"
+    ),
     "domain_ramp_steps": Field(
         int, default=0, min=0, doc="env steps over which the domain ranges widen from 0 to full"
     ),
@@ -113,13 +116,18 @@ COMMON_SCHEMA: dict[str, Any] = {
 _OFF_POLICY: dict[str, Any] = {
     "learning_rate": Field(float, default=3e-4, min=0.0, doc="Adam step size"),
     "buffer_size": Field(int, default=300_000, min=1, doc="replay buffer transitions"),
-    "learning_starts": Field(int, default=10_000, min=0, doc="env steps of uniform random actions before the first update"),
+    "learning_starts": Field(
+        int, default=10_000, min=0, doc="env steps of uniform random actions before the first update"
+    ),
     "batch_size": Field(int, default=256, min=1, doc="minibatch size"),
     "tau": Field(float, default=0.005, min=0.0, max=1.0, doc="target network soft-update rate"),
     "gamma": Field(float, default=0.98, min=0.0, max=1.0, doc="discount"),
     "train_freq": Field(int, default=1, min=1, doc="VecEnv steps between updates"),
     "gradient_steps": Field(
-        int, default=4, min=-1, doc="gradient steps per update (-1: as many as env steps); UTD = this / (n_envs*train_freq)"
+        int,
+        default=4,
+        min=-1,
+        doc="gradient steps per update (-1: as many as env steps); update-to-data = this / (n_envs * train_freq)",
     ),
     "ent_coef": Field((str, float), default="auto", check=_ent_coef, doc="entropy coefficient or 'auto'"),
     "target_entropy": Field(

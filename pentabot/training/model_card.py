@@ -75,6 +75,7 @@ def card_text(
     commands = (run.path / "command.txt").read_text().strip() if (run.path / "command.txt").is_file() else ""
     config = run.config_path.read_text().strip() if run.config_path.is_file() else ""
     onnx_meta = read_metadata(onnx_path)
+    library = "sb3-contrib" if meta["algo"] in ("tqc", "crossq") else "stable-baselines3"
     lines = [
         f"# {onnx_path.name}: {meta['algo'].upper()} policy for scenario `{meta['scenario']}`",
         "",
@@ -85,7 +86,8 @@ def card_text(
         "| | |",
         "|---|---|",
         f"| scenario | `{meta['scenario']}` (obs layout version {meta['obs_layout_version']}) |",
-        f"| algorithm | {meta['algo'].upper()} (stable-baselines3) |",
+        f"| algorithm | {meta['algo'].upper()} ({library}) |",
+        f"| warm start | {_warm_start(run.config()) if run.config_path.is_file() else 'unknown'} |",
         f"| action remapping | {'on' if meta.get('remap', True) else 'off'} |",
         f"| seed | {meta.get('seed')} |",
         f"| curriculum | (sigma_p, sigma_v) = {', '.join(str(tuple(p)) for p in meta.get('phases', []))}, "
@@ -98,6 +100,8 @@ def card_text(
         "learning) |",
         f"| time to the paper's 2D accuracy (0.05 x, 0.0608 y) | "
         f"{_fmt_s(summary.get('time_to_paper_2d_accuracy_s')) if meta['scenario'] == '2d' else 'n/a'} |",
+        f"| time to the paper's accuracy per axis (2D figures; 3D: 0.05 x, y, 0.0608 z) | "
+        f"{_fmt_s(summary.get('time_to_paper_accuracy_s')) if 'time_to_paper_accuracy_s' in summary else 'n/a'} |",
         f"| machine | {meta.get('machine')} |",
         f"| git revision | `{meta.get('git_rev')}` |",
         f"| package version | {meta.get('pentabot_version')} |",
@@ -152,6 +156,16 @@ def card_text(
     if notes:
         lines += ["## Notes", "", notes.strip(), ""]
     return "\n".join(lines)
+
+
+def _warm_start(cfg: dict[str, Any]) -> str:
+    """The card's line on the warm start: none (from scratch) or the policy whose actor was copied in."""
+    if not cfg.get("init_policy"):
+        return "none (trained from scratch)"
+    warm = f"actor copied from `{cfg['init_policy']}`"
+    if cfg.get("actor_warmup_steps"):
+        warm += f", frozen for the first {cfg['actor_warmup_steps']} env steps while the critic learned"
+    return warm
 
 
 def card_scenario(meta: dict[str, Any]) -> str:

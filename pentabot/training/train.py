@@ -1,4 +1,5 @@
-"""Training a policy with stable-baselines3 on the batched simulator: PPO (2D), SAC/TQC/CrossQ (3D), three-phase curriculum.
+"""Training a policy with stable-baselines3 on the batched simulator: PPO (2D), SAC/TQC/CrossQ (3D), with the
+three-phase curriculum.
 
 `train(TrainOptions(...))` is what `pentabot train` runs. Everything that can be wrong with the
 input (scenario, algorithm, hyperparameter file, a run folder to resume) is checked before the
@@ -56,6 +57,8 @@ class TrainOptions:
     (e.g. an identified rig.toml) with the source's hyperparameters and randomization centred on that scenario"""
     finetune_steps: int = 1_000_000
     """env steps of a fine-tune (--from), all in the curriculum's last phase"""
+    max_wall_s: float | None = None
+    """stop (evaluate, save, summarize) once training has run this long; None: the step budget only"""
     progress: bool = True
     """show a tqdm progress bar"""
     verbose: int = 0
@@ -152,6 +155,8 @@ def _prepare(opts: TrainOptions) -> _Prepared:
     path = Path(opts.config) if opts.config else resolve_config_path(scenario, opts.scenario, opts.algo)
     cfg = load_hyperparams(path, opts.algo)
     _override(cfg, opts, opts.algo, str(path))
+    from pentabot.training.curriculum import PAPER_PHASES
+
     return _Prepared(
         scenario,
         opts.scenario,
@@ -163,6 +168,7 @@ def _prepare(opts: TrainOptions) -> _Prepared:
         None,
         None,
         str(path),
+        phases=PAPER_PHASES[int(cfg["curriculum_from_phase"]) - 1 :],
     )
 
 
@@ -384,11 +390,19 @@ def train(opts: TrainOptions) -> TrainResult:
             on_eval=opts.on_eval,
         )
         ckpt = CheckpointCallback(run, save, int(p.cfg["checkpoint_every_steps"]), progress)
+        from pentabot.training.callbacks import WallBudgetCallback
         from pentabot.training.warm_start import WarmStartCallback
 
         warm = WarmStartCallback(int(p.cfg["actor_warmup_steps"]), int(p.cfg["domain_ramp_steps"]))
         callbacks = CallbackList(
-            [CurriculumCallback(p.steps_per_phase, p.phases, verbose=opts.verbose), warm, progress, evaluator, ckpt]
+            [
+                CurriculumCallback(p.steps_per_phase, p.phases, verbose=opts.verbose),
+                warm,
+                progress,
+                evaluator,
+                ckpt,
+                WallBudgetCallback(opts.max_wall_s, progress.train_wall_s, prior_wall_s),
+            ]
         )
         t0 = time.perf_counter()
         try:
