@@ -10,6 +10,17 @@ import argparse
 from pentabot import cli_args as ca
 
 
+def _seed_list(text: str) -> list[int]:
+    """'0,1,2' -> [0, 1, 2]: non-negative integer seeds."""
+    try:
+        seeds = [int(s) for s in text.split(",") if s.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--card-seeds: {text!r} is not a comma-separated list of seeds") from None
+    if not seeds or min(seeds) < 0:
+        raise argparse.ArgumentTypeError(f"--card-seeds: {text!r}: give one or more seeds >= 0, e.g. 0,1,2,3,4")
+    return seeds
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("run_dir", metavar="RUN", type=ca.input_dir("run folder"),
                         help="run folder made by `pentabot train`")
@@ -24,6 +35,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--card-notes", metavar="TEXT", default="",
                         type=ca.text("--card-notes", 10000, allow_empty=True),
                         help="a Notes section for the model card")
+    parser.add_argument(
+        "--card-seeds",
+        metavar="S,S,...",
+        default=None,
+        type=_seed_list,
+        help="target-sequence seeds of the card's `pentabot bench control` runs, e.g. 0,1,2,3,4 (default: its default)",
+    )
     parser.add_argument(
         "--no-robust", action="store_true", help="leave the robustness matrix (`pentabot bench robust`) out of the card"
     )
@@ -80,6 +98,7 @@ def run(args: argparse.Namespace) -> int:
             out,
             args.card,
             notes=args.card_notes,
+            bench_extra=None if args.card_seeds is None else [["--seed", str(s)] for s in args.card_seeds],
             robust=not args.no_robust,
             robust_extra=shlex.split(args.robust_args),
         )
