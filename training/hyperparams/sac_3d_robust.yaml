@@ -15,6 +15,7 @@ activation: tanh
 init_policy: pentabot3d_robust
 actor_warmup_steps: 20000     # critic-only first: SAC's first actor gradients would follow a random critic
 domain_ramp_steps: 0          # the copied actor already handles the full ranges
+curriculum_from_phase: 3      # and was trained in the last phase: narrow reward widths from the start
 checkpoint_every_steps: 100000
 domain:
   k_range: 0.2
