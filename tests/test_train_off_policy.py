@@ -130,3 +130,27 @@ def test_a_wall_budget_ends_the_run_with_its_summary_and_the_curriculum_can_star
     assert meta["phases"] == [[0.05, 10.0]]  # the paper's last phase only
     assert (run / "final" / "model.zip").is_file()
     assert "--max-wall-min 0.05" in (run / "command.txt").read_text()
+
+
+def test_actor_lr_scale_shrinks_only_the_actors_steps(tmp_path):
+    from pentabot.training.train import TrainOptions, _make_env, _new_model, _prepare
+
+    steps = {}
+    for scale in (1.0, 0.01):
+        cfg = _tiny(tmp_path, "sac")
+        data = yaml.safe_load(cfg.read_text())
+        data["sac"]["actor_lr_scale"] = scale
+        cfg.write_text(yaml.safe_dump(data), encoding="utf-8")
+        p = _prepare(TrainOptions(scenario="3d", algo="sac", config=str(cfg), runs_dir=tmp_path, seed=2))
+        model = _new_model(p, _make_env(p), tmp_path / "tb")
+        out = []
+        for net, opt in ((model.actor.mu, model.actor.optimizer), (model.critic.qf0[0], model.critic.optimizer)):
+            before = net.weight.detach().clone()
+            opt.zero_grad()
+            net.weight.sum().backward()
+            opt.step()
+            out.append(float((net.weight.detach() - before).abs().max()))
+            assert opt.param_groups[0]["lr"] == pytest.approx(data["sac"]["learning_rate"])  # restored after the step
+        steps[scale] = out
+    assert steps[0.01][0] == pytest.approx(0.01 * steps[1.0][0], rel=1e-3)  # Adam's first step is lr-sized
+    assert steps[0.01][1] == pytest.approx(steps[1.0][1], rel=1e-6)

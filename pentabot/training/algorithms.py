@@ -42,6 +42,7 @@ def model_arguments(algo: str, cfg: dict[str, Any], activation: Any) -> dict[str
     arch = list(cfg["net_arch"])
     kw = dict(cfg[algo])
     log_std_init = kw.pop("log_std_init")
+    kw.pop("actor_lr_scale", None)  # applied after construction (scale_actor_learning_rate)
     policy_kwargs: dict[str, Any] = {"activation_fn": activation, "log_std_init": log_std_init}
     if algo == "ppo":
         kw["target_kl"] = kw.pop("target_kl") or None
@@ -63,3 +64,27 @@ def has_squashed_actor(model: Any) -> bool:
     """True for a SAC-family model (a `policy.actor` with `latent_pi` and `mu`)."""
     actor = getattr(getattr(model, "policy", None), "actor", None)
     return actor is not None and hasattr(actor, "latent_pi") and hasattr(actor, "mu")
+
+
+def scale_actor_learning_rate(model: Any, scale: float) -> None:
+    """Make the SAC-family actor's Adam steps `scale` times the critic's.
+
+    SB3 sets one learning rate on actor and critic optimizers before every update, so the actor's
+    optimizer scales it for the duration of its own step (the critic keeps the full rate: a copied
+    actor needs a critic that learns fast and an actor that moves slowly)."""
+    if scale == 1.0:
+        return
+    optimizer = model.actor.optimizer
+    step = optimizer.step
+
+    def scaled_step(*args: Any, **kwargs: Any) -> Any:
+        saved = [g["lr"] for g in optimizer.param_groups]
+        for g in optimizer.param_groups:
+            g["lr"] = g["lr"] * scale
+        try:
+            return step(*args, **kwargs)
+        finally:
+            for g, lr in zip(optimizer.param_groups, saved, strict=True):
+                g["lr"] = lr
+
+    optimizer.step = scaled_step

@@ -134,6 +134,9 @@ _OFF_POLICY: dict[str, Any] = {
         (str, float), default="auto", check=_target_entropy, doc="entropy target of ent_coef auto: 'auto' or a number"
     ),
     "log_std_init": Field(float, default=-3.0, doc="initial log std (gSDE; and a warm-started actor's noise)"),
+    "actor_lr_scale": Field(
+        float, default=1.0, min=1e-6, max=1.0, doc="actor step size = learning_rate * this (warm-started actor: small)"
+    ),
 }
 
 ALGO_SCHEMAS: dict[str, dict[str, Any]] = {

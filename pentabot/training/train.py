@@ -262,9 +262,9 @@ def _activation(name: str) -> Any:
 
 
 def _new_model(p: _Prepared, env: Any, tb_dir: Path) -> Any:
-    from pentabot.training.algorithms import algo_class, model_arguments
+    from pentabot.training.algorithms import algo_class, model_arguments, scale_actor_learning_rate
 
-    return algo_class(p.algo)(
+    model = algo_class(p.algo)(
         "MlpPolicy",
         env,
         seed=p.seed,
@@ -273,6 +273,9 @@ def _new_model(p: _Prepared, env: Any, tb_dir: Path) -> Any:
         verbose=0,
         **model_arguments(p.algo, p.cfg, _activation(p.cfg["activation"])),
     )
+    if p.algo != "ppo":
+        scale_actor_learning_rate(model, float(p.cfg[p.algo]["actor_lr_scale"]))
+    return model
 
 
 def _load_model(p: _Prepared, run: RunFolder, env: Any, kind: str = "latest", tb_dir: Path | None = None) -> Any:
@@ -292,6 +295,9 @@ def _load_model(p: _Prepared, run: RunFolder, env: Any, kind: str = "latest", tb
     model = algo_class(p.algo).load(str(latest / "model.zip"), **kw)
     if p.algo == "ppo":
         return model
+    from pentabot.training.algorithms import scale_actor_learning_rate
+
+    scale_actor_learning_rate(model, float(p.cfg[p.algo]["actor_lr_scale"]))
     replay = latest / "replay_buffer.pkl"
     if replay.is_file():
         model.load_replay_buffer(str(replay))

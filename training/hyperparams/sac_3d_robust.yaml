@@ -13,7 +13,7 @@ obs_version: 2
 net_arch: [64, 64]       # the robust PPO policy's widths (its actor is copied in); the critics use them too
 activation: tanh
 init_policy: pentabot3d_robust
-actor_warmup_steps: 20000     # critic-only first: SAC's first actor gradients would follow a random critic
+actor_warmup_steps: 20000     # critic-only first (10 k gradient steps at UTD 1/2)
 domain_ramp_steps: 0          # the copied actor already handles the full ranges
 curriculum_from_phase: 3      # and was trained in the last phase: narrow reward widths from the start
 checkpoint_every_steps: 100000
@@ -42,14 +42,16 @@ eval:
   success_weight: 0.05
   extra_scenarios: []
 sac:
-  learning_rate: 1.0e-4    # a fine-tune: smaller steps than from scratch
+  learning_rate: 3.0e-4
   buffer_size: 300000
   learning_starts: 1000    # SB3 acts uniformly at random before this: keep it short with a good actor
   batch_size: 256
-  tau: 0.005
-  gamma: 0.99
+  tau: 0.02               # faster value propagation into the target critic
+  gamma: 0.98             # horizon ~0.5 s: quicker to learn
   train_freq: 1
-  gradient_steps: 2        # update-to-data 1/8
+  gradient_steps: 8        # update-to-data 1/2: the critic must catch up with a policy that already works
   ent_coef: auto_0.01      # start with little entropy weight: the copied policy is precise
-  target_entropy: -15.0    # ~0.05 drive noise per coil (the default -5 is ~0.37, too much for a hold)
-  log_std_init: -2.5
+  target_entropy: -10.0    # ~0.1 drive noise per coil (the default -5 is ~0.37, too much for a hold)
+  actor_lr_scale: 0.03     # actor steps 1e-5: at the full rate the first 10 k actor updates wrecked the copied
+                           # policy twice (the critic's action gradient is noise this early)
+  log_std_init: -2.0       # ~0.14 noise: diverse enough actions for the critic; PPO trained it with ~0.2
