@@ -141,13 +141,17 @@ class EmulatorProcess:
     """
 
     def __init__(
-        self, options: EmulatorOptions | None = None, *, start_timeout_s: float = 10.0, **settings: Any
+        self, options: EmulatorOptions | None = None, *, start_timeout_s: float = 10.0,
+        tmp_root: str | os.PathLike[str] | None = None, **settings: Any
     ) -> None:
-        """`settings` are EmulatorOptions fields (EmulatorProcess(baud=115200)); or pass `options`."""
+        """`settings` are EmulatorOptions fields (EmulatorProcess(baud=115200)); or pass `options`.
+        `tmp_root`: where its folder (duty log, control socket) goes, default the temp folder
+        (`pentabot hil` puts it in /dev/shm: a duty log on a busy disk can stall a reader)."""
         if options is not None and settings:
             raise EmulatorError("give either an EmulatorOptions or its settings, not both")
         self.options = options if options is not None else EmulatorOptions(**settings)  # validates now
         self._start_timeout_s = start_timeout_s
+        self._tmp_root = None if tmp_root is None else str(tmp_root)
         self._proc: subprocess.Popen[bytes] | None = None
         self._tmp: tempfile.TemporaryDirectory[str] | None = None
         self._sock: socket.socket | None = None
@@ -160,8 +164,8 @@ class EmulatorProcess:
         if self._proc is not None:
             return self
         binary = emulator_binary()
-        sweep_stale_folders()
-        self._tmp = tempfile.TemporaryDirectory(prefix=f"{TMP_PREFIX}{os.getpid()}-")
+        sweep_stale_folders(self._tmp_root)
+        self._tmp = tempfile.TemporaryDirectory(prefix=f"{TMP_PREFIX}{os.getpid()}-", dir=self._tmp_root)
         tmp = Path(self._tmp.name)
         self.duty_log_path = tmp / "duty.csv"
         self._control_path = tmp / "control.sock"

@@ -53,15 +53,17 @@ class HilSettings:
     board: str = "emulator"            # or "simavr": the real AVR image (pentabot.sil.hil_simavr)
 
 
-def _open_board(s: HilSettings):
-    """The board process: the firmware emulator, or the AVR image in simavr (same interface)."""
+def _open_board(s: HilSettings, tmp_root: Path | None = None):
+    """The board process: the firmware emulator, or the AVR image in simavr (same interface).
+    `tmp_root`: where the emulator keeps its duty log (in memory: the world reads it every tick,
+    and a file on a busy disk stalled a reader here for seconds)."""
     if s.board == "simavr":
         from pentabot.sil.hil_simavr import SimavrBoard
 
         return SimavrBoard(s.baud)
     from pentabot.firmware.emulator import EmulatorProcess
 
-    return EmulatorProcess(baud=s.baud)
+    return EmulatorProcess(baud=s.baud, tmp_root=tmp_root)
 
 
 def _busy_worker(stop: Any, seed: int) -> None:
@@ -122,6 +124,7 @@ def run_hil(s: HilSettings, echo: bool = True) -> HilReport:
     """Run one HIL session and return its figures (also written to OUT/report.json)."""
     from pentabot.firmware.emulator import PWM_TOP
     from pentabot.host.calibration import calibrate_with_balls, save_calibration
+    from pentabot.host.shm_camera import notify_path
     from pentabot.model.controllers.factory import make_controller
     from pentabot.model.scenario import load_scenario
     from pentabot.sil.demo import default_controller
@@ -154,7 +157,7 @@ def run_hil(s: HilSettings, echo: bool = True) -> HilReport:
             for i in range(s.busy)]
     for b in busy:
         b.start()
-    board = _open_board(s)
+    board = _open_board(s, shm_dir)
     world = host = None
     report_lines: list[str] = []
     try:
@@ -207,6 +210,7 @@ def run_hil(s: HilSettings, echo: bool = True) -> HilReport:
         for b in busy:
             b.join(timeout=5)
         frames.unlink(missing_ok=True)
+        notify_path(frames).unlink(missing_ok=True)
     run_text = (out / "run.log").read_text()
     if echo:
         print(run_text, end="")
