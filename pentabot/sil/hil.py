@@ -100,7 +100,7 @@ def _board_normal(emu) -> None:
         pass   # it exited already
 
 
-def _wait_line(proc: subprocess.Popen, want: str, timeout_s: float, what: str) -> None:
+def _wait_line(proc: subprocess.Popen, want: str, timeout_s: float, what: str, err_path: Path | None = None) -> None:
     assert proc.stdout is not None
     deadline = time.monotonic() + timeout_s
     buf = b""
@@ -116,7 +116,12 @@ def _wait_line(proc: subprocess.Popen, want: str, timeout_s: float, what: str) -
                 return
         if proc.poll() is not None:
             break
-    err = proc.stderr.read().decode(errors="replace")[-800:] if proc.stderr and proc.poll() is not None else ""
+    err = ""
+    if proc.poll() is not None:
+        if err_path is not None and err_path.exists():
+            err = err_path.read_text(errors="replace")[-800:]
+        elif proc.stderr:
+            err = proc.stderr.read().decode(errors="replace")[-800:]
     raise PentabotError(f"the {what} did not start within {timeout_s:g} s: {buf.decode(errors='replace')!r} {err}")
 
 
@@ -158,7 +163,7 @@ def run_hil(s: HilSettings, echo: bool = True) -> HilReport:
     for b in busy:
         b.start()
     board = _open_board(s, shm_dir)
-    world = host = None
+    world = host = world_log = None
     report_lines: list[str] = []
     try:
         with board as emu:
@@ -180,8 +185,11 @@ def run_hil(s: HilSettings, echo: bool = True) -> HilReport:
                 world_cmd += ["--realtime", "--rt-priority", str(WORLD_PRIORITY)]
                 if side_cpu is not None:
                     world_cmd += ["--cpu", str(side_cpu)]
-            world = subprocess.Popen(world_cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-            _wait_line(world, "ready", 30.0, "HIL world")
+            # its stderr into a file: a pipe nobody reads once the run is under way would, once
+            # full, block the world in the middle of a tick
+            world_log = open(out / "world.log", "wb")   # noqa: SIM115 (closed in the finally below)
+            world = subprocess.Popen(world_cmd, stdout=subprocess.PIPE, stderr=world_log)
+            _wait_line(world, "ready", 30.0, "HIL world", out / "world.log")
             run_cmd = [sys.executable, "-m", "pentabot.cli", "run", "--port", emu.port, "--baud", str(s.baud),
                        "--camera", f"shm:{frames}", "--camera-size", f"{width}x{height}", "--calibration", str(calib),
                        "--scenario", s.scenario, "--duration-s", f"{s.duration_s:g}", "--log", str(log), *who]
@@ -199,8 +207,9 @@ def run_hil(s: HilSettings, echo: bool = True) -> HilReport:
             world.terminate()
             world.wait(timeout=20)
             t_rel, duty = emu.duty_history()
-        world_err = world.stderr.read().decode(errors="replace") if world.stderr else ""
     finally:
+        if world_log is not None:
+            world_log.close()
         for p in (host, world):
             if p is not None and p.poll() is None:
                 p.kill()
@@ -211,6 +220,7 @@ def run_hil(s: HilSettings, echo: bool = True) -> HilReport:
             b.join(timeout=5)
         frames.unlink(missing_ok=True)
         notify_path(frames).unlink(missing_ok=True)
+    world_err = (out / "world.log").read_text(errors="replace") if (out / "world.log").exists() else ""
     run_text = (out / "run.log").read_text()
     if echo:
         print(run_text, end="")
