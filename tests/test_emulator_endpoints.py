@@ -1,7 +1,8 @@
 """The emulator's side channels hold up (issue 12 items 5, 6, 9, 12, 14; issue 10 item 3): the
 duty log has a row for every applied change, --link/--control never delete a file that is not
 theirs, the control socket bounds an unterminated line, SIGTERM leaves a coils-off last row,
-an over-long socket path gets a clear message, and an idle emulator sleeps."""
+an over-long socket path gets a clear message, and an idle emulator sleeps (also when its host
+does not read its replies)."""
 
 from __future__ import annotations
 
@@ -143,3 +144,35 @@ def test_an_idle_emulator_sleeps(tmp_path):
     finally:
         stop(proc)
     assert share < 0.01, f"idle emulator used {100 * share:.1f} % of a core"
+
+
+def test_an_emulator_whose_host_does_not_read_sleeps(tmp_path):
+    """Replies the pty cannot take (the host's reader stalled, its buffer full) wait for the pty
+    to drain: the emulator must not spin on them (at SCHED_FIFO, in `pentabot hil`, a spinning
+    board starved the simulated world on its CPU)."""
+    import tty
+
+    proc, port = start("--baud", "1000000", "--duty-log", str(tmp_path / "d.csv"))
+    fd = os.open(port, os.O_RDWR | os.O_NOCTTY)
+    try:
+        tty.setraw(fd)
+        for i in range(3000):   # ~180 KB of telemetry asked for, none of it read
+            os.write(fd, p.encode(p.RequestTelemetry(), i & 0xFF))
+            time.sleep(0.0002)
+        time.sleep(1.0)          # the paced replies run into the full pty
+        ticks = os.sysconf("SC_CLK_TCK")
+
+        def cpu_s() -> float:
+            fields = Path(f"/proc/{proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
+            return (int(fields[11]) + int(fields[12])) / ticks
+
+        c0, t0 = cpu_s(), time.monotonic()
+        time.sleep(2.0)
+        share = (cpu_s() - c0) / (time.monotonic() - t0)
+        os.set_blocking(fd, False)
+        got = os.read(fd, 65536)   # it still answers once the host reads
+        assert got
+    finally:
+        os.close(fd)
+        stop(proc)
+    assert share < 0.01, f"an emulator whose host does not read used {100 * share:.1f} % of a core"

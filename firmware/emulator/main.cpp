@@ -13,6 +13,8 @@
 // one, every trip, and the coils-off row at exit), stamped when it happened.
 // Between events the emulator sleeps (ppoll) until the next byte is due, the next watchdog or
 // telemetry deadline, new input, or a scheduled stall: an idle emulator uses no CPU to speak of.
+// Replies the pty cannot take (a host that does not read) wait for it to drain (POLLOUT), so a
+// stalled host never makes the emulator spin.
 // --link and --control replace only what a previous emulator left there (a symlink, a socket);
 // an existing regular file or anything else at those paths is refused, never deleted.
 #include <errno.h>
@@ -266,6 +268,7 @@ class Emulator {
   std::vector<uint64_t> rx_due_;  // arrival time of the bytes in rx_, by position
   uint64_t rx_next_ns_ = 0, tx_next_ns_ = 0;
   bool tx_idle_ = true;
+  bool tx_blocked_ = false;  // the pty took no more bytes (a host that does not read): wait for POLLOUT
   bool rx_dropping_ = false;  // the ring was full for the last byte: one overrun per run
   long pending_stall_ms_ = 0;
   bool scheduled_stall_done_ = true;
@@ -370,9 +373,13 @@ void Emulator::write_host(uint64_t t_ns) {
         hal_.tx.pop((size_t)w);
         tx_next_ns_ += (uint64_t)w * byte_ns_;
       }
+      tx_blocked_ = w < (ssize_t)n;  // full (or short): retrying before it drains would only spin
     }
   }
-  if (hal_.tx.count == 0) tx_idle_ = true;
+  if (hal_.tx.count == 0) {
+    tx_idle_ = true;
+    tx_blocked_ = false;
+  }
 }
 
 // One request line; false when the client must be dropped.
@@ -464,13 +471,15 @@ void Emulator::sleep_until_next_event() {
     wait_ns = tick_ns > t ? tick_ns - t : 0;
   }
   if (rx_.count > 0) wait_ns = std::min<uint64_t>(wait_ns, rx_due_[rx_.head] > t ? rx_due_[rx_.head] - t : 0);
-  if (hal_.tx.count > 0) wait_ns = std::min<uint64_t>(wait_ns, byte_ns_ == 0 || tx_next_ns_ <= t ? 0 : tx_next_ns_ - t);
+  // TX pending: wake when the next byte is due, or (the pty full) when the host has read some
+  if (hal_.tx.count > 0 && !tx_blocked_)
+    wait_ns = std::min<uint64_t>(wait_ns, byte_ns_ == 0 || tx_next_ns_ <= t ? 0 : tx_next_ns_ - t);
   if (!scheduled_stall_done_) {
     const uint64_t at = hal_.t0_ns + (uint64_t)opt_.stall_at_ms * 1000000ULL;
     wait_ns = std::min<uint64_t>(wait_ns, at > t ? at - t : 0);
   }
   if (wait_ns == 0) return;
-  std::vector<pollfd> fds{{master_, POLLIN, 0}};
+  std::vector<pollfd> fds{{master_, (short)(POLLIN | (tx_blocked_ ? POLLOUT : 0)), 0}};
   if (ctl_ >= 0) fds.push_back({ctl_, POLLIN, 0});
   for (const Client& cl : clients_) fds.push_back({cl.fd, POLLIN, 0});
   const timespec to{(time_t)(wait_ns / 1000000000ULL), (long)(wait_ns % 1000000000ULL)};
