@@ -67,3 +67,34 @@ def test_a_writer_error_is_raised_on_close_and_later_rows_still_written() -> Non
     with pytest.raises(OSError, match="disk full"):
         log.close()
     assert [r["cycle"] for r in inner.rows] == [0, 1, 2, 4, 5, 6, 7, 8, 9]
+
+
+def test_under_a_real_time_loop_the_writer_takes_the_lowest_real_time_priority(tmp_path) -> None:
+    """A normal-priority writer holding the GIL while the real-time loop waits for it would
+    wait behind every other process (priority inversion): it runs at SCHED_FIFO 1 instead."""
+    import os
+    import subprocess
+    import sys
+
+    code = """
+import os, sys, threading
+os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(5))
+from pentabot.host.log_writer import BackgroundLog
+seen = []
+class L:
+    def row(self, v):
+        seen.append(os.sched_getscheduler(0) == os.SCHED_FIFO and os.sched_getparam(0).sched_priority)
+    def event(self, name, **v): self.row(v)
+    def close(self): pass
+log = BackgroundLog(L(), poll_s=0.001)
+log.row({"cycle": 0})
+log.close()
+print(seen[0], os.sched_getparam(0).sched_priority)
+"""
+    probe = subprocess.run([sys.executable, "-c", "import os; os.sched_setscheduler(0, os.SCHED_FIFO, "
+                            "os.sched_param(1))"], capture_output=True)
+    if probe.returncode != 0:
+        pytest.skip("SCHED_FIFO is not permitted here (root or CAP_SYS_NICE)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         env={**os.environ}).stdout.split()
+    assert out == ["1", "5"]   # the writer at 1, the loop's thread still at its own 5

@@ -4,10 +4,13 @@ A telemetry row costs the loop ~35 µs to format as CSV and ~100 µs with its MC
 write now and then stalls for milliseconds (a full page cache, a compressed MCAP chunk): at a
 1 ms period that alone misses deadlines. `BackgroundLog` takes rows, events and deferred rows
 (`defer(fn, *args)`: the row is built by the writer too) into a queue in O(1) and a writer
-thread formats and writes them, in order. The writer runs at the normal scheduler: pinned with
-the loop to its CPU it only runs while the loop waits for its next frame, so it never delays a
-cycle except for the GIL, which it hands back between rows (and `request_realtime` shortens
-the interpreter's switch interval, so a waiting loop gets it within ~0.1 ms).
+thread formats and writes them, in order. Under a real-time loop (SCHED_FIFO) the writer takes
+the lowest real-time priority, 1, on the loop's CPU: it only runs while the loop waits for its
+next frame, and it never delays a cycle except for the GIL, which it hands back between rows
+and within the interpreter's switch interval (0.1 ms under `request_realtime`). Not at the
+normal scheduler: a loop that wakes while the writer holds the GIL waits for the writer to let
+go, and a normal-priority writer on a busy machine waited behind every other process for its
+turn (a priority inversion: 50 ms without a cycle in `pentabot hil --busy 2`).
 
 The queue is bounded (MAX_PENDING rows); rows beyond it are dropped, counted, and said in a
 `log_overflow` event, so a writer starved of CPU costs log rows, never the loop's memory.
@@ -25,6 +28,7 @@ from typing import Any
 
 MAX_PENDING = 100_000   # rows waiting for the writer (100 s at 1 ms)
 POLL_S = 0.005          # the writer looks for new rows this often
+WRITER_PRIORITY = 1     # SCHED_FIFO priority of the writer under a real-time loop (module docstring)
 
 
 class BackgroundLog:
@@ -62,9 +66,10 @@ class BackgroundLog:
         self._put((fn, args))
 
     def _main(self) -> None:
-        if hasattr(os, "sched_setscheduler"):
-            with contextlib.suppress(OSError):   # this thread only: below the loop it serves
-                os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        if hasattr(os, "sched_getscheduler"):
+            with contextlib.suppress(OSError):   # this thread only: just below the loop it serves
+                if os.sched_getscheduler(0) in (os.SCHED_FIFO, os.SCHED_RR):
+                    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(WRITER_PRIORITY))
         reported = 0
         while True:
             stopping = self._stop.is_set()
