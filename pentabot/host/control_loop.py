@@ -24,6 +24,7 @@ Every exit path ends with the coils off and a final event row in the telemetry l
 from __future__ import annotations
 
 import math
+import os
 import signal
 import threading
 import time
@@ -224,6 +225,7 @@ class ControlLoop:
         self._lost, self._last_frame_t = 0, float("nan")
         self._wait: tuple[float, float] | None = None   # the next cycle's frame wait (not_before, until)
         self._t_start = 0.0                              # perf_counter when this cycle's frame was read
+        self._yield = hasattr(os, "sched_yield")
         self.overruns = self.late_frames = 0
         # The stop checks, in order, by the stage of the cycle after which they run. To add one,
         # write a method `(Cycle) -> Stop | None` and append it to the right list.
@@ -377,6 +379,12 @@ class ControlLoop:
         self._prev_action = previous_action(self.controller, cyc.action)
         if cfg.realtime:
             self._check_deadline(cyc)
+            if self._yield:
+                # The link's reader thread shares this thread's CPU and SCHED_FIFO priority, so it
+                # runs only when the loop blocks; a loop that overruns never waits for its frame and
+                # would starve it (answers pile up, round trips grow, the board drops replies).
+                # One yield per cycle lets it in (~1 µs when it has nothing to do).
+                os.sched_yield()
         true_pos = self.world.true_pos_m if self.world is not None else None
         trace.record(cyc, self.n_coils, true_pos)
         if self.log:
