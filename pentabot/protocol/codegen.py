@@ -241,7 +241,7 @@ def render_cpp(spec: dict[str, Any]) -> str:
     """The firmware header: constants, enums, one struct + encode/decode per message."""
     h = spec_hash(spec)
     msgs = parse_messages(spec)
-    L: list[str] = _CPP_PREAMBLE.split("\n")
+    L: list[str] = [*_CPP_PREAMBLE.split("\n")]
     w = L.append
     w(f"constexpr uint8_t kVersionMajor = {spec['version']['major']};")
     w(f"constexpr uint8_t kVersionMinor = {spec['version']['minor']};")
@@ -350,7 +350,7 @@ def render_python(spec: dict[str, Any]) -> str:
     """The host module: constants, enums, one dataclass per message with struct layout."""
     h = spec_hash(spec)
     msgs = parse_messages(spec)
-    L: list[str] = _PY_PREAMBLE.split("\n")
+    L: list[str] = [*_PY_PREAMBLE.split("\n")]
     w = L.append
     w(f"PROTOCOL_VERSION = ({spec['version']['major']}, {spec['version']['minor']})")
     w(f"SPEC_HASH = 0x{h:08X}")
