@@ -98,6 +98,17 @@ def test_reward_units(s2):
     assert reward(off, fast, tgt, s2, 0.05, 10.0)[0] < reward(off, fast, tgt, s2, 0.15, 50.0)[0]
 
 
+def test_band_bonus_is_paid_only_while_every_axis_is_in_the_band(s2):
+    import dataclasses
+
+    sb = dataclasses.replace(s2, reward=dataclasses.replace(s2.reward, band_bonus=0.5, band_frac=0.05))
+    tgt = np.repeat(s2.workspace_center_m[None], 3, axis=0)
+    ext = s2.workspace_size_m
+    pos = tgt + [[0.049 * ext[0], -0.049 * ext[1]], [0.051 * ext[0], 0.0], [0.0, -0.051 * ext[1]]]
+    v = np.zeros((3, 2))
+    assert np.allclose(reward(pos, v, tgt, sb) - reward(pos, v, tgt, s2), [0.5, 0.0, 0.0])
+
+
 def test_version_2_appends_the_error_integral_and_the_average_action(s2):
     from pentabot.model.observation import EMA_TAU_S, INT_ERR_CLIP, INT_GAIN_S, INT_LEAK_S
 

@@ -4,6 +4,7 @@ ConfigError that names the key."""
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -98,3 +99,19 @@ def test_with_overrides_rechecks_and_changes_copy():
         s.with_overrides(current_limit_a=0.2)
     with pytest.raises(ConfigError, match="unknown"):
         s.with_overrides(colour="red")
+
+
+def test_a_scenario_file_with_a_base_states_only_what_differs(tmp_path):
+    from pentabot.errors import ConfigError
+    from pentabot.model.scenario import load_scenario
+
+    f = tmp_path / "band.toml"
+    f.write_text('base = "2d"\nname = "2d"\n[reward]\nband_bonus = 0.5\n')
+    s, nominal = load_scenario(f), load_scenario("2d")
+    assert s.reward.band_bonus == 0.5 and s.reward.sigma_p == nominal.reward.sigma_p  # a table is updated, not replaced
+    assert np.allclose(s.coil_centers_m, nominal.coil_centers_m) and s.ball_mass_kg == nominal.ball_mass_kg
+    shipped = load_scenario(Path(__file__).resolve().parents[1] / "training" / "scenarios" / "2d_band.toml")
+    assert shipped.name == "2d" and shipped.reward.band_bonus > 0
+    f.write_text('base = "nowhere.toml"\n')
+    with pytest.raises(ConfigError, match="'base' = 'nowhere.toml' not found"):
+        load_scenario(f)

@@ -175,6 +175,7 @@ def run_condition(
     dwell_s: float,
     laps: float,
     gains_path: str | None,
+    handover: bool = True,
 ) -> Cell:
     """All seeds of one condition; the controller is rebuilt on its model for each run."""
     import numpy as np
@@ -191,7 +192,8 @@ def run_condition(
     errs, bands, pts = [], [], []
     for seed in seeds:
         ctl = make_controller(controller_spec, model, gains_path)  # on its model, not the plant
-        res = run_bench(plant, ctl, seed=seed, switches=switches, dwell_s=dwell_s, path_laps=laps, start=start)
+        res = run_bench(plant, ctl, seed=seed, switches=switches, dwell_s=dwell_s, path_laps=laps, start=start,
+                        handover=handover)
         m = res.metrics
         reached += sum(s.reached for s in m.switches)
         total += len(m.switches)
@@ -358,6 +360,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         type=ca.output_dir("output folder"),
         help="output folder (default out/bench/robust_SCENARIO_CONTROLLER)",
     )
+    p.add_argument(
+        "--cold-start",
+        action="store_true",
+        help="do not tell the controller the currents holding the ball at the start (default: bumpless handover)",
+    )
     p.add_argument("--no-figure", action="store_true", help="skip the heat map")
 
 
@@ -397,13 +404,16 @@ def run(args: argparse.Namespace) -> int:
                 args.dwell_s,
                 args.laps,
                 args.gains,
+                handover=not args.cold_start,
             )
         )
     wall = time.perf_counter() - t0
     print(
         f"bench robust: scenario {nominal.name}, controller {label} "
         f"(model: {model.name}, {model.source or 'built-in'}), "
-        f"{args.seeds} seeds x {args.switches} switches x {args.dwell_s:g} s per condition"
+        f"{args.seeds} seeds x {args.switches} switches x {args.dwell_s:g} s per condition, "
+        + ("cold start (the controller is not told the holding currents)" if args.cold_start
+           else "bumpless start (the controller is told the currents holding the ball)")
     )
     print(table(cells))
     infeasible = [c.condition for c in cells if not c.feasible]

@@ -46,6 +46,8 @@ def _fmt_unit(dim: int) -> tuple[str, float]:
 
 def report(an) -> list[str]:
     """The printed lines of one scenario's analysis."""
+    import numpy as np
+
     sc = an.scenario
     unit, scale = _fmt_unit(sc.dim)
     what = "area" if sc.dim == 2 else "volume"
@@ -88,6 +90,24 @@ def report(an) -> list[str]:
         )
     ws = ", ".join(f"{k} {v * 100:.0f} %" for k, v in an.workspace_reachable.items())
     lines.append(f"  workspace points reachable at the scenario's limit {sc.current_limit_a:g} A: {ws}")
+    pf = an.path
+    if pf is not None:
+        worst = int(np.argmax(pf.need_a))
+        verdict = "every point holdable" if pf.all_feasible else (
+            f"NOT holdable at {int((~pf.feasible).sum())} of {len(pf.feasible)} samples")
+        lines.append(
+            f"  reference path ({sc.total_mass_kg * 1e3:.2f} g to carry): {verdict}; hold current up to "
+            f"{pf.need_a[worst]:.2f} A at {np.round(pf.points_m[worst] * 1e3, 1).tolist()} mm "
+            f"(limit {pf.limit_a:g} A)"
+        )
+        held = (f"can be held down to {pf.lowest_held_m * 1e3:.1f} mm" if np.isfinite(pf.lowest_held_m)
+                else "cannot be held even there")
+        lines.append(
+            f"  below the path's lowest point the ball {held}; the floor "
+            f"({sc.workspace_lo_m[-1] * 1e3:.0f} mm) needs {pf.floor_need_a:.2f} A: "
+            + ("a dropped ball cannot lift off" if pf.floor_need_a > pf.limit_a
+               else "lift-off from the floor is possible")
+        )
     for f in an.files:
         lines.append(f"  wrote {f}")
     lines.append(f"  elapsed {an.elapsed_s:.2f} s")

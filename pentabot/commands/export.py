@@ -53,6 +53,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="extra flags for the card's `pentabot bench robust`, e.g. '--seeds 4'",
     )
     parser.add_argument(
+        "--load-adapt",
+        metavar="SETTINGS",
+        default=None,
+        type=ca.text("--load-adapt", 200),
+        help="run the policy with an adaptive load gain on its duty (pentabot/model/controllers/load_adapt.py), "
+        "e.g. 'rate 200 vel 0.05 clip 0.01 min 0.5 max 3'; stored in the ONNX metadata",
+    )
+    parser.add_argument(
         "--archive",
         metavar="RUN.zip",
         default=None,
@@ -72,7 +80,17 @@ def run(args: argparse.Namespace) -> int:
     from pentabot.training.policy_graph import build_policy_graph
     from pentabot.training.run_folder import open_run
 
-    out, meta = export_run(args.run_dir, args.out, args.model)
+    extra = {}
+    if args.load_adapt:
+        from pentabot.errors import UsageError
+        from pentabot.model.controllers.load_adapt import LoadAdaptSettings
+        from pentabot.model.controllers.onnx_policy import LOAD_ADAPT_KEY
+
+        try:
+            extra[LOAD_ADAPT_KEY] = LoadAdaptSettings.from_text(args.load_adapt).to_text()
+        except ValueError as exc:
+            raise UsageError(f"--load-adapt: {exc}") from None
+    out, meta = export_run(args.run_dir, args.out, args.model, extra_metadata=extra)
     print(f"wrote {out}")
     for k, v in meta.items():
         print(f"  {k} = {v}")

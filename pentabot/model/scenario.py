@@ -104,6 +104,8 @@ class RewardSettings:
     alpha: float = 1.0
     sigma_p: float = 0.15  # position error normalized by the workspace extent per axis
     sigma_v_mm_s: float = 50.0  # ball speed in mm/s
+    band_bonus: float = 0.0  # added while every axis is within band_frac of its extent (the bench's time in band)
+    band_frac: float = 0.05
 
 
 @dataclass(frozen=True)
@@ -534,6 +536,10 @@ SCHEMA: dict[str, Any] = {
         "alpha": Field(float, default=1.0, min=0.0, max=1e6, doc="reward scale"),
         "sigma_p": Field(float, default=0.15, min=1e-6, max=100.0, doc="position-error width (relative to extent)"),
         "sigma_v_mm_s": Field(float, default=50.0, min=1e-6, max=1e6, doc="speed width, mm/s"),
+        "band_bonus": Field(
+            float, default=0.0, min=0.0, max=1e6, doc="bonus per step while every axis error is within the band"
+        ),
+        "band_frac": Field(float, default=0.05, min=1e-6, max=1.0, doc="the bonus band, fraction of the extent"),
     },
     "remap": {
         "enabled": Field(bool, default=True, doc="multiply actions by min(d_m^2, 1)"),
@@ -717,4 +723,31 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
             raise ConfigError(
                 f"scenario {text!r} not found: use one of {', '.join(BUILTIN_SCENARIOS)} or a path to a .toml file"
             )
-    return from_dict(load_file(path, "scenario file"), where=str(path))
+    data = load_file(path, "scenario file")
+    if "base" in data:
+        data = _with_base(data, path)
+    return from_dict(data, where=str(path))
+
+
+def _with_base(data: dict[str, Any], path: Path) -> dict[str, Any]:
+    """A file with `base = "2d"` (a built-in name, or a file relative to this one) states only what
+    differs: each of its tables updates the base's table key by key; [[coils]] replaces the base's."""
+    base_ref = data["base"]
+    if not isinstance(base_ref, str):
+        raise ConfigError(f"{path}: 'base' must be a built-in scenario name or a file path, got {base_ref!r}")
+    base_path = SCENARIO_DIR / f"{base_ref}.toml" if base_ref in BUILTIN_SCENARIOS else path.parent / base_ref
+    if not base_path.exists():
+        raise ConfigError(f"{path}: 'base' = {base_ref!r} not found: use one of {', '.join(BUILTIN_SCENARIOS)} "
+                          "or a path relative to this file")
+    base = load_file(base_path, "scenario file")
+    if "base" in base:
+        raise ConfigError(f"{path}: its base {base_path} has a base of its own; one level only")
+    out = dict(base)
+    for key, value in data.items():
+        if key == "base":
+            continue
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = {**out[key], **value}
+        else:
+            out[key] = value
+    return out

@@ -109,7 +109,8 @@ def weighted(scenario: Scenario, weight: str) -> Scenario:
         raise UsageError(f"weight must be one of {', '.join(WEIGHTS)}, got {weight!r}")
     if weight == "net" or scenario.fluid.density_kg_m3 == 0.0:
         return scenario
-    return scenario.with_overrides(fluid__density_kg_m3=0.0)
+    # unchecked: a path or centre that M g puts out of reach is a finding of the analysis, not an error
+    return scenario.with_overrides(check=False, fluid__density_kg_m3=0.0)
 
 
 def null_field(points_m: np.ndarray, currents_a: np.ndarray, scenario: Scenario) -> np.ndarray:
@@ -619,6 +620,13 @@ def _draw_workspace(ax, scenario: Scenario, axes_idx: tuple[int, int]) -> None:
     i, j = axes_idx
     lo, size = scenario.workspace_lo_m, scenario.workspace_size_m
     ax.add_patch(Rectangle((lo[i], lo[j]), size[i], size[j], fill=False, ec="red", lw=1.5, ls="--", label="workspace"))
+    if scenario.episode.target_mode == "path":  # the transport's reference path
+        from pentabot.model.targets import path_target_at
+
+        way = np.asarray(scenario.episode.path_waypoints_m, float)
+        t = np.linspace(0.0, len(way) * scenario.episode.path_leg_s, 200)
+        pts = path_target_at(t, way, scenario.episode.path_leg_s)
+        ax.plot(pts[:, i], pts[:, j], color="orange", lw=1.2)
 
 
 def _panel(ax, mp: RegionMap, shape: tuple[int, int], coords: tuple[np.ndarray, np.ndarray], colors, title: str,
@@ -695,6 +703,46 @@ def plot_3d_slices(path: Path, slices: dict[str, list[RegionMap]], slice_axes: d
 # ------------------------------------------------------------------ the analysis
 
 @dataclass
+class PathFeasibility:
+    """Whether a scenario's reference path (target_mode "path") can be held everywhere, and how low
+    the ball can be held at all (the floor: can a dropped ball lift off?)."""
+
+    points_m: np.ndarray  # (P, D) samples along one lap
+    need_a: np.ndarray  # (P,) largest |I| of the hold currents at each sample (inf where none)
+    feasible: np.ndarray  # (P,) bool: held within the limit, field not near-null, clear of the coils
+    limit_a: float
+    floor_need_a: float  # largest |I| to hold the ball just above the floor below the path's lowest point
+    lowest_held_m: float  # lowest height (last axis) holdable within the limit below that point
+
+    @property
+    def all_feasible(self) -> bool:
+        return bool(self.feasible.all())
+
+
+def path_feasibility(scenario: Scenario, samples: int = 240) -> PathFeasibility:
+    """The hold currents along one lap of the scenario's path and down to the floor below its lowest point."""
+    from pentabot.model.targets import path_target_at
+
+    way = np.asarray(scenario.episode.path_waypoints_m, float)
+    leg = scenario.episode.path_leg_s
+    t = np.linspace(0.0, len(way) * leg, samples, endpoint=False)
+    pts = path_target_at(t, way, leg)
+    lim = scenario.current_limit_a
+    cur, resid = field.hold_currents(pts, scenario, limit_a=1e3)  # the need, unconstrained by the limit
+    need = np.where(resid < REACH_TOL, np.abs(cur).max(axis=1), np.inf)
+    ok = feasible_points(pts, scenario)
+    low = pts[int(np.argmin(pts[:, -1]))].copy()
+    floor_y = scenario.workspace_lo_m[-1]
+    column = np.repeat(low[None], 200, axis=0)
+    column[:, -1] = np.linspace(low[-1], floor_y, 200)
+    ccur, cres = field.hold_currents(column, scenario, limit_a=1e3)
+    cneed = np.where(cres < REACH_TOL, np.abs(ccur).max(axis=1), np.inf)
+    held = np.flatnonzero(cneed <= lim)
+    lowest = float(column[held[-1], -1]) if held.size else float("nan")
+    return PathFeasibility(pts, need, ok, float(lim), float(cneed[-1]), lowest)
+
+
+@dataclass
 class AreaAnalysis:
     """Everything `pentabot area` prints for one scenario."""
 
@@ -707,6 +755,7 @@ class AreaAnalysis:
     elapsed_s: float
     resolution_m: float
     weight: str = "paper"
+    path: PathFeasibility | None = None  # scenarios with a continuous reference path (transport)
 
     def findings(self) -> list[tuple[str, bool, str]]:
         """The paper's two findings as (claim, holds, numbers); for 3D the same checks (the paper
@@ -833,7 +882,35 @@ def analyse(
         ok = mp.reachable[-1]
         ears[mp.polarity_name] = earnshaw(mp.points_m[ok], mp.hold_current_a[ok], scenario)
     ws_frac = _workspace_fraction(scenario, layouts, quick)
-    return AreaAnalysis(scenario, maps, slices, ears, ws_frac, files, time.perf_counter() - t0, res, weight)
+    path = path_feasibility(scenario) if scenario.episode.target_mode == "path" else None
+    if path is not None and out_dir is not None and scenario.dim == 2:
+        files.append(out_dir / "path_hold_current.png")
+        plot_path(files[-1], path, scenario, weight)
+    return AreaAnalysis(scenario, maps, slices, ears, ws_frac, files, time.perf_counter() - t0, res, weight, path)
+
+
+def plot_path(path: Path, pf: PathFeasibility, scenario: Scenario, weight: str) -> None:
+    """The hold current along the reference path against the current limit."""
+    from pentabot.extras import pyplot
+
+    plt = pyplot("the path figure")
+    fig, ax = plt.subplots(figsize=(6.4, 3.2))
+    s = np.arange(len(pf.need_a)) / len(pf.need_a) * len(scenario.episode.path_waypoints_m)
+    ax.plot(s, np.where(np.isfinite(pf.need_a), pf.need_a, np.nan), label="hold current needed (max over coils)")
+    ax.axhline(pf.limit_a, color="red", ls="--", label=f"current limit {pf.limit_a:g} A")
+    bad = ~pf.feasible
+    if bad.any():
+        ax.plot(s[bad], np.minimum(pf.need_a[bad], 2 * pf.limit_a), "rx", ms=3, label="not holdable")
+    ax.set_xlabel("position along the path (legs)")
+    ax.set_ylabel("|I| (A)")
+    ax.set_ylim(0, 1.3 * max(pf.limit_a, float(np.nanmax(np.where(np.isfinite(pf.need_a), pf.need_a, np.nan)))))
+    weight_text = "M g" if weight == "paper" else "net of buoyancy"
+    ax.set_title(f"{scenario.name}: {scenario.total_mass_kg * 1e3:.2f} g ({weight_text}); the floor needs "
+                 f"{pf.floor_need_a:.2f} A, lowest hold {pf.lowest_held_m * 1e3:.1f} mm", fontsize=8)
+    ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
 
 
 def _workspace_fraction(scenario: Scenario, layouts: dict[str, np.ndarray], quick: bool) -> dict[str, float]:

@@ -63,6 +63,7 @@ def run_bench(
     path_laps: float = 2.0,
     gains_path: str | Path | None = None,
     start: str = "hold",
+    handover: bool = True,
 ) -> BenchResult:
     """Run `controller` (a Controller, or 'pid' / 'model' / 'X.onnx') on `scenario` (a Scenario or a
     name) and score it. `noise_m` / `latency_frames` override the scenario's camera; a controller
@@ -75,7 +76,11 @@ def run_bench(
     `start`: "hold" (the ball at rest at the start point with the coils at its hold currents) or
     "floor" (lift-off: the ball at rest on the workspace floor below the start point, coils off).
     A controller object keeps whatever model it was built with: pass one built on another
-    scenario to run it on a plant it does not know (the robustness bench does)."""
+    scenario to run it on a plant it does not know (the robustness bench does).
+
+    `handover`: with the "hold" start, a controller that has `handover(pos_m, current_a)` is told
+    the currents holding the ball when it takes over (bumpless transfer, as from a controller
+    that held it before); False starts it cold, knowing only its own model."""
     import numpy as np
 
     from pentabot.errors import PentabotError
@@ -114,6 +119,8 @@ def run_bench(
     builder = ObservationBuilder(scn)
     builder.reset(1)
     ctl.reset()
+    if handover and start == "hold" and hasattr(ctl, "handover"):
+        ctl.handover(start_pos.copy(), hold[0].copy())
 
     t_s = np.arange(n_steps) * period
     pos = np.zeros((n_steps, dim))

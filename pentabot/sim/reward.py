@@ -3,7 +3,10 @@
 Units, chosen so that the paper's curriculum (sigma_p, sigma_v) = (0.15, 50), (0.1, 30),
 (0.05, 10) is sensible: e_p is the norm of the position error divided per axis by the
 workspace extent (the paper's relative-error metric; 0.05 is 3 mm in x on the 2D rig), v is
-the ball's speed in mm/s. Sigmas are settable at run time for the curriculum."""
+the ball's speed in mm/s. Sigmas are settable at run time for the curriculum.
+
+With `band_bonus` > 0 (scenario [reward]) the reward adds that bonus on every step where each
+axis error is within `band_frac` of its extent: the bench's "time in band", rewarded directly."""
 
 from __future__ import annotations
 
@@ -22,10 +25,14 @@ def reward(pos_m: np.ndarray, vel_m_s: np.ndarray, target_m: np.ndarray, scenari
     pos, tgt, vel = np.asarray(pos_m), np.asarray(target_m), np.asarray(vel_m_s)
     expo = np.zeros(pos.shape[0])
     tmp = np.empty(pos.shape[0])
+    bonus = scenario.reward.band_bonus
+    in_band = np.ones(pos.shape[0], dtype=bool) if bonus > 0 else None
     # per axis with 1-D ops (fast for large N)
     for a in range(pos.shape[1]):
         np.subtract(pos[:, a], tgt[:, a], out=tmp)
         tmp *= 1.0 / scenario.workspace_size_m[a]
+        if in_band is not None:
+            in_band &= np.abs(tmp) <= scenario.reward.band_frac
         tmp *= tmp
         tmp *= 1.0 / (2.0 * sp * sp)
         expo += tmp
@@ -35,4 +42,6 @@ def reward(pos_m: np.ndarray, vel_m_s: np.ndarray, target_m: np.ndarray, scenari
     np.negative(expo, out=expo)
     np.exp(expo, out=expo)
     expo *= a_
+    if in_band is not None:
+        expo += bonus * in_band
     return expo

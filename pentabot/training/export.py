@@ -14,6 +14,7 @@ Metadata keys (model.metadata_props):
   pentabot.remap               "1" if trained with action remapping, else "0"
   pentabot.n_coils             number of outputs
   pentabot.algo, pentabot.steps, pentabot.seed, pentabot.git_rev, pentabot.version, pentabot.run
+  pentabot.load_adapt          optional (`export --load-adapt`): the adaptive load gain the policy runs with
 """
 
 from __future__ import annotations
@@ -122,15 +123,17 @@ def run_metadata(run: Any, model: Any, kind: str) -> dict[str, str]:
     }
 
 
-def export_run(run_path: str | Path, out_path: str | Path, kind: str = "best") -> tuple[Path, dict[str, str]]:
-    """Export a run folder's best (or final / latest) model to ONNX; returns the file and its metadata."""
+def export_run(run_path: str | Path, out_path: str | Path, kind: str = "best",
+               extra_metadata: dict[str, str] | None = None) -> tuple[Path, dict[str, str]]:
+    """Export a run folder's best (or final / latest) model to ONNX; returns the file and its metadata
+    (`extra_metadata`: more keys, e.g. the adaptive load gain the policy runs with)."""
     from pentabot.training.policy_graph import build_policy_graph
     from pentabot.training.run_folder import open_run
 
     run = open_run(run_path)
     model, vecnorm = load_run_model(run, kind)
     graph = build_policy_graph(model, vecnorm)
-    meta = run_metadata(run, model, kind)
+    meta = {**run_metadata(run, model, kind), **(extra_metadata or {})}
     obs_dim = int(np.prod(model.observation_space.shape))
     return export_graph(graph, obs_dim, out_path, meta), meta
 

@@ -11,6 +11,7 @@ import numpy as np
 
 from pentabot.config import Field, load_file, validate
 from pentabot.errors import ConfigError
+from pentabot.model.controllers.load_adapt import LoadAdaptSettings
 
 GAINS_PATH = Path(__file__).resolve().parent / "gains.toml"
 
@@ -22,6 +23,22 @@ def _axes_list(value: Any) -> str | None:
         return f"must have 2 or 3 entries (one per axis), got {len(value)}"
     return None
 
+
+# The adaptive load gain (load_adapt.py), the same keys for both baselines.
+ADAPT_SCHEMA = {
+    "adapt_rate_1_m_s": Field(
+        float, default=0.0, min=0.0, max=1e5, doc="load-gain adaptation rate per metre of vertical error, 0 = off"
+    ),
+    "adapt_vel_s": Field(
+        float, default=0.0, min=0.0, max=10.0, doc="weight of the up velocity in the adapted error, s"
+    ),
+    "adapt_err_clip_m": Field(
+        float, default=0.01, min=1e-6, max=1.0, doc="per-step clip of the adapted error, m"
+    ),
+    "adapt_scale_max": Field(
+        float, default=3.0, min=1.0, max=20.0, doc="largest load gain (duty multiplier)"
+    ),
+}
 
 PID_SCHEMA = {
     "kp_1_s2": Field(list, required=True, doc="proportional gain per axis, 1/s^2", check=_axes_list),
@@ -47,6 +64,7 @@ PID_SCHEMA = {
         max=10.0,
         doc="restart the allocation from the candidate starts above this force residual / weight",
     ),
+    **ADAPT_SCHEMA,
 }
 
 MODEL_SCHEMA = {
@@ -61,6 +79,9 @@ MODEL_SCHEMA = {
         float, default=40.0, min=0.1, max=1e4, doc="cap of the commanded acceleration per axis, m/s^2"
     ),
     "predict_latency": Field(bool, default=True, doc="extrapolate the measured position over the camera latency"),
+    "predict_extra_frames": Field(
+        float, default=0.0, min=0.0, max=10.0, doc="frames predicted beyond the model's camera latency"
+    ),
     "drag_feedforward": Field(bool, default=True, doc="add the modelled fluid drag to the wanted force"),
     "vel_filter": Field(
         float, default=0.0, min=0.0, max=0.95, doc="EMA factor of the velocity (derivative filter), 0 = none"
@@ -76,6 +97,7 @@ MODEL_SCHEMA = {
         max=10.0,
         doc="restart the allocation from the candidate starts above this force residual / weight",
     ),
+    **ADAPT_SCHEMA,
 }
 
 SCHEMAS = {"pid": PID_SCHEMA, "model": MODEL_SCHEMA}
@@ -94,6 +116,12 @@ class Gains:
 
     def __getitem__(self, key: str) -> Any:
         return self.values[key]
+
+    def load_adapt(self) -> LoadAdaptSettings:
+        """The adaptive load gain's settings (load_adapt.LoadAdaptSettings) from the adapt_* keys."""
+        v = self.values
+        return LoadAdaptSettings(v["adapt_rate_1_m_s"], v["adapt_vel_s"], v["adapt_err_clip_m"], 0.5,
+                                 v["adapt_scale_max"])
 
 
 def load_gains(kind: str, scenario, path: str | Path | None = None) -> Gains:

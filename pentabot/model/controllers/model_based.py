@@ -20,6 +20,7 @@ from pentabot.model.controller import ControlInput
 from pentabot.model.controllers import allocation
 from pentabot.model.controllers.gains import Gains, load_gains
 from pentabot.model.controllers.integrator import ErrorIntegrator
+from pentabot.model.controllers.load_adapt import LoadAdapter
 
 
 class ModelBasedController:
@@ -34,11 +35,24 @@ class ModelBasedController:
         self.load_n = allocation.static_load_n(scenario)
         self.allocator = allocation.Allocator(scenario, g["damping"], g["reg"], g["restart_tol_rel"])
         cam = scenario.camera
-        self.latency_s = cam.latency_frames / cam.fps if g["predict_latency"] else 0.0
+        # predict over the model's latency plus a margin: a rig's latency is rarely what the model says,
+        # and predicting one frame too far costs less than one too short (gains.toml)
+        frames = cam.latency_frames + g["predict_extra_frames"]
+        self.latency_s = frames / cam.fps if g["predict_latency"] else 0.0
         self.integrator = ErrorIntegrator(scenario.dim, g["integral_zone_m"], g["integral_limit_m_s"])
+        self.adapter = LoadAdapter(g.load_adapt(), scenario.control_period_s)
         self.reset()
 
+    def handover(self, pos_m: np.ndarray, current_a: np.ndarray) -> None:
+        """Take over a ball held at `pos_m` by `current_a` (bumpless): the load gain starts at the
+        ratio of those currents to the ones this controller's model holds the ball with there."""
+        from pentabot.model.field import hold_currents
+
+        model_a, _ = hold_currents(np.asarray(pos_m, float)[None, :], self.scenario)
+        self.adapter.handover(model_a[0], current_a)
+
     def reset(self) -> None:
+        self.adapter.reset()
         self.allocator.reset()
         self.integrator.reset()
         self._vel_m_s: np.ndarray | None = None
@@ -67,4 +81,5 @@ class ModelBasedController:
             force = force - self.drag_n(vel)
         tol = g["tol_rel"] * self.allocator.force_scale_n
         currents = self.allocator.solve(pos, force, iterations=g["iterations"], tol_n=tol)
-        return allocation.currents_to_duty(currents, self.scenario)
+        self.adapter.update(np.asarray(inp.target_m, float), np.asarray(inp.pos_m, float), vel)
+        return self.adapter.apply(allocation.currents_to_duty(currents, self.scenario))

@@ -11,7 +11,8 @@ to "action" float32 [batch, C] in [-1, 1] and carries metadata: "pentabot.scenar
 observation layout, coil count or control period differs from the scenario it is asked to run
 (a payload alone does not change the rig: the 2D policy runs the transport scenario, as in the
 paper). If it was trained with action remapping, the same remapping (pentabot.model.remap) is
-applied here, so the returned duty is what the coils get.
+applied here, so the returned duty is what the coils get. A policy whose metadata carries
+"pentabot.load_adapt" runs with that adaptive load gain (load_adapt.py) on its duty.
 
 Observation layouts: every version in pentabot.model.observation.SUPPORTED_VERSIONS loads. The
 bench and the host hand over the version-1 observation; a version-2 policy extends it here
@@ -28,6 +29,7 @@ import numpy as np
 from pentabot.config import check_input_file
 from pentabot.errors import ConfigError, PentabotError
 from pentabot.model.controller import ControlInput
+from pentabot.model.controllers.load_adapt import LoadAdapter, LoadAdaptSettings
 
 # The policy file format, shared with the exporter (pentabot.training.export): the graph's
 # input and output names and the metadata keys every policy must carry.
@@ -40,6 +42,8 @@ REQUIRED_METADATA = (
     "pentabot.remap",
     "pentabot.n_coils",
 )
+# Optional: the adaptive load gain (load_adapt.py) the policy runs with, as LoadAdaptSettings.to_text().
+LOAD_ADAPT_KEY = "pentabot.load_adapt"
 
 
 def _same_rig(a, b) -> bool:
@@ -119,6 +123,11 @@ class OnnxPolicy:
         if meta["pentabot.remap"] not in ("0", "1"):
             raise ConfigError(f"{where}: metadata pentabot.remap must be '0' or '1', got {meta['pentabot.remap']!r}")
         self.remap = meta["pentabot.remap"] == "1"
+        try:
+            adapt = LoadAdaptSettings.from_text(meta[LOAD_ADAPT_KEY]) if LOAD_ADAPT_KEY in meta else LoadAdaptSettings()
+        except ValueError as exc:
+            raise ConfigError(f"{where}: metadata {LOAD_ADAPT_KEY}: {exc}") from None
+        self.adapter = LoadAdapter(adapt, scenario.control_period_s)
         self._remap_weights = remap.RemapWeights(scenario)
         inputs = {i.name: i for i in self._session.get_inputs()}
         outputs = [o.name for o in self._session.get_outputs()]
@@ -163,6 +172,16 @@ class OnnxPolicy:
     def reset(self) -> None:
         self.last_action[:] = 0.0
         self._observation.reset()
+        self.adapter.reset()
+
+    def handover(self, pos_m: np.ndarray, current_a: np.ndarray) -> None:
+        """Take over a ball held at `pos_m` by `current_a` (bumpless): the load gain (when the policy
+        has one) starts at the ratio of those currents to the ones the policy's scenario holds it with."""
+        from pentabot.model.field import hold_currents
+
+        model_a, _ = hold_currents(np.asarray(pos_m, float)[None, :], self.scenario)
+        if self.adapter.settings.enabled:
+            self.adapter.handover(model_a[0], current_a)
 
     def act(self, inp: ControlInput) -> np.ndarray:
         try:
@@ -179,4 +198,7 @@ class OnnxPolicy:
         if self.remap:
             # the policy's metadata decides, not the scenario's remap setting: it was trained that way
             duty *= self._remap_weights.weights(np.asarray(inp.pos_m, float), self._weight)
+        if self.adapter.settings.enabled:
+            self.adapter.update(inp.target_m, inp.pos_m, inp.vel_m_s)
+            duty = self.adapter.apply(duty)
         return duty

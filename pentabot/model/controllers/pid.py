@@ -18,6 +18,7 @@ from pentabot.model.controller import ControlInput
 from pentabot.model.controllers import allocation
 from pentabot.model.controllers.gains import Gains, load_gains
 from pentabot.model.controllers.integrator import ErrorIntegrator
+from pentabot.model.controllers.load_adapt import LoadAdapter
 
 
 class PidController:
@@ -32,9 +33,19 @@ class PidController:
         self.load_n = allocation.static_load_n(scenario)
         self.allocator = allocation.Allocator(scenario, g["damping"], g["reg"], g["restart_tol_rel"])
         self.integrator = ErrorIntegrator(scenario.dim, g["integral_zone_m"], g["integral_limit_m_s"])
+        self.adapter = LoadAdapter(g.load_adapt(), scenario.control_period_s)
         self.reset()
 
+    def handover(self, pos_m: np.ndarray, current_a: np.ndarray) -> None:
+        """Take over a ball held at `pos_m` by `current_a` (bumpless): the load gain starts at the
+        ratio of those currents to the ones this controller's model holds the ball with there."""
+        from pentabot.model.field import hold_currents
+
+        model_a, _ = hold_currents(np.asarray(pos_m, float)[None, :], self.scenario)
+        self.adapter.handover(model_a[0], current_a)
+
     def reset(self) -> None:
+        self.adapter.reset()
         self.integrator.reset()
         self.allocator.reset()
         self._vel_m_s: np.ndarray | None = None
@@ -61,4 +72,5 @@ class PidController:
         force = self.mass_kg * accel - self.load_n
         # `iterations` linearizations per period (1: the classical single linearized solve).
         currents = self.allocator.solve(pos, force, iterations=g["iterations"], tol_n=0.0)
-        return allocation.currents_to_duty(currents, self.scenario)
+        self.adapter.update(np.asarray(inp.target_m, float), np.asarray(inp.pos_m, float), vel)
+        return self.adapter.apply(allocation.currents_to_duty(currents, self.scenario))
