@@ -119,3 +119,16 @@ def test_grid_contains_its_centre_and_rejects_bad_steps():
 
     with pytest.raises(UsageError):
         area.grid([0.0, 0.0], 0.3, 0.0)
+
+
+def test_transport_path_is_holdable_in_oil_but_not_at_m_g_and_a_dropped_payload_cannot_lift_off():
+    from pentabot.model.scenario import load_scenario
+    from pentabot.sim.area import path_feasibility, weighted
+
+    tr = load_scenario("transport")
+    net = path_feasibility(tr)
+    assert net.all_feasible and 1.6 < net.need_a.max() < net.limit_a  # 1.8 g net of buoyancy: ~1.8 A of 2 A
+    assert net.floor_need_a > net.limit_a  # the floor below it needs more than 2 A
+    assert tr.workspace_lo_m[-1] < net.lowest_held_m < min(w[-1] for w in tr.episode.path_waypoints_m)
+    paper = path_feasibility(weighted(tr, "paper"))  # M g, no buoyancy: the lower legs are out of reach
+    assert not paper.all_feasible and paper.need_a.max() > paper.limit_a

@@ -41,7 +41,9 @@ def test_handover_maps_the_model_currents_onto_the_holding_ones():
     a = LoadAdapter(LoadAdaptSettings(100.0), 0.01)
     assert a.handover(np.array([0.75, -0.75]), np.array([1.5, -1.5])) == pytest.approx(2.0)
     assert a.handover(np.array([0.75, -0.75]), np.zeros(2)) == 1.0  # coils off: nothing to learn from
-    assert LoadAdapter(LoadAdaptSettings(0.0), 0.01).update(np.zeros(2), -np.ones(2), np.zeros(2)) == 1.0  # off
+    off = LoadAdapter(LoadAdaptSettings(0.0), 0.01)
+    assert off.handover(np.array([0.75, -0.75]), np.array([1.5, -1.5])) == 1.0  # off: changes nothing
+    assert off.update(np.zeros(2), -np.ones(2), np.zeros(2)) == 1.0
 
 
 def _transport(gains_path, handover):
@@ -56,9 +58,11 @@ def _transport(gains_path, handover):
 def test_pid_on_the_nominal_model_carries_the_unseen_payload_only_with_the_load_gain(tmp_path):
     from pentabot.model.controllers.gains import GAINS_PATH
 
-    res = _transport(None, handover=False)  # cold: the controller knows nothing of the load
+    res = _transport(None, handover=True)  # it takes over the loaded ball; the payload it is never told
     assert res.metrics.time_in_band > 0.9 and not res.contact.any()
     off = tmp_path / "gains.toml"
-    off.write_text(GAINS_PATH.read_text().replace("adapt_rate_1_m_s = 1000.0", "adapt_rate_1_m_s = 0.0"))
-    dropped = _transport(off, handover=False)
+    text = GAINS_PATH.read_text()
+    assert "adapt_rate_1_m_s = 50.0" in text
+    off.write_text(text.replace("adapt_rate_1_m_s = 50.0", "adapt_rate_1_m_s = 0.0"))
+    dropped = _transport(off, handover=True)  # the same without the load gain: the integrators cannot carry it
     assert dropped.metrics.time_in_band < 0.1 and dropped.contact.mean() > 0.5

@@ -68,6 +68,7 @@ class Cell:
     contacts: int
     feasible_fraction: float  # of the targets (and the start) the plant can hold
     wall_s: float
+    hold_need: float = float("nan")  # largest hold current over the targets / the current limit (margin left)
 
     @property
     def success(self) -> float:
@@ -206,6 +207,7 @@ def run_condition(
             pts.append(target_sequence(plant, switches, seed=seed, margin=0.8))
     targets = np.unique(np.concatenate(pts), axis=0)
     feasible = feasible_points(targets, plant)
+    need = hold_need(targets, plant)
     return Cell(
         condition.name,
         reached,
@@ -215,7 +217,20 @@ def run_condition(
         contacts,
         float(np.mean(feasible)),
         time.perf_counter() - t0,
+        need,
     )
+
+
+def hold_need(targets_m, plant) -> float:
+    """The largest current any target needs to be held on `plant`, over the current limit: near 1 the
+    hold leaves no current to accelerate with (feasible, but marginal); above 1 it is infeasible."""
+    import numpy as np
+
+    from pentabot.model.field import hold_currents
+
+    cur, resid = hold_currents(np.atleast_2d(targets_m), plant, limit_a=1e3)
+    need = np.where(resid < 1e-4, np.abs(cur).max(axis=1), np.inf)
+    return float(need.max() / plant.current_limit_a)
 
 
 def worst(cells: list[Cell]) -> Cell:
@@ -228,14 +243,14 @@ def table(cells: list[Cell]) -> str:
     """The printed matrix, one row per condition."""
     lines = [
         f"{'condition':<24} {'success':>9} {'rel err %':>9} {'in band %':>9} {'contacts':>8} "
-        f"{'feasible':>9} {'wall s':>7}"
+        f"{'feasible':>9} {'hold %':>7} {'wall s':>7}"
     ]
     for c in cells:
         succ = f"{c.reached}/{c.switches}" if c.switches else "path"
         feas = "yes" if c.feasible else f"NO {c.feasible_fraction * 100:.0f}%"
         lines.append(
             f"{c.condition:<24} {succ:>9} {c.rel_error * 100:>9.2f} {c.time_in_band * 100:>9.1f} "
-            f"{c.contacts:>8d} {feas:>9} {c.wall_s:>7.1f}"
+            f"{c.contacts:>8d} {feas:>9} {c.hold_need * 100:>7.0f} {c.wall_s:>7.1f}"
         )
     return "\n".join(lines)
 
@@ -256,6 +271,7 @@ def write_csv(path: Path, cells: list[Cell], scenario: str, controller: str) -> 
                 "time_in_band",
                 "contacts",
                 "feasible_fraction",
+                "hold_need",
                 "wall_s",
             ]
         )
@@ -272,6 +288,7 @@ def write_csv(path: Path, cells: list[Cell], scenario: str, controller: str) -> 
                     f"{c.time_in_band:.4f}",
                     c.contacts,
                     f"{c.feasible_fraction:.3f}",
+                    f"{c.hold_need:.3f}",
                     f"{c.wall_s:.2f}",
                 ]
             )

@@ -79,9 +79,6 @@ MODEL_SCHEMA = {
         float, default=40.0, min=0.1, max=1e4, doc="cap of the commanded acceleration per axis, m/s^2"
     ),
     "predict_latency": Field(bool, default=True, doc="extrapolate the measured position over the camera latency"),
-    "predict_extra_frames": Field(
-        float, default=0.0, min=0.0, max=10.0, doc="frames predicted beyond the model's camera latency"
-    ),
     "drag_feedforward": Field(bool, default=True, doc="add the modelled fluid drag to the wanted force"),
     "vel_filter": Field(
         float, default=0.0, min=0.0, max=0.95, doc="EMA factor of the velocity (derivative filter), 0 = none"

@@ -17,7 +17,10 @@ of the weight, a 1 g payload on the 0.8 g ball needs ~+100 %.
 
 `handover(current_model_a, current_now_a)`: a controller that takes over a ball already held
 (bumpless transfer) starts at the scale that maps the currents its model would use there onto
-the currents the coils carry now (least squares); with the coils off it starts at 1.
+the currents the coils carry now (least squares); with the coils off it starts at 1. A cold
+start (s = 1, the controller told nothing) with the 1 g payload drops the ball before an
+adapter slow enough for noisy, late cameras catches it: it falls below the lowest height the
+loaded ball can be held at within 2 A in ~0.1 s (`pentabot area --scenario transport`).
 """
 
 from __future__ import annotations
@@ -73,7 +76,11 @@ class LoadAdapter:
         self.scale = float(np.clip(scale, s.scale_min, s.scale_max))
 
     def handover(self, current_model_a: np.ndarray, current_now_a: np.ndarray) -> float:
-        """Start at the scale that maps the model's currents onto the ones holding the ball now."""
+        """Start at the scale that maps the model's currents onto the ones holding the ball now
+        (an adapter that is off stays at 1: it changes nothing)."""
+        if not self.settings.enabled:
+            self.reset()
+            return self.scale
         model, now = np.asarray(current_model_a, float), np.asarray(current_now_a, float)
         denom = float(model @ model)
         self.reset(float(model @ now) / denom if denom > 1e-12 and np.abs(now).max() > 1e-9 else 1.0)

@@ -35,10 +35,7 @@ class ModelBasedController:
         self.load_n = allocation.static_load_n(scenario)
         self.allocator = allocation.Allocator(scenario, g["damping"], g["reg"], g["restart_tol_rel"])
         cam = scenario.camera
-        # predict over the model's latency plus a margin: a rig's latency is rarely what the model says,
-        # and predicting one frame too far costs less than one too short (gains.toml)
-        frames = cam.latency_frames + g["predict_extra_frames"]
-        self.latency_s = frames / cam.fps if g["predict_latency"] else 0.0
+        self.latency_s = cam.latency_frames / cam.fps if g["predict_latency"] else 0.0
         self.integrator = ErrorIntegrator(scenario.dim, g["integral_zone_m"], g["integral_limit_m_s"])
         self.adapter = LoadAdapter(g.load_adapt(), scenario.control_period_s)
         self.reset()

@@ -180,8 +180,7 @@ class OnnxPolicy:
         from pentabot.model.field import hold_currents
 
         model_a, _ = hold_currents(np.asarray(pos_m, float)[None, :], self.scenario)
-        if self.adapter.settings.enabled:
-            self.adapter.handover(model_a[0], current_a)
+        self.adapter.handover(model_a[0], current_a)
 
     def act(self, inp: ControlInput) -> np.ndarray:
         try:
