@@ -60,6 +60,7 @@ def _polyval(c: np.ndarray, x: np.ndarray) -> np.ndarray:
     for i in range(2, len(c) + 1):
         c0 = c[-i] + c0 * x
     return c0
+_MATMUL_COLUMNS = 4096  # ForceKernel's series product per call of BLAS (see _force_series)
 
 
 def dipole_coef(n_coils: int) -> np.ndarray:
@@ -195,14 +196,6 @@ def _sum_axis(x: np.ndarray, axis: int, out: np.ndarray) -> np.ndarray:
     return out
 
 
-def _parity_coefficients(poly: np.polynomial.Polynomial) -> tuple[bool, tuple[float, ...]]:
-    """An even or odd polynomial as (odd, coefficients in s^2, highest first) for Horner in s^2."""
-    c = np.zeros(max(len(poly.coef), 1))
-    c[: len(poly.coef)] = poly.coef
-    odd = bool(np.any(c[1::2]))
-    return odd, tuple(float(x) for x in (c[1::2] if odd else c[0::2])[::-1])
-
-
 class ForceKernel:
     """Analytic magnetic force for many balls at once, in a (D, N) component-major layout.
 
@@ -228,16 +221,28 @@ class ForceKernel:
         gain = rows[:, 0]
         self.gain_t = None if np.allclose(gain, 1.0) else gain[:, None].astype(self.dtype)
         # Higher orders with any non-zero coefficient, relative to the dipole term of each coil.
-        self._orders = []
+        # The series as a matrix product: each of the six per-coil sums (A, Bc, X, A_s, Y, Bc_s)
+        # is sum_l rho_l poly_l(s), i.e. a fixed combination of the basis rows rho_l s^k; one
+        # (6, K) @ (K, C N) product replaces ~30 small array operations per call.
+        self._orders = []   # (order, rel (C, 1) or None for the dipole, first basis row, powers)
+        cols: list[np.ndarray] = []
+        s_poly = np.polynomial.Polynomial([0.0, 1.0])
         for j, (order, alpha, beta) in enumerate(_POLYS):
-            if j == 0 or not np.any(rows[:, j]):
+            if j > 0 and not np.any(rows[:, j]):
                 continue
-            rel = (rows[:, j] / np.where(gain != 0, gain, 1.0))[:, None].astype(self.dtype)
-            s = np.polynomial.Polynomial([0.0, 1.0])
-            x_poly = -(order + 3) * alpha - s * alpha.deriv()  # r A_r - s A_s - A per rho_l
-            y_poly = -(order + 2) * beta - s * beta.deriv()  # r Bc_r - s Bc_s per rho_l
-            polys = tuple(_parity_coefficients(p) for p in (alpha, beta, alpha.deriv(), beta.deriv(), x_poly, y_poly))
-            self._orders.append((order, rel, polys))
+            rel = None if j == 0 else (rows[:, j] / np.where(gain != 0, gain, 1.0))[:, None].astype(self.dtype)
+            x_poly = -(order + 3) * alpha - s_poly * alpha.deriv()  # r A_r - s A_s - A per rho_l
+            y_poly = -(order + 2) * beta - s_poly * beta.deriv()  # r Bc_r - s Bc_s per rho_l
+            polys = (alpha, beta, x_poly, alpha.deriv(), y_poly, beta.deriv())  # the order of self._acc
+            powers = order + 1
+            block = np.zeros((6, powers))
+            for row, poly in enumerate(polys):
+                coef = poly.coef[:powers]
+                block[row, :len(coef)] = coef
+            self._orders.append((order, rel, sum(c.shape[1] for c in cols), powers))
+            cols.append(block)
+        self._orders = self._orders if len(self._orders) > 1 else []
+        self._coefmat = np.ascontiguousarray(np.concatenate(cols, axis=1), dtype=self.dtype)  # (6, K)
         self.n = n
         z = lambda *s: np.zeros(s, dtype=self.dtype)  # noqa: E731
         self._d, self._u, self._t = z(dim, c, n), z(dim, c, n), z(dim, c, n)
@@ -245,8 +250,10 @@ class ForceKernel:
         self.b, self._bt = z(dim, n), z(dim, n)
         self.b_norm, self._gsum = z(n), z(n)
         if self._orders:
-            self._acc = [z(c, n) for _ in range(6)]  # A, Bc, X, A_s, Y, Bc_s
-            self._w, self._rho, self._ss, self._p, self._tmp = (z(c, n) for _ in range(5))
+            self._basis = z(self._coefmat.shape[1], c, n)
+            self._acc_all = z(6, c, n)
+            self._acc = list(self._acc_all)  # A, Bc, X, A_s, Y, Bc_s (views)
+            self._w, self._rho = z(c, n), z(c, n)
 
     def set_geometry(self, centers_m: np.ndarray, axes: np.ndarray) -> None:
         """Per-env coil centres and unit axes, (N, C, D) each (domain randomization: coil position and tilt)."""
@@ -315,54 +322,37 @@ class ForceKernel:
         out *= bn
         return out
 
-    def _poly(self, odd: bool, coeffs: tuple[float, ...], s: np.ndarray, s_sq: np.ndarray,
-              out: np.ndarray) -> np.ndarray:
-        if len(coeffs) == 1:
-            out.fill(coeffs[0])
-        else:
-            np.multiply(s_sq, coeffs[0], out=out)
-            out += coeffs[1]
-        for c in coeffs[2:]:
-            out *= s_sq
-            out += c
-        if odd:
-            out *= s
-        return out
-
     def _force_series(self, pos_t: np.ndarray, cur_t: np.ndarray, out: np.ndarray) -> np.ndarray:
         # Per coil: A, Bc, A_s, Bc_s and X = r A_r - s A_s - A, Y = r Bc_r - s Bc_s, each a sum
-        # over the orders of rho_l = c_l I / r^(l+2) times a polynomial in s (precomputed).
+        # over the orders of rho_l = c_l I / r^(l+2) times a polynomial in s: the basis rows
+        # rho_l s^k times the coefficient matrix (see __init__).
         d, u, t = self._d, self._u, self._t
-        r2, q, s, ss, w, rho, p, tmp = self.r2, self._inv_r, self._s3, self._ss, self._w, self._rho, self._p, self._tmp
+        r2, q, s, w, rho, basis = self.r2, self._inv_r, self._s3, self._w, self._rho, self._basis
         a, bc, x, a_s, y, b_s = self._acc
         ub, nb, cu = self._s1, self._s2, self._c
         b, bt, bn, gsum, n_t = self.b, self._bt, self.b_norm, self._gsum, self.n_t
         self._geometry(pos_t)  # d, r2, q = 1/r, u, s = n.u
-        np.multiply(s, s, out=ss)
         np.divide(1.0, r2, out=w)  # 1/r^2
         np.multiply(w, q, out=rho)
         rho *= cur_t  # I / r^3 (times the coil gain)
         if self.gain_t is not None:
             rho *= self.gain_t
-        # dipole: A = 3 s rho, Bc = rho, A_s = 3 rho, Bc_s = 0, X = -15 s rho, Y = -3 rho
-        np.multiply(s, rho, out=a)
-        np.multiply(a, -5.0, out=x)
-        a *= 3.0
-        x *= 3.0
-        np.copyto(bc, rho)
-        np.multiply(rho, 3.0, out=a_s)
-        np.multiply(rho, -3.0, out=y)
-        b_s.fill(0.0)
         prev = 1
-        for order, rel, polys in self._orders:
+        for order, rel, first, powers in self._orders:
             for _ in range(0, order - prev, 2):
                 rho *= w  # I / r^(l+2)
             prev = order
-            np.multiply(rho, rel, out=tmp)  # rho_l = c_l I / r^(l+2)
-            for (odd, coeffs), acc in zip(polys, (a, bc, a_s, b_s, x, y), strict=True):
-                self._poly(odd, coeffs, s, ss, p)
-                p *= tmp
-                acc += p
+            if rel is None:
+                np.copyto(basis[first], rho)
+            else:
+                np.multiply(rho, rel, out=basis[first])  # rho_l = c_l I / r^(l+2)
+            for k in range(1, powers):
+                np.multiply(basis[first + k - 1], s, out=basis[first + k])
+        flat_b, flat_acc = basis.reshape(basis.shape[0], -1), self._acc_all.reshape(6, -1)
+        # in column blocks: one large product goes multi-threaded in BLAS, which on a busy
+        # machine costs 100x more than these small single-threaded ones
+        for j in range(0, flat_b.shape[1], _MATMUL_COLUMNS):
+            np.matmul(self._coefmat, flat_b[:, j:j + _MATMUL_COLUMNS], out=flat_acc[:, j:j + _MATMUL_COLUMNS])
         # B = sum_i (A u - Bc n)
         np.multiply(u, a, out=t)
         np.multiply(n_t, bc, out=d)
