@@ -162,3 +162,17 @@ def test_nominal_rig_is_the_scenario(nominal):
     d = dynamics_of(nominal, RigParams.nominal(nominal))
     assert np.isclose(d.gnet_m_s2, nominal.net_weight_n / nominal.effective_mass_kg)
     assert np.allclose(d.tau_s, nominal.coil_l_h / nominal.coil_r_ohm)
+
+
+
+def test_automatic_amplitude_follows_the_hold_duty(nominal):
+    """55 % of the duty that holds the ball at the centre, at most 0.2: 0.2 in 2D, below 0.1 in
+    3D (whose centre coil alone holds with 0.14); the controller and its log use the value."""
+    spec = ExcitationSpec()
+    assert spec.amplitude is None and spec.resolved(nominal).amplitude == 0.2
+    three = load_scenario("3d")
+    amp = spec.resolved(three).amplitude
+    assert amp is not None and 0.05 < amp < 0.1
+    ctl = ExcitingController(hold_controller(three), three, spec)
+    assert ctl.spec.amplitude == amp and ctl.spec.as_dict()["amplitude"] == amp
+    assert ExcitationSpec(amplitude=0.05).resolved(three).amplitude == 0.05

@@ -12,6 +12,7 @@ one built from the true parameters each run the control bench on the true rig.
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 from pentabot import cli_args as ca
 
@@ -25,16 +26,58 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--switches", type=ca.integer(1, 100), default=6,
                    help="target switches of the control check (default 6)")
     p.add_argument("--no-control", action="store_true", help="skip the control check")
+    p.add_argument("--jobs", type=ca.integer(1, 64), default=1, help="rigs studied in parallel processes (default 1)")
     p.add_argument("--out", default="out/bench/ident", type=ca.output_dir("output folder"),
                    help="folder for the logs (default out/bench/ident)")
 
 
-def run(args: argparse.Namespace) -> int:
+def _study(nominal, out: str, duration_s: float, switches: int, control: bool, seed: int):
+    """One rig's RigOutcome, or the reason its log was refused (a worker process's job)."""
+    from pentabot.errors import UsageError
+    from pentabot.ident.study import study_rig
+
+    try:
+        return study_rig(nominal, seed, out, duration_s, switches, control)
+    except UsageError as exc:
+        return str(exc)
+
+
+def _rig_line(seed: int, o) -> str:
+    """One rig's errors (and control check) as a table row."""
     import numpy as np
+
+    e, t = o.errors, o.truth
+    line = (f"  {seed:>4}{' '.join(f'{v:+.1%}' for v in e['gain']):>18}{e['gnet'][0]:>+10.1%}"
+            f"{' '.join('-' if not np.isfinite(v) else f'{v:+.0%}' for v in e['tau']):>16}"
+            f"{o.ident.fit.dynamics.latency_frames:>4}/{t.latency_frames:<3}{e['noise'][0]:>+8.0%}"
+            f"{e['drag'][0]:>+8.0%}")
+    if o.control:
+        (s_t, b_t), (s_i, b_i) = o.control["true"], o.control["identified"]
+        line += f"{f'{s_t:.0%} / {b_t:.0%}':>18}{f'{s_i:.0%} / {b_i:.0%}':>14}"
+    return line
+
+
+def _save(path: Path, scenario: str, outcomes: list, refused: list) -> None:
+    """Per rig: the errors and the stated relative stds (for coverage at any interval width)."""
+    import json
+
+    rows = [{"seed": o.seed, "errors": {k: [float(x) for x in v] for k, v in o.errors.items()},
+             "rel_std": {k: [float(x) for x in v] for k, v in o.ident.fit.rel_std.items()},
+             "control": o.control} for o in outcomes]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"scenario": scenario, "rigs": rows,
+                                "refused": [{"seed": s, "reason": r} for s, r in refused]}, indent=1))
+
+
+def run(args: argparse.Namespace) -> int:
+    import concurrent.futures
+    import contextlib
+    import functools
+
     from tqdm import tqdm
 
     from pentabot.errors import UsageError
-    from pentabot.ident.study import study_rig, summary_table
+    from pentabot.ident.study import summary_table
     from pentabot.model.scenario import load_scenario
 
     if args.rigs < 1:
@@ -43,27 +86,27 @@ def run(args: argparse.Namespace) -> int:
     outcomes, refused = [], []
     print(f"bench ident: {args.rigs} synthetic rigs around scenario {nominal.name}, "
           f"{args.duration_s:g} s excitation logs")
-    head = f"  {'rig':>4}{'gain err':>18}{'gnet err':>10}{'tau err':>16}{'lat':>8}{'noise':>8}"
+    head = f"  {'rig':>4}{'gain err':>18}{'gnet err':>10}{'tau err':>16}{'lat':>8}{'noise':>8}{'drag':>8}"
     if not args.no_control:
         head += f"{'model ctl true':>18}{'identified':>14}"
     print(head)
-    for seed in tqdm(range(args.seed, args.seed + args.rigs), desc="rigs", leave=False):
-        try:
-            o = study_rig(nominal, seed, args.out, args.duration_s, args.switches, not args.no_control)
-        except UsageError as exc:  # a refused log is a result too
-            refused.append((seed, str(exc)))
-            tqdm.write(f"  {seed:>4}  refused: {exc}")
-            continue
-        outcomes.append(o)
-        e, t = o.errors, o.truth
-        line = (f"  {seed:>4}{' '.join(f'{v:+.1%}' for v in e['gain']):>18}{e['gnet'][0]:>+10.1%}"
-                f"{' '.join('-' if not np.isfinite(v) else f'{v:+.0%}' for v in e['tau']):>16}"
-                f"{o.ident.fit.dynamics.latency_frames:>4}/{t.latency_frames:<3}{e['noise'][0]:>+8.0%}")
-        if o.control:
-            (s_t, b_t), (s_i, b_i) = o.control["true"], o.control["identified"]
-            line += f"{f'{s_t:.0%} / {b_t:.0%}':>18}{f'{s_i:.0%} / {b_i:.0%}':>14}"
-        tqdm.write(line)
-    print("errors over the identified rigs (estimate vs truth):")
+    seeds = range(args.seed, args.seed + args.rigs)
+    work = functools.partial(_study, nominal, args.out, args.duration_s, args.switches, not args.no_control)
+    with contextlib.ExitStack() as stack:
+        if args.jobs > 1:
+            pool = stack.enter_context(concurrent.futures.ProcessPoolExecutor(args.jobs))
+            results = pool.map(work, seeds)
+        else:
+            results = map(work, seeds)
+        for seed, o in tqdm(zip(seeds, results, strict=True), total=len(seeds), desc="rigs", leave=False):
+            if isinstance(o, str):  # a refused log is a result too
+                refused.append((seed, o))
+                tqdm.write(f"  {seed:>4}  refused: {o}")
+                continue
+            outcomes.append(o)
+            tqdm.write(_rig_line(seed, o))
+    _save(Path(args.out) / "results.json", nominal.name, outcomes, refused)
+    print("errors over the identified rigs (estimate vs truth; sigma = the stated 1-sigma uncertainty):")
     print(summary_table(outcomes))
     if outcomes and not args.no_control:
         same = sum(o.control["identified"][0] >= o.control["true"][0] for o in outcomes)

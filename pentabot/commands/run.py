@@ -81,8 +81,10 @@ def add_excite_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--excite", action="store_true",
                    help="hold the ball with a soft baseline and add a PRBS/chirp to the duties (log for `identify`)")
     g.add_argument("--excite-kind", choices=("prbs", "chirp"), default="prbs", help="excitation signal (default prbs)")
-    g.add_argument("--excite-amplitude", type=ca.number(0.0, 0.3, lo_open=True, unit="duty"), default=0.1,
-                   help="excitation amplitude, duty (default 0.1)")
+    g.add_argument("--excite-amplitude", type=ca.number(0.0, 0.3, lo_open=True, unit="duty"),
+                   default=None,
+                   help="excitation amplitude, duty (default: 55 %% of the duty that holds the ball at the "
+                        "workspace centre, at most 0.2: 0.2 in 2D, 0.077 in 3D)")
     g.add_argument("--excite-seed", type=ca.SEED, default=0, help="seed of the PRBS (default 0)")
 
 

@@ -36,6 +36,10 @@ from pentabot.errors import UsageError
 from pentabot.model.controller import ControlInput
 
 KINDS = ("prbs", "chirp")
+# The automatic excitation amplitude (ExcitationSpec.resolved): this fraction of the hold duty,
+# at most this much duty. On the synthetic rigs (`pentabot bench ident`) 0.1 duty in 2D (27 % of
+# the hold) left the gains 3-5 % off on noisy rigs, 0.2 (53 %) brought them within ~1 %.
+AUTO_AMPLITUDE_FRAC, AUTO_AMPLITUDE_MAX = 0.55, 0.2
 
 # The hold's gains: softer than the bench's tuned 400 / 30 and with a derivative filter, so it
 # holds on a rig whose noise, latency and gains are all off by the bench's ranges (checked on
@@ -72,7 +76,7 @@ class ExcitationSpec:
     independent per coil) or a chirp (a sine sweeping f_lo..f_hi, each coil phase-shifted)."""
 
     kind: str = "prbs"
-    amplitude: float = 0.1       # duty (~25 % of the 2D hold duty)
+    amplitude: float | None = None  # duty; None: AUTO_AMPLITUDE_FRAC of the hold duty, at most AUTO_AMPLITUDE_MAX
     max_hold: int = 3            # PRBS: longest hold of one level, periods
     f_lo_hz: float = 0.5         # chirp start
     f_hi_hz: float = 20.0        # chirp end
@@ -86,7 +90,7 @@ class ExcitationSpec:
         """Raise a UsageError naming the bad setting."""
         if self.kind not in KINDS:
             raise UsageError(f"--excite-kind must be one of {', '.join(KINDS)}, got {self.kind!r}")
-        if not 0.0 < self.amplitude <= 0.3:
+        if self.amplitude is not None and not 0.0 < self.amplitude <= 0.3:
             raise UsageError(f"--excite-amplitude must be within (0, 0.3] duty, got {self.amplitude}")
         if self.max_hold < 1:
             raise UsageError(f"excitation max_hold must be >= 1 period, got {self.max_hold}")
@@ -95,6 +99,22 @@ class ExcitationSpec:
         if not 0 < self.f_lo_hz < self.f_hi_hz:
             raise UsageError(f"chirp needs 0 < f_lo_hz < f_hi_hz, got {self.f_lo_hz}, {self.f_hi_hz}")
         return self
+
+    def resolved(self, scenario) -> ExcitationSpec:
+        """This spec with an automatic amplitude made concrete for `scenario`: a fraction of
+        the largest duty that holds the ball at the workspace centre (2D 0.375 -> 0.2; 3D, where
+        the centre coil alone holds with 0.14, 0.077). Why relative: 0.2 duty on the 3D rig's five
+        coils, beside a 0.14 hold, lost the ball on half the synthetic rigs."""
+        if self.amplitude is not None:
+            return self
+        import dataclasses
+
+        from pentabot.model.field import hold_currents
+
+        cur, _ = hold_currents(np.asarray(scenario.workspace_center_m, float)[None, :], scenario)
+        hold = float(np.max(np.abs(cur[0]) / scenario.amp_per_duty_each))
+        amp = min(AUTO_AMPLITUDE_MAX, AUTO_AMPLITUDE_FRAC * hold)
+        return dataclasses.replace(self, amplitude=round(amp, 4))
 
     def as_dict(self) -> dict:
         """For the log header."""
@@ -141,7 +161,7 @@ class ExcitingController:
         # spec None: the hold with its outer integrator only (a plain run on an unknown rig)
         self.inner, self.scenario = inner, scenario
         self.excites = spec is not None
-        self.spec = spec.check() if spec is not None else ExcitationSpec()
+        self.spec = (spec if spec is not None else ExcitationSpec()).check().resolved(scenario)
         kind = self.spec.kind if self.excites else "hold"
         self.name = f"{getattr(inner, 'name', 'controller')}+{kind}"
         self.signal = ExcitationSignal(self.spec, scenario.n_coils, scenario.control_period_s)

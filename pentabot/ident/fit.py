@@ -12,7 +12,24 @@ differentiating them: 1 mm of noise differentiated twice at 100 Hz is ~g of acce
 
 Parameters, in the fit's own units: log gain_i, log tau_i per coil, gnet / 10 m/s^2, log of the
 drag factor on the nominal drag-per-mass. The currents are those the duties drive through the
-R-L lag (the rig measures none).
+R-L lag: the board reports the applied duties, no current (protocol/spec.yaml, telemetry), so
+L/R is seen only as the lag (1.7 ms against the 10 ms period) of each duty step in the
+position response; a PRBS that switches every 1-3 periods carries the most of it (a chirp to
+20 Hz far less).
+
+What limits the estimates (measured on synthetic rigs, `pentabot bench ident`):
+- L/R and the latency are confounded: a lag of several ms fits nearly as well as one more
+  frame of latency, and with L/R free the fit picked the wrong latency on noisy rigs and then
+  missed the gains by 3-5 %. A log-normal prior on L/R (TAU_PRIOR_LOG_STD around the nominal
+  value: the bench's R +-20 % and L +-30 %) keeps it physical; where the log tells L/R well
+  (low noise) the data outweigh the prior.
+- The free window states and the closed loop (camera noise fed back into the duties) bias
+  the common scale of gains and weight by a few tenths of a % per 0.1 mm of noise. A replay of
+  the run in simulation to estimate and remove that bias was tried and dropped: the
+  realization-to-realization scatter at 0.8 mm of noise (~1-3 %) exceeds the bias, so the
+  correction added error.
+- The curvature's standard deviations assume independent residuals; the fit states the larger
+  of those and the sandwich estimate from the windows' own scores.
 """
 
 from __future__ import annotations
@@ -36,6 +53,7 @@ MIN_WINDOWS = 15        # below this the log is too short (15 windows of 0.4 s: 
 MAX_REL_STD = 0.10      # a field gain or the net weight less certain than this: refuse
 TAU_FLOOR = 0.2         # a fitted coil lag below this fraction of nominal: not identified
 MAX_PARAM_STEP = 0.15   # largest change of a fit parameter per iteration (log units: 15 %)
+TAU_PRIOR_LOG_STD = 0.35  # the L/R prior's width (log units): the bench's R +-20 % and L +-30 % at 1.5 sigma
 
 
 class IdentificationError(UsageError):
@@ -102,6 +120,32 @@ class ShootingModel:
         self.lin0 = scn.linear_drag_n_s_m / m_eff
         self.quad0 = scn.quadratic_drag_n_s2_m2 / m_eff
         self._kernels: dict[int, ForceKernel] = {}
+        # a log-normal prior on the coil lag L/R (the rig's inductance and resistance are within
+        # tens of % of the nominal ones): where the log barely tells L/R, it keeps L/R from
+        # running away to absorb a wrong latency; prior_s2 is the noise variance (fit units)
+        # that weighs it against the residuals, re-estimated as the fit proceeds
+        c = self.n_coils
+        self.prior_mean = np.full(2 * c + 2, np.nan)
+        self.prior_mean[c:2 * c] = np.log(scn.coil_tau_each_s)
+        self.prior_std = np.full(2 * c + 2, np.inf)
+        self.prior_std[c:2 * c] = TAU_PRIOR_LOG_STD
+        self.prior_s2 = 0.1
+
+    def prior_weight(self) -> np.ndarray:
+        """(P,) weight of each parameter's prior against the residuals (0: no prior)."""
+        return np.where(np.isfinite(self.prior_std), self.prior_s2 / self.prior_std**2, 0.0)
+
+    def prior_terms(self, theta: np.ndarray) -> tuple[float, np.ndarray]:
+        """The prior's cost and half-gradient at `theta` (the Gauss-Newton blocks' units)."""
+        w = self.prior_weight()
+        dev = np.where(w > 0, theta - np.nan_to_num(self.prior_mean), 0.0)
+        return float(np.sum(w * dev * dev)), w * dev
+
+    def noise_s2(self, r0: np.ndarray, n_par: int) -> float:
+        """The residuals' variance per measurement (fit units)."""
+        h = self.horizon + 1
+        n_obs = int(np.count_nonzero(np.broadcast_to(self.weight[:, :h], self.meas[:, :h].shape)))
+        return float(np.sum(r0 * r0)) / max(n_obs - n_par, 1)
 
     def kernel(self, n: int) -> ForceKernel:
         if n not in self._kernels:
@@ -207,7 +251,33 @@ def _normal_blocks(model: ShootingModel, z: np.ndarray, theta: np.ndarray, h_sta
     c = np.einsum("pwr,qwr->pq", jp, jp)                 # (P, P)
     gs = np.einsum("iwr,wr->wi", js, r0)
     gp = np.einsum("pwr,wr->p", jp, r0)
+    _, g_prior = model.prior_terms(theta)
+    c = c + np.diag(model.prior_weight())
+    gp = gp + g_prior
     return r0, a, b, c, gs, gp
+
+
+def _window_scores(model: ShootingModel, z: np.ndarray, theta: np.ndarray, h_state: float = 1e-4,
+                   h_param: float = 1e-5) -> np.ndarray:
+    """(W, P) each window's gradient of the cost in the parameters with its own states
+    eliminated (profiled), at (z, theta): their spread gives the sandwich covariance."""
+    ns, npar = z.shape[1], theta.size
+    v_n = 1 + ns + npar
+    zs = np.repeat(z[None], v_n, axis=0)
+    th = np.repeat(theta[None], v_n, axis=0)
+    for j in range(ns):
+        zs[1 + j, :, j] += h_state
+    for j in range(npar):
+        th[1 + ns + j, j] += h_param
+    r = model.residuals(zs, th)
+    r0 = r[0]
+    js = (r[1:1 + ns] - r0[None]) / h_state
+    jp = (r[1 + ns:] - r0[None]) / h_param
+    a = np.einsum("iwr,jwr->wij", js, js) + 1e-9 * np.eye(ns)
+    b = np.einsum("iwr,pwr->wip", js, jp)
+    gs = np.einsum("iwr,wr->wi", js, r0)
+    gp = np.einsum("pwr,wr->wp", jp, r0)
+    return gp - np.einsum("wip,wi->wp", b, np.linalg.solve(a, gs[..., None])[..., 0])
 
 
 def _solve_step(a, b, c, gs, gp, lam, fixed=None):
@@ -245,6 +315,7 @@ def fit_staged(model: ShootingModel, z: np.ndarray, theta: np.ndarray, iters: in
         model.horizon = h
         last = h >= model.steps
         z, theta, cost, blocks = fit_latency(model, z, theta, iters=iters if last else 8, fixed=fixed)
+        model.prior_s2 = model.noise_s2(blocks[0], z.size + theta.size)
         if last:
             return z, theta, cost, blocks
         h = min(2 * h, model.steps)
@@ -260,7 +331,7 @@ def fit_latency(model: ShootingModel, z: np.ndarray, theta: np.ndarray, iters: i
                 fixed=None):
     """Levenberg-Marquardt from (z, theta); returns (z, theta, cost, blocks at the solution)."""
     r0, a, b, c, gs, gp = _normal_blocks(model, z, theta)
-    cost = float(np.sum(r0 * r0))
+    cost = float(np.sum(r0 * r0)) + model.prior_terms(theta)[0]
     for _ in range(iters):
         improved, rel = False, 0.0
         lam = 1e-3  # restarted every iteration: a damping grown on one bad step stalls the next ones
@@ -269,7 +340,7 @@ def fit_latency(model: ShootingModel, z: np.ndarray, theta: np.ndarray, iters: i
             z_new, th_new = z + ds, theta + dp
             _clip_params(th_new, model.n_coils)
             r_new = model.residuals(z_new[None], th_new[None])[0]
-            new_cost = float(np.sum(r_new * r_new))
+            new_cost = float(np.sum(r_new * r_new)) + model.prior_terms(th_new)[0]
             if np.isfinite(new_cost) and new_cost < cost:
                 improved = True
                 rel = (cost - new_cost) / max(cost, 1e-30)
@@ -282,7 +353,7 @@ def fit_latency(model: ShootingModel, z: np.ndarray, theta: np.ndarray, iters: i
         if rel < tol:
             break
     r0, a, b, c, gs, gp = _normal_blocks(model, z, theta)
-    return z, theta, float(np.sum(r0 * r0)), (r0, a, b, c)
+    return z, theta, float(np.sum(r0 * r0)) + model.prior_terms(theta)[0], (r0, a, b, c)
 
 
 def choose_windows(scn: Scenario, data: IdentData, steps: int, max_latency: int) -> Windows:
@@ -327,8 +398,10 @@ def check_data(scn: Scenario, data: IdentData, windows: Windows) -> None:
 
 
 def identify_dynamics(scn: Scenario, data: IdentData, steps: int = 40, max_latency: int = 4,
-                      progress=None) -> FitResult:
-    """Fit the rig's Dynamics to a log made on the scenario `scn`'s geometry."""
+                      progress=None, latencies: list[int] | None = None, start: Dynamics | None = None) -> FitResult:
+    """Fit the rig's Dynamics to a log made on the scenario `scn`'s geometry: the latency is
+    chosen among 0..max_latency frames (or among `latencies`), the constants start from the
+    nominal scenario's (or from `start`)."""
     if data.pos_m.shape[1] != scn.dim or data.duty.shape[1] != scn.n_coils:
         raise IdentificationError(f"{data.path}: the log does not match scenario {scn.name} "
                                   f"({data.pos_m.shape[1]}D, {data.duty.shape[1]} coils)")
@@ -336,12 +409,15 @@ def identify_dynamics(scn: Scenario, data: IdentData, steps: int = 40, max_laten
     check_data(scn, data, windows)
     nominal = dynamics_of(scn, RigParams.nominal(scn))
     C = scn.n_coils
-    theta0 = np.concatenate([np.log(nominal.gain), np.log(nominal.tau_s), [nominal.gnet_m_s2 / GNET_SCALE], [0.0]])
+    first = start if start is not None else nominal
+    drag0 = np.log(first.drag_lin_1_s / nominal.drag_lin_1_s) if nominal.drag_lin_1_s > 0 else 0.0
+    theta0 = np.concatenate([np.log(first.gain), np.log(first.tau_s), [first.gnet_m_s2 / GNET_SCALE], [drag0]])
+    theta_nominal_tau = np.log(nominal.tau_s)
     costs: dict[int, float] = {}
     subs: dict[int, np.ndarray] = {}
     # Pick the latency on a subset of windows (cheap), then fit all windows at that latency.
     sub = Windows(windows.start[:: max(1, len(windows.start) // 36)], steps)
-    for lat in range(max_latency + 1):
+    for lat in (latencies if latencies is not None else range(max_latency + 1)):
         model = ShootingModel(scn, data, sub, lat)
         z, th, cost, _ = fit_staged(model, _initial_states(model), theta0.copy(), iters=10)
         costs[lat] = cost
@@ -365,11 +441,9 @@ def identify_dynamics(scn: Scenario, data: IdentData, steps: int = 40, max_laten
         # (see the module docstring); keep the nominal lag and fit the rest with it
         fixed = np.zeros(theta.size, bool)
         fixed[C:2 * C] = True
-        theta[C:2 * C] = theta0[C:2 * C]
+        theta[C:2 * C] = theta_nominal_tau
         z, theta, cost, (r0, a, b, c) = fit_staged(model, _initial_states(model), theta, iters=30, fixed=fixed)
-    n_obs = int(np.count_nonzero(np.broadcast_to(model.weight, model.meas.shape)))
-    n_par = z.size + theta.size
-    s2 = cost / max(n_obs - n_par, 1)
+    s2 = model.noise_s2(r0, z.size + theta.size)
     noise_m = float(np.sqrt(s2) * POS_SCALE_M)
     a_inv = np.linalg.inv(a + 1e-9 * np.eye(a.shape[1]))
     schur = c - np.einsum("wip,wij,wjq->pq", b, a_inv, b)
@@ -377,7 +451,12 @@ def identify_dynamics(scn: Scenario, data: IdentData, steps: int = 40, max_laten
     if not tau_identified:
         free[C:2 * C] = False
     std = np.zeros(theta.size)
-    std[free] = np.sqrt(np.maximum(np.diag(s2 * np.linalg.pinv(schur[np.ix_(free, free)])), 0.0))
+    bread = np.linalg.pinv(schur[np.ix_(free, free)])
+    # the larger of the curvature's std (white, independent residuals) and the sandwich's from
+    # the windows' own scores (residuals correlated within a window, closed loop, misfit)
+    scores = _window_scores(model, z, theta)[:, free]
+    sandwich = bread @ (scores.T @ scores) @ bread
+    std[free] = np.sqrt(np.maximum(np.maximum(np.diag(s2 * bread), np.diag(sandwich)), 0.0))
     # in units of the noise: how much worse the runner-up latency fits (on all windows)
     others = sorted(v for k, v in costs.items() if k != lat and k in fits)
     margin = (others[0] - costs[lat]) / max(s2, 1e-30) if others else float("inf")

@@ -11,6 +11,7 @@ k_scale and L.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -73,19 +74,36 @@ def to_physical(nominal: Scenario, dyn: Dynamics, ball_mass_kg: float | None = N
     return params, float(density), warnings
 
 
+# What a plain log's estimates may be off by beyond their statistical uncertainty (measured
+# on synthetic rigs: without excitation the target moves and the controller's own noise are
+# all the fit has, and the closed loop biases it): added in quadrature to what it states.
+SYSTEMATIC_REL = {"gain": 0.05, "gnet": 0.05, "tau": 0.5, "drag": 0.3}
+
+
+def widened(fit: FitResult) -> FitResult:
+    """`fit` with SYSTEMATIC_REL added (in quadrature) to its uncertainties."""
+    rel = {k: np.sqrt(np.asarray(v) ** 2 + SYSTEMATIC_REL.get(k, 0.0) ** 2) for k, v in fit.rel_std.items()}
+    return dataclasses.replace(fit, rel_std=rel)
+
+
 def identify_log(log_path: str | Path, nominal: Scenario, ball_mass_kg: float | None = None,
                  coil_r_ohm: list[float] | float | None = None, progress=None) -> Identification:
-    """Identify the rig that made `log_path` (a run on `nominal`'s geometry)."""
+    """Identify the rig that made `log_path` (a run on `nominal`'s geometry); a plain log's
+    (no excitation) uncertainties are widened by SYSTEMATIC_REL."""
     data = load_ident_data(log_path, nominal.dim, nominal.n_coils)
     fit = identify_dynamics(nominal, data, progress=progress)
     check_identifiable(fit, str(log_path))
+    if not fit.excited:
+        fit = widened(fit)
     if coil_r_ohm is not None and np.size(coil_r_ohm) not in (1, nominal.n_coils):
         raise UsageError(f"--coil-r-ohm needs 1 or {nominal.n_coils} values, got {np.size(coil_r_ohm)}")
     r_ohm = None if coil_r_ohm is None else np.asarray(coil_r_ohm, dtype=float)
     params, density, warnings = to_physical(nominal, fit.dynamics, ball_mass_kg, r_ohm)
     if not fit.excited:
         warnings.append("no excitation in this log (a plain run): the estimates rest on the target moves and the "
-                        "controller's own noise, so they are wider and may be biased; prefer `pentabot run --excite`")
+                        "controller's own noise, so they may be biased; the uncertainties include "
+                        + ", ".join(f"{v:.0%} ({k})" for k, v in SYSTEMATIC_REL.items())
+                        + "; prefer `pentabot run --excite`")
     if not fit.tau_identified:
         warnings.append("the coils' time constant L/R was not identifiable from this log (its fit ran to zero: under "
                         "feedback the camera noise in the duties biases it); the nominal L/R is kept")

@@ -55,9 +55,28 @@ def study_rig(nominal: Scenario, seed: int, folder: str | Path, duration_s: floa
     return RigOutcome(seed, truth, ident, errors, control)
 
 
+COVER_SIGMAS = 2.0  # the stated interval the coverage counts: +-2 sigma (95 % if calibrated)
+
+
+def coverage(outcomes: list[RigOutcome], key: str) -> tuple[int, int]:
+    """How many of the rigs' values of `key` lie within +-COVER_SIGMAS of their stated std."""
+    inside = total = 0
+    for o in outcomes:
+        err, sd = np.asarray(o.errors[key], float), np.asarray(o.ident.fit.rel_std.get(key, []), float)
+        if sd.shape != err.shape:
+            continue
+        ok = np.isfinite(err) & np.isfinite(sd)
+        # the errors are relative to the truth, the std to the estimate: the same to first order
+        inside += int(np.count_nonzero(np.abs(err[ok]) <= COVER_SIGMAS * sd[ok]))
+        total += int(np.count_nonzero(ok))
+    return inside, total
+
+
 def summary_table(outcomes: list[RigOutcome]) -> str:
-    """Per-parameter |error| median and max over the rigs (relative, latency in frames)."""
-    lines = [f"  {'parameter':<34}{'median |error|':>16}{'max |error|':>14}{'rigs':>6}"]
+    """Per-parameter |error| median and max over the rigs (relative, latency in frames), and
+    how often the truth lies within the stated +-2 sigma."""
+    lines = [f"  {'parameter':<34}{'median |error|':>16}{'max |error|':>14}{'rigs':>6}"
+             f"{'median sigma':>14}{'within 2 sigma':>16}"]
     labels = {"gain": "field gain per coil (k_scale)", "gnet": "net weight / effective mass",
               "tau": "coil time constant L/R", "drag": "drag (linear, per mass)",
               "latency": "camera latency, frames", "noise": "camera noise"}
@@ -70,5 +89,16 @@ def summary_table(outcomes: list[RigOutcome]) -> str:
             continue
         a = np.abs(vals[ok])
         fmt = (lambda v: f"{v:.0f}") if key == "latency" else (lambda v: f"{v:.1%}")
-        lines.append(f"  {label:<34}{fmt(np.median(a)):>16}{fmt(a.max()):>14}{n_rigs:>6}")
+        line = f"  {label:<34}{fmt(np.median(a)):>16}{fmt(a.max()):>14}{n_rigs:>6}"
+        if key == "latency":
+            exact = sum(bool(np.all(o.errors[key] == 0)) for o in outcomes)
+            line += f"{'-':>14}{f'exact {exact}/{len(outcomes)}':>16}"
+        else:
+            sds = [np.asarray(o.ident.fit.rel_std[key], float) for o in outcomes if key in o.ident.fit.rel_std]
+            sd_all = np.concatenate(sds) if sds else np.zeros(0)
+            sd_all = sd_all[np.isfinite(sd_all)]
+            inside, total = coverage(outcomes, key)
+            line += (f"{(f'{np.median(sd_all):.1%}' if sd_all.size else '-'):>14}"
+                     f"{(f'{inside}/{total}' if total else '-'):>16}")
+        lines.append(line)
     return "\n".join(lines)

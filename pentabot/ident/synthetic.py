@@ -123,7 +123,7 @@ def make_log(nominal: Scenario, params: RigParams, path: str | Path, duration_s:
     ref = hold_targets(nominal, duration_s, seed, moves)
     board = DutyBoard()
     world = PlantWorld(nominal, params, board, ref[0], seed)
-    meta = {"synthetic": True, "seed": seed, "excitation": excite.as_dict() if excite else None}
+    meta = {"synthetic": True, "seed": seed, "excitation": ctl.spec.as_dict() if excite else None}
     log = open_log(path, nominal, ctl, ObservationBuilder(nominal).obs_dim, **meta)
     config = LoopConfig(period_s=nominal.control_period_s, duration_s=len(ref) * nominal.control_period_s,
                         realtime=False, lost_frames_limit=10**9, workspace_margin_m=0.05)
