@@ -348,7 +348,7 @@ class ForceKernel:
                 np.multiply(rho, rel, out=basis[first])  # rho_l = c_l I / r^(l+2)
             for k in range(1, powers):
                 np.multiply(basis[first + k - 1], s, out=basis[first + k])
-        flat_b, flat_acc = basis.reshape(basis.shape[0], -1), self._acc_all.reshape(6, -1)
+        flat_b, flat_acc = basis.reshape(self._coefmat.shape[1], -1), self._acc_all.reshape(6, -1)
         # in column blocks: one large product goes multi-threaded in BLAS, which on a busy
         # machine costs 100x more than these small single-threaded ones
         for j in range(0, flat_b.shape[1], _MATMUL_COLUMNS):
