@@ -1,9 +1,11 @@
 # SAC 3D, robust: the robust PPO policy's randomization (training/hyperparams/ppo_3d_robust.yaml's
 # `domain:` block, version-2 observation), SAC's algorithm. Keys: training/hyperparams.py.
 # Warm start: the actor starts as pentabot3d_robust's (its hidden layers, its mean as SAC's pre-tanh
-# mean), frozen while the critic learns its values; then SAC trains actor and critic together.
-# On 2 shared cores a from-scratch SAC run did not get near the bench's goal within the session's
-# budget (see the card); this file is what the shipped pentabot3d_sac_robust came from.
+# mean: 20/20 on the bench as copied), frozen while the critic learns; then SAC trains both.
+# Status (docs/experiments/sac3d.md): NOT shipped. In three tries on 2 loaded cores (20-40 k critic-only
+# steps, UTD 1/8 and 1/2, actor step 3e-4, 1e-4 and 1e-5) the first 10 k env steps of actor updates
+# took the policy from 20/20 to 0/8 every time: the critic (Q ~0.3, far below the returns) was not
+# converged, and its action gradient moved the actor. A longer critic warm-up is the next thing to try.
 algo: sac
 scenario: 3d
 n_envs: 16               # off-policy: few envs, gradient steps matched to the data rate
