@@ -4,8 +4,9 @@ Frames are rendered by the simulated camera beforehand (rendering is the camera'
 the host's) and replayed as a camera delivers them, one every `--period-ms` on the wall clock
 (default 1 ms, the period the aim is for); the control loop runs as `pentabot run` does, each
 cycle started by a frame's arrival, and times detection, estimation, observation, controller
-inference, and encode + write of set-duties to the firmware emulator's pty. Prints p50/p99/max
-per stage and the total, against a p99 aim of 500 µs, with the deadline figures and the load
+inference, and encode + write of set-duties to the firmware emulator's pty (its watchdog at
+500 ms, as in lock step: the board's timeout is not what is measured). Prints p50/p99/max per
+stage and the total, against a p99 aim of 500 µs, with the deadline figures and the load
 average. `--realtime` asks for what `run --realtime` asks for and says what it got.
 """
 
@@ -96,7 +97,7 @@ def run(args: argparse.Namespace) -> int:
     from pentabot.host.calibration import calibrate_with_balls
     from pentabot.host.camera import parse_size
     from pentabot.sil.sim_camera import SimCamera
-    from pentabot.host.control_loop import LoopConfig, ControlLoop
+    from pentabot.host.control_loop import LOCKSTEP_WATCHDOG_MS, ControlLoop, LoopConfig
     from pentabot.sil.demo import default_controller
     from pentabot.firmware.emulator import EmulatorProcess
     from pentabot.host.estimator import VisionPipeline
@@ -129,6 +130,9 @@ def run(args: argparse.Namespace) -> int:
     replay = FrameReplay(frames, size, frame_period_s=period_s)
     vision = VisionPipeline(replay, calibration, scn)
     with EmulatorProcess() as emu, BoardLink(emu.port) as link:
+        # the board's own watchdog is not what this measures: on a busy machine the emulator (at
+        # the normal scheduler here) can be kept from its pty for longer than a rig's 100 ms
+        link.configure(watchdog_timeout_ms=LOCKSTEP_WATCHDOG_MS)
         config = LoopConfig(period_s=period_s, duration_s=args.cycles * period_s,
                             realtime=paced, lost_frames_limit=10**9, workspace_margin_m=1.0)
         center = np.asarray(scn.workspace_center_m, float)

@@ -1,0 +1,24 @@
+"""`pentabot bench latency` runs all its cycles: back to back past the point where the link's
+sequence numbers have wrapped several times with its reader far behind (it used to stop at
+cycle 1311 with a false duty_mismatch), and paced, synced to the replayed frames."""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+
+from pentabot.cli import main
+
+
+@pytest.mark.parametrize("period_ms, cycles", [("0", 1500), ("1", 200)])
+def test_bench_latency_runs_all_its_cycles(capsys: pytest.CaptureFixture[str], period_ms: str, cycles: int) -> None:
+    assert main(["bench", "latency", "--scenario", "2d", "--cycles", str(cycles), "--period-ms", period_ms,
+                 "--camera-size", "320x240"]) == 0
+    out = capsys.readouterr().out
+    assert f"{cycles} cycles (done)" in out, out
+    assert "stopped early" not in out
+    assert ("synced to frame arrival" in out) == (period_ms != "0")
+    for stage in ("detection", "estimation", "observation", "inference", "encode + write", "total"):
+        assert re.search(rf"^\s+{re.escape(stage)}.*\d+\s+\d+\s+\d+$", out, re.M), stage
+    assert "load average" in out
