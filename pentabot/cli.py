@@ -89,8 +89,10 @@ def build_parser(argv: list[str]) -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     wanted = first_positional(argv)
     for name, (module, help_text) in COMMANDS.items():
+        # argparse %-formats a subcommand's help: a literal "95 %" in a one-liner must not break --help
         p = sub.add_parser(
-            name, help=help_text, description=help_text, formatter_class=argparse.RawDescriptionHelpFormatter
+            name, help=help_text.replace("%", "%%"), description=help_text,
+            formatter_class=argparse.RawDescriptionHelpFormatter,
         )
         if name == wanted:
             mod = importlib.import_module(f"pentabot.commands.{module}")
