@@ -105,7 +105,14 @@ def test_a_short_wall_clock_run_holds_the_ball_and_reports_its_figures(tmp_path)
     assert rep.held, rep.lines()
     assert rep.cycles == 299 and rep.stop.startswith("done")   # the start-up cycle not counted
     assert rep.interval_p50_ms == pytest.approx(10.0, abs=0.5)
-    assert rep.deadline_misses <= 3                        # a loaded machine may cost a few
+    # the miss count is the log's: every gap of n periods between two sent commands misses n - 1
+    import csv
+    with open(tmp_path / "telemetry.csv", newline="") as f:
+        sent = [float(r["t_send"]) for r in csv.DictReader(line for line in f if not line.startswith("#"))
+                if not r.get("event") and r.get("t_send") not in (None, "", "nan")][1:]
+    gaps = [round((b - a) / 0.010) for a, b in zip(sent, sent[1:], strict=False)]
+    assert rep.deadline_misses == sum(max(g - 1, 0) for g in gaps)
+    assert rep.deadline_misses < 30                        # figures are the bench's; this only catches a broken loop
     # exposure -> PWM: at least the camera's 10 ms latency, at most that plus a period of phase, the work and the link
     assert rep.e2e_n >= 250 and 10.0 < rep.e2e_p50_ms < 10.0 + 10.0 + 5.0
     assert rep.rtt_count >= 250 and np.isfinite(rep.rtt_p50_ms)
