@@ -54,6 +54,10 @@ def _rig_line(seed: int, o) -> str:
     if o.control:
         (s_t, b_t), (s_i, b_i) = o.control["true"], o.control["identified"]
         line += f"{f'{s_t:.0%} / {b_t:.0%}':>18}{f'{s_i:.0%} / {b_i:.0%}':>14}"
+    rs = o.ident.fit.rel_std
+    line += "  sigma gain " + " ".join(f"{v:.1%}" for v in rs["gain"]) + f" gnet {rs['gnet'][0]:.1%}"
+    line += " tau " + " ".join("-" if not np.isfinite(v) else f"{v:.0%}" for v in rs["tau"])
+    line += f" drag {rs['drag'][0]:.1%}"
     return line
 
 
