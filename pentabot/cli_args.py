@@ -119,6 +119,23 @@ def integer(lo: int | None = None, hi: int | None = None, *, unit: str = "") -> 
     return _mark(parse, "integer", lo=lo, hi=hi)
 
 
+def integer_list(lo: int | None = None, hi: int | None = None, *, example: str = "0,1,2") -> Callable[[str], list[int]]:
+    """A comma-separated list of one or more whole numbers, each in [lo, hi] (e.g. seeds '0,1,2,3,4')."""
+    one = integer(lo, hi)
+
+    def parse(text: str) -> list[int]:
+        parts = [p.strip() for p in str(text).split(",")]
+        if not any(parts) or "" in parts[:-1]:
+            raise argparse.ArgumentTypeError(f"must be a comma-separated list of whole numbers, e.g. {example}, "
+                                             f"got {text!r}")
+        try:
+            return [one(p) for p in parts if p]
+        except argparse.ArgumentTypeError as e:
+            raise argparse.ArgumentTypeError(f"each item {e}; e.g. {example}") from None
+
+    return _mark(parse, "integer_list", lo=lo, hi=hi)
+
+
 SEED = integer(0, 2**32 - 1)
 BAUD = integer(50, 4_000_000, unit="baud")   # what a serial port can be set to
 PACED_BAUD = integer(0, 4_000_000, unit="baud (0 = unpaced)")

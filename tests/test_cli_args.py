@@ -86,6 +86,11 @@ def bad_values(action: argparse.Action, files: dict[str, Path]) -> list[str]:
         if hi is not None:
             vals += [str(hi) if info.get("hi_open") else str(hi * 10 + 1), "1e300", "9" * 30]
         return vals
+    if kind == "integer_list":
+        vals = ["", ",", "1,,2", "a,b", "1.5", "nan", "0,1e400"]
+        if info.get("lo") is not None:
+            vals += [f"0,{info['lo'] - 1}"]
+        return vals
     if kind == "text":
         vals = ["bad\x01control", "x" * (info["max_len"] + 1)]
         return vals + ([] if info.get("allow_empty") else [""])

@@ -10,17 +10,6 @@ import argparse
 from pentabot import cli_args as ca
 
 
-def _seed_list(text: str) -> list[int]:
-    """'0,1,2' -> [0, 1, 2]: non-negative integer seeds."""
-    try:
-        seeds = [int(s) for s in text.split(",") if s.strip()]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--card-seeds: {text!r} is not a comma-separated list of seeds") from None
-    if not seeds or min(seeds) < 0:
-        raise argparse.ArgumentTypeError(f"--card-seeds: {text!r}: give one or more seeds >= 0, e.g. 0,1,2,3,4")
-    return seeds
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("run_dir", metavar="RUN", type=ca.input_dir("run folder"),
                         help="run folder made by `pentabot train`")
@@ -39,7 +28,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--card-seeds",
         metavar="S,S,...",
         default=None,
-        type=_seed_list,
+        type=ca.integer_list(0, 2**32 - 1, example="0,1,2,3,4"),
         help="target-sequence seeds of the card's `pentabot bench control` runs, e.g. 0,1,2,3,4 (default: its default)",
     )
     parser.add_argument(
