@@ -26,7 +26,9 @@ constexpr uint8_t kMaxBytesPerPass = 64;
 // The core's hardware layer as plain inline calls (no virtual dispatch: the core is a
 // template on it, core.h), so LTO inlines them into the set_duties path.
 struct AvrHal {
-  void set_channel(uint8_t ch, uint16_t counts, bool reverse) { pentabot::board::pwm_set(ch, counts, reverse); }
+  __attribute__((always_inline)) void set_channel(uint8_t ch, uint16_t counts, bool reverse) {
+    pentabot::board::pwm_set(ch, counts, reverse);
+  }
   uint32_t millis() { return pentabot::board::ticker_ms(); }
   bool tx_frame(uint8_t id, uint8_t seq, const uint8_t* payload, uint8_t len) {
     return pentabot::board::serial_write_frame(id, seq, payload, len);
@@ -83,28 +85,31 @@ void setup() {
   pentabot_watchdog_begin();
 }
 
-// One pass: after every 1 ms tick and every complete frame. Its duration (sleep excluded)
-// goes to the core's worst_loop_us.
+// The passes, one after every 1 ms tick and every complete frame; each one's duration (sleep
+// excluded) goes to the core's worst_loop_us. loop() never returns: Arduino's main() would
+// otherwise pay loop()'s register saves and restores (~100 cycles) on every pass.
 void loop() {
-  const pentabot::board::PassClock start = pentabot::board::ticker_now();
-  PINB = pentabot::pins::kLoopPinMask;  // writing 1 to PINx toggles: pass heartbeat on D13
-  pentabot::board::ticker_note_pass();
+  for (;;) {
+    const pentabot::board::PassClock start = pentabot::board::ticker_now();
+    PINB = pentabot::pins::kLoopPinMask;  // writing 1 to PINx toggles: pass heartbeat on D13
+    pentabot::board::ticker_note_pass();
 
-  for (uint8_t lost = pentabot::board::serial_take_overruns(); lost != 0; --lost) {
-    g_core.note_rx_overrun();
-  }
-  // Through one frame's end at most: the rest waits for the next pass.
-  pentabot::board::serial_drain([](const pentabot::board::RxRing& ring, uint8_t& tail, uint8_t head) {
-    return g_core.feed_ring(ring, tail, head, kMaxBytesPerPass);
-  });
-  g_core.poll();
+    for (uint8_t lost = pentabot::board::serial_take_overruns(); lost != 0; --lost) {
+      g_core.note_rx_overrun();
+    }
+    // Through one frame's end at most: the rest waits for the next pass.
+    pentabot::board::serial_drain([](const pentabot::board::RxRing& ring, uint8_t& tail, uint8_t head) {
+      return g_core.feed_ring(ring, tail, head, kMaxBytesPerPass);
+    });
+    g_core.poll();
 
-  if (g_core.healthy()) {
-    wdt_reset();
-  } else {
-    // Coils off now; the starved watchdog then resets the board into a clean boot.
-    pentabot::board::pwm_all_off();
+    if (g_core.healthy()) {
+      wdt_reset();
+    } else {
+      // Coils off now; the starved watchdog then resets the board into a clean boot.
+      pentabot::board::pwm_all_off();
+    }
+    g_core.note_loop_time_us(pentabot::board::ticker_us_since(start));
+    idle_until_work();
   }
-  g_core.note_loop_time_us(pentabot::board::ticker_us_since(start));
-  idle_until_work();
 }

@@ -84,7 +84,14 @@ class BasicCore {
   void on_configure(const proto::Configure& m, uint8_t seq);
   void trip(uint16_t fault_flag);
   void all_off();
-  void apply(uint8_t ch, int16_t duty);
+  __attribute__((always_inline)) void apply(uint8_t ch, int16_t duty);
+  // set_duties' clamp + apply + ack for channels Ch.. (recursion: one unrolled copy each).
+  template <uint8_t Ch>
+  struct ChannelTag {};
+  template <uint8_t Ch>
+  __attribute__((always_inline)) void set_duties_from(ChannelTag<Ch>, const proto::SetDuties& m, int16_t lim,
+                                                      proto::DutiesAck& ack);
+  void set_duties_from(ChannelTag<kChannels>, const proto::SetDuties&, int16_t, proto::DutiesAck&) {}
   void send_telemetry();
   void send_nak(uint8_t code, uint8_t id, uint8_t seq);
   template <class M>

@@ -37,7 +37,7 @@ void BasicCore<H>::begin(uint8_t reset_cause_flags) {
 }
 
 template <class H>
-void BasicCore<H>::apply(uint8_t ch, int16_t duty) {
+inline void BasicCore<H>::apply(uint8_t ch, int16_t duty) {
   if (applied_[ch] == duty) return;
   applied_[ch] = duty;
   const bool reverse = duty < 0;
@@ -219,22 +219,28 @@ void BasicCore<H>::on_set_duties(const proto::SetDuties& m, uint8_t seq) {
   proto::DutiesAck ack;
   ack.acked_seq = seq;
   ack.clamped_mask = 0;
-  const int16_t lim = (int16_t)duty_limit_;
-  for (uint8_t ch = 0; ch < kChannels; ++ch) {
-    int16_t d = m.duties[ch];
-    if (d > lim || d < -lim) {
-      d = d > 0 ? lim : (int16_t)-lim;
-      ++clamped_;
-      ack.clamped_mask |= (uint8_t)(1u << ch);
-    }
-    apply(ch, d);
-    ack.applied[ch] = d;
-  }
+  // Unrolled (a constant channel in each copy): the board's HAL then writes that channel's
+  // registers directly, without a call or a switch on the channel.
+  set_duties_from(ChannelTag<0>(), m, (int16_t)duty_limit_, ack);
   armed_ = true;
   seq_checked_ = true;
   last_applied_seq_ = seq;
   last_command_ms_ = now;
   send(ack);
+}
+
+template <class H>
+template <uint8_t Ch>
+inline void BasicCore<H>::set_duties_from(ChannelTag<Ch>, const proto::SetDuties& m, int16_t lim, proto::DutiesAck& ack) {
+  int16_t d = m.duties[Ch];
+  if (d > lim || d < -lim) {
+    d = d > 0 ? lim : (int16_t)-lim;
+    ++clamped_;
+    ack.clamped_mask |= (uint8_t)(1u << Ch);
+  }
+  apply(Ch, d);
+  ack.applied[Ch] = d;
+  set_duties_from(ChannelTag<Ch + 1>(), m, lim, ack);
 }
 
 template <class H>
