@@ -20,6 +20,7 @@ uint8_t encode_frame(uint8_t id, uint8_t seq, const uint8_t* payload, uint8_t le
 void FrameDecoder::restart() {
   len_ = 0;
   w_ = 0;
+  crc_ = proto::kCrcInit;
   block_left_ = 0;
   code_ = 0;
   overlong_ = false;
@@ -49,8 +50,13 @@ bool FrameDecoder::finish() {
     return false;
   }
   const uint8_t body = (uint8_t)(w_ - proto::kCrcBytes);
-  const uint16_t got = (uint16_t)(buf_[body] | ((uint16_t)buf_[body + 1] << 8));
-  if (crc16(buf_, body) != got) {
+  const uint8_t lo = buf_[body], hi = buf_[body + 1];
+  // crc_ ran over the body and then its two CRC bytes (feed_run, no second pass over the
+  // frame). Feeding fixed bytes is a bijection of the 16-bit register (linear, times x^8 mod
+  // the polynomial per byte), so crc16(body) == got exactly when feeding lo, hi to got
+  // lands where feeding them to crc16(body) did.
+  const uint16_t got = (uint16_t)(lo | ((uint16_t)hi << 8));
+  if (crc16_update(crc16_update(got, lo), hi) != crc_) {
     ++counters_.crc_errors;
     return false;
   }

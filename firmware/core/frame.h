@@ -127,9 +127,9 @@ struct FrameCounters {
   uint32_t framing_errors = 0;  // bad COBS, too short, or over-long
 };
 
-// Byte-at-a-time decoder: each byte is COBS-decoded as it arrives (the inline fast path is a
-// few dozen cycles on the AVR, so a 1 Mbaud stream, a byte every 160 cycles, is kept up
-// with); the 0x00 that completes a frame checks length and CRC over the decoded bytes. An
+// Byte-at-a-time decoder: each byte is COBS-decoded and added to the CRC as it arrives (the
+// inline fast path is a few dozen cycles on the AVR, so a 1 Mbaud stream, a byte every 160
+// cycles, is kept up with); the 0x00 that completes a frame checks length and CRC. An
 // over-long frame is dropped up to the next 0x00. No heap; memory is one decoded frame.
 class FrameDecoder {
  public:
@@ -150,6 +150,7 @@ class FrameDecoder {
   template <class Ring>
   __attribute__((always_inline)) uint8_t feed_run(const Ring& ring, uint8_t& tail, uint8_t head, uint8_t& budget) {
     uint8_t len = len_, left = block_left_, code = code_;
+    uint16_t crc = crc_;
     uint8_t* out = buf_ + w_;
     bool overlong = overlong_, ended = false;
     const uint8_t start = tail;
@@ -181,6 +182,7 @@ class FrameDecoder {
       // Decoded bytes trail the encoded ones by at least the first code byte, so with
       // len <= kMaxFrameBytes - 1 here out < buf_ + kMaxRawBytes.
       *out++ = b;
+      crc = crc16_update(crc, b);  // over every decoded byte, its own CRC included (finish())
     }
     budget = (uint8_t)(budget - (uint8_t)(tail - start));
     const uint8_t w = (uint8_t)(out - buf_);
@@ -188,6 +190,7 @@ class FrameDecoder {
     w_ = w;
     block_left_ = left;
     code_ = code;
+    crc_ = crc;
     overlong_ = overlong;
     if (!ended) return kNoFrameEnd;
     return end_of_frame() ? kFrameValid : kFrameDropped;
@@ -215,6 +218,7 @@ class FrameDecoder {
   uint8_t block_left_ = 0; // data bytes still due in the current COBS block; 0: a code byte is next
   uint8_t code_ = 0;       // code byte of the current block (0: none yet in this frame)
   uint8_t payload_len_ = 0;
+  uint16_t crc_ = proto::kCrcInit;  // CRC of the decoded bytes so far
   bool overlong_ = false;
   FrameCounters counters_;
 };
