@@ -23,6 +23,9 @@ volatile uint8_t g_rx_head;
 volatile uint8_t g_rx_tail;
 volatile uint8_t g_rx_frames;
 uint8_t g_rx_frames_taken;
+uint8_t g_tx[256] __attribute__((aligned(256)));
+volatile uint8_t g_tx_head;
+volatile uint8_t g_tx_tail;
 
 }  // namespace detail
 
@@ -33,13 +36,13 @@ using detail::g_rx_head;
 using detail::g_rx_tail;
 using detail::g_rx_frames;
 using detail::g_rx_frames_taken;
+using detail::g_tx;
+using detail::g_tx_head;
+using detail::g_tx_tail;
 
 volatile uint8_t g_rx_lost;      // overrun events not yet taken
 volatile bool g_rx_dropping;      // the ring was full for the last byte
 
-uint8_t g_tx[256] __attribute__((aligned(256)));
-volatile uint8_t g_tx_head;
-volatile uint8_t g_tx_tail;
 
 // U2X: UBRR = F_CPU / (8 * baud) - 1, rounded. 1000000 -> 1, 500000 -> 3, 250000 -> 7
 // (exact); 115200 -> 16 (2.1 % fast, as Arduino).
@@ -87,34 +90,7 @@ uint8_t serial_tx_free() {
   return static_cast<uint8_t>(g_tx_tail - g_tx_head - 1);
 }
 
-namespace {
-
-// The transmit ring from `head` on, indexed like an array: the uint8_t index wraps by itself.
-struct TxRingFrom {
-  uint8_t head;
-  // The ring is 256-aligned: a slot's address is (ring page, index), no 16-bit addition.
-  __attribute__((always_inline)) uint8_t& operator[](uint8_t i) {
-    return *reinterpret_cast<uint8_t*>((reinterpret_cast<uintptr_t>(g_tx) & 0xFF00u) | static_cast<uint8_t>(head + i));
-  }
-};
-
-void start_transmit() {
-  // UCSR0B is beyond sbi's reach (read-modify-write) and the UDRE ISR writes it too.
-  ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { UCSR0B |= _BV(UDRIE0); }
-}
-
-}  // namespace
-
-bool serial_write_frame(uint8_t id, uint8_t seq, const uint8_t* payload, uint8_t len) {
-  const uint8_t n = frame_bytes(len);
-  if (len > proto::kMaxRawBytes - proto::kHeaderBytes - proto::kCrcBytes || serial_tx_free() < n) return false;
-  TxRingFrom ring{g_tx_head};
-  encode_frame_into(ring, id, seq, payload, len);
-  detail::barrier();  // the bytes are in the ring before the head says so
-  g_tx_head = static_cast<uint8_t>(ring.head + n);  // publish the whole frame at once
-  start_transmit();
-  return true;
-}
+using detail::start_transmit;
 
 uint8_t serial_write(const uint8_t* data, uint8_t len) {
   uint8_t n = 0;
@@ -138,9 +114,9 @@ using pentabot::board::detail::g_rx;
 using pentabot::board::detail::g_rx_frames;
 using pentabot::board::detail::g_rx_head;
 using pentabot::board::detail::g_rx_tail;
-using pentabot::board::g_tx;
-using pentabot::board::g_tx_head;
-using pentabot::board::g_tx_tail;
+using pentabot::board::detail::g_tx;
+using pentabot::board::detail::g_tx_head;
+using pentabot::board::detail::g_tx_tail;
 
 // Both UART interrupts in assembly: they run for every byte (at 1 Mbaud one every 160 cycles),
 // and the compiler's versions save registers they never need (~90 and ~47 cycles; these ~60

@@ -69,31 +69,35 @@ constexpr uint8_t frame_bytes(uint8_t len) { return (uint8_t)(len + proto::kHead
 
 // COBS in one pass (frames are shorter than 254 bytes, so no block ever needs splitting):
 // out[code] waits for the distance to the next zero, written when that zero or the end
-// comes. Out is anything indexable by uint8_t: an array, or a ring whose index wraps.
+// comes. Out is anything indexable by uint8_t: an array, or a ring whose index wraps; the
+// frame starts at out[first] (a ring's head: the indices are the ring's own, so a ring slot
+// costs no addition per byte).
 template <class Out>
 struct CobsWriter {
   Out& out;
-  uint8_t code = 0, w = 1;
+  uint8_t code, w;
+  CobsWriter(Out& o, uint8_t first) : out(o), code(first), w((uint8_t)(first + 1)) {}
   __attribute__((always_inline)) void put(uint8_t b) {
     if (b == 0) {
       out[code] = (uint8_t)(w - code);
-      code = w++;
+      code = w;
     } else {
-      out[w++] = b;
+      out[w] = b;
     }
+    w = (uint8_t)(w + 1);
   }
-  __attribute__((always_inline)) uint8_t finish() {
+  __attribute__((always_inline)) void finish() {
     out[code] = (uint8_t)(w - code);
-    out[w++] = 0;
-    return w;
+    out[w] = 0;
   }
 };
 
-// Encode [id][seq][payload][crc16 LE] as COBS + 0x00 into out[0 .. frame_bytes(len)), CRC and
-// COBS in one pass. The caller checks the room and the protocol's frame limit.
+// Encode [id][seq][payload][crc16 LE] as COBS + 0x00 into out[first .. first +
+// frame_bytes(len)), CRC and COBS in one pass; returns frame_bytes(len). The caller checks
+// the room and the protocol's frame limit.
 template <class Out>
-uint8_t encode_frame_into(Out& out, uint8_t id, uint8_t seq, const uint8_t* payload, uint8_t len) {
-  CobsWriter<Out> cobs{out};
+uint8_t encode_frame_into(Out& out, uint8_t id, uint8_t seq, const uint8_t* payload, uint8_t len, uint8_t first = 0) {
+  CobsWriter<Out> cobs(out, first);
   uint16_t crc = crc16_update(proto::kCrcInit, id);
   cobs.put(id);
   crc = crc16_update(crc, seq);
@@ -105,7 +109,8 @@ uint8_t encode_frame_into(Out& out, uint8_t id, uint8_t seq, const uint8_t* payl
   }
   cobs.put((uint8_t)crc);
   cobs.put((uint8_t)(crc >> 8));
-  return cobs.finish();
+  cobs.finish();
+  return frame_bytes(len);
 }
 
 // The same into a buffer. Returns the bytes written, or 0 if the frame does not fit out_cap
