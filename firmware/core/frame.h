@@ -169,8 +169,9 @@ class FrameDecoder {
         ended = true;
         break;
       }
-      if (overlong) continue;
-      if (len >= proto::kMaxFrameBytes - 1) {  // no room for this byte: drop up to the next 0x00
+      // No room for this byte: drop up to the next 0x00. len stops growing then, so this also
+      // skips every later byte of an over-long frame (one test per byte, not two).
+      if (len >= proto::kMaxFrameBytes - 1) {
         overlong = true;
         continue;
       }
