@@ -176,7 +176,7 @@ class FrameDecoder {
         continue;
       }
       ++len;
-      if (left == 0) {  // a code byte: it ends the previous block, which stood for a zero
+      if (__builtin_expect(left == 0, 0)) {  // a code byte: it ends the previous block, which stood for a zero
         const bool zero = code != 0 && code != 0xFF;
         code = b;
         left = (uint8_t)(b - 1);
