@@ -13,7 +13,7 @@ import pytest
 
 from pentabot.cli import main
 from pentabot.errors import ConfigError
-from pentabot.model.stats import t_interval, t_quantile_975
+from pentabot.model.stats import t_interval, t_quantile_975, welch_interval
 from pentabot.sweep.config import load_sweep
 from pentabot.sweep.stopping import Stopper
 
@@ -135,6 +135,16 @@ def test_t_interval_matches_scipy():
     assert t_interval([2.0]).n == 1 and math.isnan(t_interval([2.0]).lo) and t_interval([]).format() == "n/a"
 
 
+def test_welch_interval_of_a_difference():
+    stats = pytest.importorskip("scipy.stats")
+    a, b = [1.0, 1.2, 0.9, 1.1, 1.05], [0.5, 0.7, 0.65, 0.4, 0.6]
+    iv = welch_interval(a, b)
+    ref = stats.ttest_ind(a, b, equal_var=False).confidence_interval(0.95)
+    assert iv.mean == pytest.approx(sum(a) / 5 - sum(b) / 5)
+    assert iv.lo <= ref.low + 1e-9 and iv.hi >= ref.high - 1e-9  # df rounded down: never narrower
+    assert iv.hi - iv.lo == pytest.approx(ref.high - ref.low, rel=0.05) and iv.lo > 0
+
+
 def test_trial_continues_from_its_checkpoint(tmp_path):
     """An interrupted trial (here: interrupted at its second evaluation) continues from latest/, not from 0."""
     from pentabot.sweep.runner import trial_spec
@@ -194,6 +204,8 @@ def test_sweep_table_and_resume(ray_2_workers, tmp_path):
         if r["trial"] in kept:
             assert json.dumps(r, sort_keys=True) == json.dumps(kept[r["trial"]], sort_keys=True)  # kept, not retrained
     assert len(list((out / "runs").iterdir())) == 4
+    third = run_sweep(load_sweep(_write(tmp_path, seeds="[0, 1]")), out)  # nothing left: the table only
+    assert third.ran == 0 and third.kept == 4
     for r in second.records:
         run = Path(r["run"])
         assert (run / "meta.json").is_file() and (run / "best" / "model.zip").is_file()  # ordinary run folders
@@ -211,6 +223,14 @@ def test_sweep_table_and_resume(ray_2_workers, tmp_path):
     md = (out / "table.md").read_text()
     assert "ppo.learning_rate=0.003 | 2/2 |" in md and "95 % interval" in md
     assert (out / "figure.png").stat().st_size > 10_000
+    assert "**2d: differences**" in md and "| ppo.learning_rate=0.001 | PID |" in md
+
+    from pentabot.sweep.report import write_report_section
+
+    report = write_report_section(load_sweep(_write(tmp_path, seeds="[0, 1]")), out, tmp_path / "report", "cmd")
+    text = report.read_text()
+    assert "## 4. Comparisons over seeds (`pentabot sweep`)" in text and "ppo.learning_rate=0.003 | 2/2 |" in text
+    assert (tmp_path / "report" / "sweep-tiny.png").is_file()
 
 
 @pytest.mark.slow

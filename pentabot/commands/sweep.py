@@ -61,6 +61,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="CPUs of the local Ray (default: this machine's cores)")
     parser.add_argument("--max-concurrent", type=ca.integer(1, 4096), default=None,
                         help="trials at a time (default: the file's max_concurrent, else CPUs / cpus_per_trial)")
+    parser.add_argument("--report", metavar="DIR", default=None, type=ca.output_dir("--report"),
+                        help="also put the table and figure into the experiments report in DIR "
+                        "(e.g. docs/experiments: DIR/sections/sweep-<name>.md, then DIR/report.md reassembled)")
     parser.add_argument("--dry-run", action="store_true",
                         help="check the file, list the configurations and trials (finished ones marked), run nothing")
 
@@ -97,6 +100,11 @@ def run(args: argparse.Namespace) -> int:
     print((out / "table.md").read_text(encoding="utf-8"))
     print(f"{outcome.ran} trial(s) run, {outcome.kept} kept from before, in {outcome.wall_s:.0f} s; "
           f"table {out / 'table.md'}, figure {out / 'figure.png'}")
+    if args.report:
+        from pentabot.sweep.report import write_report_section
+
+        command = f"pentabot sweep {args.config}" + (f" --out {args.out}" if args.out else "")
+        print(f"wrote {write_report_section(sweep, out, Path(args.report), command)}")
     if outcome.failed:
         print(f"failed: {', '.join(outcome.failed)} (see {out / 'failed'}/); rerun the command to retry them")
         return 1

@@ -70,3 +70,25 @@ def t_interval(values: Iterable[float]) -> Interval:
     sd = math.sqrt(sum((x - mean) ** 2 for x in xs) / (n - 1))
     half = t_quantile_975(n - 1) * sd / math.sqrt(n)
     return Interval(mean, mean - half, mean + half, n)
+
+
+def welch_interval(a: Iterable[float], b: Iterable[float]) -> Interval:
+    """The difference of means mean(a) - mean(b) and its 95 % Welch t-interval (unequal variances; the
+    Welch-Satterthwaite degrees of freedom rounded down, which widens the interval slightly)."""
+    xa = [float(v) for v in a if v is not None and math.isfinite(float(v))]
+    xb = [float(v) for v in b if v is not None and math.isfinite(float(v))]
+    if not xa or not xb:
+        return Interval(math.nan, math.nan, math.nan, 0)
+    ia, ib = t_interval(xa), t_interval(xb)
+    diff = ia.mean - ib.mean
+    n = min(len(xa), len(xb))
+    if len(xa) < 2 or len(xb) < 2:
+        return Interval(diff, math.nan, math.nan, n)
+    va = sum((x - ia.mean) ** 2 for x in xa) / (len(xa) - 1) / len(xa)
+    vb = sum((x - ib.mean) ** 2 for x in xb) / (len(xb) - 1) / len(xb)
+    se = math.sqrt(va + vb)
+    if se == 0.0:
+        return Interval(diff, diff, diff, n)
+    df = (va + vb) ** 2 / (va**2 / (len(xa) - 1) + vb**2 / (len(xb) - 1))
+    half = t_quantile_975(max(1, int(math.floor(df)))) * se
+    return Interval(diff, diff - half, diff + half, n)

@@ -182,8 +182,6 @@ def run_sweep(
     stream: TextIO | None = None,
 ) -> Outcome:
     """Run every unfinished trial of `sweep` into `out`/runs on Ray; keep finished ones; write the table."""
-    import ray
-
     from pentabot.sweep.table import write_outputs
 
     out = Path(out)
@@ -207,8 +205,38 @@ def run_sweep(
     baselines = _cached_baselines(sweep, out, bench_key)
     todo_baselines = [b for b in sweep.bench["baselines"] if b not in baselines]
 
-    started, where = start_ray(address, num_cpus)
     t0 = time.perf_counter()
+    if todo or todo_baselines:
+        failed = _run_on_ray(
+            sweep, out, say, todo, todo_baselines, records, baselines, address, num_cpus, max_concurrent
+        )
+    else:
+        failed = []
+        say("sweep", f"{sweep.name}: all {len(trials)} trials finished before (kept); writing the table")
+    ordered = [records[t.name] for t in trials if t.name in records]
+    outputs = write_outputs(sweep, out, ordered, baselines)
+    say("table", ", ".join(str(p) for p in outputs))
+    return Outcome(ordered, baselines, len(todo), len(trials) - len(todo), failed, time.perf_counter() - t0, outputs)
+
+
+def _run_on_ray(
+    sweep: Sweep,
+    out: Path,
+    say: _Printer,
+    todo: list[Trial],
+    todo_baselines: list[str],
+    records: dict[str, dict[str, Any]],
+    baselines: dict[str, dict[str, list[float]]],
+    address: str | None,
+    num_cpus: int | None,
+    max_concurrent: int | None,
+) -> list[str]:
+    """Run the unfinished trials and baselines on Ray, filling `records` and `baselines`; returns the failed ones."""
+    import ray
+
+    trials = sweep.trials
+    bench_key = sweep.bench_key()
+    started, where = start_ray(address, num_cpus)
     failed: list[str] = []
     try:
         cpus = int(ray.cluster_resources().get("CPU", 1))
@@ -280,10 +308,7 @@ def run_sweep(
     finally:
         if started:
             ray.shutdown()
-    ordered = [records[t.name] for t in trials if t.name in records]
-    outputs = write_outputs(sweep, out, ordered, baselines)
-    say("table", ", ".join(str(p) for p in outputs))
-    return Outcome(ordered, baselines, len(todo), len(trials) - len(todo), failed, time.perf_counter() - t0, outputs)
+    return failed
 
 
 def _headline(record: dict[str, Any]) -> str:

@@ -13,7 +13,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from pentabot.model.stats import Interval, t_interval
+from pentabot.model.stats import Interval, t_interval, welch_interval
 from pentabot.sweep.config import Sweep
 
 # metric suffix -> (column title, format, scale)
@@ -36,6 +36,9 @@ FORMATS: dict[str, tuple[str, str, float]] = {
     "train_wall_s": ("train wall s", ".0f", 1.0),
 }
 TRAIN_METRICS = ("best_score", "total_steps", "train_wall_s")
+# the metrics the differences table compares (per bench scenario), and which way is better
+DIFF_METRICS = {"rel_error_mean": "lower", "success_rate": "higher", "time_in_band": "higher", "contact_steps": "lower"}
+MAX_DIFF_CONFIGS = 6  # pairs grow as n^2: beyond this the differences table is left out
 
 
 def _trial_value(values: list[float]) -> float:
@@ -209,6 +212,57 @@ def _evals(run: Path) -> tuple[list[int], list[float]]:
     return [int(r["step"]) for r in rows], [float(r["score"]) for r in rows]
 
 
+def _samples(sweep: Sweep, records: list[dict[str, Any]], baselines: dict[str, dict[str, list[float]]]
+             ) -> list[tuple[str, str, dict[str, list[float]]]]:
+    """(label, kind, metric -> one value per seed) of every configuration and baseline."""
+    out: list[tuple[str, str, dict[str, list[float]]]] = []
+    for conf in sweep.configurations:
+        done = [r for r in records if r.get("key") == conf.key and r["status"] == "finished"]
+        names = {k for r in done for k in r.get("metrics", {})}
+        out.append((conf.label, "policy",
+                    {m: [_trial_value(r["metrics"][m]) for r in done if m in r["metrics"]] for m in names}))
+    for name, figures in baselines.items():
+        out.append(({"pid": "PID", "model": "model-based"}.get(name, name), "baseline", figures))
+    return out
+
+
+def differences(sweep: Sweep, records: list[dict[str, Any]], baselines: dict[str, dict[str, list[float]]]) -> str:
+    """Markdown: for each pair (configuration vs configuration, configuration vs baseline) the difference of the
+    means of the main metrics with its 95 % Welch interval, and whether the interval excludes 0."""
+    groups = _samples(sweep, records, baselines)
+    if len(groups) > MAX_DIFF_CONFIGS or len(groups) < 2:
+        return ""
+    pairs = [(a, b) for i, a in enumerate(groups) for b in groups[i + 1 :] if a[1] == "policy"]
+    lines = [
+        "Differences A - B of the means, [95 % Welch t-interval]; **bold**: the interval excludes 0 (a difference "
+        "at the 95 % level), else the seeds cannot tell A and B apart. A policy's spread is over its training "
+        "seeds, a baseline's over the bench seeds.",
+        "",
+    ]
+    for sc in sweep.bench_scenarios:
+        metrics = [m for m in DIFF_METRICS if any(f"{sc}.{m}" in g[2] for g in groups)]
+        if not metrics:
+            continue
+        cols = [FORMATS[m] for m in metrics]
+        lines += [f"**{sc}: differences**", "",
+                  "| A | B | " + " | ".join(f"{c[0]} ({DIFF_METRICS[m]} is better)" for c, m in
+                                            zip(cols, metrics, strict=True)) + " |",
+                  "|---|---|" + "---|" * len(metrics)]
+        for (la, _, ma), (lb, _, mb) in pairs:
+            cells = []
+            for m, (_, spec, scale) in zip(metrics, cols, strict=True):
+                key = f"{sc}.{m}"
+                iv = welch_interval(ma.get(key, []), mb.get(key, []))
+                if iv.n == 0 or not math.isfinite(iv.lo):
+                    cells.append(iv.format(spec, scale) if iv.n else "n/a")
+                    continue
+                text = f"{iv.mean * scale:+{spec}} [{iv.lo * scale:+{spec}}, {iv.hi * scale:+{spec}}]"
+                cells.append(f"**{text}**" if iv.lo > 0 or iv.hi < 0 else text)
+            lines.append(f"| {la} | {lb} | " + " | ".join(cells) + " |")
+        lines.append("")
+    return "\n".join(lines)
+
+
 def write_outputs(
     sweep: Sweep, out: Path, records: list[dict[str, Any]], baselines: dict[str, dict[str, list[float]]]
 ) -> list[Path]:
@@ -216,7 +270,8 @@ def write_outputs(
     rows = summarize(sweep, records, baselines)
     written = [write_csv(out / "table.csv", rows)]
     md = out / "table.md"
-    md.write_text(markdown(sweep, rows), encoding="utf-8")
+    diff = differences(sweep, records, baselines)
+    md.write_text(markdown(sweep, rows) + ("\n" + diff if diff else ""), encoding="utf-8")
     written.append(md)
     from pentabot.extras import MissingExtraError
 

@@ -615,6 +615,10 @@ def assemble_report(out: Path) -> Path:
         if text.startswith("## "):  # the section's own heading duplicates the group heading
             text = text.split("\n", 2)[2] if text.count("\n") >= 2 else ""
         lines += [text, ""]
+    sweeps = sorted(sec_dir.glob("sweep-*.md"))  # written by `pentabot sweep --report`
+    if sweeps:
+        lines += ["## 4. Comparisons over seeds (`pentabot sweep`)", ""]
+        lines += [md.read_text(encoding="utf-8") for md in sweeps]
     missing = [n for n in SECTIONS if not (sec_dir / f"{n}.md").is_file()]
     if missing:
         lines += ["## Not run", "", "Sections not in this report: " + ", ".join(missing) + ".", ""]
