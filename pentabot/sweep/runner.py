@@ -253,7 +253,8 @@ def _run_on_ray(
         trial_fn = ray.remote(_trial_task)
         base_fn = ray.remote(_baseline_task)
         pending: dict[Any, tuple[str, Any]] = {}
-        queue: list[tuple[str, Any]] = [("baseline", b) for b in todo_baselines] + [("trial", t) for t in todo]
+        queue: list[tuple[str, Any]] = [("baseline", b) for b in todo_baselines]
+        queue += [("trial", t) for t in todo]
         n_events = 0
         while queue or pending:
             while queue and len(pending) < limit:
