@@ -143,6 +143,11 @@ def test_welch_interval_of_a_difference():
     assert iv.mean == pytest.approx(sum(a) / 5 - sum(b) / 5)
     assert iv.lo <= ref.low + 1e-9 and iv.hi >= ref.high - 1e-9  # df rounded down: never narrower
     assert iv.hi - iv.lo == pytest.approx(ref.high - ref.low, rel=0.05) and iv.lo > 0
+    one = welch_interval(a, [0.5])  # a reference value: a's own t-interval, shifted
+    own = t_interval(a)
+    assert one.lo == pytest.approx(own.lo - 0.5) and one.hi == pytest.approx(own.hi - 0.5)
+    flip = welch_interval([0.5], a)
+    assert flip.lo == pytest.approx(0.5 - own.hi) and flip.hi == pytest.approx(0.5 - own.lo)
 
 
 def test_trial_continues_from_its_checkpoint(tmp_path):

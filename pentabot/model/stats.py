@@ -74,7 +74,8 @@ def t_interval(values: Iterable[float]) -> Interval:
 
 def welch_interval(a: Iterable[float], b: Iterable[float]) -> Interval:
     """The difference of means mean(a) - mean(b) and its 95 % Welch t-interval (unequal variances; the
-    Welch-Satterthwaite degrees of freedom rounded down, which widens the interval slightly)."""
+    Welch-Satterthwaite degrees of freedom rounded down, which widens the interval slightly). A side with one
+    value is a fixed reference (a deterministic baseline run): the interval is the other side's t-interval."""
     xa = [float(v) for v in a if v is not None and math.isfinite(float(v))]
     xb = [float(v) for v in b if v is not None and math.isfinite(float(v))]
     if not xa or not xb:
@@ -82,8 +83,12 @@ def welch_interval(a: Iterable[float], b: Iterable[float]) -> Interval:
     ia, ib = t_interval(xa), t_interval(xb)
     diff = ia.mean - ib.mean
     n = min(len(xa), len(xb))
-    if len(xa) < 2 or len(xb) < 2:
+    if len(xa) < 2 and len(xb) < 2:
         return Interval(diff, math.nan, math.nan, n)
+    if len(xb) == 1 or len(xa) == 1:  # one side is a single reference value: the other side's t-interval, shifted
+        iv, sign = (ia, 1.0) if len(xb) == 1 else (ib, -1.0)
+        lo, hi = sorted((sign * (iv.lo - iv.mean) + diff, sign * (iv.hi - iv.mean) + diff))
+        return Interval(diff, lo, hi, max(len(xa), len(xb)))
     va = sum((x - ia.mean) ** 2 for x in xa) / (len(xa) - 1) / len(xa)
     vb = sum((x - ib.mean) ** 2 for x in xb) / (len(xb) - 1) / len(xb)
     se = math.sqrt(va + vb)

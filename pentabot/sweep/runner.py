@@ -169,7 +169,13 @@ def start_ray(address: str | None, num_cpus: int | None) -> tuple[bool, str]:
         return True, f"the Ray cluster at {address} ({int(ray.cluster_resources().get('CPU', 0))} CPUs)"
     cpus = int(num_cpus or os.cpu_count() or 1)
     # The trials' stdout goes to Ray's session logs; the sweep prints its own progress lines.
-    ray.init(num_cpus=cpus, include_dashboard=False, log_to_driver=False, configure_logging=False)
+    try:
+        ray.init(num_cpus=cpus, include_dashboard=False, log_to_driver=False, configure_logging=False)
+    except Exception as exc:  # Ray raises a bare Exception when its processes do not come up in time
+        raise PentabotError(
+            f"the local Ray did not start ({str(exc).strip().splitlines()[-1]}); on a very busy machine retry, "
+            "or start one with `ray start --head` and pass --address auto"
+        ) from None
     return True, f"a local Ray with {cpus} CPUs"
 
 

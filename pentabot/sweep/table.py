@@ -236,7 +236,7 @@ def differences(sweep: Sweep, records: list[dict[str, Any]], baselines: dict[str
     lines = [
         "Differences A - B of the means, [95 % Welch t-interval]; **bold**: the interval excludes 0 (a difference "
         "at the 95 % level), else the seeds cannot tell A and B apart. A policy's spread is over its training "
-        "seeds, a baseline's over the bench seeds.",
+        "seeds, a baseline's over the bench seeds (one bench seed: the baseline is a fixed reference value).",
         "",
     ]
     for sc in sweep.bench_scenarios:
