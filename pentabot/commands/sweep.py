@@ -64,6 +64,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--report", metavar="DIR", default=None, type=ca.output_dir("--report"),
                         help="also put the table and figure into the experiments report in DIR "
                         "(e.g. docs/experiments: DIR/sections/sweep-<name>.md, then DIR/report.md reassembled)")
+    parser.add_argument("--table-only", action="store_true",
+                        help="run nothing: write the table and figure of the trials finished so far (also while "
+                        "the sweep runs elsewhere)")
     parser.add_argument("--dry-run", action="store_true",
                         help="check the file, list the configurations and trials (finished ones marked), run nothing")
 
@@ -92,13 +95,15 @@ def run(args: argparse.Namespace) -> int:
         return 0
     from pentabot.extras import TRAIN_MODULES, require
 
-    require("train", TRAIN_MODULES, "pentabot sweep")
-    require("sweep", ("ray",), "pentabot sweep")
+    if not args.table_only:
+        require("train", TRAIN_MODULES, "pentabot sweep")
+        require("sweep", ("ray",), "pentabot sweep")
     from pentabot.sweep.runner import run_sweep
 
-    outcome = run_sweep(sweep, out, address=args.address, num_cpus=args.num_cpus, max_concurrent=args.max_concurrent)
+    outcome = run_sweep(sweep, out, address=args.address, num_cpus=args.num_cpus, max_concurrent=args.max_concurrent,
+                        table_only=args.table_only)
     print((out / "table.md").read_text(encoding="utf-8"))
-    print(f"{outcome.ran} trial(s) run, {outcome.kept} kept from before, in {outcome.wall_s:.0f} s; "
+    print(f"{outcome.ran} trial(s) run, {outcome.kept} finished before, in {outcome.wall_s:.0f} s; "
           f"table {out / 'table.md'}, figure {out / 'figure.png'}")
     if args.report:
         from pentabot.sweep.report import write_report_section

@@ -26,7 +26,7 @@ from typing import Any, TextIO
 from pentabot.errors import PentabotError
 from pentabot.sweep.config import Sweep, Trial
 from pentabot.sweep.stopping import Stopper
-from pentabot.sweep.trial import read_trial, trial_dir
+from pentabot.sweep.trial import readable_zip, read_trial, trial_dir
 
 DONE = ("finished", "stopped")
 
@@ -186,8 +186,12 @@ def run_sweep(
     num_cpus: int | None = None,
     max_concurrent: int | None = None,
     stream: TextIO | None = None,
+    table_only: bool = False,
 ) -> Outcome:
-    """Run every unfinished trial of `sweep` into `out`/runs on Ray; keep finished ones; write the table."""
+    """Run every unfinished trial of `sweep` into `out`/runs on Ray; keep finished ones; write the table.
+
+    `table_only`: run nothing, write the table and figure of the trials finished so far (also while another
+    process is running the sweep)."""
     from pentabot.sweep.table import write_outputs
 
     out = Path(out)
@@ -212,7 +216,10 @@ def run_sweep(
     todo_baselines = [b for b in sweep.bench["baselines"] if b not in baselines]
 
     t0 = time.perf_counter()
-    if todo or todo_baselines:
+    if table_only:
+        failed = []
+        say("table", f"{sweep.name}: {len(records)} of {len(trials)} trials finished; {len(todo)} left out")
+    elif todo or todo_baselines:
         failed = _run_on_ray(
             sweep, out, say, todo, todo_baselines, records, baselines, address, num_cpus, max_concurrent
         )
@@ -222,7 +229,8 @@ def run_sweep(
     ordered = [records[t.name] for t in trials if t.name in records]
     outputs = write_outputs(sweep, out, ordered, baselines)
     say("table", ", ".join(str(p) for p in outputs))
-    return Outcome(ordered, baselines, len(todo), len(trials) - len(todo), failed, time.perf_counter() - t0, outputs)
+    ran = 0 if table_only else len(todo)
+    return Outcome(ordered, baselines, ran, len(trials) - len(todo), failed, time.perf_counter() - t0, outputs)
 
 
 def _run_on_ray(
@@ -273,7 +281,8 @@ def _run_on_ray(
                     spec = trial_spec(sweep, item, out)
                     ref = trial_fn.options(num_cpus=sweep.cpus_per_trial).remote(spec, stopper)
                     path = Path(trial_dir(out / "runs", sweep.scenario, sweep.algo, item.name))
-                    how = "from its latest checkpoint" if (path / "latest" / "model.zip").is_file() else "from scratch"
+                    whole = readable_zip(path / "latest" / "model.zip")
+                    how = "from its latest checkpoint" if whole else "from scratch"
                     if (path / "summary.json").is_file():
                         how = "trained already: bench only"
                     say("start", f"{item.name} [{item.config.label}, seed {item.seed}] {how}")

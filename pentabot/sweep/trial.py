@@ -64,12 +64,14 @@ def run_trial(spec: dict[str, Any], report: Callable[[str, int, float], tuple[bo
     if (path / "summary.json").is_file():
         resumed = "trained"  # training finished before the interruption: bench only
     else:
-        if path.exists() and (path / "latest" / "model.zip").is_file():
+        if path.exists() and not (path / "latest" / "model.zip").is_file() and (path / "latest.old").is_dir():
+            (path / "latest.old").rename(path / "latest")  # killed between the two renames of save_latest
+        if path.exists() and readable_zip(path / "latest" / "model.zip"):
             opts = TrainOptions(resume=str(path), progress=False, on_eval=on_eval, argv=list(spec["resume_argv"]))
             resumed = "checkpoint"
         else:
             if path.exists():
-                shutil.rmtree(path)  # started but saved no checkpoint: from scratch
+                shutil.rmtree(path)  # started but saved no (whole) checkpoint: from scratch
             opts = TrainOptions(
                 scenario=spec["scenario"],
                 algo=spec["algo"],
@@ -112,6 +114,19 @@ def run_trial(spec: dict[str, Any], report: Callable[[str, int, float], tuple[bo
     }
     (path / TRIAL_FILE).write_text(json.dumps(record, indent=2) + "\n", encoding="utf-8")
     return record
+
+
+def readable_zip(path: Path) -> bool:
+    """Whether a checkpoint's model.zip is there and whole (one cut off by a kill is started again)."""
+    import zipfile
+
+    if not path.is_file():
+        return False
+    try:
+        with zipfile.ZipFile(path) as z:
+            return "data" in z.namelist() and z.testzip() is None  # an SB3 model.zip always has "data"
+    except (zipfile.BadZipFile, OSError):
+        return False
 
 
 def bench_run(path: Path, spec: dict[str, Any]) -> dict[str, list[float]]:

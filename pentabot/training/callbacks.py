@@ -124,15 +124,30 @@ class CheckpointCallback(BaseCallback):
         return True
 
     def save_latest(self, steps: int) -> None:
-        """Write latest/ (model, statistics, replay buffer for off-policy) and its state.json."""
+        """Write latest/ (model, statistics, replay buffer for off-policy) and its state.json.
+
+        Written into latest.partial/ and renamed over latest/: a process killed while saving (kill -9, a sweep
+        stopped) leaves the previous latest/ whole, so `--resume` never meets a cut-off model.zip."""
+        import shutil
+
         folder = self.run.model_dir("latest")
-        self.save(folder, replay=True)
+        partial = folder.with_name("latest.partial")
+        if partial.exists():
+            shutil.rmtree(partial)
+        self.save(partial, replay=True)
         state = {
             "num_timesteps": int(steps),
             "train_wall_s": self.progress.train_wall_s(),
             "saved": time.strftime("%Y-%m-%dT%H:%M:%S"),
         }
-        (folder / "state.json").write_text(json.dumps(state, indent=2) + "\n", encoding="utf-8")
+        (partial / "state.json").write_text(json.dumps(state, indent=2) + "\n", encoding="utf-8")
+        old = folder.with_name("latest.old")
+        if old.exists():
+            shutil.rmtree(old)
+        if folder.exists():
+            folder.rename(old)
+        partial.rename(folder)
+        shutil.rmtree(old, ignore_errors=True)
 
 
 class WallBudgetCallback(BaseCallback):
