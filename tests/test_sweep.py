@@ -251,3 +251,37 @@ def test_early_stopping_stops_a_hopeless_trial(ray_2_workers, tmp_path):
     assert dead["total_steps"] < 3 * sweep.steps_per_phase and not dead["metrics"]
     assert json.loads((Path(dead["run"]) / "summary.json").read_text())["stopped_early"] is True
     assert "(1 stopped)" in (tmp_path / "out" / "table.md").read_text()
+
+
+def test_latest_checkpoint_survives_a_kill_while_saving(tmp_path):
+    """save_latest writes latest.partial/ and renames it: dying in the middle leaves the previous latest/ whole."""
+    from pentabot.training.callbacks import CheckpointCallback
+
+    class Run:
+        def model_dir(self, kind):
+            return tmp_path / kind
+
+    class Progress:
+        def train_wall_s(self):
+            return 1.0
+
+    calls = []
+
+    def save(folder, replay=False):
+        folder.mkdir(parents=True, exist_ok=True)
+        (folder / "model.zip").write_text(f"model {len(calls)}")
+        calls.append(folder)
+        if len(calls) == 2:
+            raise KeyboardInterrupt  # the process is stopped half-way through the second save
+
+    ckpt = CheckpointCallback(Run(), save, 100, Progress())
+    ckpt.save_latest(100)
+    assert (tmp_path / "latest" / "model.zip").read_text() == "model 0"
+    with pytest.raises(KeyboardInterrupt):
+        ckpt.save_latest(200)
+    assert (tmp_path / "latest" / "model.zip").read_text() == "model 0"
+    assert json.loads((tmp_path / "latest" / "state.json").read_text())["num_timesteps"] == 100
+    calls.append("x")  # the third save goes through and replaces latest/ (and clears the partial one)
+    ckpt.save_latest(300)
+    assert json.loads((tmp_path / "latest" / "state.json").read_text())["num_timesteps"] == 300
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["latest"]
