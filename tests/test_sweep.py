@@ -8,6 +8,7 @@ import csv
 import json
 import math
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -274,7 +275,8 @@ def test_latest_checkpoint_survives_a_kill_while_saving(tmp_path):
         if len(calls) == 2:
             raise KeyboardInterrupt  # the process is stopped half-way through the second save
 
-    ckpt = CheckpointCallback(Run(), save, 100, Progress())
+    progress: Any = Progress()  # the one method save_latest uses
+    ckpt = CheckpointCallback(Run(), save, 100, progress)
     ckpt.save_latest(100)
     assert (tmp_path / "latest" / "model.zip").read_text() == "model 0"
     with pytest.raises(KeyboardInterrupt):

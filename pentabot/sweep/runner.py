@@ -29,6 +29,7 @@ from pentabot.sweep.stopping import Stopper
 from pentabot.sweep.trial import readable_zip, read_trial, trial_dir
 
 DONE = ("finished", "stopped")
+START_ATTEMPTS = 3  # a local Ray gives its node 30 s to come up, which a loaded 2-core machine can miss
 
 
 @dataclass
@@ -169,13 +170,18 @@ def start_ray(address: str | None, num_cpus: int | None) -> tuple[bool, str]:
         return True, f"the Ray cluster at {address} ({int(ray.cluster_resources().get('CPU', 0))} CPUs)"
     cpus = int(num_cpus or os.cpu_count() or 1)
     # The trials' stdout goes to Ray's session logs; the sweep prints its own progress lines.
-    try:
-        ray.init(num_cpus=cpus, include_dashboard=False, log_to_driver=False, configure_logging=False)
-    except Exception as exc:  # Ray raises a bare Exception when its processes do not come up in time
-        raise PentabotError(
-            f"the local Ray did not start ({str(exc).strip().splitlines()[-1]}); on a very busy machine retry, "
-            "or start one with `ray start --head` and pass --address auto"
-        ) from None
+    for attempt in range(START_ATTEMPTS):
+        try:
+            ray.init(num_cpus=cpus, include_dashboard=False, log_to_driver=False, configure_logging=False)
+            break
+        except Exception as exc:  # Ray raises a bare Exception when its node is not up within its fixed 30 s
+            ray.shutdown()
+            if attempt == START_ATTEMPTS - 1:
+                raise PentabotError(
+                    f"the local Ray did not start in {START_ATTEMPTS} tries ({str(exc).strip().splitlines()[-1]}); "
+                    "on a very busy machine retry, or start one with `ray start --head` and pass --address auto"
+                ) from None
+            time.sleep(2.0)
     return True, f"a local Ray with {cpus} CPUs"
 
 
