@@ -67,6 +67,19 @@ def test_expands_grid_variants_and_seeds(tmp_path):
     assert [c.key for c in again.configurations] == [c.key for c in sweep.configurations]  # resume finds them
 
 
+def test_trial_key_ignores_keys_at_their_default(tmp_path):
+    """A hyperparameter added to the schema later, at its default, must not rename (and so retrain) every trial."""
+    from pentabot.sweep.config import non_default
+    from pentabot.training.hyperparams import schema_for
+
+    sweep = load_sweep(_write(tmp_path))
+    cfg = sweep.configurations[0].cfg
+    slim = non_default(cfg, schema_for("ppo"))
+    assert slim["n_envs"] == 8 and slim["ppo"]["learning_rate"] == 1e-3
+    assert "actor_warmup_steps" not in slim and "normalize_obs" not in slim  # at their defaults
+    assert non_default(slim, schema_for("ppo")) == slim
+
+
 def test_random_draws_are_seeded_and_in_range(tmp_path):
     extra = (
         '[random]\nsamples = 3\nseed = 4\nranges = {"randomize.k" = [0.0, 0.2], "ppo.gamma" = {log = [0.9, 0.99]}}\n'

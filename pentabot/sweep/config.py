@@ -191,6 +191,21 @@ def flatten(table: dict[str, Any], prefix: str = "", leaf_tables: tuple[str, ...
     return out
 
 
+def non_default(cfg: dict[str, Any], schema: dict[str, Any]) -> dict[str, Any]:
+    """The settings of a resolved config that differ from the schema's defaults: what identifies a trial, so a
+    hyperparameter added to the schema later (at its default) does not rename every trial of a sweep."""
+    out: dict[str, Any] = {}
+    for key, value in cfg.items():
+        spec = schema.get(key)
+        if isinstance(spec, dict) and isinstance(value, dict):
+            sub = non_default(value, spec)
+            if sub:
+                out[key] = sub
+        elif not isinstance(spec, Field) or value != spec.default:
+            out[key] = value
+    return out
+
+
 def schema_field(schema: dict[str, Any], dotted: str) -> Field | None:
     """The Field a dotted key names in a hyperparameter schema, or None."""
     node: Any = schema
@@ -358,7 +373,7 @@ def load_sweep(path: str | Path) -> Sweep:
                     raise ConfigError(f"{exc} (set by the sweep's overrides/variants/grid/random)") from None
                 conf = Configuration(label, vbase, bool(variant["remap"]), settings, cfg)
                 conf.key = _hash(
-                    {"cfg": cfg, "remap": conf.remap, "scenario": scenario, "algo": algo,
+                    {"cfg": non_default(cfg, schema), "remap": conf.remap, "scenario": scenario, "algo": algo,
                      "steps_per_phase": data["steps_per_phase"]}
                 )
                 configurations.append(conf)
