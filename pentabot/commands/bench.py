@@ -20,6 +20,7 @@ BENCHES: dict[str, tuple[str, ...]] = {
     "vision": ("pentabot.bench.vision", "detector accuracy (mm RMS vs simulator truth) and time per frame"),
     "area": ("pentabot.bench.area", "time of the controllable-region scan: exact 2D scan vs the paper's current grid"),
     "latency": ("pentabot.bench.latency", "per-cycle latency budget of the host control loop"),
+    "jitter": ("pentabot.bench.jitter", "how late this machine wakes a periodic loop: the floor under every deadline"),
     "daemon-soak": ("pentabot.bench.daemon_soak", "the daemon for simulated minutes: leaks, missed stops"),
     "sweep": ("pentabot.bench.sweep", "per-trial overhead of `pentabot sweep` (Ray) over calling train directly"),
     "ident": ("pentabot.bench.ident", "system identification on seeded synthetic rigs: error per parameter"),
