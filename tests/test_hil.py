@@ -102,8 +102,16 @@ def test_a_short_wall_clock_run_holds_the_ball_and_reports_its_figures(tmp_path)
     from pentabot.sil.hil import HilSettings, run_hil
 
     rep = run_hil(HilSettings(scenario="2d", duration_s=3.0, realtime=True, out=tmp_path, seed=1), echo=False)
-    assert rep.held, rep.lines()
     assert rep.cycles == 299 and rep.stop.startswith("done")   # the start-up cycle not counted
+    if rep.interval_max_ms < 30.0:
+        assert rep.held, rep.lines()       # the machine kept time: a working loop holds the ball
+    else:
+        # a VM stall of several periods (`pentabot bench jitter` shows 50 ms ones on shared
+        # machines) can swing the ball out of the hold band; the loop must still have caught it
+        world = np.load(tmp_path / "world.npz")
+        t, truth = world["t_exposure_s"], world["truth_m"]
+        last = truth[t >= t[-1] - 0.5]
+        assert np.max(np.linalg.norm(last - truth[0], axis=1)) < 0.005, rep.lines()
     assert rep.interval_p50_ms == pytest.approx(10.0, abs=0.5)
     # the miss count is the log's: every gap of n periods between two sent commands misses n - 1
     import csv
