@@ -56,7 +56,13 @@ def test_status_and_listing_before_anything(rig):
     assert "good_frames" in st["board"]["telemetry"]   # firmware counters
     assert st["camera"]["simulated"] and len(st["camera"]["workspace_px"]) == 4
     assert st["controller"]["name"] and st["run"] is None and st["control"] is None
-    status, live = _req(client, "GET", "/api/live")
+    # the camera's first detection may come a little after the daemon answers: wait for it
+    deadline = time.monotonic() + 10.0
+    while True:
+        status, live = _req(client, "GET", "/api/live")
+        if live.get("pos_m") is not None or time.monotonic() > deadline:
+            break
+        time.sleep(0.05)
     assert status == 200 and live["pos_m"] is not None and live["target_px"] is not None
     status, jpg = _req(client, "GET", "/api/camera.jpg")
     assert status == 200 and jpg[:2] == b"\xff\xd8"
