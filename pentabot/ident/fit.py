@@ -231,9 +231,10 @@ def _initial_states(model: ShootingModel) -> np.ndarray:
     return np.concatenate([coef[0] / POS_SCALE_M, coef[1] / VEL_SCALE_M_S], axis=1)
 
 
-def _normal_blocks(model: ShootingModel, z: np.ndarray, theta: np.ndarray, h_state: float = 1e-4,
-                   h_param: float = 1e-5):
-    """Residuals and the Gauss-Newton blocks (forward differences, one batched simulation)."""
+def _jacobians(model: ShootingModel, z: np.ndarray, theta: np.ndarray, h_state: float,
+               h_param: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Residuals r0 (W, R) and their forward-difference Jacobians in each window's states
+    js (ns, W, R) and in the parameters jp (P, W, R), from one batched simulation."""
     ns, npar = z.shape[1], theta.size
     v_n = 1 + ns + npar
     zs = np.repeat(z[None], v_n, axis=0)
@@ -244,8 +245,13 @@ def _normal_blocks(model: ShootingModel, z: np.ndarray, theta: np.ndarray, h_sta
         th[1 + ns + j, j] += h_param
     r = model.residuals(zs, th)                          # (V, W, R)
     r0 = r[0]
-    js = (r[1:1 + ns] - r0[None]) / h_state              # (ns, W, R)
-    jp = (r[1 + ns:] - r0[None]) / h_param               # (P, W, R)
+    return r0, (r[1:1 + ns] - r0[None]) / h_state, (r[1 + ns:] - r0[None]) / h_param
+
+
+def _normal_blocks(model: ShootingModel, z: np.ndarray, theta: np.ndarray, h_state: float = 1e-4,
+                   h_param: float = 1e-5):
+    """Residuals and the Gauss-Newton blocks (forward differences, one batched simulation)."""
+    r0, js, jp = _jacobians(model, z, theta, h_state, h_param)
     a = np.einsum("iwr,jwr->wij", js, js)                # (W, ns, ns)
     b = np.einsum("iwr,pwr->wip", js, jp)                # (W, ns, P)
     c = np.einsum("pwr,qwr->pq", jp, jp)                 # (P, P)
@@ -261,19 +267,8 @@ def _window_scores(model: ShootingModel, z: np.ndarray, theta: np.ndarray, h_sta
                    h_param: float = 1e-5) -> np.ndarray:
     """(W, P) each window's gradient of the cost in the parameters with its own states
     eliminated (profiled), at (z, theta): their spread gives the sandwich covariance."""
-    ns, npar = z.shape[1], theta.size
-    v_n = 1 + ns + npar
-    zs = np.repeat(z[None], v_n, axis=0)
-    th = np.repeat(theta[None], v_n, axis=0)
-    for j in range(ns):
-        zs[1 + j, :, j] += h_state
-    for j in range(npar):
-        th[1 + ns + j, j] += h_param
-    r = model.residuals(zs, th)
-    r0 = r[0]
-    js = (r[1:1 + ns] - r0[None]) / h_state
-    jp = (r[1 + ns:] - r0[None]) / h_param
-    a = np.einsum("iwr,jwr->wij", js, js) + 1e-9 * np.eye(ns)
+    r0, js, jp = _jacobians(model, z, theta, h_state, h_param)
+    a = np.einsum("iwr,jwr->wij", js, js) + 1e-9 * np.eye(z.shape[1])
     b = np.einsum("iwr,pwr->wip", js, jp)
     gs = np.einsum("iwr,wr->wi", js, r0)
     gp = np.einsum("pwr,wr->wp", jp, r0)
