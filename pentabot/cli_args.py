@@ -351,3 +351,10 @@ def serial_port(value: str) -> str:
 
 
 SERIAL_PORT = _mark(serial_port, "port")
+
+
+# `--spin-us` of run, hil and bench latency (LoopConfig.spin_s): one type and one help text
+SPIN_US = number(0, 100_000, unit="us")
+SPIN_HELP = ("frame-synced loop: sleep only until N us before the next frame is due, then poll the camera for it "
+             "(the CPU stays awake and its caches warm; costs N us of CPU per cycle; must be under the period). "
+             "Default 0: sleep until the frame comes")

@@ -22,3 +22,12 @@ def test_bench_latency_runs_all_its_cycles(capsys: pytest.CaptureFixture[str], p
     for stage in ("detection", "estimation", "observation", "inference", "encode + write", "total"):
         assert re.search(rf"^\s+{re.escape(stage)}.*\d+\s+\d+\s+\d+$", out, re.M), stage
     assert "load average" in out
+
+
+def test_bench_latency_compares_spin_settings_interleaved(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["bench", "latency", "--scenario", "2d", "--cycles", "60", "--period-ms", "1", "--camera-size",
+                 "320x240", "--spin-us", "0", "300", "--repeats", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "medians over 2 interleaved runs per setting" in out and "ratio 300/0" in out
+    assert re.search(r"^\s+total\s+\d+ / \d+\s+\d+ / \d+\s+[\d.]+ / [\d.]+$", out, re.M), out
+    assert "spin 300 us:" in out and "loop thread CPU" in out

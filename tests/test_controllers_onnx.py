@@ -161,3 +161,39 @@ def test_per_position_remap_weights_equal_the_batch_ones(name):
     got = np.array([fast.weights(p, np.empty(s.n_coils)).copy() for p in pos])
     np.testing.assert_allclose(got, remap_weight(pos, s), rtol=1e-12)
     assert got.min() < 1.0  # some positions near a coil: the weight is not the trivial 1
+
+
+@pytest.mark.parametrize("policy", ["pentabot2d_ppo.onnx", "pentabot2d_robust.onnx", "pentabot3d_robust.onnx",
+                                    "pentabot3d_ppo.onnx"])
+def test_act_equals_the_plain_computation(policy):
+    """act()'s fast path (bound buffers, the session's own run, plain floats) returns what the
+    plain computation does: session.run on the policy's observation, clipped, remapped, the
+    load gain applied (a second LoadAdapter fed the same), over a run of steps."""
+    import onnxruntime as ort
+
+    from pentabot.model.controllers.load_adapt import LoadAdapter
+    from pentabot.model.observation import PolicyObservation
+    from pentabot.policies import find_shipped
+
+    path = find_shipped(policy)
+    if path is None:
+        pytest.skip(f"{policy} is not shipped")
+    s = load_scenario("2d" if "2d" in policy else "3d")
+    pol = OnnxPolicy(path, s)
+    sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    pobs = PolicyObservation(s, pol.obs_version)
+    adapter = LoadAdapter(pol.adapter.settings, s.control_period_s)
+    pol.reset()
+    rng = np.random.default_rng(5)
+    for _ in range(30):
+        inp = _input(s, rng)
+        got = pol.act(inp)
+        raw = np.asarray(sess.run(["action"], {"obs": pobs(inp.obs)})[0])[0]
+        want = np.clip(raw, -1.0, 1.0).astype(float)
+        np.testing.assert_array_equal(pol.last_action, np.clip(raw, -1.0, 1.0))
+        if pol.remap:
+            want = want * remap_weight(inp.pos_m[None], s)[0]
+        if adapter.settings.enabled:
+            adapter.update(inp.target_m, inp.pos_m, inp.vel_m_s)
+            want = adapter.apply(want)
+        np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-7)

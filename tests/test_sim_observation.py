@@ -228,3 +228,40 @@ def test_field_polynomials_by_horner_are_numpys_polyval() -> None:
         for poly in (alpha, beta, alpha.deriv(), beta.deriv()):
             np.testing.assert_array_equal(field._polyval(poly.coef, s), npoly.polyval(s, poly.coef))
             np.testing.assert_array_equal(field._polyval(poly.coef, s), poly(s))
+
+
+@pytest.mark.parametrize("name", ["2d", "3d"])
+def test_push_one_is_push_bit_for_bit(name):
+    """The host's one-env path (Python floats) gives push's float32 values exactly: across
+    resets (the first frame fills all three), NaN, irregular frame times, and interleaved with
+    push on the same builder (their state is one)."""
+    s = load_scenario(name)
+    ref, fast = ObservationBuilder(s), ObservationBuilder(s)
+    rng = np.random.default_rng(0)
+    t = 0.0
+    for k in range(400):
+        if k % 97 == 0:
+            ref.reset(1)
+            fast.reset(1)
+        if k == 150:
+            ref.reset_envs(np.array([0]))
+            fast.reset_envs(np.array([0]))
+        pos = s.workspace_center_m + rng.normal(size=s.dim) * rng.choice([1e-4, 0.02, 0.3])
+        vel = rng.normal(size=s.dim) * 0.1
+        act = rng.uniform(-1, 1, s.n_coils)
+        tgt = s.workspace_center_m + rng.normal(size=s.dim) * 0.01
+        t += s.control_period_s * rng.uniform(0.3, 3.0)
+        if k == 250:
+            pos[0] = np.nan
+        want = ref.push(pos[None], vel[None], np.array([t]), act[None], tgt[None])[0]
+        if k % 50 == 7:   # the general path on the fast builder too, now and then
+            got = fast.push(pos[None], vel[None], np.array([t]), act[None], tgt[None])[0]
+        else:
+            got = fast.push_one(pos, vel, t, act, tgt)
+        assert got.dtype == np.float32 and got.shape == want.shape
+        assert np.array_equal(got.view(np.uint32), want.view(np.uint32)), k
+    two = ObservationBuilder(s)
+    two.reset(2)
+    z = np.zeros(s.dim)
+    with pytest.raises(ValueError, match="one env"):
+        two.push_one(z, z, 0.0, np.zeros(s.n_coils), z)

@@ -8,14 +8,20 @@ inference, and encode + write of set-duties to the firmware emulator's pty (its 
 500 ms, as in lock step: the board's timeout is not what is measured). Prints p50/p99/max per
 stage and the total, against a p99 aim of 500 µs, with the deadline figures and the load
 average. `--realtime` asks for what `run --realtime` asks for and says what it got.
+
+`--spin-us N` (as `run --spin-us`): the loop sleeps until N µs before each frame is due and
+polls for it from there. Several values with `--repeats R` measure them interleaved (A B A B
+...: a shared machine's load drifts alike for all), each setting's figures the median over the
+repeats of each run's p50 and p99, with its ratio to the first setting.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import time
 
 from pentabot import cli_args as ca
-import os
 from typing import Any
 
 import numpy as np
@@ -69,7 +75,8 @@ class FrameReplay:
             i += 1
         due = max(self._t0 + i * self.frame_period_s, not_before)
         if due > until:
-            time.sleep(max(0.0, until - now))
+            if until > now:   # a poll (until <= now) returns at once, no system call
+                time.sleep(until - now)
             return None
         if due > now:
             time.sleep(due - now)
@@ -89,6 +96,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--all-cores", action="store_true", help="do not pin the process to one core")
     p.add_argument("--realtime", action="store_true",
                    help="as `run --realtime`: SCHED_FIFO, one CPU, locked memory where permitted (printed)")
+    p.add_argument("--spin-us", type=ca.SPIN_US, nargs="+", default=[0.0], metavar="N",
+                   help=ca.SPIN_HELP + "; several values: each measured in turn, interleaved over --repeats")
+    p.add_argument("--repeats", type=ca.integer(1, 1000), default=1,
+                   help="runs of --cycles per --spin-us value, interleaved (default 1)")
+
+
+SKIP = 20   # warm-up cycles left out of every figure
+STAGES = (("detect", "detection"), ("estimate", "estimation"), ("observe", "observation"), ("infer", "inference"),
+          ("send", "encode + write (+ack)"), ("total", "total"))
 
 
 def run(args: argparse.Namespace) -> int:
@@ -99,6 +115,7 @@ def run(args: argparse.Namespace) -> int:
     from pentabot.sil.sim_camera import SimCamera
     from pentabot.host.control_loop import LOCKSTEP_WATCHDOG_MS, ControlLoop, LoopConfig
     from pentabot.sil.demo import default_controller
+    from pentabot.errors import UsageError
     from pentabot.firmware.emulator import EmulatorProcess
     from pentabot.host.estimator import VisionPipeline
     from pentabot.host.link import BoardLink
@@ -107,6 +124,12 @@ def run(args: argparse.Namespace) -> int:
     from pentabot.model.scenario import load_scenario
     from pentabot.model.targets import target_sequence
 
+    paced = args.period_ms > 0
+    spins = [float(v) for v in args.spin_us]
+    if not paced and any(spins):
+        raise UsageError("--spin-us needs a paced loop (--period-ms > 0): back to back nothing is waited for")
+    if paced and max(spins) >= args.period_ms * 1e3:
+        raise UsageError(f"--spin-us {max(spins):g} must be shorter than the {args.period_ms:g} ms period")
     if args.realtime:
         from pentabot.host.realtime import request_realtime
 
@@ -125,33 +148,77 @@ def run(args: argparse.Namespace) -> int:
     pts = target_sequence(scn, 8, seed=0)
     walk = np.concatenate([np.linspace(a, b, 50) for a, b in zip(pts[:-1], pts[1:], strict=True)])
     frames = [cam.grab(p, i * 0.01) for i, p in enumerate(walk)]
-    paced = args.period_ms > 0
     period_s = args.period_ms * 1e-3 if paced else scn.control_period_s
     replay = FrameReplay(frames, size, frame_period_s=period_s)
-    vision = VisionPipeline(replay, calibration, scn)
+    center = np.asarray(scn.workspace_center_m, float)
+    runs: list[tuple[float, Any, float]] = []   # (spin_us, LoopResult, loop CPU time / wall time)
     with EmulatorProcess() as emu, BoardLink(emu.port) as link:
         # the board's own watchdog is not what this measures: on a busy machine the emulator (at
         # the normal scheduler here) can be kept from its pty for longer than a rig's 100 ms
         link.configure(watchdog_timeout_ms=LOCKSTEP_WATCHDOG_MS)
-        config = LoopConfig(period_s=period_s, duration_s=args.cycles * period_s,
-                            realtime=paced, lost_frames_limit=10**9, workspace_margin_m=1.0)
-        center = np.asarray(scn.workspace_center_m, float)
-        loop = ControlLoop(scn, vision, controller, link, lambda t: center, config)
-        result = loop.run()
+        for _ in range(args.repeats):
+            for spin_us in spins:
+                replay.open()
+                vision = VisionPipeline(replay, calibration, scn)
+                config = LoopConfig(period_s=period_s, duration_s=args.cycles * period_s, realtime=paced,
+                                    lost_frames_limit=10**9, workspace_margin_m=1.0, spin_s=spin_us * 1e-6)
+                loop = ControlLoop(scn, vision, controller, link, lambda t: center, config)
+                cpu0, wall0 = time.thread_time(), time.perf_counter()
+                result = loop.run()
+                share = (time.thread_time() - cpu0) / max(time.perf_counter() - wall0, 1e-9)
+                runs.append((spin_us, result, share))
     where = "SCHED_FIFO if granted" if args.realtime else ("all cores" if args.all_cores else "one core")
     pacing = f"at {args.period_ms:g} ms, " if paced else "back to back, "
+    result = runs[-1][1]
     print(f"bench latency: scenario {scn.name}, {size[0]}x{size[1]} frames, controller {controller.name}, "
           f"{result.cycles} cycles ({result.reason.value}) {pacing}"
-          f"{'synced to frame arrival' if result.frame_synced else 'not waiting for frames'}, {where}")
-    if result.reason.is_fault:
-        print(f"  stopped early: {result.message}")
-    print(latency_table(result, skip=20))
-    if paced:
-        print(f"  deadlines: {result.overruns} overruns (command later than frame + period), {result.late_frames} "
-              f"late frames in {result.cycles} cycles")
-    total = result.timings_s["total"][20:]
-    p99 = np.percentile(total, 99)
-    print(f"  total p99 {p99 * 1e6:.0f} us against the {AIM_S * 1e6:.0f} us aim "
-          f"({'met' if p99 < AIM_S else 'not met'} on this machine now, load average {os.getloadavg()[0]:.1f} "
-          f"on {os.cpu_count()} CPUs)")
+          f"{'synced to frame arrival' if result.frame_synced else 'not waiting for frames'}, {where}"
+          + (f", spin {spins[0]:g} us" if paced and len(spins) == 1 else ""))
+    for _, r, _ in runs:
+        if r.reason.is_fault:
+            print(f"  stopped early: {r.message}")
+            break
+    if len(runs) == 1:
+        print(latency_table(result, skip=SKIP))
+        if paced:
+            print(f"  deadlines: {result.overruns} overruns (command later than frame + period), {result.late_frames} "
+                  f"late frames in {result.cycles} cycles")
+        print(f"  loop thread CPU: {100 * runs[0][2]:.0f} % of the wall time")
+    else:
+        print(compare_table(runs, spins))
+    load = f"on this machine now, load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs"
+    for spin in spins:
+        p99 = float(np.median([np.percentile(r.timings_s["total"][SKIP:], 99) for s, r, _ in runs if s == spin]))
+        which = f" with spin {spin:g} us" if len(spins) > 1 else ""
+        print(f"  total p99 {p99 * 1e6:.0f} us{which} against the {AIM_S * 1e6:.0f} us aim "
+              f"({'met' if p99 < AIM_S else 'not met'} {load})")
     return 0
+
+
+def compare_table(runs: list[tuple[float, Any, float]], spins: list[float]) -> str:
+    """Per stage and --spin-us setting: the median over repeats of each run's p50 and p99 (µs),
+    and their ratio to the first setting's; then deadlines and the loop's CPU share."""
+    def med(spin: float, key: str, q: float) -> float:
+        vals = [np.percentile(r.timings_s[key][SKIP:], q) for s, r, _ in runs if s == spin]
+        return float(np.median(vals)) * 1e6
+
+    n_rep = sum(1 for s, _, _ in runs if s == spins[0])
+    head = f"  {'stage':<22}" + "".join(f"{f'spin {s:g}: p50/p99':>22}" for s in spins)
+    if len(spins) > 1:
+        head += "".join(f"{f'ratio {s:g}/{spins[0]:g}':>18}" for s in spins[1:])
+    lines = [f"  medians over {n_rep} interleaved runs per setting (us)", head]
+    for key, label in STAGES:
+        base50, base99 = med(spins[0], key, 50), med(spins[0], key, 99)
+        row = f"  {label:<22}" + "".join(f"{f'{med(s, key, 50):.0f} / {med(s, key, 99):.0f}':>22}" for s in spins)
+        row += "".join(f"{f'{med(s, key, 50) / base50:.2f} / {med(s, key, 99) / base99:.2f}':>18}"
+                       for s in spins[1:])
+        lines.append(row)
+    for s in spins:
+        mine = [(r, sh) for sp, r, sh in runs if sp == s]
+        over = sum(r.overruns for r, _ in mine)
+        late = sum(r.late_frames for r, _ in mine)
+        cycles = sum(r.cycles for r, _ in mine)
+        cpu = float(np.median([sh for _, sh in mine]))
+        lines.append(f"  spin {s:g} us: {over} overruns, {late} late frames in {cycles} cycles; "
+                     f"loop thread CPU {100 * cpu:.0f} % of the wall time")
+    return "\n".join(lines)

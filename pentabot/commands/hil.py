@@ -52,6 +52,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="the board behind the pty: the firmware emulator (default), or the real AVR image "
                         "in simavr paced to the wall clock (built for --baud)")
     p.add_argument("--seed", type=ca.SEED, default=0, help="seed of the world and camera noise")
+    p.add_argument("--spin-us", type=ca.SPIN_US, default=0.0, metavar="N",
+                   help="the host's `run --spin-us`: " + ca.SPIN_HELP)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -63,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
     settings = HilSettings(scenario=args.scenario, period_ms=args.period_ms, fps=args.fps, latency_ms=args.latency_ms,
                            size=parse_size(args.camera_size), duration_s=args.duration_s, baud=args.baud,
                            controller=args.controller, realtime=args.realtime, busy=args.busy, out=Path(args.out),
-                           seed=args.seed, board=args.board)
+                           seed=args.seed, board=args.board, spin_us=args.spin_us)
     report = run_hil(settings)
     for line in report.lines():
         print(line)

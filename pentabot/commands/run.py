@@ -72,6 +72,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="SCHED_FIFO priority with --realtime (1..99, default 50)")
     p.add_argument("--cpu", type=ca.integer(0, 4095), default=None,
                    help="CPU to pin to with --realtime (default: an isolated CPU, else the last one)")
+    p.add_argument("--spin-us", type=ca.SPIN_US, default=0.0, metavar="N", help=ca.SPIN_HELP)
     add_excite_arguments(p)
 
 
@@ -175,7 +176,7 @@ def run(args: argparse.Namespace) -> int:
                            excitation=getattr(controller, "spec").as_dict() if args.excite else None)  # noqa: B009 (the excite wrapper's)
             config = LoopConfig(period_s=scenario.control_period_s, duration_s=duration,
                                 lost_frames_limit=args.lost_frames, realtime=not sim, lockstep=sim,
-                                reconnect_timeout_s=args.reconnect_s)
+                                reconnect_timeout_s=args.reconnect_s, spin_s=0.0 if sim else args.spin_us * 1e-6)
             assert vision is not None  # made above for either kind of camera
             if args.realtime:
                 from pentabot.host.log_writer import BackgroundLog

@@ -116,7 +116,7 @@ class _LatestFrame:
                     return f
                 if now >= until:
                     return None
-                self._cv.wait((until if now >= not_before else not_before) - now)
+                self._cv.wait((until if now >= not_before else min(until, not_before)) - now)
 
     def error(self) -> str | None:
         return self._error

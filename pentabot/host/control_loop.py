@@ -12,9 +12,12 @@ A_k, the loop sleeps until a frame newer than the last one is there, taken no ea
 A_k + T - F/2 (T the control period, F the frame period: a faster camera's frames in between
 are skipped) and waited for until A_k + 1.5 T. A frame that has not come by then is late: the
 cycle runs on the last measurement (the board is still commanded, its watchdog fed) and the
-next one re-anchors. Every cycle's deadline is its start + T: a command written later is an
-overrun. Both are counted (LoopResult.overruns, .late_frames), logged as `deadline` events
-(the first MAX_DEADLINE_EVENTS) and summed up in a `timing` event at the end. Other cameras
+next one re-anchors. With `spin_s` (`--spin-us`) the loop sleeps only until that long before the
+frame is due and then polls the camera for it, so the CPU stays awake and its caches warm
+between frames, at the cost of that much CPU time per cycle. Every cycle's deadline is its
+start + T: a command written later is an overrun. Both are counted (LoopResult.overruns,
+.late_frames), logged as `deadline` events (the first MAX_DEADLINE_EVENTS) and summed up in a
+`timing` event at the end. Other cameras
 (a video file, a camera that cannot be waited on, one slower than the loop) run on the timer
 (`t_next += T`, sleep until then).
 
@@ -84,6 +87,7 @@ class LoopConfig:
     lockstep: bool = False            # wait for the board's answer to each command (closed sim loop)
     lockstep_timeout_s: float = 0.5
     frame_sync: bool = True           # on the wall clock: start each cycle at a frame's arrival (module docstring)
+    spin_s: float = 0.0               # frame-synced: sleep until this long before a frame is due, then poll for it
 
 
 @dataclass
@@ -256,6 +260,9 @@ class ControlLoop:
                 and cfg.period_s > 0):
             raise UsageError(f"a run needs a finite duration and period > 0, got {cfg.duration_s} s and "
                              f"{cfg.period_s} s")
+        if not (math.isfinite(cfg.spin_s) and 0.0 <= cfg.spin_s < cfg.period_s):
+            raise UsageError(f"--spin-us {cfg.spin_s * 1e6:g} must be >= 0 and shorter than the "
+                             f"{cfg.period_s * 1e3:g} ms period (a loop that spins all the time starves the rest)")
         n_max = max(1, int(round(cfg.duration_s / cfg.period_s)))
         if n_max > MAX_CYCLES:
             raise UsageError(f"{cfg.duration_s:g} s at {cfg.period_s * 1e3:g} ms is {n_max} cycles, more than one "
@@ -285,7 +292,7 @@ class ControlLoop:
                     t_next += cfg.period_s
                     delay = t_next - time.perf_counter()
                     if delay > 0:
-                        time.sleep(delay)
+                        self._sleep_until(t_next, delay)
                     else:
                         t_next = time.perf_counter()
             else:
@@ -314,6 +321,17 @@ class ControlLoop:
         result.signal = self._signum if reason is StopReason.SIGNAL else None
         result.frame_synced, result.overruns, result.late_frames = bool(frame_period), self.overruns, self.late_frames
         return result
+
+    def _sleep_until(self, t: float, delay: float) -> None:
+        """The timer loop's wait: a sleep, its last `spin_s` spent polling the clock (yielding)."""
+        spin = self.config.spin_s
+        if delay > spin:
+            time.sleep(delay - spin)
+        if spin > 0:
+            clock = time.perf_counter
+            while clock() < t:
+                if self._yield:
+                    os.sched_yield()
 
     def _sync_period(self) -> float:
         """The camera's frame period when this run's cycles start at frame arrival, else 0."""
@@ -345,7 +363,12 @@ class ControlLoop:
             return Stop(StopReason.SIGNAL)
         try:
             wait = self._wait
-            m = self.vision.measure_next(*wait) if wait is not None else self.vision.measure()  # pyright: ignore[reportAttributeAccessIssue]
+            if wait is None:
+                m = self.vision.measure()
+            elif cfg.spin_s > 0:
+                m = self.vision.measure_next(*wait, spin_s=cfg.spin_s)  # pyright: ignore[reportAttributeAccessIssue]
+            else:
+                m = self.vision.measure_next(*wait)  # pyright: ignore[reportAttributeAccessIssue]
         except Exception as exc:  # a camera that stops giving frames
             return Stop(StopReason.CAMERA_ERROR, {"detail": str(exc)})
         self._t_start = m.t_capture
@@ -356,8 +379,7 @@ class ControlLoop:
         if self._prev_action is None:
             self._prev_action = self._initial_previous_action(m.pos_m if m.valid else None)
         # the frame's own time stamp, as the envs and the bench use it (frame ages)
-        obs = self.builder.push(m.pos_m[None], m.vel_m_s[None], np.array([m.t_s]),
-                                self._prev_action[None], cyc.target[None])[0]
+        obs = self.builder.push_one(m.pos_m, m.vel_m_s, m.t_s, self._prev_action, cyc.target)
         cyc.obs = obs
         cyc.t_observe = time.perf_counter()
         inp = ControlInput(pos_m=m.pos_m, vel_m_s=m.vel_m_s, target_m=cyc.target, t_s=t_s, obs=obs)

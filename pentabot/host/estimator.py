@@ -5,6 +5,7 @@ simulator's own VelocityEstimator), time stamps, lost-frame count; and the visio
 from __future__ import annotations
 
 import math
+import os
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -15,6 +16,8 @@ import numpy as np
 from pentabot.host.calibration import Calibration
 from pentabot.host.detector import Detection, FrameDetector
 from pentabot.model.estimator import VelocityEstimator
+
+_YIELD = hasattr(os, "sched_yield")
 
 
 @dataclass
@@ -74,8 +77,8 @@ class StateEstimator:
         """The policy observation (obs_dim,) from pentabot.model.observation.ObservationBuilder
         (`builder`, reset for one env): the same builder as in training."""
         t = estimate.t_s if t_s is None else t_s
-        return builder.push(estimate.pos_m[None], estimate.vel_m_s[None], np.array([t]),
-                            np.asarray(prev_action, dtype=float)[None], np.asarray(target_m, dtype=float)[None])[0]
+        return builder.push_one(estimate.pos_m, estimate.vel_m_s, t, np.asarray(prev_action, dtype=float),
+                                np.asarray(target_m, dtype=float))
 
 
 class VisionPipeline:
@@ -105,11 +108,17 @@ class VisionPipeline:
         frame = self.camera.read()
         return self._process(frame, time.perf_counter())
 
-    def measure_next(self, not_before: float, until: float) -> Any:
+    def measure_next(self, not_before: float, until: float, spin_s: float = 0.0) -> Any:
         """Wait for a frame not measured yet (taken no earlier than `not_before`, perf_counter),
         then measure it; when none comes by `until`, the last measurement again (`new_frame`
-        False), so the loop still commands the board on time. Cameras with `wait_frame` only."""
-        frame = self.camera.wait_frame(self._last_index, not_before, until)
+        False), so the loop still commands the board on time. Cameras with `wait_frame` only.
+
+        `spin_s` > 0: sleep only until `spin_s` before the next frame is due (the last one's
+        arrival plus whole frame periods), then poll the camera until it comes (see `_spin_wait`)."""
+        if spin_s > 0:
+            frame = self._spin_wait(not_before, until, spin_s)
+        else:
+            frame = self.camera.wait_frame(self._last_index, not_before, until)
         t_capture = time.perf_counter()
         if frame is None:
             if self._last is None:
@@ -117,6 +126,34 @@ class VisionPipeline:
             m = self._last
             return self._repeat(m, t_capture)
         return self._process(frame, t_capture)
+
+    def next_frame_due(self, not_before: float) -> float:
+        """When the first frame at or after `not_before` should arrive (perf_counter): the last
+        measured frame's arrival plus whole frame periods; `not_before` when either is unknown."""
+        fp = self.frame_period_s
+        last = self._last
+        if fp <= 0 or last is None or not last.t_capture < not_before:
+            return not_before
+        return last.t_capture + math.ceil((not_before - last.t_capture) / fp - 1e-9) * fp
+
+    def _spin_wait(self, not_before: float, until: float, spin_s: float) -> Any:
+        """wait_frame, but sleeping only until `spin_s` before the frame is due; from there on
+        the camera is polled (wait_frame with `until` = now returns at once), so the CPU does not
+        go idle (a waking CPU, and on a virtual machine a descheduled vCPU, costs tens of µs and
+        leaves the caches cold). Each poll yields the CPU: a camera's grabber thread or the
+        link's reader at the same SCHED_FIFO priority on this CPU still runs."""
+        cam, after = self.camera, self._last_index
+        clock = time.perf_counter
+        wake = min(self.next_frame_due(not_before) - spin_s, until)
+        frame = cam.wait_frame(after, not_before, wake) if clock() < wake else None
+        while frame is None:
+            now = clock()
+            if now >= until:
+                return None
+            frame = cam.wait_frame(after, not_before, now)
+            if frame is None and _YIELD:
+                os.sched_yield()
+        return frame
 
     @staticmethod
     def _repeat(m: Any, t_capture: float) -> Any:

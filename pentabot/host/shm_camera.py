@@ -232,7 +232,7 @@ class SharedFrameCamera:
                         return frame
             if now >= until:
                 return None
-            wake = (until if now >= not_before else not_before) - now
+            wake = (until if now >= not_before else min(until, not_before)) - now   # never past `until`
             if self._notify_fd is not None:
                 select.select([self._notify_fd], [], [], max(0.0, wake))
                 if time.perf_counter() < not_before:

@@ -25,6 +25,8 @@ controller can build it from the version-1 observation the bench and the host ha
 
 from __future__ import annotations
 
+from array import array
+
 import numpy as np
 
 from pentabot.model.scenario import Scenario
@@ -193,6 +195,10 @@ class ObservationBuilder:
         self._center = scenario.workspace_center_m.astype(float)
         self._inv_half32 = (1.0 / scenario.workspace_half_m.astype(float)).astype(np.float32)
         self._inv_period32 = np.float32(1.0 / scenario.control_period_s)
+        # push_one's constants as Python floats (the float32 values exactly)
+        self._center_f = [float(x) for x in self._center]
+        self._inv_half_f = [float(x) for x in self._inv_half32]
+        self._inv_period_f = float(self._inv_period32)
         self.reset(1)
 
     def reset(self, n_envs: int) -> None:
@@ -202,11 +208,16 @@ class ObservationBuilder:
         self._t = np.zeros((N_FRAMES, self.n_envs))  # frame times, frame-major for 1-D ops
         self._fresh = np.ones(self.n_envs, dtype=bool)
         self._any_fresh = True
+        # push_one's state (row, frame times) as floats; while set, it is newer than _obs and _t
+        self._one: tuple[list[float], list[float]] | None = None
         if self.extension is not None:
             self.extension.reset(self.n_envs)
 
     def reset_envs(self, idx: np.ndarray) -> None:
         """Forget the frames of envs `idx` (their next push fills all three frames)."""
+        if self._one is not None:
+            self._obs[0], self._t[:, 0] = self._one
+            self._one = None
         self._fresh[idx] = True
         self._any_fresh = True
         if self.extension is not None:
@@ -218,6 +229,9 @@ class ObservationBuilder:
         (n, C), target (n, D) m) for all envs, or for envs `idx` (n = len(idx)); returns the
         observations of those envs, (n, obs_dim) float32 (a copy unless copy=False)."""
         fd, dim = self.frame_dim, self.dim
+        if self._one is not None:   # the arrays take up what push_one left in floats
+            self._obs[0], self._t[:, 0] = self._one
+            self._one = None
         if idx is None:
             obs, times, n = self._obs, self._t, self.n_envs
         else:
@@ -279,3 +293,55 @@ class ObservationBuilder:
         if self.extension is not None:
             return self.extension.extend(obs, idx)  # a new array
         return obs.copy() if (copy and idx is None) else obs
+
+    def push_one(self, pos_m: np.ndarray, vel_m_s: np.ndarray, t_s: float, prev_action: np.ndarray,
+                 target_m: np.ndarray) -> np.ndarray:
+        """`push` for a builder of one env (the host, every cycle): pos (D,) m, vel (D,) m/s, frame
+        time t_s s, previous action (C,), target (D,) m -> the observation (obs_dim,) float32, a
+        copy. The same values as `push(pos[None], ...)[0]`, bit for bit (tests compare them), in
+        Python floats instead of a dozen numpy calls on one row: every entry is rounded to float32
+        where push rounds it (the products of float32 values are exact in double, so rounding
+        them once, when the row is stored, gives float32 arithmetic's result).
+        Version 2 (the extension) goes through `push`."""
+        if self.n_envs != 1:
+            raise ValueError(f"push_one is for a builder of one env, this one has {self.n_envs} (reset(1) first)")
+        if self.extension is not None:
+            return self.push(np.asarray(pos_m)[None], np.asarray(vel_m_s)[None], np.array([t_s]),
+                             np.asarray(prev_action)[None], np.asarray(target_m)[None])[0]
+        dim, fd = self.dim, self.frame_dim
+        pos, vel, act, tgt = _floats(pos_m), _floats(vel_m_s), _floats(prev_action), _floats(target_m)
+        t = float(t_s)
+        if self._one is None:
+            frames, times = self._obs[0].tolist(), self._t[:, 0].tolist()
+        else:
+            frames, times = self._one
+        fresh = self._any_fresh and bool(self._fresh[0])
+        if fresh:   # as push: the older frames are this one, seen one and two periods before
+            period = self.scenario.control_period_s
+            times = [t - f * period for f in range(N_FRAMES)]
+        else:
+            times = [t] + times[:N_FRAMES - 1]
+        # push's first rounding to float32: the differences (computed in double there too)
+        r = array("f", [p - c for p, c in zip(pos, self._center_f, strict=True)]
+                  + [g - p for g, p in zip(tgt, pos, strict=True)] + [times[f] - t for f in range(1, N_FRAMES)])
+        ih = self._inv_half_f
+        inv_v = 1.0 / VEL_SCALE_M_S
+        frame0 = [r[a] * ih[a] for a in range(dim)] + [v * inv_v for v in vel] + [0.0] + act
+        if len(frame0) != fd:
+            raise ValueError(f"expected {dim} positions and velocities and {self.n_coils} actions, got "
+                             f"{len(pos)}, {len(vel)} and {len(act)}")
+        frames = frame0 * N_FRAMES if fresh else frame0 + frames[:(N_FRAMES - 1) * fd]
+        age = 2 * dim
+        for f in range(1, N_FRAMES):
+            frames[f * fd + age] = r[2 * dim + f - 1] * self._inv_period_f
+        row = frames + [r[dim + a] * ih[a] for a in range(dim)]
+        if fresh:
+            self._fresh[0] = False
+            self._any_fresh = False
+        self._one = (row, times)   # _obs and _t take it up when push or reset_envs needs them
+        return np.array(row, dtype=np.float32)   # the second rounding, where push multiplies in float32
+
+
+def _floats(x: np.ndarray | list[float] | tuple[float, ...]) -> list[float]:
+    """A 1-D array or sequence as a list of Python floats."""
+    return x.reshape(-1).tolist() if isinstance(x, np.ndarray) else [float(v) for v in x]

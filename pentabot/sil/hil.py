@@ -51,6 +51,7 @@ class HilSettings:
     out: Path = Path("out/hil")
     seed: int = 0
     board: str = "emulator"            # or "simavr": the real AVR image (pentabot.sil.hil_simavr)
+    spin_us: float = 0.0               # the host's `run --spin-us`
 
 
 def _open_board(s: HilSettings, tmp_root: Path | None = None):
@@ -197,6 +198,8 @@ def run_hil(s: HilSettings, echo: bool = True) -> HilReport:
                 run_cmd += ["--period-ms", f"{s.period_ms:g}"]
             if s.realtime:
                 run_cmd.append("--realtime")
+            if s.spin_us:
+                run_cmd += ["--spin-us", f"{s.spin_us:g}"]
             with open(out / "run.log", "w") as run_log:
                 host = subprocess.Popen(run_cmd, stdout=run_log, stderr=subprocess.STDOUT)
                 host.wait(timeout=s.duration_s + 120)
@@ -243,6 +246,8 @@ def run_hil(s: HilSettings, echo: bool = True) -> HilReport:
     report.notes += [line for line in world_err.splitlines() if line.startswith("world realtime:")]
     if s.busy:
         report.notes.append(f"{s.busy} CPU-bound load processes ran beside the loop")
+    if s.spin_us:
+        report.notes.append(f"host run --spin-us {s.spin_us:g}: it polled for each frame from {s.spin_us:g} us before")
     report.notes.append(f"machine: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} at the end")
     report.save(out / "report.json")
     return report

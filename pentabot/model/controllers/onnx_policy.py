@@ -22,6 +22,7 @@ so the callers need not know which version a policy uses.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -168,6 +169,13 @@ class OnnxPolicy:
         except Exception as exc:
             raise PentabotError(f"{where} does not map [1, {self.obs_dim}] observations to [1, {n_scn}] actions: "
                                 f"{exc}") from None
+        # act()'s call: the compiled session's own run_with_iobinding where this onnxruntime has
+        # it (its Python wrapper adds a layer of calls, every cycle), else the public one
+        inner, iob = getattr(self._session, "_sess", None), getattr(self._binding, "_iobinding", None)
+        run = getattr(inner, "run_with_iobinding", None)
+        self._run = (lambda: run(iob, None)) if callable(run) and iob is not None \
+            else (lambda: self._session.run_with_iobinding(self._binding))
+        self._run()
 
     def reset(self) -> None:
         self.last_action[:] = 0.0
@@ -183,20 +191,27 @@ class OnnxPolicy:
         self.adapter.handover(model_a[0], current_a)
 
     def act(self, inp: ControlInput) -> np.ndarray:
-        try:
-            obs = self._observation(inp.obs)  # a version-1 observation extended to the policy's layout
-        except ValueError as exc:
-            raise PentabotError(f"{self.name}: {exc}") from None
-        self._obs[0] = obs.reshape(-1)  # into the bound input buffer (cast to float32)
-        self._session.run_with_iobinding(self._binding)
-        action = self._out[0]
-        if not np.isfinite(action).all():
-            raise PentabotError(f"{self.name} returned a non-finite action {action.tolist()}: coils off")
-        np.minimum(np.maximum(action, -1.0, out=self.last_action), 1.0, out=self.last_action)
-        duty = self.last_action.astype(float)
+        obs = inp.obs
+        if isinstance(obs, np.ndarray) and obs.shape == self._obs.shape[1:] and self.obs_version == 1:
+            self._obs[0] = obs   # already this policy's layout: straight into the bound input (float32)
+        else:
+            try:
+                obs = self._observation(obs)  # a version-1 observation extended to the policy's layout
+            except ValueError as exc:
+                raise PentabotError(f"{self.name}: {exc}") from None
+            self._obs[0] = obs.reshape(-1)  # into the bound input buffer (cast to float32)
+        self._run()
+        # plain floats from here on: for a handful of values numpy's per-call cost is most of it
+        raw = self._out[0].tolist()
+        if not all(map(math.isfinite, raw)):
+            raise PentabotError(f"{self.name} returned a non-finite action {raw}: coils off")
+        clipped = [-1.0 if a < -1.0 else 1.0 if a > 1.0 else a for a in raw]
+        self.last_action[:] = clipped   # float32 values clipped: exactly representable, as before
         if self.remap:
             # the policy's metadata decides, not the scenario's remap setting: it was trained that way
-            duty *= self._remap_weights.weights(np.asarray(inp.pos_m, float), self._weight)
+            w = self._remap_weights.weights(np.asarray(inp.pos_m, float), self._weight).tolist()
+            clipped = [a * wi for a, wi in zip(clipped, w, strict=True)]
+        duty = np.array(clipped)
         if self.adapter.settings.enabled:
             self.adapter.update(inp.target_m, inp.pos_m, inp.vel_m_s)
             duty = self.adapter.apply(duty)
