@@ -183,3 +183,21 @@ def test_calibrate_command_writes_a_loadable_file(tmp_path, capsys):
     assert "needs --camera sim" in capsys.readouterr().err
     assert main(["calibrate", "--camera", str(tmp_path / "none.mp4"), "--out", str(out)]) == 2
     assert "not found" in capsys.readouterr().err
+
+
+def test_3d_triangulation_in_floats_equals_the_numpy_reference(rigs):
+    """pixel_to_world's per-frame path (normal equations in plain floats, Cramer's rule) gives
+    the numpy least-squares solution to rounding, over the whole image, and refuses a singular system."""
+    from pentabot.host.calibration import _triangulate, triangulate_reference
+
+    cal = rigs["3d"][2]
+    p = np.stack([v.matrix for v in cal.views])
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        uv = rng.uniform(0, 640, (2, 2))
+        want = triangulate_reference(p, uv)
+        np.testing.assert_allclose(_triangulate(p.tolist(), uv.tolist()), want, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(cal.pixel_to_world([tuple(uv[0]), tuple(uv[1])]), want, rtol=1e-12, atol=1e-15)
+    zero = np.zeros((3, 4)).tolist()
+    with pytest.raises(np.linalg.LinAlgError):
+        _triangulate([zero, zero], [(100.0, 100.0), (100.0, 100.0)])

@@ -95,7 +95,7 @@ class Calibration:
     scenario: str = ""
     method: str = ""
     _inv: np.ndarray | None = field(default=None, repr=False)   # cached inverse / stacked matrices
-    _inv_rows: list[list[float]] = field(default_factory=list, repr=False)   # 2D: the inverse as floats
+    _inv_rows: list[Any] = field(default_factory=list, repr=False)   # 2D: the inverse, 3D: the matrices, as floats
 
     def world_to_pixel(self, pos_m: np.ndarray, view: int = 0) -> np.ndarray:
         """(N,D) positions -> (N,2) pixels in one view."""
@@ -123,12 +123,8 @@ class Calibration:
             return None
         if self._inv is None:
             self._inv = np.stack([v.matrix for v in self.views])      # (V, 3, 4)
-        p = self._inv[seen]
-        uv = np.asarray([pixels[i] for i in seen], dtype=float)
-        # u (P3 . X) - P1 . X = 0 and v (P3 . X) - P2 . X = 0 per view, X = (x, y, z, 1)
-        a = (uv[:, :, None] * p[:, 2:3, :] - p[:, :2, :]).reshape(-1, 4)
-        m = a[:, :3]
-        return np.linalg.solve(m.T @ m, -m.T @ a[:, 3])
+            self._inv_rows = self._inv.tolist()
+        return _triangulate([self._inv_rows[i] for i in seen], [pixels[i] for i in seen])
 
     def check_matches(self, scenario: Any, size: tuple[int, int] | None = None, where: str = "") -> None:
         """Raise a clear error when this calibration is for another rig or frame size."""
@@ -379,3 +375,41 @@ def load_points(path: str | Path, dim: int) -> list[tuple[int, np.ndarray, np.nd
         if w.shape != (1, dim) or px.shape != (1, 2):
             raise ConfigError(f"{p}: points[{i}] needs world_m with {dim} numbers and pixel with 2")
     return out
+
+
+def triangulate_reference(matrices: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """Least-squares triangulation with numpy (the reference `_triangulate` is tested against):
+    matrices (V, 3, 4), pixels uv (V, 2) -> X (3,). Per view u (P3 . X) - P1 . X = 0 and
+    v (P3 . X) - P2 . X = 0, X = (x, y, z, 1), solved through the normal equations."""
+    a = (uv[:, :, None] * matrices[:, 2:3, :] - matrices[:, :2, :]).reshape(-1, 4)
+    m = a[:, :3]
+    return np.linalg.solve(m.T @ m, -m.T @ a[:, 3])
+
+
+def _triangulate(matrices: list[list[list[float]]], pixels: list[Any]) -> np.ndarray:
+    """triangulate_reference in plain floats (every frame of the 3D rig: numpy's call overhead
+    on 4x4 arrays was most of the estimation stage): the same normal equations, solved by
+    Cramer's rule (3x3, well conditioned for two cameras at an angle)."""
+    n00 = n01 = n02 = n11 = n12 = n22 = b0 = b1 = b2 = 0.0
+    for (p1, p2, p3), px in zip(matrices, pixels, strict=True):
+        for q, c in ((p1, float(px[0])), (p2, float(px[1]))):
+            m0, m1, m2, m3 = c * p3[0] - q[0], c * p3[1] - q[1], c * p3[2] - q[2], c * p3[3] - q[3]
+            n00 += m0 * m0
+            n01 += m0 * m1
+            n02 += m0 * m2
+            n11 += m1 * m1
+            n12 += m1 * m2
+            n22 += m2 * m2
+            b0 -= m0 * m3
+            b1 -= m1 * m3
+            b2 -= m2 * m3
+    c00 = n11 * n22 - n12 * n12
+    c01 = n02 * n12 - n01 * n22
+    c02 = n01 * n12 - n02 * n11
+    det = n00 * c00 + n01 * c01 + n02 * c02
+    if det == 0.0 or not math.isfinite(det):
+        raise np.linalg.LinAlgError("singular triangulation (the views' rays are parallel)")
+    x = (b0 * c00 + b1 * c01 + b2 * c02) / det
+    y = (b0 * c01 + b1 * (n00 * n22 - n02 * n02) + b2 * (n01 * n02 - n00 * n12)) / det
+    z = (b0 * c02 + b1 * (n01 * n02 - n00 * n12) + b2 * (n00 * n11 - n01 * n01)) / det
+    return np.array([x, y, z])

@@ -95,7 +95,7 @@ class DutyCrossCheck:
         """Record one frame this host is about to write (call before the write)."""
         with self._lock:
             self._index += 1
-            c = None if counts is None else tuple(int(x) for x in counts)
+            c = None if counts is None else tuple(map(int, counts))
             if len(self._pending) >= MAX_PENDING:
                 # nothing confirmed for thousands of frames: start over at the next report
                 self._pending.clear()

@@ -106,15 +106,21 @@ def duties_to_counts(duties: Sequence[float], channels: int, pwm_top: int) -> tu
     Returns (counts, n_clamped): values outside [-1, 1] are clipped and counted; NaN or inf
     raises ValueError, since no sane duty can be made of it.
     """
-    # plain floats: for five values, numpy's per-call overhead is most of the cost (every cycle)
-    d = np.ravel(duties).tolist() if isinstance(duties, np.ndarray) else [float(x) for x in np.ravel(duties)]
+    # plain floats, one pass: for five values, numpy's per-call overhead is most of the cost (every cycle)
+    d = duties.ravel().tolist() if isinstance(duties, np.ndarray) else [float(x) for x in np.ravel(duties)]
     if not d or len(d) > channels:
         raise ValueError(f"expected 1..{channels} duties (one per channel), got {len(d)}")
-    if not all(math.isfinite(x) for x in d):
-        raise ValueError(f"duties must be finite numbers in [-1, 1], got {d}")
-    n_clamped = sum(1 for x in d if abs(x) > 1.0)
-    # round() rounds halves to even, as np.rint does
-    out = [round(max(-1.0, min(1.0, x)) * pwm_top) for x in d] + [0] * (channels - len(d))
+    out: list[int] = []
+    n_clamped = 0
+    for x in d:
+        if not -1.0 <= x <= 1.0:   # NaN fails this too
+            if not math.isfinite(x):
+                raise ValueError(f"duties must be finite numbers in [-1, 1], got {d}")
+            n_clamped += 1
+            x = 1.0 if x > 0 else -1.0
+        out.append(round(x * pwm_top))   # round() rounds halves to even, as np.rint does
+    if len(d) < channels:
+        out += [0] * (channels - len(d))
     return tuple(out), n_clamped
 
 
@@ -949,13 +955,17 @@ def _write_all(ser: serial.Serial, data: bytes, timeout_s: float = WRITE_TIMEOUT
     for the port to be writable again, which on a busy machine stalls a pty write for
     milliseconds, and with a zero write timeout it spins on a full buffer.
     Raises serial.SerialTimeoutException after timeout_s, OSError on a dead port."""
-    import contextlib
-    import os
+    fd = ser.fileno()
+    try:   # the common case: the port takes the frame at once, in one write
+        n = os.write(fd, data)
+    except BlockingIOError:
+        n = 0
+    if n == len(data):
+        return
     import select
 
-    fd = ser.fileno()
     deadline = time.monotonic() + timeout_s
-    view = memoryview(data)
+    view = memoryview(data)[n:]
     while True:
         with contextlib.suppress(BlockingIOError):   # full: wait below
             view = view[os.write(fd, view):]
