@@ -119,3 +119,37 @@ def test_wrong_frame_size_is_a_clear_error(rig2d):
         det.detect(np.zeros((240, 320, 3), np.uint8))
     with pytest.raises(PentabotError, match="empty"):
         BallDetector((0, 0, 0, 10))
+
+
+def test_a_moving_ball_stays_in_the_small_window_and_a_lost_one_is_found_again(rig2d):
+    """The tracking window is 1.5 radii + 6 px either side (small: each row read is a cache miss);
+    a ball moving steadily (3 px a frame) is found in it every frame, never by the full-view
+    search; after frames without it, the full-view search finds it again, then tracks."""
+    s, cam, cal = rig2d
+    det = FrameDetector.from_calibration(cal)
+    bd = det.detectors[0]
+    assert bd._half == int(np.ceil(1.5 * cal.views[0].ball_radius_px + 6))
+    c = s.workspace_center_m
+    track = [c + np.array([0.0007, -0.0004]) * k for k in range(20)]
+    found = [det.detect(cam.grab(p, 0.01 * k).image)[0] for k, p in enumerate(track)]
+    assert all(d.found for d in found)
+    assert not found[0].tracked and all(d.tracked for d in found[1:])
+    for d, p in zip(found, track, strict=True):
+        u, v, _ = cam.renderer.ball_pixels(p)[0]
+        assert abs(d.u_px - u) < 0.2 and abs(d.v_px - v) < 0.2
+    for k in range(3):
+        assert not det.detect(cam.grab(None, 0.2 + 0.01 * k).image)[0].found
+    back = [det.detect(cam.grab(c, 0.3 + 0.01 * k).image)[0] for k in range(3)]
+    assert all(d.found for d in back) and not back[0].tracked and back[1].tracked and back[2].tracked
+
+
+def test_the_soft_weight_table_equals_the_opencv_operations():
+    """cv2.LUT through the cached table gives exactly the three OpenCV operations it replaces."""
+    from pentabot.host.detector import _soft_weight_table, soft_weight
+
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        gray = rng.integers(0, 256, (37, 41), dtype=np.uint8)
+        level = float(rng.integers(20, 256))
+        start, span = float(np.floor(level - 0.15 * level)), 0.35 * level
+        np.testing.assert_array_equal(cv2.LUT(gray, _soft_weight_table(start, span)), soft_weight(gray, start, span))

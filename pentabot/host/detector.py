@@ -27,6 +27,30 @@ def _median_u8(a: np.ndarray) -> float:
     return float(np.partition(flat, flat.size // 2)[flat.size // 2])
 
 
+_SOFT_TABLES: dict[tuple[float, float], np.ndarray] = {}
+
+
+def soft_weight(gray: np.ndarray, start: float, span: float) -> np.ndarray:
+    """The sub-pixel weight of uint8 pixels: min(max(start - gray, 0), span), saturated to
+    uint8 as OpenCV does (the reference `_soft_weight_table` tabulates; tests compare them)."""
+    _, capped = cv2.threshold(gray, start, 0, cv2.THRESH_TRUNC)
+    # OpenCV takes a Scalar as the second operand; its stubs only list arrays
+    return cv2.min(cv2.absdiff(capped, (start, 0, 0, 0)), (span, 0, 0, 0))  # pyright: ignore[reportCallIssue, reportArgumentType]
+
+
+def _soft_weight_table(start: float, span: float) -> np.ndarray:
+    """soft_weight of every uint8 value, for cv2.LUT: one table look-up per pixel instead of
+    three OpenCV calls per frame. Cached: start and span follow the background level, a median
+    of uint8 values, so a handful of tables serve a whole run."""
+    key = (start, span)
+    table = _SOFT_TABLES.get(key)
+    if table is None:
+        if len(_SOFT_TABLES) > 1024:
+            _SOFT_TABLES.clear()
+        table = _SOFT_TABLES[key] = soft_weight(np.arange(256, dtype=np.uint8)[None, :], start, span)
+    return table
+
+
 @dataclass
 class Detection:
     """The ball in one view: centre (u, v) in full-image pixels, or found=False."""
@@ -45,7 +69,7 @@ class DetectorSettings:
 
     radius_px: float = 0.0          # expected ball radius; 0 = unknown (accept 3..80 px)
     radius_tolerance: float = 0.45  # accept blobs whose equivalent radius is within +-45 %
-    window_px: int = 0              # half-size of the tracking window (>= 2 radii + 4); 0 = 2.5 radii + 12 px
+    window_px: int = 0              # half-size of the tracking window (>= 1.5 radii + 6); 0 = that least one
     dark_ball: bool = True          # False: a bright ball on a dark background
     min_fill: float = 0.55          # blob area / bounding-box area (a disk fills pi/4 = 0.785)
 
@@ -70,10 +94,14 @@ class BallDetector:
         tol = self.settings.radius_tolerance
         self._r_min = max(2.0, r * (1 - tol)) if r > 0 else 3.0
         self._r_max = r * (1 + tol) if r > 0 else 80.0
-        r_guess = r if r > 0 else 16.0
-        # the window must stay mostly background: its median is the background level
-        self._half = max(int(self.settings.window_px), int(np.ceil(2 * r_guess + 4))) if self.settings.window_px \
-            else int(np.ceil(2.5 * r_guess + 12))
+        # The window must stay mostly background (its median is the background level: at 1.5 r + 6
+        # the ball covers < 30 % of it) and hold the ball with the prediction's error (0.5 r + 6 px).
+        # Smaller is faster: each of its rows is a cache and TLB miss in a frame just delivered
+        # (on a virtual machine ~0.5 us a row: the first read, not the arithmetic, is the cost).
+        # An unknown radius (up to 80 px) keeps a wide window.
+        least = int(np.ceil(1.5 * r + 6)) if r > 0 else int(np.ceil(2 * 16.0 + 4))
+        self._half = max(int(self.settings.window_px), least) if self.settings.window_px \
+            else (least if r > 0 else int(np.ceil(2.5 * 16.0 + 12)))
         self._last: tuple[float, float] | None = None
         self._vel = (0.0, 0.0)
         self._bg_gray: np.ndarray | None = None
@@ -173,9 +201,7 @@ class BallDetector:
         # weights in uint8 steps, 0 .. (full - start): moments do not care about their scale
         start = float(np.floor(level - SOFT_START * contrast))
         span = (SOFT_FULL - SOFT_START) * contrast
-        _, capped = cv2.threshold(gray[ya:yb, xa:xb], start, 0, cv2.THRESH_TRUNC)
-        # OpenCV takes a Scalar as the second operand; its stubs only list arrays
-        weight = cv2.min(cv2.absdiff(capped, (start, 0, 0, 0)), (span, 0, 0, 0))  # pyright: ignore[reportCallIssue, reportArgumentType]
+        weight = cv2.LUT(gray[ya:yb, xa:xb], _soft_weight_table(start, span))
         if any(i != best and ox < xb and ox + ow > xa and oy < yb and oy + oh > ya
                for i, (ox, oy, ow, oh) in enumerate(boxes)):
             # another blob reaches into the patch: weigh only this blob and its 2-px surround
