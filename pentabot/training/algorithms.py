@@ -1,4 +1,4 @@
-"""The training algorithms by name: stable-baselines3 PPO and SAC, sb3-contrib TQC and CrossQ.
+"""The training algorithms by name: stable-baselines3 PPO and SAC (as RegularizedSAC), sb3-contrib TQC and CrossQ.
 
 One place maps a hyperparameter file's `algo` to its class and turns the file's table into the
 constructor's arguments, so training, resuming, export and the warm start agree on it.
@@ -20,9 +20,11 @@ def algo_class(algo: str) -> Any:
     if algo not in ALGOS:
         raise UsageError(f"unknown algorithm {algo!r}; choose one of {', '.join(ALGOS)}")
     if algo in ("ppo", "sac"):
-        from stable_baselines3 import PPO, SAC
+        from stable_baselines3 import PPO
 
-        return PPO if algo == "ppo" else SAC
+        from pentabot.training.regularized_sac import RegularizedSAC
+
+        return PPO if algo == "ppo" else RegularizedSAC
     try:
         import sb3_contrib
     except ImportError:
@@ -43,6 +45,7 @@ def model_arguments(algo: str, cfg: dict[str, Any], activation: Any) -> dict[str
     kw = dict(cfg[algo])
     log_std_init = kw.pop("log_std_init")
     kw.pop("actor_lr_scale", None)  # applied after construction (scale_actor_learning_rate)
+    kw.pop("q_report_every_steps", None)  # a callback's (pentabot.training.regularized_sac.QCheckCallback)
     policy_kwargs: dict[str, Any] = {"activation_fn": activation, "log_std_init": log_std_init}
     if algo == "ppo":
         kw["target_kl"] = kw.pop("target_kl") or None

@@ -109,6 +109,9 @@ COMMON_SCHEMA: dict[str, Any] = {
         "extra_scenarios": Field(
             list, default=[], doc="more scenarios (names or files) the score averages over, e.g. [transport]"
         ),
+        "best_from_steps": Field(
+            int, default=0, min=0, doc="evaluations before this env step are recorded but never kept as best/"
+        ),
     },
 }
 
@@ -139,6 +142,36 @@ _OFF_POLICY: dict[str, Any] = {
     ),
 }
 
+# SAC only (pentabot.training.regularized_sac): critic pre-training and a BC pull toward the copied actor.
+_SAC_WARM_START: dict[str, Any] = {
+    "critic_warmup_gradient_steps": Field(
+        int,
+        default=0,
+        min=0,
+        doc="gradient steps per update while the actor is frozen (critic only; 0: gradient_steps, SB3's loop)",
+    ),
+    "start_actions": Field(
+        str,
+        default="uniform",
+        choices=("uniform", "policy"),
+        doc="actions before learning_starts: SB3's uniform random ones, or the (warm-started) actor's",
+    ),
+    "bc_weight_start": Field(
+        float,
+        default=0.0,
+        min=0.0,
+        doc="weight of the BC term (mean squared action difference to the copied actor) at the actor's release; "
+        "> 0 also divides SAC's actor loss by mean |Q| (TD3+BC); needs init_policy",
+    ),
+    "bc_weight_end": Field(float, default=0.0, min=0.0, doc="BC weight after bc_decay_steps (<= bc_weight_start)"),
+    "bc_decay_steps": Field(
+        int, default=0, min=0, doc="env steps after the release over which the BC weight goes from start to end"
+    ),
+    "q_report_every_steps": Field(
+        int, default=0, min=0, doc="env steps between Q-vs-discounted-return checks (printed, qcheck.csv); 0: off"
+    ),
+}
+
 ALGO_SCHEMAS: dict[str, dict[str, Any]] = {
     "ppo": {
         "learning_rate": Field(float, default=3e-4, min=0.0, doc="Adam step size"),
@@ -154,7 +187,7 @@ ALGO_SCHEMAS: dict[str, dict[str, Any]] = {
         "target_kl": Field(float, default=0.0, min=0.0, doc="early-stop KL per update; 0 turns it off"),
         "log_std_init": Field(float, default=-0.5, doc="initial log standard deviation of the Gaussian policy"),
     },
-    "sac": _OFF_POLICY,
+    "sac": {**_OFF_POLICY, **_SAC_WARM_START},
     "tqc": {
         **_OFF_POLICY,
         "n_quantiles": Field(int, default=25, min=2, max=200, doc="quantiles per critic network"),
@@ -206,6 +239,8 @@ def validate_hyperparams(data: dict[str, Any], algo: str, where: str = "") -> di
         raise ConfigError(f"{where}: 'algo' is {cfg['algo']!r} but training asked for {algo!r}")
     if cfg["init_policy"] and algo == "crossq":
         raise ConfigError(f"{where}: 'init_policy' is not supported for crossq (its actor has batch-renorm layers)")
+    if algo == "sac":
+        _check_sac_warm_start(cfg, where)
     if algo == "tqc" and cfg["tqc"]["top_quantiles_to_drop_per_net"] >= cfg["tqc"]["n_quantiles"]:
         raise ConfigError(f"{where}: 'tqc.top_quantiles_to_drop_per_net' must be below 'tqc.n_quantiles'")
     if algo == "ppo":
@@ -215,3 +250,18 @@ def validate_hyperparams(data: dict[str, Any], algo: str, where: str = "") -> di
                 f"{where}: 'ppo.batch_size' = {cfg['ppo']['batch_size']} exceeds the rollout n_envs*n_steps = {rollout}"
             )
     return cfg
+
+
+def _check_sac_warm_start(cfg: dict[str, Any], where: str) -> None:
+    sac = cfg["sac"]
+    if sac["bc_weight_start"] > 0 and not cfg["init_policy"]:
+        raise ConfigError(
+            f"{where}: 'sac.bc_weight_start' > 0 pulls the actor toward the copied one: set 'init_policy' or make it 0"
+        )
+    if sac["bc_weight_end"] > sac["bc_weight_start"]:
+        raise ConfigError(f"{where}: 'sac.bc_weight_end' must not exceed 'sac.bc_weight_start' (the weight decays)")
+    if sac["critic_warmup_gradient_steps"] > 0 and cfg["actor_warmup_steps"] == 0:
+        raise ConfigError(
+            f"{where}: 'sac.critic_warmup_gradient_steps' needs 'actor_warmup_steps' > 0 (critic-only updates run "
+            "while the actor is frozen)"
+        )

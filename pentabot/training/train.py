@@ -367,6 +367,8 @@ def train(opts: TrainOptions) -> TrainResult:
 
                     log_std = float(p.cfg[p.algo]["log_std_init"]) if p.algo != "ppo" else -3.0
                     actor_from_onnx(model, resolve_policy(p.cfg["init_policy"]), log_std_init=log_std)
+                    if hasattr(model, "set_reference_from_actor"):  # SAC's BC term pulls toward this copy
+                        model.set_reference_from_actor()
             else:
                 model = _load_model(p, p.source[0], env, p.source[1], tb_dir=run.tb_dir)
                 model.num_timesteps = 0  # the fine-tune counts its own steps (its curriculum is the last phase only)
@@ -400,16 +402,19 @@ def train(opts: TrainOptions) -> TrainResult:
         from pentabot.training.warm_start import WarmStartCallback
 
         warm = WarmStartCallback(int(p.cfg["actor_warmup_steps"]), int(p.cfg["domain_ramp_steps"]))
-        callbacks = CallbackList(
-            [
-                CurriculumCallback(p.steps_per_phase, p.phases, verbose=opts.verbose),
-                warm,
-                progress,
-                evaluator,
-                ckpt,
-                WallBudgetCallback(opts.max_wall_s, progress.train_wall_s, prior_wall_s),
-            ]
-        )
+        steps = [
+            CurriculumCallback(p.steps_per_phase, p.phases, verbose=opts.verbose),
+            warm,
+            progress,
+            evaluator,
+            ckpt,
+            WallBudgetCallback(opts.max_wall_s, progress.train_wall_s, prior_wall_s),
+        ]
+        if p.algo == "sac" and int(p.cfg["sac"]["q_report_every_steps"]) > 0:
+            from pentabot.training.regularized_sac import QCheckCallback
+
+            steps.append(QCheckCallback(run, int(p.cfg["sac"]["q_report_every_steps"])))
+        callbacks = CallbackList(steps)
         t0 = time.perf_counter()
         try:
             if remaining > 0:
