@@ -170,3 +170,11 @@ def test_q_check_compares_with_the_discounted_returns_collected(tmp_path):
     ks = np.array([100 - (i % 100) for i in range(300)])
     assert check.n == 300 * min(4, env.num_envs)
     assert check.return_mean == pytest.approx(float(((1 - 0.9**ks) / 0.1).mean()), rel=1e-5)
+
+
+def test_the_card_says_how_a_bc_regularized_run_was_made():
+    from pentabot.training.model_card import _warm_start
+
+    line = _warm_start(load_hyperparams(HYPERPARAMS_DIR / "sac_3d_robust.yaml", "sac"))
+    assert "pentabot3d_robust" in line and "critic-only gradient steps" in line
+    assert "behaviour-cloning pull toward the copy" in line and "30 -> 3 over 300000" in line

@@ -165,6 +165,15 @@ def _warm_start(cfg: dict[str, Any]) -> str:
     warm = f"actor copied from `{cfg['init_policy']}`"
     if cfg.get("actor_warmup_steps"):
         warm += f", frozen for the first {cfg['actor_warmup_steps']} env steps while the critic learned"
+    sac = cfg.get("sac") or {}
+    if sac.get("critic_warmup_gradient_steps"):
+        warm += f" ({sac['critic_warmup_gradient_steps']} critic-only gradient steps per update)"
+    if sac.get("bc_weight_start"):
+        warm += (
+            f"; then SAC with a behaviour-cloning pull toward the copy (TD3+BC-style), weight "
+            f"{sac['bc_weight_start']:g} -> {sac.get('bc_weight_end', 0.0):g} over {sac.get('bc_decay_steps', 0)} "
+            "env steps"
+        )
     return warm
 
 

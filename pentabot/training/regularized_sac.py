@@ -219,11 +219,12 @@ class QCheck:
     return_mean: float
     rms_error: float
     correlation: float
+    critic_spread: float  # mean |Q1 - Q2|: the min over the two critics biases the target down by about this
 
     def line(self) -> str:
         return (
             f"Q {self.q_mean:.3f} vs discounted return {self.return_mean:.3f} (rms diff {self.rms_error:.3f}, "
-            f"corr {self.correlation:.2f}, {self.n} transitions)"
+            f"corr {self.correlation:.2f}, |Q1-Q2| {self.critic_spread:.3f}, {self.n} transitions)"
         )
 
 
@@ -267,6 +268,7 @@ def q_versus_returns(model: Any, window: int = 3000, max_envs: int = 4) -> QChec
             dim=1,
         )
         q_min = q.min(dim=1).values.numpy().reshape(t, e)
+        spread = (q.max(dim=1).values - q.min(dim=1).values).numpy().reshape(t, e)
     returns = np.zeros((t, e))
     known = np.zeros((t, e), dtype=np.int64)  # later steps the return at t is built from (same episode)
     g = np.zeros(e)
@@ -281,9 +283,10 @@ def q_versus_returns(model: Any, window: int = 3000, max_envs: int = 4) -> QChec
     if not mask.any():
         return None
     qs, gs = q_min[mask], returns[mask]
-    spread = qs.size > 2 and qs.std() > 1e-9 and gs.std() > 1e-9
-    corr = float(np.corrcoef(qs, gs)[0, 1]) if spread else float("nan")
-    return QCheck(int(mask.sum()), float(qs.mean()), float(gs.mean()), float(np.sqrt(np.mean((qs - gs) ** 2))), corr)
+    varies = qs.size > 2 and qs.std() > 1e-9 and gs.std() > 1e-9
+    corr = float(np.corrcoef(qs, gs)[0, 1]) if varies else float("nan")
+    rms = float(np.sqrt(np.mean((qs - gs) ** 2)))
+    return QCheck(int(mask.sum()), float(qs.mean()), float(gs.mean()), rms, corr, float(spread[mask].mean()))
 
 
 class QCheckCallback(BaseCallback):
@@ -307,7 +310,7 @@ class QCheckCallback(BaseCallback):
             return True
         frozen = bool(getattr(self.model, "actor_frozen", lambda: False)())
         bc = float(getattr(self.model, "bc_weight", lambda: 0.0)())
-        for key in ("q_mean", "return_mean", "rms_error", "correlation"):
+        for key in ("q_mean", "return_mean", "rms_error", "correlation", "critic_spread"):
             self.logger.record(f"q/{key}", getattr(check, key))
         self.run.append_csv(
             "qcheck.csv",
@@ -316,7 +319,10 @@ class QCheckCallback(BaseCallback):
                 "gradient_steps": int(self.model._n_updates),
                 "actor_frozen": int(frozen),
                 "bc_weight": bc,
-                **{k: getattr(check, k) for k in ("n", "q_mean", "return_mean", "rms_error", "correlation")},
+                **{
+                    k: getattr(check, k)
+                    for k in ("n", "q_mean", "return_mean", "rms_error", "correlation", "critic_spread")
+                },
             },
         )
         if self.verbose:
