@@ -216,6 +216,9 @@ class ControlLoop:
         self.world = world
         self.telemetry_fields = telemetry_fields or []
         self.builder = ObservationBuilder(scenario)
+        # the tracker takes the acceleration a model-based controller knows it commanded (as the bench does)
+        if hasattr(vision, "accel_source") and callable(getattr(controller, "frame_accel_m_s2", None)):
+            vision.accel_source = controller.frame_accel_m_s2  # pyright: ignore[reportAttributeAccessIssue]
         self._stop_signal = threading.Event()
         self._signum: int | None = None
         self.n_coils = len(scenario.coil_centers_m)

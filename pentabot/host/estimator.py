@@ -15,7 +15,7 @@ import numpy as np
 
 from pentabot.host.calibration import Calibration
 from pentabot.host.detector import Detection, FrameDetector
-from pentabot.model.estimator import VelocityEstimator
+from pentabot.model.estimator import VelocityEstimator, make_tracker
 
 _YIELD = hasattr(os, "sched_yield")
 
@@ -34,8 +34,12 @@ class Estimate:
 class StateEstimator:
     """Turns per-view detections into position and velocity for one ball.
 
-    Velocity is the simulator's estimator (finite difference of positions with the
-    scenario's smoothing), so the policy sees on the rig what it saw in training.
+    Position and velocity come from the tracker the closed-loop bench uses
+    (pentabot.model.estimator.BallTracker: gated alpha-beta filter, false detections rejected),
+    or, with the scenario's camera.tracker = false, the raw position and the finite-difference
+    velocity of the simulator's estimator (with the scenario's smoothing). `update` takes the
+    acceleration the controller commanded over the frame interval when it has one
+    (`frame_accel_m_s2`), as the bench does.
     """
 
     def __init__(self, scenario: Any, calibration: Calibration) -> None:
@@ -45,6 +49,7 @@ class StateEstimator:
         self.dim = int(scenario.dim)
         smoothing = float(getattr(getattr(scenario, "camera", None), "velocity_smoothing", 0.0))
         self._vel = VelocityEstimator(1, self.dim, smoothing=smoothing)
+        self._tracker = make_tracker(scenario, 1)
         self.reset()
 
     def reset(self) -> None:
@@ -54,8 +59,9 @@ class StateEstimator:
         self._last = Estimate(np.asarray(self.scenario.workspace_center_m, dtype=float).copy(),
                               np.zeros(self.dim), 0.0, False, 0)
 
-    def update(self, detections: Sequence[Detection], t_s: float) -> Estimate:
-        """One frame's detections (one per view) taken at t_s -> the estimate."""
+    def update(self, detections: Sequence[Detection], t_s: float, accel_m_s2: np.ndarray | None = None) -> Estimate:
+        """One frame's detections (one per view) taken at t_s -> the estimate; `accel_m_s2` (D,):
+        the acceleration the controller knows acted over the frame interval (tracker input)."""
         pixels = [(d.u_px, d.v_px) if d.found else None for d in detections]
         pos = self.calibration.pixel_to_world(pixels) if any(p is not None for p in pixels) else None
         if pos is None or not all(map(math.isfinite, pos.tolist())):
@@ -64,8 +70,12 @@ class StateEstimator:
             return Estimate(last.pos_m.copy(), last.vel_m_s.copy(), float(t_s), False, self.lost_frames)
         if not self._started:
             self._vel.reset(None, pos[None, :], float(t_s), 0.0)
+            if self._tracker is not None:
+                self._tracker.reset(None, pos[None, :], float(t_s), 0.0)
             vel = np.zeros(self.dim)
             self._started = True
+        elif self._tracker is not None:
+            pos, vel = self._tracker.update_one(pos, float(t_s), accel_m_s2)
         else:
             vel = self._vel.update_one(pos, float(t_s))
         self.lost_frames = 0
@@ -91,6 +101,9 @@ class VisionPipeline:
         self.estimator = StateEstimator(scenario, calibration)
         self._last_index: int | None = None
         self._last: Any = None
+        # () -> (D,) | None: the acceleration the controller knows acted over the latest frame
+        # interval (its frame_accel_m_s2; the control loop connects it), the tracker's input
+        self.accel_source: Any = None
 
     @property
     def frame_period_s(self) -> float:
@@ -168,7 +181,8 @@ class VisionPipeline:
             return self._repeat(self._last, t_capture)
         dets = self.detector.detect(frame.image)
         t_detect = time.perf_counter()
-        est = self.estimator.update(dets, frame.t_capture_s)
+        accel = self.accel_source() if self.accel_source is not None else None
+        est = self.estimator.update(dets, frame.t_capture_s, accel)
         t_estimate = time.perf_counter()
         self._last_index = frame.index
         self._last = Measurement(est.pos_m, est.vel_m_s, est.valid, est.t_s, t_capture, t_detect, t_estimate)

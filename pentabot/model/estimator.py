@@ -4,6 +4,8 @@ average. Vectorized over N tracks (the host uses N = 1)."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from numpy.typing import DTypeLike
 
@@ -88,3 +90,223 @@ class VelocityEstimator:
         self._prev[:, 0] = pos
         self.prev_t[0] = t
         return np.array(fd)
+
+
+def alpha_beta_gains(tracking_index: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
+    """Steady-state Kalman gains (alpha, beta) of a constant-velocity track with white
+    acceleration noise, from the tracking index lambda = sigma_a T^2 / sigma_n (Kalata 1984):
+    r = (4 + l - sqrt(8 l + l^2)) / 4, alpha = 1 - r^2, beta = 2 (2 - alpha) - 4 sqrt(1 - alpha).
+    lambda -> inf gives alpha -> 1, beta -> 2 (the detection taken as it comes); small lambda smooths."""
+    lam = np.maximum(np.asarray(tracking_index, float), 1e-9)
+    r = (4.0 + lam - np.sqrt(8.0 * lam + lam * lam)) / 4.0
+    alpha = 1.0 - r * r
+    beta = 2.0 * (2.0 - alpha) - 4.0 * np.sqrt(np.maximum(1.0 - alpha, 0.0))
+    return alpha, beta
+
+
+# median of |d3| for Gaussian noise of std 1: d3 = z_k - 3 z_k-1 + 3 z_k-2 - z_k-3 has std sqrt(20)
+_D3_MEDIAN = 0.6744897501960817 * np.sqrt(20.0)
+
+
+@dataclass(frozen=True)
+class TrackerSettings:
+    """The ball tracker's constants (BallTracker). `from_scenario` takes them from the scenario the
+    host (or the controller under test) was given, never from the plant.
+
+    noise_m: the camera noise std the tracker starts from (it then follows the measured noise,
+    within [noise_min_m, noise_max_m]); accel_m_s2: std of the acceleration the track does not
+    know (the controller's command plus what the model misses): it sets how much the filter
+    smooths against how much it lags; gate_sigma / gate_accel_m_s2: a detection farther from the
+    predicted position than gate_sigma innovation stds plus the distance an unmodelled
+    acceleration of gate_accel_m_s2 covers in one frame is rejected as an outlier;
+    clip_sigma: an accepted innovation moves the state by at most this many innovation stds (a
+    false detection that falls inside the gate does little harm); reacquire_frames: after that
+    many rejects in a row the track restarts at the detection (a real jump, or a track that was
+    lost), with the velocity of the last two rejected detections; noise_rate: the log-step of the running median that
+    follows the noise (per frame)."""
+
+    frame_period_s: float
+    noise_m: float = 2e-4
+    accel_m_s2: float = 5.0
+    gate_sigma: float = 5.0
+    gate_accel_m_s2: float = 20.0
+    clip_sigma: float = 3.0
+    reacquire_frames: int = 3
+    noise_min_m: float = 5e-5
+    noise_max_m: float = 5e-3
+    noise_rate: float = 0.03
+
+    @staticmethod
+    def from_scenario(scenario) -> TrackerSettings:
+        """The settings of `scenario`'s camera: frame period 1/fps and its noise std."""
+        cam = scenario.camera
+        noise = max(float(cam.noise_m), 5e-5)
+        return TrackerSettings(frame_period_s=1.0 / float(cam.fps), noise_m=noise,
+                               accel_m_s2=float(getattr(cam, "tracker_accel_m_s2", 5.0)),
+                               noise_min_m=min(5e-5, noise), noise_max_m=max(5e-3, noise))
+
+
+class BallTracker:
+    """Position and velocity of N balls from their camera detections: an alpha-beta filter (the
+    steady-state Kalman filter of a constant-velocity track) whose gains follow the measured
+    camera noise, with an innovation gate against false detections.
+
+    Per new frame (time t, detection z): predict p = p + v dt (+ a dt^2 / 2, v += a dt where the
+    caller knows the acceleration a that acted over the frame interval); innovation e = z - p;
+    a detection with |e| beyond the gate on any axis is rejected (the prediction stands and the
+    reject counter grows); after `reacquire_frames` rejects in a row the track restarts at the
+    detection with zero velocity; otherwise p += alpha e, v += beta / dt e. The noise std is
+    followed with a running median of the third difference of the accepted detections (which
+    cancels position, velocity and constant acceleration, so a manoeuvre barely moves it), and
+    alpha, beta come from it (alpha_beta_gains). Tracks without a new frame, or with a repeated
+    time stamp, keep their estimate. Vectorized over N tracks (the host uses N = 1); state is
+    component-major (D, N); `pos`, `vel` are (N, D) views.
+    """
+
+    def __init__(self, n: int, dim: int, settings: TrackerSettings, dtype: DTypeLike = np.float64):
+        self.settings = s = settings
+        self.n, self.dim = int(n), int(dim)
+        self._p = np.zeros((dim, n), dtype=dtype)
+        self._v = np.zeros((dim, n), dtype=dtype)
+        self._hist = np.zeros((3, dim, n))  # the last three accepted detections, newest first
+        self._hist_t = np.zeros((3, n))
+        self.prev_t = np.zeros(n)
+        self.noise_m = np.full(n, s.noise_m)
+        self.rejects = np.zeros(n, dtype=np.int64)  # consecutive rejected detections
+        self.rejected_total = np.zeros(n, dtype=np.int64)
+        self.reacquired_total = np.zeros(n, dtype=np.int64)
+        self._accepted = np.zeros(n, dtype=np.int64)  # accepted detections since the last restart
+        self._rej_z = np.zeros((dim, n))  # the last rejected detection and its time (re-acquisition)
+        self._rej_t = np.zeros(n)
+
+    @property
+    def pos(self) -> np.ndarray:
+        """The filtered positions (N, D) at the latest frame's time, m (a view)."""
+        return self._p.T
+
+    @property
+    def vel(self) -> np.ndarray:
+        """The filtered velocities (N, D), m/s (a view)."""
+        return self._v.T
+
+    def gains(self) -> tuple[np.ndarray, np.ndarray]:
+        """(alpha, beta) per track (N,) for the current noise estimate."""
+        s = self.settings
+        return alpha_beta_gains(s.accel_m_s2 * s.frame_period_s ** 2 / self.noise_m)
+
+    def innovation_std_m(self) -> np.ndarray:
+        """The steady-state innovation std per track (N,), m: sigma_n / sqrt(1 - alpha)."""
+        alpha, _ = self.gains()
+        return self.noise_m / np.sqrt(np.maximum(1.0 - alpha, 1e-6))
+
+    def gate_m(self, dt_s: np.ndarray | float | None = None) -> np.ndarray:
+        """The innovation gate per track (N,), m: gate_sigma innovation stds plus the unmodelled
+        acceleration's reach over `dt_s` (default one frame)."""
+        s = self.settings
+        dt = s.frame_period_s if dt_s is None else dt_s
+        return s.gate_sigma * self.innovation_std_m() + s.gate_accel_m_s2 * np.square(dt)
+
+    def reset(self, idx: np.ndarray | slice | None, pos_m: np.ndarray, t_s: float | np.ndarray = 0.0,
+              vel_m_s: np.ndarray | float = 0.0) -> None:
+        """Start tracks `idx` (all if None) at `pos_m` (n, D) seen at `t_s` with velocity `vel_m_s`."""
+        sel = slice(None) if idx is None else idx
+        self._p[:, sel] = np.asarray(pos_m).T
+        vel = np.asarray(vel_m_s, float)
+        self._v[:, sel] = vel.T if vel.ndim == 2 else (vel[:, None] if vel.ndim == 1 else vel)
+        self.prev_t[sel] = t_s
+        self.rejects[sel] = 0
+        self._accepted[sel] = 0
+        self.noise_m[sel] = self.settings.noise_m
+        self.rejected_total[sel] = 0
+        self.reacquired_total[sel] = 0
+
+    def update(self, pos_m: np.ndarray, t_s: np.ndarray | float, new: np.ndarray | None = None,
+               accel_m_s2: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Feed detections (N, D) taken at `t_s`; `new` (N,) marks tracks with a new frame
+        (default all); `accel_m_s2` (N, D), when known, is the acceleration that acted on each
+        ball over the frame interval. Returns (pos (N, D), vel (N, D)), views of the state."""
+        s = self.settings
+        t = np.broadcast_to(np.asarray(t_s, dtype=float), self.prev_t.shape)
+        dt = t - self.prev_t
+        fresh = dt > 0
+        if new is not None:
+            fresh &= np.asarray(new, dtype=bool)
+        if not fresh.any():
+            return self._p.T, self._v.T
+        z = np.asarray(pos_m, dtype=float).T  # (D, N)
+        dtf = np.where(fresh, dt, 0.0)
+        p_pred = self._p + self._v * dtf
+        v_pred = self._v.astype(float)
+        if accel_m_s2 is not None:
+            a = np.asarray(accel_m_s2, dtype=float).T
+            p_pred = p_pred + 0.5 * a * dtf * dtf
+            v_pred = v_pred + a * dtf
+        innov = z - p_pred
+        gate = self.gate_m(dtf)
+        inside = np.all(np.abs(innov) <= gate, axis=0)
+        accept = fresh & inside
+        reject = fresh & ~inside
+        self.rejects = np.where(accept, 0, np.where(reject, self.rejects + 1, self.rejects))
+        self.rejected_total += reject
+        restart = reject & (self.rejects >= s.reacquire_frames)
+        # Noise: running median of |third difference| over consecutive accepted frames.
+        self._follow_noise(z, t, accept)
+        alpha, beta = self.gains()
+        with np.errstate(divide="ignore", invalid="ignore"):
+            kv = np.where(accept, beta / np.where(fresh, dt, 1.0), 0.0)
+        ka = np.where(accept, alpha, 0.0)
+        lim = s.clip_sigma * self.innovation_std_m()
+        used = np.clip(innov, -lim, lim)
+        p_new = p_pred + ka * used
+        v_new = v_pred + kv * used
+        if restart.any():
+            # the velocity of the last two rejected detections, when they agree with each other
+            span = t - self._rej_t
+            with np.errstate(divide="ignore", invalid="ignore"):
+                v_rej = (z - self._rej_z) / np.where(span > 0, span, 1.0)
+            ok = (span > 0) & (span <= 2.5 * s.frame_period_s)
+            p_new[:, restart] = z[:, restart]
+            v_new[:, restart] = np.where(ok, v_rej, 0.0)[:, restart]
+            self.rejects[restart] = 0
+            self._accepted[restart] = 0
+            self.reacquired_total += restart
+        self._rej_z[:, reject] = z[:, reject]
+        self._rej_t[reject] = t[reject]
+        self._p[:, fresh] = p_new[:, fresh]
+        self._v[:, fresh] = v_new[:, fresh]
+        self.prev_t[fresh] = t[fresh]
+        return self._p.T, self._v.T
+
+    def _follow_noise(self, z: np.ndarray, t: np.ndarray, accept: np.ndarray) -> None:
+        s = self.settings
+        if not accept.any():
+            return
+        h, ht = self._hist, self._hist_t
+        # the third difference is valid when the four frames are evenly spaced (no drop between)
+        spacing = np.stack([t - ht[0], ht[0] - ht[1], ht[1] - ht[2]])
+        even = np.all(np.abs(spacing - s.frame_period_s) <= 0.25 * s.frame_period_s, axis=0)
+        use = accept & even & (self._accepted >= 3)
+        if use.any():
+            d3 = np.abs(z - 3.0 * h[0] + 3.0 * h[1] - h[2])  # (D, N)
+            q = self.noise_m * _D3_MEDIAN
+            step = np.mean(np.sign(d3 - q), axis=0)
+            noise = self.noise_m * np.exp(s.noise_rate * step)
+            self.noise_m = np.where(use, np.clip(noise, s.noise_min_m, s.noise_max_m), self.noise_m)
+        self._hist = np.where(accept, np.concatenate([z[None], h[:-1]]), h)
+        self._hist_t = np.where(accept, np.concatenate([t[None], ht[:-1]]), ht)
+        self._accepted += accept
+
+    def update_one(self, pos_m: np.ndarray, t_s: float, accel_m_s2: np.ndarray | None = None
+                   ) -> tuple[np.ndarray, np.ndarray]:
+        """`update` for one track (N = 1): (pos (D,), vel (D,)), new arrays."""
+        a = None if accel_m_s2 is None else np.asarray(accel_m_s2, float).reshape(1, -1)
+        p, v = self.update(np.asarray(pos_m, float).reshape(1, -1), float(t_s), None, a)
+        return p[0].copy(), v[0].copy()
+
+
+def make_tracker(scenario, n: int = 1) -> BallTracker | None:
+    """The tracker of the deployed pipeline for `scenario` (its camera.tracker setting), or None
+    when the scenario asks for raw detections and the finite-difference velocity."""
+    if not bool(getattr(scenario.camera, "tracker", True)):
+        return None
+    return BallTracker(n, int(scenario.dim), TrackerSettings.from_scenario(scenario))

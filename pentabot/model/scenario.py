@@ -79,6 +79,10 @@ class CameraSettings:
     velocity_smoothing: float = 0.0  # exponential smoothing of the finite-difference velocity, 0 = none
     drop_prob: float = 0.0  # probability that a frame is lost (no detection: the last one is held)
     outlier_prob: float = 0.0  # probability that a detection is a false one, uniform over the workspace
+    # The deployed pipeline (host, closed-loop bench) tracks the ball with model.estimator.BallTracker
+    # (gated alpha-beta filter); False feeds the raw detections and the finite-difference velocity.
+    tracker: bool = True
+    tracker_accel_m_s2: float = 5.0  # std of the acceleration the tracker does not know (smoothing vs lag)
 
 
 @dataclass(frozen=True)
@@ -513,6 +517,10 @@ SCHEMA: dict[str, Any] = {
         "drop_prob": Field(float, default=0.0, min=0.0, max=0.9, doc="probability that a frame is lost (0.05 = 5 %)"),
         "outlier_prob": Field(float, default=0.0, min=0.0, max=0.5,
                               doc="probability that a detection is false, uniform over the workspace (0.01 = 1 %)"),
+        "tracker": Field(bool, default=True,
+                         doc="host and bench track the ball with the gated alpha-beta filter (false: raw detections)"),
+        "tracker_accel_m_s2": Field(float, default=5.0, min=0.01, max=1000.0,
+                                    doc="std of the acceleration the tracker does not know, m/s^2 (smoothing vs lag)"),
     },
     "episode": {
         "max_time_s": Field(float, default=10.0, min=0.01, max=3600.0, doc="episode length, s"),

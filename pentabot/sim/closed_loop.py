@@ -50,6 +50,16 @@ def reference(scenario, seed: int, switches: int, dwell_s: float, path_laps: flo
     return "switch", ref, np.arange(switches) * per, scenario.workspace_center_m.copy()
 
 
+def frame_accel(controller: Any):
+    """The acceleration (1, D) that `controller` knows acted on the ball over the latest frame
+    interval (its `frame_accel_m_s2()`, model-based controllers), or None."""
+    get = getattr(controller, "frame_accel_m_s2", None)
+    if get is None:
+        return None
+    accel = get()
+    return None if accel is None else accel[None, :]
+
+
 def run_bench(
     scenario: Any,
     controller: Any,
@@ -87,6 +97,7 @@ def run_bench(
     from pentabot.model.controller import ControlInput, initial_previous_action, previous_action
     from pentabot.model.controllers.factory import make_controller
     from pentabot.model.field import hold_currents
+    from pentabot.model.estimator import make_tracker
     from pentabot.model.metrics import evaluate_run
     from pentabot.model.observation import ObservationBuilder
     from pentabot.sim.physics import BallPhysics
@@ -116,6 +127,10 @@ def run_bench(
         hold = np.zeros_like(hold)
     phys.reset(None, start_pos[None, :], None, hold)
     cam.reset(None, start_pos[None, :], 0.0)
+    # The tracker is set up from the controller's own scenario (what a host is given), not the plant's.
+    tracker = make_tracker(getattr(ctl, "scenario", scn), 1)
+    if tracker is not None:
+        tracker.reset(None, cam.pos_m, 0.0)
     builder = ObservationBuilder(scn)
     builder.reset(1)
     ctl.reset()
@@ -129,11 +144,11 @@ def run_bench(
     cur_log = np.zeros((n_steps, n_coils))
     contact = np.zeros(n_steps, bool)
     prev_action = initial_previous_action(ctl, scn, start_pos, hold[0])[None, :]
-    meas_now, vel_now = cam.pos_m, cam.estimator.vel
+    meas_now, vel_now = (cam.pos_m, cam.estimator.vel) if tracker is None else (tracker.pos, tracker.vel)
     t0 = time.perf_counter()
     for k in range(n_steps):
         pos[k] = phys.pos_m[0]
-        meas[k] = meas_now[0]
+        meas[k] = cam.pos_m[0]  # the camera's detection (the controller sees the tracker's estimate)
         cur_log[k] = phys.current_a[0]
         target = ref[k]
         obs = builder.push(meas_now, vel_now, cam.frame_t_s, prev_action, target[None, :])
@@ -149,7 +164,9 @@ def run_bench(
         # The observation's "previous action" is the policy's own output (before remapping).
         prev_action = previous_action(ctl, duty)[None, :]
         contact[k] = bool(phys.step(duty[None, :], period)[0])
-        meas_now, vel_now, _ = cam.observe(phys.pos_m, t_s[k] + period)
+        meas_now, vel_now, new = cam.observe(phys.pos_m, t_s[k] + period)
+        if tracker is not None:
+            meas_now, vel_now = tracker.update(meas_now, cam.frame_t_s, new, frame_accel(ctl))
     wall = time.perf_counter() - t0
 
     metrics = evaluate_run(t_s, pos, ref, scn.workspace_size_m, band_frac=band_frac, hold_s=hold_s,
