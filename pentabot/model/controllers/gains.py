@@ -78,7 +78,12 @@ MODEL_SCHEMA = {
     "accel_limit_m_s2": Field(
         float, default=40.0, min=0.1, max=1e4, doc="cap of the commanded acceleration per axis, m/s^2"
     ),
-    "predict_latency": Field(bool, default=True, doc="extrapolate the measured position over the camera latency"),
+    "predict_latency": Field(
+        bool, default=True, doc="predict the state over the camera latency with the commanded accelerations (Smith)"
+    ),
+    "tracker_input": Field(
+        bool, default=True, doc="hand the tracker the commanded (PD) acceleration of each frame interval"
+    ),
     "drag_feedforward": Field(bool, default=True, doc="add the modelled fluid drag to the wanted force"),
     "vel_filter": Field(
         float, default=0.0, min=0.0, max=0.95, doc="EMA factor of the velocity (derivative filter), 0 = none"

@@ -21,6 +21,7 @@ from pentabot.model.controllers import allocation
 from pentabot.model.controllers.gains import Gains, load_gains
 from pentabot.model.controllers.integrator import ErrorIntegrator
 from pentabot.model.controllers.load_adapt import LoadAdapter
+from pentabot.model.controllers.predictor import LatencyPredictor
 
 
 class ModelBasedController:
@@ -36,6 +37,8 @@ class ModelBasedController:
         self.allocator = allocation.Allocator(scenario, g["damping"], g["reg"], g["restart_tol_rel"])
         cam = scenario.camera
         self.latency_s = cam.latency_frames / cam.fps if g["predict_latency"] else 0.0
+        self.predictor = LatencyPredictor(scenario.dim, scenario.control_period_s, self.latency_s, 1.0 / cam.fps)
+        self._tracker_input = bool(g["tracker_input"])
         self.integrator = ErrorIntegrator(scenario.dim, g["integral_zone_m"], g["integral_limit_m_s"])
         self.adapter = LoadAdapter(g.load_adapt(), scenario.control_period_s)
         self.reset()
@@ -52,7 +55,13 @@ class ModelBasedController:
         self.adapter.reset()
         self.allocator.reset()
         self.integrator.reset()
+        self.predictor.reset()
         self._vel_m_s: np.ndarray | None = None
+
+    def frame_accel_m_s2(self) -> np.ndarray | None:
+        """The acceleration this controller's model says acted on the ball over the next frame's
+        interval (the tracker's input, model.estimator.BallTracker), or None when off."""
+        return self.predictor.frame_accel_m_s2() if self._tracker_input else None
 
     def drag_n(self, vel_m_s: np.ndarray) -> np.ndarray:
         """Modelled fluid drag on the ball (and payload), N: linear plus quadratic, against v."""
@@ -65,14 +74,16 @@ class ModelBasedController:
         vel = np.asarray(inp.vel_m_s, float)
         s = g["vel_filter"]
         vel = self._vel_m_s = vel if self._vel_m_s is None else s * self._vel_m_s + (1.0 - s) * vel
-        pos = np.asarray(inp.pos_m, float) + vel * self.latency_s
+        pos, vel = self.predictor.predict(np.asarray(inp.pos_m, float), vel)
         # The prediction must not leave the box: the model is only trusted inside it.
         pos = np.clip(pos, self.scenario.workspace_lo_m, self.scenario.workspace_hi_m)
         err = np.asarray(inp.target_m, float) - pos
         integral = self.integrator.update(np.asarray(inp.target_m, float) - np.asarray(inp.pos_m, float),
                                           self.scenario.control_period_s)
-        accel = g.kp_1_s2 * err + g.ki_1_s3 * integral - g.kd_1_s * vel
-        accel = np.clip(accel, -g["accel_limit_m_s2"], g["accel_limit_m_s2"])
+        lim = g["accel_limit_m_s2"]
+        known = np.clip(g.kp_1_s2 * err - g.kd_1_s * vel, -lim, lim)
+        self.predictor.push(known)
+        accel = np.clip(known + g.ki_1_s3 * integral, -lim, lim)
         force = self.mass_kg * accel - self.load_n
         if g["drag_feedforward"]:
             force = force - self.drag_n(vel)

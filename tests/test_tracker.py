@@ -1,0 +1,122 @@
+"""The ball tracker (model/estimator.BallTracker) and the baselines' latency predictor
+(model/controllers/predictor.LatencyPredictor): outliers rejected and a real jump re-acquired,
+noise reduced against the raw detections, the prediction over the latency exact for the
+commanded accelerations; and the host's estimator is the same tracker."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pentabot.model.controllers.predictor import LatencyPredictor
+from pentabot.model.estimator import BallTracker, TrackerSettings, VelocityEstimator, alpha_beta_gains, make_tracker
+from pentabot.model.scenario import load_scenario
+
+T = 0.01
+
+
+def _tracker(noise_m: float = 2e-4, n: int = 1, dim: int = 2) -> BallTracker:
+    return BallTracker(n, dim, TrackerSettings(frame_period_s=T, noise_m=noise_m))
+
+
+def test_gains_span_smoothing_to_finite_difference():
+    alpha, beta = alpha_beta_gains(np.array([1e4, 1.0, 0.01]))
+    assert alpha[0] == pytest.approx(1.0, abs=1e-3) and beta[0] == pytest.approx(2.0, abs=2e-2)
+    assert alpha[0] > alpha[1] > alpha[2] > 0 and beta[0] > beta[1] > beta[2] > 0
+    assert alpha[1] == pytest.approx(0.75) and beta[1] == pytest.approx(0.5)  # Kalata, lambda = 1
+
+
+def test_outlier_is_rejected_and_a_real_jump_reacquired():
+    tr = _tracker()
+    v = np.array([0.05, -0.02])
+    tr.reset(None, np.zeros((1, 2)), 0.0, v[None])
+    p = np.zeros(2)
+    for k in range(1, 40):
+        p = v * T * k
+        z = p + np.array([0.02, 0.015]) if k == 20 else p   # one false detection, 25 mm off
+        pos, _ = tr.update(z[None], k * T)
+        assert np.abs(pos[0] - p).max() < 2e-4, f"frame {k}: the outlier moved the track"
+    assert tr.rejected_total[0] == 1 and tr.reacquired_total[0] == 0
+    # the ball really is somewhere else now (a knock, a track lost): after reacquire_frames
+    # rejects in a row the track restarts there, with the rejected detections' velocity
+    jump = np.array([-0.01, 0.012])
+    seen, vel = [], np.zeros((1, 2))
+    for k in range(40, 40 + tr.settings.reacquire_frames + 3):
+        z = v * T * k + jump
+        pos, vel = tr.update(z[None], k * T)
+        seen.append(np.abs(pos[0] - z).max())
+    n = tr.settings.reacquire_frames
+    assert min(seen[: n - 1]) > 5e-3                           # first taken for outliers
+    assert max(seen[n - 1:]) < 1e-4 and tr.reacquired_total[0] == 1
+    np.testing.assert_allclose(vel[0], v, atol=1e-6)
+
+
+def test_noise_is_reduced_against_raw_detections_and_its_size_found():
+    rng = np.random.default_rng(0)
+    sigma, n = 1e-3, 64                                   # 1 mm camera noise; 64 seeded tracks
+    tr = _tracker(noise_m=2e-4, n=n)                      # told 0.2 mm: it must find the 1 mm itself
+    fd = VelocityEstimator(n, 2)
+    t = np.arange(400) * T
+    true_p = 0.004 * np.stack([np.sin(3 * t), np.cos(2 * t)], axis=1)        # a slow, accelerating path
+    true_v = 0.004 * np.stack([3 * np.cos(3 * t), -2 * np.sin(2 * t)], axis=1)
+    z0 = true_p[0] + sigma * rng.standard_normal((n, 2))
+    tr.reset(None, z0, 0.0, true_v[0])
+    fd.reset(None, z0, 0.0, np.tile(true_v[0], (n, 1)))
+    err_p, err_v, raw_p, raw_v = [], [], [], []
+    for k in range(1, len(t)):
+        z = true_p[k] + sigma * rng.standard_normal((n, 2))
+        pos, vel = tr.update(z, t[k])
+        fv = fd.update(z, t[k])
+        if k > 150:
+            err_p.append(pos - true_p[k])
+            err_v.append(vel - true_v[k])
+            raw_p.append(z - true_p[k])
+            raw_v.append(fv - true_v[k])
+    rms = [float(np.sqrt(np.mean(np.square(x)))) for x in (err_p, err_v, raw_p, raw_v)]
+    assert rms[0] < 0.8 * rms[2], rms          # position: better than the raw detection
+    assert rms[1] < 0.35 * rms[3], rms         # velocity: far better than the finite difference
+    assert np.median(tr.noise_m) == pytest.approx(sigma, rel=0.2)
+
+
+def test_dropped_frames_keep_the_estimate_and_predict_across_the_gap():
+    tr = _tracker(noise_m=1e-4)
+    v = np.array([0.1, 0.0])
+    tr.reset(None, np.zeros((1, 2)), 0.0, v[None])
+    for k in range(1, 10):
+        tr.update((v * T * k)[None], k * T)
+    before = tr.pos.copy()
+    tr.update(np.full((1, 2), 9.0), 10 * T, new=np.array([False]))          # no frame: nothing changes
+    np.testing.assert_array_equal(tr.pos, before)
+    pos, _ = tr.update((v * T * 12)[None], 12 * T)                          # two frames later: accepted
+    np.testing.assert_allclose(pos[0], v * T * 12, atol=1e-9)
+    assert tr.rejected_total[0] == 0
+
+
+def test_latency_predictor_is_exact_for_the_commanded_accelerations():
+    rng = np.random.default_rng(1)
+    steps = 3
+    pred = LatencyPredictor(2, T, steps * T, T)
+    p, v = np.zeros(2), np.array([0.02, -0.01])
+    states = [(p.copy(), v.copy())]
+    for _ in range(20):
+        a = rng.uniform(-20, 20, 2)        # zero-order hold over one period
+        pred.push(a)
+        p, v = p + v * T + 0.5 * a * T * T, v + a * T
+        states.append((p.copy(), v.copy()))
+    p_frame, v_frame = states[-1 - steps]   # what the camera shows: the state `steps` periods ago
+    p_now, v_now = pred.predict(p_frame, v_frame)
+    np.testing.assert_allclose(p_now, p, atol=1e-12)
+    np.testing.assert_allclose(v_now, v, atol=1e-12)
+    naive = p_frame + v_frame * steps * T
+    assert np.abs(naive - p).max() > 1e-4   # p + v L misses the controller's own acceleration
+    # the tracker's input: the command that acted over the next frame's interval (the next
+    # frame shows the state steps - 1 periods ago, the one before it `steps` ago)
+    _, v_prev = states[-steps - 2]
+    _, v_next = states[-steps - 1]
+    np.testing.assert_allclose(pred.frame_accel_m_s2(), (v_next - v_prev) / T, atol=1e-9)
+
+
+def test_host_estimator_is_the_scenarios_tracker():
+    s = load_scenario("2d")
+    assert isinstance(make_tracker(s), BallTracker)
+    assert make_tracker(s.with_overrides(camera__tracker=False)) is None
