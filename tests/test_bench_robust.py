@@ -59,7 +59,7 @@ def test_tiny_matrix_through_the_cli(tmp_path, capsys):
     cond.write_text('[[condition]]\nname = "nominal"\n\n[[condition]]\nname = "k -20%"\nk_scale = 0.8\n\n'
                     '[[condition]]\nname = "3d only"\nnoise_mm = 1.0\ndims = [3]\n')
     rc = main(["bench", "robust", "--scenario", "2d", "--controller", "pid", "--conditions", str(cond), "--seeds", "1",
-               "--switches", "1", "--dwell-s", "1.0", "--out", str(tmp_path / "o")])
+               "--switches", "1", "--dwell-s", "1.0", "--jobs", "2", "--out", str(tmp_path / "o")])
     out = capsys.readouterr().out
     assert rc == 0
     assert "worst cell: 2d pid:" in out and "wall time" in out

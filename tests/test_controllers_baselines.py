@@ -16,9 +16,10 @@ from pentabot.model.controllers.pid import PidController
 from pentabot.model.scenario import load_scenario
 
 # The stated accuracy of the baselines on a 4-switch bench (2 s dwell): every axis' relative
-# mean error below 0.04 (the paper's RL policy: 0.05 x, 0.0608 y in 2D), every target reached
+# mean error below 0.045 (the paper's RL policy: 0.05 x, 0.0608 y in 2D; the shaped reference,
+# reference.py, moves a little slower than a step would, for robustness), every target reached
 # and held, the ball never resting on a wall for more than a few steps.
-MAX_REL_ERROR = 0.04
+MAX_REL_ERROR = 0.045
 
 
 @pytest.mark.parametrize("scenario_name", ["2d", "3d"])

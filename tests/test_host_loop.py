@@ -207,3 +207,22 @@ def test_closed_loop_with_the_shipped_2d_policy(scenario_2d):
     m = res.bench.metrics
     assert m.rel_error[0] <= 0.05 and m.rel_error[1] <= 0.0608, m.rel_error  # the paper's 2D accuracy
     assert m.success_rate == 1.0
+
+
+def test_loop_hands_the_controller_the_holding_currents(scenario_2d):
+    """Bumpless start: the host tells the controller the currents the (simulated) rig holds the
+    ball with, so a baseline built on the nominal model starts with the load gain a weak rig needs."""
+    from pentabot.model.controllers.model_based import ModelBasedController
+
+    class Recording(ModelBasedController):
+        scale_at_handover = None
+
+        def handover(self, pos_m, current_a):
+            super().handover(pos_m, current_a)
+            self.scale_at_handover = self.adapter.scale
+
+    weak = scenario_2d.with_overrides(coil_k_scale=scenario_2d.coil_k_scale * 0.8)
+    ctl = Recording(scenario_2d)
+    res = run_demo(scenario_2d, ctl, switches=1, dwell_s=0.5, seed=1, rig=weak)
+    assert res.loop.reason is StopReason.DONE, res.loop.message
+    assert ctl.scale_at_handover == pytest.approx(1.25, rel=0.03)

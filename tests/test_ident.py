@@ -81,9 +81,10 @@ def test_model_based_controller_from_the_identified_file_passes_as_with_the_trut
 
 
 def test_nominal_file_would_not_pass(nominal, rig):
-    """The check above is not trivially true: with the nominal scenario the controller does clearly worse."""
+    """The check above is not trivially true: with the nominal scenario the controller does clearly worse
+    (less so since the baselines' integrators and load gain were sized for the bench's ranges)."""
     out = control_check(nominal, rig, nominal, seed=0, switches=3)
-    assert out["identified"][1] < out["true"][1] - 0.08
+    assert out["identified"][1] < out["true"][1] - 0.05
 
 
 def test_plain_log_without_excitation_gives_wider_uncertainty(nominal, rig, excited, tmp_path):

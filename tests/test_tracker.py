@@ -120,3 +120,16 @@ def test_host_estimator_is_the_scenarios_tracker():
     s = load_scenario("2d")
     assert isinstance(make_tracker(s), BallTracker)
     assert make_tracker(s.with_overrides(camera__tracker=False)) is None
+
+
+def test_closed_loop_rides_through_false_detections():
+    from pentabot.model.controllers.model_based import ModelBasedController
+    from pentabot.sim.closed_loop import run_bench
+
+    nominal = load_scenario("2d")
+    plant = nominal.with_overrides(camera__outlier_prob=0.05)   # 5 % false detections, anywhere in the box
+    tracked = run_bench(plant, ModelBasedController(nominal), seed=3, switches=2, dwell_s=1.0)
+    raw = run_bench(plant, ModelBasedController(nominal.with_overrides(camera__tracker=False)), seed=3, switches=2,
+                    dwell_s=1.0)
+    assert tracked.metrics.success_rate == 1.0 and tracked.contact_steps == 0
+    assert raw.metrics.time_in_band < tracked.metrics.time_in_band - 0.1, (raw.metrics, tracked.metrics)

@@ -221,6 +221,12 @@ def run_condition(
     )
 
 
+def _run_job(job: tuple) -> Cell:
+    """run_condition on one argument tuple (what a worker process gets)."""
+    cond, nominal, model, spec, seeds, switches, dwell_s, laps, gains, handover = job
+    return run_condition(cond, nominal, model, spec, seeds, switches, dwell_s, laps, gains, handover=handover)
+
+
 def hold_need(targets_m, plant) -> float:
     """The largest current any target needs to be held on `plant`, over the current limit: near 1 the
     hold leaves no current to accelerate with (feasible, but marginal); above 1 it is infeasible."""
@@ -382,6 +388,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="do not tell the controller the currents holding the ball at the start (default: bumpless handover)",
     )
+    p.add_argument(
+        "--jobs", type=ca.integer(1, 64), default=1,
+        help="conditions run in parallel processes (default 1; each process takes one core)",
+    )
     p.add_argument("--no-figure", action="store_true", help="skip the heat map")
 
 
@@ -408,22 +418,16 @@ def run(args: argparse.Namespace) -> int:
     label = Path(args.controller).stem
     out = Path(args.out) if args.out else Path("out") / "bench" / f"robust_{nominal.name}_{label}"
     t0 = time.perf_counter()
-    cells = []
-    for cond in tqdm(conds, desc=f"robust {nominal.name} {label}", leave=False):
-        cells.append(
-            run_condition(
-                cond,
-                nominal,
-                model,
-                args.controller,
-                list(range(args.seeds)),
-                args.switches,
-                args.dwell_s,
-                args.laps,
-                args.gains,
-                handover=not args.cold_start,
-            )
-        )
+    jobs = [(cond, nominal, model, args.controller, list(range(args.seeds)), args.switches, args.dwell_s, args.laps,
+             args.gains, not args.cold_start) for cond in conds]
+    desc = f"robust {nominal.name} {label}"
+    if args.jobs > 1 and len(jobs) > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(min(args.jobs, len(jobs))) as pool:
+            cells = list(tqdm(pool.map(_run_job, jobs), total=len(jobs), desc=desc, leave=False))
+    else:
+        cells = [_run_job(job) for job in tqdm(jobs, desc=desc, leave=False)]
     wall = time.perf_counter() - t0
     print(
         f"bench robust: scenario {nominal.name}, controller {label} "

@@ -176,7 +176,10 @@ def run(args: argparse.Namespace) -> int:
                            excitation=getattr(controller, "spec").as_dict() if args.excite else None)  # noqa: B009 (the excite wrapper's)
             config = LoopConfig(period_s=scenario.control_period_s, duration_s=duration,
                                 lost_frames_limit=args.lost_frames, realtime=not sim, lockstep=sim,
-                                reconnect_timeout_s=args.reconnect_s, spin_s=0.0 if sim else args.spin_us * 1e-6)
+                                reconnect_timeout_s=args.reconnect_s, spin_s=0.0 if sim else args.spin_us * 1e-6,
+                                # the simulated rig starts held (bumpless); a real one is not known to be
+                                handover_duty=world.hold_duty if world is not None else None)
+
             assert vision is not None  # made above for either kind of camera
             if args.realtime:
                 from pentabot.host.log_writer import BackgroundLog

@@ -88,6 +88,12 @@ class LoopConfig:
     lockstep_timeout_s: float = 0.5
     frame_sync: bool = True           # on the wall clock: start each cycle at a frame's arrival (module docstring)
     spin_s: float = 0.0               # frame-synced: sleep until this long before a frame is due, then poll for it
+    # The duties (C,) driving the coils when the loop takes over (the ball held by whatever held it
+    # before: a previous stage, an excitation run's holder, the simulated rig's start). The
+    # controller is handed the currents they drive (its `handover`, bumpless transfer: a
+    # baseline's load gain starts at what they say about the rig). None: nothing is known, the
+    # controller starts from its own model (cold).
+    handover_duty: tuple[float, ...] | None = None
 
 
 @dataclass
@@ -381,6 +387,7 @@ class ControlLoop:
             return stop
         if self._prev_action is None:
             self._prev_action = self._initial_previous_action(m.pos_m if m.valid else None)
+            self._handover(m.pos_m if m.valid else None)
         # the frame's own time stamp, as the envs and the bench use it (frame ages)
         obs = self.builder.push_one(m.pos_m, m.vel_m_s, m.t_s, self._prev_action, cyc.target)
         cyc.obs = obs
@@ -514,6 +521,17 @@ class ControlLoop:
             return np.zeros(self.n_coils)
         hold, _ = hold_currents(np.asarray(pos_m, float)[None, :], self.scenario)
         return initial_previous_action(self.controller, self.scenario, pos_m, hold[0])
+
+    def _handover(self, pos_m: np.ndarray | None) -> None:
+        """Tell the controller the currents holding the ball when it takes over (config.handover_duty)."""
+        duty = self.config.handover_duty
+        handover = getattr(self.controller, "handover", None)
+        if duty is None or pos_m is None or not callable(handover):
+            return
+        current_a = np.asarray(duty, float).reshape(-1)[: self.n_coils] * np.asarray(self.scenario.amp_per_duty_each)
+        handover(np.asarray(pos_m, float).copy(), current_a)
+        if self.log:
+            self.log.event("handover", detail=f"current_a={np.round(current_a, 4).tolist()}")
 
     def _recover_link(self, exc: Exception) -> bool:
         """Try to reconnect within the configured time; coils are off meanwhile (firmware watchdog)."""

@@ -193,7 +193,8 @@ def run_demo(scenario: Any, controller_spec: str | Controller | None = None, fir
                 elif inject == "sigterm":
                     os.kill(os.getpid(), signal.SIGTERM)
 
-            config = LoopConfig(period_s=period, duration_s=len(ref) * period, realtime=False, lockstep=True)
+            config = LoopConfig(period_s=period, duration_s=len(ref) * period, realtime=False, lockstep=True,
+                                handover_duty=world.hold_duty)
             loop = ControlLoop(scn, vision, controller, link, schedule(ref, period), config, log=log, world=world,
                                telemetry_fields=telemetry_fields(), on_cycle=on_cycle)
             result = loop.run()

@@ -45,6 +45,8 @@ class SimWorld:
         # hold currents (the first commands then take over).
         hold, _ = hold_currents(start[None, :], scenario)
         self.physics.reset(None, start[None, :], None, hold)
+        # the duties that drive those currents: what the host hands its controller (LoopConfig.handover_duty)
+        self.hold_duty = tuple((hold[0] / scenario.amp_per_duty_each).tolist())
         self.last_duty = np.zeros(scenario.n_coils)
         self.contacts = 0
 

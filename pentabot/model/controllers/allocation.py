@@ -198,14 +198,22 @@ class Allocator:
 
     def __init__(self, scenario, damping: float, reg: float, restart_tol_rel: float, restart_every: int = 10) -> None:
         self.scenario = scenario
-        self.lower_a, self.upper_a = current_bounds(scenario)
+        self.lower_a, self.upper_a = self._lower0, self._upper0 = current_bounds(scenario)
         self.force_scale_n = float(scenario.net_weight_n)
         self.damping, self.reg = float(damping), float(reg)
         self.restart_tol_n = float(restart_tol_rel) * self.force_scale_n
         self.restart_every = int(restart_every)
         self.reset()
 
+    def set_output_scale(self, scale: float) -> None:
+        """The coils will carry `scale` times the allocated currents (an adapted load gain,
+        load_adapt.py): allocate within the limits divided by it, so the real currents stay
+        within the real limits and a saturated coil is known to be saturated."""
+        k = max(float(scale), 1e-6)
+        self.lower_a, self.upper_a = self._lower0 / k, self._upper0 / k
+
     def reset(self) -> None:
+        self.set_output_scale(1.0)
         self.currents_a = np.zeros(self.scenario.n_coils)
         self.residual_n = 0.0
         self._since_restart = self.restart_every

@@ -24,6 +24,29 @@ def _axes_list(value: Any) -> str | None:
     return None
 
 
+# The motion law (motion.py: latency predictor, reference shaper), the same keys for both baselines.
+LAW_SCHEMA = {
+    "predict_latency": Field(
+        bool, default=True, doc="predict the state over the camera latency with the commanded accelerations (Smith)"
+    ),
+    "predict_extra_s": Field(
+        float, default=0.0, min=0.0, max=0.1,
+        doc="predict this much beyond the scenario's latency, s (the hold of the duty, coil lag, a later camera)",
+    ),
+    "tracker_input": Field(
+        bool, default=True, doc="hand the tracker the commanded (PD) acceleration of each frame interval"
+    ),
+    "ref_gain_1_s": Field(
+        float, default=0.0, min=0.0, max=1e4, doc="reference shaper's velocity-loop gain, 1/s (0 = target steps)"
+    ),
+    "ref_accel_m_s2": Field(
+        float, default=10.0, min=0.01, max=1e4, doc="reference acceleration limit sideways and down, m/s^2"
+    ),
+    "ref_up_accel_m_s2": Field(
+        float, default=2.0, min=0.01, max=1e4, doc="reference acceleration limit upwards (lift margin), m/s^2"
+    ),
+}
+
 # The adaptive load gain (load_adapt.py), the same keys for both baselines.
 ADAPT_SCHEMA = {
     "adapt_rate_1_m_s": Field(
@@ -65,6 +88,7 @@ PID_SCHEMA = {
         doc="restart the allocation from the candidate starts above this force residual / weight",
     ),
     **ADAPT_SCHEMA,
+    **LAW_SCHEMA,
 }
 
 MODEL_SCHEMA = {
@@ -77,12 +101,6 @@ MODEL_SCHEMA = {
     "kd_1_s": Field(list, required=True, doc="derivative gain per axis, 1/s", check=_axes_list),
     "accel_limit_m_s2": Field(
         float, default=40.0, min=0.1, max=1e4, doc="cap of the commanded acceleration per axis, m/s^2"
-    ),
-    "predict_latency": Field(
-        bool, default=True, doc="predict the state over the camera latency with the commanded accelerations (Smith)"
-    ),
-    "tracker_input": Field(
-        bool, default=True, doc="hand the tracker the commanded (PD) acceleration of each frame interval"
     ),
     "drag_feedforward": Field(bool, default=True, doc="add the modelled fluid drag to the wanted force"),
     "vel_filter": Field(
@@ -100,6 +118,7 @@ MODEL_SCHEMA = {
         doc="restart the allocation from the candidate starts above this force residual / weight",
     ),
     **ADAPT_SCHEMA,
+    **LAW_SCHEMA,
 }
 
 SCHEMAS = {"pid": PID_SCHEMA, "model": MODEL_SCHEMA}

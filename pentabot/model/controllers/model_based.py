@@ -1,13 +1,14 @@
 """Model-based baseline: a PD law gives the wanted force, the currents come from inverting the field model.
 
-Per period: the measured position is extrapolated over the camera latency (p + v * latency),
-a PID law with feed-forward gives F_w = m_eff (kp e + ki integral(e) - kd v) - (gravity +
-buoyancy) - drag(v), and damped Gauss-Newton on the scenario's field model F(I) = F_w within
-the current and polarity limits (allocation.py, OctoMag-style inversion) gives the currents;
-duty = I R_i / V per coil. It assumes the scenario it is given (the nominal one, or an
-identified rig.toml): field model and per-coil gains, weight, drag, R, camera latency; the
-integrator (zone and cap in gains.toml) absorbs what that model gets wrong in the weight or
-the gain, up to about 40 % of the weight.
+Per period: the motion law (motion.py: the tracked state predicted over the camera latency with
+the commanded accelerations, a shaped reference with its acceleration as feed-forward, PD plus
+integral) gives an acceleration a, F_w = m_eff a - (gravity + buoyancy) - drag(v), and damped
+Gauss-Newton on the scenario's field model F(I) = F_w within the current and polarity limits
+(allocation.py, OctoMag-style inversion) gives the currents; duty = I R_i / V per coil.
+It assumes the scenario it is given (the nominal one, or an identified rig.toml): field
+model and per-coil gains, weight, drag, R, camera latency and noise (the tracker's start); the
+integrator and the adapted load gain (gains.toml) absorb what that
+model gets wrong in the weight or the gain.
 """
 
 from __future__ import annotations
@@ -19,9 +20,8 @@ import numpy as np
 from pentabot.model.controller import ControlInput
 from pentabot.model.controllers import allocation
 from pentabot.model.controllers.gains import Gains, load_gains
-from pentabot.model.controllers.integrator import ErrorIntegrator
 from pentabot.model.controllers.load_adapt import LoadAdapter
-from pentabot.model.controllers.predictor import LatencyPredictor
+from pentabot.model.controllers.motion import MotionLaw
 
 
 class ModelBasedController:
@@ -35,11 +35,7 @@ class ModelBasedController:
         self.mass_kg = scenario.effective_mass_kg
         self.load_n = allocation.static_load_n(scenario)
         self.allocator = allocation.Allocator(scenario, g["damping"], g["reg"], g["restart_tol_rel"])
-        cam = scenario.camera
-        self.latency_s = cam.latency_frames / cam.fps if g["predict_latency"] else 0.0
-        self.predictor = LatencyPredictor(scenario.dim, scenario.control_period_s, self.latency_s, 1.0 / cam.fps)
-        self._tracker_input = bool(g["tracker_input"])
-        self.integrator = ErrorIntegrator(scenario.dim, g["integral_zone_m"], g["integral_limit_m_s"])
+        self.law = MotionLaw(g, scenario)
         self.adapter = LoadAdapter(g.load_adapt(), scenario.control_period_s)
         self.reset()
 
@@ -54,14 +50,12 @@ class ModelBasedController:
     def reset(self) -> None:
         self.adapter.reset()
         self.allocator.reset()
-        self.integrator.reset()
-        self.predictor.reset()
-        self._vel_m_s: np.ndarray | None = None
+        self.law.reset()
 
     def frame_accel_m_s2(self) -> np.ndarray | None:
         """The acceleration this controller's model says acted on the ball over the next frame's
         interval (the tracker's input, model.estimator.BallTracker), or None when off."""
-        return self.predictor.frame_accel_m_s2() if self._tracker_input else None
+        return self.law.frame_accel_m_s2()
 
     def drag_n(self, vel_m_s: np.ndarray) -> np.ndarray:
         """Modelled fluid drag on the ball (and payload), N: linear plus quadratic, against v."""
@@ -71,23 +65,12 @@ class ModelBasedController:
 
     def act(self, inp: ControlInput) -> np.ndarray:
         g = self.gains
-        vel = np.asarray(inp.vel_m_s, float)
-        s = g["vel_filter"]
-        vel = self._vel_m_s = vel if self._vel_m_s is None else s * self._vel_m_s + (1.0 - s) * vel
-        pos, vel = self.predictor.predict(np.asarray(inp.pos_m, float), vel)
-        # The prediction must not leave the box: the model is only trusted inside it.
-        pos = np.clip(pos, self.scenario.workspace_lo_m, self.scenario.workspace_hi_m)
-        err = np.asarray(inp.target_m, float) - pos
-        integral = self.integrator.update(np.asarray(inp.target_m, float) - np.asarray(inp.pos_m, float),
-                                          self.scenario.control_period_s)
-        lim = g["accel_limit_m_s2"]
-        known = np.clip(g.kp_1_s2 * err - g.kd_1_s * vel, -lim, lim)
-        self.predictor.push(known)
-        accel = np.clip(known + g.ki_1_s3 * integral, -lim, lim)
+        pos, vel, accel = self.law.accel(inp.pos_m, inp.vel_m_s, inp.target_m)
         force = self.mass_kg * accel - self.load_n
         if g["drag_feedforward"]:
             force = force - self.drag_n(vel)
         tol = g["tol_rel"] * self.allocator.force_scale_n
+        self.allocator.set_output_scale(self.adapter.scale)
         currents = self.allocator.solve(pos, force, iterations=g["iterations"], tol_n=tol)
         self.adapter.update(np.asarray(inp.target_m, float), np.asarray(inp.pos_m, float), vel)
         return self.adapter.apply(allocation.currents_to_duty(currents, self.scenario))
