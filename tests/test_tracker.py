@@ -133,3 +133,28 @@ def test_closed_loop_rides_through_false_detections():
                     dwell_s=1.0)
     assert tracked.metrics.success_rate == 1.0 and tracked.contact_steps == 0
     assert raw.metrics.time_in_band < tracked.metrics.time_in_band - 0.1, (raw.metrics, tracked.metrics)
+
+
+def test_one_track_fast_path_matches_the_vectorized_filter():
+    """The host's plain-float update_one gives what the vectorized update gives (outliers, drops,
+    re-acquisition and the noise follower included)."""
+    rng = np.random.default_rng(5)
+    a, b = _tracker(noise_m=3e-4, dim=3), _tracker(noise_m=3e-4, dim=3)
+    start = np.zeros((1, 3))
+    a.reset(None, start, 0.0)
+    b.reset(None, start, 0.0)
+    t = 0.0
+    for k in range(400):
+        t += T * (2 if rng.random() < 0.05 else 1)          # a dropped frame now and then
+        z = np.array([0.01 * np.sin(2 * t), 0.02 * t, 0.0]) + 8e-4 * rng.standard_normal(3)
+        if rng.random() < 0.03:
+            z = z + rng.uniform(-0.02, 0.02, 3)            # a false detection
+        if 300 <= k < 305:
+            z = z + 0.015                                   # a real jump: re-acquired
+        acc = rng.normal(0, 2, 3) if k % 2 else None
+        pa, va = a.update(z[None], t, None, None if acc is None else acc[None])
+        pb, vb = b.update_one(z, t, acc)
+        np.testing.assert_allclose(pb, pa[0], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(vb, va[0], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(b.noise_m, a.noise_m, rtol=1e-12)
+    assert a.rejected_total[0] == b.rejected_total[0] > 5 and a.reacquired_total[0] == b.reacquired_total[0] >= 1

@@ -4,6 +4,7 @@ average. Vectorized over N tracks (the host uses N = 1)."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -298,10 +299,94 @@ class BallTracker:
 
     def update_one(self, pos_m: np.ndarray, t_s: float, accel_m_s2: np.ndarray | None = None
                    ) -> tuple[np.ndarray, np.ndarray]:
-        """`update` for one track (N = 1): (pos (D,), vel (D,)), new arrays."""
-        a = None if accel_m_s2 is None else np.asarray(accel_m_s2, float).reshape(1, -1)
-        p, v = self.update(np.asarray(pos_m, float).reshape(1, -1), float(t_s), None, a)
-        return p[0].copy(), v[0].copy()
+        """`update` for one track (N = 1) in plain floats: the same arithmetic in the same order,
+        without numpy's per-call overhead on a few values (the host calls it every frame; ~10x
+        faster). Returns (pos (D,), vel (D,)), new arrays."""
+        if self.n != 1:
+            a = None if accel_m_s2 is None else np.asarray(accel_m_s2, float).reshape(1, -1)
+            p, v = self.update(np.asarray(pos_m, float).reshape(1, -1), float(t_s), None, a)
+            return p[0].copy(), v[0].copy()
+        s = self.settings
+        t = float(t_s)
+        dt = t - float(self.prev_t[0])
+        p, v = self._p[:, 0].tolist(), self._v[:, 0].tolist()
+        if not dt > 0:
+            return np.array(p), np.array(v)
+        z = np.asarray(pos_m, float).ravel().tolist()
+        if accel_m_s2 is None:
+            p_pred = [pi + vi * dt for pi, vi in zip(p, v, strict=True)]
+            v_pred = v
+        else:
+            acc = np.asarray(accel_m_s2, float).ravel().tolist()
+            p_pred = [pi + vi * dt + 0.5 * ai * dt * dt for pi, vi, ai in zip(p, v, acc, strict=True)]
+            v_pred = [vi + ai * dt for vi, ai in zip(v, acc, strict=True)]
+        innov = [zi - pi for zi, pi in zip(z, p_pred, strict=True)]
+        noise = float(self.noise_m[0])
+        gate = s.gate_sigma * self._innovation_std_one(noise) + s.gate_accel_m_s2 * dt * dt
+        accept = all(abs(e) <= gate for e in innov)
+        if accept:
+            self.rejects[0] = 0
+            noise = self._follow_noise_one(z, t, noise)
+            alpha, beta = self._gains_one(noise)
+            lim = s.clip_sigma * self._innovation_std_one(noise)
+            kv = beta / dt
+            used = [min(max(e, -lim), lim) for e in innov]
+            p_new = [pi + alpha * u for pi, u in zip(p_pred, used, strict=True)]
+            v_new = [vi + kv * u for vi, u in zip(v_pred, used, strict=True)]
+        else:
+            self.rejects[0] += 1
+            self.rejected_total[0] += 1
+            p_new, v_new = p_pred, list(v_pred)
+            if self.rejects[0] >= s.reacquire_frames:
+                span = t - float(self._rej_t[0])
+                ok = span > 0 and span <= 2.5 * s.frame_period_s
+                rz = self._rej_z[:, 0].tolist()
+                p_new = z
+                v_new = [(zi - ri) / span if ok else 0.0 for zi, ri in zip(z, rz, strict=True)]
+                self.rejects[0] = 0
+                self._accepted[0] = 0
+                self.reacquired_total[0] += 1
+            self._rej_z[:, 0] = z
+            self._rej_t[0] = t
+        self._p[:, 0] = p_new
+        self._v[:, 0] = v_new
+        self.prev_t[0] = t
+        return np.array(p_new, float), np.array(v_new, float)
+
+    def _gains_one(self, noise_m: float) -> tuple[float, float]:
+        s = self.settings
+        lam = max(s.accel_m_s2 * s.frame_period_s ** 2 / noise_m, 1e-9)
+        r = (4.0 + lam - math.sqrt(8.0 * lam + lam * lam)) / 4.0
+        alpha = 1.0 - r * r
+        return alpha, 2.0 * (2.0 - alpha) - 4.0 * math.sqrt(max(1.0 - alpha, 0.0))
+
+    def _innovation_std_one(self, noise_m: float) -> float:
+        alpha, _ = self._gains_one(noise_m)
+        return noise_m / math.sqrt(max(1.0 - alpha, 1e-6))
+
+    def _follow_noise_one(self, z: list[float], t: float, noise_m: float) -> float:
+        """_follow_noise for the one track of an accepted detection; returns the new noise std."""
+        s = self.settings
+        h, ht = self._hist[:, :, 0].tolist(), self._hist_t[:, 0].tolist()
+        spacing = (t - ht[0], ht[0] - ht[1], ht[1] - ht[2])
+        even = all(abs(x - s.frame_period_s) <= 0.25 * s.frame_period_s for x in spacing)
+        if even and self._accepted[0] >= 3:
+            q = noise_m * _D3_MEDIAN
+            signs = [_sign(abs(zi - 3.0 * a + 3.0 * b - c) - q)
+                     for zi, a, b, c in zip(z, h[0], h[1], h[2], strict=True)]
+            noise_m = noise_m * math.exp(s.noise_rate * (sum(signs) / len(signs)))
+            noise_m = min(max(noise_m, s.noise_min_m), s.noise_max_m)
+            self.noise_m[0] = noise_m
+        self._hist[1:, :, 0] = self._hist[:-1, :, 0]
+        self._hist[0, :, 0] = z
+        self._hist_t[1:, 0] = self._hist_t[:-1, 0]
+        self._hist_t[0, 0] = t
+        self._accepted[0] += 1
+        return noise_m
+
+
+def _sign(x: float) -> float:
+    return 1.0 if x > 0 else (-1.0 if x < 0 else 0.0)
 
 
 def make_tracker(scenario, n: int = 1) -> BallTracker | None:
