@@ -177,3 +177,13 @@ def test_automatic_amplitude_follows_the_hold_duty(nominal):
     ctl = ExcitingController(hold_controller(three), three, spec)
     assert ctl.spec.amplitude == amp and ctl.spec.as_dict()["amplitude"] == amp
     assert ExcitationSpec(amplitude=0.05).resolved(three).amplitude == 0.05
+
+
+def test_hold_keeps_the_ball_at_three_frames_of_latency(nominal):
+    """The excitation's hold (Smith predictor over the nominal latency + 1) keeps a noisy rig
+    with 3 frames of latency near the target while it excites; the former hold lost it."""
+    rig = replace(draw_rig(nominal, 14), latency_frames=3, noise_m=7e-4)
+    res = make_log(nominal, rig, "/dev/null", duration_s=6.0, seed=14)
+    err = np.abs(res.true_pos_m - res.target_m)[100:]
+    held = np.all(err < 0.3 * np.asarray(nominal.workspace_size_m) / 2, axis=1)
+    assert held.mean() > 0.6, held.mean()

@@ -3,6 +3,15 @@ small PRBS or chirp is added to the duties.
 
 `ExcitingController` wraps any classical controller (the model-based baseline by default):
 
+- a Smith predictor: an alpha-beta observer estimates the camera-delayed ball, which is moved
+  on to "now" with the accelerations the duties of the periods since its frame should give (the
+  PD law's, plus the excitation's through the nominal field); the inner controller gets that
+  prediction and does not extrapolate itself. It predicts over `hold_latency_frames` (default:
+  the nominal camera's plus one, the middle of the bench's 0-3 frames for a nominal 1). Why:
+  the former hold (PD 150/16, extrapolating p + v * latency over the nominal latency) lost the
+  ball on every synthetic rig with 3 frames of latency and, in 3D, held even a 0-frame rig only
+  10-50 % of each second with the excitation on; this one, with the bench's 400/30, holds both
+  (`pentabot bench ident`);
 - an outer integrator shifts the target the inner controller sees, so the hold survives a rig
   whose field gain or weight differs from the nominal model by tens of percent (the force is
   homogeneous in the currents: a gain error is a steady force error, which the integrator
@@ -41,10 +50,12 @@ KINDS = ("prbs", "chirp")
 # the hold) left the gains 3-5 % off on noisy rigs, 0.2 (53 %) brought them within ~1 %.
 AUTO_AMPLITUDE_FRAC, AUTO_AMPLITUDE_MAX = 0.55, 0.2
 
-# The hold's gains: softer than the bench's tuned 400 / 30 and with a derivative filter, so it
-# holds on a rig whose noise, latency and gains are all off by the bench's ranges (checked on
-# seeded synthetic rigs: tests/test_ident.py).
-HOLD_KP_1_S2, HOLD_KD_1_S, HOLD_VEL_FILTER = 150.0, 16.0, 0.5
+# The hold's gains: the bench's tuned 400 / 30 with a derivative filter. A softer 150 / 16 was
+# tried first: with field gains 15-25 % off, the model's uncompensated stiffness (that share of
+# the 3D rig's 440 1/s^2) is close to such a kp, and the ball was lost (checked on seeded
+# synthetic rigs: tests/test_ident.py, `pentabot bench ident`).
+HOLD_KP_1_S2, HOLD_KD_1_S, HOLD_VEL_FILTER = 400.0, 30.0, 0.5
+HOLD_EXTRA_LATENCY_FRAMES = 1    # the hold predicts over the nominal camera latency plus this
 OBS_ALPHA, OBS_BETA = 0.7, 0.4   # the fresh-row observer's position and velocity corrections
 
 
@@ -57,8 +68,9 @@ def hold_controller(scenario, kind: str = "model"):
 
     g = load_gains(kind, scenario)
     dim = scenario.dim
+    # no extrapolation over the latency here: ExcitingController hands it the predicted ball
     g = dataclasses.replace(g, kp_1_s2=np.full(dim, HOLD_KP_1_S2), kd_1_s=np.full(dim, HOLD_KD_1_S),
-                            values={**g.values, "vel_filter": HOLD_VEL_FILTER})
+                            values={**g.values, "vel_filter": HOLD_VEL_FILTER, "predict_latency": False})
     if kind == "model":
         from pentabot.model.controllers.model_based import ModelBasedController
 
@@ -85,6 +97,7 @@ class ExcitationSpec:
     safe_frac: float = 0.5       # pause when |error| > safe_frac * half extent
     ki_1_s3: float = 300.0       # outer integrator (acceleration per m s)
     fresh_every: int = 1         # feedback from a fresh measurement every this many cycles
+    hold_latency_frames: int | None = None  # the latency the hold predicts over (None: the scenario's camera's)
 
     def check(self) -> ExcitationSpec:
         """Raise a UsageError naming the bad setting."""
@@ -96,6 +109,8 @@ class ExcitationSpec:
             raise UsageError(f"excitation max_hold must be >= 1 period, got {self.max_hold}")
         if not 1 <= self.fresh_every <= 10:
             raise UsageError(f"excitation fresh_every must be within [1, 10] cycles, got {self.fresh_every}")
+        if self.hold_latency_frames is not None and not 0 <= self.hold_latency_frames <= 10:
+            raise UsageError(f"the hold's latency must be within [0, 10] frames, got {self.hold_latency_frames}")
         if not 0 < self.f_lo_hz < self.f_hi_hz:
             raise UsageError(f"chirp needs 0 < f_lo_hz < f_hi_hz, got {self.f_lo_hz}, {self.f_hi_hz}")
         return self
@@ -162,6 +177,10 @@ class ExcitingController:
         self.inner, self.scenario = inner, scenario
         self.excites = spec is not None
         self.spec = (spec if spec is not None else ExcitationSpec()).check().resolved(scenario)
+        # the latency the hold predicts over: stated, or the nominal camera's
+        lat = self.spec.hold_latency_frames
+        nominal_lat = scenario.camera.latency_frames + HOLD_EXTRA_LATENCY_FRAMES
+        self.hold_latency_frames = int(nominal_lat if lat is None else lat)
         kind = self.spec.kind if self.excites else "hold"
         self.name = f"{getattr(inner, 'name', 'controller')}+{kind}"
         self.signal = ExcitationSignal(self.spec, scenario.n_coils, scenario.control_period_s)
@@ -181,8 +200,7 @@ class ExcitingController:
         self._pos = self._vel = None
         # the camera shows the ball latency frames late: that image moved with the acceleration
         # asked for that many cycles ago
-        lat = int(self.scenario.camera.latency_frames)
-        self._latency_s = lat / self.scenario.camera.fps
+        lat = self.hold_latency_frames
         self._acc_hist = collections.deque([np.zeros(self.scenario.dim)] * (lat + 1), maxlen=lat + 1)
         self.fresh = True
         self.last_excitation = np.zeros(self.scenario.n_coils)
@@ -192,34 +210,38 @@ class ExcitingController:
         period = scn.control_period_s
         self.fresh = self._k % s.fresh_every == 0 or self._pos is None
         self._k += 1
+        meas = np.asarray(inp.pos_m, float)
+        target = np.asarray(inp.target_m, float)
         if self._pos is None:
-            pos, vel = np.asarray(inp.pos_m, float), np.asarray(inp.vel_m_s, float)
-        else:  # the prediction: the (camera-delayed) ball follows the acceleration the PD law asked for
+            pos, vel = meas.copy(), np.asarray(inp.vel_m_s, float).copy()
+        else:  # the camera-delayed ball moved with the acceleration of the period before its frame
             acc = self._acc_hist[0]
             pos = self._pos + self._vel * period + 0.5 * acc * period**2
             vel = self._vel + acc * period
             if self.fresh:  # an alpha-beta correction from fresh measurements only (not the camera's velocity)
-                innov = np.asarray(inp.pos_m, float) - pos
+                innov = meas - pos
                 pos = pos + OBS_ALPHA * innov
                 vel = vel + OBS_BETA * innov / (period * s.fresh_every)
+        self._pos, self._vel = pos, vel
+        # a Smith predictor: the ball now is the delayed estimate moved on by the accelerations of
+        # the periods since its frame (the inner controller does not extrapolate: hold_controller)
+        now_pos, now_vel = pos.copy(), vel.copy()
+        for acc in list(self._acc_hist)[1:]:
+            now_pos += now_vel * period + 0.5 * acc * period**2
+            now_vel += acc * period
         if self.fresh:
-            err = np.asarray(inp.target_m, float) - np.asarray(inp.pos_m, float)
-            rel = float(np.max(np.abs(err) / self.half_m))
+            rel = float(np.max(np.abs(target - meas) / self.half_m))
             # anti-windup by a cap: the shift is at most what 60 % of g needs (a ball stuck at a
             # wall far from the target must still be pulled back by it)
-            self._integral += (np.asarray(inp.target_m, float) - pos) * period * s.fresh_every
+            self._integral += (target - pos) * period * s.fresh_every
             cap = 0.6 * 9.81 / (s.ki_1_s3 + 1e-12)
             np.clip(self._integral, -cap, cap, out=self._integral)
             if self._paused and rel < 0.5 * s.safe_frac:
                 self._paused = False
             elif rel > s.safe_frac:
                 self._paused = True
-        shifted = np.asarray(inp.target_m, float) + s.ki_1_s3 * self._integral / self._kp
-        self._pos, self._vel = pos, vel
-        # what the inner law asks for (it extrapolates over the latency itself)
-        lead = pos + vel * self._latency_s
-        self._acc_hist.append(np.clip(self._kp * (shifted - lead) - self._kd * vel, -self._acc_cap, self._acc_cap))
-        duty = np.asarray(self.inner.act(ControlInput(pos, vel, shifted, inp.t_s, inp.obs)), float)
+        shifted = target + s.ki_1_s3 * self._integral / self._kp
+        duty = np.asarray(self.inner.act(ControlInput(now_pos, now_vel, shifted, inp.t_s, inp.obs)), float)
         exc = self.signal.next()
         if self._paused or not self.excites:
             exc = np.zeros_like(exc)
@@ -230,7 +252,23 @@ class ExcitingController:
         hi = np.where(pol > 0, scn.max_duty, 0.0)
         out = np.clip(out, lo, hi)
         self.last_excitation = out - duty
+        self._acc_hist.append(self._expected_accel(now_pos, now_vel, target, duty, out))
         return out
+
+    def _expected_accel(self, pos: np.ndarray, vel: np.ndarray, target: np.ndarray, duty: np.ndarray,
+                        out: np.ndarray) -> np.ndarray:
+        """The acceleration this period's duties should give, for the prediction: the PD law's
+        (without the integral shift, which in steady state only cancels the model's error and
+        moves the ball not at all) plus the excitation's through the nominal field."""
+        from pentabot.model.field import magnetic_force
+
+        scn = self.scenario
+        acc = np.clip(self._kp * (target - pos) - self._kd * vel, -self._acc_cap, self._acc_cap)
+        if np.any(out != duty):
+            amp = scn.amp_per_duty_each
+            f = magnetic_force(np.stack([pos, pos]), np.stack([out * amp, duty * amp]), scn)
+            acc = acc + (f[0] - f[1]) / scn.effective_mass_kg
+        return acc
 
     def log_values(self) -> dict[str, float]:
         """This cycle's excitation per coil, for the telemetry log."""
