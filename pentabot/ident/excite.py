@@ -56,6 +56,10 @@ AUTO_AMPLITUDE_FRAC, AUTO_AMPLITUDE_MAX = 0.55, 0.2
 # synthetic rigs: tests/test_ident.py, `pentabot bench ident`).
 HOLD_KP_1_S2, HOLD_KD_1_S, HOLD_VEL_FILTER = 400.0, 30.0, 0.5
 HOLD_EXTRA_LATENCY_FRAMES = 1    # the hold predicts over the nominal camera latency plus this
+# A decimated hold (fresh_every > 1) that pauses the excitation more than STRAY_LIMIT of the time
+# (an average over ~1 / STRAY_RATE cycles), after its first STRAY_AFTER_S, takes every row from
+# then on: on the synthetic rigs the decimated hold lost the ball with 3 frames of latency
+STRAY_RATE, STRAY_LIMIT, STRAY_AFTER_S = 0.005, 0.25, 2.0
 OBS_ALPHA, OBS_BETA = 0.7, 0.4   # the fresh-row observer's position and velocity corrections
 
 
@@ -96,7 +100,7 @@ class ExcitationSpec:
     seed: int = 0
     safe_frac: float = 0.5       # pause when |error| > safe_frac * half extent
     ki_1_s3: float = 300.0       # outer integrator (acceleration per m s)
-    fresh_every: int = 1         # feedback from a fresh measurement every this many cycles
+    fresh_every: int = 2         # feedback from a fresh measurement every this many cycles
     hold_latency_frames: int | None = None  # the latency the hold predicts over (None: the scenario's camera's)
 
     def check(self) -> ExcitationSpec:
@@ -203,12 +207,15 @@ class ExcitingController:
         lat = self.hold_latency_frames
         self._acc_hist = collections.deque([np.zeros(self.scenario.dim)] * (lat + 1), maxlen=lat + 1)
         self.fresh = True
+        self._every = self.spec.fresh_every
+        self._stray = 0.0
         self.last_excitation = np.zeros(self.scenario.n_coils)
 
     def act(self, inp: ControlInput) -> np.ndarray:
         s, scn = self.spec, self.scenario
         period = scn.control_period_s
-        self.fresh = self._k % s.fresh_every == 0 or self._pos is None
+        every = self._every
+        self.fresh = self._k % every == 0 or self._pos is None
         self._k += 1
         meas = np.asarray(inp.pos_m, float)
         target = np.asarray(inp.target_m, float)
@@ -221,7 +228,7 @@ class ExcitingController:
             if self.fresh:  # an alpha-beta correction from fresh measurements only (not the camera's velocity)
                 innov = meas - pos
                 pos = pos + OBS_ALPHA * innov
-                vel = vel + OBS_BETA * innov / (period * s.fresh_every)
+                vel = vel + OBS_BETA * innov / (period * every)
         self._pos, self._vel = pos, vel
         # a Smith predictor: the ball now is the delayed estimate moved on by the accelerations of
         # the periods since its frame (the inner controller does not extrapolate: hold_controller)
@@ -233,13 +240,17 @@ class ExcitingController:
             rel = float(np.max(np.abs(target - meas) / self.half_m))
             # anti-windup by a cap: the shift is at most what 60 % of g needs (a ball stuck at a
             # wall far from the target must still be pulled back by it)
-            self._integral += (target - pos) * period * s.fresh_every
+            self._integral += (target - pos) * period * every
             cap = 0.6 * 9.81 / (s.ki_1_s3 + 1e-12)
             np.clip(self._integral, -cap, cap, out=self._integral)
             if self._paused and rel < 0.5 * s.safe_frac:
                 self._paused = False
             elif rel > s.safe_frac:
                 self._paused = True
+            # a decimated hold that keeps losing the ball (long latency) falls back to every row
+            self._stray += (STRAY_RATE * every) * (float(self._paused) - self._stray)
+            if every > 1 and self._k * period > STRAY_AFTER_S and self._stray > STRAY_LIMIT:
+                self._every = 1
         shifted = target + s.ki_1_s3 * self._integral / self._kp
         duty = np.asarray(self.inner.act(ControlInput(now_pos, now_vel, shifted, inp.t_s, inp.obs)), float)
         exc = self.signal.next()

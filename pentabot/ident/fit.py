@@ -49,10 +49,12 @@ VEL_SCALE_M_S = 1e-2
 GNET_SCALE = 10.0
 WALL_MARGIN_M = 1.5e-3  # a window with the ball this close to a wall is not used (contact is not modelled)
 WARMUP_S = 0.5
+WINDOW_STEPS = 20      # fit window, control periods (see the module docstring)
 MIN_WINDOWS = 15        # below this the log is too short (15 windows of 0.4 s: 6 s of hold)
 MAX_REL_STD = 0.10      # a field gain or the net weight less certain than this: refuse
 TAU_FLOOR = 0.2         # a fitted coil lag below this fraction of nominal: not identified
 MAX_PARAM_STEP = 0.15   # largest change of a fit parameter per iteration (log units: 15 %)
+PROJECT_STATES = False   # re-fit the window states at each trial of the constants (polish_states)
 TAU_PRIOR_LOG_STD = 0.35  # the L/R prior's width (log units): the bench's R +-20 % and L +-30 % at 1.5 sigma
 
 
@@ -110,8 +112,7 @@ class ShootingModel:
         self.meas = data.pos_m[rows]                                  # (W, S+1, D)
         # rows whose measurement fed the duties (an excitation run's fresh rows when its feedback
         # was decimated) are left out of the residuals: see pentabot.ident.excite
-        fresh = data.fresh if data.fresh is not None and not data.fresh.all() else np.zeros(len(data.t_s), bool)
-        self.weight = (~fresh[rows]).astype(float)[:, :, None]        # (W, S+1, 1)
+        self.weight = (~decimated_fresh(data)[rows]).astype(float)[:, :, None]   # (W, S+1, 1)
         self.t = data.t_s[rows]
         self.duty_rows = (start - latency)[:, None] + np.arange(self.steps)[None, :]   # (W, S)
         self.duty_all = np.clip(data.duty, -scn.max_duty_each, scn.max_duty_each)
@@ -221,6 +222,20 @@ class ShootingModel:
         return r.reshape(sim.shape[0], self.w, -1)
 
 
+def decimated_fresh(data: IdentData) -> np.ndarray:
+    """(K,) the rows to leave out of the residuals: fresh rows (those the excitation's feedback
+    used) next to a row it did not use. Where the feedback took every row (no decimation, or a
+    hold that fell back to it) all rows count."""
+    if data.fresh is None:
+        return np.zeros(len(data.t_s), bool)
+    f = np.asarray(data.fresh, bool)
+    stale = ~f
+    near = np.zeros_like(f)
+    near[1:] |= stale[:-1]
+    near[:-1] |= stale[1:]
+    return f & near
+
+
 def _initial_states(model: ShootingModel) -> np.ndarray:
     """Window states from a quadratic fit of each window's measurements (W, 2D), fit units."""
     S = model.steps
@@ -302,6 +317,43 @@ def _solve_step(a, b, c, gs, gp, lam, fixed=None):
     return ds, dp
 
 
+def polish_states(model: ShootingModel, z: np.ndarray, theta: np.ndarray, iters: int = 3,
+                  h_state: float = 1e-4) -> np.ndarray:
+    """The window states re-fitted with the constants `theta` held (a few damped Gauss-Newton
+    steps, each window on its own: a step is kept only where it lowers that window's cost).
+
+    Why: the held ball is unstable (the 3D rig's vertical mode grows ~e^8 over a 0.4 s window),
+    so a joint step of states and constants that is right for the constants lands the states off
+    their valley floor and is refused; the fit then stalls (measured on 3D synthetic rigs with
+    0.9 mm of noise: stopped with the gains 10-20 % off while the cost still fell towards the
+    truth). Re-fitting the states at each trial (variable projection) lets the constants move."""
+    ns = z.shape[1]
+    r0 = model.residuals(z[None], theta[None])[0]
+    cost = np.sum(r0 * r0, axis=1)
+    for _ in range(iters):
+        zs = np.repeat(z[None], 1 + ns, axis=0)
+        for j in range(ns):
+            zs[1 + j, :, j] += h_state
+        r = model.residuals(zs, np.repeat(theta[None], 1 + ns, axis=0))
+        js = (r[1:] - r[:1]) / h_state                     # (ns, W, R)
+        a = np.einsum("iwr,jwr->wij", js, js)
+        g = np.einsum("iwr,wr->wi", js, r[0])
+        diag = np.einsum("wii->wi", a)[:, :, None] * np.eye(ns) + 1e-9 * np.eye(ns)
+        best_z, best_c = z, cost
+        for lam in (1e-4, 1e-2, 1.0):
+            step = -np.linalg.solve(a + lam * diag, g[..., None])[..., 0]
+            z_try = z + step
+            r_try = model.residuals(z_try[None], theta[None])[0]
+            c_try = np.sum(r_try * r_try, axis=1)
+            better = np.isfinite(c_try) & (c_try < best_c)
+            best_z = np.where(better[:, None], z_try, best_z)
+            best_c = np.where(better, c_try, best_c)
+        if not np.any(best_c < cost - 1e-9 * np.abs(cost)):
+            break
+        z, cost = best_z, best_c
+    return z
+
+
 def fit_staged(model: ShootingModel, z: np.ndarray, theta: np.ndarray, iters: int = 30, fixed=None):
     """Fit over growing horizons (6 steps, then double, up to the window): each stage starts the
     next one's window states where the unstable motion is still near-linear."""
@@ -334,6 +386,8 @@ def fit_latency(model: ShootingModel, z: np.ndarray, theta: np.ndarray, iters: i
             ds, dp = _solve_step(a, b, c, gs, gp, lam, fixed)
             z_new, th_new = z + ds, theta + dp
             _clip_params(th_new, model.n_coils)
+            if PROJECT_STATES:
+                z_new = polish_states(model, z_new, th_new)
             r_new = model.residuals(z_new[None], th_new[None])[0]
             new_cost = float(np.sum(r_new * r_new)) + model.prior_terms(th_new)[0]
             if np.isfinite(new_cost) and new_cost < cost:
@@ -392,7 +446,7 @@ def check_data(scn: Scenario, data: IdentData, windows: Windows) -> None:
             f"`--excite` (or one that moves the ball between targets)")
 
 
-def identify_dynamics(scn: Scenario, data: IdentData, steps: int = 40, max_latency: int = 4,
+def identify_dynamics(scn: Scenario, data: IdentData, steps: int = WINDOW_STEPS, max_latency: int = 4,
                       progress=None, latencies: list[int] | None = None, start: Dynamics | None = None) -> FitResult:
     """Fit the rig's Dynamics to a log made on the scenario `scn`'s geometry: the latency is
     chosen among 0..max_latency frames (or among `latencies`), the constants start from the
