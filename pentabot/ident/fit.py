@@ -5,9 +5,14 @@ Marquardt fit minimizes the measured-minus-simulated positions over everything; 
 initial states are eliminated per window (Schur complement), so the fit costs little more
 than the simulation. The camera latency is the whole number of frames that fits best.
 
-Why windows: the held ball is open-loop unstable, so one simulation over the whole log diverges;
-a window of ~0.15 s is long enough for the duties' effect to show against 1 mm camera noise
-and short enough for the unstable motion to stay near-linear. Why simulate positions instead of
+Why windows: the held ball is open-loop unstable, so one simulation over the whole log diverges.
+Why 0.2 s (WINDOW_STEPS = 20): the 3D rig's vertical mode grows ~e^8 over the former 0.4 s, and
+there the fit stalled on noisy rigs: on a 3D rig with 0.9 mm of noise it stopped with the gains
+and the weight 10-20 % high, while a fit started at the truth (with its window states) ended at
+a lower cost (chi^2 ~300 lower) within 0.5 % of it, and the cost fell monotonically along the
+line between them, so a stall of the joint steps of states and constants in a curved valley,
+not a local minimum nor a bias of the estimator. With 0.2 s windows (and the decimated feedback
+below) the fits from the nominal and from the truth end at the same point. Why simulate positions instead of
 differentiating them: 1 mm of noise differentiated twice at 100 Hz is ~g of acceleration noise.
 
 Parameters, in the fit's own units: log gain_i, log tau_i per coil, gnet / 10 m/s^2, log of the
@@ -23,11 +28,12 @@ What limits the estimates (measured on synthetic rigs, `pentabot bench ident`):
   missed the gains by 3-5 %. A log-normal prior on L/R (TAU_PRIOR_LOG_STD around the nominal
   value: the bench's R +-20 % and L +-30 %) keeps it physical; where the log tells L/R well
   (low noise) the data outweigh the prior.
-- The free window states and the closed loop (camera noise fed back into the duties) bias
-  the common scale of gains and weight by a few tenths of a % per 0.1 mm of noise. A replay of
-  the run in simulation to estimate and remove that bias was tried and dropped: the
-  realization-to-realization scatter at 0.8 mm of noise (~1-3 %) exceeds the bias, so the
-  correction added error.
+- The closed loop feeds the camera noise into the duties, and a window whose own measurements
+  both fix its state and explain the response to those duties is biased (and, at 0.4 s, made
+  the fit stall); the excitation run therefore decimates its feedback (pentabot.ident.excite,
+  fresh_every 2) and the fit leaves the rows the feedback used out of the residuals
+  (decimated_fresh). Measured on one 3D rig with 0.9 mm of noise, 20-step windows: gains
+  -2.5..+0.6 % and weight +1 % with the decimated feedback, against +5..+11 % and +13 % without.
 - The curvature's standard deviations assume independent residuals; the fit states the larger
   of those and the sandwich estimate from the windows' own scores.
 """
@@ -54,7 +60,6 @@ MIN_WINDOWS = 15        # below this the log is too short (15 windows of 0.4 s: 
 MAX_REL_STD = 0.10      # a field gain or the net weight less certain than this: refuse
 TAU_FLOOR = 0.2         # a fitted coil lag below this fraction of nominal: not identified
 MAX_PARAM_STEP = 0.15   # largest change of a fit parameter per iteration (log units: 15 %)
-PROJECT_STATES = False   # re-fit the window states at each trial of the constants (polish_states)
 TAU_PRIOR_LOG_STD = 0.35  # the L/R prior's width (log units): the bench's R +-20 % and L +-30 % at 1.5 sigma
 
 
@@ -317,43 +322,6 @@ def _solve_step(a, b, c, gs, gp, lam, fixed=None):
     return ds, dp
 
 
-def polish_states(model: ShootingModel, z: np.ndarray, theta: np.ndarray, iters: int = 3,
-                  h_state: float = 1e-4) -> np.ndarray:
-    """The window states re-fitted with the constants `theta` held (a few damped Gauss-Newton
-    steps, each window on its own: a step is kept only where it lowers that window's cost).
-
-    Why: the held ball is unstable (the 3D rig's vertical mode grows ~e^8 over a 0.4 s window),
-    so a joint step of states and constants that is right for the constants lands the states off
-    their valley floor and is refused; the fit then stalls (measured on 3D synthetic rigs with
-    0.9 mm of noise: stopped with the gains 10-20 % off while the cost still fell towards the
-    truth). Re-fitting the states at each trial (variable projection) lets the constants move."""
-    ns = z.shape[1]
-    r0 = model.residuals(z[None], theta[None])[0]
-    cost = np.sum(r0 * r0, axis=1)
-    for _ in range(iters):
-        zs = np.repeat(z[None], 1 + ns, axis=0)
-        for j in range(ns):
-            zs[1 + j, :, j] += h_state
-        r = model.residuals(zs, np.repeat(theta[None], 1 + ns, axis=0))
-        js = (r[1:] - r[:1]) / h_state                     # (ns, W, R)
-        a = np.einsum("iwr,jwr->wij", js, js)
-        g = np.einsum("iwr,wr->wi", js, r[0])
-        diag = np.einsum("wii->wi", a)[:, :, None] * np.eye(ns) + 1e-9 * np.eye(ns)
-        best_z, best_c = z, cost
-        for lam in (1e-4, 1e-2, 1.0):
-            step = -np.linalg.solve(a + lam * diag, g[..., None])[..., 0]
-            z_try = z + step
-            r_try = model.residuals(z_try[None], theta[None])[0]
-            c_try = np.sum(r_try * r_try, axis=1)
-            better = np.isfinite(c_try) & (c_try < best_c)
-            best_z = np.where(better[:, None], z_try, best_z)
-            best_c = np.where(better, c_try, best_c)
-        if not np.any(best_c < cost - 1e-9 * np.abs(cost)):
-            break
-        z, cost = best_z, best_c
-    return z
-
-
 def fit_staged(model: ShootingModel, z: np.ndarray, theta: np.ndarray, iters: int = 30, fixed=None):
     """Fit over growing horizons (6 steps, then double, up to the window): each stage starts the
     next one's window states where the unstable motion is still near-linear."""
@@ -386,8 +354,6 @@ def fit_latency(model: ShootingModel, z: np.ndarray, theta: np.ndarray, iters: i
             ds, dp = _solve_step(a, b, c, gs, gp, lam, fixed)
             z_new, th_new = z + ds, theta + dp
             _clip_params(th_new, model.n_coils)
-            if PROJECT_STATES:
-                z_new = polish_states(model, z_new, th_new)
             r_new = model.residuals(z_new[None], th_new[None])[0]
             new_cost = float(np.sum(r_new * r_new)) + model.prior_terms(th_new)[0]
             if np.isfinite(new_cost) and new_cost < cost:
