@@ -187,3 +187,20 @@ def test_hold_keeps_the_ball_at_three_frames_of_latency(nominal):
     err = np.abs(res.true_pos_m - res.target_m)[100:]
     held = np.all(err < 0.3 * np.asarray(nominal.workspace_size_m) / 2, axis=1)
     assert held.mean() > 0.6, held.mean()
+
+
+@pytest.mark.slow
+def test_recovers_a_3d_rig_with_three_frames_of_latency(tmp_path):
+    """3D: five coils' gains and the net weight within 3 %, the latency exact, from a 14 s log of
+    a rig with 3 frames of latency (the former soft hold lost the ball on every such rig) and
+    0.4 mm of camera noise (where the former 0.4 s windows stalled 5-25 % off)."""
+    three = load_scenario("3d")
+    rig = replace(draw_rig(three, 14), noise_m=4e-4)
+    assert rig.latency_frames == 3
+    path = tmp_path / "excite3d.csv"
+    make_log(three, rig, path, duration_s=14.0, seed=14)
+    ident = identify_log(path, three)
+    est, true = ident.fit.dynamics, dynamics_of(three, rig)
+    assert est.latency_frames == 3
+    assert np.all(np.abs(est.gain / true.gain - 1) < 0.03), (est.gain / true.gain)
+    assert abs(est.gnet_m_s2 / true.gnet_m_s2 - 1) < 0.03
