@@ -357,4 +357,6 @@ SERIAL_PORT = _mark(serial_port, "port")
 SPIN_US = number(0, 100_000, unit="us")
 SPIN_HELP = ("frame-synced loop: sleep only until N us before the next frame is due, then poll the camera for it "
              "(the CPU stays awake and its caches warm; costs N us of CPU per cycle; must be under the period). "
+             "With --realtime keep N plus the cycle's work under ~90 %% of the period: the kernel stops SCHED_FIFO "
+             "tasks that take more than 95 %% of a CPU for the rest of each second (sched_rt_runtime_us). "
              "Default 0: sleep until the frame comes")

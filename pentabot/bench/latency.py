@@ -103,6 +103,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 SKIP = 20   # warm-up cycles left out of every figure
+RT_CAP_WARN = 0.9   # the loop's CPU share above which the kernel's real-time cap (95 %) is near
 STAGES = (("detect", "detection"), ("estimate", "estimation"), ("observe", "observation"), ("infer", "inference"),
           ("send", "encode + write (+ack)"), ("total", "total"))
 
@@ -184,6 +185,9 @@ def run(args: argparse.Namespace) -> int:
             print(f"  deadlines: {result.overruns} overruns (command later than frame + period), {result.late_frames} "
                   f"late frames in {result.cycles} cycles")
         print(f"  loop thread CPU: {100 * runs[0][2]:.0f} % of the wall time")
+    if max(share for _, _, share in runs) > RT_CAP_WARN:
+        print(f"  warning: the loop took over {100 * RT_CAP_WARN:.0f} % of its CPU: at SCHED_FIFO the kernel stops it "
+              "for the rest of a second once it passes 95 % (sched_rt_runtime_us); spin less")
     else:
         print(compare_table(runs, spins))
     load = f"on this machine now, load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs"
