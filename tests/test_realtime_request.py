@@ -42,3 +42,22 @@ def test_a_cpu_outside_the_allowed_set_is_refused_naming_it():
     got = child(4096)
     assert "affinity" in got["refused"]
     assert "CPU 4096 refused: not among the allowed CPUs" in got["lines"][1]
+
+
+def test_cpu_meter_measures_this_process_and_names_the_real_time_cap():
+    import time
+
+    from pentabot.host.realtime import CpuMeter
+
+    with CpuMeter() as busy:
+        t_end = time.perf_counter() + 0.05
+        while time.perf_counter() < t_end:
+            pass
+    with CpuMeter() as idle:
+        time.sleep(0.05)
+    assert busy.share > idle.share and 0.0 <= idle.share < busy.share
+    assert "% of a CPU during the loop" in idle.line()
+    idle.share = 0.5
+    assert "real-time cap" not in idle.line()
+    idle.share = 0.93
+    assert "real-time cap (95 %)" in idle.line() and "sched_rt_runtime_us = -1" in idle.line()

@@ -116,7 +116,7 @@ def run(args: argparse.Namespace) -> int:
     from pentabot.host.estimator import VisionPipeline
     from pentabot.host.link import BoardLink
     from pentabot.host.port_discovery import resolve_port
-    from pentabot.host.realtime import request_realtime
+    from pentabot.host.realtime import CpuMeter, request_realtime
     from pentabot.host.session import latency_table, open_log, telemetry_fields
     from pentabot.sil.sim_world import SimWorld, reported_duties
     from pentabot.host.targets_file import load_path, load_targets
@@ -188,12 +188,15 @@ def run(args: argparse.Namespace) -> int:
             with log:
                 loop = ControlLoop(scenario, vision, controller, link, target_at, config, log=log, world=world,
                                    telemetry_fields=telemetry_fields())
-                result = loop.run()
+                with CpuMeter() as cpu:
+                    result = loop.run()
                 stats = link.link_stats()
     finally:
         if camera is not None:
             camera.close()
     print(latency_table(result))
+    if args.realtime:
+        print(cpu.line())
     for line in stats.lines():
         print(f"link: {line}")
     print(f"{result.reason.value}: {result.message} after {result.cycles} cycles; coils off; log {log.path}")

@@ -25,6 +25,7 @@ import gc
 import os
 import resource
 import sys
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -164,3 +165,35 @@ def request_realtime(priority: int = DEFAULT_PRIORITY, cpu: int | None = None,
     sys.setswitchinterval(SWITCH_INTERVAL_S)
     report.gil = f"switch interval {SWITCH_INTERVAL_S * 1e3:g} ms"
     return report
+
+
+class CpuMeter:
+    """CPU time of this process (all its threads) over a stretch of wall time, as a share of one
+    CPU: under SCHED_FIFO the loop, the link's reader and the log writer share the kernel's
+    real-time budget of their CPU (sched_rt_runtime_us, 95 %), and past it they are all stopped
+    for the rest of each second (the 40-57 ms gaps a loaded 1 ms loop shows)."""
+
+    def __enter__(self) -> CpuMeter:
+        self._cpu0, self._own0 = _cpu_s(), time.thread_time()
+        self._wall0 = time.perf_counter()
+        self.share = self.own_share = float("nan")
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        wall = time.perf_counter() - self._wall0
+        if wall > 0:
+            self.share = (_cpu_s() - self._cpu0) / wall
+            self.own_share = (time.thread_time() - self._own0) / wall
+
+    def line(self) -> str:
+        text = (f"realtime: the host used {100 * self.share:.0f} % of a CPU during the loop (the loop's thread "
+                f"{100 * self.own_share:.0f} %, the others: link reader, log writer, camera grabber)")
+        if self.share > 0.9:
+            text += ("; SCHED_FIFO tasks above the kernel's real-time cap (95 %) are stopped for the rest of each "
+                     "second: do less per cycle, spin less, or lift the cap on a rig (sched_rt_runtime_us = -1)")
+        return text
+
+
+def _cpu_s() -> float:
+    ru = resource.getrusage(resource.RUSAGE_SELF)
+    return ru.ru_utime + ru.ru_stime
