@@ -22,6 +22,7 @@ def test_bench_latency_runs_all_its_cycles(capsys: pytest.CaptureFixture[str], p
     for stage in ("detection", "estimation", "observation", "inference", "encode + write", "total"):
         assert re.search(rf"^\s+{re.escape(stage)}.*\d+\s+\d+\s+\d+$", out, re.M), stage
     assert "load average" in out
+    assert "loop thread CPU" in out and "interleaved runs" not in out   # one run: its own table, no comparison
 
 
 def test_bench_latency_compares_spin_settings_interleaved(capsys: pytest.CaptureFixture[str]) -> None:

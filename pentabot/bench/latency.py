@@ -185,11 +185,11 @@ def run(args: argparse.Namespace) -> int:
             print(f"  deadlines: {result.overruns} overruns (command later than frame + period), {result.late_frames} "
                   f"late frames in {result.cycles} cycles")
         print(f"  loop thread CPU: {100 * runs[0][2]:.0f} % of the wall time")
+    else:
+        print(compare_table(runs, spins))
     if max(share for _, _, share in runs) > RT_CAP_WARN:
         print(f"  warning: the loop took over {100 * RT_CAP_WARN:.0f} % of its CPU: at SCHED_FIFO the kernel stops it "
               "for the rest of a second once it passes 95 % (sched_rt_runtime_us); spin less")
-    else:
-        print(compare_table(runs, spins))
     load = f"on this machine now, load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs"
     for spin in spins:
         p99 = float(np.median([np.percentile(r.timings_s["total"][SKIP:], 99) for s, r, _ in runs if s == spin]))
