@@ -265,3 +265,31 @@ def test_push_one_is_push_bit_for_bit(name):
     z = np.zeros(s.dim)
     with pytest.raises(ValueError, match="one env"):
         two.push_one(z, z, 0.0, np.zeros(s.n_coils), z)
+
+
+@pytest.mark.parametrize("name, n_envs", [("2d", 1), ("3d", 1), ("3d", 8)])
+def test_extension_of_all_envs_is_the_indexed_path_bit_for_bit(name, n_envs):
+    """extend(obs) (all envs: the host's path, in place) equals extend(obs, idx=all) (the
+    general path) bit for bit, through resets, per-env restarts, NaN and large values."""
+    from pentabot.model.observation import ObservationExtension, observation_dim
+
+    s = load_scenario(name)
+    fast, ref = ObservationExtension(s, n_envs), ObservationExtension(s, n_envs)
+    everyone = np.arange(n_envs)
+    rng = np.random.default_rng(1)
+    for k in range(600):
+        if k % 250 == 0:
+            fast.reset(n_envs)
+            ref.reset(n_envs)
+        if k % 170 == 5:
+            some = everyone[: max(1, n_envs // 2)]
+            fast.reset_envs(some)
+            ref.reset_envs(some)
+        base = (rng.normal(size=(n_envs, observation_dim(s, 1))) * rng.choice([0.01, 0.3, 2.0, 50.0]))
+        base = base.astype(np.float32)
+        if k == 333:
+            base[0, -1] = np.nan
+        got, want = fast.extend(base), ref.extend(base, idx=everyone)
+        assert np.array_equal(got.view(np.uint32), want.view(np.uint32)), k
+        assert np.array_equal(fast.integral.view(np.uint32), ref.integral.view(np.uint32))
+        assert np.array_equal(fast.ema.view(np.uint32), ref.ema.view(np.uint32))

@@ -117,16 +117,20 @@ class ObservationExtension:
         self.integral = np.zeros((self.n_envs, self.dim), dtype=np.float32)
         self.ema = np.zeros((self.n_envs, self.n_coils), dtype=np.float32)
         self._fresh = np.ones(self.n_envs, dtype=bool)
+        self._any_fresh = True
 
     def reset_envs(self, idx: np.ndarray) -> None:
         """Envs `idx` start over at their next `extend`."""
         self._fresh[idx] = True
+        self._any_fresh = True
 
     def extend(self, base_obs: np.ndarray, idx: np.ndarray | None = None) -> np.ndarray:
         """Version-1 observations (n, base_dim) of all envs (or of envs `idx`) -> version-2 (n, base_dim + D + C)."""
         base = np.asarray(base_obs, dtype=np.float32)
         if base.ndim != 2 or base.shape[1] != self.base_dim:
             raise ValueError(f"expected version-1 observations of width {self.base_dim}, got shape {base.shape}")
+        if idx is None and base.shape[0] == self.n_envs:
+            return self._extend_all(base)
         sel = slice(None) if idx is None else idx
         integ, ema, fresh = self.integral[sel], self.ema[sel], self._fresh[sel]
         # np.minimum/np.maximum, not np.clip: the same values (NaN too), without np.clip's Python
@@ -142,6 +146,30 @@ class ObservationExtension:
             ema[fresh] = act[fresh]
         self.integral[sel], self.ema[sel] = integ, ema
         self._fresh[sel] = False
+        self._any_fresh = bool(self._fresh.any())
+        return np.concatenate([base, integ, ema], axis=1)
+
+    def _extend_all(self, base: np.ndarray) -> np.ndarray:
+        """`extend` of every env (a policy on the host, every cycle): the same float32 operations
+        in the same order on the state arrays in place, without the indexing, the write-backs and
+        the fresh-row search of the general path (tests compare the two bit for bit)."""
+        integ, ema = self.integral, self.ema
+        err = np.maximum(base[:, self._err0:self._err0 + self.dim], -INT_ERR_CLIP)
+        np.minimum(err, INT_ERR_CLIP, out=err)
+        act = base[:, self._act0:self._act0 + self.n_coils]
+        integ *= self._leak
+        err *= self._int_step
+        integ += err
+        np.minimum(np.maximum(integ, -INT_MAX, out=integ), INT_MAX, out=integ)
+        step = act - ema
+        step *= self._alpha
+        ema += step
+        if self._any_fresh:
+            fresh = self._fresh
+            integ[fresh] = 0.0
+            ema[fresh] = act[fresh]
+            fresh[:] = False
+            self._any_fresh = False
         return np.concatenate([base, integ, ema], axis=1)
 
 
