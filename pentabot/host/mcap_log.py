@@ -25,6 +25,7 @@ repairs it for other tools; `pentabot log convert` rebuilds it whole from the CS
 from __future__ import annotations
 
 import base64
+import functools
 import json
 import math
 import time
@@ -218,9 +219,17 @@ def _number(value: Any) -> float | None:
         return None
 
 
+@functools.lru_cache(maxsize=4096)
+def _kind_of(column: str) -> str:
+    """_type_of's JSON type for a value of `column` ("string", "integer" or "number"), cached:
+    every row of a 1 kHz log asks it for each of its ~50 columns."""
+    kind = _type_of(column)["type"]
+    return kind if isinstance(kind, str) else "number"
+
+
 def _json_value(column: str, value: Any) -> Any:
     """A CSV cell or a Python value -> its typed JSON value (NaN -> null)."""
-    kind = _type_of(column)["type"]
+    kind = _kind_of(column)
     if kind == "string":
         return str(value)
     if kind == "integer":
