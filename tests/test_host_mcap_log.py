@@ -52,7 +52,7 @@ def test_demo_mcap_opens_in_the_mcap_reader_with_typed_channels(demo_log):
         by_topic = {channels_id.topic: counts.get(cid, 0) for cid, channels_id in summary.channels.items()}
         assert by_topic["/pentabot/state"] == res.loop.cycles
         assert by_topic["/pentabot/duties"] == res.loop.cycles
-        assert by_topic["/pentabot/events"] == 3  # start, link_stats, stop
+        assert by_topic["/pentabot/events"] == 4  # start, handover (bumpless take-over of the demo's hold), link_stats, stop
         state = [json.loads(m.data) for _, ch, m in reader.iter_messages(topics=["/pentabot/state"])]
         times = [m.log_time for _, _, m in reader.iter_messages(topics=["/pentabot/state"])]
     assert np.all(np.diff(times) > 0), "log time increases with the loop time"
@@ -80,7 +80,7 @@ def test_csv_has_a_time_on_every_row_and_one_value_per_cell(demo_log):
     _, csv_path, _ = demo_log
     meta, rows = read_log(csv_path)
     assert all(r["t_s"] != "" for r in rows)
-    assert [r["event"] for r in rows if r["event"]] == ["start", "link_stats", "stop"]
+    assert [r["event"] for r in rows if r["event"]] == ["start", "handover", "link_stats", "stop"]
     assert rows[-1]["t_s"] == [r for r in rows if not r["event"]][-1]["t_s"], "an event carries the last cycle's time"
     assert {f"fw_{f}" for f in telemetry_fields()} <= set(meta["columns"])
     assert "fw_applied_4" in meta["columns"] and "fw_applied" not in meta["columns"]
