@@ -56,7 +56,7 @@ GNET_SCALE = 10.0
 WALL_MARGIN_M = 1.5e-3  # a window with the ball this close to a wall is not used (contact is not modelled)
 WARMUP_S = 0.5
 WINDOW_STEPS = 20      # fit window, control periods (see the module docstring)
-MIN_WINDOWS = 15        # below this the log is too short (15 windows of 0.4 s: 6 s of hold)
+MIN_HOLD_S = 6.0        # less hold in usable windows than this: the log is too short
 MAX_REL_STD = 0.10      # a field gain or the net weight less certain than this: refuse
 TAU_FLOOR = 0.2         # a fitted coil lag below this fraction of nominal: not identified
 MAX_PARAM_STEP = 0.15   # largest change of a fit parameter per iteration (log units: 15 %)
@@ -397,10 +397,10 @@ def check_data(scn: Scenario, data: IdentData, windows: Windows) -> None:
             f"{data.path}: the log's control period is {data.period_s * 1e3:.2f} ms, the scenario's "
             f"{period * 1e3:.2f} ms: identify with the scenario the run used (--scenario)")
     usable_s = len(windows.start) * windows.steps * period
-    if len(windows.start) < MIN_WINDOWS:
+    if usable_s < MIN_HOLD_S - 1e-9:
         raise IdentificationError(
             f"{data.path}: too short: {usable_s:.1f} s of the ball held clear of the walls "
-            f"({len(data.t_s) * period:.1f} s logged), need at least {MIN_WINDOWS * windows.steps * period:.1f} s; "
+            f"({len(data.t_s) * period:.1f} s logged), need at least {MIN_HOLD_S:.1f} s; "
             f"record a longer run, e.g. `pentabot run ... --excite --duration-s 60`")
     rows = (windows.start[:, None] + np.arange(windows.steps)[None, :]).ravel()
     spread = np.std(data.duty[rows], axis=0)
