@@ -20,15 +20,16 @@ small PRBS or chirp is added to the duties.
   duties; the sum is kept within the polarity and duty limits;
 - a safety gate: when the ball strays more than `safe_frac` of the workspace half-extent from
   the target, the excitation pauses until it is back within half of that;
-- optionally (`fresh_every` > 1) the feedback takes a fresh measurement only every few cycles
-  ("fresh" rows) and runs on its own prediction in between. Why: a closed loop feeds the
-  camera noise into the duties, and a fit that uses the same measurements both to estimate the
-  ball's state and to explain the response to those duties is biased: measured here at
-  0.8 mm of noise, a few % on the field gains (with 0.4 s fit windows; 8 % with 0.15 s) and
-  the coil lag L/R pulled to zero. With fresh rows every duty depends only on fresh
-  measurements, which identification leaves out of its residuals, so the rest are independent
-  of the duties that explain them. The default is 1 (every row fresh, no decimation): with
-  2 and more frames of latency the decimated hold lost the ball on synthetic rigs.
+- the feedback takes a fresh measurement only every `fresh_every` cycles (default 2: "fresh"
+  rows) and runs on its own prediction in between. Why: a closed loop feeds the camera noise
+  into the duties, and a fit that uses the same measurements both to estimate the ball's state
+  and to explain the response to those duties is biased (and made the 3D fit stall): on a 3D
+  rig with 0.9 mm of noise the gains came out +5..+11 % without decimation, -2.5..+0.6 % with
+  it. With fresh rows every duty depends only on fresh measurements, which identification
+  leaves out of its residuals (fit.decimated_fresh), so the rest are independent of the duties
+  that explain them. A decimated hold that keeps losing the ball (paused more than STRAY_LIMIT
+  of the time: on the synthetic rigs, 3 frames of latency) falls back to every row for the rest
+  of the run; the fit then uses all of those rows.
 
 `log_values()` gives the per-cycle excitation for the telemetry log (columns `excite_i`) and
 whether the cycle's measurement was fresh (`excite_fresh`).
