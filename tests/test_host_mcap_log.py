@@ -52,7 +52,7 @@ def test_demo_mcap_opens_in_the_mcap_reader_with_typed_channels(demo_log):
         by_topic = {channels_id.topic: counts.get(cid, 0) for cid, channels_id in summary.channels.items()}
         assert by_topic["/pentabot/state"] == res.loop.cycles
         assert by_topic["/pentabot/duties"] == res.loop.cycles
-        assert by_topic["/pentabot/events"] == 4  # start, handover (bumpless take-over of the demo's hold), link_stats, stop
+        assert by_topic["/pentabot/events"] == 4  # start, handover (bumpless take-over), link_stats, stop
         state = [json.loads(m.data) for _, ch, m in reader.iter_messages(topics=["/pentabot/state"])]
         times = [m.log_time for _, _, m in reader.iter_messages(topics=["/pentabot/state"])]
     assert np.all(np.diff(times) > 0), "log time increases with the loop time"
