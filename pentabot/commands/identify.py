@@ -12,7 +12,8 @@ time constant L/R, the ball's net weight, the drag, the camera's latency (whole 
 noise. Prints each estimate with its 1-sigma uncertainty, writes a residual figure and a
 scenario file that every command accepts (--scenario rig.toml).
 
-Record the log with an excitation run first (a soft hold plus a small PRBS on the duties):
+Record the log with an excitation run first (a conservative, latency-predicting hold plus a
+small PRBS on the duties):
   pentabot run --port /dev/ttyACM0 --camera 0 --calibration calib.json --excite --duration-s 60
 A plain run's log works too, with wider uncertainty. Logs that are too short or do not
 excite the coils are refused with the reason.

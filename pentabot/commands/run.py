@@ -27,8 +27,9 @@ examples:
 
 system identification (then `pentabot identify LOG --scenario S --out rig.toml`):
   pentabot run --port /dev/ttyACM0 --camera 0 --calibration calib.json --excite --duration-s 60
-  --excite holds the ball at the workspace centre (or --targets) with a soft model-based (or
-  --controller pid) hold and adds a PRBS (or chirp) of --excite-amplitude duty to every coil;
+  --excite holds the ball at the workspace centre (or --targets) with a latency-predicting
+  model-based (or --controller pid) hold and adds a PRBS (or chirp) of --excite-amplitude duty
+  to every coil (--excite-latency-frames: the latency the hold predicts over, if you know it);
   the excitation pauses while the ball is off target by more than half the workspace.
 """
 
@@ -80,13 +81,16 @@ def add_excite_arguments(p: argparse.ArgumentParser) -> None:
     """The excitation options (shared with `pentabot demo`)."""
     g = p.add_argument_group("excitation for system identification")
     g.add_argument("--excite", action="store_true",
-                   help="hold the ball with a soft baseline and add a PRBS/chirp to the duties (log for `identify`)")
+                   help="hold the ball with a careful baseline, add a PRBS/chirp to the duties (log for `identify`)")
     g.add_argument("--excite-kind", choices=("prbs", "chirp"), default="prbs", help="excitation signal (default prbs)")
     g.add_argument("--excite-amplitude", type=ca.number(0.0, 0.3, lo_open=True, unit="duty"),
                    default=None,
                    help="excitation amplitude, duty (default: 55 %% of the duty that holds the ball at the "
                         "workspace centre, at most 0.2: 0.2 in 2D, 0.077 in 3D)")
     g.add_argument("--excite-seed", type=ca.SEED, default=0, help="seed of the PRBS (default 0)")
+    g.add_argument("--excite-latency-frames", type=ca.integer(0, 10, unit="frames"), default=None, metavar="N",
+                   help="camera latency the hold predicts over (default: the scenario camera's plus one, the "
+                        "middle of 0-3 frames for a nominal 1; set it when you know the rig's, e.g. from `identify`)")
 
 
 def exciting_controller(args: argparse.Namespace, scenario):
@@ -100,7 +104,8 @@ def exciting_controller(args: argparse.Namespace, scenario):
     if getattr(args, "policy", None) or kind not in ("model", "pid"):
         raise UsageError("--excite holds the ball with a classical baseline: use --controller model or pid, "
                          "not a policy")
-    spec = ExcitationSpec(kind=args.excite_kind, amplitude=args.excite_amplitude, seed=args.excite_seed)
+    spec = ExcitationSpec(kind=args.excite_kind, amplitude=args.excite_amplitude, seed=args.excite_seed,
+                          hold_latency_frames=getattr(args, "excite_latency_frames", None))
     return ExcitingController(hold_controller(scenario, kind), scenario, spec)
 
 
