@@ -4,6 +4,7 @@ actor back to the reference, the copied actor acts before learning_starts, and t
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -178,3 +179,23 @@ def test_the_card_says_how_a_bc_regularized_run_was_made():
     line = _warm_start(load_hyperparams(HYPERPARAMS_DIR / "sac_3d_robust.yaml", "sac"))
     assert "pentabot3d_robust" in line and "critic-only gradient steps" in line
     assert "behaviour-cloning pull toward the copy" in line and "30 -> 3 over 300000" in line
+
+
+def test_evaluations_up_to_best_from_steps_are_never_kept_as_best(tmp_path):
+    from pentabot.cli import main
+
+    data = yaml.safe_load((HYPERPARAMS_DIR / "sac_3d.yaml").read_text())
+    data.update({"n_envs": 4, "checkpoint_every_steps": 400, "net_arch": [16, 16]})
+    data["sac"].update({"learning_starts": 100, "batch_size": 16, "buffer_size": 1000, "gradient_steps": 1})
+    data["eval"].update({"every_steps": 100, "n_targets": 1, "dwell_s": 0.1, "best_from_steps": 200})
+    cfg = tmp_path / "hp.yaml"
+    cfg.write_text(yaml.safe_dump(data), encoding="utf-8")
+    argv = ["train", "--scenario", "3d", "--config", str(cfg), "--steps-per-phase", "100", "--seed", "1",
+            "--runs-dir", str(tmp_path / "runs"), "--name", "b", "--no-progress"]
+    assert main(argv) == 0
+    run = tmp_path / "runs" / "3d-sac-b"
+    rows = (run / "evals.csv").read_text().splitlines()[1:]
+    steps_best = [(int(r.split(",")[0]), int(r.split(",")[-1])) for r in rows]
+    assert [s for s, _ in steps_best if s <= 200] and all(b == 0 for s, b in steps_best if s <= 200)
+    assert [b for s, b in steps_best if s > 200][0] == 1  # the first evaluation after it becomes best
+    assert json.loads((run / "best" / "best.json").read_text())["step"] > 200

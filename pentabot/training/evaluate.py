@@ -176,7 +176,7 @@ class BenchEvalCallback(BaseCallback):
         for k, v in res.as_row().items():
             self.logger.record(f"eval/{k}", v)
         # best_from_steps: a warm start's early evaluations score the copied policy, not what training made
-        improved = res.score < self.best_score and self.num_timesteps >= int(self.eval_cfg.get("best_from_steps", 0))
+        improved = res.score < self.best_score and self.num_timesteps > int(self.eval_cfg.get("best_from_steps", 0))
         wall = float(self.wall_clock()) if self.wall_clock is not None else float("nan")
         self.run.append_csv(
             "evals.csv", {"step": self.num_timesteps, "train_wall_s": wall, **res.as_row(), "best": int(improved)}
