@@ -110,7 +110,10 @@ COMMON_SCHEMA: dict[str, Any] = {
             list, default=[], doc="more scenarios (names or files) the score averages over, e.g. [transport]"
         ),
         "best_from_steps": Field(
-            int, default=0, min=0, doc="evaluations up to this env step are recorded but never kept as best/ (a warm start: actor_warmup_steps)"
+            int,
+            default=0,
+            min=0,
+            doc="evaluations up to this env step are recorded but never kept as best/ (a warm start: actor_warmup_steps)",
         ),
     },
 }
