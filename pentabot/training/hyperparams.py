@@ -113,7 +113,7 @@ COMMON_SCHEMA: dict[str, Any] = {
             int,
             default=0,
             min=0,
-            doc="evaluations up to this env step are recorded but never kept as best/ (a warm start: actor_warmup_steps)",
+            doc="evaluations up to this env step are recorded, never kept as best/ (a warm start: actor_warmup_steps)",
         ),
     },
 }
