@@ -441,6 +441,8 @@ def train(opts: TrainOptions) -> TrainResult:
         save(run.model_dir("final"))
         ckpt.save_latest(int(model.num_timesteps))
         rate = steps_done / wall if wall > 0 and steps_done > 0 else 0.0
+        if prior_wall_s > 0 and model.num_timesteps > 0:  # resumed: the whole run's rate, not the last session's
+            rate = int(model.num_timesteps) / (prior_wall_s + wall)
         summary = {
             "total_steps": int(model.num_timesteps),
             "train_wall_s": prior_wall_s + wall,
