@@ -199,3 +199,14 @@ def test_evaluations_up_to_best_from_steps_are_never_kept_as_best(tmp_path):
     assert [s for s, _ in steps_best if s <= 200] and all(b == 0 for s, b in steps_best if s <= 200)
     assert [b for s, b in steps_best if s > 200][0] == 1  # the first evaluation after it becomes best
     assert json.loads((run / "best" / "best.json").read_text())["step"] > 200
+
+
+def test_a_fine_tune_of_the_shipped_sac_run_keeps_its_reference_and_may_keep_any_evaluation(tmp_path):
+    from pentabot.training.train import TrainOptions, _load_model, _make_env, _prepare
+
+    p = _prepare(TrainOptions(scenario="3d", from_run="pentabot3d_sac", runs_dir=tmp_path, finetune_steps=100))
+    assert p.cfg["eval"]["best_from_steps"] == 0 and p.cfg["actor_warmup_steps"] == 0
+    assert p.source is not None
+    model = _load_model(p, p.source[0], _make_env(p), p.source[1], tb_dir=tmp_path / "tb")
+    assert model.uses_reference and model.release_step is not None  # the BC schedule goes on from the release
+    assert not torch.equal(_flat(model.reference_actor), _flat(model.actor))

@@ -204,6 +204,7 @@ def _prepare_finetune(opts: TrainOptions) -> _Prepared:
     _override(cfg, opts, algo, str(source.config_path))
     # The source already learned the full ranges: no warm start, no ramp from zero again.
     cfg.update(init_policy="", actor_warmup_steps=0, domain_ramp_steps=0)
+    cfg["eval"]["best_from_steps"] = 0  # nothing frozen to skip: every evaluation of the fine-tune may be best
     scenario_arg = opts.scenario or str(meta.get("scenario_source", meta["scenario"]))
     scenario = load_scenario(scenario_arg)
     version = int(cfg["obs_version"])
