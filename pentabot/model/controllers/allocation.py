@@ -198,22 +198,14 @@ class Allocator:
 
     def __init__(self, scenario, damping: float, reg: float, restart_tol_rel: float, restart_every: int = 10) -> None:
         self.scenario = scenario
-        self.lower_a, self.upper_a = self._lower0, self._upper0 = current_bounds(scenario)
+        self.lower_a, self.upper_a = current_bounds(scenario)
         self.force_scale_n = float(scenario.net_weight_n)
         self.damping, self.reg = float(damping), float(reg)
         self.restart_tol_n = float(restart_tol_rel) * self.force_scale_n
         self.restart_every = int(restart_every)
         self.reset()
 
-    def set_output_scale(self, scale: float) -> None:
-        """The coils will carry `scale` times the allocated currents (an adapted load gain,
-        load_adapt.py): allocate within the limits divided by it, so the real currents stay
-        within the real limits and a saturated coil is known to be saturated."""
-        k = max(float(scale), 1e-6)
-        self.lower_a, self.upper_a = self._lower0 / k, self._upper0 / k
-
     def reset(self) -> None:
-        self.set_output_scale(1.0)
         self.currents_a = np.zeros(self.scenario.n_coils)
         self.residual_n = 0.0
         self._since_restart = self.restart_every
@@ -227,6 +219,18 @@ class Allocator:
         )
         self._since_restart = 0 if restarted else self._since_restart + 1
         return self.currents_a
+
+
+def handover_scale(adapter, pos_m: np.ndarray, current_a: np.ndarray, scenario) -> float:
+    """Start `adapter` (load_adapt.LoadAdapter) on a ball held at `pos_m` by `current_a`: the
+    model's force of those currents against the force that holds the ball. With the coils off
+    (a lift-off) it starts at 1."""
+    cur = np.asarray(current_a, float)
+    if np.abs(cur).max(initial=0.0) < 1e-9:
+        adapter.reset()
+        return adapter.scale
+    force = field.magnetic_force(np.asarray(pos_m, float)[None, :], cur[None, :], scenario)[0]
+    return adapter.handover_force(force, -static_load_n(scenario))
 
 
 def currents_to_duty(currents_a: np.ndarray, scenario) -> np.ndarray:

@@ -86,6 +86,21 @@ class LoadAdapter:
         self.reset(float(model @ now) / denom if denom > 1e-12 and np.abs(now).max() > 1e-9 else 1.0)
         return self.scale
 
+    def handover_force(self, model_force_n: np.ndarray, needed_force_n: np.ndarray) -> float:
+        """Start at the ratio of the model's force of the coils' present currents (`model_force_n`,
+        D) to the force they really give, the one that holds the ball (`needed_force_n`: gravity
+        and buoyancy cancelled): a model that thinks they give 25 % more than holds the ball is
+        25 % too strong, so its duties must be scaled by 1.25. Currents that hold the ball say how
+        strong the rig is, whatever pattern they are in (a redundant 3D rig holds it with many).
+        Off: stays at 1."""
+        if not self.settings.enabled:
+            self.reset()
+            return self.scale
+        model, need = np.asarray(model_force_n, float), np.asarray(needed_force_n, float)
+        denom = float(need @ need)
+        self.reset(float(model @ need) / denom if denom > 1e-30 and float(model @ need) > 0 else 1.0)
+        return self.scale
+
     def update(self, target_m: np.ndarray, pos_m: np.ndarray, vel_m_s: np.ndarray) -> float:
         """One period: the new scale from the error along the up (last) axis."""
         s = self.settings

@@ -2,7 +2,7 @@
 
 Per period: the motion law (motion.py: the tracked state predicted over the camera latency with
 the commanded accelerations, a shaped reference with its acceleration as feed-forward, PD plus
-integral) gives an acceleration a, F_w = m_eff a - (gravity + buoyancy) - drag(v), and damped
+integral) gives an acceleration a, F_w = m_eff a - (gravity + buoyancy) - drag(v_ref), and damped
 Gauss-Newton on the scenario's field model F(I) = F_w within the current and polarity limits
 (allocation.py, OctoMag-style inversion) gives the currents; duty = I R_i / V per coil.
 It assumes the scenario it is given (the nominal one, or an identified rig.toml): field
@@ -40,12 +40,9 @@ class ModelBasedController:
         self.reset()
 
     def handover(self, pos_m: np.ndarray, current_a: np.ndarray) -> None:
-        """Take over a ball held at `pos_m` by `current_a` (bumpless): the load gain starts at the
-        ratio of those currents to the ones this controller's model holds the ball with there."""
-        from pentabot.model.field import hold_currents
-
-        model_a, _ = hold_currents(np.asarray(pos_m, float)[None, :], self.scenario)
-        self.adapter.handover(model_a[0], current_a)
+        """Take over a ball held at `pos_m` by `current_a` (bumpless): the load gain starts at what
+        those currents say about the rig (allocation.handover_scale)."""
+        allocation.handover_scale(self.adapter, pos_m, current_a, self.scenario)
 
     def reset(self) -> None:
         self.adapter.reset()
@@ -68,9 +65,10 @@ class ModelBasedController:
         pos, vel, accel = self.law.accel(inp.pos_m, inp.vel_m_s, inp.target_m)
         force = self.mass_kg * accel - self.load_n
         if g["drag_feedforward"]:
-            force = force - self.drag_n(vel)
+            # the drag of the reference's motion, not of the measured one: feed-forward only, so the
+            # plant keeps its own damping in the loop (cancelling it costs phase margin under latency)
+            force = force - self.drag_n(self.law.ref_vel_m_s)
         tol = g["tol_rel"] * self.allocator.force_scale_n
-        self.allocator.set_output_scale(self.adapter.scale)
         currents = self.allocator.solve(pos, force, iterations=g["iterations"], tol_n=tol)
         self.adapter.update(np.asarray(inp.target_m, float), np.asarray(inp.pos_m, float), vel)
         return self.adapter.apply(allocation.currents_to_duty(currents, self.scenario))

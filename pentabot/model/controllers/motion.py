@@ -39,6 +39,7 @@ class MotionLaw:
         self.shaper = make_shaper(g, scenario)
         self.integrator = ErrorIntegrator(scenario.dim, g["integral_zone_m"], g["integral_limit_m_s"])
         self._vel_m_s: np.ndarray | None = None
+        self.ref_vel_m_s = np.zeros(scenario.dim)  # the reference's velocity this period (feed-forward)
 
     def reset(self) -> None:
         self.predictor.reset()
@@ -62,6 +63,7 @@ class MotionLaw:
         # The prediction must not leave the box: the model is only trusted inside it.
         pos = np.clip(pos, self.scenario.workspace_lo_m, self.scenario.workspace_hi_m)
         ref, ref_vel, ref_accel = self.shaper.step(np.asarray(target_m, float), pos)
+        self.ref_vel_m_s = ref_vel
         err = ref - pos
         integral = self.integrator.update(err, self.scenario.control_period_s)
         lim = g["accel_limit_m_s2"]

@@ -39,12 +39,9 @@ class PidController:
         self.reset()
 
     def handover(self, pos_m: np.ndarray, current_a: np.ndarray) -> None:
-        """Take over a ball held at `pos_m` by `current_a` (bumpless): the load gain starts at the
-        ratio of those currents to the ones this controller's model holds the ball with there."""
-        from pentabot.model.field import hold_currents
-
-        model_a, _ = hold_currents(np.asarray(pos_m, float)[None, :], self.scenario)
-        self.adapter.handover(model_a[0], current_a)
+        """Take over a ball held at `pos_m` by `current_a` (bumpless): the load gain starts at what
+        those currents say about the rig (allocation.handover_scale)."""
+        allocation.handover_scale(self.adapter, pos_m, current_a, self.scenario)
 
     def reset(self) -> None:
         self.adapter.reset()
@@ -61,7 +58,6 @@ class PidController:
         pos, vel, accel = self.law.accel(inp.pos_m, inp.vel_m_s, inp.target_m)
         force = self.mass_kg * accel - self.load_n
         # `iterations` linearizations per period (1: the classical single linearized solve).
-        self.allocator.set_output_scale(self.adapter.scale)
         currents = self.allocator.solve(pos, force, iterations=g["iterations"], tol_n=0.0)
         self.adapter.update(np.asarray(inp.target_m, float), np.asarray(inp.pos_m, float), vel)
         return self.adapter.apply(allocation.currents_to_duty(currents, self.scenario))
