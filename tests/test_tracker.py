@@ -158,3 +158,26 @@ def test_one_track_fast_path_matches_the_vectorized_filter():
         np.testing.assert_allclose(vb, va[0], rtol=0, atol=1e-9)
     np.testing.assert_allclose(b.noise_m, a.noise_m, rtol=1e-12)
     assert a.rejected_total[0] == b.rejected_total[0] > 5 and a.reacquired_total[0] == b.reacquired_total[0] >= 1
+
+
+def test_reference_shaper_respects_its_limits_and_follows_a_path():
+    from pentabot.model.controllers.reference import ReferenceShaper
+
+    sh = ReferenceShaper(2, T, accel_m_s2=5.0, up_accel_m_s2=2.0, gain_1_s=30.0)
+    start, target = np.array([0.0, 0.0]), np.array([0.02, 0.015])
+    refs, accels = [], []
+    for _ in range(150):
+        r, _, a = sh.step(target, start)
+        refs.append(r)
+        accels.append(a)
+    refs, accels = np.array(refs), np.array(accels)
+    assert np.all(accels[:, 0] <= 5.0 + 1e-12) and np.all(accels[:, 1] <= 2.0 + 1e-12)  # up is limited harder
+    assert np.all(refs <= target + 1e-6)                                                  # no overshoot
+    assert np.abs(refs[-1] - target).max() < 1e-4                                         # there in 1.5 s
+    # a target moving along a path (less than JUMP_M per period) is followed without a lag
+    sh.reset()
+    v = np.array([0.03, -0.02])
+    for k in range(200):
+        r, rv, _ = sh.step(v * T * k, np.zeros(2))
+    np.testing.assert_allclose(rv, v, atol=1e-6)
+    np.testing.assert_allclose(r, v * T * 199, atol=1e-5)

@@ -9,6 +9,9 @@ Whether a condition is physically feasible (every target of its sequences can be
 that plant within the current limit, field not near-null, ball clear of the coils:
 pentabot.sim.area.feasible_points) is printed beside it. Output: a table, a heat-map figure
 (success, relative error, time in band), a CSV and one summary line naming the worst cell.
+A cell is --seeds x --switches targets (default 4 x 5 = 20, the issue's 18/20 bar); --jobs N
+runs conditions in N processes (a run's time is the controller's: the model-based one's
+Gauss-Newton allocation is ~60 % of it, the physics ~25 %).
 """
 
 from __future__ import annotations
