@@ -1,6 +1,8 @@
-"""The one velocity estimator, shared by the simulator's sensor model and the host: a finite
-difference of successive camera positions, optionally smoothed by an exponential moving
-average. Vectorized over N tracks (the host uses N = 1)."""
+"""State estimation from camera detections, shared by the simulator, the closed-loop bench and the
+host (one piece of code): `VelocityEstimator`, the finite difference of successive positions
+(optionally smoothed; the training envs' sensor model uses it), and `BallTracker`, the gated
+alpha-beta filter the deployed pipeline runs (host and bench, `make_tracker`). Vectorized over N
+tracks; the host's one track has plain-float paths with the same arithmetic."""
 
 from __future__ import annotations
 
