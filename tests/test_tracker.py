@@ -177,6 +177,7 @@ def test_reference_shaper_respects_its_limits_and_follows_a_path():
     # a target moving along a path (less than JUMP_M per period) is followed without a lag
     sh.reset()
     v = np.array([0.03, -0.02])
+    r = rv = np.zeros(2)
     for k in range(200):
         r, rv, _ = sh.step(v * T * k, np.zeros(2))
     np.testing.assert_allclose(rv, v, atol=1e-6)
