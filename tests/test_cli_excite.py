@@ -13,9 +13,9 @@ def _args(*extra: str):
 def test_excite_latency_frames_sets_the_latency_the_hold_predicts_over():
     scenario = load_scenario("2d")
     ctrl = exciting_controller(_args("--excite-latency-frames", "3"), scenario)
-    assert ctrl.spec.hold_latency_frames == 3
+    assert ctrl is not None and ctrl.spec.hold_latency_frames == 3
     default = exciting_controller(_args(), scenario)
-    assert default.spec.hold_latency_frames is None  # the scenario camera's latency plus one
+    assert default is not None and default.spec.hold_latency_frames is None  # the scenario camera's latency plus one
 
 
 def test_excite_latency_frames_out_of_range_is_one_clear_line(capsys):
