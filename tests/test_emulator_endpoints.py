@@ -128,19 +128,24 @@ def test_an_unterminated_control_line_is_bounded_and_not_rescanned():
         assert faults == 0 and not counts.any()
 
 
+def _cpu_share(pid: int, seconds: float) -> float:
+    """The share of one core that process `pid` used over the next `seconds` (user + system, /proc)."""
+    ticks = os.sysconf("SC_CLK_TCK")
+
+    def cpu_s() -> float:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / ticks
+
+    c0, t0 = cpu_s(), time.monotonic()
+    time.sleep(seconds)
+    return (cpu_s() - c0) / (time.monotonic() - t0)
+
+
 def test_an_idle_emulator_sleeps(tmp_path):
     proc, _port = start("--duty-log", str(tmp_path / "d.csv"))
     try:
         time.sleep(0.3)
-        ticks = os.sysconf("SC_CLK_TCK")
-
-        def cpu_s() -> float:
-            fields = Path(f"/proc/{proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
-            return (int(fields[11]) + int(fields[12])) / ticks
-
-        c0, t0 = cpu_s(), time.monotonic()
-        time.sleep(2.0)
-        share = (cpu_s() - c0) / (time.monotonic() - t0)
+        share = _cpu_share(proc.pid, 2.0)
     finally:
         stop(proc)
     assert share < 0.01, f"idle emulator used {100 * share:.1f} % of a core"
@@ -160,15 +165,7 @@ def test_an_emulator_whose_host_does_not_read_sleeps(tmp_path):
             os.write(fd, p.encode(p.RequestTelemetry(), i & 0xFF))
             time.sleep(0.0002)
         time.sleep(1.0)          # the paced replies run into the full pty
-        ticks = os.sysconf("SC_CLK_TCK")
-
-        def cpu_s() -> float:
-            fields = Path(f"/proc/{proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
-            return (int(fields[11]) + int(fields[12])) / ticks
-
-        c0, t0 = cpu_s(), time.monotonic()
-        time.sleep(2.0)
-        share = (cpu_s() - c0) / (time.monotonic() - t0)
+        share = _cpu_share(proc.pid, 2.0)
         os.set_blocking(fd, False)
         got = os.read(fd, 65536)   # it still answers once the host reads
         assert got
