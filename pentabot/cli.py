@@ -8,7 +8,9 @@ Modules are imported when their command is parsed, so `pentabot --help` stays fa
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import os
 import signal
 import sys
 import traceback
@@ -166,6 +168,10 @@ def main(argv: list[str] | None = None) -> int:
         signum = int(getattr(exc, "signum", signal.SIGINT))
         print(f"interrupted by {signal.Signals(signum).name}: coils off", file=sys.stderr)
         return signal_exit_code(signum)
+    except BrokenPipeError:  # the reader of our output went away (`pentabot ... | head`): no traceback
+        with contextlib.suppress(OSError, ValueError):
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second error at exit's flush
+        return signal_exit_code(signal.SIGPIPE)
     except Exception:
         traceback.print_exc()
         print("internal error: this is a bug in pentabot; please report it with the traceback above",

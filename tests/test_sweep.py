@@ -42,9 +42,11 @@ baselines = ["pid"]
 
 
 def _write(tmp_path: Path, name: str = "tiny", seeds: str = "[0, 1]", lrs: str = "[1e-3, 3e-3]",
-           every: int = 1000, extra: str = "") -> Path:
+           every: int = 1000, extra: str = "", top: str = "") -> Path:
+    """The TINY sweep; `extra` goes after its [bench] table, `top` among its top-level keys."""
     p = tmp_path / f"{name}.toml"
-    p.write_text(TINY.format(seeds=seeds, lrs=lrs, every=every, extra=extra), encoding="utf-8")
+    text = TINY.format(seeds=seeds, lrs=lrs, every=every, extra=extra)
+    p.write_text(text.replace("max_concurrent = 2\n", f"max_concurrent = 2\n{top}\n"), encoding="utf-8")
     return p
 
 
@@ -78,6 +80,61 @@ def test_trial_key_ignores_keys_at_their_default(tmp_path):
     assert slim["n_envs"] == 8 and slim["ppo"]["learning_rate"] == 1e-3
     assert "actor_warmup_steps" not in slim and "normalize_obs" not in slim  # at their defaults
     assert non_default(slim, schema_for("ppo")) == slim
+
+
+def test_a_variant_trains_another_algorithm_on_its_own_budget(tmp_path):
+    """PPO against SAC in one sweep: each configuration keeps its algorithm, step budget and wall budget, and the
+    trial is trained with them (--algo, --steps-per-phase, --max-wall-min) into a folder named by its algorithm."""
+    from pentabot.sweep.runner import trial_spec
+
+    extra = ('[[variants]]\nlabel = "PPO"\n"ppo.n_steps" = 64\n"ppo.batch_size" = 256\n'
+             '[[variants]]\nlabel = "SAC"\nbase = "sac_2d.yaml"\n'
+             'steps_per_phase = 300\nmax_wall_min = 1\n"sac.batch_size" = 64\n')
+    text = TINY.replace('"ppo.n_steps" = 64\n"ppo.batch_size" = 256\n"ppo.n_epochs" = 2\n', "")
+    text = text.replace('[grid]\n"ppo.learning_rate" = {lrs}\n', "")
+    p = tmp_path / "mixed.toml"
+    text = text.replace("max_concurrent = 2\n", "max_concurrent = 2\nmax_wall_min = 2.5\n")
+    p.write_text(text.format(seeds="[0, 1]", every=1000, lrs="", extra=extra), encoding="utf-8")
+    sweep = load_sweep(p)
+    ppo, sac = sweep.configurations
+    assert (ppo.algo, ppo.steps_per_phase, ppo.max_wall_min) == ("ppo", 1000, 2.5)
+    assert (sac.algo, sac.steps_per_phase, sac.max_wall_min) == ("sac", 300, 1.0)
+    assert sac.cfg["sac"]["batch_size"] == 64 and sac.cfg["n_envs"] == 8 and "ppo" not in sac.cfg
+    assert sweep.algos == ["ppo", "sac"] and "900 env steps or 1 min" in sweep.budget
+    spec = trial_spec(sweep, sweep.trials[1], tmp_path / "out")
+    argv = spec["argv"]
+    assert argv[argv.index("--algo") + 1] == "sac" and argv[argv.index("--steps-per-phase") + 1] == "300"
+    assert argv[argv.index("--max-wall-min") + 1] == "1" and spec["max_wall_min"] == 1.0
+    assert sweep.run_dir(tmp_path / "out", sweep.trials[1]).name.startswith("2d-sac-SAC")
+    # a key of one algorithm given to every configuration is refused, naming the variant it cannot apply to
+    bad = tmp_path / "bad.toml"
+    bad.write_text(p.read_text().replace("[overrides]\n", '[overrides]\n"ppo.n_epochs" = 2\n'), encoding="utf-8")
+    with pytest.raises(ConfigError, match=r"overrides \(variant 'SAC' trains sac\): 'ppo.n_epochs' is not a"):
+        load_sweep(bad)
+
+
+def test_a_wall_budget_renames_trials_only_when_set(tmp_path):
+    """max_wall_min = 0 is the old behaviour: the trials of a sweep written before keep their names (resume)."""
+    plain = load_sweep(_write(tmp_path, name="a"))
+    zero = load_sweep(_write(tmp_path, name="b", top="max_wall_min = 0"))
+    timed = load_sweep(_write(tmp_path, name="c", top="max_wall_min = 3"))
+    assert [c.key for c in zero.configurations] == [c.key for c in plain.configurations]
+    assert not {c.key for c in timed.configurations} & {c.key for c in plain.configurations}
+    with pytest.raises(ConfigError, match=r"variants\[0\]: 'max_wall_min' must be a number of minutes"):
+        load_sweep(_write(tmp_path, name="d", extra='[[variants]]\nmax_wall_min = "long"'))
+
+
+def test_a_trial_on_a_wall_budget_ends_in_time_and_is_benched(tmp_path):
+    """The wall budget ends training long before the step budget; the trial still counts as finished and benched."""
+    from pentabot.sweep.runner import _write_configs, trial_spec
+    from pentabot.sweep.trial import run_trial
+
+    sweep = load_sweep(_write(tmp_path, seeds="[0]", lrs="[1e-3]", top="max_wall_min = 0.05"))
+    sweep.configurations[0].steps_per_phase = 10_000_000
+    _write_configs(sweep, tmp_path / "out")
+    record = run_trial(trial_spec(sweep, sweep.trials[0], tmp_path / "out"))
+    assert record["status"] == "finished" and 0 < record["total_steps"] < 30_000_000
+    assert record["train_wall_s"] < 60 and record["metrics"]["2d.success_rate"]
 
 
 def test_random_draws_are_seeded_and_in_range(tmp_path):

@@ -21,6 +21,10 @@ example: does action remapping matter in 2D? (a shorter training/sweeps/compare_
   [[variants]]
   label = "remap off"
   remap = false
+  # [[variants]]                    # another algorithm, its own budget (training/sweeps/compare_3d.toml)
+  # label = "SAC"
+  # base = "sac_3d.yaml"
+  # max_wall_min = 4                # minutes of training per trial (also a top-level key)
   [grid]                            # optional: every combination, crossed with the variants
   # "ppo.learning_rate" = [3e-4, 1e-3]
   [random]                          # optional: random draws from ranges (randomization ranges too)
@@ -82,15 +86,15 @@ def run(args: argparse.Namespace) -> int:
     if args.address and args.num_cpus:
         raise UsageError("--num-cpus sizes a local Ray; a cluster given with --address keeps its own size")
     if args.dry_run:
-        from pentabot.sweep.trial import read_trial, trial_dir
+        from pentabot.sweep.trial import read_trial
 
-        print(f"sweep {sweep.name}: {sweep.algo} on {sweep.scenario}, {3 * sweep.steps_per_phase:,} env steps per "
+        print(f"sweep {sweep.name}: {' and '.join(sweep.algos)} on {sweep.scenario}, {sweep.budget} per "
               f"trial, seeds {sweep.seeds}, folder {out}")
         for conf in sweep.configurations:
-            print(f"  {conf.label}: {conf.settings or 'the base file'} (remap {'on' if conf.remap else 'off'},"
-                  f" base {conf.base})")
+            print(f"  {conf.label}: {conf.settings or 'the base file'} ({conf.algo}, {conf.budget}, remap "
+                  f"{'on' if conf.remap else 'off'}, base {conf.base})")
         for trial in sweep.trials:
-            rec = read_trial(trial_dir(out / "runs", sweep.scenario, sweep.algo, trial.name))
+            rec = read_trial(sweep.run_dir(out, trial))
             print(f"    {trial.name}: {rec['status'] if rec else 'to run'}")
         return 0
     from pentabot.extras import TRAIN_MODULES, require

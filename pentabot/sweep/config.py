@@ -5,11 +5,16 @@
     steps_per_phase = 200000     # the curriculum's three phases: 3 x this env steps per trial
     [overrides]                  # dotted hyperparameter keys for every trial
     n_envs = 64
-    [[variants]]                 # named configurations: label, and optionally base, remap, dotted keys
-    label = "remap on"
+    max_wall_min = 0             # a wall-clock training budget per trial, minutes (0 = the steps only)
+    [[variants]]                 # named configurations: label, and optionally base, remap, dotted keys,
+    label = "remap on"           # steps_per_phase and max_wall_min of their own
     [[variants]]
     label = "remap off"
     remap = false
+    [[variants]]                 # a base of another algorithm: PPO against SAC in one table
+    label = "SAC"
+    base = "sac_3d.yaml"
+    steps_per_phase = 60000
     [grid]                       # every combination, crossed with the variants
     "ppo.learning_rate" = [3e-4, 1e-3]
     [random]                     # random search: `samples` draws from the ranges, crossed with the rest
@@ -42,7 +47,7 @@ from pentabot.errors import ConfigError
 
 BASELINES = ("pid", "model")
 RANDOM_KINDS = ("uniform", "log")
-TRAIN_FLAGS = ("remap",)  # keys of a variant that are train()'s options, not hyperparameters
+TRAIN_FLAGS = ("remap", "steps_per_phase", "max_wall_min")  # a variant's keys that are train()'s options
 
 
 def _seed_list(value: Any) -> str | None:
@@ -75,6 +80,9 @@ SCHEMA: dict[str, Any] = {
     "seeds": Field(list, required=True, check=_seed_list, doc="training seeds of every configuration"),
     "steps_per_phase": Field(int, required=True, min=1, doc="env steps per curriculum phase (3 phases per trial)"),
     "remap": Field(bool, default=True, doc="action remapping (a variant may turn it off)"),
+    "max_wall_min": Field(float, default=0.0, min=0.0, max=100_000.0,
+                          doc="wall-clock training budget per trial, minutes (0 = the step budget only); "
+                          "with it, trials of different algorithms compare per minute of training"),
     "cpus_per_trial": Field(int, default=1, min=1, max=256, doc="Ray CPUs each trial reserves (torch threads)"),
     "max_concurrent": Field(int, default=0, min=0, doc="trials at a time; 0 = as many as the CPUs allow"),
     "overrides": Field(dict, default={}, doc="dotted hyperparameter keys applied to every trial"),
@@ -121,6 +129,15 @@ class Configuration:
     settings: dict[str, Any]  # the dotted keys this configuration sets (overrides, variant, grid, random)
     cfg: dict[str, Any]  # the validated hyperparameters (what the run's config.yaml will hold)
     key: str = ""  # content hash: the same settings give the same trials (resume)
+    algo: str = ""  # its base file's algorithm
+    steps_per_phase: int = 0  # env steps per curriculum phase (3 phases)
+    max_wall_min: float = 0.0  # wall-clock training budget, minutes (0 = none)
+
+    @property
+    def budget(self) -> str:
+        """The training budget in words: env steps, and the wall clock where one is set."""
+        steps = f"{3 * self.steps_per_phase:,} env steps"
+        return f"{steps} or {self.max_wall_min:g} min" if self.max_wall_min else steps
 
     @property
     def slug(self) -> str:
@@ -140,6 +157,10 @@ class Trial:
         """The run folder suffix (`pentabot train --name`)."""
         return f"{self.config.slug}-s{self.seed}"
 
+    @property
+    def algo(self) -> str:
+        return self.config.algo
+
 
 @dataclass
 class Sweep:
@@ -148,7 +169,7 @@ class Sweep:
     path: Path
     name: str
     scenario: str
-    algo: str
+    algo: str  # the base file's; a variant may train another (Configuration.algo)
     steps_per_phase: int
     seeds: list[int]
     configurations: list[Configuration]
@@ -163,6 +184,23 @@ class Sweep:
     def trials(self) -> list[Trial]:
         """Seed-major: every configuration's seed 0 first, so a sweep cut short has as many seeds of each."""
         return [Trial(c, s) for s in self.seeds for c in self.configurations]
+
+    @property
+    def algos(self) -> list[str]:
+        """The algorithms the configurations train, in order of first appearance."""
+        return list(dict.fromkeys(c.algo for c in self.configurations))
+
+    @property
+    def budget(self) -> str:
+        """The per-trial training budget in words (one, or 'per configuration' where they differ)."""
+        budgets = list(dict.fromkeys(c.budget for c in self.configurations))
+        return budgets[0] if len(budgets) == 1 else "a budget per configuration (" + "; ".join(budgets) + ")"
+
+    def run_dir(self, out: Path, trial: Trial) -> Path:
+        """The run folder of `trial` in the sweep folder `out`."""
+        from pentabot.sweep.trial import trial_dir
+
+        return trial_dir(Path(out) / "runs", self.scenario, trial.algo, trial.name)
 
     @property
     def bench_scenarios(self) -> list[str]:
@@ -296,45 +334,34 @@ def load_sweep(path: str | Path) -> Sweep:
 
     base_path = resolve_base(data["base"], p)
     algo = _algo_of(base_path)
-    schema = schema_for(algo)
     base_cfg = load_hyperparams(base_path, algo)
     scenario = data["scenario"] or str(base_cfg["scenario"])
 
     overrides = flatten(data["overrides"])
-    for key in overrides:
-        _check_key(schema, key, f"{where}: overrides")
-
     variants: list[dict[str, Any]] = []
     for i, v in enumerate(data["variants"] or [{}]):
-        vw = f"{where}: variants[{i}]"
-        if not isinstance(v, dict):
-            raise ConfigError(f"{vw} must be a table (label = ..., dotted keys)")
-        v = dict(v)
-        label = v.pop("label", "" if not data["variants"] else f"variant {i}")
-        if not isinstance(label, str):
-            raise ConfigError(f"{vw}: 'label' must be a string")
-        vbase = v.pop("base", None)
-        if vbase is not None and not isinstance(vbase, str):
-            raise ConfigError(f"{vw}: 'base' must be a file name")
-        remap = v.pop("remap", data["remap"])
-        if not isinstance(remap, bool):
-            raise ConfigError(f"{vw}: 'remap' must be true or false")
-        keys = flatten(v)
-        for key in keys:
-            _check_key(schema, key, vw)
-        variants.append({"label": label, "base": vbase, "remap": remap, "keys": keys})
+        variants.append(_variant(v, i, data, p, base_path, algo))
     labels = [v["label"] for v in variants]
     if len(set(labels)) != len(labels):
         raise ConfigError(f"{where}: two variants have the same label; labels name the table's rows")
 
     grid = flatten(data["grid"])
     for key, values in grid.items():
-        _check_key(schema, key, f"{where}: grid")
         if not isinstance(values, list) or not values:
             raise ConfigError(f"{where}: grid '{key}' must be a non-empty list of values")
     ranges = flatten(data["random"]["ranges"], leaf_tables=RANDOM_KINDS)
-    for key in ranges:
-        _check_key(schema, key, f"{where}: random.ranges")
+    # Every key must be a hyperparameter of every variant's algorithm (a PPO key has no meaning to SAC).
+    for variant in variants:
+        vschema = schema_for(variant["algo"])
+        tail = "" if variant["algo"] == algo else f" (variant {variant['label']!r} trains {variant['algo']})"
+        for key in overrides:
+            _check_key(vschema, key, f"{where}: overrides{tail}")
+        for key in variant["keys"]:
+            _check_key(vschema, key, f"{where}: variants[{variant['index']}]")
+        for key in grid:
+            _check_key(vschema, key, f"{where}: grid{tail}")
+        for key in ranges:
+            _check_key(vschema, key, f"{where}: random.ranges{tail}")
     if ranges and not data["random"]["samples"]:
         raise ConfigError(f"{where}: 'random.ranges' is set but 'random.samples' is 0; say how many draws")
     rng = np.random.default_rng(int(data["random"]["seed"]))
@@ -350,16 +377,15 @@ def load_sweep(path: str | Path) -> Sweep:
     configurations: list[Configuration] = []
     grid_keys = list(grid)
     for variant in variants:
-        vbase = resolve_base(variant["base"], p) if variant["base"] else base_path
-        if vbase != base_path and _algo_of(vbase) != algo:
-            raise ConfigError(f"{where}: variant {variant['label']!r} base {vbase} is not a {algo} file")
-        vcfg = load_hyperparams(vbase, algo) if vbase != base_path else base_cfg
+        vbase, valgo = variant["base"], variant["algo"]
+        vschema = schema_for(valgo)
+        vcfg = load_hyperparams(vbase, valgo) if vbase != base_path else base_cfg
         for combo in itertools.product(*(grid[k] for k in grid_keys)):
             for d_i, draw in enumerate(draws):
                 settings = {**overrides, **variant["keys"], **dict(zip(grid_keys, combo, strict=True)), **draw}
                 cfg = copy.deepcopy(vcfg)
                 for key, value in settings.items():
-                    spec = _check_key(schema, key, where)
+                    spec = _check_key(vschema, key, where)
                     settings[key] = _typed(spec, value)
                     _set(cfg, key, settings[key])
                 parts = [variant["label"]] if variant["label"] else []
@@ -368,14 +394,19 @@ def load_sweep(path: str | Path) -> Sweep:
                     parts.append(f"draw {d_i}")
                 label = ", ".join(parts) or "base"
                 try:
-                    cfg = validate_hyperparams(cfg, algo, where=f"{where} (configuration {label!r})")
+                    cfg = validate_hyperparams(cfg, valgo, where=f"{where} (configuration {label!r})")
                 except ConfigError as exc:
                     raise ConfigError(f"{exc} (set by the sweep's overrides/variants/grid/random)") from None
-                conf = Configuration(label, vbase, bool(variant["remap"]), settings, cfg)
-                conf.key = _hash(
-                    {"cfg": non_default(cfg, schema), "remap": conf.remap, "scenario": scenario, "algo": algo,
-                     "steps_per_phase": data["steps_per_phase"]}
-                )
+                conf = Configuration(label, vbase, bool(variant["remap"]), settings, cfg, algo=valgo,
+                                     steps_per_phase=variant["steps_per_phase"],
+                                     max_wall_min=variant["max_wall_min"])
+                identity: dict[str, Any] = {
+                    "cfg": non_default(cfg, vschema), "remap": conf.remap, "scenario": scenario, "algo": valgo,
+                    "steps_per_phase": conf.steps_per_phase,
+                }
+                if conf.max_wall_min:  # only when set: the trials of sweeps written before keep their names
+                    identity["max_wall_min"] = conf.max_wall_min
+                conf.key = _hash(identity)
                 configurations.append(conf)
     seen: dict[str, str] = {}
     for conf in configurations:
@@ -400,6 +431,32 @@ def load_sweep(path: str | Path) -> Sweep:
         max_concurrent=int(data["max_concurrent"]),
         raw=raw,
     )
+
+
+def _variant(v: Any, i: int, data: dict[str, Any], sweep_path: Path, base_path: Path, algo: str) -> dict[str, Any]:
+    """One [[variants]] table, its train options checked (its hyperparameter keys are checked by the caller)."""
+    vw = f"{sweep_path}: variants[{i}]"
+    if not isinstance(v, dict):
+        raise ConfigError(f"{vw} must be a table (label = ..., dotted keys)")
+    v = dict(v)
+    label = v.pop("label", "" if not data["variants"] else f"variant {i}")
+    if not isinstance(label, str):
+        raise ConfigError(f"{vw}: 'label' must be a string")
+    vbase = v.pop("base", None)
+    if vbase is not None and not isinstance(vbase, str):
+        raise ConfigError(f"{vw}: 'base' must be a file name")
+    remap = v.pop("remap", data["remap"])
+    if not isinstance(remap, bool):
+        raise ConfigError(f"{vw}: 'remap' must be true or false")
+    steps = v.pop("steps_per_phase", data["steps_per_phase"])
+    if not isinstance(steps, int) or isinstance(steps, bool) or steps < 1:
+        raise ConfigError(f"{vw}: 'steps_per_phase' must be an integer >= 1 (env steps per curriculum phase)")
+    wall = v.pop("max_wall_min", data["max_wall_min"])
+    if not isinstance(wall, (int, float)) or isinstance(wall, bool) or wall < 0:
+        raise ConfigError(f"{vw}: 'max_wall_min' must be a number of minutes >= 0 (0 = no wall budget)")
+    path = resolve_base(vbase, sweep_path) if vbase else base_path
+    return {"label": label, "base": path, "algo": _algo_of(path) if vbase else algo, "remap": remap,
+            "keys": flatten(v), "steps_per_phase": int(steps), "max_wall_min": float(wall), "index": i}
 
 
 def _algo_of(path: Path) -> str:

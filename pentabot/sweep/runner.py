@@ -26,7 +26,7 @@ from typing import Any, TextIO
 from pentabot.errors import PentabotError
 from pentabot.sweep.config import Sweep, Trial
 from pentabot.sweep.stopping import Stopper
-from pentabot.sweep.trial import readable_zip, read_trial, trial_dir
+from pentabot.sweep.trial import readable_zip, read_trial
 
 DONE = ("finished", "stopped")
 START_ATTEMPTS = 3  # a local Ray gives its node 30 s to come up, which a loaded 2-core machine can miss
@@ -59,22 +59,25 @@ class _Printer:
 
 def trial_spec(sweep: Sweep, trial: Trial, out: Path) -> dict[str, Any]:
     """Everything a Ray worker needs to run a trial (plain data: it is pickled to the worker)."""
-    config_path = out / "configs" / f"{trial.config.slug}.yaml"
+    conf = trial.config
+    config_path = out / "configs" / f"{conf.slug}.yaml"
     runs_dir = out / "runs"
     argv = [
-        "pentabot", "train", "--scenario", sweep.scenario, "--algo", sweep.algo, "--config", str(config_path),
-        "--steps-per-phase", str(sweep.steps_per_phase), "--seed", str(trial.seed),
+        "pentabot", "train", "--scenario", sweep.scenario, "--algo", conf.algo, "--config", str(config_path),
+        "--steps-per-phase", str(conf.steps_per_phase), "--seed", str(trial.seed),
         "--runs-dir", str(runs_dir), "--name", trial.name,
-    ] + ([] if trial.config.remap else ["--no-remap"])
-    path = trial_dir(runs_dir, sweep.scenario, sweep.algo, trial.name)
+    ] + ([] if conf.remap else ["--no-remap"])
+    argv += ["--max-wall-min", f"{conf.max_wall_min:g}"] if conf.max_wall_min else []
+    path = sweep.run_dir(out, trial)
     return {
         "name": trial.name,
         "label": trial.config.label,
         "key": trial.config.key,
         "seed": trial.seed,
         "scenario": sweep.scenario,
-        "algo": sweep.algo,
-        "steps_per_phase": sweep.steps_per_phase,
+        "algo": conf.algo,
+        "steps_per_phase": conf.steps_per_phase,
+        "max_wall_min": conf.max_wall_min,
         "remap": trial.config.remap,
         "config_path": str(config_path),
         "runs_dir": str(runs_dir),
@@ -110,7 +113,7 @@ def _prior_history(sweep: Sweep, out: Path) -> dict[str, list[tuple[int, float]]
 
     hist: dict[str, list[tuple[int, float]]] = {}
     for trial in sweep.trials:
-        f = trial_dir(out / "runs", sweep.scenario, sweep.algo, trial.name) / "evals.csv"
+        f = sweep.run_dir(out, trial) / "evals.csv"
         if f.is_file():
             with open(f, encoding="utf-8") as fh:
                 rows = [(int(r["step"]), float(r["score"])) for r in csv.DictReader(fh) if r.get("score")]
@@ -213,7 +216,7 @@ def run_sweep(
     records: dict[str, dict[str, Any]] = {}
     todo: list[Trial] = []
     for trial in trials:
-        rec = read_trial(trial_dir(out / "runs", sweep.scenario, sweep.algo, trial.name))
+        rec = read_trial(sweep.run_dir(out, trial))
         if rec and rec.get("status") in DONE and rec.get("bench_key") == bench_key:
             records[trial.name] = rec
         else:
@@ -264,7 +267,7 @@ def _run_on_ray(
         say(
             "sweep",
             f"{sweep.name}: {len(trials)} trials ({len(sweep.configurations)} configurations x {len(sweep.seeds)} "
-            f"seeds, {3 * sweep.steps_per_phase:,} env steps each), {len(records)} finished and kept, "
+            f"seeds, {sweep.budget} each), {len(records)} finished and kept, "
             f"{len(todo)} to run, {limit} at a time on {where}; folder {out}",
         )
         stopper: Any = ray.remote(_StopperActor).options(num_cpus=0).remote(
@@ -286,7 +289,7 @@ def _run_on_ray(
                 else:
                     spec = trial_spec(sweep, item, out)
                     ref = trial_fn.options(num_cpus=sweep.cpus_per_trial).remote(spec, stopper)
-                    path = Path(trial_dir(out / "runs", sweep.scenario, sweep.algo, item.name))
+                    path = sweep.run_dir(out, item)
                     whole = readable_zip(path / "latest" / "model.zip")
                     how = "from its latest checkpoint" if whole else "from scratch"
                     if (path / "summary.json").is_file():

@@ -110,9 +110,9 @@ def markdown(sweep: Sweep, rows: list[dict[str, Any]]) -> str:
             head, _, _ = m.rpartition(".")
             if m not in groups.setdefault(head, []):
                 groups[head].append(m)
-    steps = 3 * sweep.steps_per_phase
+    algos = " and ".join(a.upper() for a in sweep.algos)
     lines = [
-        f"Sweep `{sweep.name}` ({sweep.path}): {sweep.algo.upper()} on `{sweep.scenario}`, {steps:,} env steps per "
+        f"Sweep `{sweep.name}` ({sweep.path}): {algos} on `{sweep.scenario}`, {sweep.budget} per "
         f"trial, seeds {sweep.seeds}; bench: {sweep.bench['switches']} switches x {sweep.bench['dwell_s']:g} s, "
         f"bench seeds {sweep.bench['seeds']}, the {sweep.bench['model']} model of each run as exported to ONNX.",
         "",

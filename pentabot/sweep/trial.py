@@ -77,6 +77,7 @@ def run_trial(spec: dict[str, Any], report: Callable[[str, int, float], tuple[bo
                 algo=spec["algo"],
                 config=spec["config_path"],
                 steps_per_phase=int(spec["steps_per_phase"]),
+                max_wall_s=float(spec["max_wall_min"]) * 60.0 if spec.get("max_wall_min") else None,
                 seed=int(spec["seed"]),
                 remap=bool(spec["remap"]),
                 runs_dir=Path(spec["runs_dir"]),
