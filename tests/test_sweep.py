@@ -124,17 +124,33 @@ def test_a_wall_budget_renames_trials_only_when_set(tmp_path):
         load_sweep(_write(tmp_path, name="d", extra='[[variants]]\nmax_wall_min = "long"'))
 
 
-def test_a_trial_on_a_wall_budget_ends_in_time_and_is_benched(tmp_path):
-    """The wall budget ends training long before the step budget; the trial still counts as finished and benched."""
+def test_an_interrupted_trial_gets_only_the_budget_it_has_left(tmp_path):
+    """A trial's time budget is its whole run's: resuming after a kill must not hand it a fresh one."""
+    from pentabot.sweep.trial import _budget_left
+
+    (tmp_path / "latest").mkdir()
+    (tmp_path / "latest" / "state.json").write_text(json.dumps({"train_wall_s": 150.0, "train_cpu_s": 100.0}))
+    assert _budget_left({"max_wall_min": 3.0, "max_cpu_min": 2.0}, tmp_path) == (30.0, 20.0)
+    assert _budget_left({"max_wall_min": 0.0}, tmp_path) == (None, None)
+    wall, _ = _budget_left({"max_wall_min": 1.0}, tmp_path)
+    assert wall is not None and 0 < wall < 0.01  # spent: stop at once (with its final evaluation)
+
+
+def test_a_trial_on_a_cpu_budget_ends_in_time_and_is_benched(tmp_path):
+    """A CPU budget (as a wall one, the same callback) ends training long before the step budget; the trial
+    still counts as finished and is benched, and its run records the CPU time it used."""
     from pentabot.sweep.runner import _write_configs, trial_spec
     from pentabot.sweep.trial import run_trial
 
-    sweep = load_sweep(_write(tmp_path, seeds="[0]", lrs="[1e-3]", top="max_wall_min = 0.05"))
+    sweep = load_sweep(_write(tmp_path, seeds="[0]", lrs="[1e-3]", top="max_cpu_min = 0.05"))
     sweep.configurations[0].steps_per_phase = 10_000_000
     _write_configs(sweep, tmp_path / "out")
-    record = run_trial(trial_spec(sweep, sweep.trials[0], tmp_path / "out"))
+    spec = trial_spec(sweep, sweep.trials[0], tmp_path / "out")
+    record = run_trial(spec)
     assert record["status"] == "finished" and 0 < record["total_steps"] < 30_000_000
     assert record["train_wall_s"] < 60 and record["metrics"]["2d.success_rate"]
+    summary = json.loads((Path(record["run"]) / "summary.json").read_text())
+    assert 3.0 <= summary["train_cpu_s"] < 60  # 0.05 CPU-min used before it stopped
 
 
 def test_random_draws_are_seeded_and_in_range(tmp_path):
@@ -335,6 +351,9 @@ def test_latest_checkpoint_survives_a_kill_while_saving(tmp_path):
     class Progress:
         def train_wall_s(self):
             return 1.0
+
+        def train_cpu_s(self):
+            return 0.5
 
     calls = []
 

@@ -68,6 +68,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="wall-clock budget in minutes: training stops there with its final evaluation, model and summary "
         "(default: the step budget only)",
     )
+    parser.add_argument(
+        "--max-cpu-min",
+        type=ca.number(0.0, 1e6, lo_open=True),
+        default=None,
+        help="CPU-time budget in minutes (this process, all threads): like --max-wall-min, but a machine "
+        "busy with other work does not shrink it (runs compared on one budget get the same computation)",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar (for logs)")
     parser.add_argument("-v", "--verbose", action="count", default=0, help="print curriculum switches and evaluations")
 
@@ -77,7 +84,8 @@ def _optional_flags(args: argparse.Namespace, *first: tuple[str, object]) -> lis
     argv: list[str] = []
     for flag, value in (*first, ("--n-envs", args.n_envs), ("--eval-every", args.eval_every),
                         ("--threads", args.threads), ("--name", args.name),
-                        ("--max-wall-min", getattr(args, "max_wall_min", None))):
+                        ("--max-wall-min", getattr(args, "max_wall_min", None)),
+                        ("--max-cpu-min", getattr(args, "max_cpu_min", None))):
         if value is not None:
             argv += [flag, str(value)]
     if args.runs_dir != "runs":
@@ -181,6 +189,7 @@ def run(args: argparse.Namespace) -> int:
         from_run=args.from_run,
         finetune_steps=args.steps,
         max_wall_s=None if args.max_wall_min is None else float(args.max_wall_min) * 60.0,
+        max_cpu_s=None if args.max_cpu_min is None else float(args.max_cpu_min) * 60.0,
         n_envs=args.n_envs,
         eval_every=args.eval_every,
         torch_threads=args.threads,

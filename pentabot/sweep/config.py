@@ -6,6 +6,7 @@
     [overrides]                  # dotted hyperparameter keys for every trial
     n_envs = 64
     max_wall_min = 0             # a wall-clock training budget per trial, minutes (0 = the steps only)
+    max_cpu_min = 0              # a CPU-time one (the same computation however loaded the machine)
     [[variants]]                 # named configurations: label, and optionally base, remap, dotted keys,
     label = "remap on"           # steps_per_phase and max_wall_min of their own
     [[variants]]
@@ -15,6 +16,7 @@
     label = "SAC"
     base = "sac_3d.yaml"
     steps_per_phase = 60000
+    max_cpu_min = 4
     [grid]                       # every combination, crossed with the variants
     "ppo.learning_rate" = [3e-4, 1e-3]
     [random]                     # random search: `samples` draws from the ranges, crossed with the rest
@@ -47,7 +49,7 @@ from pentabot.errors import ConfigError
 
 BASELINES = ("pid", "model")
 RANDOM_KINDS = ("uniform", "log")
-TRAIN_FLAGS = ("remap", "steps_per_phase", "max_wall_min")  # a variant's keys that are train()'s options
+TRAIN_FLAGS = ("remap", "steps_per_phase", "max_wall_min", "max_cpu_min")  # a variant's keys that are train()'s options
 
 
 def _seed_list(value: Any) -> str | None:
@@ -83,6 +85,9 @@ SCHEMA: dict[str, Any] = {
     "max_wall_min": Field(float, default=0.0, min=0.0, max=100_000.0,
                           doc="wall-clock training budget per trial, minutes (0 = the step budget only); "
                           "with it, trials of different algorithms compare per minute of training"),
+    "max_cpu_min": Field(float, default=0.0, min=0.0, max=100_000.0,
+                         doc="CPU-time training budget per trial, minutes (0 = none): as max_wall_min, but the "
+                         "same computation for every trial however loaded the machine"),
     "cpus_per_trial": Field(int, default=1, min=1, max=256, doc="Ray CPUs each trial reserves (torch threads)"),
     "max_concurrent": Field(int, default=0, min=0, doc="trials at a time; 0 = as many as the CPUs allow"),
     "overrides": Field(dict, default={}, doc="dotted hyperparameter keys applied to every trial"),
@@ -132,12 +137,15 @@ class Configuration:
     algo: str = ""  # its base file's algorithm
     steps_per_phase: int = 0  # env steps per curriculum phase (3 phases)
     max_wall_min: float = 0.0  # wall-clock training budget, minutes (0 = none)
+    max_cpu_min: float = 0.0  # CPU-time training budget, minutes (0 = none)
 
     @property
     def budget(self) -> str:
-        """The training budget in words: env steps, and the wall clock where one is set."""
-        steps = f"{3 * self.steps_per_phase:,} env steps"
-        return f"{steps} or {self.max_wall_min:g} min" if self.max_wall_min else steps
+        """The training budget in words: env steps, and the wall clock or CPU time where one is set."""
+        parts = [f"{3 * self.steps_per_phase:,} env steps"]
+        parts += [f"{self.max_wall_min:g} min"] if self.max_wall_min else []
+        parts += [f"{self.max_cpu_min:g} CPU-min"] if self.max_cpu_min else []
+        return " or ".join(parts)
 
     @property
     def slug(self) -> str:
@@ -399,13 +407,14 @@ def load_sweep(path: str | Path) -> Sweep:
                     raise ConfigError(f"{exc} (set by the sweep's overrides/variants/grid/random)") from None
                 conf = Configuration(label, vbase, bool(variant["remap"]), settings, cfg, algo=valgo,
                                      steps_per_phase=variant["steps_per_phase"],
-                                     max_wall_min=variant["max_wall_min"])
+                                     max_wall_min=variant["max_wall_min"], max_cpu_min=variant["max_cpu_min"])
                 identity: dict[str, Any] = {
                     "cfg": non_default(cfg, vschema), "remap": conf.remap, "scenario": scenario, "algo": valgo,
                     "steps_per_phase": conf.steps_per_phase,
                 }
-                if conf.max_wall_min:  # only when set: the trials of sweeps written before keep their names
-                    identity["max_wall_min"] = conf.max_wall_min
+                for budget in ("max_wall_min", "max_cpu_min"):  # only when set: older sweeps' trials keep their names
+                    if getattr(conf, budget):
+                        identity[budget] = getattr(conf, budget)
                 conf.key = _hash(identity)
                 configurations.append(conf)
     seen: dict[str, str] = {}
@@ -451,12 +460,15 @@ def _variant(v: Any, i: int, data: dict[str, Any], sweep_path: Path, base_path: 
     steps = v.pop("steps_per_phase", data["steps_per_phase"])
     if not isinstance(steps, int) or isinstance(steps, bool) or steps < 1:
         raise ConfigError(f"{vw}: 'steps_per_phase' must be an integer >= 1 (env steps per curriculum phase)")
-    wall = v.pop("max_wall_min", data["max_wall_min"])
-    if not isinstance(wall, (int, float)) or isinstance(wall, bool) or wall < 0:
-        raise ConfigError(f"{vw}: 'max_wall_min' must be a number of minutes >= 0 (0 = no wall budget)")
+    budgets: dict[str, float] = {}
+    for key in ("max_wall_min", "max_cpu_min"):
+        minutes = v.pop(key, data[key])
+        if not isinstance(minutes, (int, float)) or isinstance(minutes, bool) or minutes < 0:
+            raise ConfigError(f"{vw}: '{key}' must be a number of minutes >= 0 (0 = no such budget)")
+        budgets[key] = float(minutes)
     path = resolve_base(vbase, sweep_path) if vbase else base_path
     return {"label": label, "base": path, "algo": _algo_of(path) if vbase else algo, "remap": remap,
-            "keys": flatten(v), "steps_per_phase": int(steps), "max_wall_min": float(wall), "index": i}
+            "keys": flatten(v), "steps_per_phase": int(steps), **budgets, "index": i}
 
 
 def _algo_of(path: Path) -> str:

@@ -68,6 +68,7 @@ def trial_spec(sweep: Sweep, trial: Trial, out: Path) -> dict[str, Any]:
         "--runs-dir", str(runs_dir), "--name", trial.name,
     ] + ([] if conf.remap else ["--no-remap"])
     argv += ["--max-wall-min", f"{conf.max_wall_min:g}"] if conf.max_wall_min else []
+    argv += ["--max-cpu-min", f"{conf.max_cpu_min:g}"] if conf.max_cpu_min else []
     path = sweep.run_dir(out, trial)
     return {
         "name": trial.name,
@@ -78,6 +79,7 @@ def trial_spec(sweep: Sweep, trial: Trial, out: Path) -> dict[str, Any]:
         "algo": conf.algo,
         "steps_per_phase": conf.steps_per_phase,
         "max_wall_min": conf.max_wall_min,
+        "max_cpu_min": conf.max_cpu_min,
         "remap": trial.config.remap,
         "config_path": str(config_path),
         "runs_dir": str(runs_dir),

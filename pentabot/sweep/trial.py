@@ -67,7 +67,9 @@ def run_trial(spec: dict[str, Any], report: Callable[[str, int, float], tuple[bo
         if path.exists() and not (path / "latest" / "model.zip").is_file() and (path / "latest.old").is_dir():
             (path / "latest.old").rename(path / "latest")  # killed between the two renames of save_latest
         if path.exists() and readable_zip(path / "latest" / "model.zip"):
-            opts = TrainOptions(resume=str(path), progress=False, on_eval=on_eval, argv=list(spec["resume_argv"]))
+            wall_s, cpu_s = _budget_left(spec, path)
+            opts = TrainOptions(resume=str(path), progress=False, on_eval=on_eval, argv=list(spec["resume_argv"]),
+                                max_wall_s=wall_s, max_cpu_s=cpu_s)
             resumed = "checkpoint"
         else:
             if path.exists():
@@ -78,6 +80,7 @@ def run_trial(spec: dict[str, Any], report: Callable[[str, int, float], tuple[bo
                 config=spec["config_path"],
                 steps_per_phase=int(spec["steps_per_phase"]),
                 max_wall_s=float(spec["max_wall_min"]) * 60.0 if spec.get("max_wall_min") else None,
+                max_cpu_s=float(spec["max_cpu_min"]) * 60.0 if spec.get("max_cpu_min") else None,
                 seed=int(spec["seed"]),
                 remap=bool(spec["remap"]),
                 runs_dir=Path(spec["runs_dir"]),
@@ -115,6 +118,18 @@ def run_trial(spec: dict[str, Any], report: Callable[[str, int, float], tuple[bo
     }
     (path / TRIAL_FILE).write_text(json.dumps(record, indent=2) + "\n", encoding="utf-8")
     return record
+
+
+def _budget_left(spec: dict[str, Any], path: Path) -> tuple[float | None, float | None]:
+    """The wall and CPU budgets (s) left to an interrupted trial: a trial's budget is its whole run's,
+    not each session's, so an interruption gives it no extra training."""
+    state_path = path / "latest" / "state.json"
+    state = json.loads(state_path.read_text(encoding="utf-8")) if state_path.is_file() else {}
+    left: list[float | None] = []
+    for key, used in (("max_wall_min", "train_wall_s"), ("max_cpu_min", "train_cpu_s")):
+        budget = float(spec.get(key) or 0.0) * 60.0
+        left.append(max(budget - float(state.get(used, 0.0)), 1e-3) if budget else None)
+    return left[0], left[1]
 
 
 def readable_zip(path: Path) -> bool:

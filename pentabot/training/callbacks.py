@@ -20,7 +20,8 @@ PROGRESS_ROW_EVERY_S = 30.0
 class ProgressCallback(BaseCallback):
     """A tqdm bar over the whole run (all phases), TensorBoard `time/env_steps_per_s`, and progress.csv rows.
 
-    `train_wall_s()` is the run's training wall time so far, resumes included.
+    `train_wall_s()` is the run's training wall time so far, resumes included; `train_cpu_s()` the
+    CPU time of the training processes (user + system, all threads), resumes included.
     """
 
     def __init__(
@@ -31,9 +32,12 @@ class ProgressCallback(BaseCallback):
         prior_wall_s: float = 0.0,
         enabled: bool = True,
         n_phases: int = 3,
+        prior_cpu_s: float = 0.0,
     ) -> None:
         super().__init__(0)
         self.n_phases = int(n_phases)
+        self.prior_cpu_s = float(prior_cpu_s)
+        self.cpu_start: float | None = None
         self.run = run
         self.total = int(total_steps)
         self.steps_per_phase = int(steps_per_phase)
@@ -51,10 +55,16 @@ class ProgressCallback(BaseCallback):
             return self.prior_wall_s
         return self.prior_wall_s + time.perf_counter() - self.t_start
 
+    def train_cpu_s(self) -> float:
+        if self.cpu_start is None:
+            return self.prior_cpu_s
+        return self.prior_cpu_s + time.process_time() - self.cpu_start
+
     def _on_training_start(self) -> None:
         from tqdm import tqdm
 
         self.t_start = time.perf_counter()
+        self.cpu_start = time.process_time()
         self.last_row_t = self.t_start
         self.start_steps = self.last_row_steps = self.shown = int(self.num_timesteps)
         if self.enabled:
@@ -138,6 +148,7 @@ class CheckpointCallback(BaseCallback):
         state = {
             "num_timesteps": int(steps),
             "train_wall_s": self.progress.train_wall_s(),
+            "train_cpu_s": self.progress.train_cpu_s(),
             "saved": time.strftime("%Y-%m-%dT%H:%M:%S"),
         }
         (partial / "state.json").write_text(json.dumps(state, indent=2) + "\n", encoding="utf-8")
@@ -151,18 +162,28 @@ class CheckpointCallback(BaseCallback):
 
 
 class WallBudgetCallback(BaseCallback):
-    """Ends `learn()` once this session of training has run `max_wall_s` (None: never), so a run
-    on a wall-clock budget still gets its final evaluation, final model and summary."""
+    """Ends `learn()` once this session of training has run `max_wall_s` of wall-clock time, or used
+    `max_cpu_s` of this process's CPU time (all its threads; None: no such limit), so a run on a
+    budget still gets its final evaluation, final model and summary. The CPU budget is the one a
+    loaded machine does not shrink: trials that share the cores with other work still get the same
+    computation (their wall time grows instead)."""
 
-    def __init__(self, max_wall_s: float | None, train_wall_s: Callable[[], float], prior_wall_s: float = 0.0) -> None:
+    def __init__(self, max_wall_s: float | None, train_wall_s: Callable[[], float], prior_wall_s: float = 0.0,
+                 max_cpu_s: float | None = None, train_cpu_s: Callable[[], float] | None = None,
+                 prior_cpu_s: float = 0.0) -> None:
         super().__init__(0)
         self.max_wall_s = max_wall_s
+        self.max_cpu_s = max_cpu_s
         self.train_wall_s = train_wall_s
         self.prior_wall_s = float(prior_wall_s)
+        self.train_cpu_s = train_cpu_s or time.process_time
+        self.prior_cpu_s = float(prior_cpu_s) if train_cpu_s else time.process_time()
         self.stopped_at: int | None = None
 
     def _on_step(self) -> bool:
-        if self.max_wall_s is None or self.train_wall_s() - self.prior_wall_s < self.max_wall_s:
+        wall_over = self.max_wall_s is not None and self.train_wall_s() - self.prior_wall_s >= self.max_wall_s
+        cpu_over = self.max_cpu_s is not None and self.train_cpu_s() - self.prior_cpu_s >= self.max_cpu_s
+        if not (wall_over or cpu_over):
             return True
         self.stopped_at = int(self.num_timesteps)
         return False

@@ -59,6 +59,8 @@ class TrainOptions:
     """env steps of a fine-tune (--from), all in the curriculum's last phase"""
     max_wall_s: float | None = None
     """stop (evaluate, save, summarize) once training has run this long; None: the step budget only"""
+    max_cpu_s: float | None = None
+    """the same on this process's CPU time (all threads): a budget a loaded machine does not shrink"""
     progress: bool = True
     """show a tqdm progress bar"""
     verbose: int = 0
@@ -373,19 +375,22 @@ def train(opts: TrainOptions) -> TrainResult:
             else:
                 model = _load_model(p, p.source[0], env, p.source[1], tb_dir=run.tb_dir)
                 model.num_timesteps = 0  # the fine-tune counts its own steps (its curriculum is the last phase only)
-            prior_wall_s = 0.0
+            prior_wall_s = prior_cpu_s = 0.0
         else:
             run = p.run
             model = _load_model(p, run, env)
             state_path = run.model_dir("latest") / "state.json"
-            prior_wall_s = float(json.loads(state_path.read_text())["train_wall_s"]) if state_path.is_file() else 0.0
+            state = json.loads(state_path.read_text()) if state_path.is_file() else {}
+            prior_wall_s = float(state.get("train_wall_s", 0.0))
+            prior_cpu_s = float(state.get("train_cpu_s", 0.0))
         run.append_command(opts.argv)
         save = _saver(model)
         start_steps = int(model.num_timesteps)
         remaining = max(total - start_steps, 0)
 
         progress = ProgressCallback(
-            run, total, p.steps_per_phase, prior_wall_s, enabled=opts.progress, n_phases=len(p.phases)
+            run, total, p.steps_per_phase, prior_wall_s, enabled=opts.progress, n_phases=len(p.phases),
+            prior_cpu_s=prior_cpu_s,
         )
         evaluator = BenchEvalCallback(
             run,
@@ -409,7 +414,8 @@ def train(opts: TrainOptions) -> TrainResult:
             progress,
             evaluator,
             ckpt,
-            WallBudgetCallback(opts.max_wall_s, progress.train_wall_s, prior_wall_s),
+            WallBudgetCallback(opts.max_wall_s, progress.train_wall_s, prior_wall_s, opts.max_cpu_s,
+                               progress.train_cpu_s, prior_cpu_s),
         ]
         if p.algo == "sac" and int(p.cfg["sac"]["q_report_every_steps"]) > 0:
             from pentabot.training.regularized_sac import QCheckCallback
@@ -447,6 +453,7 @@ def train(opts: TrainOptions) -> TrainResult:
         summary = {
             "total_steps": int(model.num_timesteps),
             "train_wall_s": prior_wall_s + wall,
+            "train_cpu_s": progress.train_cpu_s(),
             "env_steps_per_s": rate,
             "best_score": evaluator.best_score,
             "stopped_early": evaluator.stop_requested,
