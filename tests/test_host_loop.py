@@ -94,7 +94,8 @@ def _start_run_and_wait_for_cycles(port: str, log: Path, cycles: int = 30) -> su
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:
-        if log.exists() and log.read_text().count("\n") >= cycles + 2:  # + header and start event
+        # cycle rows have an empty first column (event); event rows (start, handover, ...) do not count
+        if log.exists() and sum(line.startswith(",") for line in log.read_text().splitlines()[:-1]) >= cycles:
             return proc
         time.sleep(0.1)
     proc.kill()

@@ -192,7 +192,13 @@ def run(args: argparse.Namespace) -> int:
               "for the rest of a second once it passes 95 % (sched_rt_runtime_us); spin less")
     load = f"on this machine now, load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs"
     for spin in spins:
-        p99 = float(np.median([np.percentile(r.timings_s["total"][SKIP:], 99) for s, r, _ in runs if s == spin]))
+        p99s = [np.percentile(r.timings_s["total"][SKIP:], 99) for s, r, _ in runs
+                if s == spin and len(r.timings_s["total"]) > SKIP]
+        if not p99s:
+            print(f"  no cycles measured{f' with spin {spin:g} us' if len(spins) > 1 else ''}: every run stopped "
+                  "early (see above)")
+            continue
+        p99 = float(np.median(p99s))
         which = f" with spin {spin:g} us" if len(spins) > 1 else ""
         print(f"  total p99 {p99 * 1e6:.0f} us{which} against the {AIM_S * 1e6:.0f} us aim "
               f"({'met' if p99 < AIM_S else 'not met'} {load})")
@@ -203,8 +209,9 @@ def compare_table(runs: list[tuple[float, Any, float]], spins: list[float]) -> s
     """Per stage and --spin-us setting: the median over repeats of each run's p50 and p99 (µs),
     and their ratio to the first setting's; then deadlines and the loop's CPU share."""
     def med(spin: float, key: str, q: float) -> float:
-        vals = [np.percentile(r.timings_s[key][SKIP:], q) for s, r, _ in runs if s == spin]
-        return float(np.median(vals)) * 1e6
+        vals = [np.percentile(r.timings_s[key][SKIP:], q) for s, r, _ in runs
+                if s == spin and len(r.timings_s[key]) > SKIP]   # a run stopped early may have no cycles
+        return float(np.median(vals)) * 1e6 if vals else float("nan")
 
     n_rep = sum(1 for s, _, _ in runs if s == spins[0])
     head = f"  {'stage':<22}" + "".join(f"{f'spin {s:g}: p50/p99':>22}" for s in spins)
