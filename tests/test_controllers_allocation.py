@@ -69,3 +69,38 @@ def test_duty_is_current_times_resistance_over_supply():
     duty = allocation.currents_to_duty(np.array([1.0, -0.5]), s)
     np.testing.assert_allclose(duty, [1.0 * 30.0 / 60.0, -0.5 * 30.0 / 60.0])
     assert np.all(np.abs(allocation.currents_to_duty(np.array([10.0, -10.0]), s)) <= s.max_duty)
+
+
+def test_gauss_newton_with_one_field_evaluation_matches_fresh_jacobians(scenario, monkeypatch):
+    # allocate_gauss_newton evaluates the fields at the ball once and reuses them for every
+    # iterate and restart; with a fresh evaluation per Jacobian (the old path) the same currents.
+    lower, upper = allocation.current_bounds(scenario)
+    weight = scenario.net_weight_n
+    rng = np.random.default_rng(5)
+    points = scenario.workspace_center_m + rng.uniform(-0.8, 0.8, (6, scenario.dim)) * scenario.workspace_half_m
+    want = -allocation.static_load_n(scenario) + rng.normal(0.0, 0.2 * weight, scenario.dim)
+
+    def run():
+        return [allocation.allocate_gauss_newton(pos, want, np.zeros(scenario.n_coils), scenario, lower, upper,
+                                                 weight, 0.3, 1e-4, 6, 1e-6 * weight, restart_tol_n=0.01 * weight)
+                for pos in points]
+
+    reused = run()
+
+    class Fresh:
+        """A CoilFieldAt that evaluates the fields anew for every Jacobian."""
+
+        def __init__(self, pos_m, scn):
+            self.pos_m, self.scn = pos_m, scn
+
+        def current_jacobian(self, cur):
+            return field.force_current_jacobian(self.pos_m, np.atleast_2d(cur), self.scn)
+
+    calls = []
+    monkeypatch.setattr(allocation, "field_at",
+                        lambda pos, scn: calls.append(1) or Fresh(np.asarray(pos, float)[None], scn))
+    fresh = run()
+    assert len(calls) == len(points)  # one field evaluation per solve
+    for (c1, r1, s1), (c2, r2, s2) in zip(reused, fresh, strict=True):
+        np.testing.assert_allclose(c1, c2, rtol=1e-10, atol=1e-12)
+        assert s1 == s2 and abs(r1 - r2) <= 1e-9 * weight

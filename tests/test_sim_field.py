@@ -59,6 +59,28 @@ def test_force_current_jacobian_matches_finite_difference(scen):
         np.testing.assert_allclose(jac[:, :, i], fd, rtol=1e-5, atol=1e-7 * np.abs(fd).max())
 
 
+@pytest.mark.parametrize("model", ["dipole", "finite"])
+def test_one_ball_jacobian_from_a_reused_field_equals_the_batched_path(scen, model):
+    # The controllers evaluate the coils' fields at the ball once per period (CoilFieldAt) and take
+    # every Gauss-Newton linearization from it: each must equal the batched force_current_jacobian
+    # row for that ball and those currents, to rounding.
+    s = scen.with_overrides(field_model__model=model)
+    pos, cur = _points_and_currents(s, n=8, seed=4)
+    batched = field.force_current_jacobian(pos, cur, s)
+    for k in range(pos.shape[0]):
+        at = field.CoilFieldAt(pos[k], s)
+        for trial in (cur[k], 0.5 * cur[k] + 0.1, cur[(k + 1) % pos.shape[0]]):
+            np.testing.assert_allclose(at.current_jacobian(trial)[0],
+                                       field.force_current_jacobian(pos[k:k + 1], trial[None], s)[0],
+                                       rtol=1e-12, atol=1e-12 * np.abs(batched).max())
+        np.testing.assert_allclose(at.current_jacobian(cur[k])[0], batched[k], rtol=1e-12,
+                                   atol=1e-12 * np.abs(batched).max())
+        # and F(I) = J(I) I is the force kernel's force (the model exists once)
+        np.testing.assert_allclose(at.current_jacobian(cur[k])[0] @ cur[k],
+                                   field.magnetic_force(pos[k:k + 1], cur[k:k + 1], s)[0],
+                                   rtol=1e-9, atol=1e-12 * np.abs(batched).max())
+
+
 def test_hold_current_below_one_coil_matches_closed_form():
     # SPEC §2: "about 0.3 A holds the 0.8 g ball 75 mm below a coil on its axis" (in air).
     # On the axis |B| = 2 I / r^3, so F = 6 k I / r^4 = M g.

@@ -146,3 +146,42 @@ def test_bench_latency_refuses_a_bad_spin(capsys, argv, message):
     assert code != 0
     captured = capsys.readouterr()
     assert message in captured.err + captured.out
+
+
+class _FakeBudget:
+    """A CpuBudget that owes 2 ms after cycles 1 and 3 and forbids the spin after cycle 3."""
+
+    def __init__(self, share: float) -> None:
+        self.share, self.calls, self.sleeps, self.slept_s = share, 0, 0, 0.0
+
+    def debt_s(self) -> float:
+        self.calls += 1
+        return 0.002 if self.calls in (2, 4) else 0.0
+
+    def can_spend(self, cpu_s: float) -> bool:
+        return self.calls < 4
+
+    def note_sleep(self, slept_s: float) -> None:
+        self.sleeps += 1
+        self.slept_s += slept_s
+
+
+def test_the_loop_sleeps_what_its_cpu_budget_owes_and_drops_the_spin_past_it(monkeypatch):
+    import pentabot.host.control_loop as cl
+
+    monkeypatch.setattr(cl, "CpuBudget", _FakeBudget)
+    slept: list[float] = []
+    monkeypatch.setattr(cl.time, "sleep", lambda s: slept.append(s))
+    scn = load_scenario("2d")
+    vision = _Vision(scn)
+    loop = ControlLoop(scn, vision, make_controller("pid", scn), _Link(), lambda t: scn.workspace_center_m,
+                       LoopConfig(period_s=PERIOD_S, duration_s=6 * PERIOD_S, realtime=True, lost_frames_limit=10**6,
+                                  workspace_margin_m=1.0, spin_s=300e-6, cpu_budget_share=0.8))
+    res = loop.run()
+    assert res.cycles == 6
+    assert slept == [0.002, 0.002]                  # the debt, after cycles 1 and 3 (index 1 and 3)
+    assert res.budget_sleeps == 2
+    assert vision.spins == [300e-6] * 3 + [0.0] * 2  # no spin once the budget says it cannot be spent
+    # without a share (no SCHED_FIFO, or the cap lifted) there is no budget at all
+    plain = _loop(scn, _Vision(scn), 0.0)
+    assert plain.run().budget_sleeps == 0 and plain.budget is None

@@ -1,5 +1,6 @@
 """`pentabot bench control`: one controller on a fixed, seeded target sequence in the
-simulator (pentabot.sim.closed_loop), scored with the paper's metrics beside the paper's figures;
+simulator (pentabot.sim.closed_loop), scored with the paper's metrics beside the paper's figures,
+and the controller's own compute time per control period (what it costs a host's cycle);
 or a sweep of camera noise or latency."""
 
 from __future__ import annotations
@@ -76,8 +77,14 @@ def run(args: argparse.Namespace) -> int:
         print(sweep_table(results, args.sweep))
         return 0
 
-    res = run_bench(args.scenario, args.controller, noise_m=noise_m, latency_frames=args.latency_frames, **common)
+    from pentabot.model.controllers.factory import make_controller
+    from pentabot.sim.closed_loop import _resolve
+
+    scn = _resolve(args.scenario, noise_m, args.latency_frames)
+    timed = TimedController(make_controller(args.controller, scn, args.gains))
+    res = run_bench(scn, timed, **common)
     print(report(res))
+    print(timed.summary())
     csv = res.to_csv(out / "run.csv")
     written = [str(csv)]
     if not args.no_figure:
@@ -89,3 +96,44 @@ def run(args: argparse.Namespace) -> int:
             print(f"no figure: {exc}")
     print("wrote " + ", ".join(written))
     return 0
+
+
+class TimedController:
+    """A controller with the time of each `act` call recorded (everything else forwarded): the
+    compute a host's cycle spends in it, here without the camera or the link. Both the CPU time
+    of the calling thread (the cost, whatever else the machine runs) and the wall time (that
+    plus the time the thread was kept off its CPU: on a loaded machine much more)."""
+
+    def __init__(self, controller: Any) -> None:
+        self.inner = controller
+        self.act_s: list[float] = []
+        self.act_cpu_s: list[float] = []
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.inner, name)
+
+    def act(self, inp: Any) -> Any:
+        import time
+
+        c0, t0 = time.thread_time(), time.perf_counter()
+        out = self.inner.act(inp)
+        self.act_s.append(time.perf_counter() - t0)
+        self.act_cpu_s.append(time.thread_time() - c0)
+        return out
+
+    def summary(self) -> str:
+        """One line: p50 / p99 / max of `act`, µs, CPU and wall, over the periods run, with the load."""
+        import os
+
+        import numpy as np
+
+        if not self.act_s:
+            return "controller compute: no periods run"
+
+        def stats(values: list[float]) -> str:
+            t = np.asarray(values) * 1e6
+            return f"p50 {np.percentile(t, 50):.0f} / p99 {np.percentile(t, 99):.0f} / max {t.max():.0f} us"
+
+        return (f"controller compute per period ({self.inner.name}, {len(self.act_s)} periods): CPU "
+                f"{stats(self.act_cpu_s)}, wall {stats(self.act_s)} "
+                f"(load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs)")

@@ -1,6 +1,8 @@
 """`pentabot bench field`: how far the point dipole and the simulator's finite-coil series are
 from the finite coil's exact field (Biot-Savart over its windings, pentabot.model.coil_field),
-in force on the ball over the workspace, and the batched force kernel's time for both models."""
+in force on the ball over the workspace, the batched force kernel's time for both models, and
+what a controller's allocation pays for one ball: the field evaluation at the ball (once per
+period) and each force Jacobian about a set of currents from it, against a fresh evaluation."""
 
 from __future__ import annotations
 
@@ -87,6 +89,31 @@ def kernel_time_us(scenario, n: int, repeats: int) -> float:
     return float(np.median(times) * 1e6)
 
 
+def one_ball_times_us(scenario, repeats: int) -> tuple[float, float, float]:
+    """Median wall time, µs, of: the coils' fields at one ball position (field.CoilFieldAt, once
+    per control period), one force Jacobian from it (per Gauss-Newton iterate), and one fresh
+    field.force_current_jacobian for one ball (both, as the allocation paid per iterate before)."""
+    import numpy as np
+
+    from pentabot.model import field
+
+    pos = np.asarray(scenario.workspace_center_m, float)[None, :]
+    cur = np.asarray(scenario.polarity, float) * 0.5
+    at = field.CoilFieldAt(pos, scenario)
+    calls = (lambda: field.CoilFieldAt(pos, scenario), lambda: at.current_jacobian(cur),
+             lambda: field.force_current_jacobian(pos, cur[None, :], scenario))
+    out = []
+    for call in calls:
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            for _ in range(100):
+                call()
+            times.append((time.perf_counter() - t0) / 100)
+        out.append(float(np.median(times) * 1e6))
+    return out[0], out[1], out[2]
+
+
 def run(args: argparse.Namespace) -> int:
     import os
 
@@ -113,4 +140,10 @@ def run(args: argparse.Namespace) -> int:
             f"{np.median(err_s) * 100:>17.2f}% {err_s.max() * 100:>7.2f}% {t_d:>17.0f} {t_f:>10.0f} "
             f"{t_f / t_d:>6.2f}"
         )
+    print("one ball, as a controller's allocation calls it (wall us, median of the repeats):")
+    print(f"{'scenario':<10} {'fields at the ball':>19} {'Jacobian from them':>19} {'fresh Jacobian':>15}")
+    for name in args.scenario:
+        s = load_scenario(name)
+        t_at, t_jac, t_fresh = one_ball_times_us(s, args.repeats)
+        print(f"{s.name:<10} {t_at:>19.0f} {t_jac:>19.0f} {t_fresh:>15.0f}")
     return 0

@@ -131,11 +131,14 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("--spin-us needs a paced loop (--period-ms > 0): back to back nothing is waited for")
     if paced and max(spins) >= args.period_ms * 1e3:
         raise UsageError(f"--spin-us {max(spins):g} must be shorter than the {args.period_ms:g} ms period")
+    budget_share = None
     if args.realtime:
         from pentabot.host.realtime import request_realtime
 
-        for line in request_realtime().lines():
+        rt = request_realtime()
+        for line in rt.lines():
             print(line)
+        budget_share = rt.cpu_budget_share()
     elif not args.all_cores and hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
     cv2.setNumThreads(1)
@@ -159,10 +162,16 @@ def run(args: argparse.Namespace) -> int:
         link.configure(watchdog_timeout_ms=LOCKSTEP_WATCHDOG_MS)
         for _ in range(args.repeats):
             for spin_us in spins:
+                # the last run left the board armed: disarm it (a lone comm_timeout cleared, any other
+                # fault refused), or the next run's first cycle (it also solves for the hold
+                # currents, ~0.7 s on a loaded machine) outlasts the watchdog before its first command
+                link.prepare_to_drive()
+                link.clear_fault()
                 replay.open()
                 vision = VisionPipeline(replay, calibration, scn)
                 config = LoopConfig(period_s=period_s, duration_s=args.cycles * period_s, realtime=paced,
-                                    lost_frames_limit=10**9, workspace_margin_m=1.0, spin_s=spin_us * 1e-6)
+                                    lost_frames_limit=10**9, workspace_margin_m=1.0, spin_s=spin_us * 1e-6,
+                                    cpu_budget_share=budget_share)
                 loop = ControlLoop(scn, vision, controller, link, lambda t: center, config)
                 cpu0, wall0 = time.thread_time(), time.perf_counter()
                 result = loop.run()
@@ -185,6 +194,9 @@ def run(args: argparse.Namespace) -> int:
             print(f"  deadlines: {result.overruns} overruns (command later than frame + period), {result.late_frames} "
                   f"late frames in {result.cycles} cycles")
         print(f"  loop thread CPU: {100 * runs[0][2]:.0f} % of the wall time")
+        if budget_share is not None:
+            print(f"  cpu budget {100 * budget_share:.1f} %: {result.budget_sleeps} sleeps after a cycle, "
+                  f"{result.budget_sleep_s * 1e3:.1f} ms in all")
     else:
         print(compare_table(runs, spins))
     if max(share for _, _, share in runs) > RT_CAP_WARN:

@@ -148,10 +148,13 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("--calibration is not used with --camera sim (the simulated camera is calibrated "
                          "on the spot): drop it, or use a real camera")
     port = resolve_port(args.port)
+    budget_share = None
     if args.realtime:
         # before the link's reader thread and the camera's grabber start: they inherit it
-        for line in request_realtime(args.rt_priority, args.cpu).lines():
+        rt = request_realtime(args.rt_priority, args.cpu)
+        for line in rt.lines():
             print(line)
+        budget_share = rt.cpu_budget_share()
     if sim:
         calibration = calibrate_with_balls(SimCamera(scenario, seed=args.seed + 1, size=size), scenario)
     elif not args.calibration:
@@ -182,6 +185,7 @@ def run(args: argparse.Namespace) -> int:
             config = LoopConfig(period_s=scenario.control_period_s, duration_s=duration,
                                 lost_frames_limit=args.lost_frames, realtime=not sim, lockstep=sim,
                                 reconnect_timeout_s=args.reconnect_s, spin_s=0.0 if sim else args.spin_us * 1e-6,
+                                cpu_budget_share=budget_share,
                                 # the simulated rig starts held (bumpless); a real one is not known to be
                                 handover_duty=world.hold_duty if world is not None else None)
 
@@ -202,6 +206,10 @@ def run(args: argparse.Namespace) -> int:
     print(latency_table(result))
     if args.realtime:
         print(cpu.line())
+        if budget_share is not None:
+            print(f"realtime: cpu budget {100 * budget_share:.1f} % of a CPU: {result.budget_sleeps} sleeps after a "
+                  f"cycle, {result.budget_sleep_s * 1e3:.1f} ms in all, kept the kernel's real-time cap from stopping "
+                  "the host")
     for line in stats.lines():
         print(f"link: {line}")
     print(f"{result.reason.value}: {result.message} after {result.cycles} cycles; coils off; log {log.path}")

@@ -17,7 +17,10 @@ frame is due and then polls the camera for it, so the CPU stays awake and its ca
 between frames, at the cost of that much CPU time per cycle. Every cycle's deadline is its
 start + T: a command written later is an overrun. Both are counted (LoopResult.overruns,
 .late_frames), logged as `deadline` events (the first MAX_DEADLINE_EVENTS) and summed up in a
-`timing` event at the end. Other cameras
+`timing` event at the end. Under SCHED_FIFO with the kernel's real-time cap
+(`cpu_budget_share`, set by `run --realtime`) the process keeps within a CPU budget
+(host.realtime.CpuBudget): after a cycle that leaves it over, the loop sleeps the debt (at
+most 20 ms) and skips the spin, so the kernel never has to stop it for ~50 ms. Other cameras
 (a video file, a camera that cannot be waited on, one slower than the loop) run on the timer
 (`t_next += T`, sleep until then).
 
@@ -38,6 +41,7 @@ from collections.abc import Callable
 import numpy as np
 
 from pentabot.errors import PentabotError, UsageError
+from pentabot.host.realtime import CpuBudget
 from pentabot.host.safety import MESSAGES, StopReason, coils_off
 from pentabot.host.telemetry_log import RowLog, telemetry_values
 from pentabot.model.controller import ControlInput, Controller, initial_previous_action, previous_action
@@ -88,6 +92,11 @@ class LoopConfig:
     lockstep_timeout_s: float = 0.5
     frame_sync: bool = True           # on the wall clock: start each cycle at a frame's arrival (module docstring)
     spin_s: float = 0.0               # frame-synced: sleep until this long before a frame is due, then poll for it
+    # Under SCHED_FIFO with the kernel's real-time cap: the share of a CPU the process keeps under
+    # (host.realtime.CpuBudget; None: no budget). Past the cap the kernel stops the loop, its link
+    # reader and its log writer for ~50 ms a second; within it a loop that cannot keep up sleeps a
+    # little after a cycle and misses some deadlines instead.
+    cpu_budget_share: float | None = None
     # The duties (C,) driving the coils when the loop takes over (the ball held by whatever held it
     # before: a previous stage, an excitation run's holder, the simulated rig's start). The
     # controller is handed the currents they drive (its `handover`, bumpless transfer: a
@@ -113,6 +122,8 @@ class LoopResult:
     frame_synced: bool = False  # cycles started at frame arrival (else on the timer or in lock step)
     overruns: int = 0           # cycles whose command was written later than start + period
     late_frames: int = 0        # frame-synced cycles that ran on the last measurement (no frame in time)
+    budget_sleeps: int = 0      # sleeps after a cycle that kept the process within its CPU budget
+    budget_sleep_s: float = 0.0  # their total length
 
     @property
     def ok(self) -> bool:
@@ -127,6 +138,7 @@ LOCKSTEP_WATCHDOG_MS = 500
 MAX_CYCLES = 2_000_000
 MAX_DEADLINE_EVENTS = 1000   # deadline events logged per run (the counts go on)
 SYNC_TOLERANCE = 1.05        # a camera frame period up to this x the control period is synced to
+MAX_BUDGET_SLEEP_S = 0.02    # the longest sleep for the CPU budget at once (the board's watchdog is 100 ms)
 
 
 def log_columns(dim: int, n_coils: int, obs_dim: int, telemetry_fields: list[str],
@@ -240,6 +252,7 @@ class ControlLoop:
         self._t_start = 0.0                              # perf_counter when this cycle's frame was read
         self._yield = hasattr(os, "sched_yield")
         self.overruns = self.late_frames = 0
+        self.budget: CpuBudget | None = None
         # The stop checks, in order, by the stage of the cycle after which they run. To add one,
         # write a method `(Cycle) -> Stop | None` and append it to the right list.
         self.measurement_checks: list[StopCheck] = [self.check_ball_lost, self.check_out_of_workspace]
@@ -289,14 +302,20 @@ class ControlLoop:
         t_next = time.perf_counter()
         frame_period = self._sync_period()
         self._wait, self.overruns, self.late_frames = None, 0, 0
+        share = cfg.cpu_budget_share
+        self.budget = CpuBudget(share) if cfg.realtime and share is not None else None
         try:
             for k in range(n_max):
                 stop = self._cycle(k, trace)
                 if stop is not None:
                     break
+                slept = self._keep_budget()
                 if frame_period:
                     a = self._t_start
-                    self._wait = (a + cfg.period_s - frame_period / 2, a + 1.5 * cfg.period_s)
+                    # after a budget sleep the next frame is waited for up to half a period from now
+                    until = max(a + 1.5 * cfg.period_s, time.perf_counter() + 0.5 * cfg.period_s) if slept \
+                        else a + 1.5 * cfg.period_s
+                    self._wait = (a + cfg.period_s - frame_period / 2, until)
                 elif cfg.realtime:
                     t_next += cfg.period_s
                     delay = t_next - time.perf_counter()
@@ -323,17 +342,43 @@ class ControlLoop:
         if self.log:
             self._log_link_stats()
             if cfg.realtime:
+                budget = self.budget
+                spent = (f" budget_sleeps={budget.sleeps} budget_sleep_ms={budget.slept_s * 1e3:.1f}"
+                         if budget is not None else "")
                 self.log.event("timing", detail=(f"frame_synced={int(bool(frame_period))} cycles={n_done} "
-                                                 f"overruns={self.overruns} late_frames={self.late_frames}"))
+                                                 f"overruns={self.overruns} late_frames={self.late_frames}{spent}"))
             self.log.event("stop", detail=f"{reason.value}: {message}")
         result = trace.result(reason, message, n_done)
         result.signal = self._signum if reason is StopReason.SIGNAL else None
         result.frame_synced, result.overruns, result.late_frames = bool(frame_period), self.overruns, self.late_frames
+        if self.budget is not None:
+            result.budget_sleeps, result.budget_sleep_s = self.budget.sleeps, self.budget.slept_s
         return result
+
+    def _keep_budget(self) -> bool:
+        """After a cycle: sleep what the CPU budget asks (config.cpu_budget_share), at most
+        MAX_BUDGET_SLEEP_S; whether it slept."""
+        budget = self.budget
+        if budget is None:
+            return False
+        debt = budget.debt_s()
+        if debt <= 0.0:
+            return False
+        t0 = time.perf_counter()
+        time.sleep(min(debt, MAX_BUDGET_SLEEP_S))
+        budget.note_sleep(time.perf_counter() - t0)
+        return True
+
+    def _spin_s(self) -> float:
+        """This wait's spin: config.spin_s, or 0 when spinning it would leave the CPU budget."""
+        spin = self.config.spin_s
+        if spin > 0 and self.budget is not None and not self.budget.can_spend(spin):
+            return 0.0
+        return spin
 
     def _sleep_until(self, t: float, delay: float) -> None:
         """The timer loop's wait: a sleep, its last `spin_s` spent polling the clock (yielding)."""
-        spin = self.config.spin_s
+        spin = self._spin_s()
         if delay > spin:
             time.sleep(delay - spin)
         if spin > 0:
@@ -372,10 +417,11 @@ class ControlLoop:
             return Stop(StopReason.SIGNAL)
         try:
             wait = self._wait
+            spin = self._spin_s() if wait is not None else 0.0
             if wait is None:
                 m = self.vision.measure()
-            elif cfg.spin_s > 0:
-                m = self.vision.measure_next(*wait, spin_s=cfg.spin_s)  # pyright: ignore[reportAttributeAccessIssue]
+            elif spin > 0:
+                m = self.vision.measure_next(*wait, spin_s=spin)  # pyright: ignore[reportAttributeAccessIssue]
             else:
                 m = self.vision.measure_next(*wait)  # pyright: ignore[reportAttributeAccessIssue]
         except Exception as exc:  # a camera that stops giving frames

@@ -26,10 +26,17 @@ import os
 import resource
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 MCL_CURRENT, MCL_FUTURE = 1, 2  # <sys/mman.h> on Linux
+RT_RUNTIME = Path("/proc/sys/kernel/sched_rt_runtime_us")
+RT_PERIOD = Path("/proc/sys/kernel/sched_rt_period_us")
+# The share of the kernel's real-time cap a SCHED_FIFO loop allows itself (CpuBudget): 0.9 of
+# 95 % is 85.5 % of a CPU, which leaves the cap's own accounting (per CPU, per second) a margin.
+BUDGET_OF_CAP = 0.9
+BUDGET_BURST_S = 0.02   # CPU time the loop may run ahead of its budget (a slow cycle, the first ones)
 SWITCH_INTERVAL_S = 1e-4        # the GIL switch interval under --realtime (see request_realtime)
 DEFAULT_PRIORITY = 50           # the threaded IRQ handlers' level; below the kernel's watchdogs (99)
 
@@ -45,6 +52,14 @@ class RealtimeReport:
     gil: str = "not requested"
     granted: list[str] = field(default_factory=list)
     refused: list[str] = field(default_factory=list)
+    rt_cap_share: float | None = None   # the kernel's real-time cap of a CPU (rt_cap_share()) under SCHED_FIFO
+
+    def cpu_budget_share(self) -> float | None:
+        """The CPU share the loop keeps its process under (CpuBudget), or None: only a
+        SCHED_FIFO process under a kernel cap needs one."""
+        if "scheduler" not in self.granted or self.rt_cap_share is None:
+            return None
+        return BUDGET_OF_CAP * self.rt_cap_share
 
     def lines(self) -> list[str]:
         return [f"realtime: scheduler {self.scheduler}", f"realtime: cpu {self.affinity}",
@@ -92,13 +107,12 @@ def request_scheduler(report: RealtimeReport, priority: int) -> None:
     got = os.sched_getscheduler(0)
     report.scheduler = f"SCHED_FIFO priority {os.sched_getparam(0).sched_priority}" if got == os.SCHED_FIFO \
         else f"policy {got} (asked SCHED_FIFO)"
-    try:
-        runtime = int(Path("/proc/sys/kernel/sched_rt_runtime_us").read_text())
-        period = int(Path("/proc/sys/kernel/sched_rt_period_us").read_text())
-        if runtime >= 0:
-            report.scheduler += f" (the kernel caps real-time tasks at {100 * runtime / period:.0f} % of a CPU)"
-    except (OSError, ValueError):
-        pass
+    report.rt_cap_share = cap = rt_cap_share()
+    if cap is not None:
+        report.scheduler += (f" (the kernel caps real-time tasks at {100 * cap:.0f} % of a CPU: sched_rt_runtime_us "
+                             f"{rt_cap_text()}; the loop keeps under {100 * BUDGET_OF_CAP * cap:.0f} %)")
+    else:
+        report.scheduler += f" (no kernel cap on real-time tasks: sched_rt_runtime_us {rt_cap_text()})"
     report.granted.append("scheduler")
 
 
@@ -165,6 +179,71 @@ def request_realtime(priority: int = DEFAULT_PRIORITY, cpu: int | None = None,
     sys.setswitchinterval(SWITCH_INTERVAL_S)
     report.gil = f"switch interval {SWITCH_INTERVAL_S * 1e3:g} ms"
     return report
+
+
+def rt_cap_share() -> float | None:
+    """The kernel's cap on SCHED_FIFO/RR tasks, as a share of each CPU: sched_rt_runtime_us /
+    sched_rt_period_us (950000 / 1000000 by default). Past it, every real-time task on the CPU is
+    stopped for the rest of the period (~50 ms a second: "sched: RT throttling activated").
+    None when it is lifted (-1) or cannot be read."""
+    try:
+        runtime, period = int(RT_RUNTIME.read_text()), int(RT_PERIOD.read_text())
+    except (OSError, ValueError):
+        return None
+    return runtime / period if runtime >= 0 and period > 0 else None
+
+
+def rt_cap_text() -> str:
+    """sched_rt_runtime_us / sched_rt_period_us as the kernel has them, for a report line."""
+    try:
+        return f"{RT_RUNTIME.read_text().strip()} of {RT_PERIOD.read_text().strip()}"
+    except OSError:
+        return "unknown"
+
+
+class CpuBudget:
+    """Keeps this process under a share of one CPU, so the kernel's real-time cap never stops it.
+
+    A token bucket on the process's CPU time (all its threads: under --realtime the loop, the
+    link's reader and the log writer are SCHED_FIFO on one CPU and share the cap): it fills at
+    `share` of the wall time, up to `burst_s`, and what the process runs drains it. A loop that
+    asks `debt_s()` after each cycle and sleeps that long (a real sleep, the CPU given up) runs
+    at most `share` of any stretch longer than burst_s / (1 - share), so a loop whose work
+    exceeds its period misses some deadlines instead of being frozen for ~50 ms once a second
+    (which outlasts the board's 100 ms watchdog when it comes twice). `can_spend(s)`: whether
+    spinning `s` now keeps it within the budget.
+    """
+
+    def __init__(self, share: float, burst_s: float = BUDGET_BURST_S,
+                 cpu_clock: Callable[[], float] = time.process_time,
+                 clock: Callable[[], float] = time.perf_counter) -> None:
+        if not 0.0 < share <= 1.0:
+            raise ValueError(f"a CPU budget is a share in (0, 1], got {share}")
+        self.share, self.burst_s = float(share), float(burst_s)
+        self._cpu_clock, self._clock = cpu_clock, clock
+        self._cpu, self._wall = cpu_clock(), clock()
+        self.tokens_s = self.burst_s
+        self.sleeps, self.slept_s = 0, 0.0
+
+    def _update(self) -> None:
+        cpu, wall = self._cpu_clock(), self._clock()
+        self.tokens_s = min(self.burst_s, self.tokens_s + self.share * (wall - self._wall) - (cpu - self._cpu))
+        self._cpu, self._wall = cpu, wall
+
+    def debt_s(self) -> float:
+        """How long to sleep now to be back within the budget (0 when within it)."""
+        self._update()
+        return -self.tokens_s / self.share if self.tokens_s < 0 else 0.0
+
+    def can_spend(self, cpu_s: float) -> bool:
+        """Whether `cpu_s` more of CPU now (a spin) stays within the budget."""
+        self._update()
+        return self.tokens_s >= cpu_s
+
+    def note_sleep(self, slept_s: float) -> None:
+        """Count a sleep taken for the budget (the figures `run --realtime` prints)."""
+        self.sleeps += 1
+        self.slept_s += slept_s
 
 
 class CpuMeter:

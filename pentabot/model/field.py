@@ -71,10 +71,12 @@ def dipole_coef(n_coils: int) -> np.ndarray:
 
 
 def _geometry(pos_m: np.ndarray, centers_m: np.ndarray, axes: np.ndarray):
+    # ufunc reductions, not linalg.norm / np.sum: their wrappers cost more than the arithmetic
+    # for one ball, and a controller evaluates this every period
     d = np.asarray(pos_m, dtype=float)[:, None, :] - centers_m[None, :, :]
-    r = np.linalg.norm(d, axis=-1)
+    r = np.sqrt(np.add.reduce(d * d, axis=-1))
     u = d / r[..., None]
-    s = np.sum(axes[None] * u, axis=-1)
+    s = np.add.reduce(axes[None] * u, axis=-1)
     return r, u, s
 
 
@@ -84,7 +86,7 @@ def _radial_terms(r: np.ndarray, s: np.ndarray, coef: np.ndarray | None, derivat
     parts = np.zeros((6,) + r.shape)
     for j, (order, alpha, beta, d_alpha, d_beta) in enumerate(_POLY_COEFS):
         c = rows[:, j]
-        if not np.any(c):
+        if not c.any():
             continue
         rho = c[None, :] * r ** -(order + 2)
         a_val, b_val = _polyval(alpha, s), _polyval(beta, s)
@@ -122,7 +124,7 @@ def _field_and_jacobian(pos_m: np.ndarray, centers_m: np.ndarray, axes: np.ndarr
     r, u, s = _geometry(pos_m, centers_m, axes)
     a, bc, a_r, a_s, b_r, b_s = _radial_terms(r, s, coef, derivatives=True)
     field = a[..., None] * u - bc[..., None] * axes[None]
-    n = np.broadcast_to(axes[None], u.shape)
+    n = axes  # (C, D), broadcast against the points
     dim = u.shape[-1]
     tang = (n - s[..., None] * u) / r[..., None]
     grad_a = a_r[..., None] * u + a_s[..., None] * tang
@@ -425,20 +427,54 @@ def stiffness(pos_m: np.ndarray, currents_a: np.ndarray, scenario: Scenario) -> 
     return stiffness_batch(np.asarray(pos_m)[None], np.asarray(currents_a)[None], scenario)[0]
 
 
+class CoilFieldAt:
+    """The coils' fields per ampere b_i (N, C, D) and their spatial Jacobians db_i/dr (N, C, D, D)
+    at fixed points: all of the force's current Jacobian that does not depend on the currents,
+    from one geometry and one series evaluation.
+
+    `current_jacobian(I)` is then a few small matrix products per call. A controller solves
+    several linearizations per period at one ball position (Gauss-Newton iterates, restart
+    candidates): it evaluates the field there once and reuses it, instead of repeating the
+    geometry and the series for every iterate (~5 times per period). `force_current_jacobian`
+    is this class at one set of currents, so the batched and the one-ball paths are one code.
+    """
+
+    def __init__(self, pos_m: np.ndarray, scenario: Scenario) -> None:
+        self.pos_m = np.atleast_2d(np.asarray(pos_m, dtype=float))
+        self.k = scenario.k
+        # b (N, C, D) and jb (N, C, D, D) from one evaluation of the series
+        self.b, self.jb = _field_and_jacobian(self.pos_m, scenario.coil_centers_m, scenario.coil_axes,
+                                              scenario.field_coef)
+        n, c, d = self.b.shape
+        self._jb_flat = self.jb.reshape(n, c, d * d)  # for B's Jacobian as one product
+
+    def current_jacobian(self, currents_a: np.ndarray) -> np.ndarray:
+        """d F_mag / d I, N/A, shape (N, D, C), about `currents_a` (N, C) (or (C,) for every point).
+
+        F = k J^T B / |B| with B = sum_i I_i b_i, J = dB/dr = sum_i I_i jb_i, so
+        dF/dI_c = k [(jb_c^T B + J^T b_c) / |B| - J^T B (B.b_c) / |B|^3] (matrix products, not
+        einsum: einsum's per-call parsing cost more than the arithmetic for one ball).
+        """
+        b, n = self.b, self.b.shape[0]
+        dim = b.shape[2]
+        cur = np.asarray(currents_a, dtype=float)
+        cur = cur[None, None, :] if cur.ndim == 1 else cur[:, None, :]  # (N or 1, 1, C)
+        row_b = cur @ b  # (N, 1, D): B
+        big_j = (cur @ self._jb_flat).reshape(n, dim, dim)  # (N, D, D), [a, j] = dB_a / dr_j
+        col_b = np.swapaxes(row_b, 1, 2)  # (N, D, 1)
+        inv_bn = 1.0 / np.sqrt(np.maximum(row_b @ col_b, _TINY * _TINY))  # (N, 1, 1): 1 / |B|
+        jtb = row_b @ big_j  # (N, 1, D): (J^T B)_j
+        # term1[n, c, j] = sum_a B_a jb[c, a, j] + sum_a b[c, a] J[a, j]
+        term1 = (row_b[:, None, :, :] @ self.jb)[:, :, 0, :] + b @ big_j  # (N, C, D)
+        bb = b @ col_b  # (N, C, 1): B.b_c
+        out = (term1 - bb * jtb * (inv_bn * inv_bn)) * (self.k * inv_bn)
+        return np.swapaxes(out, 1, 2)
+
+
 def force_current_jacobian(pos_m: np.ndarray, currents_a: np.ndarray, scenario: Scenario) -> np.ndarray:
     """d F_mag / d I, N/A, shape (N, D, C) (analytic; F is homogeneous of degree 1 in I)."""
-    pos = np.atleast_2d(np.asarray(pos_m, dtype=float))
     cur = np.atleast_2d(np.asarray(currents_a, dtype=float))
-    coef = scenario.field_coef
-    # b (N, C, D) and jb (N, C, D, D) from one evaluation of the series
-    b, jb = _field_and_jacobian(pos, scenario.coil_centers_m, scenario.coil_axes, coef)
-    big_b = np.einsum("nc,ncd->nd", cur, b)
-    big_j = np.einsum("nc,ncaj->naj", cur, jb)
-    bn = np.maximum(np.linalg.norm(big_b, axis=-1), _TINY)
-    jtb = np.einsum("naj,na->nj", big_j, big_b)  # (N, D)
-    term1 = np.einsum("ncaj,na->njc", jb, big_b) + np.einsum("naj,nca->njc", big_j, b)
-    bb = np.einsum("nd,ncd->nc", big_b, b)
-    return scenario.k * (term1 / bn[:, None, None] - jtb[:, :, None] * bb[:, None, :] / bn[:, None, None] ** 3)
+    return CoilFieldAt(pos_m, scenario).current_jacobian(cur)
 
 
 def hold_bounds(scenario: Scenario, limit_a: float | None = None,

@@ -16,6 +16,8 @@ The force and its Jacobian come from pentabot.model.field: the field model exist
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from pentabot.model import field
@@ -42,11 +44,16 @@ def static_load_n(scenario) -> np.ndarray:
     return field.static_force_offset(scenario)
 
 
+def field_at(pos_m: np.ndarray, scenario) -> field.CoilFieldAt:
+    """The coils' fields and their gradients at the ball's position `pos_m` (D,), evaluated once:
+    every linearization of one period (Gauss-Newton iterates, restart candidates) is at the same
+    point, so only the current-dependent products are repeated (field.CoilFieldAt)."""
+    return field.CoilFieldAt(np.asarray(pos_m, float)[None, :], scenario)
+
+
 def force_jacobian(pos_m: np.ndarray, currents_a: np.ndarray, scenario) -> np.ndarray:
     """dF/dI (D, C) of the magnetic force at `pos_m` (D,) about `currents_a` (C,), analytic."""
-    return field.force_current_jacobian(
-        np.asarray(pos_m, float)[None, :], np.asarray(currents_a, float)[None, :], scenario
-    )[0]
+    return field_at(pos_m, scenario).current_jacobian(currents_a)[0]
 
 
 def box_qp(h: np.ndarray, g: np.ndarray, lower: np.ndarray, upper: np.ndarray, x0: np.ndarray) -> np.ndarray:
@@ -108,12 +115,13 @@ def candidate_starts(scenario) -> list[np.ndarray]:
 
 
 def initial_currents(
-    pos_m: np.ndarray, force_n: np.ndarray, scenario, lower: np.ndarray, upper: np.ndarray,
+    at: field.CoilFieldAt, force_n: np.ndarray, scenario, lower: np.ndarray, upper: np.ndarray,
     direction: np.ndarray | None = None,
 ) -> np.ndarray:
-    """A start for the solvers: `direction` (default: the polarity) scaled to best give `force_n`."""
+    """A start for the solvers at the point `at` (field_at): `direction` (default: the polarity)
+    scaled to best give `force_n`."""
     d = np.asarray(scenario.polarity if direction is None else direction, float)
-    f_dir = force_jacobian(pos_m, d, scenario) @ d  # F(d) = J(d) d
+    f_dir = at.current_jacobian(d)[0] @ d  # F(d) = J(d) d
     scale = max(float(f_dir @ force_n) / max(float(f_dir @ f_dir), 1e-30), 0.05)
     return np.clip(scale * d, lower, upper)
 
@@ -138,9 +146,10 @@ def allocate_step(
 ) -> np.ndarray:
     """One linearized allocation about `currents_op_a`: the box-constrained least squares above."""
     op = np.asarray(currents_op_a, float)
+    at = field_at(pos_m, scenario)
     if np.abs(op).max() < 1e-6:  # no field: the Jacobian is undefined there
-        op = initial_currents(pos_m, force_n, scenario, lower, upper)
-    jac = force_jacobian(pos_m, op, scenario) / force_scale_n
+        op = initial_currents(at, force_n, scenario, lower, upper)
+    jac = at.current_jacobian(op)[0] / force_scale_n
     return _qp_step(jac, np.asarray(force_n, float) / force_scale_n, op, lower, upper, damping, reg)
 
 
@@ -162,21 +171,29 @@ def allocate_gauss_newton(
     whether it restarted).
 
     F(I) = J(I) I exactly (homogeneity), so one Jacobian per iterate gives both the residual
-    and the next linearization. When the warm start ends with a residual above
+    and the next linearization; the fields at `pos_m` are evaluated once for all of them
+    (field_at). When the warm start ends with a residual above
     `restart_tol_n`, the solve is repeated from every candidate start and the best is kept.
     """
     want = np.asarray(force_n, float)
+    at = field_at(pos_m, scenario)
+
+    want_scaled = want / force_scale_n
+
+    def residual_n(jac: np.ndarray, cur: np.ndarray) -> float:
+        err = jac @ cur - want
+        return math.sqrt(float(err @ err))  # np.linalg.norm's wrapper costs more than this for D <= 3
 
     def solve(start: np.ndarray, n_iter: int) -> tuple[np.ndarray, float]:
         cur = start
-        jac = force_jacobian(pos_m, cur, scenario)
-        resid = float(np.linalg.norm(jac @ cur - want))
+        jac = at.current_jacobian(cur)[0]
+        resid = residual_n(jac, cur)
         for _ in range(max(1, n_iter)):
             if resid <= tol_n:
                 break
-            cur = _qp_step(jac / force_scale_n, want / force_scale_n, cur, lower, upper, damping, reg)
-            jac = force_jacobian(pos_m, cur, scenario)
-            resid = float(np.linalg.norm(jac @ cur - want))
+            cur = _qp_step(jac / force_scale_n, want_scaled, cur, lower, upper, damping, reg)
+            jac = at.current_jacobian(cur)[0]
+            resid = residual_n(jac, cur)
         return cur, resid
 
     cur = np.asarray(currents_init_a, float)
@@ -185,7 +202,7 @@ def allocate_gauss_newton(
     if restarted:
         # Stuck (or no warm start): try every candidate start, keep the best.
         for d in candidate_starts(scenario):
-            trial = solve(initial_currents(pos_m, want, scenario, lower, upper, d), max(iterations, 8))
+            trial = solve(initial_currents(at, want, scenario, lower, upper, d), max(iterations, 8))
             if trial[1] < best[1]:
                 best = trial
     return best[0], best[1], restarted
