@@ -144,3 +144,26 @@ def test_the_same_loop_through_the_avr_image_in_simavr(tmp_path):
     assert rep.e2e_n >= 200 and 10.0 < rep.e2e_p50_ms < 10.0 + 10.0 + 10.0, rep.lines()
     assert rep.rtt_count >= 250
     assert any(n.startswith("simavr: ") and "x real time" in n for n in rep.notes), rep.notes
+
+
+def test_a_stop_after_simavr_fell_behind_is_put_down_to_the_board():
+    from pentabot.sil.hil_simavr import behind_verdict
+
+    summary = {"behind_episodes": 2, "first_behind_s": 3.1, "last_behind_s": 12.4, "behind_limit_ms": 50.0,
+               "max_behind_ms": 636.0, "max_behind_at_s": 12.6, "caught_up_s": 13.1, "behind_at_end": 0}
+    stop, notes = behind_verdict(summary, "firmware_fault: board reported fault(s): comm_timeout", 12.7)
+    assert stop.startswith("board_behind: simavr fell more than 50 ms behind") and "636 ms" in stop
+    assert stop.endswith("(the host's log says: firmware_fault: board reported fault(s): comm_timeout)")
+    assert notes == []
+    # a run that ended by itself keeps its end, with a note
+    stop, notes = behind_verdict(summary, "done: run complete", 30.0)
+    assert stop == "done: run complete" and "2 time(s)" in notes[0]
+    # a fault long after the simulator caught up again is the host's own
+    stop, _ = behind_verdict(summary, "ball_lost: ...", 40.0)
+    assert stop == "ball_lost: ..."
+    # still behind at the end (the episode never ended): put down to the board however long ago it began
+    stop, _ = behind_verdict({**summary, "behind_at_end": 1}, "link_stall: ...", 40.0)
+    assert stop.startswith("board_behind: ")
+    # a simulator that kept up (or an old harness without the figures): nothing changes
+    for s in ({"behind_episodes": 0, "first_behind_s": -1.0, "last_behind_s": -1.0}, {}):
+        assert behind_verdict(s, "firmware_fault: x", 5.0) == ("firmware_fault: x", [])

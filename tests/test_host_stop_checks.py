@@ -153,3 +153,18 @@ def test_duty_mismatch_stops_on_what_the_link_cross_check_found(scenario):
     assert isinstance(stop, Stop) and stop.reason is StopReason.DUTY_MISMATCH and stop.reason.is_fault
     assert "did not send" in stop.detail["detail"]
     assert loop.check_duty_mismatch in loop.send_checks
+
+
+def test_link_stall_stops_once_the_board_confirms_nothing_for_the_limit(scenario):
+    link = _Link()
+    loop = _loop(scenario, link=link, link_stall_s=0.25)
+    assert loop.check_link_stall(_cycle(scenario)) is None           # a link without the figure
+    link.unconfirmed_s = 0.002                                          # a round trip: healthy
+    assert loop.check_link_stall(_cycle(scenario)) is None
+    link.unconfirmed_s = 0.7                                            # a board 700 ms behind
+    stop = loop.check_link_stall(_cycle(scenario))
+    assert isinstance(stop, Stop) and stop.reason is StopReason.LINK_STALL and stop.reason.is_fault
+    assert "700 ms" in stop.detail["detail"] and "behind" in stop.detail["detail"]
+    assert loop.check_link_stall in loop.send_checks
+    # in lock step the loop waits for every answer itself: no stall check
+    assert _loop(scenario, link=link, lockstep=True, realtime=False).check_link_stall(_cycle(scenario)) is None

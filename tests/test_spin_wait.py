@@ -149,17 +149,18 @@ def test_bench_latency_refuses_a_bad_spin(capsys, argv, message):
 
 
 class _FakeBudget:
-    """A CpuBudget that owes 2 ms after cycles 1 and 3 and forbids the spin after cycle 3."""
+    """A CpuBudget that owes nothing at the start (call 1), 2 ms after cycles 1 and 3 (calls 3, 5)
+    and forbids the spin after cycle 3."""
 
     def __init__(self, share: float) -> None:
         self.share, self.calls, self.sleeps, self.slept_s = share, 0, 0, 0.0
 
     def debt_s(self) -> float:
         self.calls += 1
-        return 0.002 if self.calls in (2, 4) else 0.0
+        return 0.002 if self.calls in (3, 5) else 0.0
 
     def can_spend(self, cpu_s: float) -> bool:
-        return self.calls < 4
+        return self.calls < 5
 
     def note_sleep(self, slept_s: float) -> None:
         self.sleeps += 1
@@ -185,3 +186,33 @@ def test_the_loop_sleeps_what_its_cpu_budget_owes_and_drops_the_spin_past_it(mon
     # without a share (no SCHED_FIFO, or the cap lifted) there is no budget at all
     plain = _loop(scn, _Vision(scn), 0.0)
     assert plain.run().budget_sleeps == 0 and plain.budget is None
+
+
+def test_the_start_up_work_and_its_cpu_debt_come_before_the_first_command(monkeypatch):
+    """With a budget the hold solve and the handover are done from a first frame before cycle 0,
+    and the CPU they took is slept off (the board's watchdog is not armed until the first command)."""
+    import pentabot.host.control_loop as cl
+
+    events: list[str] = []
+
+    class Budget(_FakeBudget):
+        def debt_s(self) -> float:
+            self.calls += 1
+            return 0.004 if self.calls <= 2 else 0.0   # start-up debt: two sleeps, then paid
+
+    class Link(_Link):
+        def set_duties(self, duties) -> int:
+            events.append("send")
+            return 0
+
+    monkeypatch.setattr(cl, "CpuBudget", Budget)
+    monkeypatch.setattr(cl.time, "sleep", lambda s: events.append(f"sleep {s:g}"))
+    scn = load_scenario("2d")
+    loop = ControlLoop(scn, _Vision(scn), make_controller("pid", scn), Link(), lambda t: scn.workspace_center_m,
+                       LoopConfig(period_s=PERIOD_S, duration_s=2 * PERIOD_S, realtime=True, lost_frames_limit=10**6,
+                                  workspace_margin_m=1.0, cpu_budget_share=0.8))
+    solved: list[int] = []
+    monkeypatch.setattr(loop, "_initial_previous_action", lambda pos: solved.append(len(events)) or np.zeros(2))
+    assert loop.run().cycles == 2
+    assert solved == [0]                                   # the hold solve before anything was sent
+    assert events[:3] == ["sleep 0.004", "sleep 0.004", "send"]

@@ -154,9 +154,18 @@ static double g_epoch_s;
 static double wall_s(void);
 static void duty_check(void);
 
-/* Pacing: how far behind the wall clock the simulation fell. */
-static double g_max_behind_s;
-static uint64_t g_pace_checks, g_pace_behind;
+/* Pacing: how far behind the wall clock the simulation fell. Past BEHIND_LIMIT_S (half the
+ * firmware's 100 ms watchdog) the firmware no longer sees the host's timing: the bytes that
+ * queued in the pty reach it in a burst, then nothing while it catches up, so its watchdog (in
+ * simulated time) can trip on a host that was on time. Each such episode is counted, the first
+ * and the last one's start kept (the summary's first_behind_s, last_behind_s: s since the epoch,
+ * -1 when none), with the end of the last one that ended (caught_up_s, back within half the
+ * limit) and whether one lasted to the end (behind_at_end); the first ten are logged. */
+#define BEHIND_LIMIT_S 0.05
+static double g_max_behind_s, g_max_behind_at_s, g_first_behind_s = -1.0, g_last_behind_s = -1.0;
+static double g_caught_up_s = -1.0; /* when the last episode ended (-1: none ended) */
+static uint64_t g_pace_checks, g_pace_behind, g_behind_episodes;
+static int g_in_behind_episode;
 
 /* --inject: the byte stream, where it is, and the frame currently allowed into the UART. */
 static uint8_t *g_inject;
@@ -454,11 +463,15 @@ static void write_summary(const char *path, double sim_s, double wall_elapsed_s,
           ", \"loop_mean_cycles\": %.1f,\n"
           " \"rx_bytes\": %" PRIu64 ", \"tx_bytes\": %" PRIu64 ", \"stack_max_bytes\": %ld, \"state\": %d,\n"
           " \"sleep_cycles\": %s, \"awake_cycles\": %s"
-          ", \"max_behind_ms\": %.3f, \"behind_fraction\": %.6f,\n \"isr_cycles\": %s",
+          ", \"max_behind_ms\": %.3f, \"behind_fraction\": %.6f,\n \"max_behind_at_s\": %.6f, \"behind_limit_ms\": %.1f"
+          ", \"behind_episodes\": %" PRIu64 ", \"first_behind_s\": %.6f, \"last_behind_s\": %.6f,\n \"caught_up_s\": %.6f, \"behind_at_end\": %d"
+          ", \"isr_cycles\": %s",
           g_avr->frequency, g_avr->cycle, sim_s, wall_elapsed_s, g_loop_count, g_loop_max, g_loop_max_at,
           g_loop_count ? (double)g_loop_sum / (double)g_loop_count : 0.0, g_rx_bytes, g_tx_bytes,
           stack_bytes, g_avr->state, sleep_s, awake_s, g_max_behind_s * 1e3,
-          g_pace_checks ? (double)g_pace_behind / (double)g_pace_checks : 0.0, g_exact ? "{" : "null");
+          g_pace_checks ? (double)g_pace_behind / (double)g_pace_checks : 0.0, g_max_behind_at_s, BEHIND_LIMIT_S * 1e3,
+          g_behind_episodes, g_first_behind_s, g_last_behind_s, g_caught_up_s, g_in_behind_episode,
+          g_exact ? "{" : "null");
   if (g_exact) {
     const char *sep = "";
     for (int v = 0; v < N_VECTORS; ++v) {
@@ -747,10 +760,25 @@ static void pty_pump(void) {
 /* Sleep while simulated time is ahead of the wall clock (checked every PUMP_US simulated),
  * waking early when the host writes. */
 static void pace(double t0) {
-  const double ahead_s = (double)g_avr->cycle / g_avr->frequency - (wall_s() - t0);
+  const double wall_since_s = wall_s() - t0;
+  const double ahead_s = (double)g_avr->cycle / g_avr->frequency - wall_since_s;
   ++g_pace_checks;
-  if (-ahead_s > g_max_behind_s) g_max_behind_s = -ahead_s;
+  if (-ahead_s > g_max_behind_s) {
+    g_max_behind_s = -ahead_s;
+    g_max_behind_at_s = wall_since_s;
+  }
   if (ahead_s < -0.001) ++g_pace_behind;
+  if (-ahead_s > BEHIND_LIMIT_S && !g_in_behind_episode) {
+    g_in_behind_episode = 1;
+    if (g_behind_episodes++ < 10)
+      fprintf(stderr, "harness: simulation %.0f ms behind the wall clock at %.3f s (limit %.0f ms)\n", -ahead_s * 1e3,
+              wall_since_s, BEHIND_LIMIT_S * 1e3);
+    if (g_first_behind_s < 0) g_first_behind_s = wall_since_s;
+    g_last_behind_s = wall_since_s;
+  } else if (-ahead_s < BEHIND_LIMIT_S / 2 && g_in_behind_episode) {
+    g_in_behind_episode = 0;
+    g_caught_up_s = wall_since_s;
+  }
   if (ahead_s > 0.0002) {
     struct timespec ts = {(time_t)ahead_s, (long)((ahead_s - (time_t)ahead_s) * 1e9)};
     struct pollfd pfd = {g_pty_fd, POLLIN, 0};

@@ -97,6 +97,10 @@ class LoopConfig:
     # reader and its log writer for ~50 ms a second; within it a loop that cannot keep up sleeps a
     # little after a cycle and misses some deadlines instead.
     cpu_budget_share: float | None = None
+    # On the wall clock: stop (link_stall) once the board has confirmed none of the frames sent in
+    # this long (the link's unconfirmed_s): its watchdog (100 ms) no longer sees this host's timing,
+    # and a board that far behind makes every later check (applied duties, faults) stale.
+    link_stall_s: float = 0.25
     # The duties (C,) driving the coils when the loop takes over (the ball held by whatever held it
     # before: a previous stage, an excitation run's holder, the simulated rig's start). The
     # controller is handed the currents they drive (its `handover`, bumpless transfer: a
@@ -139,6 +143,7 @@ MAX_CYCLES = 2_000_000
 MAX_DEADLINE_EVENTS = 1000   # deadline events logged per run (the counts go on)
 SYNC_TOLERANCE = 1.05        # a camera frame period up to this x the control period is synced to
 MAX_BUDGET_SLEEP_S = 0.02    # the longest sleep for the CPU budget at once (the board's watchdog is 100 ms)
+START_DEBT_MAX_S = 2.0       # the longest the loop sleeps off its start-up debt before its first command
 
 
 def log_columns(dim: int, n_coils: int, obs_dim: int, telemetry_fields: list[str],
@@ -257,7 +262,8 @@ class ControlLoop:
         # write a method `(Cycle) -> Stop | None` and append it to the right list.
         self.measurement_checks: list[StopCheck] = [self.check_ball_lost, self.check_out_of_workspace]
         self.action_checks: list[StopCheck] = [self.check_action_finite]
-        self.send_checks: list[StopCheck] = [self.check_link, self.check_firmware_fault, self.check_duty_mismatch]
+        self.send_checks: list[StopCheck] = [self.check_link, self.check_firmware_fault, self.check_duty_mismatch,
+                                             self.check_link_stall]
 
     # -- signals ---------------------------------------------------------------------------
     def request_stop(self, signum: int | None = None, *_: object) -> None:
@@ -305,6 +311,8 @@ class ControlLoop:
         share = cfg.cpu_budget_share
         self.budget = CpuBudget(share) if cfg.realtime and share is not None else None
         try:
+            if self.budget is not None:
+                self._start_within_budget()
             for k in range(n_max):
                 stop = self._cycle(k, trace)
                 if stop is not None:
@@ -354,6 +362,26 @@ class ControlLoop:
         if self.budget is not None:
             result.budget_sleeps, result.budget_sleep_s = self.budget.sleeps, self.budget.slept_s
         return result
+
+    def _start_within_budget(self) -> None:
+        """Before the first command (the board's watchdog not armed yet): the first cycle's extra
+        work (the hold currents at the first position, the controller's handover: ~0.2 s, ~0.7 s
+        on a loaded machine, all at SCHED_FIFO) done from a first frame, and its CPU debt slept
+        off in full, so the kernel's cap cannot stop the loop right after it starts driving."""
+        try:
+            m = self.vision.measure()
+        except Exception:  # noqa: BLE001 (the first cycle reports a camera that gives nothing)
+            return
+        if m.valid:
+            self._prev_action = self._initial_previous_action(m.pos_m)
+            self._handover(m.pos_m)
+        budget = self.budget
+        assert budget is not None
+        deadline = time.perf_counter() + START_DEBT_MAX_S
+        while (debt := budget.debt_s()) > 0.0 and time.perf_counter() < deadline:
+            t0 = time.perf_counter()
+            time.sleep(min(debt, MAX_BUDGET_SLEEP_S))
+            budget.note_sleep(time.perf_counter() - t0)
 
     def _keep_budget(self) -> bool:
         """After a cycle: sleep what the CPU budget asks (config.cpu_budget_share), at most
@@ -542,6 +570,20 @@ class ControlLoop:
         value = getattr(self.link, "duty_mismatch", None)
         if isinstance(value, str) and value:
             return Stop(StopReason.DUTY_MISMATCH, {"detail": value})
+        return None
+
+    def check_link_stall(self, cyc: Cycle) -> Stop | None:
+        """LINK_STALL when, on the wall clock, the board has confirmed none of this host's frames
+        for config.link_stall_s (the link's `unconfirmed_s`): it stopped answering or fell behind."""
+        cfg = self.config
+        if not cfg.realtime or cfg.lockstep:
+            return None
+        age = getattr(self.link, "unconfirmed_s", None)
+        if isinstance(age, float) and age > cfg.link_stall_s:
+            return Stop(StopReason.LINK_STALL, {"detail": (
+                f"the board has confirmed none of the frames sent in the last {age * 1e3:.0f} ms (limit "
+                f"{cfg.link_stall_s * 1e3:.0f} ms): it stopped answering, or it is that far behind this host "
+                "(a simulated board slower than the wall clock, a stalled serial path)")})
         return None
 
     def _log_link_stats(self) -> None:

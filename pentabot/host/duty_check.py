@@ -21,11 +21,23 @@ first mismatch is kept in `.mismatch` (a sentence) until `reset()` (a new handsh
 A reader thread that falls behind (its reports arrive hundreds of frames late, after the seq
 numbers have wrapped) is not a mismatch: a report names the oldest unconfirmed frame with its
 seq, which is the one the board processed, since the board answers in order.
+
+A board that falls behind is another matter: with more than 256 frames unconfirmed the seq
+names several of them, and a board that is that far behind also loses frames (a simulator
+catching up feeds the queued bytes at wire speed and its receive buffer overruns), so "the
+oldest frame with that seq whose duties fit" can be the wrong one (duties near a hold repeat)
+and a later report then fails for no fault of anyone's (measured: simavr stopped for 0.7 s at
+1 ms gave "the board applies duty counts ... another program is driving the coils"). Reports
+that do not fit after such an ambiguous one restart the record (as an overflow does, counted
+in `ambiguous`) instead of raising a mismatch; the age of the oldest unconfirmed frame
+(`oldest_unconfirmed_s`) is what tells the loop that the board is behind (its link_stall
+stop), long before that.
 """
 
 from __future__ import annotations
 
 import threading
+import time
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -34,12 +46,17 @@ from dataclasses import dataclass
 # flight (a few), so a long backlog (a board or a reader thread that fell behind) is still checked.
 # Past it the record restarts from the next report (counted in `resyncs`), never a false mismatch.
 MAX_PENDING = 4096
+# A mismatch with at least this many frames unconfirmed names the backlog in its message.
+BACKLOG_NOTE_FRAMES = 32
 
+
+SEQ_VALUES = 256   # an 8-bit seq: more frames in flight than this and it names several
 
 @dataclass(frozen=True)
 class _Sent:
     index: int                       # this host's running frame count
     seq: int
+    t_s: float                       # time.monotonic() when it was sent
     counts: tuple[int, ...] | None   # set_duties: the commanded counts; None: leaves duties as they are
     zeroes: bool = False             # emergency_stop / clear_fault: every coil off
     duty_limit: int | None = None    # configure: the new limit (applied duties are clamped to it)
@@ -61,6 +78,7 @@ class DutyCrossCheck:
         self._pending: deque[_Sent] = deque()
         self._index = 0
         self.resyncs = 0
+        self.ambiguous = 0   # reports not checked: their seq named several unconfirmed frames
         self.reset(duty_limit)
 
     def reset(self, duty_limit: int | None = None, channels: int | None = None) -> None:
@@ -76,6 +94,7 @@ class DutyCrossCheck:
             self._known = False                  # _applied is not known until the first report
             self._resync = False                 # the record overflowed: learn from the next report
             self._uptime_ms: int | None = None
+            self._uncertain = False              # a report's seq named several frames since the last resync
             self.mismatch: str | None = None
             self.armed = False
 
@@ -101,12 +120,22 @@ class DutyCrossCheck:
                 self._pending.clear()
                 self._confirmed, self._known, self._resync = None, False, True
                 self.resyncs += 1
-            self._pending.append(_Sent(self._index, int(seq) & 0xFF, c, zeroes, duty_limit))
+            self._pending.append(_Sent(self._index, int(seq) & 0xFF, time.monotonic(), c, zeroes, duty_limit))
 
     @property
     def in_flight(self) -> int:
         """Frames sent that no report has confirmed yet."""
         return len(self._pending)
+
+    def oldest_unconfirmed_s(self, now_s: float | None = None) -> float:
+        """How long ago the oldest frame no report has confirmed was sent, s (0 when none): on a
+        healthy link about one round trip; a board that stopped answering or fell behind lets
+        it grow (the control loop's link_stall stop)."""
+        with self._lock:
+            if not self.armed or not self._pending:
+                return 0.0
+            oldest = self._pending[0].t_s
+        return (time.monotonic() if now_s is None else now_s) - oldest
 
     def _clamp(self, counts: tuple[int, ...], limit: int) -> tuple[int, ...]:
         return tuple(max(-limit, min(limit, c)) for c in counts)
@@ -126,12 +155,17 @@ class DutyCrossCheck:
                 self._uptime_ms = uptime_ms
             seq = int(last_seq) & 0xFF
             pending = self._pending
+            if len(pending) > SEQ_VALUES and not self._uncertain:
+                # the seq names several frames: the oldest that fits is taken, as for a reader
+                # that fell behind, but with frames lost it can be the wrong one
+                self._uncertain = True
             if self._resync:
                 at = next((j for j, s in enumerate(pending) if s.seq == seq), None)
                 if at is None:
                     return None   # a frame from before the overflow: wait for one in the record
                 self._confirm(at, applied_t, self._limit)
                 self._resync = False
+                self._uncertain = len(pending) > SEQ_VALUES
                 return None
             zero = (0,) * self.channels
             # Walk the unconfirmed frames oldest first, keeping every duty the board may apply
@@ -163,6 +197,13 @@ class DutyCrossCheck:
                 if self._fits(applied_t, candidates, state, faults):
                     self._confirm(j, applied_t, limit)
                     return None
+            if self._uncertain:
+                # no fit after an ambiguous report: the record may have been matched to the wrong
+                # frames (a board far behind that lost some), so start over, not a mismatch
+                self.ambiguous += 1
+                self._pending.clear()
+                self._confirmed, self._known, self._resync = None, False, True
+                return None
             if not seen:
                 if self._confirmed is not None and self._confirmed.seq == seq:
                     # a periodic report: nothing new since the last one
@@ -176,12 +217,21 @@ class DutyCrossCheck:
                 else:
                     self.mismatch = (f"the board processed a frame this host did not send (its last seq {last_seq} "
                                      "is none of this host's recent frames): another program is writing to the "
-                                     "port, or old frames were replayed")
+                                     "port, or old frames were replayed" + self._backlog())
                     return self.mismatch
             self.mismatch = (f"the board applies duty counts {list(applied_t)} after frame seq {last_seq}, "
                              f"this host commanded {list(first_state) if first_state is not None else 'nothing'}: "
-                             "another program is driving the coils, or frames were replayed")
+                             "another program is driving the coils, or frames were replayed" + self._backlog())
             return self.mismatch
+
+    def _backlog(self) -> str:
+        """A mismatch's last words when many frames were unconfirmed: a board (or a reader) that
+        far behind is the likelier story than another writer, and the message says so."""
+        n = len(self._pending)
+        if n < BACKLOG_NOTE_FRAMES:
+            return ""
+        return (f" ({n} frames sent were not confirmed yet: the board or this host's reader was that far behind, "
+                "e.g. a simulated board slower than the wall clock)")
 
     def _fits(self, applied: tuple[int, ...], candidates: set[tuple[int, ...]], state: tuple[int, ...] | None,
               faults: int) -> bool:
@@ -198,3 +248,5 @@ class DutyCrossCheck:
             self._confirmed = self._pending.popleft()
         self._limit = limit
         self._applied, self._known = applied, True
+        if not self._pending:
+            self._uncertain = False   # the board confirmed the newest frame sent: nothing left to mistake

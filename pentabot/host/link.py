@@ -507,6 +507,14 @@ class BoardLink:
         """
         return self._duty_check.mismatch
 
+    @property
+    def unconfirmed_s(self) -> float:
+        """How long ago the oldest frame the board has not confirmed yet (by a duties_ack or a
+        telemetry naming it or a later one) was sent, s; 0 when all are. About a round trip on a
+        healthy link; a board that stopped answering, or fell behind (a simulator slower than
+        the wall clock), lets it grow: the control loop stops on it (link_stall)."""
+        return self._duty_check.oldest_unconfirmed_s()
+
     def check_applied(self) -> None:
         """Raise DutyMismatchError if the board reported duties this host did not command."""
         detail = self._duty_check.mismatch

@@ -20,6 +20,7 @@ class StopReason(enum.StrEnum):
     FIRMWARE_FAULT = "firmware_fault"    # the board reported a latched fault
     CAMERA_ERROR = "camera_error"        # the camera stopped giving frames
     DUTY_MISMATCH = "duty_mismatch"      # the board applies duties this host did not command
+    LINK_STALL = "link_stall"            # the board confirmed none of this host's commands for too long
 
     @property
     def is_fault(self) -> bool:
@@ -36,6 +37,7 @@ MESSAGES: dict[StopReason, str] = {
     StopReason.FIRMWARE_FAULT: "board reported fault(s): {detail}",
     StopReason.CAMERA_ERROR: "camera error: {detail}",
     StopReason.DUTY_MISMATCH: "duty cross-check failed: {detail}",
+    StopReason.LINK_STALL: "link stall: {detail}",
 }
 
 

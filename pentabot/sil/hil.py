@@ -242,6 +242,11 @@ def run_hil(s: HilSettings, echo: bool = True) -> HilReport:
     speed = getattr(board, "speed", None)
     if speed is not None:
         report.notes.append(speed())
+    verdict = getattr(board, "behind_verdict", None)
+    if verdict is not None:
+        # a simulated board that fell behind the wall clock: its stop is not the host's
+        report.stop, notes = verdict(report.stop, report.last_command_s - epoch)
+        report.notes += notes
     report.notes += [line for line in run_text.splitlines() if line.startswith("realtime:")]
     report.notes += [line for line in world_err.splitlines() if line.startswith("world realtime:")]
     if s.busy:

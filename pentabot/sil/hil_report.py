@@ -72,6 +72,7 @@ class HilReport:
     hold_max_m: float
     held: bool
     notes: list[str] = field(default_factory=list)
+    last_command_s: float = float("nan")   # CLOCK_MONOTONIC of the host's last command (where it stopped)
 
     def lines(self) -> list[str]:
         r = self
@@ -191,4 +192,5 @@ def analyze(log_path: str | Path, record: dict[str, Any], duty_t_s: np.ndarray, 
         rtt_max_ms=float(link.get("rtt_max_ms", float("nan"))), rtt_count=int(link.get("rtt_count", 0)),
         frames_exposed=int(len(t_truth)), world_tick_late_p99_ms=_pct(late, 99) * 1e3,
         world_late_steps=int(record["late_steps"]), hold_rms_m=hold_rms, hold_max_m=hold_max, held=held, notes=notes,
+        last_command_s=float(t_send[-1]) if n else float("nan"),
     )

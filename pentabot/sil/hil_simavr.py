@@ -9,6 +9,7 @@ says how well simavr kept up with the wall clock.
 
 from __future__ import annotations
 
+import math
 import tempfile
 from pathlib import Path
 
@@ -90,8 +91,52 @@ class SimavrBoard:
                 f"{s['wall_s']:.2f} s wall), max {s.get('max_behind_ms', float('nan')):.1f} ms behind, "
                 f"{100 * s.get('behind_fraction', 0):.1f}% of the pacing checks (every 50 us) > 1 ms behind")
 
+    def behind_verdict(self, stop: str, stop_at_s: float) -> tuple[str, list[str]]:
+        """The run's stop reason, and notes, in view of how far simavr fell behind (behind_verdict)."""
+        return behind_verdict(self.summary or {}, stop, stop_at_s)
+
     def __enter__(self) -> SimavrBoard:
         return self.start()
 
     def __exit__(self, *exc: object) -> None:
         self.stop()
+
+
+# A stop this long after the last episode of the simulator falling behind is still put down to
+# it: the firmware's watchdog (100 ms) and the host's stop checks act within this.
+BEHIND_BLAME_S = 0.5
+
+
+def behind_verdict(summary: dict, stop: str, stop_at_s: float) -> tuple[str, list[str]]:
+    """(stop, notes) of a HIL run through simavr, from the harness's summary (first_behind_s /
+    last_behind_s: the wall times, s since the epoch, at which the simulation first and last fell
+    more than behind_limit_ms behind the wall clock; -1: never; caught_up_s: when the last one
+    that ended did; behind_at_end: one lasted to the end) and the host's stop at `stop_at_s`
+    (s since the epoch).
+
+    A simulation that far behind no longer shows the firmware the host's timing: the bytes that
+    queued in the pty reach it late and in a burst, so a stop that follows (the firmware's
+    comm_timeout, a duty cross-check that fails on a board hundreds of frames behind, a link
+    timeout) is the simulator's, not the host's. Such a stop becomes `board_behind: ...`, the
+    firmware's own reason kept after it; a run that ended by itself gets a note."""
+    episodes = int(summary.get("behind_episodes", 0) or 0)
+    last = float(summary.get("last_behind_s", -1.0))
+    if episodes <= 0 or last < 0:
+        return stop, []
+    limit = float(summary.get("behind_limit_ms", 50.0))
+    worst = float(summary.get("max_behind_ms", float("nan")))
+    at = float(summary.get("max_behind_at_s", float("nan")))
+    what = (f"simavr fell more than {limit:.0f} ms behind the wall clock {episodes} time(s), first at "
+            f"{float(summary.get('first_behind_s', last)):.2f} s, last at {last:.2f} s, at most {worst:.0f} ms "
+            f"(at {at:.2f} s)")
+    if stop.startswith("done"):
+        return stop, [f"{what}: the firmware saw the host's commands that late there"]
+    # behind when the host stopped: an episode that started before the stop and had not ended
+    # BEHIND_BLAME_S before it (the one in progress at the end, or one that ended just before)
+    caught_up = float(summary.get("caught_up_s", -1.0))
+    ended = caught_up if caught_up >= last and not summary.get("behind_at_end", 0) else float("inf")
+    if not math.isfinite(stop_at_s) or (last <= stop_at_s + BEHIND_BLAME_S and ended >= stop_at_s - BEHIND_BLAME_S):
+        return (f"board_behind: {what}, before the host stopped at {stop_at_s:.2f} s: the firmware then saw the host's "
+                f"commands late and in bursts, so its stop is the simulator's, not the host's (the host's log says: "
+                f"{stop})"), []
+    return stop, [f"{what}: after the host stopped"]
