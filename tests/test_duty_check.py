@@ -94,7 +94,9 @@ def _replay(path) -> DutyCrossCheck:
     import gzip
 
     c = DutyCrossCheck(5, 2000)
-    for line in gzip.open(path, "rt"):
+    with gzip.open(path, "rt") as fh:
+        lines = fh.read().splitlines()
+    for line in lines:
         f = line.split()
         if not f or f[0].startswith("#"):
             continue
