@@ -110,7 +110,7 @@ def request_scheduler(report: RealtimeReport, priority: int) -> None:
     report.rt_cap_share = cap = rt_cap_share()
     if cap is not None:
         report.scheduler += (f" (the kernel caps real-time tasks at {100 * cap:.0f} % of a CPU: sched_rt_runtime_us "
-                             f"{rt_cap_text()}; the loop keeps under {100 * BUDGET_OF_CAP * cap:.0f} %)")
+                             f"{rt_cap_text()}; a control loop's CPU budget: {100 * BUDGET_OF_CAP * cap:.0f} %)")
     else:
         report.scheduler += f" (no kernel cap on real-time tasks: sched_rt_runtime_us {rt_cap_text()})"
     report.granted.append("scheduler")

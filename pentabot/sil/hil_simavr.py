@@ -126,9 +126,9 @@ def behind_verdict(summary: dict, stop: str, stop_at_s: float) -> tuple[str, lis
     limit = float(summary.get("behind_limit_ms", 50.0))
     worst = float(summary.get("max_behind_ms", float("nan")))
     at = float(summary.get("max_behind_at_s", float("nan")))
-    what = (f"simavr fell more than {limit:.0f} ms behind the wall clock {episodes} time(s), first at "
-            f"{float(summary.get('first_behind_s', last)):.2f} s, last at {last:.2f} s, at most {worst:.0f} ms "
-            f"(at {at:.2f} s)")
+    what = (f"simavr fell more than {limit:.0f} ms behind the wall clock {episodes} time(s), first "
+            f"{float(summary.get('first_behind_s', last)):.2f} s after it started, last at {last:.2f} s, at most "
+            f"{worst:.0f} ms (at {at:.2f} s)")
     if stop.startswith("done"):
         return stop, [f"{what}: the firmware saw the host's commands that late there"]
     # behind when the host stopped: an episode that started before the stop and had not ended
