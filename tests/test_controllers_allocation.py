@@ -104,3 +104,16 @@ def test_gauss_newton_with_one_field_evaluation_matches_fresh_jacobians(scenario
     for (c1, r1, s1), (c2, r2, s2) in zip(reused, fresh, strict=True):
         np.testing.assert_allclose(c1, c2, rtol=1e-10, atol=1e-12)
         assert s1 == s2 and abs(r1 - r2) <= 1e-9 * weight
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 5])
+def test_the_small_cholesky_solve_matches_numpy(n):
+    rng = np.random.default_rng(n)
+    for _ in range(20):
+        a = rng.normal(size=(n + 2, n))
+        h = a.T @ a + 0.05 * np.eye(n)        # as the allocation builds it: J'J + (damping + reg) I
+        g = rng.normal(size=n)
+        np.testing.assert_allclose(allocation.solve_spd(h, g), np.linalg.solve(h, g), rtol=1e-10, atol=1e-12)
+    # not positive definite: numpy's general solve answers instead
+    h = np.array([[1.0, 2.0], [2.0, 1.0]])
+    np.testing.assert_allclose(allocation.solve_spd(h, np.array([1.0, 0.0])), np.linalg.solve(h, [1.0, 0.0]))

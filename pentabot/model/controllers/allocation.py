@@ -56,14 +56,51 @@ def force_jacobian(pos_m: np.ndarray, currents_a: np.ndarray, scenario) -> np.nd
     return field_at(pos_m, scenario).current_jacobian(currents_a)[0]
 
 
+def solve_spd(h: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """x with H x = g for a small symmetric positive definite H (n <= 5 coils): Cholesky in plain
+    floats. np.linalg.solve's per-call overhead (array checks, an errstate context) is ~20 µs,
+    several times the arithmetic at this size, and a controller solves 3-12 of these a period.
+    A matrix that is not positive definite (it cannot be here: H = J'J + (damping + reg) I) goes
+    to np.linalg.solve."""
+    n = g.shape[0]
+    a, b = h.tolist(), g.tolist()
+    low = [[0.0] * n for _ in range(n)]
+    for i in range(n):
+        row_i = low[i]
+        for j in range(i + 1):
+            row_j = low[j]
+            acc = a[i][j]
+            for k in range(j):
+                acc -= row_i[k] * row_j[k]
+            if i == j:
+                if acc <= 0.0:
+                    return np.linalg.solve(h, g)
+                row_i[i] = math.sqrt(acc)
+            else:
+                row_i[j] = acc / row_j[j]
+    y = [0.0] * n
+    for i in range(n):
+        acc = b[i]
+        for k in range(i):
+            acc -= low[i][k] * y[k]
+        y[i] = acc / low[i][i]
+    x = [0.0] * n
+    for i in range(n - 1, -1, -1):
+        acc = y[i]
+        for k in range(i + 1, n):
+            acc -= low[k][i] * x[k]
+        x[i] = acc / low[i][i]
+    return np.array(x)
+
+
 def box_qp(h: np.ndarray, g: np.ndarray, lower: np.ndarray, upper: np.ndarray, x0: np.ndarray) -> np.ndarray:
     """Minimize 1/2 x'Hx - g'x subject to lower <= x <= upper (H positive definite, small n).
 
     A primal active-set method: exact in at most a few iterations for n <= 5 coils.
     """
     n = g.size
-    x = np.linalg.solve(h, g)
-    if np.all(x >= lower) and np.all(x <= upper):  # the common case: no bound active
+    x = solve_spd(h, g)
+    if (x >= lower).all() and (x <= upper).all():  # the common case: no bound active
         return x
     x = np.clip(np.asarray(x0, float), lower, upper)
     fixed = (x <= lower) | (x >= upper)
@@ -73,7 +110,7 @@ def box_qp(h: np.ndarray, g: np.ndarray, lower: np.ndarray, upper: np.ndarray, x
         p = np.zeros(n)
         if free.any():
             rhs = g[free] - h[np.ix_(free, fixed)] @ x[fixed]
-            p[free] = np.linalg.solve(h[np.ix_(free, free)], rhs) - x[free]
+            p[free] = solve_spd(h[np.ix_(free, free)], rhs) - x[free]
         if np.abs(p).max() <= 1e-12:
             grad = h @ x - g
             # Lagrange multipliers of the active bounds must be non-negative at the optimum.
@@ -128,7 +165,8 @@ def initial_currents(
 
 def _qp_step(jac_scaled: np.ndarray, want_scaled: np.ndarray, op: np.ndarray, lower: np.ndarray,
              upper: np.ndarray, damping: float, reg: float) -> np.ndarray:
-    h = jac_scaled.T @ jac_scaled + (damping + reg) * np.eye(op.size)
+    h = jac_scaled.T @ jac_scaled
+    h.flat[:: op.size + 1] += damping + reg  # + (damping + reg) I, without building I
     g = jac_scaled.T @ want_scaled + damping * op
     return box_qp(h, g, lower, upper, op)
 
