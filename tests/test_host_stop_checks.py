@@ -20,6 +20,7 @@ class _Link:
         self.reconnects = reconnects
         self.reconnect_calls = 0
         self.duty_mismatch: str | None = None
+        self.unconfirmed_s: float | None = None   # the age of the oldest unconfirmed frame (None: not known)
 
     def reconnect(self, timeout_s: float) -> None:
         self.reconnect_calls += 1
@@ -158,7 +159,7 @@ def test_duty_mismatch_stops_on_what_the_link_cross_check_found(scenario):
 def test_link_stall_stops_once_the_board_confirms_nothing_for_the_limit(scenario):
     link = _Link()
     loop = _loop(scenario, link=link, link_stall_s=0.25)
-    assert loop.check_link_stall(_cycle(scenario)) is None           # a link without the figure
+    assert loop.check_link_stall(_cycle(scenario)) is None           # a link without the figure (None)
     link.unconfirmed_s = 0.002                                          # a round trip: healthy
     assert loop.check_link_stall(_cycle(scenario)) is None
     link.unconfirmed_s = 0.7                                            # a board 700 ms behind
