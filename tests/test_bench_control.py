@@ -4,6 +4,7 @@ prints the paper's figures beside its own, and reports bad options as errors."""
 from __future__ import annotations
 
 import csv
+import re
 
 import numpy as np
 import pytest
@@ -47,6 +48,9 @@ def test_cli_prints_the_table_and_writes_csv_and_figure(tmp_path, capsys):
     assert rc == 0
     text = capsys.readouterr().out
     assert "relative mean error x" in text and "0.05" in text and "0.0608" in text and "62" in text
+    # the controller's own compute, one act per control period (200 of them), CPU and wall
+    assert re.search(r"controller compute per period \(model, 200 periods\): CPU p50 \d+ / p99 \d+ / max \d+ us, "
+                     r"wall p50 \d+", text), text
     with open(out / "run.csv") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 200 and {"t_s", "pos_x_m", "target_y_m", "duty_1", "current_0_a"} <= set(rows[0])
