@@ -17,7 +17,10 @@ frame is due and then polls the camera for it, so the CPU stays awake and its ca
 between frames, at the cost of that much CPU time per cycle. Every cycle's deadline is its
 start + T: a command written later is an overrun. Both are counted (LoopResult.overruns,
 .late_frames), logged as `deadline` events (the first MAX_DEADLINE_EVENTS) and summed up in a
-`timing` event at the end. Other cameras
+`timing` event at the end. Under SCHED_FIFO with the kernel's real-time cap
+(`cpu_budget_share`, set by `run --realtime`) the process keeps within a CPU budget
+(host.realtime.CpuBudget): after a cycle that leaves it over, the loop sleeps the debt (at
+most 20 ms) and skips the spin, so the kernel never has to stop it for ~50 ms. Other cameras
 (a video file, a camera that cannot be waited on, one slower than the loop) run on the timer
 (`t_next += T`, sleep until then).
 
@@ -38,6 +41,7 @@ from collections.abc import Callable
 import numpy as np
 
 from pentabot.errors import PentabotError, UsageError
+from pentabot.host.realtime import CpuBudget
 from pentabot.host.safety import MESSAGES, StopReason, coils_off
 from pentabot.host.telemetry_log import RowLog, telemetry_values
 from pentabot.model.controller import ControlInput, Controller, initial_previous_action, previous_action
@@ -88,6 +92,15 @@ class LoopConfig:
     lockstep_timeout_s: float = 0.5
     frame_sync: bool = True           # on the wall clock: start each cycle at a frame's arrival (module docstring)
     spin_s: float = 0.0               # frame-synced: sleep until this long before a frame is due, then poll for it
+    # Under SCHED_FIFO with the kernel's real-time cap: the share of a CPU the process keeps under
+    # (host.realtime.CpuBudget; None: no budget). Past the cap the kernel stops the loop, its link
+    # reader and its log writer for ~50 ms a second; within it a loop that cannot keep up sleeps a
+    # little after a cycle and misses some deadlines instead.
+    cpu_budget_share: float | None = None
+    # On the wall clock: stop (link_stall) once the board has confirmed none of the frames sent in
+    # this long (the link's unconfirmed_s): its watchdog (100 ms) no longer sees this host's timing,
+    # and a board that far behind makes every later check (applied duties, faults) stale.
+    link_stall_s: float = 0.25
     # The duties (C,) driving the coils when the loop takes over (the ball held by whatever held it
     # before: a previous stage, an excitation run's holder, the simulated rig's start). The
     # controller is handed the currents they drive (its `handover`, bumpless transfer: a
@@ -113,6 +126,8 @@ class LoopResult:
     frame_synced: bool = False  # cycles started at frame arrival (else on the timer or in lock step)
     overruns: int = 0           # cycles whose command was written later than start + period
     late_frames: int = 0        # frame-synced cycles that ran on the last measurement (no frame in time)
+    budget_sleeps: int = 0      # sleeps after a cycle that kept the process within its CPU budget
+    budget_sleep_s: float = 0.0  # their total length
 
     @property
     def ok(self) -> bool:
@@ -127,6 +142,8 @@ LOCKSTEP_WATCHDOG_MS = 500
 MAX_CYCLES = 2_000_000
 MAX_DEADLINE_EVENTS = 1000   # deadline events logged per run (the counts go on)
 SYNC_TOLERANCE = 1.05        # a camera frame period up to this x the control period is synced to
+MAX_BUDGET_SLEEP_S = 0.02    # the longest sleep for the CPU budget at once (the board's watchdog is 100 ms)
+START_DEBT_MAX_S = 2.0       # the longest the loop sleeps off its start-up debt before its first command
 
 
 def log_columns(dim: int, n_coils: int, obs_dim: int, telemetry_fields: list[str],
@@ -240,11 +257,13 @@ class ControlLoop:
         self._t_start = 0.0                              # perf_counter when this cycle's frame was read
         self._yield = hasattr(os, "sched_yield")
         self.overruns = self.late_frames = 0
+        self.budget: CpuBudget | None = None
         # The stop checks, in order, by the stage of the cycle after which they run. To add one,
         # write a method `(Cycle) -> Stop | None` and append it to the right list.
         self.measurement_checks: list[StopCheck] = [self.check_ball_lost, self.check_out_of_workspace]
         self.action_checks: list[StopCheck] = [self.check_action_finite]
-        self.send_checks: list[StopCheck] = [self.check_link, self.check_firmware_fault, self.check_duty_mismatch]
+        self.send_checks: list[StopCheck] = [self.check_link, self.check_firmware_fault, self.check_duty_mismatch,
+                                             self.check_link_stall]
 
     # -- signals ---------------------------------------------------------------------------
     def request_stop(self, signum: int | None = None, *_: object) -> None:
@@ -289,14 +308,22 @@ class ControlLoop:
         t_next = time.perf_counter()
         frame_period = self._sync_period()
         self._wait, self.overruns, self.late_frames = None, 0, 0
+        share = cfg.cpu_budget_share
+        self.budget = CpuBudget(share) if cfg.realtime and share is not None else None
         try:
+            if self.budget is not None:
+                self._start_within_budget()
             for k in range(n_max):
                 stop = self._cycle(k, trace)
                 if stop is not None:
                     break
+                slept = self._keep_budget()
                 if frame_period:
                     a = self._t_start
-                    self._wait = (a + cfg.period_s - frame_period / 2, a + 1.5 * cfg.period_s)
+                    # after a budget sleep the next frame is waited for up to half a period from now
+                    until = max(a + 1.5 * cfg.period_s, time.perf_counter() + 0.5 * cfg.period_s) if slept \
+                        else a + 1.5 * cfg.period_s
+                    self._wait = (a + cfg.period_s - frame_period / 2, until)
                 elif cfg.realtime:
                     t_next += cfg.period_s
                     delay = t_next - time.perf_counter()
@@ -323,17 +350,63 @@ class ControlLoop:
         if self.log:
             self._log_link_stats()
             if cfg.realtime:
+                budget = self.budget
+                spent = (f" budget_sleeps={budget.sleeps} budget_sleep_ms={budget.slept_s * 1e3:.1f}"
+                         if budget is not None else "")
                 self.log.event("timing", detail=(f"frame_synced={int(bool(frame_period))} cycles={n_done} "
-                                                 f"overruns={self.overruns} late_frames={self.late_frames}"))
+                                                 f"overruns={self.overruns} late_frames={self.late_frames}{spent}"))
             self.log.event("stop", detail=f"{reason.value}: {message}")
         result = trace.result(reason, message, n_done)
         result.signal = self._signum if reason is StopReason.SIGNAL else None
         result.frame_synced, result.overruns, result.late_frames = bool(frame_period), self.overruns, self.late_frames
+        if self.budget is not None:
+            result.budget_sleeps, result.budget_sleep_s = self.budget.sleeps, self.budget.slept_s
         return result
+
+    def _start_within_budget(self) -> None:
+        """Before the first command (the board's watchdog not armed yet): the first cycle's extra
+        work (the hold currents at the first position, the controller's handover: ~0.2 s, ~0.7 s
+        on a loaded machine, all at SCHED_FIFO) done from a first frame, and its CPU debt slept
+        off in full, so the kernel's cap cannot stop the loop right after it starts driving."""
+        try:
+            m = self.vision.measure()
+        except Exception:  # noqa: BLE001 (the first cycle reports a camera that gives nothing)
+            return
+        if m.valid:
+            self._prev_action = self._initial_previous_action(m.pos_m)
+            self._handover(m.pos_m)
+        budget = self.budget
+        assert budget is not None
+        deadline = time.perf_counter() + START_DEBT_MAX_S
+        while (debt := budget.debt_s()) > 0.0 and time.perf_counter() < deadline:
+            t0 = time.perf_counter()
+            time.sleep(min(debt, MAX_BUDGET_SLEEP_S))
+            budget.note_sleep(time.perf_counter() - t0)
+
+    def _keep_budget(self) -> bool:
+        """After a cycle: sleep what the CPU budget asks (config.cpu_budget_share), at most
+        MAX_BUDGET_SLEEP_S; whether it slept."""
+        budget = self.budget
+        if budget is None:
+            return False
+        debt = budget.debt_s()
+        if debt <= 0.0:
+            return False
+        t0 = time.perf_counter()
+        time.sleep(min(debt, MAX_BUDGET_SLEEP_S))
+        budget.note_sleep(time.perf_counter() - t0)
+        return True
+
+    def _spin_s(self) -> float:
+        """This wait's spin: config.spin_s, or 0 when spinning it would leave the CPU budget."""
+        spin = self.config.spin_s
+        if spin > 0 and self.budget is not None and not self.budget.can_spend(spin):
+            return 0.0
+        return spin
 
     def _sleep_until(self, t: float, delay: float) -> None:
         """The timer loop's wait: a sleep, its last `spin_s` spent polling the clock (yielding)."""
-        spin = self.config.spin_s
+        spin = self._spin_s()
         if delay > spin:
             time.sleep(delay - spin)
         if spin > 0:
@@ -372,10 +445,11 @@ class ControlLoop:
             return Stop(StopReason.SIGNAL)
         try:
             wait = self._wait
+            spin = self._spin_s() if wait is not None else 0.0
             if wait is None:
                 m = self.vision.measure()
-            elif cfg.spin_s > 0:
-                m = self.vision.measure_next(*wait, spin_s=cfg.spin_s)  # pyright: ignore[reportAttributeAccessIssue]
+            elif spin > 0:
+                m = self.vision.measure_next(*wait, spin_s=spin)  # pyright: ignore[reportAttributeAccessIssue]
             else:
                 m = self.vision.measure_next(*wait)  # pyright: ignore[reportAttributeAccessIssue]
         except Exception as exc:  # a camera that stops giving frames
@@ -496,6 +570,20 @@ class ControlLoop:
         value = getattr(self.link, "duty_mismatch", None)
         if isinstance(value, str) and value:
             return Stop(StopReason.DUTY_MISMATCH, {"detail": value})
+        return None
+
+    def check_link_stall(self, cyc: Cycle) -> Stop | None:
+        """LINK_STALL when, on the wall clock, the board has confirmed none of this host's frames
+        for config.link_stall_s (the link's `unconfirmed_s`): it stopped answering or fell behind."""
+        cfg = self.config
+        if not cfg.realtime or cfg.lockstep:
+            return None
+        age = getattr(self.link, "unconfirmed_s", None)
+        if isinstance(age, float) and age > cfg.link_stall_s:
+            return Stop(StopReason.LINK_STALL, {"detail": (
+                f"the board has confirmed none of the frames sent in the last {age * 1e3:.0f} ms (limit "
+                f"{cfg.link_stall_s * 1e3:.0f} ms): it stopped answering, or it is that far behind this host "
+                "(a simulated board slower than the wall clock, a stalled serial path)")})
         return None
 
     def _log_link_stats(self) -> None:

@@ -16,6 +16,8 @@ The force and its Jacobian come from pentabot.model.field: the field model exist
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from pentabot.model import field
@@ -42,11 +44,53 @@ def static_load_n(scenario) -> np.ndarray:
     return field.static_force_offset(scenario)
 
 
+def field_at(pos_m: np.ndarray, scenario) -> field.CoilFieldAt:
+    """The coils' fields and their gradients at the ball's position `pos_m` (D,), evaluated once:
+    every linearization of one period (Gauss-Newton iterates, restart candidates) is at the same
+    point, so only the current-dependent products are repeated (field.CoilFieldAt)."""
+    return field.CoilFieldAt(np.asarray(pos_m, float)[None, :], scenario)
+
+
 def force_jacobian(pos_m: np.ndarray, currents_a: np.ndarray, scenario) -> np.ndarray:
     """dF/dI (D, C) of the magnetic force at `pos_m` (D,) about `currents_a` (C,), analytic."""
-    return field.force_current_jacobian(
-        np.asarray(pos_m, float)[None, :], np.asarray(currents_a, float)[None, :], scenario
-    )[0]
+    return field_at(pos_m, scenario).current_jacobian(currents_a)[0]
+
+
+def solve_spd(h: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """x with H x = g for a small symmetric positive definite H (n <= 5 coils): Cholesky in plain
+    floats. np.linalg.solve's per-call overhead (array checks, an errstate context) is ~20 µs,
+    several times the arithmetic at this size, and a controller solves 3-12 of these a period.
+    A matrix that is not positive definite (it cannot be here: H = J'J + (damping + reg) I) goes
+    to np.linalg.solve."""
+    n = g.shape[0]
+    a, b = h.tolist(), g.tolist()
+    low = [[0.0] * n for _ in range(n)]
+    for i in range(n):
+        row_i = low[i]
+        for j in range(i + 1):
+            row_j = low[j]
+            acc = a[i][j]
+            for k in range(j):
+                acc -= row_i[k] * row_j[k]
+            if i == j:
+                if acc <= 0.0:
+                    return np.linalg.solve(h, g)
+                row_i[i] = math.sqrt(acc)
+            else:
+                row_i[j] = acc / row_j[j]
+    y = [0.0] * n
+    for i in range(n):
+        acc = b[i]
+        for k in range(i):
+            acc -= low[i][k] * y[k]
+        y[i] = acc / low[i][i]
+    x = [0.0] * n
+    for i in range(n - 1, -1, -1):
+        acc = y[i]
+        for k in range(i + 1, n):
+            acc -= low[k][i] * x[k]
+        x[i] = acc / low[i][i]
+    return np.array(x)
 
 
 def box_qp(h: np.ndarray, g: np.ndarray, lower: np.ndarray, upper: np.ndarray, x0: np.ndarray) -> np.ndarray:
@@ -55,8 +99,8 @@ def box_qp(h: np.ndarray, g: np.ndarray, lower: np.ndarray, upper: np.ndarray, x
     A primal active-set method: exact in at most a few iterations for n <= 5 coils.
     """
     n = g.size
-    x = np.linalg.solve(h, g)
-    if np.all(x >= lower) and np.all(x <= upper):  # the common case: no bound active
+    x = solve_spd(h, g)
+    if (x >= lower).all() and (x <= upper).all():  # the common case: no bound active
         return x
     x = np.clip(np.asarray(x0, float), lower, upper)
     fixed = (x <= lower) | (x >= upper)
@@ -66,7 +110,7 @@ def box_qp(h: np.ndarray, g: np.ndarray, lower: np.ndarray, upper: np.ndarray, x
         p = np.zeros(n)
         if free.any():
             rhs = g[free] - h[np.ix_(free, fixed)] @ x[fixed]
-            p[free] = np.linalg.solve(h[np.ix_(free, free)], rhs) - x[free]
+            p[free] = solve_spd(h[np.ix_(free, free)], rhs) - x[free]
         if np.abs(p).max() <= 1e-12:
             grad = h @ x - g
             # Lagrange multipliers of the active bounds must be non-negative at the optimum.
@@ -108,19 +152,21 @@ def candidate_starts(scenario) -> list[np.ndarray]:
 
 
 def initial_currents(
-    pos_m: np.ndarray, force_n: np.ndarray, scenario, lower: np.ndarray, upper: np.ndarray,
+    at: field.CoilFieldAt, force_n: np.ndarray, scenario, lower: np.ndarray, upper: np.ndarray,
     direction: np.ndarray | None = None,
 ) -> np.ndarray:
-    """A start for the solvers: `direction` (default: the polarity) scaled to best give `force_n`."""
+    """A start for the solvers at the point `at` (field_at): `direction` (default: the polarity)
+    scaled to best give `force_n`."""
     d = np.asarray(scenario.polarity if direction is None else direction, float)
-    f_dir = force_jacobian(pos_m, d, scenario) @ d  # F(d) = J(d) d
+    f_dir = at.current_jacobian(d)[0] @ d  # F(d) = J(d) d
     scale = max(float(f_dir @ force_n) / max(float(f_dir @ f_dir), 1e-30), 0.05)
     return np.clip(scale * d, lower, upper)
 
 
 def _qp_step(jac_scaled: np.ndarray, want_scaled: np.ndarray, op: np.ndarray, lower: np.ndarray,
              upper: np.ndarray, damping: float, reg: float) -> np.ndarray:
-    h = jac_scaled.T @ jac_scaled + (damping + reg) * np.eye(op.size)
+    h = jac_scaled.T @ jac_scaled
+    h.flat[:: op.size + 1] += damping + reg  # + (damping + reg) I, without building I
     g = jac_scaled.T @ want_scaled + damping * op
     return box_qp(h, g, lower, upper, op)
 
@@ -138,9 +184,10 @@ def allocate_step(
 ) -> np.ndarray:
     """One linearized allocation about `currents_op_a`: the box-constrained least squares above."""
     op = np.asarray(currents_op_a, float)
+    at = field_at(pos_m, scenario)
     if np.abs(op).max() < 1e-6:  # no field: the Jacobian is undefined there
-        op = initial_currents(pos_m, force_n, scenario, lower, upper)
-    jac = force_jacobian(pos_m, op, scenario) / force_scale_n
+        op = initial_currents(at, force_n, scenario, lower, upper)
+    jac = at.current_jacobian(op)[0] / force_scale_n
     return _qp_step(jac, np.asarray(force_n, float) / force_scale_n, op, lower, upper, damping, reg)
 
 
@@ -162,21 +209,29 @@ def allocate_gauss_newton(
     whether it restarted).
 
     F(I) = J(I) I exactly (homogeneity), so one Jacobian per iterate gives both the residual
-    and the next linearization. When the warm start ends with a residual above
+    and the next linearization; the fields at `pos_m` are evaluated once for all of them
+    (field_at). When the warm start ends with a residual above
     `restart_tol_n`, the solve is repeated from every candidate start and the best is kept.
     """
     want = np.asarray(force_n, float)
+    at = field_at(pos_m, scenario)
+
+    want_scaled = want / force_scale_n
+
+    def residual_n(jac: np.ndarray, cur: np.ndarray) -> float:
+        err = jac @ cur - want
+        return math.sqrt(float(err @ err))  # np.linalg.norm's wrapper costs more than this for D <= 3
 
     def solve(start: np.ndarray, n_iter: int) -> tuple[np.ndarray, float]:
         cur = start
-        jac = force_jacobian(pos_m, cur, scenario)
-        resid = float(np.linalg.norm(jac @ cur - want))
+        jac = at.current_jacobian(cur)[0]
+        resid = residual_n(jac, cur)
         for _ in range(max(1, n_iter)):
             if resid <= tol_n:
                 break
-            cur = _qp_step(jac / force_scale_n, want / force_scale_n, cur, lower, upper, damping, reg)
-            jac = force_jacobian(pos_m, cur, scenario)
-            resid = float(np.linalg.norm(jac @ cur - want))
+            cur = _qp_step(jac / force_scale_n, want_scaled, cur, lower, upper, damping, reg)
+            jac = at.current_jacobian(cur)[0]
+            resid = residual_n(jac, cur)
         return cur, resid
 
     cur = np.asarray(currents_init_a, float)
@@ -185,7 +240,7 @@ def allocate_gauss_newton(
     if restarted:
         # Stuck (or no warm start): try every candidate start, keep the best.
         for d in candidate_starts(scenario):
-            trial = solve(initial_currents(pos_m, want, scenario, lower, upper, d), max(iterations, 8))
+            trial = solve(initial_currents(at, want, scenario, lower, upper, d), max(iterations, 8))
             if trial[1] < best[1]:
                 best = trial
     return best[0], best[1], restarted
