@@ -124,6 +124,7 @@ def test_every_supported_layout_runs_from_the_version_1_observation(tmp_path, ve
         ({"control_period_s": "0.02"}, "control period of 0.02"),
         ({"remap": "yes"}, "pentabot.remap"),
         ({"scenario": None}, "lacks metadata pentabot.scenario"),
+        ({"estimator": "kalman"}, "pentabot.estimator must be one of tracker, raw"),
     ],
 )
 def test_inconsistent_metadata_is_refused(tmp_path, meta, message):
@@ -197,3 +198,23 @@ def test_act_equals_the_plain_computation(policy):
             adapter.update(inp.target_m, inp.pos_m, inp.vel_m_s)
             want = adapter.apply(want)
         np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-7)
+
+
+def test_the_recorded_estimator_feeds_the_policy_on_the_bench(tmp_path):
+    """A policy is fed by the estimator its metadata names (pentabot.estimator), whatever the
+    scenario's camera.tracker says; one without the key follows the scenario (the tracker by default)."""
+    s = load_scenario("2d").with_overrides(camera__noise_m=1e-3)
+    duty = {}
+    for kind in (None, "tracker", "raw"):
+        path = tmp_path / f"p_{kind}.onnx"
+        make_policy(path, s, weight=np.random.default_rng(0).normal(0, 0.3, (ObservationBuilder(s).obs_dim, 2)),
+                    estimator=kind)
+        assert OnnxPolicy(path, s).trained_estimator == kind
+        duty[kind] = run_bench(s, str(path), switches=1, dwell_s=0.2).duty
+    np.testing.assert_array_equal(duty[None], duty["tracker"])
+    assert not np.array_equal(duty["raw"], duty["tracker"])
+    raw_scn = s.with_overrides(camera__tracker=False)
+    np.testing.assert_array_equal(run_bench(raw_scn, str(tmp_path / "p_None.onnx"), switches=1, dwell_s=0.2).duty,
+                                  duty["raw"])
+    np.testing.assert_array_equal(run_bench(raw_scn, str(tmp_path / "p_tracker.onnx"), switches=1,
+                                            dwell_s=0.2).duty, duty["tracker"])

@@ -144,6 +144,9 @@ def test_no_remap_is_recorded_and_exported(tmp_path):
 
     _, meta = export_run(run, tmp_path / "nr.onnx")
     assert meta["pentabot.remap"] == "0"
+    # the envs observed through the scenario's tracker: the run and the policy file say so
+    assert json.loads((run / "meta.json").read_text())["estimator"] == "tracker"
+    assert meta["pentabot.estimator"] == "tracker"
 
 
 def test_curriculum_sets_the_env_reward_widths_per_phase():

@@ -163,7 +163,7 @@ def run(args: argparse.Namespace) -> int:
         # The camera, its frame size and the calibration are checked before the board is touched.
         camera = open_camera(args.camera, scenario, size=size)
         camera.open()
-        vision = VisionPipeline(camera, calibration, scenario)
+        vision = VisionPipeline(camera, calibration, scenario, controller=controller)
         vision.measure()
     try:
         with BoardLink(port, baud=args.baud, reconnect_timeout_s=args.reconnect_s) as link:
@@ -175,7 +175,7 @@ def run(args: argparse.Namespace) -> int:
                 world = SimWorld(scenario, reported_duties(link), seed=args.seed)
                 camera = SimCamera.for_scenario(scenario, seed=args.seed, size=size, state_fn=world.camera_state)
                 camera.open()
-                vision = VisionPipeline(camera, calibration, scenario)
+                vision = VisionPipeline(camera, calibration, scenario, controller=controller)
             log = open_log(args.log, scenario, controller, ObservationBuilder(scenario).obs_dim,
                            port=port, camera=args.camera, firmware=str(link.identity),
                            excitation=getattr(controller, "spec").as_dict() if args.excite else None)  # noqa: B009 (the excite wrapper's)

@@ -301,6 +301,8 @@ class Daemon:
             if self.controller is None:
                 raise RequestError(409, "no controller loaded: POST /api/load")
             camera, vision, world = self.rig.new_run(link)
+            if hasattr(vision, "set_controller"):   # a policy is fed by the estimator it was trained with
+                vision.set_controller(self.controller)
             estops_before = self._estop_count
             try:
                 link.prepare_to_drive()  # a latched fault other than a stale watchdog trip refuses

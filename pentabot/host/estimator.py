@@ -39,17 +39,18 @@ class StateEstimator:
     or, with the scenario's camera.tracker = false, the raw position and the finite-difference
     velocity of the simulator's estimator (with the scenario's smoothing). `update` takes the
     acceleration the controller commanded over the frame interval when it has one
-    (`frame_accel_m_s2`), as the bench does.
+    (`frame_accel_m_s2`), as the bench does. Given the `controller`, a policy gets the estimator
+    it was trained with (its `trained_estimator`, `make_tracker`), as in the bench.
     """
 
-    def __init__(self, scenario: Any, calibration: Calibration) -> None:
+    def __init__(self, scenario: Any, calibration: Calibration, controller: Any = None) -> None:
         calibration.check_matches(scenario)
         self.scenario = scenario
         self.calibration = calibration
         self.dim = int(scenario.dim)
         smoothing = float(getattr(getattr(scenario, "camera", None), "velocity_smoothing", 0.0))
         self._vel = VelocityEstimator(1, self.dim, smoothing=smoothing)
-        self._tracker = make_tracker(scenario, 1)
+        self._tracker = make_tracker(scenario, 1, controller)
         self.reset()
 
     def reset(self) -> None:
@@ -94,16 +95,22 @@ class StateEstimator:
 class VisionPipeline:
     """Camera -> detector -> estimator, as the control loop measures (its `Vision` protocol)."""
 
-    def __init__(self, camera: Any, calibration: Calibration, scenario: Any, window_px: int = 0) -> None:
+    def __init__(self, camera: Any, calibration: Calibration, scenario: Any, window_px: int = 0,
+                 controller: Any = None) -> None:
         calibration.check_matches(scenario, tuple(camera.size))
         self.camera = camera
         self.detector = FrameDetector.from_calibration(calibration, window_px=window_px)
-        self.estimator = StateEstimator(scenario, calibration)
+        self.estimator = StateEstimator(scenario, calibration, controller)
         self._last_index: int | None = None
         self._last: Any = None
         # () -> (D,) | None: the acceleration the controller knows acted over the latest frame
         # interval (its frame_accel_m_s2; the control loop connects it), the tracker's input
         self.accel_source: Any = None
+
+    def set_controller(self, controller: Any) -> None:
+        """Feed `controller` through the estimator it was trained with (a policy's recorded one,
+        `make_tracker`); a new track. For pipelines built before the controller was chosen (daemon)."""
+        self.estimator = StateEstimator(self.estimator.scenario, self.estimator.calibration, controller)
 
     @property
     def frame_period_s(self) -> float:

@@ -391,9 +391,25 @@ def _sign(x: float) -> float:
     return 1.0 if x > 0 else (-1.0 if x < 0 else 0.0)
 
 
-def make_tracker(scenario, n: int = 1) -> BallTracker | None:
-    """The tracker of the deployed pipeline for `scenario` (its camera.tracker setting), or None
-    when the scenario asks for raw detections and the finite-difference velocity."""
-    if not bool(getattr(scenario.camera, "tracker", True)):
+# What a controller observes: the tracker's estimate, or the raw detection and finite difference.
+ESTIMATORS = ("tracker", "raw")
+
+
+def estimator_kind(scenario, controller=None) -> str:
+    """Which estimator feeds `controller` on `scenario`: the one a policy was trained with (its
+    `trained_estimator`, from the policy file's metadata), else the scenario's camera.tracker
+    setting (classical controllers, and policies exported before the key existed)."""
+    trained = getattr(controller, "trained_estimator", None)
+    if trained is not None:
+        return str(trained)
+    return "tracker" if bool(getattr(scenario.camera, "tracker", True)) else "raw"
+
+
+def make_tracker(scenario, n: int = 1, controller=None) -> BallTracker | None:
+    """The tracker of the deployed pipeline for `scenario` (its settings, always the scenario's),
+    for N tracks, or None when raw detections and the finite-difference velocity feed the
+    controller instead (`estimator_kind`). The host, the closed-loop bench and the training envs
+    all build theirs here."""
+    if estimator_kind(scenario, controller) != "tracker":
         return None
     return BallTracker(n, int(scenario.dim), TrackerSettings.from_scenario(scenario))

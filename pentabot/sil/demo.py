@@ -177,7 +177,7 @@ def run_demo(scenario: Any, controller_spec: str | Controller | None = None, fir
                 return (None if hidden["on"] else pos), t
 
             camera = SimCamera.for_scenario(rig if rig is not None else scn, seed=seed, state_fn=camera_state)
-            vision = VisionPipeline(camera, calibration, scn)
+            vision = VisionPipeline(camera, calibration, scn, controller=controller)
             fired = {"done": False}
 
             def on_cycle(k: int, t_s: float) -> None:

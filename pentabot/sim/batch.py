@@ -4,7 +4,8 @@ numpy call. The gym env is this with N = 1, so both share one code path.
 
 One control step: check the action (finite, right shape) -> clip to [-1, 1] -> remap with the
 *measured* position (as the host does) -> physics for one control period -> camera frame
-and velocity estimate -> targets -> reward (true state) -> termination -> observation.
+and the host's estimate (the gated tracker, or with camera.tracker = false the raw detection and
+finite-difference velocity) -> targets -> reward (true state) -> termination -> observation.
 Resets: the ball starts at rest (or with episode.start_speed_m_s) uniformly in the inner
 episode.start_margin of the workspace, with the coils already carrying that point's hold
 current (interpolated from a table; residual force < 1 % of the weight) and the previous
@@ -25,6 +26,7 @@ import numpy as np
 from numpy.typing import DTypeLike
 
 from pentabot.errors import UsageError
+from pentabot.model.estimator import make_tracker
 from pentabot.model.field import hold_current_table, min_power_start_pool
 from pentabot.model.observation import ObservationBuilder
 from pentabot.sim.domain import DomainRandomizer, domain_active
@@ -86,8 +88,11 @@ class BatchSim:
         self.domain = (DomainRandomizer(s, self.domain_cfg, np.random.default_rng(dom_ss))
                        if self.domain_cfg is not None else None)
         max_latency = self.domain.max_latency_frames if self.domain is not None else 0
+        # The policy observes what the host will hand it: the scenario's estimator (make_tracker; a
+        # policy has no model, so the tracker gets no acceleration input, as on the host).
         self.camera = CameraModel(
-            s, n, rng=np.random.default_rng(cam_ss), dtype=self.dtype, max_latency_frames=max_latency
+            s, n, rng=np.random.default_rng(cam_ss), dtype=self.dtype, max_latency_frames=max_latency,
+            tracker=make_tracker(s, n),
         )
         self.targets = TargetSchedule(s, n, np.random.default_rng(tgt_ss), dtype=self.dtype)
         self.rng = np.random.default_rng(start_ss)
@@ -138,7 +143,7 @@ class BatchSim:
         self.camera.reset(idx, pos, 0.0, vel)
         self.targets.reset(idx, 0.0)
         self.builder.reset_envs(idx)
-        return self.builder.push(self.camera.pos_m[idx], self.camera.estimator.vel[idx],
+        return self.builder.push(self.camera.est_pos_m[idx], self.camera.est_vel_m_s[idx],
                                  self.camera.frame_t_s[idx], self.prev_action[idx], self.targets.target_m[idx], idx=idx)
 
     # ---- stepping ----
@@ -166,7 +171,7 @@ class BatchSim:
         prof = self.profile
         t0 = perf_counter() if prof is not None else 0.0
         a = np.clip(self.check_action(action), -1.0, 1.0)
-        duty = a * remap_weight(self.camera.pos_m, s) if self.remap else a
+        duty = a * remap_weight(self.camera.est_pos_m, s) if self.remap else a
         if prof is not None:
             t0 = _lap(prof, "action+remap", t0)
         phys = self.physics

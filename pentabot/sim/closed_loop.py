@@ -2,7 +2,7 @@
 the paper's metrics (pentabot.model.metrics); `pentabot bench control` prints it.
 
 The loop is the one the host runs, state-level: physics (pentabot.sim.physics) -> camera model
-with latency and noise (pentabot.sim.sensor, whose velocity estimator the host shares) ->
+with latency and noise (pentabot.sim.sensor, whose estimator the host shares) ->
 ObservationBuilder -> controller -> duty -> physics. Multi-target scenarios get
 `switches` targets in the inner 80% of the workspace, each held `dwell_s` (pentabot.model.targets);
 a scenario with target_mode "path" (transport) follows its continuous reference path.
@@ -121,16 +121,14 @@ def run_bench(
     ss = np.random.SeedSequence(seed)
     phys_seed, cam_seed = (int(s.generate_state(1)[0]) for s in ss.spawn(2))
     phys = BallPhysics(scn, 1, seed=phys_seed)
-    cam = CameraModel(scn, 1, seed=cam_seed)
+    # The tracker is set up from the controller's own scenario (what a host is given), not the plant's;
+    # a policy gets the estimator it was trained with.
+    cam = CameraModel(scn, 1, seed=cam_seed, tracker=make_tracker(getattr(ctl, "scenario", scn), 1, ctl))
     hold, _ = hold_currents(start_pos[None, :], scn)
     if start == "floor":
         hold = np.zeros_like(hold)
     phys.reset(None, start_pos[None, :], None, hold)
     cam.reset(None, start_pos[None, :], 0.0)
-    # The tracker is set up from the controller's own scenario (what a host is given), not the plant's.
-    tracker = make_tracker(getattr(ctl, "scenario", scn), 1)
-    if tracker is not None:
-        tracker.reset(None, cam.pos_m, 0.0)
     builder = ObservationBuilder(scn)
     builder.reset(1)
     ctl.reset()
@@ -144,7 +142,7 @@ def run_bench(
     cur_log = np.zeros((n_steps, n_coils))
     contact = np.zeros(n_steps, bool)
     prev_action = initial_previous_action(ctl, scn, start_pos, hold[0])[None, :]
-    meas_now, vel_now = (cam.pos_m, cam.estimator.vel) if tracker is None else (tracker.pos, tracker.vel)
+    meas_now, vel_now = cam.est_pos_m, cam.est_vel_m_s
     t0 = time.perf_counter()
     for k in range(n_steps):
         pos[k] = phys.pos_m[0]
@@ -164,9 +162,7 @@ def run_bench(
         # The observation's "previous action" is the policy's own output (before remapping).
         prev_action = previous_action(ctl, duty)[None, :]
         contact[k] = bool(phys.step(duty[None, :], period)[0])
-        meas_now, vel_now, new = cam.observe(phys.pos_m, t_s[k] + period)
-        if tracker is not None:
-            meas_now, vel_now = tracker.update(meas_now, cam.frame_t_s, new, frame_accel(ctl))
+        meas_now, vel_now, _ = cam.observe(phys.pos_m, t_s[k] + period, frame_accel(ctl))
     wall = time.perf_counter() - t0
 
     metrics = evaluate_run(t_s, pos, ref, scn.workspace_size_m, band_frac=band_frac, hold_s=hold_s,

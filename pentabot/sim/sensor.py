@@ -1,6 +1,7 @@
 """State-level camera model (SPEC §2): frames at `fps`, delivered `latency_frames` late, with
-Gaussian position noise, dropped frames and false detections; the velocity comes from the
-shared estimator (model/estimator.py), as the host computes it. Images are the host's
+Gaussian position noise, dropped frames and false detections; position and velocity come from
+the shared estimator (model/estimator.py) the host runs: the gated tracker (BallTracker) when one
+is attached, else the raw detection and the finite-difference velocity. Images are the host's
 business (host/), not this module's."""
 
 from __future__ import annotations
@@ -10,7 +11,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import DTypeLike
 
-from pentabot.model.estimator import VelocityEstimator
+from pentabot.model.estimator import BallTracker, VelocityEstimator
 from pentabot.model.scenario import Scenario
 
 
@@ -23,13 +24,17 @@ class CameraModel:
     the last measurement is held. With `drop_prob` a frame is lost (no detection: the host
     holds its last estimate, so does this model, and the velocity estimator skips it); with
     `outlier_prob` a detection is a false one, uniform over the workspace box (a reflection,
-    a speck), which the estimator takes as it comes. `observe()` returns the measured
-    position, the estimated velocity and which envs got a new frame.
+    a speck). `observe()` returns the estimated position and velocity and which envs got a new
+    frame: with `tracker` (the host's BallTracker for N tracks, `make_tracker`) its filtered
+    position and velocity, fed the detections as the host feeds it (a dropped frame is no new
+    frame; false detections meet its gate); without, the raw detection and the finite
+    difference of `VelocityEstimator`, which takes false detections as they come. `pos_m` is
+    always the raw detection.
     """
 
     def __init__(self, scenario: Scenario, n_envs: int, seed: int | None = None,
                  rng: np.random.Generator | None = None, dtype: DTypeLike = np.float64,
-                 max_latency_frames: int = 0):
+                 max_latency_frames: int = 0, tracker: BallTracker | None = None):
         cam = scenario.camera
         self.scenario = scenario
         self.n_envs, self.dim = n_envs, scenario.dim
@@ -54,11 +59,25 @@ class CameraModel:
         self.frame_t_s = np.zeros(n_envs)  # capture time of the latest measurement
         self.estimator = VelocityEstimator(n_envs, self.dim, cam.velocity_smoothing, self.dtype)
         self._all_new = np.ones(n_envs, dtype=bool)
+        if tracker is not None and (tracker.n, tracker.dim) != (n_envs, self.dim):
+            raise ValueError(f"tracker has {tracker.n} tracks of dim {tracker.dim}, camera {n_envs} of {self.dim}")
+        self.tracker = tracker
 
     @property
     def pos_m(self) -> np.ndarray:
         """The latest measured positions (N, D), m (a view, updated in place)."""
         return self._pos.T
+
+    @property
+    def est_pos_m(self) -> np.ndarray:
+        """The estimated positions (N, D), m, what a controller observes: the tracker's, or the
+        raw detection without one (a view, updated in place)."""
+        return self.pos_m if self.tracker is None else self.tracker.pos
+
+    @property
+    def est_vel_m_s(self) -> np.ndarray:
+        """The estimated velocities (N, D), m/s: the tracker's, or the finite difference (a view)."""
+        return self.estimator.vel if self.tracker is None else self.tracker.vel
 
     def _noise(self, shape: tuple[int, ...]) -> np.ndarray:
         if self.noise_m == 0.0:
@@ -97,16 +116,21 @@ class CameraModel:
         self.frame_t_s[sel] = t_s
         self._steps[sel] = 0
         self.estimator.reset(sel, self._pos[:, sel].T, t_s, vel_m_s)
+        if self.tracker is not None:
+            self.tracker.reset(sel, self._pos[:, sel].T, t_s, vel_m_s)
 
-    def observe(self, true_pos_m: np.ndarray, t_s: np.ndarray | float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def observe(self, true_pos_m: np.ndarray, t_s: np.ndarray | float, accel_m_s2: np.ndarray | None = None
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Record the true positions (N, D) at time `t_s` (after a step); return
-        (measured pos (N, D), estimated vel (N, D), new_frame (N,)), views updated in place."""
+        (estimated pos (N, D), estimated vel (N, D), new_frame (N,)), views updated in place.
+        `accel_m_s2` (N, D): the acceleration the controller knows acted over the frame interval,
+        the tracker's input (None for a policy, as on the host)."""
         size = self._hist.shape[0]
         self._k += 1
         self._hist[self._k % size] = np.asarray(true_pos_m).T
         self._steps += 1
         if self._var is not None:
-            return self._observe_varied(t_s)
+            return self._estimate(self._observe_varied(t_s), accel_m_s2)
         src = self._hist[(self._k - self.delay_steps) % size]
         t_frame = np.asarray(t_s, dtype=float) - self.latency_s
         if self.frame_steps == 1 and not (self.drop_prob or self.outlier_prob):
@@ -126,6 +150,13 @@ class CameraModel:
                         meas[:, false] = spot.astype(self.dtype)
                 self._pos[:, new] = meas
                 self.frame_t_s[new] = np.broadcast_to(t_frame, new.shape)[new]
+        return self._estimate(new, accel_m_s2)
+
+    def _estimate(self, new: np.ndarray, accel_m_s2: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Feed this step's detections (`new`: which envs have a new frame) to the estimator."""
+        if self.tracker is not None:
+            pos, vel = self.tracker.update(self._pos.T, self.frame_t_s, new, accel_m_s2)
+            return pos, vel, new
         vel = self.estimator.update(self._pos.T, self.frame_t_s, new)
         return self._pos.T, vel, new
 
@@ -133,8 +164,8 @@ class CameraModel:
         """`count` false detections (D, count), uniform over the workspace box."""
         return self._lo + self._size * self.rng.random((self.dim, count))
 
-    def _observe_varied(self, t_s: np.ndarray | float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """observe() for cameras that differ per env (set_variation)."""
+    def _observe_varied(self, t_s: np.ndarray | float) -> np.ndarray:
+        """observe()'s frame for cameras that differ per env (set_variation); returns new_frame (N,)."""
         v, n, size = self._var, self.n_envs, self._hist.shape[0]
         assert v is not None, "set_variation() first"
         cols = np.arange(n)
@@ -152,5 +183,4 @@ class CameraModel:
         t_now = np.broadcast_to(np.asarray(t_s, dtype=float), (n,))
         t_frame = np.maximum(t_now - delay * self.scenario.control_period_s, 0.0)
         self.frame_t_s[new] = t_frame[new]
-        vel = self.estimator.update(self._pos.T, self.frame_t_s, new)
-        return self._pos.T, vel, new
+        return new

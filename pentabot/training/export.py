@@ -15,6 +15,7 @@ Metadata keys (model.metadata_props):
   pentabot.n_coils             number of outputs
   pentabot.algo, pentabot.steps, pentabot.seed, pentabot.git_rev, pentabot.version, pentabot.run
   pentabot.load_adapt          optional (`export --load-adapt`): the adaptive load gain the policy runs with
+  pentabot.estimator           "tracker" / "raw": what the training envs observed through (runs that recorded it)
 """
 
 from __future__ import annotations
@@ -26,7 +27,12 @@ from typing import Any
 import numpy as np
 
 from pentabot.errors import UsageError
-from pentabot.model.controllers.onnx_policy import INPUT_NAME, OUTPUT_NAME, REQUIRED_METADATA  # the one file format
+from pentabot.model.controllers.onnx_policy import (  # the one file format
+    ESTIMATOR_KEY,
+    INPUT_NAME,
+    OUTPUT_NAME,
+    REQUIRED_METADATA,
+)
 
 OPSET = 17
 
@@ -120,6 +126,9 @@ def run_metadata(run: Any, model: Any, kind: str) -> dict[str, str]:
         "pentabot.git_rev": str(meta.get("git_rev", "unknown")),
         "pentabot.version": __version__,
         "pentabot.run": f"{run.path.name}/{kind}",
+        # runs made before meta.json recorded it get no key: their policies follow the scenario's
+        # camera.tracker, as every policy did before (their shipped matrices were measured that way)
+        **({ESTIMATOR_KEY: str(meta["estimator"])} if "estimator" in meta else {}),
     }
 
 

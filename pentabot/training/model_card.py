@@ -89,6 +89,7 @@ def card_text(
         f"| algorithm | {meta['algo'].upper()} ({library}) |",
         f"| warm start | {_warm_start(run.config()) if run.config_path.is_file() else 'unknown'} |",
         f"| action remapping | {'on' if meta.get('remap', True) else 'off'} |",
+        f"| observed through | {_estimator_line(meta.get('estimator'))} |",
         f"| seed | {meta.get('seed')} |",
         f"| curriculum | (sigma_p, sigma_v) = {', '.join(str(tuple(p)) for p in meta.get('phases', []))}, "
         f"{meta.get('steps_per_phase')} steps per phase (sigma_p: error / workspace extent; sigma_v: mm/s) |",
@@ -156,6 +157,15 @@ def card_text(
     if notes:
         lines += ["## Notes", "", notes.strip(), ""]
     return "\n".join(lines)
+
+
+def _estimator_line(kind: str | None) -> str:
+    """The card's line on the estimator the envs observed through (run meta.json "estimator")."""
+    if kind == "tracker":
+        return "the host's gated tracker (BallTracker); the bench and the host feed the policy through it"
+    if kind == "raw":
+        return "raw detections and finite-difference velocity (camera.tracker = false); so do the bench and the host"
+    return "not recorded (raw detections: the envs had no tracker then); runs with the scenario's camera.tracker"
 
 
 def _warm_start(cfg: dict[str, Any]) -> str:

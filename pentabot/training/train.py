@@ -340,6 +340,7 @@ def train(opts: TrainOptions) -> TrainResult:
     env = _make_env(p)
     try:
         if p.run is None:
+            from pentabot.model.estimator import estimator_kind
             from pentabot.model.observation import ObservationBuilder
 
             meta_extra = {
@@ -354,6 +355,8 @@ def train(opts: TrainOptions) -> TrainResult:
                 "obs_layout_version": int(p.cfg["obs_version"]),
                 "obs_dim": int(ObservationBuilder(p.scenario, version=int(p.cfg["obs_version"])).obs_dim),
                 "control_period_s": float(p.scenario.control_period_s),
+                # what the envs' observation came through (BatchSim's make_tracker): the export records it
+                "estimator": estimator_kind(p.scenario),
             }
             if p.source is not None:
                 meta_extra["finetuned_from"] = (

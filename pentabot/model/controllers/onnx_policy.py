@@ -12,7 +12,9 @@ observation layout, coil count or control period differs from the scenario it is
 (a payload alone does not change the rig: the 2D policy runs the transport scenario, as in the
 paper). If it was trained with action remapping, the same remapping (pentabot.model.remap) is
 applied here, so the returned duty is what the coils get. A policy whose metadata carries
-"pentabot.load_adapt" runs with that adaptive load gain (load_adapt.py) on its duty.
+"pentabot.load_adapt" runs with that adaptive load gain (load_adapt.py) on its duty; one whose
+metadata carries "pentabot.estimator" ("tracker" / "raw") is fed by that estimator in the bench
+and on the host (`trained_estimator`, read by pentabot.model.estimator.make_tracker).
 
 Observation layouts: every version in pentabot.model.observation.SUPPORTED_VERSIONS loads. The
 bench and the host hand over the version-1 observation; a version-2 policy extends it here
@@ -45,6 +47,10 @@ REQUIRED_METADATA = (
 )
 # Optional: the adaptive load gain (load_adapt.py) the policy runs with, as LoadAdaptSettings.to_text().
 LOAD_ADAPT_KEY = "pentabot.load_adapt"
+# Optional: the estimator the training envs observed through ("tracker" / "raw",
+# pentabot.model.estimator.ESTIMATORS); the bench and the host feed the policy through the same one.
+# Policies exported before the key existed follow the scenario's camera.tracker setting.
+ESTIMATOR_KEY = "pentabot.estimator"
 
 
 def _same_rig(a, b) -> bool:
@@ -129,6 +135,13 @@ class OnnxPolicy:
         except ValueError as exc:
             raise ConfigError(f"{where}: metadata {LOAD_ADAPT_KEY}: {exc}") from None
         self.adapter = LoadAdapter(adapt, scenario.control_period_s)
+        from pentabot.model.estimator import ESTIMATORS
+
+        # read by pentabot.model.estimator.make_tracker (bench, host): None = the scenario's setting
+        self.trained_estimator: str | None = meta.get(ESTIMATOR_KEY)
+        if self.trained_estimator is not None and self.trained_estimator not in ESTIMATORS:
+            raise ConfigError(f"{where}: metadata {ESTIMATOR_KEY} must be one of {', '.join(ESTIMATORS)}, "
+                              f"got {self.trained_estimator!r}")
         self._remap_weights = remap.RemapWeights(scenario)
         inputs = {i.name: i for i in self._session.get_inputs()}
         outputs = [o.name for o in self._session.get_outputs()]
