@@ -207,8 +207,11 @@ def test_the_recorded_estimator_feeds_the_policy_on_the_bench(tmp_path):
     duty = {}
     for kind in (None, "tracker", "raw"):
         path = tmp_path / f"p_{kind}.onnx"
-        make_policy(path, s, weight=np.random.default_rng(0).normal(0, 0.3, (ObservationBuilder(s).obs_dim, 2)),
-                    estimator=kind)
+        weight = np.random.default_rng(0).normal(0, 0.3, (ObservationBuilder(s).obs_dim, 2))
+        if kind is None:
+            make_policy(path, s, weight=weight)
+        else:
+            make_policy(path, s, weight=weight, estimator=kind)
         assert OnnxPolicy(path, s).trained_estimator == kind
         duty[kind] = run_bench(s, str(path), switches=1, dwell_s=0.2).duty
     np.testing.assert_array_equal(duty[None], duty["tracker"])

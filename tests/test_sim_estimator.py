@@ -94,7 +94,7 @@ def test_env_observation_is_the_hosts_estimate_of_the_same_detections(name, trac
             np.testing.assert_allclose(cam.est_pos_m[i], h.pos, rtol=0, atol=1e-12)
             np.testing.assert_allclose(cam.est_vel_m_s[i], h.vel, rtol=0, atol=1e-8)
         outliers += int(np.any(np.abs(cam.pos_m - sim.physics.pos_m) > 5e-3, axis=1).sum())
-        if tracker:
+        if cam.tracker is not None:
             rejected = int(cam.tracker.rejected_total.sum())
     assert outliers > 3  # the cameras did corrupt frames, so the gate was exercised
     if tracker:
@@ -117,4 +117,5 @@ def test_a_policys_recorded_estimator_wins_over_the_scenario():
     assert make_tracker(raw_scn, 1, Policy("tracker")) is not None
     assert make_tracker(s, 1, Policy("raw")) is None
     assert estimator_kind(raw_scn, Policy(None)) == "raw"   # no record: the scenario decides, as before
-    assert make_tracker(s, 4).n == 4
+    four = make_tracker(s, 4)
+    assert four is not None and four.n == 4
