@@ -8,6 +8,8 @@
 #    discounted returns (the q check lines and qcheck.csv);
 # 3. SAC fine-tuning with a behaviour-cloning pull toward the copy (TD3+BC normalization), decaying.
 # Without 2 and 3, three earlier tries collapsed from 20/20 to 0/8 within 10 k env steps of actor updates.
+# The shipped pentabot3d_sac started from the pentabot3d_robust of commit d592a60 (trained on raw detections);
+# the one shipped since is the tracker fine-tune (its card): `git show d592a60:pentabot/policies/pentabot3d_robust.onnx`.
 algo: sac
 scenario: 3d
 n_envs: 16               # off-policy: few envs, gradient steps matched to the data rate
