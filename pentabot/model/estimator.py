@@ -199,7 +199,10 @@ class BallTracker:
 
     def innovation_std_m(self) -> np.ndarray:
         """The steady-state innovation std per track (N,), m: sigma_n / sqrt(1 - alpha)."""
-        alpha, _ = self.gains()
+        return self._innovation_std(self.gains()[0])
+
+    def _innovation_std(self, alpha: np.ndarray) -> np.ndarray:
+        """innovation_std_m for the gain `alpha` of the current noise estimate (already computed)."""
         return self.noise_m / np.sqrt(np.maximum(1.0 - alpha, 1e-6))
 
     def gate_m(self, dt_s: np.ndarray | float | None = None) -> np.ndarray:
@@ -245,7 +248,7 @@ class BallTracker:
             p_pred = p_pred + 0.5 * a * dtf * dtf
             v_pred = v_pred + a * dtf
         innov = z - p_pred
-        gate = self.gate_m(dtf)
+        gate = s.gate_sigma * self._innovation_std(self.gains()[0]) + s.gate_accel_m_s2 * np.square(dtf)  # gate_m
         inside = np.all(np.abs(innov) <= gate, axis=0)
         accept = fresh & inside
         reject = fresh & ~inside
@@ -258,7 +261,7 @@ class BallTracker:
         with np.errstate(divide="ignore", invalid="ignore"):
             kv = np.where(accept, beta / np.where(fresh, dt, 1.0), 0.0)
         ka = np.where(accept, alpha, 0.0)
-        lim = s.clip_sigma * self.innovation_std_m()
+        lim = s.clip_sigma * self._innovation_std(alpha)   # the noise just followed: innovation_std_m()
         used = np.clip(innov, -lim, lim)
         p_new = p_pred + ka * used
         v_new = v_pred + kv * used
@@ -275,9 +278,10 @@ class BallTracker:
             self.reacquired_total += restart
         self._rej_z[:, reject] = z[:, reject]
         self._rej_t[reject] = t[reject]
-        self._p[:, fresh] = p_new[:, fresh]
-        self._v[:, fresh] = v_new[:, fresh]
-        self.prev_t[fresh] = t[fresh]
+        # masked copies (the values boolean indexing would store, without gathering them)
+        np.copyto(self._p, p_new, where=fresh, casting="same_kind")
+        np.copyto(self._v, v_new, where=fresh, casting="same_kind")
+        np.copyto(self.prev_t, t, where=fresh)
         return self._p.T, self._v.T
 
     def _follow_noise(self, z: np.ndarray, t: np.ndarray, accept: np.ndarray) -> None:
@@ -295,8 +299,12 @@ class BallTracker:
             step = np.mean(np.sign(d3 - q), axis=0)
             noise = self.noise_m * np.exp(s.noise_rate * step)
             self.noise_m = np.where(use, np.clip(noise, s.noise_min_m, s.noise_max_m), self.noise_m)
-        self._hist = np.where(accept, np.concatenate([z[None], h[:-1]]), h)
-        self._hist_t = np.where(accept, np.concatenate([t[None], ht[:-1]]), ht)
+        # shift the accepted tracks' history in place, oldest first (was: np.where over a concatenation)
+        for i in (2, 1):
+            np.copyto(h[i], h[i - 1], where=accept)
+            np.copyto(ht[i], ht[i - 1], where=accept)
+        np.copyto(h[0], z, where=accept)
+        np.copyto(ht[0], t, where=accept)
         self._accepted += accept
 
     def update_one(self, pos_m: np.ndarray, t_s: float, accel_m_s2: np.ndarray | None = None
