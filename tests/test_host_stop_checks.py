@@ -163,7 +163,9 @@ def test_link_stall_stops_once_the_board_confirms_nothing_for_the_limit(scenario
     link.unconfirmed_s = 0.002                                          # a round trip: healthy
     assert loop.check_link_stall(_cycle(scenario)) is None
     link.unconfirmed_s = 0.7                                            # a board 700 ms behind
-    stop = loop.check_link_stall(_cycle(scenario))
+    # ... but not at the first send: what is pending then was sent before this loop drove the board
+    assert loop.check_link_stall(Cycle(**{**_cycle(scenario).__dict__, "k": 0})) is None
+    stop = loop.check_link_stall(Cycle(**{**_cycle(scenario).__dict__, "k": 5}))
     assert isinstance(stop, Stop) and stop.reason is StopReason.LINK_STALL and stop.reason.is_fault
     assert "700 ms" in stop.detail["detail"] and "behind" in stop.detail["detail"]
     assert loop.check_link_stall in loop.send_checks

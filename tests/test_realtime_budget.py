@@ -90,3 +90,21 @@ def test_the_kernel_cap_is_read_and_a_lifted_cap_means_no_budget(tmp_path, monke
     assert RealtimeReport(refused=["scheduler"], rt_cap_share=0.95).cpu_budget_share() is None
     runtime.unlink()
     assert realtime.rt_cap_share() is None and realtime.rt_cap_text() == "unknown"
+
+
+def test_the_default_burst_lets_a_light_loop_ride_out_a_slow_cycle_and_still_bounds_each_second():
+    """A 10 ms loop at 27 % of a CPU must not sleep after one 13 ms cycle (a missed deadline for
+    nothing), and a loop at 100 % must still stay under the kernel's cap in every 1 s period."""
+    c = Clocks()
+    share = realtime.BUDGET_OF_CAP * 0.95
+    budget = CpuBudget(share, cpu_clock=lambda: c.cpu, clock=lambda: c.wall)
+    assert budget.burst_s == pytest.approx(0.95 - share)
+    for k in range(300):
+        c.run(0.013 if k == 150 else 0.0027, 0.010 if k != 150 else 0.013)
+        assert budget.debt_s() == 0.0
+    busy = CpuBudget(share, cpu_clock=lambda: c.cpu, clock=lambda: c.wall)
+    start_cpu, start_wall = c.cpu, c.wall
+    while c.wall - start_wall < 1.0:   # flat out, sleeping the debt: never past 0.95 s of CPU in the second
+        c.run(0.001)
+        c.run(0.0, busy.debt_s())
+    assert c.cpu - start_cpu <= 0.95 + 1e-3

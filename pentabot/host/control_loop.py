@@ -375,6 +375,11 @@ class ControlLoop:
         if m.valid:
             self._prev_action = self._initial_previous_action(m.pos_m)
             self._handover(m.pos_m)
+        reset = getattr(self.vision, "reset", None)
+        if callable(reset):
+            # this frame only placed the hold: the track starts at the loop's first frame (a replayed
+            # or restarted camera's clock need not run on from it; a tracker would extrapolate the gap)
+            reset()
         budget = self.budget
         assert budget is not None
         deadline = time.perf_counter() + START_DEBT_MAX_S
@@ -576,7 +581,9 @@ class ControlLoop:
         """LINK_STALL when, on the wall clock, the board has confirmed none of this host's frames
         for config.link_stall_s (the link's `unconfirmed_s`): it stopped answering or fell behind."""
         cfg = self.config
-        if not cfg.realtime or cfg.lockstep:
+        if not cfg.realtime or cfg.lockstep or cyc.k == 0:
+            # the first send: frames still pending then are from before this loop drove the board
+            # (a handshake's, a previous run's), waited through the start-up work; its answer clears them
             return None
         age = getattr(self.link, "unconfirmed_s", None)
         if isinstance(age, float) and age > cfg.link_stall_s:

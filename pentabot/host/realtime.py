@@ -36,7 +36,12 @@ RT_PERIOD = Path("/proc/sys/kernel/sched_rt_period_us")
 # The share of the kernel's real-time cap a SCHED_FIFO loop allows itself (CpuBudget): 0.9 of
 # 95 % is 85.5 % of a CPU, which leaves the cap's own accounting (per CPU, per second) a margin.
 BUDGET_OF_CAP = 0.9
-BUDGET_BURST_S = 0.02   # CPU time the loop may run ahead of its budget (a slow cycle, the first ones)
+# The CPU time the loop may run ahead of its budget (a slow cycle, the first ones): by default
+# cap - share of the kernel's 1 s accounting period (95 ms at 0.855 of 0.95), the most a full
+# bucket plus a second's refill can spend without passing the cap in any period. A 20 ms burst
+# made a quiet 10 ms loop (27 % of a CPU) sleep after single slow cycles: 15 sleeps, 11 missed
+# deadlines in 28 s, where no throttling was near.
+BUDGET_BURST_OF_PERIOD = 1.0 - BUDGET_OF_CAP
 SWITCH_INTERVAL_S = 1e-4        # the GIL switch interval under --realtime (see request_realtime)
 DEFAULT_PRIORITY = 50           # the threaded IRQ handlers' level; below the kernel's watchdogs (99)
 
@@ -214,11 +219,13 @@ class CpuBudget:
     spinning `s` now keeps it within the budget.
     """
 
-    def __init__(self, share: float, burst_s: float = BUDGET_BURST_S,
+    def __init__(self, share: float, burst_s: float | None = None,
                  cpu_clock: Callable[[], float] = time.process_time,
                  clock: Callable[[], float] = time.perf_counter) -> None:
         if not 0.0 < share <= 1.0:
             raise ValueError(f"a CPU budget is a share in (0, 1], got {share}")
+        if burst_s is None:  # share / BUDGET_OF_CAP is the cap: burst = cap - share, of a 1 s period
+            burst_s = share * BUDGET_BURST_OF_PERIOD / BUDGET_OF_CAP
         self.share, self.burst_s = float(share), float(burst_s)
         self._cpu_clock, self._clock = cpu_clock, clock
         self._cpu, self._wall = cpu_clock(), clock()
