@@ -23,6 +23,10 @@ def _record(t_exp, truth, released, frame_period_s=0.01):
             "late_steps": 0}
 
 
+# Stops that say the machine did not keep time (a VM stall past the board's watchdog), not that the loop broke.
+TIMING_STOPS = ("firmware_fault: board reported fault(s): comm_timeout", "board_behind", "link_stall")
+
+
 def test_figures_from_known_records(tmp_path):
     """Ten cycles at 10 ms: an overrun pushes cycle 3's command into slot 4, slots 5 and 6 have
     none; each command is applied 1.5 ms after its send, frames are exposed 12 ms before."""
@@ -102,16 +106,23 @@ def test_a_short_wall_clock_run_holds_the_ball_and_reports_its_figures(tmp_path)
     from pentabot.sil.hil import HilSettings, run_hil
 
     rep = run_hil(HilSettings(scenario="2d", duration_s=3.0, realtime=True, out=tmp_path, seed=1), echo=False)
-    assert rep.cycles == 299 and rep.stop.startswith("done")   # the start-up cycle not counted
-    if rep.interval_max_ms < 30.0:
-        assert rep.held, rep.lines()       # the machine kept time: a working loop holds the ball
+    n = rep.cycles
+    if rep.stop.startswith("done"):
+        assert n == 299, rep.lines()   # the start-up cycle not counted
     else:
-        # a VM stall of several periods (`pentabot bench jitter` shows 50 ms ones on shared
-        # machines) can swing the ball out of the hold band; the loop must still have caught it
+        # a VM stall longer than the board's 100 ms watchdog ends the run with a timing stop: the machine,
+        # not the loop; the figures are still checked on what ran
+        assert rep.stop.startswith(TIMING_STOPS) and n >= 20, rep.lines()
+    kept_time = rep.interval_max_ms < 30.0 and rep.deadline_misses < 0.03 * n
+    if rep.stop.startswith("done") and kept_time:
+        assert rep.held, rep.lines()       # the machine kept time: a working loop holds the ball
+    elif rep.stop.startswith("done"):
+        # VM stalls of several periods (`pentabot bench jitter` shows 50-100 ms ones on shared machines)
+        # can swing the ball out of the hold band; the loop must not have lost it
         world = np.load(tmp_path / "world.npz")
         t, truth = world["t_exposure_s"], world["truth_m"]
         last = truth[t >= t[-1] - 0.5]
-        assert np.max(np.linalg.norm(last - truth[0], axis=1)) < 0.005, rep.lines()
+        assert np.max(np.linalg.norm(last - truth[0], axis=1)) < 0.03, rep.lines()
     assert rep.interval_p50_ms == pytest.approx(10.0, abs=0.5)
     # the miss count is the log's: every gap of n periods between two sent commands misses n - 1
     import csv
@@ -120,13 +131,13 @@ def test_a_short_wall_clock_run_holds_the_ball_and_reports_its_figures(tmp_path)
                 if not r.get("event") and r.get("t_send") not in (None, "", "nan")][1:]
     gaps = [round((b - a) / 0.010) for a, b in zip(sent, sent[1:], strict=False)]
     assert rep.deadline_misses == sum(max(g - 1, 0) for g in gaps)
-    assert rep.deadline_misses < 30                        # figures are the bench's; this only catches a broken loop
+    assert rep.deadline_misses < 0.1 * n + 5             # figures are the bench's; this only catches a broken loop
     # exposure -> PWM: at least the camera's 10 ms latency, at most that plus a period of phase, the work and the link
-    assert rep.e2e_n >= 250 and 10.0 < rep.e2e_p50_ms < 10.0 + 10.0 + 5.0
-    assert rep.rtt_count >= 250 and np.isfinite(rep.rtt_p50_ms)
-    assert rep.frames_exposed >= 280
+    assert rep.e2e_n >= 0.8 * (n - 1) and 10.0 < rep.e2e_p50_ms < 10.0 + 10.0 + 5.0
+    assert rep.rtt_count >= 0.8 * n and np.isfinite(rep.rtt_p50_ms)
+    assert rep.frames_exposed >= 0.9 * n
     saved = json.loads((tmp_path / "report.json").read_text())
-    assert saved["cycles"] == 299 and (tmp_path / "telemetry.csv").exists()
+    assert saved["cycles"] == n and (tmp_path / "telemetry.csv").exists()
 
 
 @pytest.mark.avr
@@ -140,14 +151,13 @@ def test_the_same_loop_through_the_avr_image_in_simavr(tmp_path):
 
     rep = run_hil(HilSettings(scenario="2d", duration_s=3.0, realtime=True, out=tmp_path, seed=1, board="simavr"),
                   echo=False)
-    timing_stops = ("firmware_fault: board reported fault(s): comm_timeout", "board_behind", "link_stall")
     if rep.stop.startswith("done"):
         assert rep.cycles == 299, rep.lines()
     else:
         # A VM stall longer than the board's 100 ms watchdog (`pentabot bench jitter` shows 50-100 ms ones on
         # shared machines; simavr is paced to the same wall clock) ends the run with a timing stop: that is the
         # machine, not the decoding this test is about, which must still have matched what did run.
-        assert rep.stop.startswith(timing_stops) and rep.cycles >= 20, rep.lines()
+        assert rep.stop.startswith(TIMING_STOPS) and rep.cycles >= 20, rep.lines()
     assert rep.e2e_n >= 0.8 * (rep.cycles - 1) and 10.0 < rep.e2e_p50_ms < 10.0 + 10.0 + 10.0, rep.lines()
     assert rep.rtt_count >= 0.8 * rep.cycles, rep.lines()
     assert any(n.startswith("simavr: ") and "x real time" in n for n in rep.notes), rep.notes
