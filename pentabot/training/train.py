@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -218,6 +219,8 @@ def _prepare_finetune(opts: TrainOptions) -> _Prepared:
             f"'{scenario.name}' has {scenario.n_coils} coils and {scenario.dim} axes: fine-tune a run of the same rig"
         )
     source.find_model(kind)
+    _retime_discount(cfg, algo, float(meta.get("control_period_s", scenario.control_period_s)),
+                     float(scenario.control_period_s), int(opts.finetune_steps))
     return _Prepared(
         scenario,
         scenario_arg,
@@ -232,6 +235,51 @@ def _prepare_finetune(opts: TrainOptions) -> _Prepared:
         phases=PAPER_PHASES[-1:],
         source=(source, kind),
     )
+
+
+CRITIC_RETIME_STEPS = 300_000  # critic-only steps after a period change (at most a fifth of the fine-tune)
+
+
+def _retime_discount(cfg: dict[str, Any], algo: str, source_period_s: float, period_s: float, steps: int) -> None:
+    """Fine-tuning at another control period: keep the discount's time constant, not its per-step value.
+
+    gamma = 0.99 at 10 ms looks ~1 s ahead; kept as is at 1 ms it would look 0.1 s ahead, and the
+    policy would learn to ignore anything slower than that. So gamma (and PPO's GAE lambda) become
+    gamma ** (period / source period); the values the source's critic learned are then on another
+    scale (10x as many steps per second), so the actor is frozen while the critic relearns them.
+    """
+    if math.isclose(source_period_s, period_s, rel_tol=1e-6):
+        return
+    ratio = period_s / source_period_s
+    sect = cfg[algo]
+    changed = [("gamma", sect["gamma"])] + ([("gae_lambda", sect["gae_lambda"])] if "gae_lambda" in sect else [])
+    for key, value in changed:
+        sect[key] = float(value) ** ratio
+    cfg["actor_warmup_steps"] = min(CRITIC_RETIME_STEPS, steps // 5)
+    from pentabot.model.scenario import load_scenario
+
+    # an evaluation scenario at the source's period would run the policy at a period it no longer has
+    extra = [str(x) for x in cfg["eval"].get("extra_scenarios", [])]
+    kept = [x for x in extra if math.isclose(load_scenario(x).control_period_s, period_s, rel_tol=1e-6)]
+    if kept != extra:
+        cfg["eval"]["extra_scenarios"] = kept
+        print(f"fine-tune: evaluation scenarios {', '.join(sorted(set(extra) - set(kept)))} dropped "
+              f"(another control period than {period_s * 1e3:g} ms)")
+    print(
+        f"fine-tune at {period_s * 1e3:g} ms from a {source_period_s * 1e3:g} ms run: "
+        + ", ".join(f"{k} {v:g} -> {sect[k]:.6g}" for k, v in changed)
+        + f" (the same time constants); actor frozen for the first {cfg['actor_warmup_steps']} steps"
+    )
+
+
+def _apply_discount(model: Any, cfg: dict[str, Any], algo: str) -> None:
+    """Set a loaded model's discount (and GAE lambda) to the config's: a saved model keeps its own."""
+    model.gamma = float(cfg[algo]["gamma"])
+    buf = getattr(model, "rollout_buffer", None)
+    if algo == "ppo":
+        model.gae_lambda = float(cfg[algo]["gae_lambda"])
+        if buf is not None:
+            buf.gamma, buf.gae_lambda = model.gamma, model.gae_lambda
 
 
 def _make_env(p: _Prepared) -> Any:
@@ -377,6 +425,7 @@ def train(opts: TrainOptions) -> TrainResult:
                         model.set_reference_from_actor()
             else:
                 model = _load_model(p, p.source[0], env, p.source[1], tb_dir=run.tb_dir)
+                _apply_discount(model, p.cfg, p.algo)
                 model.num_timesteps = 0  # the fine-tune counts its own steps (its curriculum is the last phase only)
             prior_wall_s = prior_cpu_s = 0.0
         else:
