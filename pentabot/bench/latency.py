@@ -144,7 +144,7 @@ def run(args: argparse.Namespace) -> int:
     cv2.setNumThreads(1)
     scn = load_scenario(args.scenario)
     size = parse_size(args.camera_size)
-    spec = args.controller or default_controller(scn.name)
+    spec = args.controller or default_controller(scn.name, scn.control_period_s)
     controller = make_controller(spec, scn)
     cam = SimCamera(scn, seed=1, size=size)
     calibration = calibrate_with_balls(SimCamera(scn, seed=2, size=size), scn)

@@ -28,7 +28,9 @@ from pentabot.model.controller import Controller
 # better than the SAC one, whose training budget here was a fifth of the paper's (model cards).
 # 3D: the robust policy reaches 20/20 on the nominal bench (pentabot3d_ppo 18/20) and survives off-nominal plants;
 # 2D: the nominal policy is the more accurate on the demo's nominal plant (pentabot2d_robust: see its card).
-SHIPPED = {"2d": ("pentabot2d_ppo.onnx",),
+# A policy is only chosen at the control period it was trained at (pentabot2d_1ms: 1 ms, for
+# `pentabot hil --period-ms 1`); at a period no shipped policy has, the model-based baseline.
+SHIPPED = {"2d": ("pentabot2d_ppo.onnx", "pentabot2d_1ms.onnx"),
            "3d": ("pentabot3d_robust.onnx", "pentabot3d_ppo.onnx", "pentabot3d_sac.onnx"),
            "transport": ("pentabot2d_ppo.onnx",)}
 
@@ -56,13 +58,18 @@ class DemoResult:
     final_applied: np.ndarray | None
 
 
-def default_controller(scenario_name: str) -> str:
-    """The shipped policy for the scenario if there is one, else the model-based baseline."""
+def default_controller(scenario_name: str, period_s: float = 0.01) -> str:
+    """The shipped policy for the scenario trained at `period_s` if there is one, else the model-based baseline."""
+    import onnxruntime as ort
+
     from pentabot.policies import find_shipped
 
     for name in SHIPPED.get(scenario_name, ()):
         path = find_shipped(name)
-        if path is not None:
+        if path is None:
+            continue
+        meta = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"]).get_modelmeta().custom_metadata_map
+        if np.isclose(float(meta.get("pentabot.control_period_s", "nan")), period_s, rtol=1e-6):
             return str(path)
     return "model"
 

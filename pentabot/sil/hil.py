@@ -142,14 +142,18 @@ def run_hil(s: HilSettings, echo: bool = True) -> HilReport:
     period_s = float(scenario.control_period_s)
     fps = float(s.fps or 1.0 / period_s)
     latency_ms = s.latency_ms if s.latency_ms is not None else 1e3 * scenario.camera.latency_frames / fps
+    # The rig as run: the camera's rate and latency are the scenario's for the host too (its tracker's
+    # gains and the baselines' latency predictor are tuned from them; a 1000 fps camera read as a
+    # 100 fps one filters ten frames as one).
+    scenario = scenario.with_overrides(camera__fps=fps, camera__latency_frames=max(0, round(latency_ms * fps / 1e3)))
     spec = s.controller
     if spec is None:
-        # a shipped policy runs at the period it was trained at; at any other, the model-based baseline
-        native = s.period_ms is None or np.isclose(s.period_ms * 1e-3, load_scenario(s.scenario).control_period_s)
-        spec = default_controller(scenario.name) if native else "model"
+        spec = default_controller(scenario.name, period_s)
     make_controller(spec, scenario)   # a bad policy is refused now, before anything is started
     out = Path(s.out)
     out.mkdir(parents=True, exist_ok=True)
+    scenario_file = str(scenario.save(out / "scenario.toml", header=f"the rig of this HIL run ({s.scenario}, "
+                                      f"{period_s * 1e3:g} ms, {fps:g} fps, {latency_ms:g} ms camera latency)"))
     calib = save_calibration(calibrate_with_balls(SimCamera(scenario, seed=s.seed + 1, size=s.size), scenario),
                              out / "calibration.json")
     who = ["--controller", spec] if spec in ("pid", "model") else ["--policy", spec]
@@ -175,13 +179,11 @@ def run_hil(s: HilSettings, echo: bool = True) -> HilReport:
             if s.realtime:
                 # on a rig the board is its own hardware: here it must not wait for the host's CPU
                 report_lines.append(_board_realtime(emu, side_cpu))
-            world_cmd = [sys.executable, "-m", "pentabot.sil.hil_world", "--scenario", s.scenario,
+            world_cmd = [sys.executable, "-m", "pentabot.sil.hil_world", "--scenario", scenario_file,
                          "--frames", str(frames), "--duty-log", str(emu.duty_log_path), "--epoch-s", repr(epoch),
                          "--fps", f"{fps:g}",
                          "--latency-ms", f"{latency_ms:g}", "--size", f"{width}x{height}", "--record", str(record),
                          "--seed", str(s.seed)]
-            if s.period_ms:
-                world_cmd += ["--period-ms", f"{s.period_ms:g}"]
             if s.realtime:
                 world_cmd += ["--realtime", "--rt-priority", str(WORLD_PRIORITY)]
                 if side_cpu is not None:
@@ -193,9 +195,7 @@ def run_hil(s: HilSettings, echo: bool = True) -> HilReport:
             _wait_line(world, "ready", 30.0, "HIL world", out / "world.log")
             run_cmd = [sys.executable, "-m", "pentabot.cli", "run", "--port", emu.port, "--baud", str(s.baud),
                        "--camera", f"shm:{frames}", "--camera-size", f"{width}x{height}", "--calibration", str(calib),
-                       "--scenario", s.scenario, "--duration-s", f"{s.duration_s:g}", "--log", str(log), *who]
-            if s.period_ms:
-                run_cmd += ["--period-ms", f"{s.period_ms:g}"]
+                       "--scenario", scenario_file, "--duration-s", f"{s.duration_s:g}", "--log", str(log), *who]
             if s.realtime:
                 run_cmd.append("--realtime")
             if s.spin_us:

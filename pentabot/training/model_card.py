@@ -9,6 +9,7 @@ on the scenario it was tuned on), so a policy's card always carries the matrix i
 from __future__ import annotations
 
 import json
+import math
 import shlex
 import subprocess
 import sys
@@ -210,8 +211,13 @@ def write_model_card(
     runs = []
     base = card_scenario(run.meta)
     scenarios = [base]
-    if run.meta["scenario"] == "2d":
-        scenarios.append("transport")  # the paper's generalization test: the 2D policy carries a payload it never saw
+    from pentabot.model.scenario import load_scenario
+
+    # the paper's generalization test: the 2D policy carries a payload it never saw (at the transport's
+    # period: a policy trained at another one is refused there)
+    if run.meta["scenario"] == "2d" and math.isclose(load_scenario("transport").control_period_s,
+                                                     load_scenario(base).control_period_s, rel_tol=1e-6):
+        scenarios.append("transport")
     for scenario in scenarios:
         for extra in bench_extra or [[]]:
             argv = bench_command(scenario, onnx_path, extra)
