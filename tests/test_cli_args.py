@@ -181,8 +181,14 @@ def _check_one(argv: list[str], names: list[str], tmp: Path, capsys: pytest.Capt
 def test_generated_bad_values_are_refused_clearly(files: dict[str, Path], tmp_path: Path,
                                                   capsys: pytest.CaptureFixture[str],
                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    import functools
+    import gettext
+
     from pentabot.firmware.emulator import EmulatorProcess
 
+    # argparse looks its messages' translation files up on disk for every string of every parser it
+    # builds (half of a `main` call that fails in the parser): cached for these ~2,800 calls
+    monkeypatch.setattr(gettext, "find", functools.lru_cache(maxsize=None)(gettext.find))
     monkeypatch.chdir(tmp_path)
     work = tmp_path / "work"
     work.mkdir()

@@ -34,10 +34,12 @@ def installed(tmp_path_factory) -> Path:
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
     (wheel,) = (tmp / "dist").glob("pentabot-*.whl")
-    venv.create(tmp / "venv", with_pip=True)
+    # no pip inside (ensurepip alone takes ~10 s): this pip installs into it, without byte-compiling the
+    # dependencies (numpy, opencv, onnxruntime: ~20 s more), which Python then does on first import
+    venv.create(tmp / "venv", with_pip=False)
     bin_dir = tmp / "venv" / "bin"
-    proc = subprocess.run([str(bin_dir / "pip"), "install", "-q", str(wheel)], capture_output=True, text=True,
-                          cwd=tmp, env=_clean_env())
+    proc = subprocess.run([sys.executable, "-m", "pip", "--python", str(bin_dir / "python"), "install", "-q",
+                           "--no-compile", str(wheel)], capture_output=True, text=True, cwd=tmp, env=_clean_env())
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert (bin_dir / "pentabot").is_file(), proc.stdout[-3000:]
     return bin_dir

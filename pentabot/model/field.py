@@ -54,6 +54,26 @@ _POLY_COEFS = [(order, alpha.coef, beta.coef, alpha.deriv().coef, beta.deriv().c
                for order, alpha, beta in _POLYS]
 
 
+def _series_block(order: int, alpha: np.polynomial.Polynomial, beta: np.polynomial.Polynomial) -> np.ndarray:
+    """The (6, order + 1) coefficients, in powers of s, of one order's six per-coil sums of the force
+    kernel (A, Bc, X, A_s, Y, Bc_s: see ForceKernel) per unit rho_l."""
+    s_poly = np.polynomial.Polynomial([0.0, 1.0])
+    x_poly = -(order + 3) * alpha - s_poly * alpha.deriv()  # r A_r - s A_s - A per rho_l
+    y_poly = -(order + 2) * beta - s_poly * beta.deriv()  # r Bc_r - s Bc_s per rho_l
+    polys = (alpha, beta, x_poly, alpha.deriv(), y_poly, beta.deriv())  # the order of ForceKernel._acc
+    block = np.zeros((6, order + 1))
+    for row, poly in enumerate(polys):
+        coef = poly.coef[: order + 1]
+        block[row, : len(coef)] = coef
+    block.setflags(write=False)
+    return block
+
+
+# Built once: a ForceKernel is made for every one-ball force call (hold solves make hundreds), and
+# building these polynomials took ~2 ms of each.
+_SERIES_BLOCKS = [_series_block(order, alpha, beta) for order, alpha, beta in _POLYS]
+
+
 def _polyval(c: np.ndarray, x: np.ndarray) -> np.ndarray:
     """sum_k c[k] x^k by Horner's rule, as numpy.polynomial.polynomial.polyval (the same bits)."""
     c0 = c[-1] + x * 0
@@ -228,21 +248,12 @@ class ForceKernel:
         # (6, K) @ (K, C N) product replaces ~30 small array operations per call.
         self._orders = []   # (order, rel (C, 1) or None for the dipole, first basis row, powers)
         cols: list[np.ndarray] = []
-        s_poly = np.polynomial.Polynomial([0.0, 1.0])
-        for j, (order, alpha, beta) in enumerate(_POLYS):
+        for j, (order, _, _) in enumerate(_POLYS):
             if j > 0 and not np.any(rows[:, j]):
                 continue
             rel = None if j == 0 else (rows[:, j] / np.where(gain != 0, gain, 1.0))[:, None].astype(self.dtype)
-            x_poly = -(order + 3) * alpha - s_poly * alpha.deriv()  # r A_r - s A_s - A per rho_l
-            y_poly = -(order + 2) * beta - s_poly * beta.deriv()  # r Bc_r - s Bc_s per rho_l
-            polys = (alpha, beta, x_poly, alpha.deriv(), y_poly, beta.deriv())  # the order of self._acc
-            powers = order + 1
-            block = np.zeros((6, powers))
-            for row, poly in enumerate(polys):
-                coef = poly.coef[:powers]
-                block[row, :len(coef)] = coef
-            self._orders.append((order, rel, sum(c.shape[1] for c in cols), powers))
-            cols.append(block)
+            self._orders.append((order, rel, sum(c.shape[1] for c in cols), order + 1))
+            cols.append(_SERIES_BLOCKS[j])
         self._orders = self._orders if len(self._orders) > 1 else []
         self._coefmat = np.ascontiguousarray(np.concatenate(cols, axis=1), dtype=self.dtype)  # (6, K)
         self.n = n
@@ -488,6 +499,10 @@ def hold_bounds(scenario: Scenario, limit_a: float | None = None,
     return np.where(pol > 0, 0.0, -lim), np.where(pol > 0, lim, 0.0)
 
 
+LM_CONVERGED_REL = 1e-12  # |F_net| / net weight at which a Levenberg-Marquardt hold search stops
+LM_STALLED_MU = 1e12  # damping past which its steps are ~1e-12 of a Gauss-Newton step: the search has stalled
+
+
 def _lm_steps(pos: np.ndarray, cur: np.ndarray, want: np.ndarray, scenario: Scenario, lower: np.ndarray,
               upper: np.ndarray, iters: int) -> np.ndarray:
     """Levenberg-Marquardt on F_mag(r; I) = want within the bounds (finds a hold near `cur`).
@@ -509,7 +524,13 @@ def _lm_steps(pos: np.ndarray, cur: np.ndarray, want: np.ndarray, scenario: Scen
     resid = magnetic_force(pos, cur, scenario) - want
     err = np.linalg.norm(resid, axis=-1)
     mu = np.full(n, 1e-6)
+    # converged (a residual this far below every acceptance test, 1e-6 of the weight and finer, can only
+    # move in its last digits) or stalled (every step refused until the damping froze it): stopping
+    # there makes a one-point solve several times cheaper than `iters` steps
+    done = LM_CONVERGED_REL * scenario.net_weight_n
     for _ in range(iters):
+        if np.all((err <= done) | (mu > LM_STALLED_MU)):
+            break
         jac = force_current_jacobian(pos, cur, scenario) * np.where(signed, 2.0 * sign * x, 1.0)[:, None, :]
         jtj = np.einsum("ndc,nde->nce", jac, jac)
         lam = mu * np.trace(jtj, axis1=1, axis2=2) / c + 1e-18
