@@ -189,11 +189,20 @@ def _warm_start(cfg: dict[str, Any]) -> str:
 
 
 def card_scenario(meta: dict[str, Any]) -> str:
-    """What to pass as --scenario for a run's benches: its name, or its file for a scenario file (a rig)."""
-    from pentabot.model.scenario import BUILTIN_SCENARIOS
+    """What to pass as --scenario for a run's benches: its name, or its file for a scenario file (a rig,
+    or the built-in rig at another control period or camera rate, such as training/scenarios/2d_1ms.toml)."""
+    from pentabot.model.scenario import BUILTIN_SCENARIOS, load_scenario
 
     name, source = str(meta["scenario"]), str(meta.get("scenario_source", meta["scenario"]))
-    return name if name in BUILTIN_SCENARIOS or source == name else source
+    if source == name:
+        return name
+    if name in BUILTIN_SCENARIOS:
+        builtin, trained = load_scenario(name), load_scenario(source)
+        same_timing = math.isclose(builtin.control_period_s, trained.control_period_s, rel_tol=1e-6) and \
+            math.isclose(builtin.camera.fps, trained.camera.fps, rel_tol=1e-6)
+        if same_timing:
+            return name
+    return source
 
 
 def write_model_card(
