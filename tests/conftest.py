@@ -1,4 +1,12 @@
-"""Shared pytest fixtures: building the C/C++ targets the tests need, once per session."""
+"""Shared pytest fixtures: building the C/C++ targets the tests need, once per session; and the
+`serial` marker on the tests that measure the wall clock.
+
+`make test` runs the suite in two passes: everything else on two processes (pytest-xdist, a file's
+tests in one process), then the `serial` tests alone. They keep time the way a rig forces it
+(wall-clock HIL runs, deadlines, latency from a click to the coils off, a process killed mid-run),
+so a second test process on the same two cores would measure the machine, not the code.
+`pytest` by itself runs all of them in one process.
+"""
 
 from __future__ import annotations
 
@@ -10,6 +18,20 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 BUILD = ROOT / "build"
+
+
+# Files whose every test runs against the wall clock, and single tests elsewhere that do.
+SERIAL_FILES = {
+    "test_hil.py", "test_daemon_browser.py", "test_daemon_soak.py", "test_bench_latency.py", "test_bench_jitter.py",
+    "test_realtime_budget.py", "test_realtime_request.py", "test_spin_wait.py", "test_frame_sync.py",
+}
+SERIAL_TESTS = {"test_run_command_survives_kill_9_with_a_readable_log"}
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    for item in items:
+        if item.path.name in SERIAL_FILES or item.name.split("[")[0] in SERIAL_TESTS:
+            item.add_marker(pytest.mark.serial)
 
 
 def make(target: str) -> None:
