@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
@@ -156,18 +158,35 @@ def test_duty_mismatch_stops_on_what_the_link_cross_check_found(scenario):
     assert loop.check_duty_mismatch in loop.send_checks
 
 
-def test_link_stall_stops_once_the_board_confirms_nothing_for_the_limit(scenario):
+def _at(scenario, k: int) -> Cycle:
+    return Cycle(**{**_cycle(scenario).__dict__, "k": k})
+
+
+def test_link_stall_stops_once_the_board_confirms_nothing_for_the_limit(scenario, monkeypatch):
     link = _Link()
     loop = _loop(scenario, link=link, link_stall_s=0.25)
-    assert loop.check_link_stall(_cycle(scenario)) is None           # a link without the figure (None)
+    assert loop.check_link_stall(_at(scenario, 3)) is None           # a link without the figure (None)
     link.unconfirmed_s = 0.002                                          # a round trip: healthy
-    assert loop.check_link_stall(_cycle(scenario)) is None
+    assert loop.check_link_stall(_at(scenario, 3)) is None
     link.unconfirmed_s = 0.7                                            # a board 700 ms behind
-    # ... but not at the first send: what is pending then was sent before this loop drove the board
-    assert loop.check_link_stall(Cycle(**{**_cycle(scenario).__dict__, "k": 0})) is None
-    stop = loop.check_link_stall(Cycle(**{**_cycle(scenario).__dict__, "k": 5}))
+    stop = loop.check_link_stall(_at(scenario, 5))
     assert isinstance(stop, Stop) and stop.reason is StopReason.LINK_STALL and stop.reason.is_fault
     assert "700 ms" in stop.detail["detail"] and "behind" in stop.detail["detail"]
     assert loop.check_link_stall in loop.send_checks
+    # A run's first sends: what is pending then was sent before this loop drove the board (a
+    # clear_fault before ~0.6 s of start-up work); at 1 ms the answer to the first send may come
+    # cycles later (the bench at SCHED_FIFO stopped at cycle 1): the stall counts from the first send.
+    clock = [100.0]
+    monkeypatch.setattr(time, "monotonic", lambda: clock[0])
+    loop = _loop(scenario, link=link, link_stall_s=0.25)
+    assert loop.check_link_stall(_at(scenario, 0)) is None
+    clock[0] += 0.001
+    link.unconfirmed_s = 0.701
+    assert loop.check_link_stall(_at(scenario, 1)) is None
+    clock[0] += 0.2
+    assert loop.check_link_stall(_at(scenario, 201)) is None
+    clock[0] += 0.1                                                     # 301 ms since the first send
+    stop = loop.check_link_stall(_at(scenario, 301))
+    assert stop is not None and stop.reason is StopReason.LINK_STALL and "301 ms" in stop.detail["detail"]
     # in lock step the loop waits for every answer itself: no stall check
     assert _loop(scenario, link=link, lockstep=True, realtime=False).check_link_stall(_cycle(scenario)) is None

@@ -258,6 +258,7 @@ class ControlLoop:
         self._yield = hasattr(os, "sched_yield")
         self.overruns = self.late_frames = 0
         self.budget: CpuBudget | None = None
+        self._t_first_send: float | None = None   # time.monotonic() at this run's first send (check_link_stall)
         # The stop checks, in order, by the stage of the cycle after which they run. To add one,
         # write a method `(Cycle) -> Stop | None` and append it to the right list.
         self.measurement_checks: list[StopCheck] = [self.check_ball_lost, self.check_out_of_workspace]
@@ -300,6 +301,7 @@ class ControlLoop:
         self.controller.reset()
         self._prev_action = None  # set from the first measurement (hold duty there)
         self._lost, self._last_frame_t = 0, float("nan")
+        self._t_first_send = None
         stop: Stop | None = None
         old_handlers = self._install_signals()
         if self.log:
@@ -581,11 +583,18 @@ class ControlLoop:
         """LINK_STALL when, on the wall clock, the board has confirmed none of this host's frames
         for config.link_stall_s (the link's `unconfirmed_s`): it stopped answering or fell behind."""
         cfg = self.config
-        if not cfg.realtime or cfg.lockstep or cyc.k == 0:
-            # the first send: frames still pending then are from before this loop drove the board
-            # (a handshake's, a previous run's), waited through the start-up work; its answer clears them
+        if not cfg.realtime or cfg.lockstep:
+            return None
+        if cyc.k == 0:
+            # Frames still pending at the first send are from before this loop drove the board (a
+            # clear_fault's, a handshake's), as old as the start-up work (the hold currents, the
+            # CPU debt slept off: ~0.5 s). An answer to one of this loop's frames clears them, but
+            # at 1 ms it may come cycles later: until then the stall counts from the first send.
+            self._t_first_send = time.monotonic()   # the link's clock (unconfirmed_s)
             return None
         age = getattr(self.link, "unconfirmed_s", None)
+        if isinstance(age, float) and self._t_first_send is not None:
+            age = min(age, time.monotonic() - self._t_first_send)
         if isinstance(age, float) and age > cfg.link_stall_s:
             return Stop(StopReason.LINK_STALL, {"detail": (
                 f"the board has confirmed none of the frames sent in the last {age * 1e3:.0f} ms (limit "

@@ -54,6 +54,30 @@ _POLY_COEFS = [(order, alpha.coef, beta.coef, alpha.deriv().coef, beta.deriv().c
                for order, alpha, beta in _POLYS]
 
 
+def _series_blocks() -> list[tuple[int, np.ndarray]]:
+    """Per order l, ForceKernel's (6, l + 1) block: the power-series coefficients of the six
+    per-coil sums (A, Bc, X, A_s, Y, Bc_s) per rho_l. Constants: computed once here, not per
+    kernel (a kernel is built per `magnetic_force` call, ~200 times per `hold_currents`, where
+    these polynomial operations were most of its ~0.6 s)."""
+    out = []
+    s_poly = np.polynomial.Polynomial([0.0, 1.0])
+    for order, alpha, beta in _POLYS:
+        x_poly = -(order + 3) * alpha - s_poly * alpha.deriv()  # r A_r - s A_s - A per rho_l
+        y_poly = -(order + 2) * beta - s_poly * beta.deriv()  # r Bc_r - s Bc_s per rho_l
+        polys = (alpha, beta, x_poly, alpha.deriv(), y_poly, beta.deriv())  # the order of ForceKernel._acc
+        powers = order + 1
+        block = np.zeros((6, powers))
+        for row, poly in enumerate(polys):
+            coef = poly.coef[:powers]
+            block[row, :len(coef)] = coef
+        block.setflags(write=False)
+        out.append((order, block))
+    return out
+
+
+_SERIES_BLOCKS = _series_blocks()
+
+
 def _polyval(c: np.ndarray, x: np.ndarray) -> np.ndarray:
     """sum_k c[k] x^k by Horner's rule, as numpy.polynomial.polynomial.polyval (the same bits)."""
     c0 = c[-1] + x * 0
@@ -228,20 +252,11 @@ class ForceKernel:
         # (6, K) @ (K, C N) product replaces ~30 small array operations per call.
         self._orders = []   # (order, rel (C, 1) or None for the dipole, first basis row, powers)
         cols: list[np.ndarray] = []
-        s_poly = np.polynomial.Polynomial([0.0, 1.0])
-        for j, (order, alpha, beta) in enumerate(_POLYS):
+        for j, (order, block) in enumerate(_SERIES_BLOCKS):
             if j > 0 and not np.any(rows[:, j]):
                 continue
             rel = None if j == 0 else (rows[:, j] / np.where(gain != 0, gain, 1.0))[:, None].astype(self.dtype)
-            x_poly = -(order + 3) * alpha - s_poly * alpha.deriv()  # r A_r - s A_s - A per rho_l
-            y_poly = -(order + 2) * beta - s_poly * beta.deriv()  # r Bc_r - s Bc_s per rho_l
-            polys = (alpha, beta, x_poly, alpha.deriv(), y_poly, beta.deriv())  # the order of self._acc
-            powers = order + 1
-            block = np.zeros((6, powers))
-            for row, poly in enumerate(polys):
-                coef = poly.coef[:powers]
-                block[row, :len(coef)] = coef
-            self._orders.append((order, rel, sum(c.shape[1] for c in cols), powers))
+            self._orders.append((order, rel, sum(c.shape[1] for c in cols), block.shape[1]))
             cols.append(block)
         self._orders = self._orders if len(self._orders) > 1 else []
         self._coefmat = np.ascontiguousarray(np.concatenate(cols, axis=1), dtype=self.dtype)  # (6, K)
