@@ -293,3 +293,39 @@ def test_extension_of_all_envs_is_the_indexed_path_bit_for_bit(name, n_envs):
         assert np.array_equal(got.view(np.uint32), want.view(np.uint32)), k
         assert np.array_equal(fast.integral.view(np.uint32), ref.integral.view(np.uint32))
         assert np.array_equal(fast.ema.view(np.uint32), ref.ema.view(np.uint32))
+
+
+@pytest.mark.parametrize("name", ["2d", "3d"])
+def test_extension_of_one_env_in_floats_is_the_array_path_bit_for_bit(name):
+    """extend_one (a policy on the host, every cycle: Python floats rounded to float32) equals
+    extend (numpy float32) bit for bit, through resets, NaN, huge values (inf) and clipping, and
+    PolicyObservation.into writes what PolicyObservation gives."""
+    from pentabot.model.observation import ObservationExtension, PolicyObservation, observation_dim
+
+    s = load_scenario(name)
+    fast, ref = ObservationExtension(s, 1), ObservationExtension(s, 1)
+    pol_fast, pol_ref = PolicyObservation(s, 2), PolicyObservation(s, 2)
+    row = np.zeros(observation_dim(s, 2), np.float32)
+    rng = np.random.default_rng(2)
+    for k in range(600):
+        if k % 250 == 0:
+            for e in (fast, ref):
+                e.reset(1)
+            for p in (pol_fast, pol_ref):
+                p.reset()
+        base = (rng.normal(size=(1, observation_dim(s, 1))) * rng.choice([0.01, 0.3, 2.0, 50.0])).astype(np.float32)
+        if k == 333:
+            base[0, -1] = np.nan
+        if k in (334, 335):   # act - ema past float32's range: inf, as numpy
+            base[0, 2 * s.dim + 1:2 * s.dim + 1 + s.n_coils] = 3.4e38 if k == 335 else -3.4e38
+        with np.errstate(over="ignore", invalid="ignore"):   # inf - inf: NaN on both paths
+            want = ref.extend(base)[0, base.shape[1]:]
+            want_pol = pol_ref(base[0]).reshape(-1)
+        got = np.array(fast.extend_one(base[0].tolist()), np.float32)
+        assert np.array_equal(got.view(np.uint32), want.view(np.uint32)), k
+        assert np.array_equal(fast.integral.view(np.uint32), ref.integral.view(np.uint32))
+        assert np.array_equal(fast.ema.view(np.uint32), ref.ema.view(np.uint32))
+        pol_fast.into(base[0], row)
+        assert np.array_equal(row.view(np.uint32), want_pol.view(np.uint32)), k
+    with pytest.raises(ValueError, match="width"):
+        fast.extend_one([0.0])

@@ -109,6 +109,8 @@ class ObservationExtension:
         self._int_step = np.float32(dt / INT_GAIN_S)
         self._leak = np.float32(np.exp(-dt / INT_LEAK_S))
         self._alpha = np.float32(1.0 - np.exp(-dt / EMA_TAU_S))
+        # extend_one's constants as Python floats (the float32 values exactly)
+        self._int_step_f, self._leak_f, self._alpha_f = float(self._int_step), float(self._leak), float(self._alpha)
         self.reset(n_envs)
 
     def reset(self, n_envs: int) -> None:
@@ -173,6 +175,55 @@ class ObservationExtension:
         return np.concatenate([base, integ, ema], axis=1)
 
 
+    def extend_one(self, base: list[float]) -> list[float]:
+        """`extend` of a one-env extension for one version-1 observation, as the floats of its
+        base_dim float32 values -> the D + C entries appended (integral, average), float32 values
+        as floats. The same float32 operations in the same order as `_extend_all`, bit for bit
+        (tests compare them), in Python floats instead of a dozen numpy calls on one row (the
+        host, every cycle): each step's results are rounded to float32 together through an
+        array('f') (out of range: +-inf, as numpy; a float32 sum, difference or product computed
+        in double and rounded once is the float32 result: 53 >= 2 * 24 + 2 bits)."""
+        if self.n_envs != 1:
+            raise ValueError(f"extend_one is for an extension of one env, this one has {self.n_envs}")
+        if len(base) != self.base_dim:
+            raise ValueError(f"expected a version-1 observation of width {self.base_dim}, got {len(base)}")
+        dim, e0 = self.dim, self._err0
+        act = base[self._act0:self._act0 + self.n_coils]
+        if self._any_fresh:   # as _extend_all: the integral starts at 0, the average at this action
+            integ, ema = [0.0] * dim, act
+            self._fresh[0] = False
+            self._any_fresh = False
+        else:
+            integ0, ema0 = self.integral[0].tolist(), self.ema[0].tolist()
+            leak, step, alpha, clip, top = self._leak_f, self._int_step_f, self._alpha_f, INT_ERR_CLIP, INT_MAX
+            t = []
+            for a in range(dim):
+                t.append(integ0[a] * leak)
+            for a in range(dim):
+                # np.maximum / np.minimum as comparisons that keep a NaN (Python's min/max may drop it)
+                e = base[e0 + a]
+                t.append((-clip if e < -clip else clip if e > clip else e) * step)
+            for m, x in zip(ema0, act, strict=True):
+                t.append(x - m)
+            r1 = array("f", t)
+            t = []
+            for a in range(dim):
+                t.append(r1[a] + r1[dim + a])
+            for d in r1[2 * dim:]:
+                t.append(d * alpha)
+            r2 = array("f", t)
+            integ = []
+            for x in r2[:dim]:
+                integ.append(-top if x < -top else top if x > top else x)
+            t = []
+            for m, d in zip(ema0, r2[dim:], strict=True):
+                t.append(m + d)
+            ema = array("f", t).tolist()
+        self.integral[0] = integ
+        self.ema[0] = ema
+        return integ + ema
+
+
 class PolicyObservation:
     """A policy's observation (1, obs_dim) of its layout `version` from what a caller hands it:
     the version-1 observation (bench, host), extended here, or one already of that version.
@@ -188,6 +239,18 @@ class PolicyObservation:
         """Forget the history (a new run)."""
         if self._extension is not None:
             self._extension.reset(1)
+
+    def into(self, obs: np.ndarray, out: np.ndarray) -> None:
+        """Write the policy's observation of `obs` into `out` (obs_dim,) float32 (a policy's bound
+        input row): what `__call__` gives, without its arrays for the version-1 observation
+        (base_dim,) a version-2 policy is handed every cycle (ObservationExtension.extend_one)."""
+        ext = self._extension
+        if ext is not None and isinstance(obs, np.ndarray) and obs.shape == (self.base_dim,) \
+                and obs.dtype == np.float32:
+            row = obs.tolist()
+            out[:] = row + ext.extend_one(row)
+        else:
+            out[:] = self(obs).reshape(-1)
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         """(1, width) float32 -> (1, obs_dim) float32; ValueError for a width it cannot use."""

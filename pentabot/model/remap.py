@@ -38,15 +38,25 @@ class RemapWeights:
     def __init__(self, scenario: Scenario) -> None:
         self._centers = [tuple(float(v) for v in c) for c in scenario.coil_centers_m]
         self._inv_ref2 = [float(v) for v in 1.0 / scenario.remap_reference_m**2]
+        self._coils = list(zip(self._centers, self._inv_ref2, strict=True))
+        self._dim = int(scenario.dim)
 
     def weights(self, pos_m: np.ndarray, out: np.ndarray) -> np.ndarray:
         """Fill `out` (C,) with w = min(d_m^2, 1) at the ball position pos_m (D,); returns out."""
-        pos = pos_m.tolist()
-        for i, (c, inv) in enumerate(zip(self._centers, self._inv_ref2, strict=True)):
-            d2 = 0.0
-            for p, q in zip(pos, c, strict=True):
-                d2 += (p - q) * (p - q)
-            out[i] = min(d2 * inv, 1.0)
+        out[:] = self.weights_of(pos_m.tolist())
+        return out
+
+    def weights_of(self, pos_m: list[float]) -> list[float]:
+        """w = min(d_m^2, 1) per coil at the ball position `pos_m` (D floats), as floats."""
+        if len(pos_m) != self._dim:
+            raise ValueError(f"expected a position of {self._dim} values, got {len(pos_m)}")
+        out = []
+        for c, inv in self._coils:
+            d2 = 0.0   # the squares summed in axis order, as remap_weight accumulates them (not sum():
+            for p, q in zip(pos_m, c, strict=True):   # 3.12's sum of floats is compensated)
+                d = p - q
+                d2 += d * d
+            out.append(min(d2 * inv, 1.0))
         return out
 
 

@@ -174,6 +174,7 @@ class OnnxPolicy:
         self._weight = np.ones(n_scn)
         self._obs = np.zeros((1, self.obs_dim), np.float32)
         self._out = np.zeros((1, n_scn), np.float32)
+        self._obs_row, self._out_row = self._obs[0], self._out[0]   # views of the bound buffers
         self._binding = self._session.io_binding()
         self._binding.bind_input(INPUT_NAME, "cpu", 0, np.float32, list(self._obs.shape), self._obs.ctypes.data)
         self._binding.bind_output(OUTPUT_NAME, "cpu", 0, np.float32, list(self._out.shape), self._out.ctypes.data)
@@ -205,24 +206,24 @@ class OnnxPolicy:
 
     def act(self, inp: ControlInput) -> np.ndarray:
         obs = inp.obs
-        if isinstance(obs, np.ndarray) and obs.shape == self._obs.shape[1:] and self.obs_version == 1:
-            self._obs[0] = obs   # already this policy's layout: straight into the bound input (float32)
+        if self.obs_version == 1 and isinstance(obs, np.ndarray) and obs.shape == self._obs_row.shape:
+            self._obs_row[:] = obs   # already this policy's layout: straight into the bound input (float32)
         else:
-            try:
-                obs = self._observation(obs)  # a version-1 observation extended to the policy's layout
+            try:   # a version-1 observation extended to the policy's layout, into the bound input
+                self._observation.into(obs, self._obs_row)
             except ValueError as exc:
                 raise PentabotError(f"{self.name}: {exc}") from None
-            self._obs[0] = obs.reshape(-1)  # into the bound input buffer (cast to float32)
         self._run()
         # plain floats from here on: for a handful of values numpy's per-call cost is most of it
-        raw = self._out[0].tolist()
+        raw = self._out_row.tolist()
         if not all(map(math.isfinite, raw)):
             raise PentabotError(f"{self.name} returned a non-finite action {raw}: coils off")
         clipped = [-1.0 if a < -1.0 else 1.0 if a > 1.0 else a for a in raw]
         self.last_action[:] = clipped   # float32 values clipped: exactly representable, as before
         if self.remap:
             # the policy's metadata decides, not the scenario's remap setting: it was trained that way
-            w = self._remap_weights.weights(np.asarray(inp.pos_m, float), self._weight).tolist()
+            pos = inp.pos_m
+            w = self._remap_weights.weights_of(pos.tolist() if isinstance(pos, np.ndarray) else [float(p) for p in pos])
             clipped = [a * wi for a, wi in zip(clipped, w, strict=True)]
         duty = np.array(clipped)
         if self.adapter.settings.enabled:
