@@ -160,6 +160,34 @@ def test_one_track_fast_path_matches_the_vectorized_filter():
     assert a.rejected_total[0] == b.rejected_total[0] > 5 and a.reacquired_total[0] == b.reacquired_total[0] >= 1
 
 
+def test_one_track_float_state_and_the_arrays_agree_when_mixed():
+    """update_one keeps the track's state in floats between calls; pos/vel, update() and reset()
+    see it (written back first): a run that mixes them equals one through update() alone."""
+    rng = np.random.default_rng(7)
+    a, b = _tracker(), _tracker()
+    a.reset(None, np.zeros((1, 2)), 0.0)
+    b.reset(None, np.zeros((1, 2)), 0.0)
+    t = 0.0
+    for k in range(200):
+        t += T
+        z = np.array([0.01 * np.sin(3 * t), 0.005 * t]) + 3e-4 * rng.standard_normal(2)
+        if k % 37 == 11:
+            z = z + 0.03                                    # an outlier (re-acquired after a few)
+        pa, va = a.update(z[None], t)
+        if k % 3 == 0:
+            pb, vb = b.update(z[None], t)                   # the array path on the float state
+            pb, vb = pb[0], vb[0]
+        else:
+            pb, vb = b.update_one(z, t)
+        np.testing.assert_array_equal(pb, pa[0])
+        np.testing.assert_array_equal(vb, va[0])
+        np.testing.assert_array_equal(b.pos, a.pos)
+        if k == 120:
+            a.reset(None, z[None], t)
+            b.reset(None, z[None], t)
+    assert a.rejected_total[0] == b.rejected_total[0] > 0 and a.noise_m[0] == b.noise_m[0]
+
+
 def test_reference_shaper_respects_its_limits_and_follows_a_path():
     from pentabot.model.controllers.reference import ReferenceShaper
 

@@ -181,16 +181,32 @@ class BallTracker:
         self._accepted = np.zeros(n, dtype=np.int64)  # accepted detections since the last restart
         self._rej_z = np.zeros((dim, n))  # the last rejected detection and its time (re-acquisition)
         self._rej_t = np.zeros(n)
+        # update_one's copy of the one track's private state (_p, _v, _hist, _hist_t, _rej_z,
+        # _rej_t) as floats; while set it is newer than those arrays (_flush_one writes it back)
+        self._one: _OneTrack | None = None
+        self._gain_cache: tuple[float, tuple[float, float, float]] | None = None   # _gain_terms'
 
     @property
     def pos(self) -> np.ndarray:
         """The filtered positions (N, D) at the latest frame's time, m (a view)."""
+        self._flush_one()
         return self._p.T
 
     @property
     def vel(self) -> np.ndarray:
         """The filtered velocities (N, D), m/s (a view)."""
+        self._flush_one()
         return self._v.T
+
+    def _flush_one(self) -> None:
+        """Write update_one's float state back into the arrays (before anything else reads them)."""
+        one = self._one
+        if one is None:
+            return
+        self._p[:, 0], self._v[:, 0] = one.p, one.v
+        self._hist[:, :, 0], self._hist_t[:, 0] = one.hist, one.hist_t
+        self._rej_z[:, 0], self._rej_t[0] = one.rej_z, one.rej_t
+        self._one = None
 
     def gains(self) -> tuple[np.ndarray, np.ndarray]:
         """(alpha, beta) per track (N,) for the current noise estimate."""
@@ -215,6 +231,7 @@ class BallTracker:
     def reset(self, idx: np.ndarray | slice | None, pos_m: np.ndarray, t_s: float | np.ndarray = 0.0,
               vel_m_s: np.ndarray | float = 0.0) -> None:
         """Start tracks `idx` (all if None) at `pos_m` (n, D) seen at `t_s` with velocity `vel_m_s`."""
+        self._flush_one()
         sel = slice(None) if idx is None else idx
         self._p[:, sel] = np.asarray(pos_m).T
         vel = np.asarray(vel_m_s, float)
@@ -231,6 +248,7 @@ class BallTracker:
         """Feed detections (N, D) taken at `t_s`; `new` (N,) marks tracks with a new frame
         (default all); `accel_m_s2` (N, D), when known, is the acceleration that acted on each
         ball over the frame interval. Returns (pos (N, D), vel (N, D)), views of the state."""
+        self._flush_one()
         s = self.settings
         t = np.broadcast_to(np.asarray(t_s, dtype=float), self.prev_t.shape)
         dt = t - self.prev_t
@@ -309,59 +327,78 @@ class BallTracker:
 
     def update_one(self, pos_m: np.ndarray, t_s: float, accel_m_s2: np.ndarray | None = None
                    ) -> tuple[np.ndarray, np.ndarray]:
-        """`update` for one track (N = 1) in plain floats: the same arithmetic in the same order,
-        without numpy's per-call overhead on a few values (the host calls it every frame; ~10x
-        faster). Returns (pos (D,), vel (D,)), new arrays."""
-        if self.n != 1:
+        """`update` for one track (N = 1, float64) in plain floats: the same arithmetic in the same
+        order (tests compare them), without numpy's per-call overhead on a few values (the host
+        calls it every frame): the track's private state stays in floats between calls
+        (`_one`), the gains are computed once per noise estimate. Returns (pos (D,), vel (D,)),
+        new arrays."""
+        if self.n != 1 or self._p.dtype != np.float64 or self._v.dtype != np.float64:
             a = None if accel_m_s2 is None else np.asarray(accel_m_s2, float).reshape(1, -1)
             p, v = self.update(np.asarray(pos_m, float).reshape(1, -1), float(t_s), None, a)
             return p[0].copy(), v[0].copy()
         s = self.settings
+        one = self._one if self._one is not None else self._take_one()
         t = float(t_s)
         dt = t - float(self.prev_t[0])
-        p, v = self._p[:, 0].tolist(), self._v[:, 0].tolist()
+        p, v = one.p, one.v
         if not dt > 0:
             return np.array(p), np.array(v)
         z = np.asarray(pos_m, float).ravel().tolist()
-        if accel_m_s2 is None:
-            p_pred = [pi + vi * dt for pi, vi in zip(p, v, strict=True)]
-            v_pred = v
-        else:
-            acc = np.asarray(accel_m_s2, float).ravel().tolist()
-            p_pred = [pi + vi * dt + 0.5 * ai * dt * dt for pi, vi, ai in zip(p, v, acc, strict=True)]
-            v_pred = [vi + ai * dt for vi, ai in zip(v, acc, strict=True)]
-        innov = [zi - pi for zi, pi in zip(z, p_pred, strict=True)]
         noise = float(self.noise_m[0])
-        gate = s.gate_sigma * self._innovation_std_one(noise) + s.gate_accel_m_s2 * dt * dt
-        accept = all(abs(e) <= gate for e in innov)
+        gate = s.gate_sigma * self._gain_terms(noise)[2] + s.gate_accel_m_s2 * dt * dt
+        p_pred, innov = [], []
+        accept = True
+        if accel_m_s2 is None:
+            v_pred = v
+            for pi, vi, zi in zip(p, v, z, strict=True):
+                pp = pi + vi * dt
+                p_pred.append(pp)
+                e = zi - pp
+                innov.append(e)
+                accept = accept and abs(e) <= gate   # False for a NaN, as the array path's
+        else:
+            v_pred = []
+            acc = np.asarray(accel_m_s2, float).ravel().tolist()
+            for pi, vi, ai, zi in zip(p, v, acc, z, strict=True):
+                pp = pi + vi * dt + 0.5 * ai * dt * dt
+                p_pred.append(pp)
+                v_pred.append(vi + ai * dt)
+                e = zi - pp
+                innov.append(e)
+                accept = accept and abs(e) <= gate
         if accept:
             self.rejects[0] = 0
-            noise = self._follow_noise_one(z, t, noise)
-            alpha, beta = self._gains_one(noise)
-            lim = s.clip_sigma * self._innovation_std_one(noise)
+            noise = self._follow_noise_one(one, z, t, noise)
+            alpha, beta, std = self._gain_terms(noise)
+            lim = s.clip_sigma * std
             kv = beta / dt
-            used = [min(max(e, -lim), lim) for e in innov]
-            p_new = [pi + alpha * u for pi, u in zip(p_pred, used, strict=True)]
-            v_new = [vi + kv * u for vi, u in zip(v_pred, used, strict=True)]
+            p_new, v_new = [], []
+            for pp, vp, e in zip(p_pred, v_pred, innov, strict=True):
+                u = min(max(e, -lim), lim)
+                p_new.append(pp + alpha * u)
+                v_new.append(vp + kv * u)
         else:
             self.rejects[0] += 1
             self.rejected_total[0] += 1
             p_new, v_new = p_pred, list(v_pred)
             if self.rejects[0] >= s.reacquire_frames:
-                span = t - float(self._rej_t[0])
+                span = t - one.rej_t
                 ok = span > 0 and span <= 2.5 * s.frame_period_s
-                rz = self._rej_z[:, 0].tolist()
                 p_new = z
-                v_new = [(zi - ri) / span if ok else 0.0 for zi, ri in zip(z, rz, strict=True)]
+                v_new = [(zi - ri) / span if ok else 0.0 for zi, ri in zip(z, one.rej_z, strict=True)]
                 self.rejects[0] = 0
                 self._accepted[0] = 0
                 self.reacquired_total[0] += 1
-            self._rej_z[:, 0] = z
-            self._rej_t[0] = t
-        self._p[:, 0] = p_new
-        self._v[:, 0] = v_new
+            one.rej_z, one.rej_t = z, t
+        one.p, one.v = p_new, v_new
         self.prev_t[0] = t
         return np.array(p_new, float), np.array(v_new, float)
+
+    def _take_one(self) -> _OneTrack:
+        """update_one's float state from the arrays (the first call after a reset or an update)."""
+        self._one = _OneTrack(self._p[:, 0].tolist(), self._v[:, 0].tolist(), self._hist[:, :, 0].tolist(),
+                              self._hist_t[:, 0].tolist(), self._rej_z[:, 0].tolist(), float(self._rej_t[0]))
+        return self._one
 
     def _gains_one(self, noise_m: float) -> tuple[float, float]:
         s = self.settings
@@ -370,29 +407,52 @@ class BallTracker:
         alpha = 1.0 - r * r
         return alpha, 2.0 * (2.0 - alpha) - 4.0 * math.sqrt(max(1.0 - alpha, 0.0))
 
-    def _innovation_std_one(self, noise_m: float) -> float:
-        alpha, _ = self._gains_one(noise_m)
-        return noise_m / math.sqrt(max(1.0 - alpha, 1e-6))
+    def _gain_terms(self, noise_m: float) -> tuple[float, float, float]:
+        """(alpha, beta, innovation std) of one track at the noise estimate `noise_m`: computed
+        once per estimate (update_one needs them for the gate, then for the new noise, which the
+        next frame's gate uses again)."""
+        cache = self._gain_cache
+        if cache is not None and cache[0] == noise_m:
+            return cache[1]
+        alpha, beta = self._gains_one(noise_m)
+        terms = (alpha, beta, noise_m / math.sqrt(max(1.0 - alpha, 1e-6)))
+        self._gain_cache = (noise_m, terms)
+        return terms
 
-    def _follow_noise_one(self, z: list[float], t: float, noise_m: float) -> float:
+    def _innovation_std_one(self, noise_m: float) -> float:
+        return self._gain_terms(noise_m)[2]
+
+    def _follow_noise_one(self, one: _OneTrack, z: list[float], t: float, noise_m: float) -> float:
         """_follow_noise for the one track of an accepted detection; returns the new noise std."""
         s = self.settings
-        h, ht = self._hist[:, :, 0].tolist(), self._hist_t[:, 0].tolist()
-        spacing = (t - ht[0], ht[0] - ht[1], ht[1] - ht[2])
-        even = all(abs(x - s.frame_period_s) <= 0.25 * s.frame_period_s for x in spacing)
-        if even and self._accepted[0] >= 3:
+        h, ht = one.hist, one.hist_t
+        fp = s.frame_period_s
+        tol = 0.25 * fp
+        # the four frames evenly spaced (no drop between): the third difference is valid
+        if abs(t - ht[0] - fp) <= tol and abs(ht[0] - ht[1] - fp) <= tol and abs(ht[1] - ht[2] - fp) <= tol \
+                and self._accepted[0] >= 3:
             q = noise_m * _D3_MEDIAN
             signs = [_sign(abs(zi - 3.0 * a + 3.0 * b - c) - q)
                      for zi, a, b, c in zip(z, h[0], h[1], h[2], strict=True)]
             noise_m = noise_m * math.exp(s.noise_rate * (sum(signs) / len(signs)))
             noise_m = min(max(noise_m, s.noise_min_m), s.noise_max_m)
             self.noise_m[0] = noise_m
-        self._hist[1:, :, 0] = self._hist[:-1, :, 0]
-        self._hist[0, :, 0] = z
-        self._hist_t[1:, 0] = self._hist_t[:-1, 0]
-        self._hist_t[0, 0] = t
+        one.hist = [z, h[0], h[1]]
+        one.hist_t = [t, ht[0], ht[1]]
         self._accepted[0] += 1
         return noise_m
+
+
+@dataclass
+class _OneTrack:
+    """BallTracker.update_one's state of its one track, as floats (D values per list)."""
+
+    p: list[float]
+    v: list[float]
+    hist: list[list[float]]   # the last three accepted detections, newest first
+    hist_t: list[float]
+    rej_z: list[float]
+    rej_t: float
 
 
 def _sign(x: float) -> float:
