@@ -32,3 +32,13 @@ def test_bench_latency_compares_spin_settings_interleaved(capsys: pytest.Capture
     assert "medians over 2 interleaved runs per setting" in out and "ratio 300/0" in out
     assert re.search(r"^\s+total\s+\d+ / \d+\s+\d+ / \d+\s+[\d.]+ / [\d.]+$", out, re.M), out
     assert "spin 300 us:" in out and "loop thread CPU" in out
+
+
+def test_bench_latency_runs_a_model_based_controller_on_the_replay(capsys: pytest.CaptureFixture[str]) -> None:
+    """The replayed ball does not respond to the commands: the commanded acceleration a model-based
+    controller hands its tracker must not move the estimate (it left the workspace at 1e11 mm
+    within 7 cycles at 1 ms)."""
+    assert main(["bench", "latency", "--scenario", "2d", "--controller", "model", "--cycles", "60",
+                 "--period-ms", "1", "--camera-size", "320x240"]) == 0
+    out = capsys.readouterr().out
+    assert "60 cycles (done)" in out and "stopped early" not in out, out

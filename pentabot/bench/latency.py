@@ -173,6 +173,7 @@ def run(args: argparse.Namespace) -> int:
                                     lost_frames_limit=10**9, workspace_margin_m=1.0, spin_s=spin_us * 1e-6,
                                     cpu_budget_share=budget_share)
                 loop = ControlLoop(scn, vision, controller, link, lambda t: center, config)
+                _replay_ignores_commands(vision)
                 cpu0, wall0 = time.thread_time(), time.perf_counter()
                 result = loop.run()
                 share = (time.thread_time() - cpu0) / max(time.perf_counter() - wall0, 1e-9)
@@ -215,6 +216,23 @@ def run(args: argparse.Namespace) -> int:
         print(f"  total p99 {p99 * 1e6:.0f} us{which} against the {AIM_S * 1e6:.0f} us aim "
               f"({'met' if p99 < AIM_S else 'not met'} {load})")
     return 0
+
+
+def _replay_ignores_commands(vision: Any) -> None:
+    """The replayed ball does not respond to the commands: a controller's commanded acceleration
+    (what the loop hands a model-based controller's tracker, `accel_source`) is still computed
+    each frame, as on a rig (its cost is the host's), but the tracker gets zero instead. Fed the
+    real one, its prediction leaves the replayed ball and the model's force near a coil feeds
+    that back (`--controller model` ended "out of the workspace at 1e11 mm")."""
+    source = vision.accel_source
+    if source is None:
+        return
+
+    def accel_not_acting() -> np.ndarray | None:
+        accel = source()
+        return None if accel is None else np.zeros_like(accel)
+
+    vision.accel_source = accel_not_acting
 
 
 def compare_table(runs: list[tuple[float, Any, float]], spins: list[float]) -> str:
