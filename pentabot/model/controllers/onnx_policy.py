@@ -222,8 +222,7 @@ class OnnxPolicy:
         self.last_action[:] = clipped   # float32 values clipped: exactly representable, as before
         if self.remap:
             # the policy's metadata decides, not the scenario's remap setting: it was trained that way
-            pos = inp.pos_m
-            w = self._remap_weights.weights_of(pos.tolist() if isinstance(pos, np.ndarray) else [float(p) for p in pos])
+            w = self._remap_weights.weights_of(np.asarray(inp.pos_m, float).tolist())
             clipped = [a * wi for a, wi in zip(clipped, w, strict=True)]
         duty = np.array(clipped)
         if self.adapter.settings.enabled:
