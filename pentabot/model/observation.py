@@ -412,20 +412,35 @@ class ObservationBuilder:
             times = [t - f * period for f in range(N_FRAMES)]
         else:
             times = [t] + times[:N_FRAMES - 1]
-        # push's first rounding to float32: the differences (computed in double there too)
-        r = array("f", [p - c for p, c in zip(pos, self._center_f, strict=True)]
-                  + [g - p for g, p in zip(tgt, pos, strict=True)] + [times[f] - t for f in range(1, N_FRAMES)])
+        if len(pos) != dim or len(tgt) != dim or len(vel) != dim or len(act) != self.n_coils:
+            raise ValueError(f"expected {dim} positions, targets and velocities and {self.n_coils} actions, got "
+                             f"{len(pos)}, {len(tgt)}, {len(vel)} and {len(act)}")
+        # push's first rounding to float32: the differences (computed in double there too). Plain
+        # loops, not comprehensions: on one row their set-up is most of the cost (every cycle).
+        diffs = []
+        for p, c in zip(pos, self._center_f, strict=True):
+            diffs.append(p - c)
+        for g, p in zip(tgt, pos, strict=True):
+            diffs.append(g - p)
+        for f in range(1, N_FRAMES):
+            diffs.append(times[f] - t)
+        r = array("f", diffs)
         ih = self._inv_half_f
         inv_v = 1.0 / VEL_SCALE_M_S
-        frame0 = [r[a] * ih[a] for a in range(dim)] + [v * inv_v for v in vel] + [0.0] + act
-        if len(frame0) != fd:
-            raise ValueError(f"expected {dim} positions and velocities and {self.n_coils} actions, got "
-                             f"{len(pos)}, {len(vel)} and {len(act)}")
+        frame0 = []
+        for a in range(dim):
+            frame0.append(r[a] * ih[a])
+        for v in vel:
+            frame0.append(v * inv_v)
+        frame0.append(0.0)
+        frame0 += act
         frames = frame0 * N_FRAMES if fresh else frame0 + frames[:(N_FRAMES - 1) * fd]
         age = 2 * dim
         for f in range(1, N_FRAMES):
             frames[f * fd + age] = r[2 * dim + f - 1] * self._inv_period_f
-        row = frames + [r[dim + a] * ih[a] for a in range(dim)]
+        row = frames
+        for a in range(dim):
+            row.append(r[dim + a] * ih[a])
         if fresh:
             self._fresh[0] = False
             self._any_fresh = False
