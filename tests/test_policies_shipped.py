@@ -45,3 +45,12 @@ def test_card_matches_a_fresh_bench_run(policy):
         assert abs(got - want) <= 0.1 * want + 0.002, (list(fresh), card_errors)
     reached = sum(s.reached for s in res.metrics.switches)
     assert abs(reached - card_reached) <= 1
+
+
+def test_the_default_controller_is_a_policy_trained_at_the_period_asked():
+    from pentabot.sil.demo import default_controller
+
+    assert default_controller("2d").endswith("pentabot2d_ppo.onnx")   # 10 ms, the paper's period
+    assert default_controller("2d", 0.001).endswith("pentabot2d_1ms.onnx")
+    assert default_controller("3d", 0.001) == "model"   # no 3D policy is trained at 1 ms
+    assert default_controller("2d", 0.002) == "model"

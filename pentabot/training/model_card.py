@@ -77,6 +77,7 @@ def card_text(
     config = run.config_path.read_text().strip() if run.config_path.is_file() else ""
     onnx_meta = read_metadata(onnx_path)
     library = "sb3-contrib" if meta["algo"] in ("tqc", "crossq") else "stable-baselines3"
+    warm = _warm_start(run.config(), meta.get('finetuned_from')) if run.config_path.is_file() else 'unknown'
     lines = [
         f"# {onnx_path.name}: {meta['algo'].upper()} policy for scenario `{meta['scenario']}`",
         "",
@@ -88,7 +89,7 @@ def card_text(
         "|---|---|",
         f"| scenario | `{meta['scenario']}` (obs layout version {meta['obs_layout_version']}) |",
         f"| algorithm | {meta['algo'].upper()} ({library}) |",
-        f"| warm start | {_warm_start(run.config()) if run.config_path.is_file() else 'unknown'} |",
+        f"| warm start | {warm} |",
         f"| action remapping | {'on' if meta.get('remap', True) else 'off'} |",
         f"| observed through | {_estimator_line(meta.get('estimator'))} |",
         f"| seed | {meta.get('seed')} |",
@@ -169,8 +170,14 @@ def _estimator_line(kind: str | None) -> str:
     return "not recorded (raw detections: the envs had no tracker then); runs with the scenario's camera.tracker"
 
 
-def _warm_start(cfg: dict[str, Any]) -> str:
-    """The card's line on the warm start: none (from scratch) or the policy whose actor was copied in."""
+def _warm_start(cfg: dict[str, Any], finetuned_from: str | None = None) -> str:
+    """The card's line on the warm start: none (from scratch), the run a fine-tune continued, or the
+    policy whose actor was copied in."""
+    if finetuned_from:
+        warm = f"the whole model of `{finetuned_from}` (a fine-tune, `--from`)"
+        if cfg.get("actor_warmup_steps"):
+            warm += f"; actor frozen for the first {cfg['actor_warmup_steps']} env steps while the critic relearned"
+        return warm
     if not cfg.get("init_policy"):
         return "none (trained from scratch)"
     warm = f"actor copied from `{cfg['init_policy']}`"
