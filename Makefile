@@ -44,8 +44,8 @@ test: setup system-deps $(PYRIGHT)
 	$(BIN)/python -m pentabot.protocol.codegen --check
 	$(BIN)/ruff check --output-format concise .
 	$(BIN)/python scripts/typecheck.py --pyright $(PYRIGHT) --python $(BIN)/python
-	$(BIN)/python -m pytest -n auto --dist loadfile -m "not serial"
 	$(BIN)/python -m pytest -m serial
+	$(BIN)/python -m pytest -n auto --dist loadfile -m "not serial"
 
 clean:
 	rm -rf build
