@@ -5,7 +5,10 @@
 of the suite has touched yet (the parallel pass leaves Ray and trainings winding down), then the
 rest on all cores (pytest-xdist, a file's tests in one process). The serial ones keep time the way a rig forces it
 (wall-clock HIL runs, deadlines, latency from a click to the coils off, a process killed mid-run),
-so a second test process on the same two cores would measure the machine, not the code.
+so a second test process on the same two cores would measure the machine, not the code. On a
+shared VM even alone they meet its stalls now and then (a 50-100 ms one loses the ball at 10 ms):
+`make test` runs a failed one once more (`--reruns 1`, pytest-rerunfailures; the summary counts
+the reruns), and a second failure fails the suite.
 `pytest` by itself runs all of them in one process.
 """
 
