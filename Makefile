@@ -44,7 +44,7 @@ test: setup system-deps $(PYRIGHT)
 	$(BIN)/python -m pentabot.protocol.codegen --check
 	$(BIN)/ruff check --output-format concise .
 	$(BIN)/python scripts/typecheck.py --pyright $(PYRIGHT) --python $(BIN)/python
-	$(BIN)/python -m pytest -m serial --reruns 1
+	$(BIN)/python scripts/run_serial_tests.py --reruns 1
 	$(BIN)/python -m pytest -n auto --dist loadfile -m "not serial"
 
 clean:

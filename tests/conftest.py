@@ -1,8 +1,8 @@
 """Shared pytest fixtures: building the C/C++ targets the tests need, once per session; and the
 `serial` marker on the tests that measure the wall clock.
 
-`make test` runs the suite in two passes: first the `serial` tests alone, on a machine nothing else
-of the suite has touched yet (the parallel pass leaves Ray and trainings winding down), then the
+`make test` runs the suite in two passes: first the `serial` tests alone, one process per file
+(scripts/run_serial_tests.py), on a machine nothing else of the suite has touched yet, then the
 rest on all cores (pytest-xdist, a file's tests in one process). The serial ones keep time the way a rig forces it
 (wall-clock HIL runs, deadlines, latency from a click to the coils off, a process killed mid-run),
 so a second test process on the same two cores would measure the machine, not the code. On a
