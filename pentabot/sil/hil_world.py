@@ -108,17 +108,34 @@ class HilWorld:
         self.tick_late_s: list[float] = []
         self.late_steps = 0
 
-    def _step_to(self, t_s: float, t_world: float, duty: np.ndarray) -> float:
-        """Advance the (released) ball from t_world to t_s with `duty`; returns the new t_world."""
-        dt = t_s - t_world
-        if dt <= 0:
-            return t_world
+    def _advance(self, t_world: float, now: float, duty: np.ndarray,
+                 changes: list[tuple[float, np.ndarray]]) -> tuple[float, np.ndarray]:
+        """Advance the ball from t_world to `now` in one physics step whose coils see the time
+        average of the applied duties over it: `duty` until the first of `changes` (board time
+        on the monotonic clock, oldest first), each change from its time on (one seen late, before
+        t_world, from t_world). One step per tick is the simulator's own sub-step resolution, and
+        one force evaluation per tick is what lets the world keep a 1 kHz camera on one core.
+        Until the first non-zero duty the ball stays held. Returns (now, the duty in force)."""
+        start, weighted, t_prev = t_world, np.zeros(self.n_coils), t_world
+        for t_change, counts in changes:
+            t_on = min(max(t_change, t_world), now)
+            weighted += duty * (t_on - t_prev)
+            t_prev = t_on
+            duty = counts[: self.n_coils] / PWM_TOP
+            self.duty_changes.append((t_change, counts))
+            if not np.isfinite(self.released_at_s) and np.any(counts):
+                self.released_at_s = start = t_on
+                weighted[:] = 0.0
+        dt = now - start
+        if dt <= 0 or not np.isfinite(self.released_at_s):
+            return now, duty
+        weighted += duty * (now - t_prev)
+        mean = weighted / dt
         if dt > MAX_STEP_S:
             self.late_steps += 1
             dt = MAX_STEP_S
-        if np.isfinite(self.released_at_s):
-            self.physics.step(duty[None, :], dt)
-        return t_s
+        self.physics.step(mean[None, :], dt)
+        return now, duty
 
     def run(self, duration_s: float, stop: list[bool], ready_out=None) -> None:
         """Tick until `duration_s` has passed (0: until stop[0] is set)."""
@@ -134,15 +151,8 @@ class HilWorld:
         while not stop[0] and (duration_s <= 0 or time.perf_counter() - t0 < duration_s):
             now = time.perf_counter()
             self.tick_late_s.append(now - wake)   # how late this wake-up was
-            # 1. physics up to now, the coils switching at the times the board applied each change
-            #    (a change logged before t_world, i.e. seen late, takes effect at once)
-            for t_change, counts in self.duties.new_changes():
-                t_world = self._step_to(min(t_change, now), t_world, duty)
-                duty = counts[: self.n_coils] / PWM_TOP
-                self.duty_changes.append((t_change, counts))
-                if not np.isfinite(self.released_at_s) and np.any(counts):
-                    self.released_at_s = max(t_change, t_world)
-            t_world = self._step_to(now, t_world, duty)
+            # 1. physics up to now, with the duties the board applied meanwhile
+            t_world, duty = self._advance(t_world, now, duty, self.duties.new_changes())
             # 2. the camera: expose on its clock, deliver `latency` later
             if now >= next_exposure:
                 truth = self.physics.pos_m[0].copy()

@@ -12,6 +12,7 @@ the plane of motion being the plane y = 0 that the front camera looks at along +
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -143,6 +144,10 @@ class Renderer:
     """Draws frames of one rig: a static backdrop, rendered once, plus the ball each frame."""
 
     NOISY_BACKDROPS = 8   # noise on the backdrop comes from a small bank (fresh noise near the ball)
+    NOISE_FIELD_PX = 256  # side of the noise field the ball patch's noise is windowed from
+    SUBPIXEL_STEPS = 32   # ball sprites per pixel of centre offset, each axis
+    RADIUS_STEPS = 16     # ... and per pixel of radius
+    MAX_SPRITES = 4096    # the sprite cache is emptied beyond this (~60 MB at the largest radius)
 
     def __init__(self, geometry: RigGeometry, settings: RenderSettings, rng: np.random.Generator) -> None:
         self.geo = geometry
@@ -150,6 +155,8 @@ class Renderer:
         self.rng = rng
         w, h = geometry.size
         self._light = self._lighting_map(w, h)            # (h, w) brightness factor
+        self._light3 = np.repeat(self._light[..., None], 3, axis=2).astype(np.float32)
+        self._sprites: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
         bg_col, _ = self._colors()
         clean = self._light[..., None] * np.asarray(bg_col)[None, None, :]
         clean = self._draw_outlines(clean)
@@ -157,6 +164,12 @@ class Renderer:
             clean = cv2.GaussianBlur(clean, (0, 0), settings.blur)
         self.backdrop = clean.astype(np.float32)          # clean, float, for compositing
         self._bank = [self._noisy(clean) for _ in range(self.NOISY_BACKDROPS if settings.noise > 0 else 1)]
+        # the ball patch's sensor noise: windows of one field drawn once (a fresh draw per frame
+        # cost more than the rest of the frame), at a random offset per frame
+        self._noise_field = rng.normal(0.0, settings.noise, (self.NOISE_FIELD_PX, self.NOISE_FIELD_PX, 3)).astype(
+            np.float32) if settings.noise > 0 else np.zeros((1, 1, 3), np.float32)
+        self._views_f = [(tuple(map(float, v.cam_pos_m)), v.rot.tolist(), float(v.focal_px),
+                          (float(v.principal_px[0]), float(v.principal_px[1]))) for v in geometry.views]
 
     def _colors(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
         if self.settings.bright_ball:
@@ -214,55 +227,107 @@ class Renderer:
 
     def ball_pixels(self, pos_m: np.ndarray) -> list[tuple[float, float, float]]:
         """Per view: (u, v, radius) in pixels of the ball at `pos_m` (D,)."""
-        p = lift_3d(pos_m)
+        # plain floats: for one point, numpy's per-call cost is most of a frame's work
+        p = [float(c) for c in np.asarray(pos_m, dtype=float).reshape(-1)]
+        x, y, z = (p[0], 0.0, p[1]) if len(p) == 2 else (p[0], p[1], p[2])
         out = []
-        for v in self.geo.views:
-            uv, z = v.project(p)
-            out.append((float(uv[0, 0]), float(uv[0, 1]), float(v.focal_px * self.geo.ball_radius_m / z[0])))
+        for (cx, cy, cz), rot, f, (pu, pv) in self._views_f:
+            dx, dy, dz = x - cx, y - cy, z - cz
+            cam = [r0 * dx + r1 * dy + r2 * dz for r0, r1, r2 in rot]
+            out.append((f * cam[0] / cam[2] + pu, f * cam[1] / cam[2] + pv, f * self.geo.ball_radius_m / cam[2]))
         return out
 
     def render(self, pos_m: np.ndarray | None) -> np.ndarray:
         """One BGR uint8 frame with the ball at `pos_m` (D,) metres, or no ball (None)."""
-        bank = self._bank[int(self.rng.integers(len(self._bank)))]
-        img = bank.copy()
+        # one generator call per frame for the backdrop and the offset into the noise field (a
+        # call costs as much as the arithmetic of the whole ball patch)
+        pick = int(self.rng.bit_generator.random_raw())
+        img = self._bank[pick % len(self._bank)].copy()
         if pos_m is None:
             return img
         _, ball_col = self._colors()
         for v, (u, vv, rad) in zip(self.geo.views, self.ball_pixels(pos_m), strict=True):
-            self._draw_ball(img, v, u, vv, rad, ball_col)
+            self._draw_ball(img, v, u, vv, rad, ball_col, noise_at=((pick >> 16) & 0xFFFF, (pick >> 32) & 0xFFFF))
         return img
 
     def _draw_ball(self, img: np.ndarray, view: PinholeView, u: float, v: float, rad: float,
-                   ball_col: tuple[float, ...], flat: bool = False) -> None:
+                   ball_col: tuple[float, ...], flat: bool = False, noise_at: tuple[int, int] | None = None) -> None:
         """Composite a shaded (flat: uniform), anti-aliased disk with a sub-pixel centre into
-        `img` within the view."""
-        s = self.settings
-        margin = int(np.ceil(rad + 2 + 3 * s.blur))
+        `img` within the view, lit by the view's lighting there. Its sensor noise is a window
+        of a pre-drawn noise field at `noise_at` (drawn here when None)."""
+        iu, iv = math.floor(u), math.floor(v)
+        prem, keep = self._sprite(u - iu, v - iv, rad, ball_col, flat)
+        margin = (prem.shape[1] - 2) // 2
         x0v, y0v, vw, vh = view.viewport
-        xa, xb = max(x0v, int(np.floor(u)) - margin), min(x0v + vw, int(np.floor(u)) + margin + 2)
-        ya, yb = max(y0v, int(np.floor(v)) - margin), min(y0v + vh, int(np.floor(v)) + margin + 2)
-        if xa >= xb or ya >= yb:
+        xa, ya = iu - margin, iv - margin
+        # the sprite clipped to the view
+        sx, sy = max(0, x0v - xa), max(0, y0v - ya)
+        ex, ey = min(prem.shape[1], x0v + vw - xa), min(prem.shape[0], y0v + vh - ya)
+        if sx >= ex or sy >= ey:
             return
-        yy, xx = np.mgrid[ya:yb, xa:xb].astype(np.float32)
-        dx, dy = xx - u, yy - v
+        prem, keep = prem[sy:ey, sx:ex], keep[sy:ey, sx:ex]
+        xa, ya, xb, yb = xa + sx, ya + sy, xa + ex, ya + ey
+        # same-shape (h, w, 3) operands throughout: numpy broadcasts a channel axis slowly
+        out = self.backdrop[ya:yb, xa:xb] * keep
+        out += prem * self._light3[ya:yb, xa:xb]
+        if self.settings.noise > 0:
+            out += self._noise_window(out.shape[:2], noise_at)
+        np.maximum(out, 0.0, out=out)
+        img[ya:yb, xa:xb] = cv2.convertScaleAbs(out)   # rounds and saturates to uint8
+
+    def _sprite(self, fu: float, fv: float, rad: float, ball_col: tuple[float, ...],
+                flat: bool) -> tuple[np.ndarray, np.ndarray]:
+        """The blurred ball at sub-pixel offset (fu, fv) in [0, 1) from the pixel grid: its
+        premultiplied colour before lighting and the backdrop's share (1 - coverage), both
+        (h, w, 3) float32, on the grid -margin .. margin + 1 around floor(centre).
+
+        Offsets are quantized to 1/SUBPIXEL_STEPS px and radii to 1/RADIUS_STEPS px (position
+        error <= 1/64 px, far below any sensor's noise), so a run draws each sprite once: per
+        frame only the compositing remains, which a 1000 fps camera needs."""
+        q, qr = self.SUBPIXEL_STEPS, self.RADIUS_STEPS
+        key = (round(fu * q), round(fv * q), round(rad * qr), flat, ball_col)
+        hit = self._sprites.get(key)
+        if hit is not None:
+            return hit
+        fu, fv, rad = key[0] / q, key[1] / q, key[2] / qr
+        blur = self.settings.blur
+        margin = int(math.ceil(rad + 2 + 3 * blur))
+        # pixel offsets from the centre as a row and a column: broadcasting replaces a meshgrid
+        dx = (np.arange(-margin, margin + 2, dtype=np.float32) - np.float32(fu))[None, :]
+        dy = (np.arange(-margin, margin + 2, dtype=np.float32) - np.float32(fv))[:, None]
         dist = np.sqrt(dx * dx + dy * dy)
         alpha = np.clip(rad + 0.5 - dist, 0.0, 1.0)
-        # shading: darker limb, a soft highlight up-left (kept well inside the dark range)
-        rn = np.clip(dist / max(rad, 1e-6), 0.0, 1.0)
-        hx, hy = dx + 0.35 * rad, dy + 0.35 * rad
-        highlight = np.exp(-(hx * hx + hy * hy) / (2 * (0.3 * rad) ** 2))
-        shade = 1.0 if flat else (1.0 - 0.35 * rn * rn) + (0.9 if not s.bright_ball else 0.1) * highlight
-        light = self._light[ya:yb, xa:xb]
-        ball = (shade * light)[..., None] * np.asarray(ball_col, dtype=np.float32)[None, None, :]
-        if s.blur > 0:
-            prem = cv2.GaussianBlur(ball * alpha[..., None], (0, 0), s.blur)
-            alpha = cv2.GaussianBlur(alpha, (0, 0), s.blur)
+        if flat:
+            shade = np.ones_like(dist)
         else:
-            prem = ball * alpha[..., None]
-        out = self.backdrop[ya:yb, xa:xb] * (1.0 - alpha[..., None]) + prem
-        if s.noise > 0:
-            out = out + self.rng.normal(0.0, s.noise, out.shape).astype(np.float32)
-        img[ya:yb, xa:xb] = np.clip(out + 0.5, 0, 255).astype(np.uint8)
+            # shading: darker limb, a soft highlight up-left (kept well inside the dark range)
+            rn = np.clip(dist / max(rad, 1e-6), 0.0, 1.0)
+            hx, hy = dx + 0.35 * rad, dy + 0.35 * rad
+            highlight = np.exp(-(hx * hx + hy * hy) / (2 * (0.3 * rad) ** 2))
+            shade = (1.0 - 0.35 * rn * rn) + (0.9 if not self.settings.bright_ball else 0.1) * highlight
+        # premultiplied colour and coverage in one 4-channel patch: one blur for both
+        patch = np.empty(alpha.shape + (4,), dtype=np.float32)
+        patch[..., :3] = (shade * alpha)[..., None] * np.asarray(ball_col, dtype=np.float32)
+        patch[..., 3] = alpha
+        if blur > 0:
+            patch = cv2.GaussianBlur(patch, (0, 0), blur)
+        if len(self._sprites) >= self.MAX_SPRITES:
+            self._sprites.clear()
+        keep = np.repeat(1.0 - patch[..., 3:], 3, axis=2)
+        sprite = self._sprites[key] = (np.ascontiguousarray(patch[..., :3]), keep)
+        return sprite
+
+    def _noise_window(self, shape: tuple[int, int], at: tuple[int, int] | None) -> np.ndarray:
+        """Sensor noise for a patch: a window of the pre-drawn field (fresh draws where the
+        patch is larger than the field)."""
+        h, w = shape
+        field_h, field_w = self._noise_field.shape[:2]
+        if h > field_h or w > field_w:
+            return self.rng.normal(0.0, self.settings.noise, (h, w, 3)).astype(np.float32)
+        if at is None:
+            at = (int(self.rng.integers(field_h)), int(self.rng.integers(field_w)))
+        y, x = at[0] % (field_h - h + 1), at[1] % (field_w - w + 1)
+        return self._noise_field[y:y + h, x:x + w]
 
     def render_marker(self, points_m: np.ndarray, dot_radius_m: float) -> np.ndarray:
         """A printed circle-grid marker: dark dots at `points_m` (N,D) in the plane of motion."""

@@ -73,6 +73,7 @@ class BallPhysics:
         self.amp_per_duty = s.amp_per_duty_each[:, None]
         self.tau_s = s.coil_tau_each_s[:, None]
         self._max_duty = s.max_duty_each[:, None].astype(self.dtype)
+        self._step_cache: list[Any] | None = None   # see _step_constants
 
     # ---- state views (N, D) / (N, C) ----
     @property
@@ -212,22 +213,18 @@ class BallPhysics:
         duration = s.control_period_s if duration_s is None else float(duration_s)
         n_sub = max(1, int(round(duration / s.substep_s)))
         dt = duration / n_sub
-        decay = None  # the current's decay per substep towards the new duty's steady state
+        amp, decay, inv_m_dt, g_dt, lin_dt, quad_dt, has_drag, dt_c = self._step_constants(dt)
         if duty is not None:
             d = np.asarray(duty)
             if d.shape != (self.n_envs, self.n_coils):
                 raise UsageError(f"duty must have shape ({self.n_envs}, {self.n_coils}), got {d.shape}")
-            np.clip(d.T, -self._max_duty, self._max_duty, out=self._i_ss)
-            self._i_ss *= np.asarray(self.amp_per_duty, dtype=self.dtype)
-            decay = np.exp(-dt / np.asarray(self.tau_s, dtype=float)).astype(self.dtype)
+            np.minimum(d.T, self._max_duty, out=self._i_ss)
+            np.maximum(self._i_ss, -self._max_duty, out=self._i_ss)
+            self._i_ss *= amp
+        else:
+            decay = None  # currents held fixed
         pos, vel, cur, f, tmp = self._pos, self._vel, self._cur, self._force, self._tmp
         speed, coef = self._speed, self._coef
-        inv_m_dt = np.asarray(self.inv_mass * dt, dtype=self.dtype)
-        g_dt = np.asarray(self.weight_acc * dt, dtype=self.dtype)
-        lin_dt = np.asarray(self.lin_drag_acc * dt, dtype=self.dtype)
-        quad_dt = np.asarray(self.quad_drag_acc * dt, dtype=self.dtype)
-        has_drag = bool(np.any(lin_dt != 0) or np.any(quad_dt != 0))
-        dt_c = self.dtype.type(dt)
         self.contact[:] = False
         for _ in range(n_sub):
             if decay is not None:
@@ -254,6 +251,33 @@ class BallPhysics:
                 self._keepout()
         self.t_s += duration
         return self.contact
+
+    def _step_constants(self, dt: float) -> tuple[Any, ...]:
+        """The per-sub-step coefficients for sub-step `dt`: amps per duty, the currents' decay
+        towards their steady state, the per-mass terms times dt, whether there is drag, dt.
+        Cached while the plant's coefficient objects stay the same (set_variation replaces
+        them; the cache holds them, so a new object cannot take an old one's identity), the dt
+        terms while dt does: a one-ball step at 1 kHz spends more in small numpy calls than in
+        its arithmetic."""
+        coeffs = (self.amp_per_duty, self.tau_s, self.inv_mass, self.weight_acc, self.lin_drag_acc,
+                  self.quad_drag_acc)
+        cached = self._step_cache
+        if cached is None or not all(a is b for a, b in zip(cached[0], coeffs, strict=True)):
+            base = (np.asarray(self.amp_per_duty, dtype=self.dtype), np.asarray(self.tau_s, dtype=float))
+            cached = self._step_cache = [coeffs, base, None, None]
+        elif cached[2] == dt:
+            return cached[3]
+        amp, tau = cached[1]
+
+        def times_dt(value: Any) -> Any:
+            # a scalar of the state's dtype, as the 0-d array this replaced: the same products
+            return self.dtype.type(value * dt) if isinstance(value, float) else np.asarray(value * dt, dtype=self.dtype)
+
+        lin_dt, quad_dt = times_dt(self.lin_drag_acc), times_dt(self.quad_drag_acc)
+        consts = (amp, np.exp(-dt / tau).astype(self.dtype), times_dt(self.inv_mass), times_dt(self.weight_acc),
+                  lin_dt, quad_dt, bool(np.any(lin_dt != 0) or np.any(quad_dt != 0)), self.dtype.type(dt))
+        cached[2:] = [dt, consts]
+        return consts
 
     def _walls(self) -> None:
         pos, vel, mask = self._pos, self._vel, self._mask
