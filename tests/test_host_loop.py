@@ -227,3 +227,17 @@ def test_loop_hands_the_controller_the_holding_currents(scenario_2d):
     res = run_demo(scenario_2d, ctl, switches=1, dwell_s=0.5, seed=1, rig=weak)
     assert res.loop.reason is StopReason.DONE, res.loop.message
     assert ctl.scale_at_handover == pytest.approx(1.25, rel=0.03)
+
+
+def test_a_1_ms_run_writes_its_mcap_twin_only_when_asked(tmp_path):
+    emu = _start_emulator()
+    try:
+        for mcap, want_twin in (("auto", False), ("on", True)):
+            log = tmp_path / mcap / "run.csv"
+            r = _cli("run", "--port", emu.port, "--camera", "sim", "--controller", "model", "--period-ms", "1",
+                     "--duration-s", "0.05", "--log", str(log), "--mcap", mcap)
+            assert r.returncode == 0, r.stdout + r.stderr
+            assert log.exists() and log.with_suffix(".mcap").exists() is want_twin
+            assert ("pentabot log convert" in r.stdout) is not want_twin   # says how to make it afterwards
+    finally:
+        emu.stop()

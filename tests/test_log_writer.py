@@ -98,3 +98,23 @@ print(seen[0], os.sched_getparam(0).sched_priority)
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                          env={**os.environ}).stdout.split()
     assert out == ["1", "5"]   # the writer at 1, the loop's thread still at its own 5
+
+
+def test_the_writer_hands_queued_rows_to_a_batch_writer_in_order(tmp_path) -> None:
+    from pentabot.host.run_log import RunLog
+
+    inner = RunLog.open(tmp_path / "t.csv", ["cycle", "t_s", "pos_x_m"], {}, mcap=True)
+    log = BackgroundLog(inner, poll_s=0.05)
+    for k in range(300):   # queued faster than one poll: the writer meets batches
+        log.row({"cycle": k, "t_s": k * 1e-3, "pos_x_m": 1e-4 * k})
+        if k == 150:
+            log.event("mark")
+    log.close()
+    from pentabot.host.telemetry_log import read_log
+
+    for path in (tmp_path / "t.csv", tmp_path / "t.mcap"):
+        _, rows = read_log(path)
+        cycles = [r["cycle"] for r in rows if not r["event"]]
+        assert cycles == [str(k) for k in range(300)], path
+        mark = next(r for r in rows if r["event"] == "mark")
+        assert float(mark["t_s"]) == 0.15   # an event carries the time of the cycle before it

@@ -7,6 +7,10 @@ import argparse
 
 from pentabot import cli_args as ca
 
+# below this control period `--mcap auto` writes no live MCAP twin: at ~0.1-0.6 ms of CPU a row
+# (six JSON messages) it would take a large share of a 1 ms loop's CPU
+MCAP_LIVE_MIN_PERIOD_S = 0.005
+
 DESCRIPTION = """\
 Drives a rig: every control period a camera frame is read, the ball is found and its state
 estimated, the controller (an exported policy, or a classical baseline) decides the duties,
@@ -66,6 +70,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="time a lost link may take to come back (default 2)")
     p.add_argument("--log", default="out/run/telemetry.csv", type=ca.output_file("log file"),
                    help="telemetry log (CSV) path")
+    p.add_argument("--mcap", choices=("auto", "on", "off"), default="auto",
+                   help="its MCAP twin beside it, written live: on, off, or auto (default): on at control periods of "
+                        f"{MCAP_LIVE_MIN_PERIOD_S * 1e3:g} ms and more; a faster loop cannot spare its CPU (make it "
+                        "afterwards with `pentabot log convert LOG.csv`)")
     p.add_argument("--seed", type=ca.SEED, default=0, help="seed of the simulated camera/ball (--camera sim)")
     p.add_argument("--realtime", action="store_true",
                    help="ask for SCHED_FIFO, one CPU and locked memory (where permitted); print what was granted")
@@ -179,7 +187,11 @@ def run(args: argparse.Namespace) -> int:
                 camera = SimCamera.for_scenario(scenario, seed=args.seed, size=size, state_fn=world.camera_state)
                 camera.open()
                 vision = VisionPipeline(camera, calibration, scenario, controller=controller)
-            log = open_log(args.log, scenario, controller, ObservationBuilder(scenario).obs_dim,
+            mcap = args.mcap == "on" or (args.mcap == "auto" and scenario.control_period_s >= MCAP_LIVE_MIN_PERIOD_S)
+            if not mcap and args.mcap == "auto":
+                print(f"log: no live MCAP twin at a {scenario.control_period_s * 1e3:g} ms period (it costs ~0.1-0.6 "
+                      f"ms of CPU a row); make it afterwards with `pentabot log convert {args.log}`, or pass --mcap on")
+            log = open_log(args.log, scenario, controller, ObservationBuilder(scenario).obs_dim, mcap=mcap,
                            port=port, camera=args.camera, firmware=str(link.identity),
                            excitation=getattr(controller, "spec").as_dict() if args.excite else None)  # noqa: B009 (the excite wrapper's)
             config = LoopConfig(period_s=scenario.control_period_s, duration_s=duration,

@@ -23,11 +23,12 @@ import os
 import threading
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
 MAX_PENDING = 100_000   # rows waiting for the writer (100 s at 1 ms)
 POLL_S = 0.005          # the writer looks for new rows this often
+MAX_BATCH = 50          # rows per write at most (a batch's rows are built before it is written)
 WRITER_PRIORITY = 1     # SCHED_FIFO priority of the writer under a real-time loop (module docstring)
 
 
@@ -83,15 +84,33 @@ class BackgroundLog:
             self._stop.wait(self.poll_s)
 
     def _drain(self) -> None:
+        """Write what is queued, up to MAX_BATCH rows per write (one system call a batch where
+        the wrapped log takes batches: its `rows`)."""
         q = self._queue
+        write_many = getattr(self.inner, "write_rows", None)
         while q:
-            fn, payload = q.popleft()
-            try:
-                self.inner.row(fn(*payload) if fn is not None else payload)
-            except BaseException as exc:   # kept for close(): the loop must not die of its log
-                if self._error is None:
-                    self._error = exc
-            time.sleep(0)   # hand the GIL to the loop if it is waiting for it
+            batch = []
+            while q and len(batch) < MAX_BATCH:
+                fn, payload = q.popleft()
+                with self._keeping_error():
+                    batch.append(fn(*payload) if fn is not None else payload)
+                time.sleep(0)   # hand the GIL to the loop if it is waiting for it
+            if write_many is not None:
+                with self._keeping_error():
+                    write_many(batch)   # the good rows of a batch with a bad one are written
+            else:
+                for values in batch:
+                    with self._keeping_error():
+                        self.inner.row(values)
+
+    @contextlib.contextmanager
+    def _keeping_error(self) -> Iterator[None]:
+        """The first error is kept for close(): the loop must not die of its log."""
+        try:
+            yield
+        except BaseException as exc:
+            if self._error is None:
+                self._error = exc
 
     def close(self) -> None:
         """Write what is queued, stop the writer and close the wrapped log; raises the first

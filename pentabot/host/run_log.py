@@ -56,17 +56,32 @@ class RunLog:
         self._listeners.append(fn)
 
     def row(self, values: dict[str, Any]) -> None:
+        self.write_rows([values])
+
+    def write_rows(self, batch: Sequence[dict[str, Any]]) -> None:
+        """Rows in order; the CSV gets them in one write (see TelemetryLog.write_rows)."""
+        stamped = []
         with self._lock:
-            if values.get("event") and values.get("t_s", "") == "":
-                values = {**values, "t_s": self.csv.last_t_s}
-            self.csv.row(values)
-            if self.mcap is not None:
-                self.mcap.row(values)
-        for fn in self._listeners:
+            last_t_s = self.csv.last_t_s
+            for values in batch:
+                # an event carries the time of the cycle before it, in every format
+                if values.get("event") and values.get("t_s", "") == "":
+                    values = {**values, "t_s": last_t_s}
+                elif values.get("t_s", "") != "":
+                    last_t_s = values["t_s"]
+                stamped.append(values)
             try:
-                fn(values)
-            except Exception as exc:  # a slow or broken viewer must not stop the control loop
-                log.warning("run log listener failed: %s", exc)
+                self.csv.write_rows(stamped)   # writes the good rows of a batch with a bad one, then raises
+            finally:
+                if self.mcap is not None:
+                    for values in stamped:
+                        self.mcap.row(values)
+        for values in stamped:
+            for fn in self._listeners:
+                try:
+                    fn(values)
+                except Exception as exc:  # a slow or broken viewer must not stop the control loop
+                    log.warning("run log listener failed: %s", exc)
 
     def event(self, name: str, **values: Any) -> None:
         self.row({"event": name, **values})

@@ -23,7 +23,6 @@ from __future__ import annotations
 import csv
 import io
 import json
-import math
 import os
 from pathlib import Path
 from typing import Any, Protocol
@@ -53,6 +52,8 @@ class TelemetryLog:
         self._index = {c: i for i, c in enumerate(self.columns)}
         self._fsync_every = fsync_every
         self._rows = 0
+        self._buf = io.StringIO()
+        self._csv = csv.writer(self._buf, lineterminator="\n")
         self.last_t_s = 0.0  # loop time of the last cycle row: the time stamp of the events after it
         meta_path = self.meta_path(self.path)
         meta_path.write_text(json.dumps({"columns": self.columns, **(meta or {})}, indent=2, default=str))
@@ -65,27 +66,56 @@ class TelemetryLog:
         p = Path(csv_path)
         return p.with_name(p.stem + ".meta.json")
 
-    def _write_line(self, values: Iterable[Any]) -> None:
-        buf = io.StringIO()
-        csv.writer(buf, lineterminator="\n").writerow(values)
-        os.write(self._fd, buf.getvalue().encode())
-        self._rows += 1
-        if self._fsync_every and self._rows % self._fsync_every == 0:
+    def _format(self, values: Iterable[Any]) -> str:
+        """One CSV line (one writer on one buffer: making them per row cost more than the row)."""
+        buf = self._buf
+        buf.seek(0)
+        buf.truncate()
+        self._csv.writerow(values)
+        return buf.getvalue()
+
+    def _write_text(self, text: str, n_rows: int) -> None:
+        """Complete lines in one write: after kill -9 the file ends on a whole row."""
+        os.write(self._fd, text.encode())
+        before, self._rows = self._rows, self._rows + n_rows
+        if self._fsync_every and self._rows // self._fsync_every > before // self._fsync_every:
             os.fsync(self._fd)
 
-    def row(self, values: dict[str, Any]) -> None:
-        """Write one cycle; unknown keys are an error (a typo would silently lose data)."""
+    def _write_line(self, values: Iterable[Any]) -> None:
+        self._write_text(self._format(values), 1)
+
+    def _cells(self, values: dict[str, Any]) -> list[Any]:
         out: list[Any] = [""] * len(self.columns)
         if values.get("event") and values.get("t_s", "") == "" and "t_s" in self._index:
             values = {**values, "t_s": self.last_t_s}
         elif values.get("t_s", "") != "":
             self.last_t_s = values["t_s"]
+        index = self._index
         for key, value in values.items():
             try:
-                out[self._index[key]] = _fmt(value)
+                out[index[key]] = _fmt(value)
             except KeyError:
                 raise KeyError(f"telemetry column {key!r} is not in the log's header") from None
-        self._write_line(out)
+        return out
+
+    def row(self, values: dict[str, Any]) -> None:
+        """Write one cycle; unknown keys are an error (a typo would silently lose data)."""
+        self._write_line(self._cells(values))
+
+    def write_rows(self, batch: Sequence[dict[str, Any]]) -> None:
+        """Write several cycles (as row() each) in one write: a log writer that fell behind
+        catches up with one system call per batch. A bad row (an unknown key) is left out, the
+        others written, and then its error raised."""
+        lines, error = [], None
+        for values in batch:
+            try:
+                lines.append(self._format(self._cells(values)))
+            except KeyError as exc:
+                error = error or exc
+        if lines:
+            self._write_text("".join(lines), len(lines))
+        if error is not None:
+            raise error
 
     def event(self, name: str, **values: Any) -> None:
         """Write an event row (start, fault, stop reason...), stamped with the last cycle's t_s."""
@@ -106,8 +136,10 @@ class TelemetryLog:
 
 
 def _fmt(value: Any) -> Any:
-    if isinstance(value, float):   # np.float64 too, whose own repr is 'np.float64(...)'
-        return "nan" if math.isnan(value) else repr(float(value))
+    if type(value) is float:   # the common case first: a 1 kHz log formats ~60 a row
+        return repr(value)     # 'nan' and 'inf' as they are
+    if isinstance(value, float):   # np.float64, whose own repr is 'np.float64(...)'
+        return repr(float(value))
     return value
 
 
