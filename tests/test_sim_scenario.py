@@ -115,3 +115,11 @@ def test_a_scenario_file_with_a_base_states_only_what_differs(tmp_path):
     f.write_text('base = "nowhere.toml"\n')
     with pytest.raises(ConfigError, match="'base' = 'nowhere.toml' not found"):
         load_scenario(f)
+
+
+def test_same_timing_is_a_file_s_rounding_and_never_an_unknown():
+    from pentabot.model.scenario import same_timing
+
+    assert same_timing(0.01, 0.010000000001) and same_timing(1000.0, 1000.0)
+    assert not same_timing(0.01, 0.001) and not same_timing(0.01, 0.0101)
+    assert not same_timing(float("nan"), 0.01) and not same_timing(float("nan"), float("nan"))

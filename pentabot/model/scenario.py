@@ -22,6 +22,13 @@ from pentabot.errors import ConfigError
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 BUILTIN_SCENARIOS = ("2d", "3d", "transport")
+TIMING_REL_TOL = 1e-6   # periods and frame rates that differ by less are the same (a file's rounding)
+
+
+def same_timing(a: float, b: float) -> bool:
+    """Whether two control periods (or two camera rates) are the same one: a policy runs only at
+    the period it was trained at, and a NaN (unknown) matches nothing."""
+    return math.isclose(float(a), float(b), rel_tol=TIMING_REL_TOL)
 GRAVITY_M_S2 = 9.81
 
 # Fluid presets: the paper's mineral oil and plain air (SPEC §2).

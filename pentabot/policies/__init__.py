@@ -19,3 +19,14 @@ def find_shipped(name: str) -> Path | None:
         return None
     path = POLICY_DIR / (name if name.endswith(".onnx") else name + ".onnx")
     return path if path.is_file() else None
+
+
+def policy_metadata(path: str | Path) -> dict[str, str]:
+    """An ONNX policy's metadata (its `pentabot.*` keys: period, scenario, estimator, ...)
+    without preparing it to run: graph optimization off, so reading it costs little."""
+    import onnxruntime as ort
+
+    opts = ort.SessionOptions()
+    opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_DISABLE_ALL
+    session = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+    return dict(session.get_modelmeta().custom_metadata_map)

@@ -60,16 +60,14 @@ class DemoResult:
 
 def default_controller(scenario_name: str, period_s: float = 0.01) -> str:
     """The shipped policy for the scenario trained at `period_s` if there is one, else the model-based baseline."""
-    import onnxruntime as ort
-
-    from pentabot.policies import find_shipped
+    from pentabot.model.scenario import same_timing
+    from pentabot.policies import find_shipped, policy_metadata
 
     for name in SHIPPED.get(scenario_name, ()):
         path = find_shipped(name)
         if path is None:
             continue
-        meta = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"]).get_modelmeta().custom_metadata_map
-        if np.isclose(float(meta.get("pentabot.control_period_s", "nan")), period_s, rtol=1e-6):
+        if same_timing(float(policy_metadata(path).get("pentabot.control_period_s", "nan")), period_s):
             return str(path)
     return "model"
 

@@ -9,7 +9,6 @@ on the scenario it was tuned on), so a policy's card always carries the matrix i
 from __future__ import annotations
 
 import json
-import math
 import shlex
 import subprocess
 import sys
@@ -198,16 +197,15 @@ def _warm_start(cfg: dict[str, Any], finetuned_from: str | None = None) -> str:
 def card_scenario(meta: dict[str, Any]) -> str:
     """What to pass as --scenario for a run's benches: its name, or its file for a scenario file (a rig,
     or the built-in rig at another control period or camera rate, such as training/scenarios/2d_1ms.toml)."""
-    from pentabot.model.scenario import BUILTIN_SCENARIOS, load_scenario
+    from pentabot.model.scenario import BUILTIN_SCENARIOS, load_scenario, same_timing
 
     name, source = str(meta["scenario"]), str(meta.get("scenario_source", meta["scenario"]))
     if source == name:
         return name
     if name in BUILTIN_SCENARIOS:
         builtin, trained = load_scenario(name), load_scenario(source)
-        same_timing = math.isclose(builtin.control_period_s, trained.control_period_s, rel_tol=1e-6) and \
-            math.isclose(builtin.camera.fps, trained.camera.fps, rel_tol=1e-6)
-        if same_timing:
+        if same_timing(builtin.control_period_s, trained.control_period_s) and \
+                same_timing(builtin.camera.fps, trained.camera.fps):
             return name
     return source
 
@@ -227,12 +225,12 @@ def write_model_card(
     runs = []
     base = card_scenario(run.meta)
     scenarios = [base]
-    from pentabot.model.scenario import load_scenario
+    from pentabot.model.scenario import load_scenario, same_timing
 
     # the paper's generalization test: the 2D policy carries a payload it never saw (at the transport's
     # period: a policy trained at another one is refused there)
-    if run.meta["scenario"] == "2d" and math.isclose(load_scenario("transport").control_period_s,
-                                                     load_scenario(base).control_period_s, rel_tol=1e-6):
+    if run.meta["scenario"] == "2d" and same_timing(load_scenario("transport").control_period_s,
+                                                    load_scenario(base).control_period_s):
         scenarios.append("transport")
     for scenario in scenarios:
         for extra in bench_extra or [[]]:

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -248,7 +247,9 @@ def _retime_discount(cfg: dict[str, Any], algo: str, source_period_s: float, per
     gamma ** (period / source period); the values the source's critic learned are then on another
     scale (10x as many steps per second), so the actor is frozen while the critic relearns them.
     """
-    if math.isclose(source_period_s, period_s, rel_tol=1e-6):
+    from pentabot.model.scenario import load_scenario, same_timing
+
+    if same_timing(source_period_s, period_s):
         return
     ratio = period_s / source_period_s
     sect = cfg[algo]
@@ -256,11 +257,9 @@ def _retime_discount(cfg: dict[str, Any], algo: str, source_period_s: float, per
     for key, value in changed:
         sect[key] = float(value) ** ratio
     cfg["actor_warmup_steps"] = min(CRITIC_RETIME_STEPS, steps // 5)
-    from pentabot.model.scenario import load_scenario
-
     # an evaluation scenario at the source's period would run the policy at a period it no longer has
     extra = [str(x) for x in cfg["eval"].get("extra_scenarios", [])]
-    kept = [x for x in extra if math.isclose(load_scenario(x).control_period_s, period_s, rel_tol=1e-6)]
+    kept = [x for x in extra if same_timing(load_scenario(x).control_period_s, period_s)]
     if kept != extra:
         cfg["eval"]["extra_scenarios"] = kept
         print(f"fine-tune: evaluation scenarios {', '.join(sorted(set(extra) - set(kept)))} dropped "
