@@ -28,6 +28,7 @@ import sys
 import time
 from collections import deque
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -151,23 +152,22 @@ class HilWorld:
         while not stop[0] and (duration_s <= 0 or time.perf_counter() - t0 < duration_s):
             now = time.perf_counter()
             self.tick_late_s.append(now - wake)   # how late this wake-up was
+            # 0. frames due now go out first: this tick's physics and rendering would delay them
+            announced = self._deliver(pending, announced, ready_out)
             # 1. physics up to now, with the duties the board applied meanwhile
             t_world, duty = self._advance(t_world, now, duty, self.duties.new_changes())
             # 2. the camera: expose on its clock, deliver `latency` later
             if now >= next_exposure:
                 truth = self.physics.pos_m[0].copy()
-                pending.append((now + self.latency_s, self.renderer.render(truth), now, index, truth))
+                # due `latency` after the exposure on the camera's clock (the grid), not after this
+                # wake-up: a late wake would otherwise make each delivery wait for the next tick's work
+                due = max(next_exposure + self.latency_s, now)
+                pending.append((due, self.renderer.render(truth), now, index, truth))
                 index += 1
                 next_exposure += self.frame_period_s
                 if next_exposure < now:   # the world fell behind by a whole frame: skip, on the grid
                     next_exposure += np.ceil((now - next_exposure) / self.frame_period_s) * self.frame_period_s
-            while pending and pending[0][0] <= time.perf_counter():
-                _, image, t_exp, i, truth = pending.popleft()
-                t_pub = self.writer.publish(image, t_exp, i, truth)
-                self.exposures.append((t_exp, t_pub, i, truth))
-                if not announced and ready_out is not None:
-                    print("ready", file=ready_out, flush=True)
-                    announced = True
+            announced = self._deliver(pending, announced, ready_out)
             # 3. sleep to the next event (a tick late by more than one is not made up)
             next_tick += self.tick_s
             if next_tick < time.perf_counter():
@@ -176,6 +176,17 @@ class HilWorld:
             delay = wake - time.perf_counter()
             if delay > 0:
                 time.sleep(delay)
+
+    def _deliver(self, pending: deque, announced: bool, ready_out: Any) -> bool:
+        """Publish the frames whose delivery time has come; returns whether "ready" was said."""
+        while pending and pending[0][0] <= time.perf_counter():
+            _, image, t_exp, i, truth = pending.popleft()
+            t_pub = self.writer.publish(image, t_exp, i, truth)
+            self.exposures.append((t_exp, t_pub, i, truth))
+            if not announced and ready_out is not None:
+                print("ready", file=ready_out, flush=True)
+                announced = True
+        return announced
 
     def save(self, path: str | Path) -> None:
         """Write the record (see the module docstring) as an .npz file."""
