@@ -73,6 +73,8 @@ class HilReport:
     held: bool
     notes: list[str] = field(default_factory=list)
     last_command_s: float = float("nan")   # CLOCK_MONOTONIC of the host's last command (where it stopped)
+    world_budget_sleeps: int = 0           # sleeps of the world for its CPU budget (--realtime) ...
+    world_budget_sleep_s: float = 0.0      # ... and their total length
 
     def lines(self) -> list[str]:
         r = self
@@ -90,7 +92,8 @@ class HilReport:
             f"  link round trip     p50 {r.rtt_p50_ms:.3f}  p99 {r.rtt_p99_ms:.3f}  max {r.rtt_max_ms:.3f} ms "
             f"({r.rtt_count} round trips)",
             f"  world               {r.frames_exposed} frames, tick lateness p99 {r.world_tick_late_p99_ms:.3f} ms, "
-            f"{r.world_late_steps} steps clamped",
+            f"{r.world_late_steps} steps clamped, {r.world_budget_sleeps} sleeps for its CPU budget "
+            f"({1e3 * r.world_budget_sleep_s:.1f} ms)",
             f"  ball                {'held' if r.held else 'NOT held'}: rms {1e3 * r.hold_rms_m:.2f} mm, "
             f"max {1e3 * r.hold_max_m:.2f} mm from the target",
             *[f"  note: {n}" for n in r.notes],
@@ -193,4 +196,6 @@ def analyze(log_path: str | Path, record: dict[str, Any], duty_t_s: np.ndarray, 
         frames_exposed=int(len(t_truth)), world_tick_late_p99_ms=_pct(late, 99) * 1e3,
         world_late_steps=int(record["late_steps"]), hold_rms_m=hold_rms, hold_max_m=hold_max, held=held, notes=notes,
         last_command_s=float(t_send[-1]) if n else float("nan"),
+        world_budget_sleeps=int(record.get("budget_sleeps", 0)),
+        world_budget_sleep_s=float(record.get("budget_sleep_s", 0.0)),
     )

@@ -35,6 +35,7 @@ import numpy as np
 from pentabot.errors import PentabotError
 from pentabot.firmware.emulator import PWM_TOP
 from pentabot.host.camera import parse_size
+from pentabot.host.realtime import CpuBudget
 from pentabot.host.shm_camera import SharedFrameWriter
 from pentabot.model.field import hold_currents
 from pentabot.model.scenario import load_scenario
@@ -42,6 +43,8 @@ from pentabot.sil.render_camera import RenderSettings, Renderer, rig_geometry
 from pentabot.sim.physics import BallPhysics
 
 MAX_STEP_S = 0.02   # a tick later than this is stepped as this long (and counted late): no explosion
+BOARD_ROOM_SHARE = 0.15     # of the CPU's real-time budget left to the board beside the world
+MAX_BUDGET_SLEEP_S = 0.005   # the longest sleep at once for the CPU budget (a few frames, not a freeze)
 
 
 class DutyLog:
@@ -87,7 +90,8 @@ class HilWorld:
     """The ball, the coils and the camera of one simulated rig, on the wall clock."""
 
     def __init__(self, scenario, duties, writer: SharedFrameWriter, fps: float, latency_s: float,
-                 seed: int = 0, start_pos_m: np.ndarray | None = None, noise: float = 3.0) -> None:
+                 seed: int = 0, start_pos_m: np.ndarray | None = None, noise: float = 3.0,
+                 cpu_share: float | None = None) -> None:
         self.scenario = scenario
         self.duties = duties
         self.writer = writer
@@ -108,6 +112,11 @@ class HilWorld:
         self.duty_changes: list[tuple[float, np.ndarray]] = []
         self.tick_late_s: list[float] = []
         self.late_steps = 0
+        # Under SCHED_FIFO the world shares its CPU's real-time cap with the board: past it the
+        # kernel stops both for the rest of the second, and the board's watchdog trips. Within a
+        # budget (host.realtime.CpuBudget) the world sleeps its debt instead: late frames, a
+        # board that keeps running.
+        self.budget = CpuBudget(cpu_share) if cpu_share else None
 
     def _advance(self, t_world: float, now: float, duty: np.ndarray,
                  changes: list[tuple[float, np.ndarray]]) -> tuple[float, np.ndarray]:
@@ -173,6 +182,11 @@ class HilWorld:
             if next_tick < time.perf_counter():
                 next_tick = time.perf_counter()
             wake = min(next_tick, next_exposure, pending[0][0] if pending else next_tick)
+            debt = self.budget.debt_s() if self.budget is not None else 0.0
+            if debt > 0:
+                slept = min(debt, MAX_BUDGET_SLEEP_S)
+                self.budget.note_sleep(slept)
+                wake = max(wake, time.perf_counter() + slept)
             delay = wake - time.perf_counter()
             if delay > 0:
                 time.sleep(delay)
@@ -200,6 +214,8 @@ class HilWorld:
             duty_t_s=np.array([d[0] for d in self.duty_changes]),
             duty_counts=np.array([d[1] for d in self.duty_changes]).reshape(-1, 5),
             tick_late_s=np.array(self.tick_late_s), late_steps=self.late_steps,
+            budget_sleeps=self.budget.sleeps if self.budget else 0,
+            budget_sleep_s=self.budget.slept_s if self.budget else 0.0,
             released_at_s=self.released_at_s, frame_period_s=self.frame_period_s, latency_s=self.latency_s,
             tick_s=self.tick_s,
         )
@@ -220,6 +236,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--realtime", action="store_true", help="SCHED_FIFO (one notch above the host's) and locked memory")
     p.add_argument("--rt-priority", type=int, default=60)
     p.add_argument("--cpu", type=int, default=None, help="CPU to pin to with --realtime")
+    p.add_argument("--cpu-share", type=float, default=None,
+                   help="with --realtime: keep under this share of a CPU (default: the real-time cap's share less the "
+                        "board's room)")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -235,18 +254,25 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
     try:
+        share = None
         if args.realtime:
             from pentabot.host.realtime import request_realtime
 
-            for line in request_realtime(args.rt_priority, args.cpu).lines():
+            rt = request_realtime(args.rt_priority, args.cpu)
+            for line in rt.lines():
                 print(f"world {line}", file=sys.stderr)
+            cap = rt.cpu_budget_share()
+            share = args.cpu_share or (max(0.1, cap - BOARD_ROOM_SHARE) if cap is not None else None)
+            if share is not None:
+                print(f"world realtime: cpu budget {100 * share:.0f} % of a CPU (the board's room on it kept)",
+                      file=sys.stderr)
         scenario = load_scenario(args.scenario)
         if args.period_ms:
             scenario = scenario.with_overrides(control_period_s=args.period_ms * 1e-3)
         size = parse_size(args.size)
         writer = SharedFrameWriter(args.frames, size, frame_period_s=1.0 / args.fps)
         duties = DutyLog(args.duty_log, args.epoch_s)
-        world = HilWorld(scenario, duties, writer, args.fps, args.latency_ms * 1e-3, seed=args.seed)
+        world = HilWorld(scenario, duties, writer, args.fps, args.latency_ms * 1e-3, seed=args.seed, cpu_share=share)
         try:
             world.run(args.duration_s, stop, ready_out=sys.stdout)
         finally:
