@@ -190,3 +190,59 @@ def test_link_stall_stops_once_the_board_confirms_nothing_for_the_limit(scenario
     assert stop is not None and stop.reason is StopReason.LINK_STALL and "301 ms" in stop.detail["detail"]
     # in lock step the loop waits for every answer itself: no stall check
     assert _loop(scenario, link=link, lockstep=True, realtime=False).check_link_stall(_cycle(scenario)) is None
+
+
+class _WildController:
+    """Actions beyond [-1, 1] on both sides, and inside it, cycle after cycle."""
+
+    name = "wild"
+
+    def __init__(self, n_coils: int) -> None:
+        self.k = 0
+        self.n = n_coils
+
+    def reset(self) -> None:
+        self.k = 0
+
+    def act(self, inp) -> np.ndarray:
+        self.k += 1
+        base = np.array([2.5, -1.0, 0.3, -7.0, 1.0, -0.999999, 1.0000001])
+        return np.roll(base, self.k)[: self.n] * (1 if self.k % 2 else -1)
+
+
+class _SendLink:
+    def __init__(self) -> None:
+        self.sent: list[np.ndarray] = []
+
+    def set_duties(self, duties) -> int:
+        self.sent.append(np.array(duties, dtype=float))
+        return len(self.sent)
+
+    def stop(self) -> None:
+        pass
+
+
+class _StillVision:
+    def __init__(self, scenario) -> None:
+        self.pos = np.asarray(scenario.workspace_center_m, float)
+        self.k = 0
+
+    def measure(self) -> Measurement:
+        self.k += 1
+        return Measurement(self.pos.copy(), np.zeros_like(self.pos), True, self.k * 0.01, 0.0, 0.0, 0.0)
+
+
+def test_the_duties_sent_are_the_action_clipped_to_the_unit_range(scenario):
+    """The loop clips each action in plain floats: what it sends and records is np.clip's."""
+    n = len(scenario.coil_centers_m)
+    ctrl, link = _WildController(n), _SendLink()
+    loop = ControlLoop(scenario, _StillVision(scenario), ctrl, link, lambda t: scenario.workspace_center_m,
+                       LoopConfig(period_s=0.01, duration_s=0.08, realtime=False))
+    res = loop.run()
+    assert res.cycles == 8 and len(link.sent) == 8
+    ref = _WildController(n)
+    for k, sent in enumerate(link.sent):
+        want = np.clip(ref.act(None), -1.0, 1.0)
+        np.testing.assert_array_equal(sent[:n], want)
+        np.testing.assert_array_equal(sent[n:], 0.0)
+        np.testing.assert_array_equal(res.duty[k], want)

@@ -43,6 +43,69 @@ def test_fault_and_reset_bits_decode_to_spec_names():
     assert nak_name(200) == "code200"
 
 
+def test_fault_names_equal_the_flag_enum_for_every_value():
+    """fault_names' tables (built once) name what iterating the spec's FaultFlags names."""
+    known = 0
+    for f in proto.FaultFlags:
+        known |= f.value
+    for flags in [*range(0x100), *(1 << b for b in range(8, 16)), 0xFFFF, 0x8001, 0x1234]:
+        want = [str(f.name).lower() for f in proto.FaultFlags if flags & f.value]
+        want += [f"bit{b}" for b in range(16) if flags & ~known & (1 << b)]
+        assert fault_names(flags) == want
+
+
+def test_the_readers_read_takes_what_came_and_wakes_on_cancel():
+    """_read_available (the reader thread's read): every byte written, in order, however it is
+    chunked; b"" on a timeout and on cancel_read(); a closed port raises as pyserial's read."""
+    import serial
+
+    from pentabot.host.link import _read_available
+
+    master, slave = os.openpty()
+    ser = serial.Serial(os.ttyname(slave), 115200, timeout=0.05)
+    try:
+        assert _read_available(ser, 0.01) == b""
+        sent = bytes(range(256)) * 3
+        os.write(master, sent[:100])
+        os.write(master, sent[100:])
+        got = b""
+        deadline = time.monotonic() + 2.0
+        while len(got) < len(sent) and time.monotonic() < deadline:
+            got += _read_available(ser, 0.05)
+        assert got == sent
+        ser.cancel_read()
+        t0 = time.monotonic()
+        assert _read_available(ser, 1.0) == b""
+        assert time.monotonic() - t0 < 0.5
+        ser.close()
+        with pytest.raises(serial.SerialException):
+            _read_available(ser, 0.01)
+    finally:
+        ser.close()
+        os.close(master)
+        os.close(slave)
+
+
+def test_the_merged_counters_equal_the_separate_ones():
+    """add_sent / add_received / add_ack (one lock each, per frame) count what add(),
+    set_decoder_errors() and add_rtt() count."""
+    a, b = LinkStats(), LinkStats()
+    a.add_sent(12, True)
+    a.add_sent(7, False)
+    a.add_received(40, 2, 1, 3, 0)
+    a.add_ack(0.002)
+    a.add_ack(None)
+    b.add(frames_sent=1, bytes_sent=12, duties_sent=1)
+    b.add(frames_sent=1, bytes_sent=7, duties_sent=0)
+    b.add(bytes_received=40, frames_received=2)
+    b.set_decoder_errors(1, 3, 0)
+    b.add(duties_acked=1)
+    b.add_rtt(0.002)
+    b.add(duties_acked=1)
+    assert a.snapshot() == b.snapshot()
+    assert a.rtt_samples_s().tolist() == b.rtt_samples_s().tolist() == [0.002]
+
+
 def test_version_mismatch_message_names_both_versions_and_hashes():
     err = VersionMismatchError((1, 2), 0x12345678, (1, 3), 0xABCDEF01, "the minor versions differ")
     msg = str(err)

@@ -153,9 +153,12 @@ def test_one_track_fast_path_matches_the_vectorized_filter():
             z = z + 0.015                                   # a real jump: re-acquired
         acc = rng.normal(0, 2, 3) if k % 2 else None
         pa, va = a.update(z[None], t, None, None if acc is None else acc[None])
-        pb, vb = b.update_one(z, t, acc)
+        pb, vb = b.update_one(z if k % 3 else z.tolist(), t, acc)   # an array or a list of floats
         np.testing.assert_allclose(pb, pa[0], rtol=0, atol=1e-12)
         np.testing.assert_allclose(vb, va[0], rtol=0, atol=1e-9)
+        # update_one writes its float mirrors through: the arrays stay current
+        assert (b.prev_t[0], b.rejects[0], b._accepted[0]) == (a.prev_t[0], a.rejects[0], a._accepted[0])
+        assert b.noise_m[0] == pytest.approx(a.noise_m[0], rel=1e-12)
     np.testing.assert_allclose(b.noise_m, a.noise_m, rtol=1e-12)
     assert a.rejected_total[0] == b.rejected_total[0] > 5 and a.reacquired_total[0] == b.reacquired_total[0] >= 1
 

@@ -143,6 +143,22 @@ def test_a_moving_ball_stays_in_the_small_window_and_a_lost_one_is_found_again(r
     assert all(d.found for d in back) and not back[0].tracked and back[1].tracked and back[2].tracked
 
 
+def test_the_window_median_is_the_partitioned_middle_and_leaves_the_image_alone():
+    """_median_u8 (a copy partitioned in place) gives np.partition's middle element, the
+    reference it replaced, for strided samples and contiguous ones, and never moves a pixel."""
+    from pentabot.host.detector import _median_u8
+
+    rng = np.random.default_rng(3)
+    for shape in [(61, 61), (55, 57), (3, 3), (4, 4), (1, 1), (2, 9)]:
+        img = rng.integers(0, 256, shape, dtype=np.uint8)
+        for a in (a for a in (img, img[::4, ::4], img[1::3, ::2]) if a.size):
+            before = img.copy()
+            flat = a.ravel()
+            want = float(np.partition(flat, flat.size // 2)[flat.size // 2])
+            assert _median_u8(a) == want
+            np.testing.assert_array_equal(img, before)
+
+
 def test_the_soft_weight_table_equals_the_opencv_operations():
     """cv2.LUT through the cached table gives exactly the three OpenCV operations it replaces."""
     from pentabot.host.detector import _soft_weight_table, soft_weight

@@ -481,7 +481,8 @@ class ControlLoop:
         cyc.t_infer = time.perf_counter()
         if (stop := self._first_stop(self.action_checks, cyc)) is not None:
             return stop
-        np.minimum(np.maximum(cyc.action, -1.0, out=cyc.duties5[: self.n_coils]), 1.0, out=cyc.duties5[: self.n_coils])
+        # clipped to [-1, 1] in plain floats (the action is finite, checked): one numpy call, not four
+        cyc.duties5[: self.n_coils] = [-1.0 if a < -1.0 else 1.0 if a > 1.0 else a for a in cyc.action.tolist()]
         try:
             cyc.telem = self._send(cyc.duties5)
         except Exception as exc:
@@ -539,9 +540,11 @@ class ControlLoop:
         if not cyc.m.valid:
             return None
         pos = cyc.m.pos_m
-        # plain floats: two numpy reductions on three values cost more than the comparisons
-        if any(not lo <= p <= hi for p, (lo, hi) in zip(pos.tolist(), self._bounds, strict=True)):
-            return Stop(StopReason.OUT_OF_WORKSPACE, {"pos_mm": np.round(pos * 1e3, 1).tolist()})
+        # plain floats: two numpy reductions on three values cost more than the comparisons (and
+        # a loop less than a generator's set-up)
+        for p, (lo, hi) in zip(pos.tolist(), self._bounds, strict=True):
+            if not lo <= p <= hi:
+                return Stop(StopReason.OUT_OF_WORKSPACE, {"pos_mm": np.round(pos * 1e3, 1).tolist()})
         return None
 
     def check_action_finite(self, cyc: Cycle) -> Stop | None:
@@ -671,7 +674,8 @@ class ControlLoop:
 
     @staticmethod
     def _fault_names(telem: Any) -> list[str]:
-        if telem is None:
+        # no fault flag set (every cycle but the last): no names to look up
+        if telem is None or getattr(telem, "faults", None) == 0:
             return []
         names = getattr(telem, "fault_names", None)
         if callable(names):

@@ -22,9 +22,12 @@ SOFT_FULL = 0.5         # ... to 1 at this one, so edge pixels weigh by how much
 
 
 def _median_u8(a: np.ndarray) -> float:
-    """Median of a small uint8 array (np.partition: a third of np.median's overhead)."""
-    flat = a.ravel()
-    return float(np.partition(flat, flat.size // 2)[flat.size // 2])
+    """Median (the upper one of an even count) of a small uint8 array: a copy partitioned in
+    place (np.median costs three times as much; np.partition copies twice, through a wrapper)."""
+    flat = a.flatten()   # always a copy: partitioning it leaves `a` as it was
+    k = flat.size >> 1
+    flat.partition(k)
+    return flat[k].item()
 
 
 _SOFT_TABLES: dict[tuple[float, float], np.ndarray] = {}
@@ -199,11 +202,11 @@ class BallDetector:
         xa, ya = max(bx - pad, 0), max(by - pad, 0)
         xb, yb = min(bx + bw + pad, w), min(by + bh + pad, h)
         # weights in uint8 steps, 0 .. (full - start): moments do not care about their scale
-        start = float(np.floor(level - SOFT_START * contrast))
+        start = float(math.floor(level - SOFT_START * contrast))
         span = (SOFT_FULL - SOFT_START) * contrast
         weight = cv2.LUT(gray[ya:yb, xa:xb], _soft_weight_table(start, span))
-        if any(i != best and ox < xb and ox + ow > xa and oy < yb and oy + oh > ya
-               for i, (ox, oy, ow, oh) in enumerate(boxes)):
+        if len(boxes) > 1 and any(i != best and ox < xb and ox + ow > xa and oy < yb and oy + oh > ya
+                                  for i, (ox, oy, ow, oh) in enumerate(boxes)):
             # another blob reaches into the patch: weigh only this blob and its 2-px surround
             keep = np.zeros(weight.shape, np.uint8)
             cv2.drawContours(keep, contours, best, 1, cv2.FILLED, offset=(-xa, -ya))

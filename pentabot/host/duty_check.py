@@ -138,7 +138,10 @@ class DutyCrossCheck:
         return (time.monotonic() if now_s is None else now_s) - oldest
 
     def _clamp(self, counts: tuple[int, ...], limit: int) -> tuple[int, ...]:
-        return tuple(max(-limit, min(limit, c)) for c in counts)
+        # the common case (several times per report, every cycle): nothing beyond the limit
+        if -limit <= min(counts) and max(counts) <= limit:
+            return counts
+        return tuple([max(-limit, min(limit, c)) for c in counts])
 
     def report(self, last_seq: int, applied: Sequence[int], faults: int = 0,
                uptime_ms: int | None = None) -> str | None:
@@ -146,7 +149,7 @@ class DutyCrossCheck:
         with self._lock:
             if not self.armed or self.mismatch is not None:
                 return self.mismatch
-            applied_t = tuple(int(x) for x in applied)
+            applied_t = tuple(map(int, applied))
             if uptime_ms is not None:
                 if self._uptime_ms is not None and uptime_ms + 1 < self._uptime_ms:
                     self.mismatch = (f"the board reset during the run (uptime went from {self._uptime_ms} ms to "

@@ -64,8 +64,9 @@ class StateEstimator:
         """One frame's detections (one per view) taken at t_s -> the estimate; `accel_m_s2` (D,):
         the acceleration the controller knows acted over the frame interval (tracker input)."""
         pixels = [(d.u_px, d.v_px) if d.found else None for d in detections]
-        pos = self.calibration.pixel_to_world(pixels) if any(p is not None for p in pixels) else None
-        if pos is None or not all(map(math.isfinite, pos.tolist())):
+        pos = self.calibration.pixel_to_world(pixels)   # None when the views found are not enough
+        z = None if pos is None else pos.tolist()
+        if z is None or not all(map(math.isfinite, z)):
             self.lost_frames += 1
             last = self._last
             return Estimate(last.pos_m.copy(), last.vel_m_s.copy(), float(t_s), False, self.lost_frames)
@@ -76,7 +77,7 @@ class StateEstimator:
             vel = np.zeros(self.dim)
             self._started = True
         elif self._tracker is not None:
-            pos, vel = self._tracker.update_one(pos, float(t_s), accel_m_s2)
+            pos, vel = self._tracker.update_one(z, float(t_s), accel_m_s2)
         else:
             vel = self._vel.update_one(pos, float(t_s))
         self.lost_frames = 0

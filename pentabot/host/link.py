@@ -35,6 +35,7 @@ import errno
 import logging
 import math
 import os
+import select
 import stat
 import termios
 import threading
@@ -77,13 +78,18 @@ READ_TIMEOUT_S = 0.05  # the reader wakes this often to notice close()
 WRITE_TIMEOUT_S = 0.5  # a port that cannot take 64 bytes in this long is treated as lost
 
 
+# (bit value, name) of every spec.yaml fault flag, and their union: built once (iterating an
+# IntFlag is slow, and the control loop asks about every telemetry it gets)
+_FAULT_BITS = tuple((int(f.value), str(f.name).lower()) for f in proto.FaultFlags)
+_KNOWN_FAULTS = sum(v for v, _ in _FAULT_BITS)
+
+
 def fault_names(flags: int) -> list[str]:
     """The names (spec.yaml fault_flags) of the bits set in `flags`; unknown bits as bit<N>."""
-    names = [str(f.name).lower() for f in proto.FaultFlags if flags & f.value]
-    known = 0
-    for f in proto.FaultFlags:
-        known |= f.value
-    names += [f"bit{b}" for b in range(16) if flags & ~known & (1 << b)]
+    if not flags:
+        return []
+    names = [name for value, name in _FAULT_BITS if flags & value]
+    names += [f"bit{b}" for b in range(16) if flags & ~_KNOWN_FAULTS & (1 << b)]
     return names
 
 
@@ -760,7 +766,7 @@ class BoardLink:
             try:
                 if ser is None or self._io_failed:
                     raise serial.SerialException("port closed after a write error")
-                data = ser.read(max(1, ser.in_waiting))
+                data = _read_available(ser)
             except (serial.SerialException, OSError, TypeError, AttributeError) as exc:
                 # TypeError/AttributeError: pyserial racing a close() on its fd
                 if self._closing:
@@ -826,8 +832,8 @@ class BoardLink:
     def _feed(self, data: bytes) -> list[tuple[int, proto.Message]]:
         frames = self._decoder.feed(data)
         c = self._decoder.counters
-        self.stats.add(bytes_received=len(data), frames_received=len(frames))
-        self.stats.set_decoder_errors(c.crc_errors, c.framing_errors + c.length_errors, c.unknown_messages)
+        self.stats.add_received(len(data), len(frames), c.crc_errors, c.framing_errors + c.length_errors,
+                                c.unknown_messages)
         return frames
 
     def _dispatch(self, msg: proto.Message) -> None:
@@ -867,9 +873,7 @@ class BoardLink:
             self._latest_ack = sample
             self._board_faults = 0  # it applied the command: nothing was latched
             self._cv.notify_all()
-        self.stats.add(duties_acked=1)
-        if t_sent is not None:
-            self.stats.add_rtt(now - t_sent)
+        self.stats.add_ack(None if t_sent is None else now - t_sent)
         self._duty_check.report(msg.acked_seq, msg.applied)
         self._resolve(lambda w: w.kind == "duties_ack" and w.seq == msg.acked_seq, msg)
         self._call(self._on_duties_ack, sample)
@@ -883,6 +887,10 @@ class BoardLink:
                 log.exception("link callback failed")
 
     def _resolve(self, match: Callable[[_Waiter], bool], msg: proto.Message) -> None:
+        if not self._waiters:
+            # nobody waits (every reply of the control loop's set_duties): no lock to take. A
+            # request adds its waiter before its frame goes out, so its answer finds it here.
+            return
         with self._cv:
             for w in self._waiters:
                 if not w.event.is_set() and match(w):
@@ -915,7 +923,7 @@ class BoardLink:
                 with contextlib.suppress(Exception):
                     ser.cancel_read()  # wake the reader, which handles the reconnection
                 raise LinkLostError(self.port, f"write failed: {exc}") from None
-        self.stats.add(frames_sent=1, bytes_sent=len(frame), duties_sent=int(isinstance(msg, proto.SetDuties)))
+        self.stats.add_sent(len(frame), isinstance(msg, proto.SetDuties))
         return seq
 
     def _record_sent(self, msg: proto.Message, seq: int) -> None:
@@ -957,6 +965,35 @@ class BoardLink:
         return reply
 
 
+def _read_available(ser: serial.Serial, timeout_s: float = READ_TIMEOUT_S) -> bytes:
+    """What the port has, waiting up to `timeout_s` for the first byte; b"" when nothing came
+    (or cancel_read() woke it). Not pyserial's read(in_waiting): that is an ioctl, a Timeout
+    object, a select, a read and two copies per call, for what is one small reply per control
+    cycle, read by the reader thread on the control loop's CPU (~18 % of it at 1 kHz on a slow
+    machine). Ports without pyserial's POSIX abort pipe (URLs) go through pyserial's read.
+    Raises serial.SerialException (OSError, PortNotOpenError) as pyserial's read does."""
+    abort = getattr(ser, "pipe_abort_read_r", None)
+    if abort is None:   # a URL's port, or a closed one (pyserial's read raises PortNotOpenError)
+        return ser.read(max(1, ser.in_waiting)) if ser.is_open else ser.read(1)
+    fd = ser.fileno()
+    ready = select.select((fd, abort), (), (), timeout_s)[0]
+    if not ready:
+        return b""
+    if abort in ready:   # cancel_read(): a writer saw the port fail
+        os.read(abort, 1000)
+        return b""
+    try:
+        data = os.read(fd, 4096)
+    except BlockingIOError:
+        return b""
+    except OSError as exc:
+        raise serial.SerialException(f"read failed: {exc}") from None
+    if not data:   # as pyserial: readable but empty is a port that went away
+        raise serial.SerialException("device reports readiness to read but returned no data "
+                                     "(device disconnected or multiple access on port?)")
+    return data
+
+
 def _write_all(ser: serial.Serial, data: bytes, timeout_s: float = WRITE_TIMEOUT_S) -> None:
     """Write all of `data` to the port (pyserial keeps its fd non-blocking), waiting in select()
     only while the port's buffer is full. Not pyserial's write: after every os.write it waits
@@ -970,8 +1007,6 @@ def _write_all(ser: serial.Serial, data: bytes, timeout_s: float = WRITE_TIMEOUT
         n = 0
     if n == len(data):
         return
-    import select
-
     deadline = time.monotonic() + timeout_s
     view = memoryview(data)[n:]
     while True:

@@ -70,6 +70,34 @@ class LinkStats:
             for name, value in increments.items():
                 setattr(self._c, name, getattr(self._c, name) + value)
 
+    def add_sent(self, n_bytes: int, duties: bool) -> None:
+        """One frame written (`duties`: a set_duties): `add(frames_sent=1, bytes_sent=n_bytes,
+        duties_sent=int(duties))` without its keyword dict and attribute look-ups (every cycle)."""
+        with self._lock:
+            c = self._c
+            c.frames_sent += 1
+            c.bytes_sent += n_bytes
+            if duties:
+                c.duties_sent += 1
+
+    def add_received(self, n_bytes: int, n_frames: int, crc: int, framing: int, unknown: int) -> None:
+        """One read from the port: `add(bytes_received=n_bytes, frames_received=n_frames)` and
+        `set_decoder_errors(crc, framing, unknown)` under one lock (the reader, every reply)."""
+        with self._lock:
+            c = self._c
+            c.bytes_received += n_bytes
+            c.frames_received += n_frames
+            c.crc_errors, c.framing_errors, c.unknown_messages = crc, framing, unknown
+
+    def add_ack(self, rtt_s: float | None) -> None:
+        """One duties_ack received, with its round trip when the frame it answers was timed:
+        `add(duties_acked=1)` and `add_rtt(rtt_s)` under one lock."""
+        with self._lock:
+            self._c.duties_acked += 1
+            if rtt_s is not None:
+                self._rtt_s.append(rtt_s)
+                self._rtt_total += 1
+
     def set_decoder_errors(self, crc: int, framing: int, unknown: int) -> None:
         """Record the host decoder's own running totals (it keeps them across frames)."""
         with self._lock:

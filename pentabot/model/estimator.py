@@ -325,13 +325,13 @@ class BallTracker:
         np.copyto(ht[0], t, where=accept)
         self._accepted += accept
 
-    def update_one(self, pos_m: np.ndarray, t_s: float, accel_m_s2: np.ndarray | None = None
+    def update_one(self, pos_m: np.ndarray | list[float], t_s: float, accel_m_s2: np.ndarray | None = None
                    ) -> tuple[np.ndarray, np.ndarray]:
         """`update` for one track (N = 1, float64) in plain floats: the same arithmetic in the same
         order (tests compare them), without numpy's per-call overhead on a few values (the host
         calls it every frame): the track's private state stays in floats between calls
-        (`_one`), the gains are computed once per noise estimate. Returns (pos (D,), vel (D,)),
-        new arrays."""
+        (`_one`), the gains are computed once per noise estimate. `pos_m`: (D,) or a list of D
+        floats. Returns (pos (D,), vel (D,)), new arrays (views of one (2, D) array)."""
         if self.n != 1 or self._p.dtype != np.float64 or self._v.dtype != np.float64:
             a = None if accel_m_s2 is None else np.asarray(accel_m_s2, float).reshape(1, -1)
             p, v = self.update(np.asarray(pos_m, float).reshape(1, -1), float(t_s), None, a)
@@ -339,13 +339,16 @@ class BallTracker:
         s = self.settings
         one = self._one if self._one is not None else self._take_one()
         t = float(t_s)
-        dt = t - float(self.prev_t[0])
+        dt = t - one.prev_t
         p, v = one.p, one.v
         if not dt > 0:
-            return np.array(p), np.array(v)
-        z = np.asarray(pos_m, float).ravel().tolist()
-        noise = float(self.noise_m[0])
-        gate = s.gate_sigma * self._gain_terms(noise)[2] + s.gate_accel_m_s2 * dt * dt
+            pv = np.array((p, v), float)
+            return pv[0], pv[1]
+        z = pos_m if type(pos_m) is list else np.asarray(pos_m, float).ravel().tolist()
+        noise = one.noise
+        gain = self._gain_cache
+        terms = gain[1] if gain is not None and gain[0] == noise else self._gain_terms(noise)
+        gate = s.gate_sigma * terms[2] + s.gate_accel_m_s2 * dt * dt
         p_pred, innov = [], []
         accept = True
         if accel_m_s2 is None:
@@ -367,7 +370,9 @@ class BallTracker:
                 innov.append(e)
                 accept = accept and abs(e) <= gate
         if accept:
-            self.rejects[0] = 0
+            if one.rejects:
+                one.rejects = 0
+                self.rejects[0] = 0
             noise = self._follow_noise_one(one, z, t, noise)
             alpha, beta, std = self._gain_terms(noise)
             lim = s.clip_sigma * std
@@ -378,26 +383,33 @@ class BallTracker:
                 p_new.append(pp + alpha * u)
                 v_new.append(vp + kv * u)
         else:
-            self.rejects[0] += 1
+            one.rejects += 1
+            self.rejects[0] = one.rejects
             self.rejected_total[0] += 1
             p_new, v_new = p_pred, list(v_pred)
-            if self.rejects[0] >= s.reacquire_frames:
+            if one.rejects >= s.reacquire_frames:
                 span = t - one.rej_t
                 ok = span > 0 and span <= 2.5 * s.frame_period_s
                 p_new = z
                 v_new = [(zi - ri) / span if ok else 0.0 for zi, ri in zip(z, one.rej_z, strict=True)]
+                one.rejects = 0
                 self.rejects[0] = 0
+                one.accepted = 0
                 self._accepted[0] = 0
                 self.reacquired_total[0] += 1
             one.rej_z, one.rej_t = z, t
         one.p, one.v = p_new, v_new
+        one.prev_t = t
         self.prev_t[0] = t
-        return np.array(p_new, float), np.array(v_new, float)
+        pv = np.array((p_new, v_new), float)   # one array, two views: one numpy call, not two
+        return pv[0], pv[1]
 
     def _take_one(self) -> _OneTrack:
         """update_one's float state from the arrays (the first call after a reset or an update)."""
         self._one = _OneTrack(self._p[:, 0].tolist(), self._v[:, 0].tolist(), self._hist[:, :, 0].tolist(),
-                              self._hist_t[:, 0].tolist(), self._rej_z[:, 0].tolist(), float(self._rej_t[0]))
+                              self._hist_t[:, 0].tolist(), self._rej_z[:, 0].tolist(), float(self._rej_t[0]),
+                              float(self.prev_t[0]), float(self.noise_m[0]), int(self.rejects[0]),
+                              int(self._accepted[0]))
         return self._one
 
     def _gains_one(self, noise_m: float) -> tuple[float, float]:
@@ -429,23 +441,29 @@ class BallTracker:
         fp = s.frame_period_s
         tol = 0.25 * fp
         # the four frames evenly spaced (no drop between): the third difference is valid
-        if abs(t - ht[0] - fp) <= tol and abs(ht[0] - ht[1] - fp) <= tol and abs(ht[1] - ht[2] - fp) <= tol \
-                and self._accepted[0] >= 3:
+        if one.accepted >= 3 and abs(t - ht[0] - fp) <= tol and abs(ht[0] - ht[1] - fp) <= tol \
+                and abs(ht[1] - ht[2] - fp) <= tol:
             q = noise_m * _D3_MEDIAN
-            signs = [_sign(abs(zi - 3.0 * a + 3.0 * b - c) - q)
-                     for zi, a, b, c in zip(z, h[0], h[1], h[2], strict=True)]
-            noise_m = noise_m * math.exp(s.noise_rate * (sum(signs) / len(signs)))
+            total = 0.0   # the signs summed in axis order (as np.mean's pairwise sum, for D <= 8)
+            for zi, a, b, c in zip(z, h[0], h[1], h[2], strict=True):
+                d = abs(zi - 3.0 * a + 3.0 * b - c) - q
+                total += 1.0 if d > 0 else (-1.0 if d < 0 else 0.0)
+            noise_m = noise_m * math.exp(s.noise_rate * (total / len(z)))
             noise_m = min(max(noise_m, s.noise_min_m), s.noise_max_m)
+            one.noise = noise_m
             self.noise_m[0] = noise_m
         one.hist = [z, h[0], h[1]]
         one.hist_t = [t, ht[0], ht[1]]
-        self._accepted[0] += 1
+        one.accepted += 1
+        self._accepted[0] = one.accepted
         return noise_m
 
 
 @dataclass
 class _OneTrack:
-    """BallTracker.update_one's state of its one track, as floats (D values per list)."""
+    """BallTracker.update_one's state of its one track, as floats (D values per list). The last
+    four mirror the arrays, which update_one writes through (readers of prev_t, noise_m,
+    rejects see them current): update_one reads the floats, a numpy scalar costs more."""
 
     p: list[float]
     v: list[float]
@@ -453,10 +471,10 @@ class _OneTrack:
     hist_t: list[float]
     rej_z: list[float]
     rej_t: float
-
-
-def _sign(x: float) -> float:
-    return 1.0 if x > 0 else (-1.0 if x < 0 else 0.0)
+    prev_t: float
+    noise: float
+    rejects: int
+    accepted: int
 
 
 # What a controller observes: the tracker's estimate, or the raw detection and finite difference.

@@ -72,7 +72,7 @@ def pack_payload(msg: Message) -> bytes:
                 flat.extend(value)
             else:
                 flat.append(value)
-        if not any(isinstance(v, bool) for v in flat):
+        if bool not in map(type, flat):   # any(isinstance(v, bool)), bool has no subclasses
             return msg.FORMAT.pack(*flat)
     except (struct.error, TypeError, ValueError):
         pass

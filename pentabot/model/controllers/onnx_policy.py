@@ -185,11 +185,14 @@ class OnnxPolicy:
                                 f"{exc}") from None
         # act()'s call: the compiled session's own run_with_iobinding where this onnxruntime has
         # it (its Python wrapper adds a layer of calls, every cycle), else the public one
+        # (called as self._run(*self._run_args): no lambda frame in between, every cycle)
         inner, iob = getattr(self._session, "_sess", None), getattr(self._binding, "_iobinding", None)
         run = getattr(inner, "run_with_iobinding", None)
-        self._run = (lambda: run(iob, None)) if callable(run) and iob is not None \
-            else (lambda: self._session.run_with_iobinding(self._binding))
-        self._run()
+        if callable(run) and iob is not None:
+            self._run, self._run_args = run, (iob, None)
+        else:
+            self._run, self._run_args = self._session.run_with_iobinding, (self._binding,)
+        self._run(*self._run_args)
 
     def reset(self) -> None:
         self.last_action[:] = 0.0
@@ -213,7 +216,7 @@ class OnnxPolicy:
                 self._observation.into(obs, self._obs_row)
             except ValueError as exc:
                 raise PentabotError(f"{self.name}: {exc}") from None
-        self._run()
+        self._run(*self._run_args)
         # plain floats from here on: for a handful of values numpy's per-call cost is most of it
         raw = self._out_row.tolist()
         if not all(map(math.isfinite, raw)):
@@ -222,7 +225,9 @@ class OnnxPolicy:
         self.last_action[:] = clipped   # float32 values clipped: exactly representable, as before
         if self.remap:
             # the policy's metadata decides, not the scenario's remap setting: it was trained that way
-            w = self._remap_weights.weights_of(np.asarray(inp.pos_m, float).tolist())
+            pos = inp.pos_m
+            w = self._remap_weights.weights_of(pos.tolist() if isinstance(pos, np.ndarray)
+                                               else np.asarray(pos, float).tolist())
             clipped = [a * wi for a, wi in zip(clipped, w, strict=True)]
         duty = np.array(clipped)
         if self.adapter.settings.enabled:
