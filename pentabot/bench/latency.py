@@ -1,5 +1,8 @@
 """`pentabot bench latency`: the host's per-cycle latency budget on 640x480 frames, one core.
 
+The loop, and its link's reader thread, run pinned to one CPU; the firmware emulator (the
+board, not the host's work) on the others where there are any.
+
 Frames are rendered by the simulated camera beforehand (rendering is the camera's work, not
 the host's) and replayed as a camera delivers them, one every `--period-ms` on the wall clock
 (default 1 ms, the period the aim is for); the control loop runs as `pentabot run` does, each
@@ -126,6 +129,7 @@ def run(args: argparse.Namespace) -> int:
     from pentabot.model.targets import target_sequence
 
     paced = args.period_ms > 0
+    board_cpus: set[int] = set()   # where the emulator runs when not on the loop's CPU
     spins = [float(v) for v in args.spin_us]
     if not paced and any(spins):
         raise UsageError("--spin-us needs a paced loop (--period-ms > 0): back to back nothing is waited for")
@@ -140,7 +144,12 @@ def run(args: argparse.Namespace) -> int:
             print(line)
         budget_share = rt.cpu_budget_share()
     elif not args.all_cores and hasattr(os, "sched_setaffinity"):
-        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+        cpus = sorted(os.sched_getaffinity(0))
+        os.sched_setaffinity(0, {cpus[0]})
+        # the emulated board is not the host's work: on a rig it is another chip. On the loop's
+        # CPU (it inherited the pinning) each frame written woke it there, and its run landed
+        # in the loop's stages (7-12 % of that CPU at 1 kHz)
+        board_cpus = set(cpus[1:])
     cv2.setNumThreads(1)
     scn = load_scenario(args.scenario)
     size = parse_size(args.camera_size)
@@ -157,6 +166,10 @@ def run(args: argparse.Namespace) -> int:
     center = np.asarray(scn.workspace_center_m, float)
     runs: list[tuple[float, Any, float]] = []   # (spin_us, LoopResult, loop CPU time / wall time)
     with EmulatorProcess() as emu, BoardLink(emu.port) as link:
+        if board_cpus and emu.pid is not None:
+            os.sched_setaffinity(emu.pid, board_cpus)
+        else:
+            board_cpus = set()
         # the board's own watchdog is not what this measures: on a busy machine the emulator (at
         # the normal scheduler here) can be kept from its pty for longer than a rig's 100 ms
         link.configure(watchdog_timeout_ms=LOCKSTEP_WATCHDOG_MS)
@@ -179,6 +192,8 @@ def run(args: argparse.Namespace) -> int:
                 share = (time.thread_time() - cpu0) / max(time.perf_counter() - wall0, 1e-9)
                 runs.append((spin_us, result, share))
     where = "SCHED_FIFO if granted" if args.realtime else ("all cores" if args.all_cores else "one core")
+    if board_cpus:
+        where += f" (the emulated board on CPU {', '.join(map(str, sorted(board_cpus)))})"
     pacing = f"at {args.period_ms:g} ms, " if paced else "back to back, "
     result = runs[-1][1]
     print(f"bench latency: scenario {scn.name}, {size[0]}x{size[1]} frames, controller {controller.name}, "

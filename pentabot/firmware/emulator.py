@@ -205,6 +205,11 @@ class EmulatorProcess:
             self._tmp = None
 
     @property
+    def pid(self) -> int | None:
+        """The emulator's process id while it runs, else None (to place it on other CPUs)."""
+        return None if self._proc is None else self._proc.pid
+
+    @property
     def running(self) -> bool:
         return self._proc is not None and self._proc.poll() is None
 

@@ -65,11 +65,11 @@ class StateEstimator:
         the acceleration the controller knows acted over the frame interval (tracker input)."""
         pixels = [(d.u_px, d.v_px) if d.found else None for d in detections]
         pos = self.calibration.pixel_to_world(pixels)   # None when the views found are not enough
-        z = None if pos is None else pos.tolist()
-        if z is None or not all(map(math.isfinite, z)):
-            self.lost_frames += 1
-            last = self._last
-            return Estimate(last.pos_m.copy(), last.vel_m_s.copy(), float(t_s), False, self.lost_frames)
+        if pos is None:
+            return self._lost_frame(t_s)
+        z = pos.tolist()
+        if not all(map(math.isfinite, z)):
+            return self._lost_frame(t_s)
         if not self._started:
             self._vel.reset(None, pos[None, :], float(t_s), 0.0)
             if self._tracker is not None:
@@ -83,6 +83,12 @@ class StateEstimator:
         self.lost_frames = 0
         self._last = Estimate(pos, vel, float(t_s), True, 0)
         return self._last
+
+    def _lost_frame(self, t_s: float) -> Estimate:
+        """A frame without a usable position: the last good values, marked invalid."""
+        self.lost_frames += 1
+        last = self._last
+        return Estimate(last.pos_m.copy(), last.vel_m_s.copy(), float(t_s), False, self.lost_frames)
 
     def observation(self, builder: Any, estimate: Estimate, prev_action: np.ndarray, target_m: np.ndarray,
                     t_s: float | None = None) -> np.ndarray:
