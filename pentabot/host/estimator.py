@@ -64,11 +64,12 @@ class StateEstimator:
         """One frame's detections (one per view) taken at t_s -> the estimate; `accel_m_s2` (D,):
         the acceleration the controller knows acted over the frame interval (tracker input)."""
         pixels = [(d.u_px, d.v_px) if d.found else None for d in detections]
-        pos = self.calibration.pixel_to_world(pixels) if any(p is not None for p in pixels) else None
-        if pos is None or not all(map(math.isfinite, pos.tolist())):
-            self.lost_frames += 1
-            last = self._last
-            return Estimate(last.pos_m.copy(), last.vel_m_s.copy(), float(t_s), False, self.lost_frames)
+        pos = self.calibration.pixel_to_world(pixels)   # None when the views found are not enough
+        if pos is None:
+            return self._lost_frame(t_s)
+        z = pos.tolist()
+        if not all(map(math.isfinite, z)):
+            return self._lost_frame(t_s)
         if not self._started:
             self._vel.reset(None, pos[None, :], float(t_s), 0.0)
             if self._tracker is not None:
@@ -76,12 +77,18 @@ class StateEstimator:
             vel = np.zeros(self.dim)
             self._started = True
         elif self._tracker is not None:
-            pos, vel = self._tracker.update_one(pos, float(t_s), accel_m_s2)
+            pos, vel = self._tracker.update_one(z, float(t_s), accel_m_s2)
         else:
             vel = self._vel.update_one(pos, float(t_s))
         self.lost_frames = 0
         self._last = Estimate(pos, vel, float(t_s), True, 0)
         return self._last
+
+    def _lost_frame(self, t_s: float) -> Estimate:
+        """A frame without a usable position: the last good values, marked invalid."""
+        self.lost_frames += 1
+        last = self._last
+        return Estimate(last.pos_m.copy(), last.vel_m_s.copy(), float(t_s), False, self.lost_frames)
 
     def observation(self, builder: Any, estimate: Estimate, prev_action: np.ndarray, target_m: np.ndarray,
                     t_s: float | None = None) -> np.ndarray:
