@@ -33,6 +33,7 @@ from pentabot.config import check_input_file
 from pentabot.errors import ConfigError, PentabotError
 from pentabot.model.controller import ControlInput
 from pentabot.model.controllers.load_adapt import LoadAdapter, LoadAdaptSettings
+from pentabot.model.scenario import same_timing
 
 # The policy file format, shared with the exporter (pentabot.training.export): the graph's
 # input and output names and the metadata keys every policy must carry.
@@ -122,7 +123,7 @@ class OnnxPolicy:
         n_scn = len(scenario.polarity)
         if n_coils != n_scn:
             raise ConfigError(f"{where} drives {n_coils} coils, scenario '{scenario.name}' has {n_scn}")
-        if not np.isclose(period_s, scenario.control_period_s, rtol=1e-6):
+        if not same_timing(period_s, scenario.control_period_s):
             raise ConfigError(
                 f"{where} was trained with a control period of {period_s} s, scenario '{scenario.name}' "
                 f"runs at {scenario.control_period_s} s"
