@@ -182,10 +182,11 @@ class HilWorld:
             if next_tick < time.perf_counter():
                 next_tick = time.perf_counter()
             wake = min(next_tick, next_exposure, pending[0][0] if pending else next_tick)
-            debt = self.budget.debt_s() if self.budget is not None else 0.0
-            if debt > 0:
+            budget = self.budget
+            debt = budget.debt_s() if budget is not None else 0.0
+            if budget is not None and debt > 0:
                 slept = min(debt, MAX_BUDGET_SLEEP_S)
-                self.budget.note_sleep(slept)
+                budget.note_sleep(slept)
                 wake = max(wake, time.perf_counter() + slept)
             delay = wake - time.perf_counter()
             if delay > 0:
