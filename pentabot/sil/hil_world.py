@@ -43,7 +43,14 @@ from pentabot.sil.render_camera import RenderSettings, Renderer, rig_geometry
 from pentabot.sim.physics import BallPhysics
 
 MAX_STEP_S = 0.02   # a tick later than this is stepped as this long (and counted late): no explosion
-BOARD_ROOM_SHARE = 0.15     # of the CPU's real-time budget left to the board beside the world
+# What the emulated board beside the world needs of their CPU: measured on this project's VM,
+# the firmware emulator at 1 Mbaud took ~30 % of a CPU at 1,000 set_duties/s and ~7 % at 100/s
+BOARD_ROOM_SHARE_1KHZ, BOARD_ROOM_SHARE_IDLE = 0.30, 0.05
+
+
+def board_room_share(period_s: float) -> float:
+    """The share of its CPU the world leaves the board at a control period (see above)."""
+    return BOARD_ROOM_SHARE_IDLE + (BOARD_ROOM_SHARE_1KHZ - BOARD_ROOM_SHARE_IDLE) * min(1.0, 1e-3 / period_s)
 MAX_BUDGET_SLEEP_S = 0.005   # the longest sleep at once for the CPU budget (a few frames, not a freeze)
 
 
@@ -255,6 +262,9 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
     try:
+        scenario = load_scenario(args.scenario)
+        if args.period_ms:
+            scenario = scenario.with_overrides(control_period_s=args.period_ms * 1e-3)
         share = None
         if args.realtime:
             from pentabot.host.realtime import request_realtime
@@ -263,13 +273,11 @@ def main(argv: list[str] | None = None) -> int:
             for line in rt.lines():
                 print(f"world {line}", file=sys.stderr)
             cap = rt.cpu_budget_share()
-            share = args.cpu_share or (max(0.1, cap - BOARD_ROOM_SHARE) if cap is not None else None)
+            room = board_room_share(float(scenario.control_period_s))
+            share = args.cpu_share or (max(0.1, cap - room) if cap is not None else None)
             if share is not None:
-                print(f"world realtime: cpu budget {100 * share:.0f} % of a CPU (the board's room on it kept)",
-                      file=sys.stderr)
-        scenario = load_scenario(args.scenario)
-        if args.period_ms:
-            scenario = scenario.with_overrides(control_period_s=args.period_ms * 1e-3)
+                print(f"world realtime: cpu budget {100 * share:.0f} % of a CPU ({100 * room:.0f} % kept for the "
+                      "board on it)", file=sys.stderr)
         size = parse_size(args.size)
         writer = SharedFrameWriter(args.frames, size, frame_period_s=1.0 / args.fps)
         duties = DutyLog(args.duty_log, args.epoch_s)
