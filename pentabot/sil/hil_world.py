@@ -5,12 +5,15 @@ duties the firmware actually applies.
     python -m pentabot.sil.hil_world --scenario 2d --frames /dev/shm/pb --duty-log DUTY.csv --epoch-s T0 --fps 100
 
 Every tick (the physics sub-step, or the frame period if shorter) the world
-  1. advances the physics (pentabot.sim.physics) by the wall time elapsed since the last
-     tick, with the coils at the duties the board applied during it
-     (read from the board's log of applied duties: each change at the time it took effect);
-  2. exposes a frame when the camera's clock says so (fps, on CLOCK_MONOTONIC), renders it
-     (pentabot.sil.render_camera) and publishes it `latency` later, stamped with its exposure
-     time (pentabot.host.shm_camera), as a camera delivers a frame after readout and transfer.
+  1. publishes the frames due (below), before this tick's work can delay them;
+  2. advances the physics (pentabot.sim.physics) by the wall time elapsed since the last
+     tick in one step, the coils at the time average of the duties the board applied during
+     it (read from the board's log of applied duties: each change from the time it took effect);
+  3. exposes a frame when the camera's clock says so (fps, on CLOCK_MONOTONIC), renders it
+     (pentabot.sil.render_camera) and publishes it `latency` after that exposure time on the
+     camera's clock, stamped with it (pentabot.host.shm_camera), as a camera delivers a frame
+     after readout and transfer.
+Under --realtime it keeps a CPU budget that leaves the board on its CPU what it needs.
 Until the firmware first drives a coil the ball rests where it starts, held (as on a support
 or in a hand) with the coils at the hold currents; from then on it is free.
 
