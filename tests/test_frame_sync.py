@@ -99,6 +99,11 @@ def test_each_cycle_waits_for_the_next_frame_anchored_at_the_last_arrival(setup)
     starts = res.t_s   # frame times: every frame once, in order, one per period
     assert np.all(np.diff(starts) >= 0)
     assert res.late_frames == 1 and res.overruns == 0   # frame 5 did not come: the cycle ran on the old one
+    # that cycle ran no detection: its detection, estimation and total are not figures (NaN), the others are
+    late = [k for k in range(res.cycles) if np.isnan(res.timings_s["detect"][k])]
+    assert late == [5]
+    assert np.isnan(res.timings_s["total"][5]) and np.isfinite(res.timings_s["send"][5])
+    assert np.all(np.isfinite(np.delete(res.timings_s["total"], 5)))
     # after the late frame the loop re-anchors at the moment it gave up waiting
     nb5, until5 = cam.waits[4]
     assert cam.waits[5][0] == pytest.approx(until5 + PERIOD_S / 2)

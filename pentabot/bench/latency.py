@@ -123,7 +123,7 @@ def run(args: argparse.Namespace) -> int:
     from pentabot.firmware.emulator import EmulatorProcess
     from pentabot.host.estimator import VisionPipeline
     from pentabot.host.link import BoardLink
-    from pentabot.host.session import latency_table
+    from pentabot.host.session import latency_table, stage_times_s
     from pentabot.model.controllers.factory import make_controller
     from pentabot.model.scenario import load_scenario
     from pentabot.model.targets import target_sequence
@@ -220,8 +220,8 @@ def run(args: argparse.Namespace) -> int:
               "for the rest of a second once it passes 95 % (sched_rt_runtime_us); spin less")
     load = f"on this machine now, load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs"
     for spin in spins:
-        p99s = [np.percentile(r.timings_s["total"][SKIP:], 99) for s, r, _ in runs
-                if s == spin and len(r.timings_s["total"]) > SKIP]
+        p99s = [np.percentile(v, 99) for s, r, _ in runs
+                if s == spin and (v := stage_times_s(r, "total", SKIP)).size]
         if not p99s:
             print(f"  no cycles measured{f' with spin {spin:g} us' if len(spins) > 1 else ''}: every run stopped "
                   "early (see above)")
@@ -253,9 +253,11 @@ def _replay_ignores_commands(vision: Any) -> None:
 def compare_table(runs: list[tuple[float, Any, float]], spins: list[float]) -> str:
     """Per stage and --spin-us setting: the median over repeats of each run's p50 and p99 (µs),
     and their ratio to the first setting's; then deadlines and the loop's CPU share."""
+    from pentabot.host.session import stage_times_s
+
     def med(spin: float, key: str, q: float) -> float:
-        vals = [np.percentile(r.timings_s[key][SKIP:], q) for s, r, _ in runs
-                if s == spin and len(r.timings_s[key]) > SKIP]   # a run stopped early may have no cycles
+        # a run stopped early may have no cycles; a late frame's cycle has no detection (NaN)
+        vals = [np.percentile(v, q) for s, r, _ in runs if s == spin and (v := stage_times_s(r, key, SKIP)).size]
         return float(np.median(vals)) * 1e6 if vals else float("nan")
 
     n_rep = sum(1 for s, _, _ in runs if s == spins[0])

@@ -208,11 +208,15 @@ class _Trace:
         self.duty[k] = cyc.duties5[:n_coils]
         if true_pos_m is not None:
             self.true_pos_m[k] = true_pos_m
+        # A cycle on the last measurement (no new frame in time) ran no detection or estimation:
+        # its stages are not measurements of them, and its total not a whole cycle's (NaN, left
+        # out of the figures; the late frames are counted apart)
+        skipped = float("nan") if not m.new_frame else None
         for key, val in (("detect", m.t_detect - m.t_capture), ("estimate", m.t_estimate - m.t_detect),
                          ("observe", cyc.t_observe - m.t_estimate), ("infer", cyc.t_infer - cyc.t_observe),
                          ("send", cyc.t_send - cyc.t_infer),
                          ("total", cyc.t_send - m.t_capture)):
-            self.timings[key][k] = val
+            self.timings[key][k] = skipped if skipped is not None and key in ("detect", "estimate", "total") else val
 
     def result(self, reason: StopReason, message: str, n: int) -> LoopResult:
         return LoopResult(reason=reason, message=message, cycles=n, t_s=self.t_s[:n], pos_m=self.pos_m[:n],

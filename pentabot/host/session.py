@@ -17,7 +17,7 @@ from pentabot.host.control_loop import LoopResult, log_columns
 from pentabot.host.run_log import RunLog
 from pentabot.host.telemetry_log import telemetry_fields
 
-__all__ = ["latency_table", "open_log", "schedule", "score_trace", "telemetry_fields"]
+__all__ = ["latency_table", "open_log", "schedule", "score_trace", "stage_times_s", "telemetry_fields"]
 
 
 def open_log(path: str | Path, scenario: Any, controller: Any, obs_dim: int, mcap: bool = True,
@@ -55,14 +55,20 @@ def schedule(reference_m: np.ndarray, period_s: float) -> Callable[[float], np.n
     return target_at
 
 
+def stage_times_s(result: LoopResult, key: str, skip: int = 5) -> np.ndarray:
+    """One stage's time per cycle, s, without the first `skip` warm-up cycles and without the
+    cycles where it did not run (NaN: a late frame's cycle ran no detection)."""
+    v = np.asarray(result.timings_s.get(key, np.zeros(0)), dtype=float)[skip:]
+    return v[np.isfinite(v)]
+
+
 def latency_table(result: LoopResult, skip: int = 5) -> str:
     """Per-cycle time of each stage (p50, p99, max in µs), without the first `skip` warm-up cycles."""
     lines = [f"  {'stage':<22}{'p50 (us)':>10}{'p99 (us)':>10}{'max (us)':>10}"]
     names = {"detect": "detection", "estimate": "estimation", "observe": "observation", "infer": "inference",
              "send": "encode + write (+ack)", "total": "total"}
     for key, label in names.items():
-        v = result.timings_s.get(key, np.zeros(0))[skip:]
-        v = v[np.isfinite(v)] * 1e6
+        v = stage_times_s(result, key, skip) * 1e6
         if v.size == 0:
             continue
         lines.append(f"  {label:<22}{np.percentile(v, 50):>10.0f}{np.percentile(v, 99):>10.0f}{v.max():>10.0f}")
