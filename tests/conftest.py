@@ -29,7 +29,11 @@ SERIAL_FILES = {
     "test_hil.py", "test_daemon_browser.py", "test_daemon_soak.py", "test_bench_latency.py", "test_bench_jitter.py",
     "test_realtime_budget.py", "test_realtime_request.py", "test_spin_wait.py", "test_frame_sync.py",
 }
-SERIAL_TESTS = {"test_run_command_survives_kill_9_with_a_readable_log"}
+# (`board duty --hold` feeds the board's 100 ms watchdog from a normal-priority process: beside
+# the parallel pass it once went 100 ms without a send and the board tripped comm_timeout)
+SERIAL_TESTS = {
+    "test_run_command_survives_kill_9_with_a_readable_log", "test_duty_holds_while_feeding_the_watchdog_then_zero",
+}
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
