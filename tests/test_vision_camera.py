@@ -196,3 +196,20 @@ def test_a_live_source_of_the_wrong_size_is_refused_with_both_sizes(tmp_path):
     write_video(path, [np.zeros((240, 320, 3), np.uint8)] * 3, fps=50.0)
     with OpenCvCamera(str(path), live=True) as cam, pytest.raises(PentabotError, match="320x240.*640x480"):
         cam.read()
+
+
+@pytest.mark.parametrize("name", ["2d", "3d"])
+def test_the_ball_s_pixels_are_the_pinhole_projection_of_each_view(name):
+    """Renderer.ball_pixels (plain floats, per frame) against PinholeView.project, its reference."""
+    from pentabot.sil.render_camera import lift_3d
+
+    scenario = load_scenario(name)
+    cam = SimCamera(scenario, seed=0)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        pos = np.asarray(scenario.workspace_center_m) + rng.uniform(-0.4, 0.4, scenario.dim) * scenario.workspace_size_m
+        got = cam.renderer.ball_pixels(pos)
+        for view, (u, v, rad) in zip(cam.geometry.views, got, strict=True):
+            uv, z = view.project(lift_3d(pos))
+            assert (u, v) == pytest.approx(tuple(uv[0]), abs=1e-9)
+            assert rad == pytest.approx(view.focal_px * cam.geometry.ball_radius_m / z[0], rel=1e-12)

@@ -85,7 +85,7 @@ class BackgroundLog:
 
     def _drain(self) -> None:
         """Write what is queued, up to MAX_BATCH rows per write (one system call a batch where
-        the wrapped log takes batches: its `rows`)."""
+        the wrapped log takes batches: its `write_rows`)."""
         q = self._queue
         write_many = getattr(self.inner, "write_rows", None)
         while q:

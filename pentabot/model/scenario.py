@@ -29,6 +29,8 @@ def same_timing(a: float, b: float) -> bool:
     """Whether two control periods (or two camera rates) are the same one: a policy runs only at
     the period it was trained at, and a NaN (unknown) matches nothing."""
     return math.isclose(float(a), float(b), rel_tol=TIMING_REL_TOL)
+
+
 GRAVITY_M_S2 = 9.81
 
 # Fluid presets: the paper's mineral oil and plain air (SPEC §2).

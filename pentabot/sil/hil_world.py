@@ -46,6 +46,7 @@ from pentabot.sil.render_camera import RenderSettings, Renderer, rig_geometry
 from pentabot.sim.physics import BallPhysics
 
 MAX_STEP_S = 0.02   # a tick later than this is stepped as this long (and counted late): no explosion
+MAX_BUDGET_SLEEP_S = 0.005   # the longest sleep at once for the CPU budget (a few frames, not a freeze)
 # What the emulated board beside the world needs of their CPU: measured on this project's VM,
 # the firmware emulator at 1 Mbaud took ~30 % of a CPU at 1,000 set_duties/s and ~7 % at 100/s
 BOARD_ROOM_SHARE_1KHZ, BOARD_ROOM_SHARE_IDLE = 0.30, 0.05
@@ -54,7 +55,6 @@ BOARD_ROOM_SHARE_1KHZ, BOARD_ROOM_SHARE_IDLE = 0.30, 0.05
 def board_room_share(period_s: float) -> float:
     """The share of its CPU the world leaves the board at a control period (see above)."""
     return BOARD_ROOM_SHARE_IDLE + (BOARD_ROOM_SHARE_1KHZ - BOARD_ROOM_SHARE_IDLE) * min(1.0, 1e-3 / period_s)
-MAX_BUDGET_SLEEP_S = 0.005   # the longest sleep at once for the CPU budget (a few frames, not a freeze)
 
 
 class DutyLog:
@@ -129,13 +129,13 @@ class HilWorld:
         self.budget = CpuBudget(cpu_share) if cpu_share else None
 
     def _advance(self, t_world: float, now: float, duty: np.ndarray,
-                 changes: list[tuple[float, np.ndarray]]) -> tuple[float, np.ndarray]:
+                 changes: list[tuple[float, np.ndarray]]) -> np.ndarray:
         """Advance the ball from t_world to `now` in one physics step whose coils see the time
         average of the applied duties over it: `duty` until the first of `changes` (board time
         on the monotonic clock, oldest first), each change from its time on (one seen late, before
         t_world, from t_world). One step per tick is the simulator's own sub-step resolution, and
         one force evaluation per tick is what lets the world keep a 1 kHz camera on one core.
-        Until the first non-zero duty the ball stays held. Returns (now, the duty in force)."""
+        Until the first non-zero duty the ball stays held. Returns the duty in force at `now`."""
         start, weighted, t_prev = t_world, np.zeros(self.n_coils), t_world
         for t_change, counts in changes:
             t_on = min(max(t_change, t_world), now)
@@ -148,14 +148,14 @@ class HilWorld:
                 weighted[:] = 0.0
         dt = now - start
         if dt <= 0 or not np.isfinite(self.released_at_s):
-            return now, duty
+            return duty
         weighted += duty * (now - t_prev)
         mean = weighted / dt
         if dt > MAX_STEP_S:
             self.late_steps += 1
             dt = MAX_STEP_S
         self.physics.step(mean[None, :], dt)
-        return now, duty
+        return duty
 
     def run(self, duration_s: float, stop: list[bool], ready_out=None) -> None:
         """Tick until `duration_s` has passed (0: until stop[0] is set)."""
@@ -174,7 +174,8 @@ class HilWorld:
             # 0. frames due now go out first: this tick's physics and rendering would delay them
             announced = self._deliver(pending, announced, ready_out)
             # 1. physics up to now, with the duties the board applied meanwhile
-            t_world, duty = self._advance(t_world, now, duty, self.duties.new_changes())
+            duty = self._advance(t_world, now, duty, self.duties.new_changes())
+            t_world = now
             # 2. the camera: expose on its clock, deliver `latency` later
             if now >= next_exposure:
                 truth = self.physics.pos_m[0].copy()
