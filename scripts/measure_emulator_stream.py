@@ -10,18 +10,21 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import time
 from pathlib import Path
 
+from pentabot import cli_args as ca
+from pentabot.errors import PentabotError
 from pentabot.firmware.emulator import EmulatorProcess
 from pentabot.host.link import BoardLink
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--rate", type=float, default=1000.0, help="set_duties per second")
-    p.add_argument("--baud", type=int, default=1_000_000)
-    p.add_argument("--seconds", type=float, default=3.0)
+    p.add_argument("--rate", type=ca.number(0, 100_000, lo_open=True), default=1000.0, help="set_duties per second")
+    p.add_argument("--baud", type=ca.BAUD, default=1_000_000)
+    p.add_argument("--seconds", type=ca.number(0, 3600, lo_open=True), default=3.0)
     args = p.parse_args()
     with EmulatorProcess(baud=args.baud) as emu, BoardLink(emu.port, baud=args.baud) as link:
         link.prepare_to_drive()
@@ -51,4 +54,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except PentabotError as exc:
+        sys.exit(f"error: {exc}")

@@ -11,9 +11,13 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import time
 
 import numpy as np
+
+from pentabot import cli_args as ca
+from pentabot.errors import PentabotError
 
 from pentabot.host.camera import parse_size
 from pentabot.host.shm_camera import SharedFrameWriter
@@ -31,9 +35,9 @@ class _EveryTick:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--scenario", default="training/scenarios/2d_1ms.toml")
-    p.add_argument("--fps", type=float, default=1000.0)
-    p.add_argument("--size", default="320x240")
-    p.add_argument("--seconds", type=float, default=5.0)
+    p.add_argument("--fps", type=ca.number(0, 100_000, lo_open=True), default=1000.0)
+    p.add_argument("--size", default="320x240", type=ca.text("--size", 20))
+    p.add_argument("--seconds", type=ca.number(0, 3600, lo_open=True), default=5.0)
     args = p.parse_args()
     scenario = load_scenario(args.scenario)
     path = f"/dev/shm/pentabot-world-cost-{os.getpid()}"
@@ -52,4 +56,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except PentabotError as exc:
+        sys.exit(f"error: {exc}")

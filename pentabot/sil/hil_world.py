@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from pentabot import cli_args as ca
 from pentabot.errors import PentabotError
 from pentabot.firmware.emulator import PWM_TOP
 from pentabot.host.camera import parse_size
@@ -248,7 +249,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--realtime", action="store_true", help="SCHED_FIFO (one notch above the host's) and locked memory")
     p.add_argument("--rt-priority", type=int, default=60)
     p.add_argument("--cpu", type=int, default=None, help="CPU to pin to with --realtime")
-    p.add_argument("--cpu-share", type=float, default=None,
+    p.add_argument("--cpu-share", type=ca.number(0, 1, lo_open=True), default=None,
                    help="with --realtime: keep under this share of a CPU (default: the real-time cap's share less the "
                         "board's room)")
 
