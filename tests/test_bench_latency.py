@@ -42,3 +42,4 @@ def test_bench_latency_runs_a_model_based_controller_on_the_replay(capsys: pytes
                  "--period-ms", "1", "--camera-size", "320x240"]) == 0
     out = capsys.readouterr().out
     assert "60 cycles (done)" in out and "stopped early" not in out, out
+    assert re.search(r"^\s+inference\s+\d+\s+\d+\s+\d+$", out, re.M), out

@@ -223,8 +223,13 @@ def run(args: argparse.Namespace) -> int:
         p99s = [np.percentile(v, 99) for s, r, _ in runs
                 if s == spin and (v := stage_times_s(r, "total", SKIP)).size]
         if not p99s:
-            print(f"  no cycles measured{f' with spin {spin:g} us' if len(spins) > 1 else ''}: every run stopped "
-                  "early (see above)")
+            which = f" with spin {spin:g} us" if len(spins) > 1 else ""
+            if any(r.reason.is_fault for s, r, _ in runs if s == spin):
+                print(f"  no cycles measured{which}: every run stopped early (see above)")
+            else:
+                # a cycle with no new frame has no total (frame arrival -> command): nothing to time
+                print(f"  no total measured{which}: after the {SKIP} warm-up cycles every frame came late (the "
+                      "cycles outlast the period); try a longer --period-ms or a lighter --controller")
             continue
         p99 = float(np.median(p99s))
         which = f" with spin {spin:g} us" if len(spins) > 1 else ""
