@@ -72,6 +72,17 @@ def test_figures_from_known_records(tmp_path):
     rep_bump = analyze(tmp_path / "t.csv", _record(t_exp, bump, 90.0), applied_t, counts, period, 5, PWM_TOP)
     assert rep_bump.hold_rms_m < 0.005 and not rep_bump.held
     assert any(line.startswith("  deadline misses     3") for line in rep.lines())
+    assert not any("machine steal" in line for line in rep.lines())   # not sampled: no line
+    # the hypervisor took 20 ms (one tick on each of two CPUs) during the 4 -> 7 gap only: its two
+    # misses are put down to it, the overrun's (slot 3) is not
+    t_st = np.round(np.arange(99.9, 100.2, 0.005), 6)
+    st = np.zeros((t_st.size, 2))
+    st[t_st >= 100.065] = [0.01, 0.01]
+    stolen = analyze(tmp_path / "t.csv", _record(t_exp, truth, released=90.0), applied_t, counts, period, 5,
+                     PWM_TOP, steal=(t_st, st))
+    assert stolen.steal_ms == pytest.approx(20.0) and stolen.steal_per_cpu_ms == pytest.approx([10.0, 10.0])
+    assert stolen.misses_in_steal == 2
+    assert any("20 ms taken by the hypervisor (cpu0 10, cpu1 10 ms); 2 of 3 misses" in line for line in stolen.lines())
 
 
 def test_a_command_the_board_never_applied_is_not_matched(tmp_path):

@@ -27,6 +27,7 @@ import numpy as np
 
 from pentabot.errors import PentabotError
 from pentabot.sil.hil_report import HilReport, analyze
+from pentabot.sil.steal_monitor import StealMonitor
 
 
 # SCHED_FIFO priorities with --realtime: the board (hardware on a rig) above the world (physics
@@ -168,7 +169,7 @@ def run_hil(s: HilSettings, echo: bool = True) -> HilReport:
     for b in busy:
         b.start()
     board = _open_board(s, shm_dir)
-    world = host = world_log = None
+    world = host = world_log = steal = None
     report_lines: list[str] = []
     try:
         with board as emu:
@@ -201,8 +202,12 @@ def run_hil(s: HilSettings, echo: bool = True) -> HilReport:
             if s.spin_us:
                 run_cmd += ["--spin-us", f"{s.spin_us:g}"]
             with open(out / "run.log", "w") as run_log:
+                steal = StealMonitor().start()
                 host = subprocess.Popen(run_cmd, stdout=run_log, stderr=subprocess.STDOUT)
-                host.wait(timeout=s.duration_s + 120)
+                try:
+                    host.wait(timeout=s.duration_s + 120)
+                finally:
+                    steal.stop()
             if s.realtime:
                 # with its pty closed the emulator's loop no longer sleeps: at SCHED_FIFO it would
                 # starve the world on their shared CPU, which then could not even stop
@@ -237,7 +242,8 @@ def run_hil(s: HilSettings, echo: bool = True) -> HilReport:
     # the board's own record, on the host's clock, for a later look (analyze() takes it as is)
     np.savetxt(out / "board_duties.csv", np.column_stack([t_rel + epoch, counts]), delimiter=",",
                fmt=["%.6f"] + ["%d"] * 5, header="t_monotonic_s,d0,d1,d2,d3,d4", comments="")
-    report = analyze(log, rec, t_rel + epoch, counts, period_s, int(scenario.n_coils), PWM_TOP)
+    report = analyze(log, rec, t_rel + epoch, counts, period_s, int(scenario.n_coils), PWM_TOP,
+                     steal=steal.samples() if steal is not None and steal.available else None)
     report.notes += report_lines
     speed = getattr(board, "speed", None)
     if speed is not None:

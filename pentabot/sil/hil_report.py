@@ -26,6 +26,7 @@ import numpy as np
 
 from pentabot.host.link import duties_to_counts
 from pentabot.host.telemetry_log import read_log
+from pentabot.sil.steal_monitor import steal_in
 
 HOLD_TOLERANCE_M = 0.005
 WARMUP_CYCLES = 1
@@ -75,6 +76,9 @@ class HilReport:
     last_command_s: float = float("nan")   # CLOCK_MONOTONIC of the host's last command (where it stopped)
     world_budget_sleeps: int = 0           # sleeps of the world for its CPU budget (--realtime) ...
     world_budget_sleep_s: float = 0.0      # ... and their total length
+    steal_ms: float = float("nan")         # time the hypervisor took from the machine's CPUs in the run (all CPUs)
+    steal_per_cpu_ms: list[float] = field(default_factory=list)
+    misses_in_steal: int = 0               # deadline misses whose gap saw steal (steal_monitor.steal_in)
 
     def lines(self) -> list[str]:
         r = self
@@ -94,6 +98,10 @@ class HilReport:
             f"  world               {r.frames_exposed} frames, tick lateness p99 {r.world_tick_late_p99_ms:.3f} ms, "
             f"{r.world_late_steps} steps clamped, {r.world_budget_sleeps} sleeps for its CPU budget "
             f"({1e3 * r.world_budget_sleep_s:.1f} ms)",
+            *([f"  machine steal       {r.steal_ms:.0f} ms taken by the hypervisor ("
+               + ", ".join(f"cpu{i} {v:.0f}" for i, v in enumerate(r.steal_per_cpu_ms))
+               + f" ms); {r.misses_in_steal} of {r.deadline_misses} misses had steal in their gap"]
+              if np.isfinite(r.steal_ms) else []),
             f"  ball                {'held' if r.held else 'NOT held'}: rms {1e3 * r.hold_rms_m:.2f} mm, "
             f"max {1e3 * r.hold_max_m:.2f} mm from the target",
             *[f"  note: {n}" for n in r.notes],
@@ -112,9 +120,11 @@ def _floats(rows: list[dict[str, str]], key: str) -> np.ndarray:
 
 
 def analyze(log_path: str | Path, record: dict[str, Any], duty_t_s: np.ndarray, duty_counts: np.ndarray,
-            period_s: float, n_coils: int, pwm_top: int, hold_tolerance_m: float = HOLD_TOLERANCE_M) -> HilReport:
+            period_s: float, n_coils: int, pwm_top: int, hold_tolerance_m: float = HOLD_TOLERANCE_M,
+            steal: tuple[np.ndarray, np.ndarray] | None = None) -> HilReport:
     """The figures of one run: the host log, the world's record (its .npz as a dict) and the
-    board's applied-duty log (monotonic times (N,), signed counts (N, 5))."""
+    board's applied-duty log (monotonic times (N,), signed counts (N, 5)); `steal`: the
+    hypervisor's steal counters sampled beside the run (steal_monitor.StealMonitor.samples)."""
     _, rows = read_log(log_path)
     # the first cycle also solves for the hold currents at the first position (once, ~20 ms):
     # start-up, not the loop's timing
@@ -180,6 +190,13 @@ def analyze(log_path: str | Path, record: dict[str, Any], duty_t_s: np.ndarray, 
     elif not np.isfinite(released):
         notes.append("the firmware never drove a coil: the ball was never released")
     late = np.asarray(record["tick_late_s"], float)
+    steal_ms, steal_cpu, in_steal = float("nan"), [], 0
+    if steal is not None and steal[0].size >= 2:
+        t_st, st = steal
+        steal_cpu = [float(v) * 1e3 for v in st[-1] - st[0]]
+        steal_ms = float(sum(steal_cpu))
+        in_steal = int(sum(gaps[i] - 1 for i in np.flatnonzero(gaps > 1)
+                           if steal_in(t_st, st, t_send[i], t_send[i + 1]) > 0))
     return HilReport(
         period_ms=period_s * 1e3, fps=1.0 / float(record["frame_period_s"]), duration_s=duration, cycles=n,
         stop=stop, deadline_misses=misses, miss_fraction=misses / expected, overruns=int(np.sum(work > period_s)),
@@ -198,4 +215,5 @@ def analyze(log_path: str | Path, record: dict[str, Any], duty_t_s: np.ndarray, 
         last_command_s=float(t_send[-1]) if n else float("nan"),
         world_budget_sleeps=int(record.get("budget_sleeps", 0)),
         world_budget_sleep_s=float(record.get("budget_sleep_s", 0.0)),
+        steal_ms=steal_ms, steal_per_cpu_ms=steal_cpu, misses_in_steal=in_steal,
     )
