@@ -63,62 +63,51 @@ ADAPT_SCHEMA = {
     ),
 }
 
-PID_SCHEMA = {
-    "kp_1_s2": Field(list, required=True, doc="proportional gain per axis, 1/s^2", check=_axes_list),
-    "ki_1_s3": Field(list, required=True, doc="integral gain per axis, 1/s^3", check=_axes_list),
-    "kd_1_s": Field(list, required=True, doc="derivative gain per axis, 1/s", check=_axes_list),
-    "integral_limit_m_s": Field(
-        float, default=0.01, min=0.0, max=10.0, doc="anti-windup cap of the error integral, m s"
-    ),
-    "accel_limit_m_s2": Field(
-        float, default=40.0, min=0.1, max=1e4, doc="cap of the commanded acceleration per axis, m/s^2"
-    ),
-    "vel_filter": Field(
-        float, default=0.0, min=0.0, max=0.95, doc="EMA factor of the velocity (derivative filter), 0 = none"
-    ),
-    "damping": Field(float, default=0.05, min=0.0, max=1e6, doc="weight of |I - I_prev|^2, 1/A^2"),
-    "reg": Field(float, default=1e-3, min=0.0, max=1e6, doc="weight of |I|^2, 1/A^2"),
-    "iterations": Field(int, default=1, min=1, max=100, doc="linearized allocation solves per control period"),
-    "integral_zone_m": Field(float, default=0.005, min=0.0, max=1.0, doc="integrate only while |e| is below this, m"),
-    "restart_tol_rel": Field(
-        float,
-        default=0.05,
-        min=0.0,
-        max=10.0,
-        doc="restart the allocation from the candidate starts above this force residual / weight",
-    ),
-    **ADAPT_SCHEMA,
-    **LAW_SCHEMA,
-}
+def _baseline_schema(ki_required: bool, integral_limit_m_s: float, damping: float, reg: float, iterations: int,
+                     damping_doc: str, iterations_doc: str) -> dict[str, Field]:
+    """The keys both baselines have (PD gains, integral, limits, allocation), with their own
+    defaults; each adds its own on top."""
+    ki_doc = "integral gain per axis, 1/s^3" + ("" if ki_required else " (default none)")
+    return {
+        "kp_1_s2": Field(list, required=True, doc="proportional gain per axis, 1/s^2", check=_axes_list),
+        "ki_1_s3": Field(list, required=ki_required, default=None, doc=ki_doc, check=_axes_list),
+        "kd_1_s": Field(list, required=True, doc="derivative gain per axis, 1/s", check=_axes_list),
+        "integral_limit_m_s": Field(
+            float, default=integral_limit_m_s, min=0.0, max=10.0, doc="anti-windup cap of the error integral, m s"
+        ),
+        "integral_zone_m": Field(
+            float, default=0.005, min=0.0, max=1.0, doc="integrate only while |e| is below this, m"
+        ),
+        "accel_limit_m_s2": Field(
+            float, default=40.0, min=0.1, max=1e4, doc="cap of the commanded acceleration per axis, m/s^2"
+        ),
+        "vel_filter": Field(
+            float, default=0.0, min=0.0, max=0.95, doc="EMA factor of the velocity (derivative filter), 0 = none"
+        ),
+        "damping": Field(float, default=damping, min=0.0, max=1e6, doc=damping_doc),
+        "reg": Field(float, default=reg, min=0.0, max=1e6, doc="weight of |I|^2, 1/A^2"),
+        "iterations": Field(int, default=iterations, min=1, max=100, doc=iterations_doc),
+        "restart_tol_rel": Field(
+            float, default=0.05, min=0.0, max=10.0,
+            doc="restart the allocation from the candidate starts above this force residual / weight",
+        ),
+        **ADAPT_SCHEMA,
+        **LAW_SCHEMA,
+    }
+
+
+PID_SCHEMA = _baseline_schema(
+    ki_required=True, integral_limit_m_s=0.01, damping=0.05, reg=1e-3, iterations=1,
+    damping_doc="weight of |I - I_prev|^2, 1/A^2", iterations_doc="linearized allocation solves per control period",
+)
 
 MODEL_SCHEMA = {
-    "kp_1_s2": Field(list, required=True, doc="proportional gain per axis, 1/s^2", check=_axes_list),
-    "ki_1_s3": Field(list, default=None, doc="integral gain per axis, 1/s^3 (default none)", check=_axes_list),
-    "integral_limit_m_s": Field(
-        float, default=0.0, min=0.0, max=10.0, doc="anti-windup cap of the error integral, m s"
-    ),
-    "integral_zone_m": Field(float, default=0.005, min=0.0, max=1.0, doc="integrate only while |e| is below this, m"),
-    "kd_1_s": Field(list, required=True, doc="derivative gain per axis, 1/s", check=_axes_list),
-    "accel_limit_m_s2": Field(
-        float, default=40.0, min=0.1, max=1e4, doc="cap of the commanded acceleration per axis, m/s^2"
+    **_baseline_schema(
+        ki_required=False, integral_limit_m_s=0.0, damping=0.01, reg=1e-4, iterations=6,
+        damping_doc="Gauss-Newton damping, 1/A^2", iterations_doc="Gauss-Newton iterations per control period",
     ),
     "drag_feedforward": Field(bool, default=True, doc="add the modelled fluid drag to the wanted force"),
-    "vel_filter": Field(
-        float, default=0.0, min=0.0, max=0.95, doc="EMA factor of the velocity (derivative filter), 0 = none"
-    ),
-    "damping": Field(float, default=0.01, min=0.0, max=1e6, doc="Gauss-Newton damping, 1/A^2"),
-    "reg": Field(float, default=1e-4, min=0.0, max=1e6, doc="weight of |I|^2, 1/A^2"),
-    "iterations": Field(int, default=6, min=1, max=100, doc="Gauss-Newton iterations per control period"),
     "tol_rel": Field(float, default=0.01, min=0.0, max=1.0, doc="stop when |F(I) - F_w| < tol_rel * weight"),
-    "restart_tol_rel": Field(
-        float,
-        default=0.05,
-        min=0.0,
-        max=10.0,
-        doc="restart the allocation from the candidate starts above this force residual / weight",
-    ),
-    **ADAPT_SCHEMA,
-    **LAW_SCHEMA,
 }
 
 SCHEMAS = {"pid": PID_SCHEMA, "model": MODEL_SCHEMA}
