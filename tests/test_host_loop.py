@@ -52,10 +52,16 @@ def test_closed_loop_levitates_and_tracks_through_emulator(scenario_2d, tmp_path
     _assert_complete_log(res.log_path, res.loop.cycles, StopReason.DONE)
 
 
-def test_closed_loop_runs_at_1ms_period(scenario_2d):
-    res = run_demo(scenario_2d, "model", switches=1, dwell_s=0.5, period_s=0.001)
+@pytest.mark.parametrize("controller", ["model", None])
+def test_closed_loop_runs_at_1ms_period(scenario_2d, controller):
+    """At 1 ms the demo runs the rig as `pentabot hil --period-ms 1` does (a frame per period) and,
+    asked for no controller, picks the policy trained at that period, not the 10 ms one."""
+    dwell_s = 0.5 if controller else 1.0   # the policy settles in ~0.4 s (its card), the baseline sooner
+    res = run_demo(scenario_2d, controller, switches=1, dwell_s=dwell_s, period_s=0.001)
+    if controller is None:
+        assert res.controller.endswith("pentabot2d_1ms.onnx"), res.controller
     assert res.loop.reason is StopReason.DONE, res.loop.message
-    assert res.loop.cycles == 500
+    assert res.loop.cycles == round(dwell_s / 0.001)
     err = np.abs(res.bench.pos_m[-50:] - res.bench.target_m[-50:]).max(axis=0)
     assert np.all(err < 0.05 * scenario_2d.workspace_size_m), err
 

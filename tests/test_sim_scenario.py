@@ -123,3 +123,16 @@ def test_same_timing_is_a_file_s_rounding_and_never_an_unknown():
     assert same_timing(0.01, 0.010000000001) and same_timing(1000.0, 1000.0)
     assert not same_timing(0.01, 0.001) and not same_timing(0.01, 0.0101)
     assert not same_timing(float("nan"), 0.01) and not same_timing(float("nan"), float("nan"))
+
+
+def test_a_rig_at_another_period_gets_a_camera_frame_per_period_and_keeps_its_latency_in_frames():
+    from pentabot.model.scenario import at_period
+
+    scn = load_scenario("2d")
+    fast = at_period(scn, 0.001)
+    assert fast.control_period_s == 0.001 and fast.camera.fps == 1000.0
+    assert fast.camera.latency_frames == scn.camera.latency_frames
+    # a given rate and latency in ms: the latency in frames is their product
+    slow = at_period(scn, 0.01, fps=200.0, latency_ms=15.0)
+    assert slow.camera.fps == 200.0 and slow.camera.latency_frames == 3
+    assert scn.camera.fps == 100.0   # the original is unchanged

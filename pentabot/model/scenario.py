@@ -31,6 +31,20 @@ def same_timing(a: float, b: float) -> bool:
     return math.isclose(float(a), float(b), rel_tol=TIMING_REL_TOL)
 
 
+def at_period(scenario: Scenario, period_s: float, fps: float | None = None,
+              latency_ms: float | None = None) -> Scenario:
+    """The rig run at another control period, as `pentabot hil` and `pentabot demo --period-ms`
+    run it: the camera at `fps` (default one frame per period) with `latency_ms` from exposure to
+    delivery (default the scenario's latency in frames, at the new rate). The camera's rate and
+    latency are the rig's for the host too: its tracker's gains and the baselines' latency
+    predictor are tuned from them (a 1000 fps camera read as a 100 fps one filters ten frames as one)."""
+    scn = scenario.with_overrides(control_period_s=float(period_s))
+    fps = float(fps or 1.0 / period_s)
+    if latency_ms is None:
+        latency_ms = 1e3 * scn.camera.latency_frames / fps
+    return scn.with_overrides(camera__fps=fps, camera__latency_frames=max(0, round(latency_ms * fps / 1e3)))
+
+
 GRAVITY_M_S2 = 9.81
 
 # Fluid presets: the paper's mineral oil and plain air (SPEC §2).

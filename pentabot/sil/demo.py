@@ -145,17 +145,19 @@ def run_demo(scenario: Any, controller_spec: str | Controller | None = None, fir
     from pentabot.sim.closed_loop import reference
     from pentabot.model.controllers.factory import make_controller
     from pentabot.model.observation import ObservationBuilder
+    from pentabot.model.scenario import at_period, same_timing
 
     if inject is not None and inject not in FAULTS:
         raise UsageError(f"unknown fault {inject!r}; choose one of: {', '.join(FAULTS)}")
     if inject in ("stall", "unplug") and firmware != "emulator":
         raise UsageError(f"--inject {inject} needs --firmware emulator")
     scn = scenario
-    if period_s is not None and period_s != scn.control_period_s:
-        scn = scn.with_overrides(control_period_s=float(period_s))
+    if period_s is not None and not same_timing(period_s, scn.control_period_s):
+        # as `pentabot hil` runs it: a camera frame per period, the same latency in frames
+        scn = at_period(scn, period_s)
     if inject == "fall":
         scn = scn.with_overrides(walls=False)
-    spec = controller_spec or default_controller(scn.name)
+    spec = controller_spec or default_controller(scn.name, scn.control_period_s)
     controller = make_controller(spec, scn) if isinstance(spec, str) else spec
     if inject in ("nan", "fall"):
         controller = _Injected(controller, inject, inject_at_s)

@@ -133,20 +133,15 @@ def run_hil(s: HilSettings, echo: bool = True) -> HilReport:
     from pentabot.host.calibration import calibrate_with_balls, save_calibration
     from pentabot.host.shm_camera import notify_path
     from pentabot.model.controllers.factory import make_controller
-    from pentabot.model.scenario import load_scenario
+    from pentabot.model.scenario import at_period, load_scenario
     from pentabot.sil.demo import default_controller
     from pentabot.sil.sim_camera import SimCamera
 
     scenario = load_scenario(s.scenario)
-    if s.period_ms:
-        scenario = scenario.with_overrides(control_period_s=s.period_ms * 1e-3)
-    period_s = float(scenario.control_period_s)
-    fps = float(s.fps or 1.0 / period_s)
+    period_s = s.period_ms * 1e-3 if s.period_ms else float(scenario.control_period_s)
+    scenario = at_period(scenario, period_s, s.fps, s.latency_ms)
+    fps = float(scenario.camera.fps)
     latency_ms = s.latency_ms if s.latency_ms is not None else 1e3 * scenario.camera.latency_frames / fps
-    # The rig as run: the camera's rate and latency are the scenario's for the host too (its tracker's
-    # gains and the baselines' latency predictor are tuned from them; a 1000 fps camera read as a
-    # 100 fps one filters ten frames as one).
-    scenario = scenario.with_overrides(camera__fps=fps, camera__latency_frames=max(0, round(latency_ms * fps / 1e3)))
     spec = s.controller
     if spec is None:
         spec = default_controller(scenario.name, period_s)
