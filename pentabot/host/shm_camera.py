@@ -62,6 +62,18 @@ def _slot_bytes(width: int, height: int, channels: int) -> int:
     return SLOT_HEAD_BYTES + ((width * height * channels + 63) // 64) * 64
 
 
+def _release(end: SharedFrameWriter | SharedFrameCamera) -> None:
+    """Unmap a writer's or a reader's frames (the image views first: a mapping with views
+    exported cannot close) and close its notification FIFO; a second call does nothing."""
+    if end._mm is not None:
+        end._images = []
+        end._mm.close()
+        end._mm = None
+    if end._notify_fd is not None:
+        os.close(end._notify_fd)
+        end._notify_fd = None
+
+
 class SharedFrameWriter:
     """Publishes frames into the shared file at `path` (created, or replaced, here)."""
 
@@ -131,13 +143,7 @@ class SharedFrameWriter:
         return t_pub
 
     def close(self, unlink: bool = True) -> None:
-        if self._mm is not None:
-            self._images = []
-            self._mm.close()
-            self._mm = None
-        if self._notify_fd is not None:
-            os.close(self._notify_fd)
-            self._notify_fd = None
+        _release(self)
         if unlink:
             self.path.unlink(missing_ok=True)
             notify_path(self.path).unlink(missing_ok=True)
@@ -272,13 +278,7 @@ class SharedFrameCamera:
         return Frame(image, float(t_exp), int(index), t if t.size else None)
 
     def close(self) -> None:
-        if self._mm is not None:
-            self._images = []
-            self._mm.close()
-            self._mm = None
-        if self._notify_fd is not None:
-            os.close(self._notify_fd)
-            self._notify_fd = None
+        _release(self)
 
     def __enter__(self) -> SharedFrameCamera:
         self.open()
