@@ -49,3 +49,11 @@ def test_steal_is_attributed_within_a_tick_of_the_interval():
     assert steal_in(t, st, 0.090, 0.095) == pytest.approx(0.01)   # counted at 0.1: within a tick after
     assert steal_in(t, st, 0.050, 0.060) == 0.0                   # well before it
     assert steal_in(t, st, 0.150, 0.160) == 0.0                   # well after it
+
+
+def test_the_note_gives_the_total_its_share_and_each_cpu():
+    from pentabot.sil.steal_monitor import steal_note
+
+    note = steal_note({"cpu0": 1.0, "cpu1": 2.0}, {"cpu0": 1.2, "cpu1": 2.0}, 10.0)
+    assert note is not None and "200 ms taken from the CPUs in 10.0 s (cpu0 200, cpu1 0 ms; 1.0 %" in note
+    assert steal_note(None, {"cpu0": 1.0}, 1.0) is None

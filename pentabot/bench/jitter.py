@@ -28,6 +28,7 @@ import numpy as np
 
 from pentabot import cli_args as ca
 from pentabot.bench.report import Column, Table, add_json_option, emit
+from pentabot.sil.steal_monitor import read_steal_s, steal_note
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -117,6 +118,7 @@ def run(args: argparse.Namespace) -> int:
             print(line)
     period_s = args.period_ms * 1e-3
     n = max(1, round(args.duration_s / period_s))
+    steal0, wall0 = read_steal_s(), time.monotonic()
     late = wake_lateness_s(period_s, n)
     us = late * 1e6
     table = Table(
@@ -137,6 +139,11 @@ def run(args: argparse.Namespace) -> int:
     tables = [table]
     if args.spin_s > 0:
         tables.append(stall_table(args, period_s, meta))
+    steal1 = read_steal_s()
+    note = steal_note(steal0, steal1, time.monotonic() - wall0)
+    if note is not None and steal0 is not None and steal1 is not None:
+        tables[-1].notes.append(f"  {note}")
+        meta["steal_ms"] = 1e3 * sum(steal1[c] - steal0.get(c, steal1[c]) for c in steal1)
     emit(args, *tables, meta=meta)
     return 0
 

@@ -102,3 +102,17 @@ def steal_in(t_s: np.ndarray, steal_s: np.ndarray, t0: float, t1: float) -> floa
     i0 = max(int(np.searchsorted(t_s, t0 - TICK_S, side="right")) - 1, 0)
     i1 = min(int(np.searchsorted(t_s, t1 + TICK_S, side="left")), t_s.size - 1)
     return float(total[i1] - total[i0])
+
+
+def steal_note(before: dict[str, float] | None, after: dict[str, float] | None, wall_s: float) -> str | None:
+    """One line on the steal between two read_steal_s readings `wall_s` apart, or None where the
+    kernel does not report it."""
+    if before is None or after is None or wall_s <= 0:
+        return None
+    taken = {c: after[c] - before.get(c, after[c]) for c in after}
+    total = sum(taken.values())
+    share = 100 * total / (wall_s * max(len(taken), 1))
+    per = ", ".join(f"{c} {1e3 * v:.0f}" for c, v in sorted(taken.items()))
+    return (f"hypervisor steal: {1e3 * total:.0f} ms taken from the CPUs in {wall_s:.1f} s ({per} ms; {share:.1f} % "
+            "of their time): a virtual machine's vCPU stopped from outside, which no priority inside prevents")
+
