@@ -149,6 +149,11 @@ def test_a_short_wall_clock_run_holds_the_ball_and_reports_its_figures(tmp_path)
     assert rep.frames_exposed >= 0.9 * n
     saved = json.loads((tmp_path / "report.json").read_text())
     assert saved["cycles"] == n and (tmp_path / "telemetry.csv").exists()
+    from pentabot.sil.steal_monitor import read_steal_s
+
+    if read_steal_s() is not None:   # the kernel reports steal: the run's is measured, per CPU
+        assert np.isfinite(rep.steal_ms) and len(rep.steal_per_cpu_ms) == len(read_steal_s() or {})
+        assert 0 <= rep.misses_in_steal <= rep.deadline_misses
 
 
 @pytest.mark.avr
