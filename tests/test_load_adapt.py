@@ -66,3 +66,24 @@ def test_pid_on_the_nominal_model_carries_the_unseen_payload_only_with_the_load_
     off.write_text(text.replace("adapt_rate_1_m_s = 50.0", "adapt_rate_1_m_s = 0.0"))
     dropped = _transport(off, handover=True)  # the same without the load gain: the integrators cannot carry it
     assert dropped.metrics.time_in_band < 0.1 and dropped.contact.mean() > 0.5
+
+
+def test_a_policy_run_on_the_transport_scenario_takes_the_payload_from_the_holding_currents():
+    """`bench control --scenario transport --controller pentabot2d_robust`: the policy is built on
+    the transport scenario, but its duties are what it learned for the bare ball; its load gain
+    must start at the payload's share of the hold (it started at 1 and the ball fell: 0.1 % in
+    band, 2,386 wall contacts), as it does when built on the nominal rig (the robustness bench)."""
+    from pentabot.model.controllers.factory import make_controller
+    from pentabot.model.field import hold_currents
+    from pentabot.model.scenario import load_scenario
+    from pentabot.policies import find_shipped
+
+    transport, bare = load_scenario("transport"), load_scenario("2d")
+    pos = np.asarray(transport.workspace_center_m, float)
+    held, _ = hold_currents(pos[None, :], transport)
+    scales = []
+    for scn in (transport, bare):
+        policy = make_controller(str(find_shipped("pentabot2d_robust.onnx")), scn)
+        policy.handover(pos, held[0])
+        scales.append(policy.adapter.scale)
+    assert scales[0] == pytest.approx(scales[1]) and scales[0] > 1.5   # ~ the weight ratio, 1.97 in oil
