@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import shutil
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -203,6 +204,10 @@ def test_fine_tune_from_a_shipped_style_archive_on_an_identified_rig(tmp_path, c
     runs = tmp_path / "runs"
     assert main(["train", "--scenario", "2d", "--algo", "ppo", "--config", str(cfg), "--steps-per-phase", "512",
                  "--runs-dir", str(runs), "--name", "src", "--no-progress"]) == 0
+    # the source runs with an adaptive load gain (set at its export): the fine-tune's export keeps it
+    src_meta = runs / "2d-ppo-src" / "meta.json"
+    adapt = "rate 50 vel 0 clip 0.005 min 0.5 max 3"
+    src_meta.write_text(json.dumps({**json.loads(src_meta.read_text()), "load_adapt": adapt}))
     archive = pack_run(runs / "2d-ppo-src", tmp_path / "shipped" / "pentabot2d_tiny.zip")
     rig = tmp_path / "rig.toml"
     nominal = Path(load_scenario("2d").source).read_text()
@@ -230,6 +235,9 @@ def test_fine_tune_from_a_shipped_style_archive_on_an_identified_rig(tmp_path, c
     out = tmp_path / "rig.onnx"
     assert main(["export", str(run), "--out", str(out)]) == 0
     assert read_metadata(out)["pentabot.scenario"] == "rig" and read_metadata(out)["pentabot.obs_layout_version"] == "2"
+    assert read_metadata(out)["pentabot.load_adapt"] == adapt and "inherited" in capsys.readouterr().out
+    assert main(["export", str(run), "--out", str(out), "--load-adapt", "off"]) == 0
+    assert "pentabot.load_adapt" not in read_metadata(out)
 
     # Flags that would contradict the source's settings are refused with one line.
     argv = ["train", "--scenario", str(rig), "--from", str(archive), "--config", str(cfg), "--runs-dir", str(runs)]
@@ -237,3 +245,21 @@ def test_fine_tune_from_a_shipped_style_archive_on_an_identified_rig(tmp_path, c
     assert code == 2 and "--from keeps the source run's" in capsys.readouterr().err
     code = main(["train", "--scenario", "3d", "--from", str(archive), "--runs-dir", str(runs)])
     assert code == 2 and "fine-tune a run of the same rig" in capsys.readouterr().err
+
+
+def test_a_shipped_source_s_load_gain_comes_from_its_policy_file():
+    """A shipped run archive does not hold the load gain (it is set at export): `--from
+    pentabot2d_robust` reads it from pentabot2d_robust.onnx, which pentabot2d_1ms lost that way."""
+    from types import SimpleNamespace
+
+    from pentabot.model.controllers.onnx_policy import LOAD_ADAPT_KEY
+    from pentabot.policies import find_shipped, policy_metadata
+    from pentabot.training.train import source_load_adapt
+
+    want = policy_metadata(find_shipped("pentabot2d_robust.onnx"))[LOAD_ADAPT_KEY]
+    bare: Any = SimpleNamespace(meta={})
+    assert source_load_adapt("pentabot2d_robust", bare) == want
+    assert source_load_adapt("pentabot/policies/runs/pentabot2d_robust.zip", bare) == want
+    assert source_load_adapt("pentabot2d_ppo", bare) is None              # no load gain
+    sourced: Any = SimpleNamespace(meta={"load_adapt": "x"})
+    assert source_load_adapt("/tmp/some_run", sourced) == "x"

@@ -47,7 +47,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         type=ca.text("--load-adapt", 200),
         help="run the policy with an adaptive load gain on its duty (pentabot/model/controllers/load_adapt.py), "
-        "e.g. 'rate 200 vel 0.05 clip 0.01 min 0.5 max 3'; stored in the ONNX metadata",
+        "e.g. 'rate 200 vel 0.05 clip 0.01 min 0.5 max 3'; stored in the ONNX metadata. Default: the one the "
+        "run's fine-tune source ran with (`train --from`), if any; 'off' for none",
     )
     parser.add_argument(
         "--archive",
@@ -70,13 +71,19 @@ def run(args: argparse.Namespace) -> int:
     from pentabot.training.run_folder import open_run
 
     extra = {}
-    if args.load_adapt:
+    adapt = args.load_adapt
+    if adapt is None:
+        inherited = open_run(args.run_dir).meta.get("load_adapt")
+        if inherited:
+            adapt = str(inherited)
+            print(f"load gain '{adapt}' inherited from the fine-tune's source (--load-adapt off drops it)")
+    if adapt and adapt.strip().lower() != "off":
         from pentabot.errors import UsageError
         from pentabot.model.controllers.load_adapt import LoadAdaptSettings
         from pentabot.model.controllers.onnx_policy import LOAD_ADAPT_KEY
 
         try:
-            extra[LOAD_ADAPT_KEY] = LoadAdaptSettings.from_text(args.load_adapt).to_text()
+            extra[LOAD_ADAPT_KEY] = LoadAdaptSettings.from_text(adapt).to_text()
         except ValueError as exc:
             raise UsageError(f"--load-adapt: {exc}") from None
     out, meta = export_run(args.run_dir, args.out, args.model, extra_metadata=extra)

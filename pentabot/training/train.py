@@ -26,6 +26,20 @@ PAPER_2D_REL_ERROR = (0.05, 0.0608)
 PAPER_3D_REL_ERROR = (0.05, 0.05, 0.0608)
 
 
+def source_load_adapt(from_run: str, source: RunFolder) -> str | None:
+    """The adaptive load gain (load_adapt.LoadAdaptSettings text) the source of a fine-tune runs
+    with: its run's own record, or, for a shipped run checkpoint, its policy's ONNX metadata (the
+    gain is set at export, so a shipped archive does not hold it). None when it has none."""
+    got = source.meta.get("load_adapt")
+    if got:
+        return str(got)
+    from pentabot.model.controllers.onnx_policy import LOAD_ADAPT_KEY
+    from pentabot.policies import find_shipped, policy_metadata
+
+    shipped = find_shipped(f"{Path(from_run).stem}.onnx")
+    return policy_metadata(shipped).get(LOAD_ADAPT_KEY) if shipped is not None else None
+
+
 @dataclass
 class TrainOptions:
     """What to train and how; `pentabot train`'s flags map one to one onto these fields."""
@@ -411,6 +425,9 @@ def train(opts: TrainOptions) -> TrainResult:
                 meta_extra["finetuned_from"] = (
                     f"{opts.from_run} ({p.source[0].meta.get('total_steps')} steps, {p.source[1]} model)"
                 )
+                adapt = source_load_adapt(str(opts.from_run), p.source[0])
+                if adapt:
+                    meta_extra["load_adapt"] = adapt   # `pentabot export` gives the fine-tune the same load gain
             run = create_run(opts.runs_dir, str(p.scenario.name), p.algo, opts.name, meta_extra)
             run.write_config(p.cfg)
             if p.source is None:
