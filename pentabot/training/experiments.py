@@ -199,12 +199,12 @@ def findings(
                 f"{'holds' if better else 'does not hold'} on this simulated rig."
             )
     tr = [r for r in tables.get("transport", []) if r.controller.startswith("policy") and "error" not in r.figures]
-    if tr:
-        f = tr[0].figures
+    for r in tr:   # every policy: the main one and the ones beside it (an adaptive load gain or none)
+        f = r.figures
         out.append(
-            f"- Transport with the 1 g payload (never seen in training): relative mean error {f['rel_error_x']:.4f} / "
-            f"{f['rel_error_y']:.4f}, {100 * f['time_in_band']:.1f}% of the time inside the 5% band, "
-            f"{f['contact_steps']:.0f} steps with wall contact."
+            f"- Transport with the 1 g payload (never seen in training), {r.controller}: relative mean error "
+            f"{f['rel_error_x']:.4f} / {f['rel_error_y']:.4f}, {100 * f['time_in_band']:.1f}% of the time inside the "
+            f"5% band, {f['contact_steps']:.0f} steps with wall contact."
         )
     three = [r for r in tables.get("3d", []) if r.controller.startswith("policy") and "error" not in r.figures]
     if three:
@@ -564,13 +564,22 @@ def run_experiments(
             lines, rows = robustness(scen, pol3 if scen == "3d" else pol2, out, seed, robust_switches)
         lines.append(
             f"_Section computed in {time.perf_counter() - t0:.0f} s on {time.strftime('%Y-%m-%d %H:%M')}; "
-            f"policies: 2D {', '.join(f'`{p}`' for p in pol2) or 'none'}, 3D "
-            f"{', '.join(f'`{p}`' for p in pol3) or 'none'}, seed {seed}._"
+            f"policies: 2D {', '.join(f'`{_shown(p)}`' for p in pol2) or 'none'}, 3D "
+            f"{', '.join(f'`{_shown(p)}`' for p in pol3) or 'none'}, seed {seed}._"
         )
         (sec_dir / f"{name}.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
         data = [r.__dict__ if isinstance(r, Row) else r for r in rows]
         (sec_dir / f"{name}.json").write_text(json.dumps(data, indent=1, default=float), encoding="utf-8")
     return assemble_report(out)
+
+
+def _shown(path: Path) -> str:
+    """A policy's path as a report shows it: relative to the working directory when inside it (a
+    shipped policy found by name is absolute), so the report reads the same on every checkout."""
+    try:
+        return str(path.resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
 
 
 def assemble_report(out: Path) -> Path:
