@@ -23,6 +23,10 @@ def test_bench_latency_runs_all_its_cycles(capsys: pytest.CaptureFixture[str], p
         assert re.search(rf"^\s+{re.escape(stage)}.*\d+\s+\d+\s+\d+$", out, re.M), stage
     assert "load average" in out
     assert "loop thread CPU" in out and "interleaved runs" not in out   # one run: its own table, no comparison
+    from pentabot.sil.steal_monitor import read_steal_s
+
+    # where the kernel counts it, the time the hypervisor took meanwhile (the figures' validity)
+    assert ("hypervisor steal:" in out) == (read_steal_s() is not None)
 
 
 def test_bench_latency_compares_spin_settings_interleaved(capsys: pytest.CaptureFixture[str]) -> None:

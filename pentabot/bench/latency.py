@@ -29,6 +29,8 @@ from typing import Any
 
 import numpy as np
 
+from pentabot.sil.steal_monitor import read_steal_s, steal_note
+
 AIM_S = 500e-6   # the host's share of a 1 ms period: the rest is the link, the board and margin
 
 
@@ -165,6 +167,7 @@ def run(args: argparse.Namespace) -> int:
     replay = FrameReplay(frames, size, frame_period_s=period_s)
     center = np.asarray(scn.workspace_center_m, float)
     runs: list[tuple[float, Any, float]] = []   # (spin_us, LoopResult, loop CPU time / wall time)
+    steal0, wall0_all = read_steal_s(), time.monotonic()
     with EmulatorProcess() as emu, BoardLink(emu.port) as link:
         if board_cpus and emu.pid is not None:
             os.sched_setaffinity(emu.pid, board_cpus)
@@ -218,6 +221,9 @@ def run(args: argparse.Namespace) -> int:
     if max(share for _, _, share in runs) > RT_CAP_WARN:
         print(f"  warning: the loop took over {100 * RT_CAP_WARN:.0f} % of its CPU: at SCHED_FIFO the kernel stops it "
               "for the rest of a second once it passes 95 % (sched_rt_runtime_us); spin less")
+    stolen = steal_note(steal0, read_steal_s(), time.monotonic() - wall0_all)
+    if stolen is not None:
+        print(f"  {stolen}")
     load = f"on this machine now, load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs"
     for spin in spins:
         p99s = [np.percentile(v, 99) for s, r, _ in runs
