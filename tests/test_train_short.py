@@ -256,7 +256,9 @@ def test_a_shipped_source_s_load_gain_comes_from_its_policy_file():
     from pentabot.policies import find_shipped, policy_metadata
     from pentabot.training.train import source_load_adapt
 
-    want = policy_metadata(find_shipped("pentabot2d_robust.onnx"))[LOAD_ADAPT_KEY]
+    robust = find_shipped("pentabot2d_robust.onnx")
+    assert robust is not None
+    want = policy_metadata(robust)[LOAD_ADAPT_KEY]
     bare: Any = SimpleNamespace(meta={})
     assert source_load_adapt("pentabot2d_robust", bare) == want
     assert source_load_adapt("pentabot/policies/runs/pentabot2d_robust.zip", bare) == want
