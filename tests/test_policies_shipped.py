@@ -54,3 +54,5 @@ def test_the_default_controller_is_a_policy_trained_at_the_period_asked():
     assert default_controller("2d", 0.001).endswith("pentabot2d_1ms.onnx")
     assert default_controller("3d", 0.001) == "model"   # no 3D policy is trained at 1 ms
     assert default_controller("2d", 0.002) == "model"
+    # the unseen 1 g payload: the policy with an adaptive load gain (the nominal one drops it)
+    assert default_controller("transport").endswith("pentabot2d_robust.onnx")
