@@ -39,6 +39,11 @@ def test_plants_change_what_the_condition_says():
     np.testing.assert_allclose(p2.coil_r_each_ohm, 36.0)
     assert p2.ball_mass_kg == pytest.approx(0.64e-3) and p2.camera.noise_m == pytest.approx(1e-3)
     assert robust.plant_for(robust.Condition("p", {"scenario": "transport"}), load_scenario("2d")).payload_mass_kg > 0
+    # another rig's plant runs at the nominal's timing: the 1 ms rig's transport is at 1 ms, 1000 fps
+    fast = load_scenario("training/scenarios/2d_1ms.toml")
+    tr = robust.plant_for(robust.Condition("p", {"scenario": "transport"}), fast)
+    assert tr.payload_mass_kg > 0 and tr.control_period_s == 0.001 and tr.camera.fps == 1000.0
+    assert tr.camera.latency_frames == fast.camera.latency_frames
 
 
 def test_lift_off_starts_on_the_floor():
