@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from pentabot.model.controllers.onnx_policy import LOAD_ADAPT_KEY
 from pentabot.training.run_folder import open_run
 
 
@@ -112,7 +113,8 @@ def card_text(
         "",
         "```",
         commands,
-        f"pentabot export {run.path} --out {onnx_path}",
+        f"pentabot export {run.path} --out {onnx_path}"
+        + (f" --load-adapt '{onnx_meta[LOAD_ADAPT_KEY]}'" if onnx_meta.get(LOAD_ADAPT_KEY) else ""),
         "```",
         "",
         "Resolved hyperparameters (`config.yaml` of the run):",
