@@ -141,8 +141,10 @@ def plant_for(condition: Condition, nominal, seed: int = 0):
         # on the 10 ms transport file ran at 10 ms, with a 100 fps camera its tracker did not expect
         base = load_scenario(s["scenario"])
         cam = nominal.camera
-        if not (same_timing(base.control_period_s, nominal.control_period_s) and same_timing(base.camera.fps, cam.fps)
-                and base.camera.latency_frames == cam.latency_frames and same_timing(base.substep_s, nominal.substep_s)):
+        same = (same_timing(base.control_period_s, nominal.control_period_s) and same_timing(base.camera.fps, cam.fps)
+                and base.camera.latency_frames == cam.latency_frames
+                and same_timing(base.substep_s, nominal.substep_s))
+        if not same:
             base = base.with_overrides(check=False, control_period_s=nominal.control_period_s,
                                        substep_s=nominal.substep_s, camera__fps=cam.fps,
                                        camera__latency_frames=cam.latency_frames)
