@@ -52,8 +52,10 @@ def test_steal_is_attributed_within_a_tick_of_the_interval():
 
 
 def test_the_note_gives_the_total_its_share_and_each_cpu():
-    from pentabot.sil.steal_monitor import steal_note
+    from pentabot.sil.steal_monitor import steal_note, steal_taken_s
 
-    note = steal_note({"cpu0": 1.0, "cpu1": 2.0}, {"cpu0": 1.2, "cpu1": 2.0}, 10.0)
+    taken = steal_taken_s({"cpu0": 1.0, "cpu1": 2.0}, {"cpu0": 1.2, "cpu1": 2.0})
+    assert taken == pytest.approx({"cpu0": 0.2, "cpu1": 0.0})
+    note = steal_note(taken, 10.0)
     assert note is not None and "200 ms taken from the CPUs in 10.0 s (cpu0 200, cpu1 0 ms; 1.0 %" in note
-    assert steal_note(None, {"cpu0": 1.0}, 1.0) is None
+    assert steal_taken_s(None, {"cpu0": 1.0}) is None and steal_note(None, 1.0) is None

@@ -28,7 +28,7 @@ import numpy as np
 
 from pentabot import cli_args as ca
 from pentabot.bench.report import Column, Table, add_json_option, emit
-from pentabot.sil.steal_monitor import read_steal_s, steal_note
+from pentabot.sil.steal_monitor import read_steal_s, steal_note, steal_taken_s
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -139,11 +139,11 @@ def run(args: argparse.Namespace) -> int:
     tables = [table]
     if args.spin_s > 0:
         tables.append(stall_table(args, period_s, meta))
-    steal1 = read_steal_s()
-    note = steal_note(steal0, steal1, time.monotonic() - wall0)
-    if note is not None and steal0 is not None and steal1 is not None:
+    taken = steal_taken_s(steal0, read_steal_s())
+    note = steal_note(taken, time.monotonic() - wall0)
+    if note is not None and taken is not None:
         tables[-1].notes.append(f"  {note}")
-        meta["steal_ms"] = 1e3 * sum(steal1[c] - steal0.get(c, steal1[c]) for c in steal1)
+        meta["steal_ms"] = 1e3 * sum(taken.values())
     emit(args, *tables, meta=meta)
     return 0
 

@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from pentabot.sil.steal_monitor import read_steal_s, steal_note
+from pentabot.sil.steal_monitor import read_steal_s, steal_note, steal_taken_s
 
 AIM_S = 500e-6   # the host's share of a 1 ms period: the rest is the link, the board and margin
 
@@ -221,7 +221,7 @@ def run(args: argparse.Namespace) -> int:
     if max(share for _, _, share in runs) > RT_CAP_WARN:
         print(f"  warning: the loop took over {100 * RT_CAP_WARN:.0f} % of its CPU: at SCHED_FIFO the kernel stops it "
               "for the rest of a second once it passes 95 % (sched_rt_runtime_us); spin less")
-    stolen = steal_note(steal0, read_steal_s(), time.monotonic() - wall0_all)
+    stolen = steal_note(steal_taken_s(steal0, read_steal_s()), time.monotonic() - wall0_all)
     if stolen is not None:
         print(f"  {stolen}")
     load = f"on this machine now, load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs"

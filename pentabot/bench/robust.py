@@ -132,22 +132,17 @@ def plant_for(condition: Condition, nominal, seed: int = 0):
     """The plant scenario of a condition: the nominal one (or the condition's own scenario) changed."""
     import numpy as np
 
-    from pentabot.model.scenario import load_scenario, same_timing
+    from pentabot.model.scenario import load_scenario
 
     s = condition.settings
     base = nominal
     if "scenario" in s:
         # another rig's plant (the transport payload) run at the nominal's timing: a 1 ms controller
         # on the 10 ms transport file ran at 10 ms, with a 100 fps camera its tracker did not expect
-        base = load_scenario(s["scenario"])
         cam = nominal.camera
-        same = (same_timing(base.control_period_s, nominal.control_period_s) and same_timing(base.camera.fps, cam.fps)
-                and base.camera.latency_frames == cam.latency_frames
-                and same_timing(base.substep_s, nominal.substep_s))
-        if not same:
-            base = base.with_overrides(check=False, control_period_s=nominal.control_period_s,
-                                       substep_s=nominal.substep_s, camera__fps=cam.fps,
-                                       camera__latency_frames=cam.latency_frames)
+        base = load_scenario(s["scenario"]).with_overrides(
+            check=False, control_period_s=nominal.control_period_s, substep_s=nominal.substep_s,
+            camera__fps=cam.fps, camera__latency_frames=cam.latency_frames)
     rng = np.random.default_rng([seed, sum(map(ord, condition.name))])
     c = base.n_coils
     over: dict[str, Any] = {}

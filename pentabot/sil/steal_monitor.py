@@ -104,12 +104,18 @@ def steal_in(t_s: np.ndarray, steal_s: np.ndarray, t0: float, t1: float) -> floa
     return float(total[i1] - total[i0])
 
 
-def steal_note(before: dict[str, float] | None, after: dict[str, float] | None, wall_s: float) -> str | None:
-    """One line on the steal between two read_steal_s readings `wall_s` apart, or None where the
-    kernel does not report it."""
-    if before is None or after is None or wall_s <= 0:
+def steal_taken_s(before: dict[str, float] | None, after: dict[str, float] | None) -> dict[str, float] | None:
+    """Steal per CPU (s) between two read_steal_s readings, or None where either is missing."""
+    if before is None or after is None:
         return None
-    taken = {c: after[c] - before.get(c, after[c]) for c in after}
+    return {c: after[c] - before.get(c, after[c]) for c in after}
+
+
+def steal_note(taken: dict[str, float] | None, wall_s: float) -> str | None:
+    """One line on the steal per CPU `taken` (steal_taken_s) over `wall_s`, or None where the
+    kernel does not report it."""
+    if taken is None or wall_s <= 0:
+        return None
     total = sum(taken.values())
     share = 100 * total / (wall_s * max(len(taken), 1))
     per = ", ".join(f"{c} {1e3 * v:.0f}" for c, v in sorted(taken.items()))
