@@ -28,3 +28,27 @@ def test_wire_floor_counts_both_frames():
     # set_duties (16 bytes) + duties_ack (18 bytes), 10 bits per byte
     assert abs(wire_time_s(115200) - 34 * 10 / 115200) < 1e-12
     assert wire_time_s(0) == 0.0
+
+
+def test_a_host_pause_past_the_default_watchdog_does_not_end_the_run(build_target, monkeypatch):
+    # a loaded CI machine once paused the bench >100 ms between round trips: comm_timeout latched
+    # and the next set_duties was refused (NAK in_fault)
+    import time
+
+    from pentabot.bench.link import measure
+    from pentabot.host.link import BoardLink
+    from pentabot.protocol import DEFAULT_WATCHDOG_TIMEOUT_MS
+
+    build_target("native")
+    original = BoardLink.set_duties_and_wait
+    calls = []
+
+    def paused(self, duties, timeout_s=0.5):
+        calls.append(1)
+        if len(calls) == 4:
+            time.sleep(1.5 * DEFAULT_WATCHDOG_TIMEOUT_MS / 1e3)
+        return original(self, duties, timeout_s)
+
+    monkeypatch.setattr(BoardLink, "set_duties_and_wait", paused)
+    rtt = measure(0, n=10, warmup=2)
+    assert len(calls) >= 12 and (rtt > 0).all()  # (+1: the stop on close)

@@ -80,6 +80,11 @@ def measure(baud: int, n: int, warmup: int = 20, seed: int = 0, board: str = "em
         _board(board, baud) as emu,
         BoardLink(str(emu.port), baud if baud > 0 else 115200, auto_reconnect=False, handshake_timeout_s=20.0) as link,
     ):
+        # A bench, not a control loop: a host paused past the 100 ms default (a loaded CI machine) must
+        # not latch comm_timeout and end the run, so the watchdog gets its longest setting.
+        from pentabot import protocol as proto
+
+        link.configure(watchdog_timeout_ms=proto.MAX_WATCHDOG_TIMEOUT_MS)
         for i in range(n + warmup):
             t0 = time.perf_counter()
             link.set_duties_and_wait(duties[i], timeout_s=1.0)

@@ -961,8 +961,16 @@ class BoardLink:
         if reply is None:
             raise LinkLostError(self.port, self._lost_reason or "link closed while waiting for an answer")
         if isinstance(reply, proto.Nak):
-            raise CommandRefusedError(msg.NAME, reply.code, nak_name(reply.code))
+            raise CommandRefusedError(msg.NAME, reply.code, nak_name(reply.code), self._refusal_detail(reply.code))
         return reply
+
+    def _refusal_detail(self, code: int) -> str:
+        """What to tell the user beside a NAK: for in_fault, which faults the board last reported."""
+        if nak_name(code) != "in_fault":
+            return ""
+        flags = self._board_faults
+        what = ", ".join(fault_names(flags)) if flags else "not yet reported"
+        return f"latched: {what}; clear it with `pentabot board clear --port PORT` or BoardLink.clear_fault()"
 
 
 def _read_available(ser: serial.Serial, timeout_s: float = READ_TIMEOUT_S) -> bytes:

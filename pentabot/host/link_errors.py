@@ -125,11 +125,11 @@ class BoardFaultError(LinkError):
 class CommandRefusedError(LinkError):
     """The board answered a command with a NAK."""
 
-    def __init__(self, command: str, code: int, code_name: str):
+    def __init__(self, command: str, code: int, code_name: str, detail: str = ""):
         self.command = command
         self.code = code
         self.code_name = code_name
-        super().__init__(f"board refused {command}: NAK {code_name} (code {code})")
+        super().__init__(f"board refused {command}: NAK {code_name} (code {code}){'; ' + detail if detail else ''}")
 
 
 class LinkLostError(LinkError):

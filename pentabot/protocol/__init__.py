@@ -19,6 +19,7 @@ from pentabot.protocol.generated import (
     DEFAULT_TELEMETRY_PERIOD_MS,
     DEFAULT_WATCHDOG_TIMEOUT_MS,
     MAX_FRAME_BYTES,
+    MAX_WATCHDOG_TIMEOUT_MS,
     MESSAGES,
     PROTOCOL_VERSION,
     PWM_FREQUENCY_HZ,
@@ -45,7 +46,7 @@ from pentabot.protocol.generated import (
 __all__ = [
     "Ack", "CHANNELS", "ClearFault", "Configure", "ConfigureAck", "DEFAULT_TELEMETRY_PERIOD_MS",
     "DEFAULT_WATCHDOG_TIMEOUT_MS", "DecoderCounters", "DutiesAck", "EmergencyStop", "FaultFlags", "FrameDecoder",
-    "Identify", "IdentifyReply", "MAX_FRAME_BYTES", "MESSAGES", "Message", "Nak", "NakCode",
+    "Identify", "IdentifyReply", "MAX_FRAME_BYTES", "MAX_WATCHDOG_TIMEOUT_MS", "MESSAGES", "Message", "Nak", "NakCode",
     "PROTOCOL_VERSION", "PWM_FREQUENCY_HZ", "PWM_TOP", "ProtocolError", "RequestTelemetry",
     "ResetCause", "SPEC_HASH", "SetDuties", "Telemetry", "cobs_decode", "cobs_encode", "crc16",
     "decode_frame", "encode",
