@@ -160,7 +160,7 @@ def test_per_position_remap_weights_equal_the_batch_ones(name):
     pos = s.workspace_center_m + rng.uniform(-1, 1, (20, s.dim)) * s.workspace_half_m
     fast = RemapWeights(s)
     got = np.array([fast.weights(p, np.empty(s.n_coils)).copy() for p in pos])
-    np.testing.assert_allclose(got, remap_weight(pos, s), rtol=1e-12)
+    np.testing.assert_array_equal(got, remap_weight(pos, s))   # the same floats: the squares in axis order
     assert got.min() < 1.0  # some positions near a coil: the weight is not the trivial 1
 
 

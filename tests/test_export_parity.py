@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import gymnasium as gym
 import numpy as np
+import onnx
 import onnxruntime as ort
 import pytest
 import torch
@@ -87,6 +88,9 @@ def test_onnx_matches_sb3_deterministic_action(models, algo, tmp_path):
     # The policy is not constant: parity over a varied output range means something.
     assert np.ptp(got) > 0.05
     assert np.all(np.abs(got) <= 1.0)
+    # No node that computes nothing (onnx_lean): the host pays per kernel, every control period.
+    ops = [n.op_type for n in onnx.load(str(path)).graph.node]
+    assert "Flatten" not in ops and "Min" not in ops and "Max" not in ops
     # Dynamic batch: a single observation works too.
     one = np.asarray(sess.run([OUTPUT_NAME], {INPUT_NAME: obs[:1]})[0])
     assert np.max(np.abs(one - want[:1])) <= 1e-5

@@ -19,6 +19,7 @@ BENCHES: dict[str, tuple[str, ...]] = {
     "link": ("pentabot.bench.link", "round trip set-duties -> telemetry through the emulator"),
     "vision": ("pentabot.bench.vision", "detector accuracy (mm RMS vs simulator truth) and time per frame"),
     "area": ("pentabot.bench.area", "time of the controllable-region scan: exact 2D scan vs the paper's current grid"),
+    "policy": ("pentabot.bench.policy", "what a policy costs the host per control period: run and act, warm"),
     "latency": ("pentabot.bench.latency", "per-cycle latency budget of the host control loop"),
     "jitter": ("pentabot.bench.jitter", "how late this machine wakes a periodic loop: the floor under every deadline"),
     "daemon-soak": ("pentabot.bench.daemon_soak", "the daemon for simulated minutes: leaks, missed stops"),

@@ -11,8 +11,14 @@ from pentabot import cli_args as ca
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("run_dir", metavar="RUN", type=ca.input_dir("run folder"),
+    parser.add_argument("run_dir", metavar="RUN", nargs="?", default=None, type=ca.input_dir("run folder"),
                         help="run folder made by `pentabot train`")
+    parser.add_argument(
+        "--policy", metavar="POLICY.onnx", default=None, type=ca.input_file("--policy"),
+        help="instead of a RUN: rewrite this exported policy file into --out, without the no-op graph nodes "
+        "exports before this version left (the same outputs, ~25 %% less onnxruntime time per control period), "
+        "and with --load-adapt's setting if given",
+    )
     parser.add_argument("--out", required=True, type=ca.output_file("--out", (".onnx",)), help="output POLICY.onnx")
     parser.add_argument("--model", choices=("best", "final", "latest"), default="best",
                         help="which saved model (default best)")
@@ -66,6 +72,12 @@ def run(args: argparse.Namespace) -> int:
     from pentabot.extras import TRAIN_MODULES, require
 
     require("train", TRAIN_MODULES, "pentabot export")
+    from pentabot.errors import UsageError
+
+    if (args.run_dir is None) == (args.policy is None):
+        raise UsageError("give a RUN folder to export, or --policy POLICY.onnx to rewrite (one of the two)")
+    if args.policy is not None:
+        return _rewrite_policy(args)
     from pentabot.training.export import export_run, load_run_model, max_parity_error
     from pentabot.training.policy_graph import build_policy_graph
     from pentabot.training.run_folder import open_run
@@ -78,14 +90,9 @@ def run(args: argparse.Namespace) -> int:
             adapt = str(inherited)
             print(f"load gain '{adapt}' inherited from the fine-tune's source (--load-adapt off drops it)")
     if adapt and adapt.strip().lower() != "off":
-        from pentabot.errors import UsageError
-        from pentabot.model.controllers.load_adapt import LoadAdaptSettings
         from pentabot.model.controllers.onnx_policy import LOAD_ADAPT_KEY
 
-        try:
-            extra[LOAD_ADAPT_KEY] = LoadAdaptSettings.from_text(adapt).to_text()
-        except ValueError as exc:
-            raise UsageError(f"--load-adapt: {exc}") from None
+        extra[LOAD_ADAPT_KEY] = _load_adapt_text(adapt)
     out, meta = export_run(args.run_dir, args.out, args.model, extra_metadata=extra)
     print(f"wrote {out}")
     for k, v in meta.items():
@@ -121,4 +128,35 @@ def run(args: argparse.Namespace) -> int:
         from pentabot.training.run_archive import pack_run
 
         print(f"wrote {pack_run(args.run_dir, args.archive, args.model)}")
+    return 0
+
+
+def _load_adapt_text(text: str) -> str:
+    """--load-adapt's settings in their canonical text (the ONNX metadata value)."""
+    from pentabot.errors import UsageError
+    from pentabot.model.controllers.load_adapt import LoadAdaptSettings
+
+    try:
+        return LoadAdaptSettings.from_text(text).to_text()
+    except ValueError as exc:
+        raise UsageError(f"--load-adapt: {exc}") from None
+
+
+def _rewrite_policy(args: argparse.Namespace) -> int:
+    """`export --policy`: the file's graph without its no-op nodes, its metadata kept (or --load-adapt's)."""
+    from pentabot.errors import UsageError
+    from pentabot.model.controllers.onnx_policy import LOAD_ADAPT_KEY
+    from pentabot.training.export import relean_policy
+
+    only_run = [flag for flag, given in (("--card", args.card), ("--archive", args.archive),
+                                         ("--no-check", args.no_check), ("--model", args.model != "best")) if given]
+    if only_run:
+        raise UsageError(f"{', '.join(only_run)} need a RUN folder, not --policy")
+    changes: dict[str, str | None] = {}
+    if args.load_adapt is not None:
+        off = args.load_adapt.strip().lower() == "off"
+        changes[LOAD_ADAPT_KEY] = None if off else _load_adapt_text(args.load_adapt)
+    out, removed, _ = relean_policy(args.policy, args.out, changes)
+    what = f"removed {len(removed)} no-op node(s) ({', '.join(removed)})" if removed else "no no-op nodes to remove"
+    print(f"wrote {out}: {what}; outputs checked identical on 4096 observations")
     return 0

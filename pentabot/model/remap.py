@@ -40,6 +40,7 @@ class RemapWeights:
         self._inv_ref2 = [float(v) for v in 1.0 / scenario.remap_reference_m**2]
         self._coils = list(zip(self._centers, self._inv_ref2, strict=True))
         self._dim = int(scenario.dim)
+        self._flat = [(*c, inv) for c, inv in self._coils]   # (cx, cy[, cz], 1 / ref^2) per coil
 
     def weights(self, pos_m: np.ndarray, out: np.ndarray) -> np.ndarray:
         """Fill `out` (C,) with w = min(d_m^2, 1) at the ball position pos_m (D,); returns out."""
@@ -50,6 +51,15 @@ class RemapWeights:
         """w = min(d_m^2, 1) per coil at the ball position `pos_m` (D floats), as floats."""
         if len(pos_m) != self._dim:
             raise ValueError(f"expected a position of {self._dim} values, got {len(pos_m)}")
+        # the rigs' dimensions unrolled: one comprehension, no inner loop per coil (the host, every
+        # period); the squares still summed in axis order, so the same floats as the loop below
+        if self._dim == 2:
+            x, y = pos_m
+            return [min(((dx := x - cx) * dx + (dy := y - cy) * dy) * inv, 1.0) for cx, cy, inv in self._flat]
+        if self._dim == 3:
+            x, y, z = pos_m
+            return [min(((dx := x - cx) * dx + (dy := y - cy) * dy + (dz := z - cz) * dz) * inv, 1.0)
+                    for cx, cy, cz, inv in self._flat]
         out = []
         for c, inv in self._coils:
             d2 = 0.0   # the squares summed in axis order, as remap_weight accumulates them (not sum():

@@ -3,8 +3,9 @@
 Raw observation in ("obs"), coil drives out ("action"), with metadata the host checks.
 
 The graph is the PolicyGraph (observation normalization, deterministic actor, action scaling and
-clipping to [-1, 1] all inside). Remapping is NOT in the graph: it needs the ball position and is
-applied by the controller (pentabot.model.controllers.onnx_policy) when "pentabot.remap" is "1".
+clipping to [-1, 1] all inside), without the no-op nodes tracing leaves (onnx_lean). Remapping is
+NOT in the graph: it needs the ball position and is applied by the controller
+(pentabot.model.controllers.onnx_policy) when "pentabot.remap" is "1".
 
 Metadata keys (model.metadata_props):
   pentabot.scenario            scenario name the policy was trained on
@@ -33,6 +34,7 @@ from pentabot.model.controllers.onnx_policy import (  # the one file format
     OUTPUT_NAME,
     REQUIRED_METADATA,
 )
+from pentabot.training.onnx_lean import lean_model
 
 OPSET = 17
 
@@ -72,8 +74,45 @@ def export_graph(graph: Any, obs_dim: int, out_path: str | Path, metadata: dict[
         entry.key, entry.value = str(key), str(value)
     model.doc_string = "Maglev-Pentabot policy: raw observation -> coil drives in [-1, 1] (remap per pentabot.remap)"
     onnx.checker.check_model(model)
+    model, _ = lean_model(model)   # the traced no-op nodes cost the host ~25 % of the run
     onnx.save(model, str(out))
     return out
+
+
+def relean_policy(in_path: str | Path, out_path: str | Path, metadata: dict[str, str | None] | None = None
+                  ) -> tuple[Path, list[str], dict[str, str]]:
+    """Rewrite an exported policy file without the graph's no-op nodes (onnx_lean; exact), for files
+    exported before export did it. `metadata`: keys to set (a value of None drops the key). Returns
+    the written file, the op types removed and the metadata it carries."""
+    import onnx
+
+    from pentabot.config import check_input_file
+
+    src = check_input_file(in_path, "policy file", "give a policy written by `pentabot export`")
+    out = Path(out_path)
+    if out.suffix != ".onnx":
+        raise UsageError(f"--out must end in .onnx, got {out}")
+    try:
+        model = onnx.load(str(src))
+    except Exception as exc:  # a truncated or foreign file: onnx raises its own types
+        raise UsageError(f"{src}: not a readable ONNX model: {exc}") from None
+    meta = {p.key: p.value for p in model.metadata_props}
+    missing = [k for k in REQUIRED_METADATA if k not in meta]
+    if missing:
+        raise UsageError(f"{src} lacks metadata {', '.join(missing)}: it was not written by `pentabot export`")
+    for key, value in (metadata or {}).items():
+        if value is None:
+            meta.pop(key, None)
+        else:
+            meta[key] = value
+    del model.metadata_props[:]
+    for key, value in meta.items():
+        entry = model.metadata_props.add()
+        entry.key, entry.value = key, value
+    model, removed = lean_model(model)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    onnx.save(model, str(out))
+    return out, removed, meta
 
 
 def read_metadata(path: str | Path) -> dict[str, str]:

@@ -176,6 +176,9 @@ class OnnxPolicy:
         self._obs = np.zeros((1, self.obs_dim), np.float32)
         self._out = np.zeros((1, n_scn), np.float32)
         self._obs_row, self._out_row = self._obs[0], self._out[0]   # views of the bound buffers
+        # act()'s tests, decided once: a version-1 policy is handed its own observation as is
+        self._direct, self._obs_shape = self.obs_version == 1, self._obs_row.shape
+        self._adapt = self.adapter.settings.enabled
         self._binding = self._session.io_binding()
         self._binding.bind_input(INPUT_NAME, "cpu", 0, np.float32, list(self._obs.shape), self._obs.ctypes.data)
         self._binding.bind_output(OUTPUT_NAME, "cpu", 0, np.float32, list(self._out.shape), self._out.ctypes.data)
@@ -216,7 +219,7 @@ class OnnxPolicy:
 
     def act(self, inp: ControlInput) -> np.ndarray:
         obs = inp.obs
-        if self.obs_version == 1 and isinstance(obs, np.ndarray) and obs.shape == self._obs_row.shape:
+        if self._direct and type(obs) is np.ndarray and obs.shape == self._obs_shape:
             self._obs_row[:] = obs   # already this policy's layout: straight into the bound input (float32)
         else:
             try:   # a version-1 observation extended to the policy's layout, into the bound input
@@ -228,16 +231,18 @@ class OnnxPolicy:
         raw = self._out_row.tolist()
         if not all(map(math.isfinite, raw)):
             raise PentabotError(f"{self.name} returned a non-finite action {raw}: coils off")
-        clipped = [-1.0 if a < -1.0 else 1.0 if a > 1.0 else a for a in raw]
-        self.last_action[:] = clipped   # float32 values clipped: exactly representable, as before
+        if max(raw) > 1.0 or min(raw) < -1.0:   # exported graphs clip; a foreign one may not
+            raw = [-1.0 if a < -1.0 else 1.0 if a > 1.0 else a for a in raw]
+        self.last_action[:] = raw   # float32 values clipped: exactly representable
+        duty = raw
         if self.remap:
             # the policy's metadata decides, not the scenario's remap setting: it was trained that way
             pos = inp.pos_m
             w = self._remap_weights.weights_of(pos.tolist() if isinstance(pos, np.ndarray)
                                                else np.asarray(pos, float).tolist())
-            clipped = [a * wi for a, wi in zip(clipped, w, strict=True)]
-        duty = np.array(clipped)
-        if self.adapter.settings.enabled:
-            self.adapter.update(inp.target_m, inp.pos_m, inp.vel_m_s)
-            duty = self.adapter.apply(duty)
-        return duty
+            duty = [a * wi for a, wi in zip(duty, w, strict=True)]
+        if self._adapt:
+            scale = self.adapter.update(inp.target_m, inp.pos_m, inp.vel_m_s)
+            # LoadAdapter.apply, clip(duty * s, -1, 1), in floats (the values are finite: checked above)
+            duty = [-1.0 if d < -1.0 else 1.0 if d > 1.0 else d for d in [d * scale for d in duty]]
+        return np.array(duty)
