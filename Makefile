@@ -45,7 +45,7 @@ test: setup system-deps $(PYRIGHT)
 	$(BIN)/ruff check --output-format concise .
 	$(BIN)/python scripts/typecheck.py --pyright $(PYRIGHT) --python $(BIN)/python
 	$(BIN)/python scripts/run_serial_tests.py --reruns 1
-	$(BIN)/python -m pytest -n auto --dist loadfile -m "not serial"
+	$(BIN)/python -m pytest -n auto --dist loadfile -m "not serial" --reruns 1
 
 clean:
 	rm -rf build
