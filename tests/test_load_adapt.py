@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from pentabot.model.controllers.load_adapt import LoadAdapter, LoadAdaptSettings
+from pentabot.model.scenario import load_scenario
 
 
 def test_settings_text_round_trip_and_bad_text():
@@ -48,7 +49,6 @@ def test_handover_maps_the_model_currents_onto_the_holding_ones():
 
 def _transport(gains_path, handover):
     from pentabot.model.controllers.pid import PidController
-    from pentabot.model.scenario import load_scenario
     from pentabot.sim.closed_loop import run_bench
 
     ctl = PidController(load_scenario("2d"), gains_path=gains_path)  # the nominal model: no payload
@@ -87,3 +87,45 @@ def test_a_policy_run_on_the_transport_scenario_takes_the_payload_from_the_holdi
         policy.handover(pos, held[0])
         scales.append(policy.adapter.scale)
     assert scales[0] == pytest.approx(scales[1]) and scales[0] > 1.5   # ~ the weight ratio, 1.97 in oil
+
+
+def test_the_batch_adapter_is_the_one_env_adapter_per_env():
+    from pentabot.model.controllers.load_adapt import BatchLoadAdapter
+
+    settings = LoadAdaptSettings.from_text("rate 50 vel 0.05 clip 0.005 min 0.5 max 3")
+    rng = np.random.default_rng(4)
+    n = 6
+    batch = BatchLoadAdapter(settings, 0.01, n)
+    ones = [LoadAdapter(settings, 0.01) for _ in range(n)]
+    start = rng.uniform(0.3, 3.5, n)   # some outside [min, max]: both clip them
+    batch.reset(np.arange(n), start)
+    for a, s0 in zip(ones, start, strict=True):
+        a.reset(float(s0))
+    for _ in range(200):
+        tgt, pos, vel = rng.normal(0, 0.004, (n, 2)), rng.normal(0, 0.004, (n, 2)), rng.normal(0, 0.05, (n, 2))
+        duty = rng.uniform(-1, 1, (n, 2))
+        got = batch.apply(duty) if batch.update(tgt, pos, vel) is not None else None
+        for i, a in enumerate(ones):
+            a.update(tgt[i], pos[i], vel[i])
+            np.testing.assert_allclose(got[i], a.apply(duty[i]), rtol=1e-12, atol=0)
+    np.testing.assert_allclose(batch.scale, [a.scale for a in ones], rtol=1e-12)
+
+
+def test_training_envs_with_the_load_gain_start_at_the_holding_ratio_and_scale_the_duty():
+    from pentabot.sim.batch import BatchSim
+
+    s = load_scenario("2d")
+    settings = LoadAdaptSettings.from_text("rate 50 vel 0 clip 0.005 min 0.5 max 3")
+    kw = dict(seed=3, domain={"k_range": 0.2, "mass_range": 0.2, "corner_frac": 0.5}, obs_version=2)
+    plain, adapted = BatchSim(s, 8, **kw), BatchSim(s, 8, load_adapt=settings, **kw)
+    plain.reset(), adapted.reset()
+    idx = np.arange(8)
+    # a plant 20 % weaker holds the ball with 25 % more current: the gain starts there (LoadAdapter.handover)
+    np.testing.assert_allclose(adapted.load_adapt.scale, adapted.physics.hold_scale(idx), rtol=1e-9)
+    assert np.ptp(adapted.load_adapt.scale) > 0.1
+    seen = {}
+    for name, sim in (("plain", plain), ("adapted", adapted)):
+        orig = sim.physics.step
+        sim.physics.step = lambda duty, orig=orig, name=name: (seen.__setitem__(name, np.array(duty)), orig(duty))[1]
+        sim.step(np.full((8, 2), 0.3, np.float32))
+    np.testing.assert_allclose(seen["adapted"], np.clip(seen["plain"] * adapted.load_adapt.scale[:, None], -1, 1))

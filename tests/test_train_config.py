@@ -158,3 +158,12 @@ def test_curriculum_phase_boundaries():
 def test_resume_refuses_other_settings(tmp_path, capsys):
     code, err = _cli(capsys, "--resume", str(tmp_path), "--n-envs", "8", "--scenario", "3d")
     assert code == 2 and "drop --scenario, --n-envs" in err
+
+
+def test_a_malformed_training_load_gain_is_named(tmp_path):
+    data = _base()
+    data["load_adapt"] = "rate fast"
+    with pytest.raises(ConfigError, match="load_adapt"):
+        load_hyperparams(_write(tmp_path, data), "ppo")
+    data["load_adapt"] = "rate 50 vel 0 clip 0.005 min 0.5 max 3"
+    assert load_hyperparams(_write(tmp_path, data), "ppo")["load_adapt"] == data["load_adapt"]

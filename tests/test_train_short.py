@@ -265,3 +265,30 @@ def test_a_shipped_source_s_load_gain_comes_from_its_policy_file():
     assert source_load_adapt("pentabot2d_ppo", bare) is None              # no load gain
     sourced: Any = SimpleNamespace(meta={"load_adapt": "x"})
     assert source_load_adapt("/tmp/some_run", sourced) == "x"
+
+
+def test_a_load_gain_in_the_training_loop_is_recorded_and_exported(tmp_path, monkeypatch):
+    from pentabot.sim import vec_env
+    from pentabot.training.export import read_metadata
+
+    adapt = "rate 50 vel 0 clip 0.005 min 0.5 max 3"
+    cfg = _small_config(tmp_path, "ppo", "2d")
+    data = yaml.safe_load(cfg.read_text())
+    data["load_adapt"] = adapt
+    cfg.write_text(yaml.safe_dump(data), encoding="utf-8")
+    made = []
+    orig = vec_env.PentabotVecEnv.__init__
+
+    def spy(self, *a, **k):
+        orig(self, *a, **k)
+        made.append(self.sim.load_adapt)
+
+    monkeypatch.setattr(vec_env.PentabotVecEnv, "__init__", spy)
+    assert main(["train", "--scenario", "2d", "--config", str(cfg), "--steps-per-phase", "600", "--runs-dir",
+                 str(tmp_path / "runs"), "--name", "la", "--no-progress"]) == 0
+    assert made and made[0] is not None and made[0].settings.to_text() == adapt   # the envs run the gain
+    run = tmp_path / "runs" / "2d-ppo-la"
+    assert json.loads((run / "meta.json").read_text())["load_adapt"] == adapt
+    out = tmp_path / "p.onnx"
+    assert main(["export", str(run), "--out", str(out), "--no-check"]) == 0
+    assert read_metadata(out)["pentabot.load_adapt"] == adapt   # and the policy runs with it

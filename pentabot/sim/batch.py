@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import DTypeLike
 
 from pentabot.errors import UsageError
+from pentabot.model.controllers.load_adapt import BatchLoadAdapter, LoadAdaptSettings
 from pentabot.model.estimator import make_tracker
 from pentabot.model.field import hold_current_table, min_power_start_pool
 from pentabot.model.observation import ObservationBuilder
@@ -57,7 +58,7 @@ class BatchSim:
     def __init__(self, scenario: Scenario, n_envs: int, seed: int | None = None, remap: bool | None = None,
                  sigma_p: float | None = None, sigma_v_mm_s: float | None = None, dtype: DTypeLike = np.float64,
                  randomize: dict[str, float] | None = None, domain: dict[str, float] | None = None,
-                 obs_version: int = 1):
+                 obs_version: int = 1, load_adapt: LoadAdaptSettings | None = None):
         self.scenario = s = scenario
         self.n_envs = n = int(n_envs)
         self.dtype: np.dtype[Any] = np.dtype(dtype)
@@ -71,6 +72,10 @@ class BatchSim:
         self.min_power_frac = float(frac)
         self.min_power_pool = min_power_start_pool(s) if frac > 0 else None
         self.builder = ObservationBuilder(s, version=obs_version)
+        # The adaptive load gain the exported policy will run with (OnnxPolicy), in the loop while it
+        # learns: duty * s per env, s started at the handover ratio of the holding currents.
+        self.load_adapt = (BatchLoadAdapter(load_adapt, s.control_period_s, n)
+                           if load_adapt is not None and load_adapt.enabled else None)
         self.obs_dim = self.builder.obs_dim
         self.seed(seed)
         self.prev_action = np.zeros((n, s.n_coils), dtype=np.float32)
@@ -126,6 +131,7 @@ class BatchSim:
             mp = self.rng.random(n) < self.min_power_frac
             j = self.rng.integers(len(pool.pos_m), size=int(mp.sum()))
             pos[mp], cur[mp] = pool.pos_m[j], pool.current_a[j]
+        nominal_a = cur.copy()   # the nominal rig's hold there: the load gain's handover reference
         if self.randomize or self.domain is not None:
             cur *= phys.hold_scale(idx)[:, None]
         cur = np.clip(cur, -s.current_limit_a, s.current_limit_a)
@@ -137,6 +143,13 @@ class BatchSim:
         if self.domain is not None:
             self.lifting[idx] = False if floor is None else floor
         phys.reset(idx, pos_m=pos, vel_m_s=vel, current_a=cur)
+        if self.load_adapt is not None:
+            # LoadAdapter.handover per env: the least-squares ratio of the currents holding the ball to
+            # the nominal ones (coils off, a lift-off: 1)
+            denom = np.einsum("nc,nc->n", nominal_a, nominal_a)
+            held = (denom > 1e-12) & (np.abs(cur).max(axis=1) > 1e-9)
+            ratio = np.einsum("nc,nc->n", nominal_a, cur) / np.where(held, denom, 1.0)
+            self.load_adapt.reset(idx, np.where(held, ratio, 1.0))
         duty = cur / phys.amp_per_duty_env(idx)
         w = remap_weight(pos, s) if self.remap else 1.0
         self.prev_action[idx] = np.clip(duty / w, -1.0, 1.0)
@@ -172,6 +185,9 @@ class BatchSim:
         t0 = perf_counter() if prof is not None else 0.0
         a = np.clip(self.check_action(action), -1.0, 1.0)
         duty = a * remap_weight(self.camera.est_pos_m, s) if self.remap else a
+        if self.load_adapt is not None:   # as OnnxPolicy.act: updated with this period's target and estimate
+            self.load_adapt.update(self.targets.target_m, self.camera.est_pos_m, self.camera.est_vel_m_s)
+            duty = self.load_adapt.apply(duty)
         if prof is not None:
             t0 = _lap(prof, "action+remap", t0)
         phys = self.physics

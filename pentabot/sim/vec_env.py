@@ -14,6 +14,7 @@ from numpy.typing import DTypeLike
 from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 
+from pentabot.model.controllers.load_adapt import LoadAdaptSettings
 from pentabot.sim.batch import BatchSim
 from pentabot.model.observation import OBS_ABS_MAX
 from pentabot.model.scenario import Scenario, load_scenario
@@ -46,10 +47,12 @@ class PentabotVecEnv(VecEnv):
         render_mode: str | None = None,
         domain: dict[str, float] | None = None,
         obs_version: int = 1,
+        load_adapt: LoadAdaptSettings | None = None,
     ):
         self.scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
         self.sim = BatchSim(self.scenario, n_envs, seed=seed, remap=remap, sigma_p=sigma_p, sigma_v_mm_s=sigma_v,
-                            dtype=dtype, randomize=randomize, domain=domain, obs_version=obs_version)
+                            dtype=dtype, randomize=randomize, domain=domain, obs_version=obs_version,
+                            load_adapt=load_adapt)
         self.render_mode = render_mode
         c = self.scenario.n_coils
         super().__init__(

@@ -22,6 +22,18 @@ OFF_POLICY_ALGOS = ("sac", "tqc", "crossq")
 HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
 
 
+def _load_adapt_text(value: Any) -> str | None:
+    if value == "":
+        return None
+    from pentabot.model.controllers.load_adapt import LoadAdaptSettings
+
+    try:
+        LoadAdaptSettings.from_text(str(value))
+    except ValueError as exc:
+        return str(exc)
+    return None
+
+
 def _positive_int_list(value: Any) -> str | None:
     if (
         not isinstance(value, list)
@@ -72,6 +84,11 @@ COMMON_SCHEMA: dict[str, Any] = {
         default=1,
         choices=SUPPORTED_VERSIONS,
         doc="observation layout version (pentabot.model.observation); 2 adds the error integral and average action",
+    ),
+    "load_adapt": Field(
+        str, default="", check=_load_adapt_text,
+        doc="adaptive load gain in the training envs' loop, e.g. 'rate 50 vel 0 clip 0.005 min 0.5 max 3' "
+        "(load_adapt.py; the export runs the policy with it); '' = none",
     ),
     # Warm start (pentabot.training.warm_start): a shipped policy's actor, a critic-only warm-up, a domain ramp.
     "init_policy": Field(

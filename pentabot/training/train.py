@@ -298,6 +298,7 @@ def _apply_discount(model: Any, cfg: dict[str, Any], algo: str) -> None:
 def _make_env(p: _Prepared) -> Any:
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
+    from pentabot.model.controllers.load_adapt import LoadAdaptSettings
     from pentabot.sim.vec_env import PentabotVecEnv
 
     sigma_p, sigma_v = p.phases[0]
@@ -312,6 +313,7 @@ def _make_env(p: _Prepared) -> Any:
         randomize=randomize,
         domain=p.cfg["domain"],
         obs_version=int(p.cfg["obs_version"]),
+        load_adapt=LoadAdaptSettings.from_text(p.cfg["load_adapt"]) if p.cfg["load_adapt"] else None,
     )
     env = VecMonitor(env)
     if p.cfg["normalize_obs"]:
@@ -425,9 +427,12 @@ def train(opts: TrainOptions) -> TrainResult:
                 meta_extra["finetuned_from"] = (
                     f"{opts.from_run} ({p.source[0].meta.get('total_steps')} steps, {p.source[1]} model)"
                 )
-                adapt = source_load_adapt(str(opts.from_run), p.source[0])
-                if adapt:
-                    meta_extra["load_adapt"] = adapt   # `pentabot export` gives the fine-tune the same load gain
+            # `pentabot export` gives the policy the load gain it learned with in the loop, else the one
+            # its fine-tune source runs with
+            adapt = p.cfg["load_adapt"] or (source_load_adapt(str(opts.from_run), p.source[0])
+                                            if p.source is not None else None)
+            if adapt:
+                meta_extra["load_adapt"] = adapt
             run = create_run(opts.runs_dir, str(p.scenario.name), p.algo, opts.name, meta_extra)
             run.write_config(p.cfg)
             if p.source is None:

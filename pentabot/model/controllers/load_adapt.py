@@ -114,3 +114,31 @@ class LoadAdapter:
     def apply(self, duty: np.ndarray) -> np.ndarray:
         """The duty scaled by s, clipped to [-1, 1]."""
         return np.clip(np.asarray(duty, float) * self.scale, -1.0, 1.0)
+
+
+class BatchLoadAdapter:
+    """LoadAdapter for N envs at once (the training envs: the policy learns with the gain it runs
+    with in the loop). The same update and the same clip, as arrays: s (N,)."""
+
+    def __init__(self, settings: LoadAdaptSettings, period_s: float, n: int) -> None:
+        self.settings, self.period_s = settings, float(period_s)
+        self.scale = np.ones(int(n))
+
+    def reset(self, idx: np.ndarray, scale: np.ndarray | float = 1.0) -> None:
+        """Start envs `idx` at `scale` (clipped to the settings' range), as LoadAdapter.reset."""
+        s = self.settings
+        self.scale[idx] = np.clip(scale, s.scale_min, s.scale_max)
+
+    def update(self, target_m: np.ndarray, pos_m: np.ndarray, vel_m_s: np.ndarray) -> np.ndarray:
+        """One period for every env from (N, D) targets, estimated positions and velocities; the new scales."""
+        s = self.settings
+        if not s.enabled:
+            return self.scale
+        err = (target_m[:, -1] - pos_m[:, -1]) - s.vel_weight_s * vel_m_s[:, -1]
+        err = np.clip(err, -s.err_clip_m, s.err_clip_m)
+        np.clip(self.scale + s.rate_1_m_s * err * self.period_s, s.scale_min, s.scale_max, out=self.scale)
+        return self.scale
+
+    def apply(self, duty: np.ndarray) -> np.ndarray:
+        """Duties (N, C) scaled per env, clipped to [-1, 1]."""
+        return np.clip(duty * self.scale[:, None], -1.0, 1.0)
