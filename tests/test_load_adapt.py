@@ -104,11 +104,30 @@ def test_the_batch_adapter_is_the_one_env_adapter_per_env():
     for _ in range(200):
         tgt, pos, vel = rng.normal(0, 0.004, (n, 2)), rng.normal(0, 0.004, (n, 2)), rng.normal(0, 0.05, (n, 2))
         duty = rng.uniform(-1, 1, (n, 2))
-        got = batch.apply(duty) if batch.update(tgt, pos, vel) is not None else None
+        batch.update(tgt, pos, vel)
+        got = batch.apply(duty)
         for i, a in enumerate(ones):
             a.update(tgt[i], pos[i], vel[i])
             np.testing.assert_allclose(got[i], a.apply(duty[i]), rtol=1e-12, atol=0)
     np.testing.assert_allclose(batch.scale, [a.scale for a in ones], rtol=1e-12)
+
+
+def _sim_step_duty(sim, action: np.ndarray) -> np.ndarray:
+    """The duty one BatchSim step hands its physics."""
+    seen: list[np.ndarray] = []
+    physics = sim.physics
+    orig = physics.step
+
+    def spy(duty):
+        seen.append(np.array(duty))
+        return orig(duty)
+
+    physics.step = spy
+    try:
+        sim.step(action)
+    finally:
+        physics.step = orig
+    return seen[0]
 
 
 def test_training_envs_with_the_load_gain_start_at_the_holding_ratio_and_scale_the_duty():
@@ -116,16 +135,17 @@ def test_training_envs_with_the_load_gain_start_at_the_holding_ratio_and_scale_t
 
     s = load_scenario("2d")
     settings = LoadAdaptSettings.from_text("rate 50 vel 0 clip 0.005 min 0.5 max 3")
-    kw = dict(seed=3, domain={"k_range": 0.2, "mass_range": 0.2, "corner_frac": 0.5}, obs_version=2)
-    plain, adapted = BatchSim(s, 8, **kw), BatchSim(s, 8, load_adapt=settings, **kw)
-    plain.reset(), adapted.reset()
-    idx = np.arange(8)
+    domain = {"k_range": 0.2, "mass_range": 0.2, "corner_frac": 0.5}
+    plain = BatchSim(s, 8, seed=3, domain=domain, obs_version=2)
+    adapted = BatchSim(s, 8, seed=3, domain=domain, obs_version=2, load_adapt=settings)
+    plain.reset()
+    adapted.reset()
+    gain = adapted.load_adapt
+    assert gain is not None and plain.load_adapt is None
     # a plant 20 % weaker holds the ball with 25 % more current: the gain starts there (LoadAdapter.handover)
-    np.testing.assert_allclose(adapted.load_adapt.scale, adapted.physics.hold_scale(idx), rtol=1e-9)
-    assert np.ptp(adapted.load_adapt.scale) > 0.1
-    seen = {}
-    for name, sim in (("plain", plain), ("adapted", adapted)):
-        orig = sim.physics.step
-        sim.physics.step = lambda duty, orig=orig, name=name: (seen.__setitem__(name, np.array(duty)), orig(duty))[1]
-        sim.step(np.full((8, 2), 0.3, np.float32))
-    np.testing.assert_allclose(seen["adapted"], np.clip(seen["plain"] * adapted.load_adapt.scale[:, None], -1, 1))
+    np.testing.assert_allclose(gain.scale, adapted.physics.hold_scale(np.arange(8)), rtol=1e-9)
+    assert np.ptp(gain.scale) > 0.1
+    action = np.full((8, 2), 0.3, np.float32)
+    want = _sim_step_duty(plain, action)
+    got = _sim_step_duty(adapted, action)
+    np.testing.assert_allclose(got, np.clip(want * gain.scale[:, None], -1, 1))   # the scale after this update
