@@ -235,7 +235,7 @@ def test_fine_tune_from_a_shipped_style_archive_on_an_identified_rig(tmp_path, c
     out = tmp_path / "rig.onnx"
     assert main(["export", str(run), "--out", str(out)]) == 0
     assert read_metadata(out)["pentabot.scenario"] == "rig" and read_metadata(out)["pentabot.obs_layout_version"] == "2"
-    assert read_metadata(out)["pentabot.load_adapt"] == adapt and "inherited" in capsys.readouterr().out
+    assert read_metadata(out)["pentabot.load_adapt"] == adapt and "from the run" in capsys.readouterr().out
     assert main(["export", str(run), "--out", str(out), "--load-adapt", "off"]) == 0
     assert "pentabot.load_adapt" not in read_metadata(out)
 

@@ -88,7 +88,8 @@ def run(args: argparse.Namespace) -> int:
         inherited = open_run(args.run_dir).meta.get("load_adapt")
         if inherited:
             adapt = str(inherited)
-            print(f"load gain '{adapt}' inherited from the fine-tune's source (--load-adapt off drops it)")
+            print(f"load gain '{adapt}' from the run (the one it trained with, or its fine-tune source's; "
+                  "--load-adapt off drops it)")
     if adapt and adapt.strip().lower() != "off":
         from pentabot.model.controllers.onnx_policy import LOAD_ADAPT_KEY
 

@@ -76,6 +76,7 @@ def card_text(
     commands = (run.path / "command.txt").read_text().strip() if (run.path / "command.txt").is_file() else ""
     config = run.config_path.read_text().strip() if run.config_path.is_file() else ""
     onnx_meta = read_metadata(onnx_path)
+    kind = onnx_meta.get("pentabot.run", "").rpartition("/")[2] or "best"   # which saved model was exported
     library = "sb3-contrib" if meta["algo"] in ("tqc", "crossq") else "stable-baselines3"
     warm = _warm_start(run.config(), meta.get('finetuned_from')) if run.config_path.is_file() else 'unknown'
     lines = [
@@ -98,6 +99,8 @@ def card_text(
         f"| env steps trained | {summary.get('total_steps', onnx_meta.get('pentabot.steps'))} |",
         f"| best model | step {best.get('step')} (bench score {best.get('score', float('nan')):.4f} on the "
         "training-time evaluation) |",
+        *([f"| exported model | {kind} (step {onnx_meta.get('pentabot.steps')}), not the best |"]
+          if kind != "best" else []),
         f"| wall time | {_fmt_s(summary.get('train_wall_s'))} |",
         f"| training speed | {summary.get('env_steps_per_s', 0.0):,.0f} env steps/s (whole loop: simulation + "
         "learning) |",
@@ -113,7 +116,7 @@ def card_text(
         "",
         "```",
         commands,
-        f"pentabot export {run.path} --out {onnx_path}"
+        f"pentabot export {run.path} --out {onnx_path}" + (f" --model {kind}" if kind != "best" else "")
         + (f" --load-adapt '{onnx_meta[LOAD_ADAPT_KEY]}'" if onnx_meta.get(LOAD_ADAPT_KEY) else ""),
         "```",
         "",
