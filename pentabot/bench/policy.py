@@ -87,15 +87,13 @@ def run(args: argparse.Namespace) -> int:
     paths = [Path(p) for p in args.controller] if args.controller else [
         Path(pentabot.__file__).parent / "policies" / f"{n}.onnx" for n in DEFAULT_POLICIES]
     subjects = []
-    for path in paths:
-        import onnxruntime as ort
+    from pentabot.policies import policy_metadata
 
+    for path in paths:
         if args.scenario is not None:
             scenario = load_scenario(args.scenario)
         else:   # the policy's own rig
-            meta = dict(ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
-                        .get_modelmeta().custom_metadata_map)
-            scenario = load_scenario(meta.get("pentabot.scenario", "2d"))
+            scenario = load_scenario(policy_metadata(path).get("pentabot.scenario", "2d"))
         policy = OnnxPolicy(path, scenario)
         inputs = _inputs(policy)
         plain_obs = [np.zeros((1, policy.obs_dim), np.float32) for _ in inputs]

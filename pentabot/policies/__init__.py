@@ -26,7 +26,12 @@ def policy_metadata(path: str | Path) -> dict[str, str]:
     without preparing it to run: graph optimization off, so reading it costs little."""
     import onnxruntime as ort
 
+    from pentabot.errors import ConfigError
+
     opts = ort.SessionOptions()
     opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_DISABLE_ALL
-    session = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+    try:
+        session = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+    except Exception as exc:  # onnxruntime raises its own types for a corrupt or foreign file
+        raise ConfigError(f"{path}: not a readable ONNX model: {exc}") from None
     return dict(session.get_modelmeta().custom_metadata_map)
