@@ -3,10 +3,11 @@
 For each policy file: the graph's node count, the plain `session.run` a script would call
 (a dict in, a list of new arrays out: the baseline), the bound run `act` makes (io_binding to
 arrays it owns, the compiled session's own call), and the whole `OnnxPolicy.act` (observation
-extension, run, finite check, remap, load gain). Medians of the per-repeat medians over
-seeded inputs, the policies and stages interleaved in each repeat so a machine that slows down
-mid-run shifts them all. Warm caches: `pentabot bench latency` gives the same stage inside the
-loop, where frames come cold and the aim is p50 < 30 µs.
+extension, run, finite check, remap, load gain). Per repeat the median of single calls over
+seeded inputs, then the median over the repeats; the policies and stages are interleaved in
+each repeat, so a machine that slows down mid-run shifts them all. Warm caches:
+`pentabot bench latency` gives the same stage inside the loop, where frames come cold and the
+aim is p50 < 30 µs.
 """
 
 from __future__ import annotations
@@ -64,6 +65,8 @@ def _node_count(path: Path) -> int | None:
 
 
 def _median_us(fn, args_list: list, calls: int) -> float:
+    """The median µs of `calls` single calls of `fn`, cycling through `args_list` (per call, not
+    report.median_per_call_s's mean of a batch: one preempted call does not move it)."""
     import statistics
 
     n = len(args_list)
@@ -83,17 +86,15 @@ def run(args: argparse.Namespace) -> int:
     import pentabot
     from pentabot.model.controllers.onnx_policy import INPUT_NAME, OUTPUT_NAME, OnnxPolicy
     from pentabot.model.scenario import load_scenario
+    from pentabot.policies import policy_metadata
 
     paths = [Path(p) for p in args.controller] if args.controller else [
         Path(pentabot.__file__).parent / "policies" / f"{n}.onnx" for n in DEFAULT_POLICIES]
+    asked = load_scenario(args.scenario) if args.scenario is not None else None
     subjects = []
-    from pentabot.policies import policy_metadata
-
     for path in paths:
-        if args.scenario is not None:
-            scenario = load_scenario(args.scenario)
-        else:   # the policy's own rig
-            scenario = load_scenario(policy_metadata(path).get("pentabot.scenario", "2d"))
+        # the policy's own rig unless --scenario names one
+        scenario = asked or load_scenario(policy_metadata(path).get("pentabot.scenario", "2d"))
         policy = OnnxPolicy(path, scenario)
         inputs = _inputs(policy)
         plain_obs = [np.zeros((1, policy.obs_dim), np.float32) for _ in inputs]

@@ -143,13 +143,8 @@ class BatchSim:
         if self.domain is not None:
             self.lifting[idx] = False if floor is None else floor
         phys.reset(idx, pos_m=pos, vel_m_s=vel, current_a=cur)
-        if self.load_adapt is not None:
-            # LoadAdapter.handover per env: the least-squares ratio of the currents holding the ball to
-            # the nominal ones (coils off, a lift-off: 1)
-            denom = np.einsum("nc,nc->n", nominal_a, nominal_a)
-            held = (denom > 1e-12) & (np.abs(cur).max(axis=1) > 1e-9)
-            ratio = np.einsum("nc,nc->n", nominal_a, cur) / np.where(held, denom, 1.0)
-            self.load_adapt.reset(idx, np.where(held, ratio, 1.0))
+        if self.load_adapt is not None:   # bumpless, as the host's handover: from the holding currents
+            self.load_adapt.handover(idx, nominal_a, cur)
         duty = cur / phys.amp_per_duty_env(idx)
         w = remap_weight(pos, s) if self.remap else 1.0
         self.prev_action[idx] = np.clip(duty / w, -1.0, 1.0)

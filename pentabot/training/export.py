@@ -39,6 +39,14 @@ from pentabot.training.onnx_lean import lean_model
 OPSET = 17
 
 
+def _set_metadata(model: Any, metadata: dict[str, str]) -> None:
+    """Replace the ONNX model's metadata_props with `metadata` (every value as a string)."""
+    del model.metadata_props[:]
+    for key, value in metadata.items():
+        entry = model.metadata_props.add()
+        entry.key, entry.value = str(key), str(value)
+
+
 def export_graph(graph: Any, obs_dim: int, out_path: str | Path, metadata: dict[str, str]) -> Path:
     """Trace a PolicyGraph to ONNX (legacy exporter, opset 17, dynamic batch) and attach the metadata."""
     import onnx
@@ -68,10 +76,7 @@ def export_graph(graph: Any, obs_dim: int, out_path: str | Path, metadata: dict[
             dynamo=False,
         )
     model = onnx.load(str(out))
-    del model.metadata_props[:]
-    for key, value in metadata.items():
-        entry = model.metadata_props.add()
-        entry.key, entry.value = str(key), str(value)
+    _set_metadata(model, metadata)
     model.doc_string = "Maglev-Pentabot policy: raw observation -> coil drives in [-1, 1] (remap per pentabot.remap)"
     onnx.checker.check_model(model)
     model, _ = lean_model(model)   # the traced no-op nodes cost the host ~25 % of the run
@@ -105,10 +110,7 @@ def relean_policy(in_path: str | Path, out_path: str | Path, metadata: dict[str,
             meta.pop(key, None)
         else:
             meta[key] = value
-    del model.metadata_props[:]
-    for key, value in meta.items():
-        entry = model.metadata_props.add()
-        entry.key, entry.value = key, value
+    _set_metadata(model, meta)
     model, removed = lean_model(model)
     out.parent.mkdir(parents=True, exist_ok=True)
     onnx.save(model, str(out))

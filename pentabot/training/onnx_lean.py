@@ -53,35 +53,47 @@ def _consumers(model: Any, name: str) -> list[Any]:
     )
 
 
-def _removable(model: Any) -> dict[str, str]:
-    """{output name of a removable node: the name its consumers read instead}."""
-    consts = _constants(model)
+def _flatten_renames(model: Any) -> dict[str, str]:
+    """A Flatten(axis=1) of a tensor that is already rank 2 passes it through."""
     ranks = _ranks(model)
-    rename: dict[str, str] = {}
+    out = {}
     for node in model.graph.node:
-        attrs = {a.name: a for a in node.attribute}
-        if (node.op_type == "Flatten" and ranks.get(node.input[0]) == 2
-                and (attrs["axis"].i if "axis" in attrs else 1) == 1):
-            rename[node.output[0]] = node.input[0]
+        axis = next((a.i for a in node.attribute if a.name == "axis"), 1)
+        if node.op_type == "Flatten" and ranks.get(node.input[0]) == 2 and axis == 1:
+            out[node.output[0]] = node.input[0]
+    return out
+
+
+def _only_consumer(model: Any, name: str, op_type: str) -> Any | None:
+    """The one node that reads tensor `name`, if it is of `op_type` and `name` is no graph output."""
+    after = _consumers(model, name)
+    return after[0] if len(after) == 1 and after[0] is not None and after[0].op_type == op_type else None
+
+
+def _clamp_renames(model: Any) -> dict[str, str]:
+    """Min(x, high) -> Max(., low) -> Clip(., lo, hi) with constant high >= hi and low <= lo: the Clip
+    alone gives the same values, so it reads x."""
+    consts = _constants(model)
+    out = {}
+    for node in model.graph.node:
         if node.op_type != "Min" or len(node.input) != 2 or node.input[1] not in consts:
             continue
-        after_min = _consumers(model, node.output[0])
-        if len(after_min) != 1 or after_min[0] is None or after_min[0].op_type != "Max":
+        mx = _only_consumer(model, node.output[0], "Max")
+        if mx is None or len(mx.input) != 2 or mx.input[0] != node.output[0] or mx.input[1] not in consts:
             continue
-        mx = after_min[0]
-        if len(mx.input) != 2 or mx.input[0] != node.output[0] or mx.input[1] not in consts:
-            continue
-        after_max = _consumers(model, mx.output[0])
-        if len(after_max) != 1 or after_max[0] is None or after_max[0].op_type != "Clip":
-            continue
-        clip = after_max[0]
-        if len(clip.input) != 3 or clip.input[1] not in consts or clip.input[2] not in consts:
+        clip = _only_consumer(model, mx.output[0], "Clip")
+        if clip is None or len(clip.input) != 3 or clip.input[1] not in consts or clip.input[2] not in consts:
             continue
         lo, hi = float(consts[clip.input[1]]), float(consts[clip.input[2]])
         if np.all(consts[node.input[1]] >= hi) and np.all(consts[mx.input[1]] <= lo):
-            rename[mx.output[0]] = node.input[0]   # the Clip reads the Min's input: both go
-            rename[node.output[0]] = node.input[0]
-    return rename
+            out[mx.output[0]] = node.input[0]   # the Clip reads the Min's input: both go
+            out[node.output[0]] = node.input[0]
+    return out
+
+
+def _removable(model: Any) -> dict[str, str]:
+    """{output name of a removable node: the name its consumers read instead}."""
+    return {**_flatten_renames(model), **_clamp_renames(model)}
 
 
 def _session(model_bytes: bytes) -> Any:

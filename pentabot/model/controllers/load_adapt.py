@@ -129,6 +129,15 @@ class BatchLoadAdapter:
         s = self.settings
         self.scale[idx] = np.clip(scale, s.scale_min, s.scale_max)
 
+    def handover(self, idx: np.ndarray, current_model_a: np.ndarray, current_now_a: np.ndarray) -> None:
+        """LoadAdapter.handover for envs `idx`: each starts at the least-squares ratio of the currents
+        holding its ball now (n, C) to the model's (n, C); coils off (a lift-off): 1."""
+        model, now = np.asarray(current_model_a, float), np.asarray(current_now_a, float)
+        denom = np.einsum("nc,nc->n", model, model)
+        held = (denom > 1e-12) & (np.abs(now).max(axis=1) > 1e-9)
+        ratio = np.einsum("nc,nc->n", model, now) / np.where(held, denom, 1.0)
+        self.reset(idx, np.where(held, ratio, 1.0))
+
     def update(self, target_m: np.ndarray, pos_m: np.ndarray, vel_m_s: np.ndarray) -> np.ndarray:
         """One period for every env from (N, D) targets, estimated positions and velocities; the new scales."""
         s = self.settings
