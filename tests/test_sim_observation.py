@@ -109,6 +109,33 @@ def test_band_bonus_is_paid_only_while_every_axis_is_in_the_band(s2):
     assert np.allclose(reward(pos, v, tgt, sb) - reward(pos, v, tgt, s2), [0.5, 0.0, 0.0])
 
 
+def test_duty_rate_cost_charges_the_squared_change_of_the_requested_duties(s2):
+    import dataclasses
+
+    from pentabot.sim.batch import BatchSim
+    from pentabot.sim.reward import duty_rate_penalty
+
+    smooth = dataclasses.replace(s2, reward=dataclasses.replace(s2.reward, duty_rate_cost=2.0))
+    prev = np.array([[0.5, -0.5], [0.5, -0.5]])
+    duty = np.array([[0.5, -0.5], [0.8, -0.1]])   # env 1 moves both coils
+    assert np.allclose(duty_rate_penalty(duty, prev, smooth), [0.0, 2.0 * (0.3**2 + 0.4**2)])
+    assert np.allclose(duty_rate_penalty(duty, prev, s2), 0.0)   # off by default
+    # In the training envs: a step that keeps the holding duty costs nothing, one that jumps pays for it.
+    plain, costly = BatchSim(s2, 4, seed=5), BatchSim(smooth, 4, seed=5)
+    plain.reset()
+    costly.reset()
+    np.testing.assert_allclose(costly.prev_duty, plain.physics.current_a / plain.physics.amp_per_duty_env(
+        np.arange(4)), rtol=1e-9)   # at reset: the duties holding the ball
+    hold = costly.prev_action.copy()
+    _, r_plain, _, _ = plain.step(hold)
+    _, r_costly, _, _ = costly.step(hold)
+    np.testing.assert_allclose(r_costly, r_plain, atol=1e-4)   # only the remap weight moved with the ball
+    jump = np.clip(hold + 0.5, -1, 1)
+    _, r_plain, _, _ = plain.step(jump)
+    _, r_costly, _, _ = costly.step(jump)
+    assert np.all(r_plain - r_costly > 0.1)
+
+
 def test_version_2_appends_the_error_integral_and_the_average_action(s2):
     from pentabot.model.observation import EMA_TAU_S, INT_ERR_CLIP, INT_GAIN_S, INT_LEAK_S
 

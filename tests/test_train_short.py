@@ -269,6 +269,7 @@ def test_a_shipped_source_s_load_gain_comes_from_its_policy_file():
 
 def test_a_load_gain_in_the_training_loop_is_recorded_and_exported(tmp_path, monkeypatch):
     from pentabot.sim import vec_env
+    from pentabot.training import evaluate
     from pentabot.training.export import read_metadata
 
     adapt = "rate 50 vel 0 clip 0.005 min 0.5 max 3"
@@ -284,11 +285,56 @@ def test_a_load_gain_in_the_training_loop_is_recorded_and_exported(tmp_path, mon
         made.append(self.sim.load_adapt)
 
     monkeypatch.setattr(vec_env.PentabotVecEnv, "__init__", spy)
+    scored = []
+    orig_ctrl = evaluate.PolicyGraphController.__init__
+
+    def spy_ctrl(self, *a, **k):
+        orig_ctrl(self, *a, **k)
+        scored.append(self.adapter.settings.to_text() if self.adapter.settings.enabled else None)
+
+    monkeypatch.setattr(evaluate.PolicyGraphController, "__init__", spy_ctrl)
     assert main(["train", "--scenario", "2d", "--config", str(cfg), "--steps-per-phase", "600", "--runs-dir",
                  str(tmp_path / "runs"), "--name", "la", "--no-progress"]) == 0
     assert made and made[0] is not None and made[0].settings.to_text() == adapt   # the envs run the gain
+    assert scored and set(scored) == {adapt}   # and the training-time evaluation scores the policy with it
     run = tmp_path / "runs" / "2d-ppo-la"
     assert json.loads((run / "meta.json").read_text())["load_adapt"] == adapt
     out = tmp_path / "p.onnx"
     assert main(["export", str(run), "--out", str(out), "--no-check"]) == 0
     assert read_metadata(out)["pentabot.load_adapt"] == adapt   # and the policy runs with it
+    kind = read_metadata(out)["pentabot.run"].rsplit("/", 1)[-1]   # the model the export took
+    _evaluated_as_shipped(run / kind / "model.zip", out, adapt)
+
+
+def _evaluated_as_shipped(model_zip: Path, policy: Path, adapt: str) -> None:
+    """The training-time evaluation's controller acts as the exported file does on the host,
+    load gain and bumpless handover included (on the transport rig, where the gain starts near 2)."""
+    from stable_baselines3 import PPO
+
+    from pentabot.model.controller import ControlInput
+    from pentabot.model.controllers.onnx_policy import OnnxPolicy
+    from pentabot.model.field import hold_currents
+    from pentabot.model.observation import ObservationBuilder
+    from pentabot.model.scenario import load_scenario
+    from pentabot.training.evaluate import PolicyGraphController
+    from pentabot.training.export import read_metadata
+    from pentabot.training.policy_graph import build_policy_graph
+
+    s = load_scenario("transport")
+    graph = build_policy_graph(PPO.load(str(model_zip), device="cpu"))
+    version = int(read_metadata(policy)["pentabot.obs_layout_version"])
+    ours = PolicyGraphController(graph, s, remap=True, obs_version=version, load_adapt=adapt)
+    host = OnnxPolicy(policy, s)
+    pos = np.asarray(s.workspace_center_m, float)
+    held, _ = hold_currents(pos[None, :], s)
+    for c in (ours, host):
+        c.reset()
+        c.handover(pos, held[0])
+    assert ours.adapter.scale == pytest.approx(host.adapter.scale) and ours.adapter.scale > 1.5
+    rng = np.random.default_rng(2)
+    obs_dim = ObservationBuilder(s).obs_dim
+    for k in range(30):
+        inp = ControlInput(pos + rng.normal(0, 0.002, 2), rng.normal(0, 0.02, 2), pos, 0.01 * k,
+                           rng.normal(0, 0.3, obs_dim).astype(np.float32))
+        np.testing.assert_allclose(ours.act(inp), host.act(inp), atol=2e-5)
+    assert ours.adapter.scale == pytest.approx(host.adapter.scale, rel=1e-9)

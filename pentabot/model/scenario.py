@@ -133,6 +133,7 @@ class RewardSettings:
     sigma_v_mm_s: float = 50.0  # ball speed in mm/s
     band_bonus: float = 0.0  # added while every axis is within band_frac of its extent (the bench's time in band)
     band_frac: float = 0.05
+    duty_rate_cost: float = 0.0  # minus this times sum over coils of (duty change per period)^2 (smooth drive)
 
 
 @dataclass(frozen=True)
@@ -571,6 +572,10 @@ SCHEMA: dict[str, Any] = {
             float, default=0.0, min=0.0, max=1e6, doc="bonus per step while every axis error is within the band"
         ),
         "band_frac": Field(float, default=0.05, min=1e-6, max=1.0, doc="the bonus band, fraction of the extent"),
+        "duty_rate_cost": Field(
+            float, default=0.0, min=0.0, max=1e6,
+            doc="cost per step of the squared change of the coils' duties (sum over coils): a smooth drive",
+        ),
     },
     "remap": {
         "enabled": Field(bool, default=True, doc="multiply actions by min(d_m^2, 1)"),

@@ -33,7 +33,7 @@ from pentabot.model.observation import ObservationBuilder
 from pentabot.sim.domain import DomainRandomizer, domain_active
 from pentabot.sim.physics import BallPhysics
 from pentabot.model.remap import remap_weight
-from pentabot.sim.reward import reward as reward_fn
+from pentabot.sim.reward import duty_rate_penalty, reward as reward_fn
 from pentabot.model.scenario import Scenario
 from pentabot.sim.sensor import CameraModel
 from pentabot.model.targets import TargetSchedule
@@ -79,6 +79,8 @@ class BatchSim:
         self.obs_dim = self.builder.obs_dim
         self.seed(seed)
         self.prev_action = np.zeros((n, s.n_coils), dtype=np.float32)
+        # The duties requested last period (reward duty_rate_cost): at reset, the ones holding the ball.
+        self.prev_duty = np.zeros((n, s.n_coils))
         # Lift-off episodes (domain floor_start_frac): touching the floor does not end them until the ball has left it.
         self.lifting = np.zeros(n, dtype=bool)
         self.target_m = self.targets.target_m
@@ -146,6 +148,7 @@ class BatchSim:
         if self.load_adapt is not None:   # bumpless, as the host's handover: from the holding currents
             self.load_adapt.handover(idx, nominal_a, cur)
         duty = cur / phys.amp_per_duty_env(idx)
+        self.prev_duty[idx] = duty
         w = remap_weight(pos, s) if self.remap else 1.0
         self.prev_action[idx] = np.clip(duty / w, -1.0, 1.0)
         self.camera.reset(idx, pos, 0.0, vel)
@@ -196,6 +199,9 @@ class BatchSim:
         target = self.targets.update(t)
         pos, vel = phys.pos_m, phys.vel_m_s
         rew = reward_fn(pos, vel, target, s, self.sigma_p, self.sigma_v_mm_s)
+        if s.reward.duty_rate_cost > 0:
+            rew -= duty_rate_penalty(duty, self.prev_duty, s)
+            self.prev_duty[...] = duty
         terminated = contact.copy() if s.episode.terminate_on_contact else np.zeros(self.n_envs, dtype=bool)
         if self.domain is not None and self.lifting.any():
             terminated &= ~self.lifting

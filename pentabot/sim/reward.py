@@ -6,7 +6,12 @@ workspace extent (the paper's relative-error metric; 0.05 is 3 mm in x on the 2D
 the ball's speed in mm/s. Sigmas are settable at run time for the curriculum.
 
 With `band_bonus` > 0 (scenario [reward]) the reward adds that bonus on every step where each
-axis error is within `band_frac` of its extent: the bench's "time in band", rewarded directly."""
+axis error is within `band_frac` of its extent: the bench's "time in band", rewarded directly.
+
+With `duty_rate_cost` > 0 the reward loses that cost times the squared change of the duties the
+coils are asked for (`duty_rate_penalty`, summed over coils, per control period): a policy that
+chatters, harmless while the load gain is near 1, saturates the drive once a heavy load doubles
+its duties (the 1 g transport), and on a rig it heats the coils and rings the driver."""
 
 from __future__ import annotations
 
@@ -45,3 +50,11 @@ def reward(pos_m: np.ndarray, vel_m_s: np.ndarray, target_m: np.ndarray, scenari
     if in_band is not None:
         expo += bonus * in_band
     return expo
+
+
+def duty_rate_penalty(duty: np.ndarray, prev_duty: np.ndarray, scenario: Scenario) -> np.ndarray:
+    """Per env (N,): duty_rate_cost * sum over coils of (duty - prev_duty)^2, for the requested
+    duties (N, C) of this and the previous control period (after remap and load gain, before the
+    drive clips them: a request beyond the rails costs too)."""
+    d = np.asarray(duty, dtype=float) - np.asarray(prev_duty, dtype=float)
+    return scenario.reward.duty_rate_cost * np.einsum("ij,ij->i", d, d)

@@ -1,7 +1,8 @@
 """Periodic evaluation of a policy during training on the control bench's metric, and keeping the best model.
 
 The policy is scored as it ships: the PolicyGraph (normalization + actor + clipping, the module the
-ONNX export traces) plus the scenario's action remapping, driven by `run_bench` on a short fixed
+ONNX export traces) plus the scenario's action remapping and the adaptive load gain the export
+will give it (`load_adapt`, with OnnxPolicy's bumpless handover), driven by `run_bench` on a short fixed
 target sequence. Score (lower is better) = mean over axes of the relative mean error
 - success_weight * the fraction of targets reached and held.
 """
@@ -25,8 +26,10 @@ class PolicyGraphController:
     """A Controller (pentabot.model.controller) running a PolicyGraph in torch, with remapping if trained with it."""
 
     def __init__(
-        self, graph: PolicyGraph, scenario: Any, remap: bool, name: str = "policy", obs_version: int = 1
+        self, graph: PolicyGraph, scenario: Any, remap: bool, name: str = "policy", obs_version: int = 1,
+        load_adapt: str | None = None,
     ) -> None:
+        from pentabot.model.controllers.load_adapt import LoadAdapter, LoadAdaptSettings
         from pentabot.model.observation import PolicyObservation
 
         self.graph = graph
@@ -36,11 +39,20 @@ class PolicyGraphController:
         self.name = name
         # The policy's own output before remapping (as OnnxPolicy.last_action): the observation's "previous action".
         self.last_action = np.zeros(int(scenario.n_coils), np.float32)
+        # load_adapt: LoadAdaptSettings text, as the run's meta records it; off when None or ''
+        self.adapter = LoadAdapter(LoadAdaptSettings.from_text(load_adapt) if load_adapt else LoadAdaptSettings(),
+                                   scenario.control_period_s)
 
     def reset(self) -> None:
-        """The observation builder carries the frame history; the last action and the v2 extension are reset."""
+        """The observation builder carries the frame history; the last action, the v2 extension and the
+        load gain are reset."""
         self.last_action = np.zeros(int(self.scenario.n_coils), np.float32)
         self._observation.reset()
+        self.adapter.reset()
+
+    def handover(self, pos_m: np.ndarray, current_a: np.ndarray) -> None:
+        """Bumpless take-over, as OnnxPolicy.handover: the load gain starts at the holding currents' ratio."""
+        self.adapter.handover_at(pos_m, current_a, self.scenario)
 
     def act(self, inp: Any) -> np.ndarray:
         obs = torch.as_tensor(self._observation(inp.obs))
@@ -51,6 +63,9 @@ class PolicyGraphController:
             from pentabot.model.remap import apply_remap
 
             action = apply_remap(action[None, :], np.asarray(inp.pos_m, float)[None, :], self.scenario, enabled=True)[0]
+        if self.adapter.settings.enabled:
+            self.adapter.update(inp.target_m, inp.pos_m, inp.vel_m_s)
+            return self.adapter.apply(action)
         return np.clip(action, -1.0, 1.0)
 
 
@@ -138,8 +153,10 @@ class BenchEvalCallback(BaseCallback):
         verbose: int = 0,
         obs_version: int = 1,
         on_eval: Any = None,
+        load_adapt: str | None = None,
     ) -> None:
         super().__init__(verbose)
+        self.load_adapt = load_adapt  # the load gain the export gives the policy: evaluated with it
         self.on_eval = on_eval  # callable(step, EvalResult) -> True to stop training (a sweep's early stopping)
         self.stop_requested = False
         self.obs_version = int(obs_version)
@@ -170,7 +187,8 @@ class BenchEvalCallback(BaseCallback):
 
         vecnorm = self.model.get_vec_normalize_env() if self.model is not None else None
         graph = build_policy_graph(self.model, vecnorm if isinstance(vecnorm, VecNormalize) else None)
-        ctrl = PolicyGraphController(graph, self.scenario, self.remap, obs_version=self.obs_version)
+        ctrl = PolicyGraphController(graph, self.scenario, self.remap, obs_version=self.obs_version,
+                                     load_adapt=self.load_adapt)
         res = evaluate_on_bench(ctrl, self.scenario, self.eval_cfg)
         self.last = res
         for k, v in res.as_row().items():

@@ -475,6 +475,7 @@ def train(opts: TrainOptions) -> TrainResult:
             verbose=opts.verbose,
             obs_version=int(p.cfg["obs_version"]),
             on_eval=opts.on_eval,
+            load_adapt=run.meta.get("load_adapt"),
         )
         ckpt = CheckpointCallback(run, save, int(p.cfg["checkpoint_every_steps"]), progress)
         from pentabot.training.callbacks import WallBudgetCallback

@@ -86,6 +86,22 @@ class LoadAdapter:
         self.reset(float(model @ now) / denom if denom > 1e-12 and np.abs(now).max() > 1e-9 else 1.0)
         return self.scale
 
+    def handover_at(self, pos_m: np.ndarray, current_a: np.ndarray, scenario) -> float:
+        """`handover` for a controller built on `scenario` taking over a ball held at `pos_m` by
+        `current_a`: the reference is that rig's hold of the bare ball. A scenario that names a
+        payload (transport) must not make the reference heavier too: the controller's duties are
+        what it learned for the ball alone, and the currents holding it are what reveals the load."""
+        from pentabot.model.field import hold_currents
+
+        if not self.settings.enabled:
+            self.reset()
+            return self.scale
+        rig = scenario
+        if rig.payload_mass_kg > 0:
+            rig = rig.with_overrides(check=False, payload_mass_kg=0.0)
+        model_a, _ = hold_currents(np.asarray(pos_m, float)[None, :], rig)
+        return self.handover(model_a[0], current_a)
+
     def handover_force(self, model_force_n: np.ndarray, needed_force_n: np.ndarray) -> float:
         """Start at the ratio of the model's force of the coils' present currents (`model_force_n`,
         D) to the force they really give, the one that holds the ball (`needed_force_n`: gravity

@@ -206,16 +206,8 @@ class OnnxPolicy:
     def handover(self, pos_m: np.ndarray, current_a: np.ndarray) -> None:
         """Take over a ball held at `pos_m` by `current_a` (bumpless): the load gain (when the policy
         has one) starts at the ratio of those currents to the ones the policy's rig holds the bare
-        ball with. The rig without its payload: the policy's duties are what it learned for the ball
-        alone (payloads within +20 % at most), so a scenario that names a payload (transport) must
-        not make the reference heavier too; the currents holding it are what reveals the load."""
-        from pentabot.model.field import hold_currents
-
-        rig = self.scenario
-        if rig.payload_mass_kg > 0:
-            rig = rig.with_overrides(check=False, payload_mass_kg=0.0)
-        model_a, _ = hold_currents(np.asarray(pos_m, float)[None, :], rig)
-        self.adapter.handover(model_a[0], current_a)
+        ball with (LoadAdapter.handover_at)."""
+        self.adapter.handover_at(pos_m, current_a, self.scenario)
 
     def act(self, inp: ControlInput) -> np.ndarray:
         obs = inp.obs
