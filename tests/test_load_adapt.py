@@ -149,3 +149,23 @@ def test_training_envs_with_the_load_gain_start_at_the_holding_ratio_and_scale_t
     want = _sim_step_duty(plain, action)
     got = _sim_step_duty(adapted, action)
     np.testing.assert_allclose(got, np.clip(want * gain.scale[:, None], -1, 1))   # the scale after this update
+
+
+def test_a_policy_s_gain_starts_from_the_force_of_the_holding_currents_whatever_their_pattern():
+    """3D, coils tilted 3 degrees: the bench's plant holds the ball with the four outer coils, the
+    policy's rig with the central one. A ratio of the currents started the gain at its 0.5 floor
+    (76 % in band, 35 wall contacts for a policy trained with the gain); their force on the
+    policy's rig against the bare ball's weight starts it at ~1, and at k -20 % at 1.25."""
+    from pentabot.bench.robust import Condition, plant_for
+    from pentabot.model.field import hold_currents
+
+    settings = LoadAdaptSettings.from_text("rate 50 vel 0 clip 0.005 min 0.5 max 3")
+    rig = load_scenario("3d")
+    pos = np.asarray(rig.workspace_center_m, float)
+    own, _ = hold_currents(pos[None, :], rig)
+    for cond, want in ((Condition("tilt", {"tilt_deg": 3.0}), 1.0), (Condition("weak", {"k_scale": 0.8}), 1.25)):
+        held, _ = hold_currents(pos[None, :], plant_for(cond, rig, seed=0))
+        by_force = LoadAdapter(settings, 0.01).handover_at(pos, held[0], rig)
+        assert by_force == pytest.approx(want, rel=0.05)
+        if cond.name == "tilt":
+            assert LoadAdapter(settings, 0.01).handover(own[0], held[0]) == 0.5   # the pattern fooled the ratio

@@ -87,11 +87,14 @@ class LoadAdapter:
         return self.scale
 
     def handover_at(self, pos_m: np.ndarray, current_a: np.ndarray, scenario) -> float:
-        """`handover` for a controller built on `scenario` taking over a ball held at `pos_m` by
-        `current_a`: the reference is that rig's hold of the bare ball. A scenario that names a
-        payload (transport) must not make the reference heavier too: the controller's duties are
-        what it learned for the ball alone, and the currents holding it are what reveals the load."""
-        from pentabot.model.field import hold_currents
+        """Start a policy's gain on a ball held at `pos_m` by `current_a`, the policy built on
+        `scenario`: the scenario's force of those currents against the force that holds the bare
+        ball there (allocation.handover_scale, by force: a redundant 3D rig holds the ball with
+        another pattern of currents than the policy's rig would, e.g. with its coils tilted, and a
+        ratio of the currents then started the gain at its floor). The bare ball: a scenario that
+        names a payload (transport) must not make the reference heavier too, since the policy's
+        duties are what it learned for the ball alone; the currents holding it reveal the load."""
+        from pentabot.model.controllers.allocation import handover_scale
 
         if not self.settings.enabled:
             self.reset()
@@ -99,8 +102,7 @@ class LoadAdapter:
         rig = scenario
         if rig.payload_mass_kg > 0:
             rig = rig.with_overrides(check=False, payload_mass_kg=0.0)
-        model_a, _ = hold_currents(np.asarray(pos_m, float)[None, :], rig)
-        return self.handover(model_a[0], current_a)
+        return handover_scale(self, pos_m, current_a, rig)
 
     def handover_force(self, model_force_n: np.ndarray, needed_force_n: np.ndarray) -> float:
         """Start at the ratio of the model's force of the coils' present currents (`model_force_n`,

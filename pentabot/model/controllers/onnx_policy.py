@@ -205,8 +205,8 @@ class OnnxPolicy:
 
     def handover(self, pos_m: np.ndarray, current_a: np.ndarray) -> None:
         """Take over a ball held at `pos_m` by `current_a` (bumpless): the load gain (when the policy
-        has one) starts at the ratio of those currents to the ones the policy's rig holds the bare
-        ball with (LoadAdapter.handover_at)."""
+        has one) starts at the force those currents give on the policy's rig over the bare ball's
+        weight there (LoadAdapter.handover_at)."""
         self.adapter.handover_at(pos_m, current_a, self.scenario)
 
     def act(self, inp: ControlInput) -> np.ndarray:
