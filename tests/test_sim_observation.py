@@ -113,13 +113,22 @@ def test_duty_rate_cost_charges_the_squared_change_of_the_requested_duties(s2):
     import dataclasses
 
     from pentabot.sim.batch import BatchSim
-    from pentabot.sim.reward import duty_rate_penalty
+    from pentabot.sim.reward import band_mask, duty_rate_penalty
 
     smooth = dataclasses.replace(s2, reward=dataclasses.replace(s2.reward, duty_rate_cost=2.0))
     prev = np.array([[0.5, -0.5], [0.5, -0.5]])
     duty = np.array([[0.5, -0.5], [0.8, -0.1]])   # env 1 moves both coils
     assert np.allclose(duty_rate_penalty(duty, prev, smooth), [0.0, 2.0 * (0.3**2 + 0.4**2)])
     assert np.allclose(duty_rate_penalty(duty, prev, s2), 0.0)   # off by default
+    # duty_rate_in_band: charged only while the ball is in the band (band_mask, the bonus's band)
+    held = dataclasses.replace(smooth, reward=dataclasses.replace(smooth.reward, duty_rate_in_band=True))
+    tgt = np.repeat(s2.workspace_center_m[None], 2, axis=0)
+    pos = tgt + [[0.0, 0.0], [0.0, 0.06 * s2.workspace_size_m[1]]]   # env 1 is out of the band
+    assert list(band_mask(pos, tgt, held)) == [True, False]
+    moved = np.array([[0.8, -0.1], [0.8, -0.1]])
+    assert np.allclose(duty_rate_penalty(moved, prev, held, band_mask(pos, tgt, held)), [0.5, 0.0])
+    with pytest.raises(ValueError, match="band mask"):
+        duty_rate_penalty(moved, prev, held)
     # In the training envs: a step that keeps the holding duty costs nothing, one that jumps pays for it.
     plain, costly = BatchSim(s2, 4, seed=5), BatchSim(smooth, 4, seed=5)
     plain.reset()

@@ -134,6 +134,7 @@ class RewardSettings:
     band_bonus: float = 0.0  # added while every axis is within band_frac of its extent (the bench's time in band)
     band_frac: float = 0.05
     duty_rate_cost: float = 0.0  # minus this times sum over coils of (duty change per period)^2 (smooth drive)
+    duty_rate_in_band: bool = False  # charge duty_rate_cost only while in the band (smooth holds, fast moves)
 
 
 @dataclass(frozen=True)
@@ -575,6 +576,9 @@ SCHEMA: dict[str, Any] = {
         "duty_rate_cost": Field(
             float, default=0.0, min=0.0, max=1e6,
             doc="cost per step of the squared change of the coils' duties (sum over coils): a smooth drive",
+        ),
+        "duty_rate_in_band": Field(
+            bool, default=False, doc="charge duty_rate_cost only while every axis is within the band",
         ),
     },
     "remap": {

@@ -33,7 +33,7 @@ from pentabot.model.observation import ObservationBuilder
 from pentabot.sim.domain import DomainRandomizer, domain_active
 from pentabot.sim.physics import BallPhysics
 from pentabot.model.remap import remap_weight
-from pentabot.sim.reward import duty_rate_penalty, reward as reward_fn
+from pentabot.sim.reward import band_mask, duty_rate_penalty, reward as reward_fn
 from pentabot.model.scenario import Scenario
 from pentabot.sim.sensor import CameraModel
 from pentabot.model.targets import TargetSchedule
@@ -200,7 +200,8 @@ class BatchSim:
         pos, vel = phys.pos_m, phys.vel_m_s
         rew = reward_fn(pos, vel, target, s, self.sigma_p, self.sigma_v_mm_s)
         if s.reward.duty_rate_cost > 0:
-            rew -= duty_rate_penalty(duty, self.prev_duty, s)
+            rew -= duty_rate_penalty(duty, self.prev_duty, s,
+                                     band_mask(pos, target, s) if s.reward.duty_rate_in_band else None)
             self.prev_duty[...] = duty
         terminated = contact.copy() if s.episode.terminate_on_contact else np.zeros(self.n_envs, dtype=bool)
         if self.domain is not None and self.lifting.any():

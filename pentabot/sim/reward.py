@@ -20,6 +20,12 @@ import numpy as np
 from pentabot.model.scenario import Scenario
 
 
+def band_mask(pos_m: np.ndarray, target_m: np.ndarray, scenario: Scenario) -> np.ndarray:
+    """Per env (N,) bool: every axis error within `band_frac` of that axis's extent (the bench's band)."""
+    err = (np.asarray(pos_m) - np.asarray(target_m)) * (1.0 / np.asarray(scenario.workspace_size_m))
+    return np.all(np.abs(err) <= scenario.reward.band_frac, axis=1)
+
+
 def reward(pos_m: np.ndarray, vel_m_s: np.ndarray, target_m: np.ndarray, scenario: Scenario,
            sigma_p: float | None = None, sigma_v_mm_s: float | None = None, alpha: float | None = None) -> np.ndarray:
     """Reward per env (N,) for positions/targets (N, D) in m and velocities (N, D) in m/s;
@@ -31,13 +37,11 @@ def reward(pos_m: np.ndarray, vel_m_s: np.ndarray, target_m: np.ndarray, scenari
     expo = np.zeros(pos.shape[0])
     tmp = np.empty(pos.shape[0])
     bonus = scenario.reward.band_bonus
-    in_band = np.ones(pos.shape[0], dtype=bool) if bonus > 0 else None
+    in_band = band_mask(pos, tgt, scenario) if bonus > 0 else None
     # per axis with 1-D ops (fast for large N)
     for a in range(pos.shape[1]):
         np.subtract(pos[:, a], tgt[:, a], out=tmp)
         tmp *= 1.0 / scenario.workspace_size_m[a]
-        if in_band is not None:
-            in_band &= np.abs(tmp) <= scenario.reward.band_frac
         tmp *= tmp
         tmp *= 1.0 / (2.0 * sp * sp)
         expo += tmp
@@ -52,9 +56,16 @@ def reward(pos_m: np.ndarray, vel_m_s: np.ndarray, target_m: np.ndarray, scenari
     return expo
 
 
-def duty_rate_penalty(duty: np.ndarray, prev_duty: np.ndarray, scenario: Scenario) -> np.ndarray:
+def duty_rate_penalty(duty: np.ndarray, prev_duty: np.ndarray, scenario: Scenario,
+                      in_band: np.ndarray | None = None) -> np.ndarray:
     """Per env (N,): duty_rate_cost * sum over coils of (duty - prev_duty)^2, for the requested
     duties (N, C) of this and the previous control period (after remap and load gain, before the
-    drive clips them: a request beyond the rails costs too)."""
+    drive clips them: a request beyond the rails costs too). With `duty_rate_in_band` the cost is
+    charged only where `in_band` (band_mask) is true: hold smoothly, move decisively."""
     d = np.asarray(duty, dtype=float) - np.asarray(prev_duty, dtype=float)
-    return scenario.reward.duty_rate_cost * np.einsum("ij,ij->i", d, d)
+    cost = scenario.reward.duty_rate_cost * np.einsum("ij,ij->i", d, d)
+    if scenario.reward.duty_rate_in_band:
+        if in_band is None:
+            raise ValueError("duty_rate_in_band needs the band mask (band_mask)")
+        cost *= in_band
+    return cost
