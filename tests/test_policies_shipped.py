@@ -52,6 +52,7 @@ def test_the_default_controller_is_a_policy_trained_at_the_period_asked():
 
     assert default_controller("2d").endswith("pentabot2d_ppo.onnx")   # 10 ms, the paper's period
     assert default_controller("2d", 0.001).endswith("pentabot2d_1ms.onnx")
+    assert default_controller("3d").endswith("pentabot3d_adaptive.onnx")
     assert default_controller("3d", 0.001) == "model"   # no 3D policy is trained at 1 ms
     assert default_controller("2d", 0.002) == "model"
     # the unseen 1 g payload: the policy with an adaptive load gain (the nominal one drops it)
