@@ -145,6 +145,38 @@ def test_duty_rate_cost_charges_the_squared_change_of_the_requested_duties(s2):
     assert np.all(r_plain - r_costly > 0.1)
 
 
+def test_duty_rate_settle_s_leaves_the_braking_into_the_band_free(s2):
+    """With duty_rate_in_band and duty_rate_settle_s the training envs charge a change of the
+    duties only once the ball has been in the band that long (a hold start is in the band)."""
+    import dataclasses
+
+    from pentabot.sim.batch import BatchSim
+
+    def sim(settle_s: float) -> BatchSim:
+        r = dataclasses.replace(s2.reward, duty_rate_cost=50.0, duty_rate_in_band=True, duty_rate_settle_s=settle_s)
+        b = BatchSim(dataclasses.replace(s2, reward=r), 4, seed=5)
+        b.reset()
+        b.targets.target_m[:] = b.physics.pos_m   # hold where the ball is: in the band
+        return b
+
+    plain = BatchSim(s2, 4, seed=5)
+    plain.reset()
+    plain.targets.target_m[:] = plain.physics.pos_m
+    early, settled = sim(0.05), sim(0.0)
+    hold = plain.prev_action.copy()
+    jump = np.clip(hold + 0.05, -1, 1)   # small: the ball stays in the band
+    costs = []
+    for k in range(8):
+        a = hold if k % 2 else jump
+        _, r0, _, _ = plain.step(a)
+        _, r1, _, _ = early.step(a)
+        _, r2, _, _ = settled.step(a)
+        costs.append((float(np.mean(r0 - r1)), float(np.mean(r0 - r2))))
+    assert all(c[1] > 0.1 for c in costs)             # settle 0: charged from the first period in the band
+    assert all(abs(c[0]) < 1e-6 for c in costs[:4])   # settle 50 ms: the first 4 periods are free ...
+    assert all(c[0] > 0.1 for c in costs[5:])         # ... from the 5th in a row it is charged
+
+
 def test_version_2_appends_the_error_integral_and_the_average_action(s2):
     from pentabot.model.observation import EMA_TAU_S, INT_ERR_CLIP, INT_GAIN_S, INT_LEAK_S
 

@@ -135,6 +135,7 @@ class RewardSettings:
     band_frac: float = 0.05
     duty_rate_cost: float = 0.0  # minus this times sum over coils of (duty change per period)^2 (smooth drive)
     duty_rate_in_band: bool = False  # charge duty_rate_cost only while in the band (smooth holds, fast moves)
+    duty_rate_settle_s: float = 0.0  # ... and only once the ball has stayed in it this long (free braking at entry)
 
 
 @dataclass(frozen=True)
@@ -579,6 +580,10 @@ SCHEMA: dict[str, Any] = {
         ),
         "duty_rate_in_band": Field(
             bool, default=False, doc="charge duty_rate_cost only while every axis is within the band",
+        ),
+        "duty_rate_settle_s": Field(
+            float, default=0.0, min=0.0, max=3600.0,
+            doc="with duty_rate_in_band: charge it only once the ball has stayed in the band this long, s",
         ),
     },
     "remap": {

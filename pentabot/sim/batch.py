@@ -81,6 +81,7 @@ class BatchSim:
         self.prev_action = np.zeros((n, s.n_coils), dtype=np.float32)
         # The duties requested last period (reward duty_rate_cost): at reset, the ones holding the ball.
         self.prev_duty = np.zeros((n, s.n_coils))
+        self.band_steps = np.zeros(n, dtype=np.int64)   # periods in the band in a row (duty_rate_in_band)
         # Lift-off episodes (domain floor_start_frac): touching the floor does not end them until the ball has left it.
         self.lifting = np.zeros(n, dtype=bool)
         self.target_m = self.targets.target_m
@@ -149,6 +150,7 @@ class BatchSim:
             self.load_adapt.handover(idx, nominal_a, cur)
         duty = cur / phys.amp_per_duty_env(idx)
         self.prev_duty[idx] = duty
+        self.band_steps[idx] = 0
         w = remap_weight(pos, s) if self.remap else 1.0
         self.prev_action[idx] = np.clip(duty / w, -1.0, 1.0)
         self.camera.reset(idx, pos, 0.0, vel)
@@ -200,8 +202,12 @@ class BatchSim:
         pos, vel = phys.pos_m, phys.vel_m_s
         rew = reward_fn(pos, vel, target, s, self.sigma_p, self.sigma_v_mm_s)
         if s.reward.duty_rate_cost > 0:
-            rew -= duty_rate_penalty(duty, self.prev_duty, s,
-                                     band_mask(pos, target, s) if s.reward.duty_rate_in_band else None)
+            held = None
+            if s.reward.duty_rate_in_band:   # charged once the ball has been in the band duty_rate_settle_s
+                self.band_steps += 1
+                self.band_steps *= band_mask(pos, target, s)
+                held = self.band_steps > s.reward.duty_rate_settle_s / s.control_period_s - 1e-9
+            rew -= duty_rate_penalty(duty, self.prev_duty, s, held)
             self.prev_duty[...] = duty
         terminated = contact.copy() if s.episode.terminate_on_contact else np.zeros(self.n_envs, dtype=bool)
         if self.domain is not None and self.lifting.any():

@@ -61,7 +61,8 @@ def duty_rate_penalty(duty: np.ndarray, prev_duty: np.ndarray, scenario: Scenari
     """Per env (N,): duty_rate_cost * sum over coils of (duty - prev_duty)^2, for the requested
     duties (N, C) of this and the previous control period (after remap and load gain, before the
     drive clips them: a request beyond the rails costs too). With `duty_rate_in_band` the cost is
-    charged only where `in_band` (band_mask) is true: hold smoothly, move decisively."""
+    charged only where `in_band` is true: band_mask, held for `duty_rate_settle_s` in the training
+    envs (BatchSim), so braking into the band is free: hold smoothly, move decisively."""
     d = np.asarray(duty, dtype=float) - np.asarray(prev_duty, dtype=float)
     cost = scenario.reward.duty_rate_cost * np.einsum("ij,ij->i", d, d)
     if scenario.reward.duty_rate_in_band:
