@@ -165,7 +165,7 @@ def test_per_position_remap_weights_equal_the_batch_ones(name):
 
 
 @pytest.mark.parametrize("policy", ["pentabot2d_ppo.onnx", "pentabot2d_robust.onnx", "pentabot3d_robust.onnx",
-                                    "pentabot3d_ppo.onnx", "pentabot3d_adaptive.onnx"])
+                                    "pentabot3d_ppo.onnx", "pentabot3d_adaptive.onnx", "pentabot2d_smooth.onnx"])
 def test_act_equals_the_plain_computation(policy):
     """act()'s fast path (bound buffers, the session's own run, plain floats) returns what the
     plain computation does: session.run on the policy's observation, clipped, remapped, the

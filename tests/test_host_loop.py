@@ -208,7 +208,7 @@ def test_closed_loop_with_the_shipped_2d_policy(scenario_2d):
     from pentabot.sil.demo import default_controller
 
     spec = default_controller("2d")
-    assert spec.endswith("pentabot2d_ppo.onnx"), "a 2D policy ships in policies/"
+    assert spec.endswith("pentabot2d_smooth.onnx"), "a 2D policy ships in policies/"
     res = run_demo(scenario_2d, spec, switches=2, dwell_s=2.0, seed=5)
     assert res.loop.reason is StopReason.DONE, res.loop.message
     m = res.bench.metrics

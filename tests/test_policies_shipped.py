@@ -50,10 +50,10 @@ def test_card_matches_a_fresh_bench_run(policy):
 def test_the_default_controller_is_a_policy_trained_at_the_period_asked():
     from pentabot.sil.demo import default_controller
 
-    assert default_controller("2d").endswith("pentabot2d_ppo.onnx")   # 10 ms, the paper's period
+    assert default_controller("2d").endswith("pentabot2d_smooth.onnx")   # 10 ms, the paper's period
     assert default_controller("2d", 0.001).endswith("pentabot2d_1ms.onnx")
     assert default_controller("3d").endswith("pentabot3d_adaptive.onnx")
     assert default_controller("3d", 0.001) == "model"   # no 3D policy is trained at 1 ms
     assert default_controller("2d", 0.002) == "model"
     # the unseen 1 g payload: the policy with an adaptive load gain (the nominal one drops it)
-    assert default_controller("transport").endswith("pentabot2d_robust.onnx")
+    assert default_controller("transport").endswith("pentabot2d_smooth.onnx")

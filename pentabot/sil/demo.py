@@ -29,14 +29,15 @@ from pentabot.model.controller import Controller
 # nominal bench and passes more robustness cells than the robust one (see their cards); the robust
 # policy reaches 20/20 on the nominal bench (pentabot3d_ppo 18/20) and survives off-nominal plants
 # (pentabot3d_sac, its SAC fine-tune, holds it without improving on it: docs/experiments/sac3d.md);
-# 2D: the nominal policy is the more accurate on the demo's nominal plant (pentabot2d_robust: see its card).
-# Transport: the robust policy, whose adaptive load gain carries the 1 g payload it never saw (the
-# paper's claim; the nominal policy drops it: 0.2 % of the time in the band).
+# 2D and transport: the smooth policy (trained with its load gain in the loop and a cost on duty
+# changes while holding): on the robustness bench it beats the PID baseline on the nominal plant,
+# passes 22 of 23 cells and carries the 1 g payload it never saw (the paper's claim) with its
+# adaptive load gain; the nominal pentabot2d_ppo drops the ball at k -20 % and drops the payload.
 # A policy is only chosen at the control period it was trained at (pentabot2d_1ms: 1 ms, for
 # `pentabot hil --period-ms 1`); at a period no shipped policy has, the model-based baseline.
-SHIPPED = {"2d": ("pentabot2d_ppo.onnx", "pentabot2d_1ms.onnx"),
+SHIPPED = {"2d": ("pentabot2d_smooth.onnx", "pentabot2d_ppo.onnx", "pentabot2d_1ms.onnx"),
            "3d": ("pentabot3d_adaptive.onnx", "pentabot3d_robust.onnx", "pentabot3d_ppo.onnx", "pentabot3d_sac.onnx"),
-           "transport": ("pentabot2d_robust.onnx", "pentabot2d_1ms.onnx")}
+           "transport": ("pentabot2d_smooth.onnx", "pentabot2d_robust.onnx", "pentabot2d_1ms.onnx")}
 
 # fault -> what happens at inject_at_s (and the stop reason it must lead to)
 FAULTS = {
