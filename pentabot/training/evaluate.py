@@ -51,7 +51,7 @@ class PolicyGraphController:
         self.adapter.reset()
 
     def handover(self, pos_m: np.ndarray, current_a: np.ndarray) -> None:
-        """Bumpless take-over, as OnnxPolicy.handover: the load gain starts at the holding currents' ratio."""
+        """Bumpless take-over, as OnnxPolicy.handover: the load gain starts from the holding currents' force."""
         self.adapter.handover_at(pos_m, current_a, self.scenario)
 
     def act(self, inp: Any) -> np.ndarray:
