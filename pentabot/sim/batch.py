@@ -200,12 +200,15 @@ class BatchSim:
             t0 = _lap(prof, "camera", t0)
         target = self.targets.update(t)
         pos, vel = phys.pos_m, phys.vel_m_s
-        rew = reward_fn(pos, vel, target, s, self.sigma_p, self.sigma_v_mm_s)
+        charge_in_band = s.reward.duty_rate_cost > 0 and s.reward.duty_rate_in_band
+        # one band mask for the bonus and the duty-rate cost
+        in_band = band_mask(pos, target, s) if s.reward.band_bonus > 0 or charge_in_band else None
+        rew = reward_fn(pos, vel, target, s, self.sigma_p, self.sigma_v_mm_s, in_band=in_band)
         if s.reward.duty_rate_cost > 0:
             held = None
-            if s.reward.duty_rate_in_band:   # charged once the ball has been in the band duty_rate_settle_s
+            if charge_in_band and in_band is not None:   # charged once in the band for duty_rate_settle_s
                 self.band_steps += 1
-                self.band_steps *= band_mask(pos, target, s)
+                self.band_steps *= in_band
                 held = self.band_steps > s.reward.duty_rate_settle_s / s.control_period_s - 1e-9
             rew -= duty_rate_penalty(duty, self.prev_duty, s, held)
             self.prev_duty[...] = duty

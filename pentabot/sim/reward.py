@@ -27,9 +27,11 @@ def band_mask(pos_m: np.ndarray, target_m: np.ndarray, scenario: Scenario) -> np
 
 
 def reward(pos_m: np.ndarray, vel_m_s: np.ndarray, target_m: np.ndarray, scenario: Scenario,
-           sigma_p: float | None = None, sigma_v_mm_s: float | None = None, alpha: float | None = None) -> np.ndarray:
+           sigma_p: float | None = None, sigma_v_mm_s: float | None = None, alpha: float | None = None,
+           in_band: np.ndarray | None = None) -> np.ndarray:
     """Reward per env (N,) for positions/targets (N, D) in m and velocities (N, D) in m/s;
-    sigma_p / sigma_v_mm_s / alpha default to scenario.reward."""
+    sigma_p / sigma_v_mm_s / alpha default to scenario.reward. `in_band`: band_mask of the same
+    positions if the caller has it already (the training envs also need it for duty_rate_in_band)."""
     sp = scenario.reward.sigma_p if sigma_p is None else sigma_p
     sv = scenario.reward.sigma_v_mm_s if sigma_v_mm_s is None else sigma_v_mm_s
     a_ = scenario.reward.alpha if alpha is None else alpha
@@ -37,7 +39,8 @@ def reward(pos_m: np.ndarray, vel_m_s: np.ndarray, target_m: np.ndarray, scenari
     expo = np.zeros(pos.shape[0])
     tmp = np.empty(pos.shape[0])
     bonus = scenario.reward.band_bonus
-    in_band = band_mask(pos, tgt, scenario) if bonus > 0 else None
+    if bonus > 0 and in_band is None:
+        in_band = band_mask(pos, tgt, scenario)
     # per axis with 1-D ops (fast for large N)
     for a in range(pos.shape[1]):
         np.subtract(pos[:, a], tgt[:, a], out=tmp)
@@ -51,7 +54,7 @@ def reward(pos_m: np.ndarray, vel_m_s: np.ndarray, target_m: np.ndarray, scenari
     np.negative(expo, out=expo)
     np.exp(expo, out=expo)
     expo *= a_
-    if in_band is not None:
+    if bonus > 0 and in_band is not None:
         expo += bonus * in_band
     return expo
 
