@@ -72,3 +72,21 @@ def test_tiny_matrix_through_the_cli(tmp_path, capsys):
     assert [r["condition"] for r in rows] == ["nominal", "k -20%"]
     assert all(0.0 <= float(r["success"]) <= 1.0 and math.isfinite(float(r["rel_error"])) for r in rows)
     assert (tmp_path / "o" / "robust.png").stat().st_size > 1000
+
+    # --update reruns one condition into that matrix: its row is replaced, the other kept as it was
+    before = {r["condition"]: r for r in rows}
+    rc = main(["bench", "robust", "--scenario", "2d", "--controller", "pid", "--conditions", str(cond), "--seeds", "1",
+               "--switches", "1", "--dwell-s", "0.5", "--only", "k -20%", "--update", "--no-figure",
+               "--out", str(tmp_path / "o")])
+    out = capsys.readouterr().out
+    assert rc == 0 and "replace theirs" in out
+    after = {r["condition"]: r for r in csv.DictReader((tmp_path / "o" / "robust.csv").open())}
+    assert list(after) == ["nominal", "k -20%"]
+    assert after["nominal"] == before["nominal"]
+    assert after["k -20%"]["wall_s"] != before["k -20%"]["wall_s"]   # rerun (half the dwell)
+    # another controller's matrix, or no --only, is refused with what to do
+    for argv, msg in ((["--controller", "model", "--only", "nominal"], "not scenario"), ([], "without --only")):
+        rc = main(["bench", "robust", "--scenario", "2d", "--conditions", str(cond), "--seeds", "1", "--switches", "1",
+                   "--update", "--out", str(tmp_path / "o"), *argv])
+        err = capsys.readouterr().err
+        assert rc == 2 and msg in err and "Traceback" not in err

@@ -135,15 +135,18 @@ def test_training_envs_with_the_load_gain_start_at_the_holding_ratio_and_scale_t
 
     s = load_scenario("2d")
     settings = LoadAdaptSettings.from_text("rate 50 vel 0 clip 0.005 min 0.5 max 3")
-    domain = {"k_range": 0.2, "mass_range": 0.2, "corner_frac": 0.5}
+    domain = {"k_range": 0.2, "mass_range": 0.2, "coil_r_range": 0.2, "corner_frac": 0.5}
     plain = BatchSim(s, 8, seed=3, domain=domain, obs_version=2)
     adapted = BatchSim(s, 8, seed=3, domain=domain, obs_version=2, load_adapt=settings)
     plain.reset()
     adapted.reset()
     gain = adapted.load_adapt
     assert gain is not None and plain.load_adapt is None
-    # a plant 20 % weaker holds the ball with 25 % more current: the gain starts there (LoadAdapter.handover)
-    np.testing.assert_allclose(gain.scale, adapted.physics.hold_scale(np.arange(8)), rtol=1e-9)
+    # a plant 20 % weaker holds the ball with 25 % more current, and one with 20 % more coil resistance
+    # at 20 % more duty: the gain starts at the duty ratio, as the host's handover (handover_current_a)
+    r_scale = s.amp_per_duty_each[0] / adapted.physics.amp_per_duty_env(np.arange(8))[:, 0]
+    assert np.ptp(r_scale) > 0.1
+    np.testing.assert_allclose(gain.scale, adapted.physics.hold_scale(np.arange(8)) * r_scale, rtol=1e-9)
     assert np.ptp(gain.scale) > 0.1
     action = np.full((8, 2), 0.3, np.float32)
     want = _sim_step_duty(plain, action)
@@ -169,3 +172,28 @@ def test_a_policy_s_gain_starts_from_the_force_of_the_holding_currents_whatever_
         assert by_force == pytest.approx(want, rel=0.05)
         if cond.name == "tilt":
             assert LoadAdapter(settings, 0.01).handover(own[0], held[0]) == 0.5   # the pattern fooled the ratio
+
+
+@pytest.mark.parametrize("r_scale", [0.8, 1.2])
+def test_the_bench_hands_over_the_holding_duties_as_a_host_does(r_scale):
+    """Coil R +-20 %: the same current holds the ball, at 20 % more (less) duty. The host knows
+    the duties driving the coils when it takes over, not their currents (control_loop._handover),
+    so the load gain must start at the duty ratio, 1.2 (0.8). Handed the plant's currents, the bench
+    started it at 1 and the policies' time in band on these cells was 78-83 %, now 87-89 %."""
+    from pentabot.bench.robust import Condition, plant_for
+    from pentabot.model.controllers.pid import PidController
+    from pentabot.sim.closed_loop import run_bench
+
+    rig = load_scenario("2d")
+    plant = plant_for(Condition("r", {"coil_r_scale": r_scale}), rig, seed=0)
+    ctl = PidController(rig)
+    started = []
+    original = ctl.handover
+
+    def spy(pos_m, current_a):
+        original(pos_m, current_a)
+        started.append(ctl.adapter.scale)
+
+    ctl.handover = spy  # type: ignore[method-assign]
+    run_bench(plant, ctl, seed=0, switches=1, dwell_s=0.05)
+    assert started == [pytest.approx(r_scale, rel=1e-6)]

@@ -85,3 +85,25 @@ def test_bad_domain_tables_are_refused():
         BatchSim(s, 4, domain={"k_rnage": 0.2})
     with pytest.raises(UsageError, match=r"domain.k_range = 2.0 is outside \[0.0, 0.9\]"):
         BatchSim(s, 4, domain={"k_range": 2.0})
+
+
+def test_camera_corner_frac_puts_noise_and_latency_at_the_bench_ends():
+    s = load_scenario("2d")
+    base = {"noise_max_mm": 1.0, "latency_max_frames": 3, "drop_max": 0.05}
+    plain = BatchSim(s, 4000, seed=3, domain=base)
+    plain.reset()
+    noise_plain = plain.camera._var["noise_m"]
+    at_top_plain = np.isclose(noise_plain, 1e-3).mean()
+    sim = BatchSim(s, 4000, seed=3, domain={**base, "camera_corner_frac": 0.6})
+    sim.reset()
+    cam = sim.camera._var
+    noise, delay = cam["noise_m"], cam["delay"]
+    noise_lo = s.camera.noise_m  # the scenario's own noise is the low end
+    assert noise.min() >= noise_lo - 1e-15 and noise.max() <= 1e-3 + 1e-15
+    # about 30 % of the envs at the 1 mm end (0.6 x one half), none of the plain draws exactly there
+    assert 0.25 < np.isclose(noise, 1e-3).mean() < 0.35 and at_top_plain == 0.0
+    assert 0.25 < np.isclose(noise, noise_lo).mean() < 0.35
+    # latency: uniform 0..3 (25 % at 3) plus the moved draws, 0.25 * 0.4 + 0.3 = 40 % at 3 frames
+    assert 0.36 < (delay == 3).mean() < 0.44 and set(np.unique(delay)) == {0, 1, 2, 3}
+    # noise and latency end independently: the 1 mm cells meet every latency
+    assert set(np.unique(delay[np.isclose(noise, 1e-3)])) == {0, 1, 2, 3}

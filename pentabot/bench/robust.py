@@ -310,6 +310,38 @@ def write_csv(path: Path, cells: list[Cell], scenario: str, controller: str) -> 
             )
 
 
+def read_csv(path: Path, scenario: str, controller: str) -> list[Cell]:
+    """The cells of a robust.csv that write_csv wrote for `scenario` and `controller` (UsageError
+    for a file that is not one, or is another rig's or controller's)."""
+    from pentabot.errors import UsageError
+
+    try:
+        with path.open(newline="") as f:
+            rows = list(csv.DictReader(f))
+        cells = [
+            Cell(r["condition"], int(r["reached"]), int(r["switches"]), float(r["rel_error"]),
+                 float(r["time_in_band"]), int(r["contacts"]), float(r["feasible_fraction"]), float(r["wall_s"]),
+                 float(r["hold_need"]))
+            for r in rows
+        ]
+    except (OSError, KeyError, ValueError, TypeError) as exc:
+        raise UsageError(f"--update: {path} is not a robust.csv of `pentabot bench robust` ({exc}); "
+                         "run the whole matrix into --out first") from None
+    other = {(r["scenario"], r["controller"]) for r in rows} - {(scenario, controller)}
+    if other:
+        raise UsageError(f"--update: {path} holds {sorted(other)}, not scenario {scenario!r}, controller "
+                         f"{controller!r}; pick that controller's --out")
+    return cells
+
+
+def merge_cells(old: list[Cell], new: list[Cell], order: list[str]) -> list[Cell]:
+    """`old` with the conditions of `new` replaced (or added), in the conditions file's `order`
+    (conditions it no longer names last)."""
+    by_name = {c.condition: c for c in old} | {c.condition: c for c in new}
+    rank = {name: i for i, name in enumerate(order)}
+    return sorted(by_name.values(), key=lambda c: rank.get(c.condition, len(rank)))
+
+
 def plot(path: Path, cells: list[Cell], title: str) -> None:
     """Heat map: one row per condition; columns success, relative error, time in band."""
     import matplotlib
@@ -394,9 +426,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="output folder (default out/bench/robust_SCENARIO_CONTROLLER)",
     )
     p.add_argument(
+        "--update",
+        action="store_true",
+        help="with --only: replace those rows of the robust.csv already in --out (a whole matrix of this "
+        "controller, run before), keep the others, and redraw the figure and the worst cell from all of them",
+    )
+    p.add_argument(
         "--cold-start",
         action="store_true",
-        help="do not tell the controller the currents holding the ball at the start (default: bumpless handover)",
+        help="do not tell the controller the duties holding the ball at the start (default: bumpless handover)",
     )
     p.add_argument(
         "--jobs", type=ca.integer(1, 64), default=1,
@@ -427,6 +465,9 @@ def run(args: argparse.Namespace) -> int:
         conds = [c for c in conds if c.name in want]
     label = Path(args.controller).stem
     out = Path(args.out) if args.out else Path("out") / "bench" / f"robust_{nominal.name}_{label}"
+    if args.update and not args.only:
+        raise UsageError("--update replaces the rows --only names; without --only run the whole matrix instead")
+    previous = read_csv(out / "robust.csv", nominal.name, label) if args.update else []
     t0 = time.perf_counter()
     jobs = [(cond, nominal, model, args.controller, list(range(args.seeds)), args.switches, args.dwell_s, args.laps,
              args.gains, not args.cold_start) for cond in conds]
@@ -443,10 +484,13 @@ def run(args: argparse.Namespace) -> int:
         f"bench robust: scenario {nominal.name}, controller {label} "
         f"(model: {model.name}, {model.source or 'built-in'}), "
         f"{args.seeds} seeds x {args.switches} switches x {args.dwell_s:g} s per condition, "
-        + ("cold start (the controller is not told the holding currents)" if args.cold_start
-           else "bumpless start (the controller is told the currents holding the ball)")
+        + ("cold start (the controller is not told the holding duties)" if args.cold_start
+           else "bumpless start (the controller is told the duties holding the ball)")
     )
     print(table(cells))
+    if args.update:
+        cells = merge_cells(previous, cells, [c.name for c in load_conditions(args.conditions)])
+        print(f"--update: these {len(jobs)} rows replace theirs in {out / 'robust.csv'} ({len(cells)} rows)")
     infeasible = [c.condition for c in cells if not c.feasible]
     if infeasible:
         print(
@@ -460,7 +504,7 @@ def run(args: argparse.Namespace) -> int:
     score = f"{w.reached}/{w.switches} reached" if w.switches else "path"
     print(
         f"worst cell: {nominal.name} {label}: '{w.condition}' {score}, {w.time_in_band * 100:.1f} % in band, "
-        f"rel error {w.rel_error * 100:.2f} %; wall time {wall:.0f} s ({len(cells)} conditions)"
+        f"rel error {w.rel_error * 100:.2f} %; wall time {wall:.0f} s ({len(jobs)} conditions run)"
     )
     print(f"wrote {out / 'robust.csv'}" + ("" if args.no_figure else f", {out / 'robust.png'}"))
     return 0

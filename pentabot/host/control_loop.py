@@ -44,7 +44,13 @@ from pentabot.errors import PentabotError, UsageError
 from pentabot.host.realtime import CpuBudget
 from pentabot.host.safety import MESSAGES, StopReason, coils_off
 from pentabot.host.telemetry_log import RowLog, telemetry_values
-from pentabot.model.controller import ControlInput, Controller, initial_previous_action, previous_action
+from pentabot.model.controller import (
+    ControlInput,
+    Controller,
+    handover_current_a,
+    initial_previous_action,
+    previous_action,
+)
 from pentabot.model.observation import ObservationBuilder
 
 
@@ -639,7 +645,7 @@ class ControlLoop:
         handover = getattr(self.controller, "handover", None)
         if duty is None or pos_m is None or not callable(handover):
             return
-        current_a = np.asarray(duty, float).reshape(-1)[: self.n_coils] * np.asarray(self.scenario.amp_per_duty_each)
+        current_a = handover_current_a(np.asarray(duty, float), self.scenario)
         handover(np.asarray(pos_m, float).copy(), current_a)
         if self.log:
             self.log.event("handover", detail=f"current_a={np.round(current_a, 4).tolist()}")

@@ -44,6 +44,18 @@ def previous_action(controller: Controller, duty: np.ndarray) -> np.ndarray:
     return np.asarray(getattr(controller, "last_action", duty), dtype=float).reshape(-1)
 
 
+def handover_current_a(duty: np.ndarray, scenario: Scenario) -> np.ndarray:
+    """The currents a controller built on `scenario` is told hold the ball when it takes over
+    (its `handover`) from the duties driving the coils then: duty x the scenario's amps per duty.
+    A host knows the duties, not the currents, so on a rig whose coil resistance differs from the
+    scenario's these are the currents the controller's own rig would carry at those duties, and
+    the load gain it starts from absorbs the resistance error too. The bench and the training envs
+    hand over the same. (C,) from a flat duty (its first C entries), or (N, C) from (N, C)."""
+    d = np.asarray(duty, float)
+    d = d.reshape(-1)[: scenario.n_coils] if d.ndim <= 1 else d
+    return d * np.asarray(scenario.amp_per_duty_each)
+
+
 def initial_previous_action(controller: Controller, scenario: Scenario, pos_m: np.ndarray,
                             current_a: np.ndarray) -> np.ndarray:
     """The "previous action" before the first step, as the envs set it at reset: the duty that

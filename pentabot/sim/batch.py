@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import DTypeLike
 
 from pentabot.errors import UsageError
+from pentabot.model.controller import handover_current_a
 from pentabot.model.controllers.load_adapt import BatchLoadAdapter, LoadAdaptSettings
 from pentabot.model.estimator import make_tracker
 from pentabot.model.field import hold_current_table, min_power_start_pool
@@ -146,9 +147,9 @@ class BatchSim:
         if self.domain is not None:
             self.lifting[idx] = False if floor is None else floor
         phys.reset(idx, pos_m=pos, vel_m_s=vel, current_a=cur)
-        if self.load_adapt is not None:   # bumpless, as the host's handover: from the holding currents
-            self.load_adapt.handover(idx, nominal_a, cur)
         duty = cur / phys.amp_per_duty_env(idx)
+        if self.load_adapt is not None:   # bumpless, as the host's handover: from the holding duties
+            self.load_adapt.handover(idx, nominal_a, handover_current_a(duty, s))
         self.prev_duty[idx] = duty
         self.band_steps[idx] = 0
         w = remap_weight(pos, s) if self.remap else 1.0

@@ -94,7 +94,7 @@ def run_bench(
     import numpy as np
 
     from pentabot.errors import PentabotError
-    from pentabot.model.controller import ControlInput, initial_previous_action, previous_action
+    from pentabot.model.controller import ControlInput, handover_current_a, initial_previous_action, previous_action
     from pentabot.model.controllers.factory import make_controller
     from pentabot.model.field import hold_currents
     from pentabot.model.estimator import make_tracker
@@ -133,7 +133,9 @@ def run_bench(
     builder.reset(1)
     ctl.reset()
     if handover and start == "hold" and hasattr(ctl, "handover"):
-        ctl.handover(start_pos.copy(), hold[0].copy())
+        # the duties holding the ball, as a host has them (control_loop._handover), not the plant's currents
+        hold_duty = hold[0] / scn.amp_per_duty_each
+        ctl.handover(start_pos.copy(), handover_current_a(hold_duty, getattr(ctl, "scenario", scn)))
 
     t_s = np.arange(n_steps) * period
     pos = np.zeros((n_steps, dim))

@@ -17,6 +17,8 @@ What varies (all uniform, independently per env; 0 turns a line off):
   outlier_max        chance a detection is a false one (anywhere in the workspace box), uniform in [0, outlier_max]
   corner_frac        this fraction of the plant draws (k, gains, R, L, mass, payload, drag) sits at an end of its
                      range instead of inside it: the bench tests the ends
+  camera_corner_frac this fraction of the camera draws puts the noise std and the latency at an end of their
+                     ranges (the bench's noise 1 mm and latency 3 cells; uniform draws rarely reach them)
   floor_start_frac   this fraction of episodes starts with the ball at rest on the floor, coils off (lift-off)
 """
 
@@ -46,6 +48,7 @@ DOMAIN_KEYS: dict[str, tuple[float, float, float, str]] = {
     "drop_max": (0.0, 0.0, 0.5, "chance of a dropped camera frame, uniform in [0, drop_max]"),
     "outlier_max": (0.0, 0.0, 0.5, "chance of an outlier detection, uniform in [0, outlier_max]"),
     "corner_frac": (0.0, 0.0, 1.0, "fraction of plant draws at an end of their range (the bench's cells)"),
+    "camera_corner_frac": (0.0, 0.0, 1.0, "fraction of camera draws with noise and latency at an end of their range"),
     "floor_start_frac": (0.0, 0.0, 1.0, "fraction of episodes starting at rest on the floor with the coils off"),
 }
 
@@ -106,6 +109,14 @@ class DomainRandomizer:
         u[corner] = np.round(u[corner])
         return u
 
+    def _at_ends(self, values: np.ndarray, lo: Any, hi: Any, frac: float) -> np.ndarray:
+        """`values` with `frac` of them (independently) moved to `lo` or `hi`, each end equally likely."""
+        ends = self.rng.random(len(values)) < frac
+        top = self.rng.random(len(values)) < 0.5
+        out = values.copy()
+        out[ends] = np.where(top[ends], hi, lo)
+        return out
+
     def _uniform(self, half: float, n: int | tuple[int, ...]) -> np.ndarray:
         return 1.0 + half * (2.0 * self._unit(n) - 1.0) if half else np.ones(n)
 
@@ -153,15 +164,21 @@ class DomainRandomizer:
             noise_lo = float(s.camera.noise_m)
             noise_hi = noise_lo + f * max(0.0, c["noise_max_mm"] * 1e-3 - noise_lo)
             nominal = int(s.camera.latency_frames)
+            lat_lo = lat_hi = nominal
             if self.max_latency_frames:  # 0 .. max around the scenario's latency, at the scale's fraction
-                lat_lo = int(round(nominal * (1.0 - f)))
-                lat_hi = int(round(nominal + f * (self.max_latency_frames - nominal)))
-                latency = rng.integers(min(lat_lo, lat_hi), max(lat_lo, lat_hi) + 1, n)
+                lat_a = int(round(nominal * (1.0 - f)))
+                lat_b = int(round(nominal + f * (self.max_latency_frames - nominal)))
+                lat_lo, lat_hi = min(lat_a, lat_b), max(lat_a, lat_b)
+                latency = rng.integers(lat_lo, lat_hi + 1, n)
             else:
                 latency = np.full(n, nominal)
+            noise_m = rng.uniform(noise_lo, noise_hi, n)
+            if c["camera_corner_frac"]:  # drawn only when asked, so recipes without it keep their streams
+                noise_m = self._at_ends(noise_m, noise_lo, noise_hi, c["camera_corner_frac"])
+                latency = self._at_ends(latency, lat_lo, lat_hi, c["camera_corner_frac"])
             camera.set_variation(
                 idx,
-                noise_m=rng.uniform(noise_lo, noise_hi, n),
+                noise_m=noise_m,
                 latency_frames=latency,
                 drop_prob=rng.uniform(0.0, c["drop_max"], n),
                 outlier_prob=rng.uniform(0.0, c["outlier_max"], n),
