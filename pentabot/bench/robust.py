@@ -321,7 +321,7 @@ def read_csv(path: Path, scenario: str, controller: str) -> list[Cell]:
         cells = [
             Cell(r["condition"], int(r["reached"]), int(r["switches"]), float(r["rel_error"]),
                  float(r["time_in_band"]), int(r["contacts"]), float(r["feasible_fraction"]), float(r["wall_s"]),
-                 float(r["hold_need"]))
+                 float(r.get("hold_need") or "nan"))  # files from before the column: unknown
             for r in rows
         ]
     except (OSError, KeyError, ValueError, TypeError) as exc:

@@ -640,7 +640,8 @@ class ControlLoop:
         return initial_previous_action(self.controller, self.scenario, pos_m, hold[0])
 
     def _handover(self, pos_m: np.ndarray | None) -> None:
-        """Tell the controller the currents holding the ball when it takes over (config.handover_duty)."""
+        """Tell the controller the duties holding the ball when it takes over (config.handover_duty), as the
+        currents they drive on its own rig (handover_current_a)."""
         duty = self.config.handover_duty
         handover = getattr(self.controller, "handover", None)
         if duty is None or pos_m is None or not callable(handover):

@@ -74,7 +74,7 @@ class BatchSim:
         self.min_power_pool = min_power_start_pool(s) if frac > 0 else None
         self.builder = ObservationBuilder(s, version=obs_version)
         # The adaptive load gain the exported policy will run with (OnnxPolicy), in the loop while it
-        # learns: duty * s per env, s started at the handover ratio of the holding currents.
+        # learns: duty * s per env, s started at the handover ratio of the holding duties (as the host's).
         self.load_adapt = (BatchLoadAdapter(load_adapt, s.control_period_s, n)
                            if load_adapt is not None and load_adapt.enabled else None)
         self.obs_dim = self.builder.obs_dim

@@ -89,8 +89,9 @@ def run_bench(
     scenario to run it on a plant it does not know (the robustness bench does).
 
     `handover`: with the "hold" start, a controller that has `handover(pos_m, current_a)` is told
-    the currents holding the ball when it takes over (bumpless transfer, as from a controller
-    that held it before); False starts it cold, knowing only its own model."""
+    the duties holding the ball when it takes over, as the currents they drive on its own rig
+    (bumpless transfer, as from a controller that held it before; a host knows the duties, not the
+    currents: model.controller.handover_current_a); False starts it cold, knowing only its model."""
     import numpy as np
 
     from pentabot.errors import PentabotError
