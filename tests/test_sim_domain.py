@@ -92,11 +92,13 @@ def test_camera_corner_frac_puts_noise_and_latency_at_the_bench_ends():
     base = {"noise_max_mm": 1.0, "latency_max_frames": 3, "drop_max": 0.05}
     plain = BatchSim(s, 4000, seed=3, domain=base)
     plain.reset()
+    assert plain.camera._var is not None
     noise_plain = plain.camera._var["noise_m"]
     at_top_plain = np.isclose(noise_plain, 1e-3).mean()
     sim = BatchSim(s, 4000, seed=3, domain={**base, "camera_corner_frac": 0.6})
     sim.reset()
     cam = sim.camera._var
+    assert cam is not None
     noise, delay = cam["noise_m"], cam["delay"]
     noise_lo = s.camera.noise_m  # the scenario's own noise is the low end
     assert noise.min() >= noise_lo - 1e-15 and noise.max() <= 1e-3 + 1e-15
