@@ -68,6 +68,7 @@ def test_tiny_matrix_through_the_cli(tmp_path, capsys):
     out = capsys.readouterr().out
     assert rc == 0
     assert "worst cell: 2d pid:" in out and "wall time" in out
+    assert "feasible cells" in out   # the goal line
     rows = list(csv.DictReader((tmp_path / "o" / "robust.csv").open()))
     assert [r["condition"] for r in rows] == ["nominal", "k -20%"]
     assert all(0.0 <= float(r["success"]) <= 1.0 and math.isfinite(float(r["rel_error"])) for r in rows)
@@ -90,3 +91,18 @@ def test_tiny_matrix_through_the_cli(tmp_path, capsys):
                    "--update", "--out", str(tmp_path / "o"), *argv])
         err = capsys.readouterr().err
         assert rc == 2 and msg in err and "Traceback" not in err
+
+
+def test_goal_line_counts_feasible_cells_and_names_the_misses():
+    cells = [
+        robust.Cell("nominal", 20, 20, 0.02, 0.886, 0, 1.0, 1.0),
+        robust.Cell("latency 3", 20, 20, 0.03, 0.848, 0, 1.0, 1.0),   # in band just short
+        robust.Cell("noise 1 mm", 10, 20, 0.03, 0.90, 0, 1.0, 1.0),   # too few targets reached
+        robust.Cell("k -20%", 18, 20, 0.03, 0.85, 0, 1.0, 1.0),       # exactly at the goal
+        robust.Cell("1 g payload transport", 0, 0, 0.1, 0.984, 0, 1.0, 1.0),
+        robust.Cell("too weak", 0, 20, 0.5, 0.0, 0, 0.8, 1.0),        # infeasible: not counted
+    ]
+    line = robust.goal_summary(cells)
+    assert "met in 3 of 5 feasible cells (1 infeasible not counted)" in line
+    assert line.endswith("missed latency 3 (20/20, 84.8 %), noise 1 mm (10/20, 90.0 %)")
+    assert robust.goal_summary(cells[:1]).endswith("met in 1 of 1 feasible cells")

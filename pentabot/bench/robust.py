@@ -255,6 +255,36 @@ def worst(cells: list[Cell]) -> Cell:
     return min(pool, key=lambda c: (c.success if c.switches else c.time_in_band, c.time_in_band, -c.rel_error))
 
 
+# The robust-policy goal per cell: a target switch cell passes at >= 90 % of its targets reached
+# (18/20) and >= 85 % of the time in the 5 % band; a path cell (the 1 g transport) at >= 90 % in band.
+GOAL_SUCCESS = 0.9
+GOAL_IN_BAND = 0.85
+GOAL_PATH_IN_BAND = 0.9
+
+
+def meets_goal(cell: Cell) -> bool:
+    """Whether `cell` meets the goal above."""
+    if not cell.switches:
+        return cell.time_in_band >= GOAL_PATH_IN_BAND
+    return cell.success >= GOAL_SUCCESS - 1e-12 and cell.time_in_band >= GOAL_IN_BAND
+
+
+def goal_summary(cells: list[Cell]) -> str:
+    """One line: how many feasible cells meet the goal, and how the others miss it."""
+    feasible = [c for c in cells if c.feasible]
+    missed = [c for c in feasible if not meets_goal(c)]
+
+    def how(c: Cell) -> str:
+        reached = f"{c.reached}/{c.switches}, " if c.switches else "path, "
+        return f"{c.condition} ({reached}{c.time_in_band * 100:.1f} %)"
+
+    line = (f"goal (>= {GOAL_SUCCESS:.0%} of targets reached and >= {GOAL_IN_BAND:.0%} in band; a path >= "
+            f"{GOAL_PATH_IN_BAND:.0%} in band) met in {len(feasible) - len(missed)} of {len(feasible)} feasible cells")
+    if len(feasible) < len(cells):
+        line += f" ({len(cells) - len(feasible)} infeasible not counted)"
+    return line + (": missed " + ", ".join(how(c) for c in missed) if missed else "")
+
+
 def table(cells: list[Cell]) -> str:
     """The printed matrix, one row per condition."""
     lines = [
@@ -506,5 +536,6 @@ def run(args: argparse.Namespace) -> int:
         f"worst cell: {nominal.name} {label}: '{w.condition}' {score}, {w.time_in_band * 100:.1f} % in band, "
         f"rel error {w.rel_error * 100:.2f} %; wall time {wall:.0f} s ({len(jobs)} conditions run)"
     )
+    print(goal_summary(cells))
     print(f"wrote {out / 'robust.csv'}" + ("" if args.no_figure else f", {out / 'robust.png'}"))
     return 0
