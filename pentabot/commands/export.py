@@ -69,13 +69,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from pentabot.errors import UsageError
     from pentabot.extras import TRAIN_MODULES, require
 
-    require("train", TRAIN_MODULES, "pentabot export")
-    from pentabot.errors import UsageError
-
-    if (args.run_dir is None) == (args.policy is None):
+    if (args.run_dir is None) == (args.policy is None):  # before the training extra's imports (seconds)
         raise UsageError("give a RUN folder to export, or --policy POLICY.onnx to rewrite (one of the two)")
+    require("train", TRAIN_MODULES, "pentabot export")
     if args.policy is not None:
         return _rewrite_policy(args)
     from pentabot.training.export import export_run, load_run_model, max_parity_error
