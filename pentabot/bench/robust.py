@@ -487,6 +487,7 @@ def run(args: argparse.Namespace) -> int:
     model = load_scenario(args.model_scenario) if args.model_scenario else nominal
     make_controller(args.controller, model, args.gains)  # refuse a bad controller before the long run
     conds = [c for c in load_conditions(args.conditions) if c.applies_to(nominal.dim)]
+    order = [c.name for c in conds]  # the matrix's row order, for --update's merge
     if args.only:
         want = {x.strip() for x in args.only.split(",") if x.strip()}
         unknown = want - {c.name for c in conds}
@@ -519,7 +520,7 @@ def run(args: argparse.Namespace) -> int:
     )
     print(table(cells))
     if args.update:
-        cells = merge_cells(previous, cells, [c.name for c in load_conditions(args.conditions)])
+        cells = merge_cells(previous, cells, order)
         print(f"--update: these {len(jobs)} rows replace theirs in {out / 'robust.csv'} ({len(cells)} rows)")
     infeasible = [c.condition for c in cells if not c.feasible]
     if infeasible:
