@@ -91,6 +91,17 @@ def test_tiny_matrix_through_the_cli(tmp_path, capsys):
                    "--update", "--out", str(tmp_path / "o"), *argv])
         err = capsys.readouterr().err
         assert rc == 2 and msg in err and "Traceback" not in err
+    # so is a file that is not a matrix (binary, empty) or none at all, and the file is left as it was
+    for name, content in (("bin", b"garbage\x00\x01\n"), ("empty", b""), ("none", None)):
+        folder = tmp_path / name
+        folder.mkdir()
+        if content is not None:
+            (folder / "robust.csv").write_bytes(content)
+        rc = main(["bench", "robust", "--scenario", "2d", "--controller", "pid", "--conditions", str(cond),
+                   "--only", "nominal", "--update", "--out", str(folder)])
+        err = capsys.readouterr().err
+        assert rc == 2 and "is not a robust.csv" in err and "Traceback" not in err
+        assert (folder / "robust.csv").read_bytes() == content if content is not None else not any(folder.iterdir())
 
 
 def test_goal_line_counts_feasible_cells_and_names_the_misses():

@@ -347,7 +347,11 @@ def read_csv(path: Path, scenario: str, controller: str) -> list[Cell]:
 
     try:
         with path.open(newline="") as f:
-            rows = list(csv.DictReader(f))
+            reader = csv.DictReader(f)
+            rows = list(reader)
+        needed = {"scenario", "controller", "condition", "reached", "switches", "time_in_band"}
+        if not rows or not needed <= set(reader.fieldnames or ()):
+            raise ValueError(f"no rows with the columns {sorted(needed)}")
         cells = [
             Cell(r["condition"], int(r["reached"]), int(r["switches"]), float(r["rel_error"]),
                  float(r["time_in_band"]), int(r["contacts"]), float(r["feasible_fraction"]), float(r["wall_s"]),
