@@ -1,4 +1,5 @@
-"""ONNX export: the graph reproduces SB3's deterministic action (normalization and scaling inside) within 1e-5."""
+"""ONNX export: the graph reproduces SB3's deterministic action (normalization and scaling inside) within 1e-5
+(CrossQ's batch renormalization: within the export gate, a tenth of a PWM count)."""
 
 from __future__ import annotations
 
@@ -12,7 +13,15 @@ from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 from pentabot.errors import UsageError
-from pentabot.training.export import INPUT_NAME, OUTPUT_NAME, REQUIRED_METADATA, export_graph, read_metadata
+from pentabot.training.export import (
+    INPUT_NAME,
+    OUTPUT_NAME,
+    PARITY_TOL,
+    REQUIRED_METADATA,
+    export_graph,
+    max_parity_error,
+    read_metadata,
+)
 from pentabot.training.policy_graph import build_policy_graph
 
 META = {
@@ -64,6 +73,13 @@ def models() -> dict[str, tuple[object, VecNormalize]]:
     )
     sac.learn(200)
     out["sac"] = (sac, env2)
+    from sb3_contrib import CrossQ
+
+    env3 = _env()
+    crossq = CrossQ("MlpPolicy", env3, learning_starts=32, batch_size=32, seed=0, device="cpu",
+                    policy_kwargs={"net_arch": {"pi": [32, 32], "qf": [64, 64]}})
+    crossq.learn(300)
+    out["crossq"] = (crossq, env3)
     return out
 
 
@@ -75,16 +91,19 @@ def _observations(n: int, seed: int = 1) -> np.ndarray:
     return np.stack([np.cos(th), np.sin(th), w], axis=1).astype(np.float32)
 
 
-@pytest.mark.parametrize("algo", ["ppo", "sac"])
+@pytest.mark.parametrize("algo", ["ppo", "sac", "crossq"])
 def test_onnx_matches_sb3_deterministic_action(models, algo, tmp_path):
     model, env = models[algo]
-    path = export_graph(build_policy_graph(model, env), 3, tmp_path / f"{algo}.onnx", META)
+    graph = build_policy_graph(model, env)
+    path = export_graph(graph, 3, tmp_path / f"{algo}.onnx", META)
     obs = _observations(10_000)
     sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     got = np.asarray(sess.run([OUTPUT_NAME], {INPUT_NAME: obs})[0])
     want, _ = model.predict(env.normalize_obs(obs), deterministic=True)
     assert got.dtype == np.float32 and got.shape == (10_000, 1)
-    assert np.max(np.abs(got - want)) <= 1e-5
+    tol = PARITY_TOL if algo == "crossq" else 1e-5
+    assert np.max(np.abs(got - want)) <= tol
+    assert max_parity_error(graph, path, obs) <= tol  # what `pentabot export` gates on
     # The policy is not constant: parity over a varied output range means something.
     assert np.ptp(got) > 0.05
     assert np.all(np.abs(got) <= 1.0)
@@ -93,7 +112,7 @@ def test_onnx_matches_sb3_deterministic_action(models, algo, tmp_path):
     assert "Flatten" not in ops and "Min" not in ops and "Max" not in ops
     # Dynamic batch: a single observation works too.
     one = np.asarray(sess.run([OUTPUT_NAME], {INPUT_NAME: obs[:1]})[0])
-    assert np.max(np.abs(one - want[:1])) <= 1e-5
+    assert np.max(np.abs(one - want[:1])) <= tol
 
 
 def test_normalization_is_inside_the_graph(models, tmp_path):

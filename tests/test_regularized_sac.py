@@ -210,3 +210,24 @@ def test_a_fine_tune_of_the_shipped_sac_run_keeps_its_reference_and_may_keep_any
     model = _load_model(p, p.source[0], _make_env(p), p.source[1], tb_dir=tmp_path / "tb")
     assert model.uses_reference and model.release_step is not None  # the BC schedule goes on from the release
     assert not torch.equal(_flat(model.reference_actor), _flat(model.actor))
+
+
+def test_a_fine_tune_takes_its_step_size_from_its_config_and_no_random_actions_with_a_buffer(tmp_path):
+    """Editing a copied run's config.yaml (a smaller step size to settle a policy) changes the fine-tune;
+    with the source's replay buffer along, the fine-tune acts with its policy from the first step."""
+    from pentabot.training.run_archive import open_source
+    from pentabot.training.train import TrainOptions, _load_model, _make_env, _prepare
+
+    run, kind = open_source("pentabot3d_sac", tmp_path / "unpacked")
+    cfg = yaml.safe_load(run.config_path.read_text())
+    cfg["sac"]["learning_rate"] = 1.25e-5
+    run.config_path.write_text(yaml.safe_dump(cfg))
+    p = _prepare(TrainOptions(scenario="3d", from_run=str(run.path / kind), runs_dir=tmp_path, finetune_steps=100))
+    assert p.source is not None
+    model = _load_model(p, p.source[0], _make_env(p), p.source[1], tb_dir=tmp_path / "tb")
+    assert model.lr_schedule(1.0) == pytest.approx(1.25e-5)
+    assert model.learning_starts == cfg["sac"]["learning_starts"]  # no buffer came with it: SB3's start
+
+    model.save_replay_buffer(str(run.model_dir(kind) / "replay_buffer.pkl"))
+    model = _load_model(p, p.source[0], _make_env(p), p.source[1], tb_dir=tmp_path / "tb")
+    assert model.learning_starts == 0

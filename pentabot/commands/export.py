@@ -77,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
     require("train", TRAIN_MODULES, "pentabot export")
     if args.policy is not None:
         return _rewrite_policy(args)
-    from pentabot.training.export import export_run, load_run_model, max_parity_error
+    from pentabot.training.export import PARITY_TOL, export_run, load_run_model, max_parity_error
     from pentabot.training.policy_graph import build_policy_graph
     from pentabot.training.run_folder import open_run
 
@@ -105,10 +105,11 @@ def run(args: argparse.Namespace) -> int:
         obs = np.random.default_rng(0).normal(0.0, 1.0, (10_000, obs_dim)).astype(np.float32)
         err = max_parity_error(graph, out, obs)
         print(f"parity torch vs onnxruntime over 10000 observations: max abs diff {err:.2e}")
-        if err > 1e-5:
+        if err > PARITY_TOL:
             from pentabot.errors import PentabotError
 
-            raise PentabotError(f"exported graph differs from the torch policy by {err:.2e} (> 1e-5); do not ship it")
+            raise PentabotError(f"exported graph differs from the torch policy by {err:.2e} "
+                                f"(> {PARITY_TOL:.0e}, a tenth of a PWM count); do not ship it")
     if args.card:
         from pentabot.training.model_card import write_model_card
 

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from pentabot.errors import UsageError
+from pentabot.protocol import PWM_TOP
 from pentabot.model.controllers.onnx_policy import (  # the one file format
     ESTIMATOR_KEY,
     INPUT_NAME,
@@ -186,6 +187,12 @@ def export_run(run_path: str | Path, out_path: str | Path, kind: str = "best",
     meta = {**run_metadata(run, model, kind), **(extra_metadata or {})}
     obs_dim = int(np.prod(model.observation_space.shape))
     return export_graph(graph, obs_dim, out_path, meta), meta
+
+
+# The export gate: torch and onnxruntime may differ by this much (in action units, full drive = 1). One PWM count
+# is 1/PWM_TOP = 5e-4 of full drive, so a tenth of a count can never change what a coil is driven with; a float32
+# graph with batch renormalization (CrossQ) re-associates to ~2e-5, while a wrong weight or layer shows as >= 1e-2.
+PARITY_TOL = 0.1 / PWM_TOP
 
 
 def max_parity_error(graph: Any, onnx_path: str | Path, obs: np.ndarray) -> float:

@@ -344,6 +344,10 @@ def _new_model(p: _Prepared, env: Any, tb_dir: Path) -> Any:
     return model
 
 
+# What a fine-tune (--from) of an off-policy run takes from its config rather than from the saved model.
+FINETUNE_OFF_POLICY_KEYS = ("learning_rate", "learning_starts", "batch_size", "gradient_steps", "train_freq")
+
+
 def _load_model(p: _Prepared, run: RunFolder, env: Any, kind: str = "latest", tb_dir: Path | None = None) -> Any:
     from stable_baselines3.common.vec_env import VecNormalize
 
@@ -358,13 +362,22 @@ def _load_model(p: _Prepared, run: RunFolder, env: Any, kind: str = "latest", tb
         loaded = VecNormalize.load(str(stats), env.venv)
         env.obs_rms, env.ret_rms = loaded.obs_rms, loaded.ret_rms
     kw: dict[str, Any] = dict(env=env, device="cpu", tensorboard_log=str(tb_dir or run.tb_dir))
+    finetune = p.source is not None
+    replay = latest / "replay_buffer.pkl"
+    if finetune and p.algo != "ppo":
+        # A saved model keeps its own schedule; a fine-tune runs with its config's (a copied run whose
+        # config.yaml was edited, e.g. a smaller step size to settle a policy). Its step counter starts
+        # at 0, so learning_starts would mean random actions again: none when the buffer comes along.
+        sect = p.cfg[p.algo]
+        kw.update({k: sect[k] for k in FINETUNE_OFF_POLICY_KEYS})
+        if replay.is_file():
+            kw["learning_starts"] = 0
     model = algo_class(p.algo).load(str(latest / "model.zip"), **kw)
     if p.algo == "ppo":
         return model
     from pentabot.training.algorithms import scale_actor_learning_rate
 
     scale_actor_learning_rate(model, float(p.cfg[p.algo]["actor_lr_scale"]))
-    replay = latest / "replay_buffer.pkl"
     if replay.is_file():
         model.load_replay_buffer(str(replay))
     return model
