@@ -228,6 +228,13 @@ def test_a_fine_tune_takes_its_step_size_from_its_config_and_no_random_actions_w
     assert model.lr_schedule(1.0) == pytest.approx(1.25e-5)
     assert model.learning_starts == cfg["sac"]["learning_starts"]  # no buffer came with it: SB3's start
 
-    model.save_replay_buffer(str(run.model_dir(kind) / "replay_buffer.pkl"))
+    # best/ keeps no buffer: the run's newest one (latest/) comes along
+    assert kind == "best"
+    run.model_dir("latest").mkdir()
+    n = model.n_envs
+    obs = np.zeros((n, *model.observation_space.shape), np.float32)
+    model.replay_buffer.add(obs, obs, np.zeros((n, *model.action_space.shape), np.float32), np.ones(n),
+                            np.zeros(n), [{}] * n)
+    model.save_replay_buffer(str(run.model_dir("latest") / "replay_buffer.pkl"))
     model = _load_model(p, p.source[0], _make_env(p), p.source[1], tb_dir=tmp_path / "tb")
-    assert model.learning_starts == 0
+    assert model.learning_starts == 0 and model.replay_buffer.size() == 1  # one add: a row per env

@@ -239,8 +239,21 @@ def test_fine_tune_from_a_shipped_style_archive_on_an_identified_rig(tmp_path, c
     assert main(["export", str(run), "--out", str(out), "--load-adapt", "off"]) == 0
     assert "pentabot.load_adapt" not in read_metadata(out)
 
+    # --config gives the fine-tune other hyperparameters (a smaller step size) on the source's networks ...
+    slow = tmp_path / "slow.yaml"
+    slow.write_text(yaml.safe_dump({**data, "ppo": {**data["ppo"], "learning_rate": 1e-5}}), encoding="utf-8")
+    assert main(["train", "--scenario", str(rig), "--from", str(archive), "--config", str(slow), "--steps", "256",
+                 "--runs-dir", str(runs), "--name", "slow", "--no-progress"]) == 0
+    assert yaml.safe_load((runs / "rig-ppo-slow" / "config.yaml").read_text())["ppo"]["learning_rate"] == 1e-5
+    # ... and is refused, with one line, where its networks would not hold the source's weights.
+    wide = tmp_path / "wide.yaml"
+    wide.write_text(yaml.safe_dump({**data, "net_arch": [32, 32]}), encoding="utf-8")
+    capsys.readouterr()
+    code = main(["train", "--scenario", str(rig), "--from", str(archive), "--config", str(wide), "--runs-dir",
+                 str(runs)])
+    assert code == 2 and "'net_arch' is [32, 32] but --from" in capsys.readouterr().err
     # Flags that would contradict the source's settings are refused with one line.
-    argv = ["train", "--scenario", str(rig), "--from", str(archive), "--config", str(cfg), "--runs-dir", str(runs)]
+    argv = ["train", "--scenario", str(rig), "--from", str(archive), "--no-remap", "--runs-dir", str(runs)]
     code = main(argv)
     assert code == 2 and "--from keeps the source run's" in capsys.readouterr().err
     code = main(["train", "--scenario", "3d", "--from", str(archive), "--runs-dir", str(runs)])

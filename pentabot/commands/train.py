@@ -27,7 +27,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--algo", default=None, type=str.lower, choices=("ppo", "sac", "tqc", "crossq"),
                         help="ppo, sac, tqc or crossq (default: the --config file's algo; else ppo for 2D, sac for 3D)")
     parser.add_argument("--config", default=None, type=ca.input_file("--config", text=True),
-                        help="hyperparameter YAML (default training/hyperparams/<algo>_<scenario>.yaml)")
+                        help="hyperparameter YAML (default training/hyperparams/<algo>_<scenario>.yaml; with "
+                        "--from: the fine-tune's, e.g. a smaller step size, with RUN's network shapes)")
     parser.add_argument(
         "--steps-per-phase", type=STEPS, default=5_000_000,
         help="env steps per curriculum phase, 3 phases (default 5e6, the paper's)",
@@ -49,8 +50,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=ca.text("--from", 1000),
         help="fine-tune: start a new run from RUN (a run folder, its best|final|latest subfolder, a run archive .zip, "
         "or a shipped run checkpoint such as pentabot2d_robust) on --scenario (e.g. the rig.toml `pentabot identify` "
-        "wrote), with RUN's hyperparameters and randomization, now centred on that scenario; trains --steps env "
-        "steps in the curriculum's last phase",
+        "wrote), with RUN's hyperparameters and randomization (or --config's), now centred on that scenario; trains "
+        "--steps env steps in the curriculum's last phase; an off-policy run's replay buffer comes along",
     )
     parser.add_argument(
         "--steps",
@@ -158,13 +159,13 @@ def run(args: argparse.Namespace) -> int:
         if given:
             raise UsageError(f"--resume continues a run with its own saved settings; drop {', '.join(given)}")
     if args.from_run:
-        given = [flag for flag, value in (("--algo", args.algo), ("--config", args.config)) if value is not None]
+        given = ["--algo"] if args.algo is not None and not args.config else []
         given += ["--no-remap"] if args.no_remap else []
         given += ["--steps-per-phase"] if args.steps_per_phase != 5_000_000 else []
         if given:
             raise UsageError(
-                f"--from keeps the source run's algorithm and hyperparameters; drop {', '.join(given)} "
-                "(budget: --steps)"
+                f"--from keeps the source run's algorithm and action remapping; drop {', '.join(given)} "
+                "(budget: --steps; other hyperparameters: --config)"
             )
     elif args.steps != 1_000_000:
         raise UsageError("--steps is the budget of a --from fine-tune; a new run uses --steps-per-phase")

@@ -217,6 +217,10 @@ def _prepare_finetune(opts: TrainOptions) -> _Prepared:
     meta = source.meta
     algo = str(meta["algo"])
     cfg = validate_hyperparams(source.config(), algo, where=str(source.config_path))
+    config_source = f"{source.config_path} (from {opts.from_run})"
+    if opts.config:
+        cfg = _finetune_config(opts.config, algo, cfg, str(opts.from_run))
+        config_source = f"{opts.config} (from {opts.from_run})"
     _override(cfg, opts, algo, str(source.config_path))
     # The source already learned the full ranges: no warm start, no ramp from zero again.
     cfg.update(init_policy="", actor_warmup_steps=0, domain_ramp_steps=0)
@@ -244,10 +248,35 @@ def _prepare_finetune(opts: TrainOptions) -> _Prepared:
         int(opts.finetune_steps),
         None,
         None,
-        f"{source.config_path} (from {opts.from_run})",
+        config_source,
         phases=PAPER_PHASES[-1:],
         source=(source, kind),
     )
+
+
+# What a fine-tune's own hyperparameter file must share with its source: the weights it loads have these shapes.
+FINETUNE_SAME_KEYS = ("net_arch", "activation", "obs_version", "normalize_obs")
+FINETUNE_SAME_ALGO_KEYS = {"crossq": ("critic_net_arch",), "tqc": ("n_quantiles", "n_critics")}
+
+
+def _finetune_config(path: str | Path, algo: str, source_cfg: dict[str, Any], from_run: str) -> dict[str, Any]:
+    """--from with --config: the fine-tune's hyperparameters from that file (e.g. a smaller step size to
+    settle a policy), refused where they would not fit the source's networks."""
+    from pentabot.config import load_file
+
+    data = load_file(path)
+    file_algo = data.get("algo", algo) if isinstance(data, dict) else algo
+    if file_algo != algo:
+        raise UsageError(f"--config {path} is for {file_algo} but --from {from_run} is a {algo} run; "
+                         f"give a {algo} file")
+    cfg = validate_hyperparams(data, algo, where=str(path))
+    keys = [(k, cfg[k], source_cfg[k]) for k in FINETUNE_SAME_KEYS]
+    keys += [(f"{algo}.{k}", cfg[algo][k], source_cfg[algo][k]) for k in FINETUNE_SAME_ALGO_KEYS.get(algo, ())]
+    for key, mine, theirs in keys:
+        if mine != theirs:
+            raise UsageError(f"--config {path}: '{key}' is {mine!r} but --from {from_run} was trained with "
+                             f"{theirs!r}; the fine-tune loads its weights, so make them equal")
+    return cfg
 
 
 CRITIC_RETIME_STEPS = 300_000  # critic-only steps after a period change (at most a fifth of the fine-tune)
@@ -364,6 +393,9 @@ def _load_model(p: _Prepared, run: RunFolder, env: Any, kind: str = "latest", tb
     kw: dict[str, Any] = dict(env=env, device="cpu", tensorboard_log=str(tb_dir or run.tb_dir))
     finetune = p.source is not None
     replay = latest / "replay_buffer.pkl"
+    if finetune and not replay.is_file():
+        # best/ keeps no buffer; the run's newest one is as good a start for an off-policy learner
+        replay = run.model_dir("latest") / "replay_buffer.pkl"
     if finetune and p.algo != "ppo":
         # A saved model keeps its own schedule; a fine-tune runs with its config's (a copied run whose
         # config.yaml was edited, e.g. a smaller step size to settle a policy). Its step counter starts
