@@ -212,29 +212,64 @@ def test_a_fine_tune_of_the_shipped_sac_run_keeps_its_reference_and_may_keep_any
     assert not torch.equal(_flat(model.reference_actor), _flat(model.actor))
 
 
-def test_a_fine_tune_takes_its_step_size_from_its_config_and_no_random_actions_with_a_buffer(tmp_path):
-    """Editing a copied run's config.yaml (a smaller step size to settle a policy) changes the fine-tune;
-    with the source's replay buffer along, the fine-tune acts with its policy from the first step."""
+def test_a_fine_tune_takes_its_step_size_from_its_config_and_acts_with_its_policy(tmp_path, capsys):
+    """Editing a copied run's config.yaml (a smaller step size to settle a policy) changes the fine-tune, and
+    no uniform random actions drop the held ball first (SB3's learning_starts counts from 0 again)."""
     from pentabot.training.run_archive import open_source
     from pentabot.training.train import TrainOptions, _load_model, _make_env, _prepare
 
     run, kind = open_source("pentabot3d_sac", tmp_path / "unpacked")
     cfg = yaml.safe_load(run.config_path.read_text())
+    assert cfg["sac"]["learning_starts"] > 0
     cfg["sac"]["learning_rate"] = 1.25e-5
     run.config_path.write_text(yaml.safe_dump(cfg))
     p = _prepare(TrainOptions(scenario="3d", from_run=str(run.path / kind), runs_dir=tmp_path, finetune_steps=100))
     assert p.source is not None
     model = _load_model(p, p.source[0], _make_env(p), p.source[1], tb_dir=tmp_path / "tb")
     assert model.lr_schedule(1.0) == pytest.approx(1.25e-5)
-    assert model.learning_starts == cfg["sac"]["learning_starts"]  # no buffer came with it: SB3's start
+    assert model.learning_starts == 0
+    assert "kept no replay buffer" in capsys.readouterr().out
 
-    # best/ keeps no buffer: the run's newest one (latest/) comes along
-    assert kind == "best"
-    run.model_dir("latest").mkdir()
+
+def _save_buffer(model, run, num_timesteps: int) -> None:
     n = model.n_envs
     obs = np.zeros((n, *model.observation_space.shape), np.float32)
     model.replay_buffer.add(obs, obs, np.zeros((n, *model.action_space.shape), np.float32), np.ones(n),
                             np.zeros(n), [{}] * n)
+    run.model_dir("latest").mkdir(exist_ok=True)
     model.save_replay_buffer(str(run.model_dir("latest") / "replay_buffer.pkl"))
-    model = _load_model(p, p.source[0], _make_env(p), p.source[1], tb_dir=tmp_path / "tb")
-    assert model.learning_starts == 0 and model.replay_buffer.size() == 1  # one add: a row per env
+    (run.model_dir("latest") / "state.json").write_text(json.dumps({"num_timesteps": num_timesteps}))
+
+
+def test_a_fine_tune_keeps_the_replay_buffer_only_if_it_was_rewarded_the_same_way(tmp_path, capsys):
+    """The buffer's transitions keep their rewards: it comes along (from latest/: best/ keeps none) only if the
+    source's curriculum phase and reward terms over the steps it spans are the fine-tune's."""
+    from pentabot.training.run_archive import open_source
+    from pentabot.training.train import TrainOptions, _load_model, _make_env, _prepare
+
+    run, kind = open_source("pentabot3d_sac", tmp_path / "unpacked")
+    assert kind == "best" and run.meta["phases"] == [[0.05, 10.0]]  # trained in the curriculum's last phase
+
+    def load(scenario: str = "3d"):
+        p = _prepare(TrainOptions(scenario=scenario, from_run=str(run.path / kind), runs_dir=tmp_path,
+                                  finetune_steps=100))
+        assert p.source is not None
+        return _load_model(p, p.source[0], _make_env(p), p.source[1], tb_dir=tmp_path / "tb")
+
+    _save_buffer(load(), run, num_timesteps=50_000)
+    capsys.readouterr()
+    assert load().replay_buffer.size() == 1  # one add: a row per env
+    assert "comes along" in capsys.readouterr().out
+    # another reward (the time-in-band bonus): left behind
+    band = Path(__file__).resolve().parents[1] / "training" / "scenarios" / "3d_band.toml"
+    assert load(str(band)).replay_buffer.size() == 0
+    assert "rewards other terms" in capsys.readouterr().out
+    # a run whose buffer still holds steps of an earlier, wider phase: left behind
+    size = yaml.safe_load(run.config_path.read_text())["sac"]["buffer_size"]
+    meta = json.loads((run.path / "meta.json").read_text())
+    meta.update(phases=[[0.15, 50.0], [0.1, 30.0], [0.05, 10.0]], steps_per_phase=size)
+    (run.path / "meta.json").write_text(json.dumps(meta))
+    _save_buffer(load(), run, num_timesteps=2 * size + size // 2)  # in phase 3; the buffer reaches into phase 2
+    capsys.readouterr()
+    assert load().replay_buffer.size() == 0
+    assert "(sigma_p, sigma_v) (0.1, 30), (0.05, 10), the fine-tune with (0.05, 10)" in capsys.readouterr().out

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 from collections.abc import Callable, Iterator
 
-from pentabot.errors import UsageError
+from pentabot.errors import PentabotError, UsageError
 from pentabot.training.hyperparams import ALGOS, HYPERPARAMS_DIR, default_path, load_hyperparams, validate_hyperparams
 from pentabot.training.run_folder import RunFolder, create_run, open_run
 
@@ -222,9 +222,12 @@ def _prepare_finetune(opts: TrainOptions) -> _Prepared:
         cfg = _finetune_config(opts.config, algo, cfg, str(opts.from_run))
         config_source = f"{opts.config} (from {opts.from_run})"
     _override(cfg, opts, algo, str(source.config_path))
-    # The source already learned the full ranges: no warm start, no ramp from zero again.
-    cfg.update(init_policy="", actor_warmup_steps=0, domain_ramp_steps=0)
-    cfg["eval"]["best_from_steps"] = 0  # nothing frozen to skip: every evaluation of the fine-tune may be best
+    # The source already learned the full ranges: no warm start, no ramp from zero again; a --config written
+    # for the fine-tune may still freeze the actor while the critic relearns (a new reward), or ramp.
+    warmup = int(cfg["actor_warmup_steps"]) if opts.config else 0
+    ramp = int(cfg["domain_ramp_steps"]) if opts.config else 0
+    cfg.update(init_policy="", actor_warmup_steps=warmup, domain_ramp_steps=ramp)
+    cfg["eval"]["best_from_steps"] = warmup  # evaluations while frozen are the source's model, never best
     scenario_arg = opts.scenario or str(meta.get("scenario_source", meta["scenario"]))
     scenario = load_scenario(scenario_arg)
     version = int(cfg["obs_version"])
@@ -392,27 +395,74 @@ def _load_model(p: _Prepared, run: RunFolder, env: Any, kind: str = "latest", tb
         env.obs_rms, env.ret_rms = loaded.obs_rms, loaded.ret_rms
     kw: dict[str, Any] = dict(env=env, device="cpu", tensorboard_log=str(tb_dir or run.tb_dir))
     finetune = p.source is not None
-    replay = latest / "replay_buffer.pkl"
-    if finetune and not replay.is_file():
-        # best/ keeps no buffer; the run's newest one is as good a start for an off-policy learner
-        replay = run.model_dir("latest") / "replay_buffer.pkl"
+    replay: Path | None = latest / "replay_buffer.pkl"
     if finetune and p.algo != "ppo":
-        # A saved model keeps its own schedule; a fine-tune runs with its config's (a copied run whose
-        # config.yaml was edited, e.g. a smaller step size to settle a policy). Its step counter starts
-        # at 0, so learning_starts would mean random actions again: none when the buffer comes along.
+        # A saved model keeps its own schedule; a fine-tune runs with its config's (--config, or a copied
+        # run's edited config.yaml: e.g. a smaller step size to settle a policy). Its step counter starts at
+        # 0, and SB3's learning_starts means uniform random actions, which drop a held ball: none.
         sect = p.cfg[p.algo]
         kw.update({k: sect[k] for k in FINETUNE_OFF_POLICY_KEYS})
-        if replay.is_file():
-            kw["learning_starts"] = 0
+        kw["learning_starts"] = 0
+        replay, why = source_replay(run, p.scenario, p.phases[-1])
+        print(f"fine-tune: {why}")
     model = algo_class(p.algo).load(str(latest / "model.zip"), **kw)
     if p.algo == "ppo":
         return model
     from pentabot.training.algorithms import scale_actor_learning_rate
 
     scale_actor_learning_rate(model, float(p.cfg[p.algo]["actor_lr_scale"]))
-    if replay.is_file():
+    if replay is not None and replay.is_file():
         model.load_replay_buffer(str(replay))
     return model
+
+
+def source_replay(run: RunFolder, scenario: Any, phase: tuple[float, float]) -> tuple[Path | None, str]:
+    """The replay buffer an off-policy fine-tune of `run` starts with, and why (one line).
+
+    Its transitions keep the rewards they were given, so it comes along only if the source rewarded
+    every one of them as the fine-tune will: the curriculum phase `phase` (sigma_p, sigma_v) over all the
+    steps the buffer spans, and the same reward terms (band bonus, duty-rate cost) in its scenario. A
+    critic fitted to a mix of two rewards, the share shifting as the buffer turns over, unlearns the policy.
+    best/ keeps no buffer: the run's newest (latest/) is the one."""
+    from pentabot.model.scenario import load_scenario
+    from pentabot.training.curriculum import phase_at
+
+    path = run.model_dir("latest") / "replay_buffer.pkl"
+    if not path.is_file():
+        return None, "the source run kept no replay buffer: an empty one, filled by the policy"
+    meta = run.meta
+    state_path = run.model_dir("latest") / "state.json"
+    end = int(json.loads(state_path.read_text()).get("num_timesteps", 0)) if state_path.is_file() else 0
+    size = int(validate_hyperparams(run.config(), str(meta["algo"]), where=str(run.config_path))[
+        str(meta["algo"])]["buffer_size"])
+    phases = [tuple(float(v) for v in ph) for ph in meta.get("phases", [])]
+    spp = int(meta.get("steps_per_phase", 0))
+    if not phases or spp <= 0 or end <= 0:
+        return None, "the source run does not say how its replay buffer was rewarded: left behind"
+    first, last = (phase_at(t, spp, len(phases)) for t in (max(0, end - size), end))
+    span = phases[first : last + 1]  # the phases of the steps it holds, oldest first
+    want = tuple(float(v) for v in phase)
+    if set(span) != {want}:
+        got = ", ".join(f"({a:g}, {b:g})" for a, b in span)
+        return None, (f"the source's replay buffer was rewarded with (sigma_p, sigma_v) {got}, the fine-tune with "
+                      f"({want[0]:g}, {want[1]:g}): left behind, an empty one filled by the policy")
+    try:
+        theirs = load_scenario(str(meta.get("scenario_source", meta["scenario"]))).reward
+    except PentabotError:
+        return None, "the source's scenario file is gone, so its reward is unknown: replay buffer left behind"
+    if not _same_reward_terms(theirs, scenario.reward):
+        return None, "the source's scenario rewards other terms (band bonus, duty-rate cost): replay buffer left behind"
+    return path, f"the source's replay buffer ({min(size, end)} transitions, the same reward) comes along"
+
+
+def _same_reward_terms(a: Any, b: Any) -> bool:
+    """Equal rewards but for the sigmas, which the curriculum sets."""
+    import dataclasses
+
+    def rest(r: Any) -> Any:
+        return dataclasses.replace(r, sigma_p=0.0, sigma_v_mm_s=0.0)
+
+    return bool(rest(a) == rest(b))
 
 
 def _saver(model: Any) -> Callable[..., None]:

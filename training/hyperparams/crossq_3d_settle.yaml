@@ -3,7 +3,9 @@
 # (20 targets, 3 s dwell, on a seed no bench run uses) so best/ is what the bench will see.
 #   pentabot train --scenario 3d --from runs/3d-crossq-<run>/best --config training/hyperparams/crossq_3d_settle.yaml
 #       --steps 300000 --seed 1
-# The replay buffer of the source's latest/ comes along (no random actions first: learning_starts 0).
+# The fine-tune rewards the curriculum's last phase; a source run that stopped before it (this file's
+# was stopped at 577 k of crossq_3d.yaml's 1 M steps, in phase 2) leaves its buffer behind (train.py,
+# source_replay), so the actor is frozen while the critic learns the new reward from the policy's own data.
 algo: crossq
 scenario: 3d
 n_envs: 16
@@ -13,6 +15,7 @@ obs_version: 2
 net_arch: [128, 128]
 activation: relu
 checkpoint_every_steps: 250000
+actor_warmup_steps: 30000   # critic only: 30 k env steps = 3,750 gradient steps at this UTD
 eval:
   every_steps: 25000
   n_targets: 20
