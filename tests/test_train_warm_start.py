@@ -61,3 +61,25 @@ def test_the_actor_is_frozen_during_the_warm_up_and_the_domain_widens():
     model.learn(total_timesteps=128, callback=cb, reset_num_timesteps=False)
     assert not all(torch.equal(a, p) for a, p in zip(actor0, model.policy.action_net.parameters(), strict=True))
     assert domain.scale == 1.0
+
+
+def test_a_frozen_crossq_actor_acts_exactly_as_before_batch_renormalization_included():
+    """CrossQ's updates run the actor's batch renormalization in training mode, which moves its running
+    statistics even with no gradient: frozen must keep those too, or the warm-up changes the policy."""
+    from sb3_contrib import CrossQ
+
+    env = PentabotVecEnv("2d", 4, seed=0, obs_version=2)
+    model = CrossQ("MlpPolicy", env, learning_starts=0, batch_size=64, policy_delay=1, seed=0, device="cpu",
+                   policy_kwargs={"net_arch": {"pi": [32, 32], "qf": [64, 64]}})
+    obs = np.random.default_rng(0).normal(0.0, 1.0, (64, env.observation_space.shape[0])).astype(np.float32)
+
+    def act() -> np.ndarray:
+        return model.predict(obs, deterministic=True)[0]
+
+    before = act()
+    cb = WarmStartCallback(actor_warmup_steps=10_000)
+    model.learn(total_timesteps=200, callback=cb)
+    np.testing.assert_array_equal(act(), before)
+    model.num_timesteps = 20_000  # released: it learns, statistics and all
+    model.learn(total_timesteps=200, callback=cb, reset_num_timesteps=False)
+    assert np.max(np.abs(act() - before)) > 1e-4

@@ -104,14 +104,28 @@ def _actor_parameters(policy: Any) -> list[Any]:
     return params
 
 
+def _actor_norm_layers(policy: Any) -> list[Any]:
+    """The actor's normalization layers with running statistics (CrossQ's batch renormalization)."""
+    actor = getattr(policy, "actor", None)
+    if actor is None:
+        return []
+    return [m for m in actor.modules() if hasattr(m, "momentum") and (hasattr(m, "ra_mean") or
+                                                                      hasattr(m, "running_mean"))]
+
+
 class WarmStartCallback(BaseCallback):
-    """Freezes the actor for the first `actor_warmup_steps` and ramps the domain ranges over `ramp_steps`."""
+    """Freezes the actor for the first `actor_warmup_steps` and ramps the domain ranges over `ramp_steps`.
+
+    Frozen means the policy acts exactly as it did: its weights, and (CrossQ) the running statistics of
+    its batch renormalization, which CrossQ's updates move in training mode even with no gradient; a
+    fresh buffer's narrow data would otherwise renormalize a frozen actor into another policy."""
 
     def __init__(self, actor_warmup_steps: int = 0, ramp_steps: int = 0, verbose: int = 0) -> None:
         super().__init__(verbose)
         self.actor_warmup_steps = int(actor_warmup_steps)
         self.ramp_steps = int(ramp_steps)
         self._frozen: bool | None = None
+        self._momentum: list[float] = []
 
     def _apply(self) -> None:
         from pentabot.training.curriculum import base_env
@@ -120,6 +134,14 @@ class WarmStartCallback(BaseCallback):
         if self.actor_warmup_steps > 0 and frozen != self._frozen:
             for p in _actor_parameters(self.model.policy):
                 p.requires_grad_(not frozen)
+            norms = _actor_norm_layers(self.model.policy)
+            if frozen:
+                self._momentum = [float(m.momentum) for m in norms]
+                for m in norms:
+                    m.momentum = 0.0
+            elif self._momentum:
+                for m, momentum in zip(norms, self._momentum, strict=True):
+                    m.momentum = momentum
             self._frozen = frozen
         sim = base_env(self.training_env).sim  # type: ignore[attr-defined]
         if sim.domain is not None and self.ramp_steps > 0:
