@@ -273,3 +273,9 @@ def test_a_fine_tune_keeps_the_replay_buffer_only_if_it_was_rewarded_the_same_wa
     capsys.readouterr()
     assert load().replay_buffer.size() == 0
     assert "(sigma_p, sigma_v) (0.1, 30), (0.05, 10), the fine-tune with (0.05, 10)" in capsys.readouterr().out
+    # unless the fine-tune's config says to keep it anyway (or never to)
+    cfg = yaml.safe_load(run.config_path.read_text())
+    for mode, size in (("always", 1), ("never", 0)):
+        run.config_path.write_text(yaml.safe_dump({**cfg, "finetune_replay": mode}))
+        assert load().replay_buffer.size() == size
+        assert f"finetune_replay {mode}" in capsys.readouterr().out

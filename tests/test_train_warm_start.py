@@ -71,7 +71,8 @@ def test_a_frozen_crossq_actor_acts_exactly_as_before_batch_renormalization_incl
     env = PentabotVecEnv("2d", 4, seed=0, obs_version=2)
     model = CrossQ("MlpPolicy", env, learning_starts=0, batch_size=64, policy_delay=1, seed=0, device="cpu",
                    policy_kwargs={"net_arch": {"pi": [32, 32], "qf": [64, 64]}})
-    obs = np.random.default_rng(0).normal(0.0, 1.0, (64, env.observation_space.shape[0])).astype(np.float32)
+    n_obs = int(np.prod(env.observation_space.shape or (0,)))
+    obs = np.random.default_rng(0).normal(0.0, 1.0, (64, n_obs)).astype(np.float32)
 
     def act() -> np.ndarray:
         return model.predict(obs, deterministic=True)[0]

@@ -103,6 +103,13 @@ COMMON_SCHEMA: dict[str, Any] = {
     "domain_ramp_steps": Field(
         int, default=0, min=0, doc="env steps over which the domain ranges widen from 0 to full"
     ),
+    "finetune_replay": Field(
+        str,
+        default="matching",
+        choices=("matching", "always", "never"),
+        doc="an off-policy fine-tune (--from) starts with the source's replay buffer: only if it was rewarded as "
+        "the fine-tune rewards (matching), whatever its rewards (always: a critic that has seen the falls), or not",
+    ),
     # Uniform domain randomization over the robustness bench's ranges (pentabot.sim.domain); defaults = off.
     "domain": {key: Field(float, default=d, min=lo, max=hi, doc=doc) for key, (d, lo, hi, doc) in DOMAIN_KEYS.items()},
     "randomize": {

@@ -403,7 +403,7 @@ def _load_model(p: _Prepared, run: RunFolder, env: Any, kind: str = "latest", tb
         sect = p.cfg[p.algo]
         kw.update({k: sect[k] for k in FINETUNE_OFF_POLICY_KEYS})
         kw["learning_starts"] = 0
-        replay, why = source_replay(run, p.scenario, p.phases[-1])
+        replay, why = source_replay(run, p.scenario, p.phases[-1], str(p.cfg["finetune_replay"]))
         print(f"fine-tune: {why}")
     model = algo_class(p.algo).load(str(latest / "model.zip"), **kw)
     if p.algo == "ppo":
@@ -416,20 +416,26 @@ def _load_model(p: _Prepared, run: RunFolder, env: Any, kind: str = "latest", tb
     return model
 
 
-def source_replay(run: RunFolder, scenario: Any, phase: tuple[float, float]) -> tuple[Path | None, str]:
+def source_replay(run: RunFolder, scenario: Any, phase: tuple[float, float],
+                  mode: str = "matching") -> tuple[Path | None, str]:
     """The replay buffer an off-policy fine-tune of `run` starts with, and why (one line).
 
-    Its transitions keep the rewards they were given, so it comes along only if the source rewarded
-    every one of them as the fine-tune will: the curriculum phase `phase` (sigma_p, sigma_v) over all the
-    steps the buffer spans, and the same reward terms (band bonus, duty-rate cost) in its scenario. A
-    critic fitted to a mix of two rewards, the share shifting as the buffer turns over, unlearns the policy.
-    best/ keeps no buffer: the run's newest (latest/) is the one."""
+    Its transitions keep the rewards they were given, so by default (`mode` "matching") it comes along
+    only if the source rewarded every one of them as the fine-tune will: the curriculum phase `phase`
+    (sigma_p, sigma_v) over all the steps the buffer spans, and the same reward terms (band bonus,
+    duty-rate cost) in its scenario. "always" keeps it anyway: a buffer filled by the fine-tune's own good
+    policy holds no falls, and a critic that never saw one can steer the actor into them (measured on the
+    3D CrossQ fine-tune, docs/experiments/sac3d.md). best/ keeps no buffer: the run's newest (latest/)."""
     from pentabot.model.scenario import load_scenario
     from pentabot.training.curriculum import phase_at
 
     path = run.model_dir("latest") / "replay_buffer.pkl"
+    if mode == "never":
+        return None, "finetune_replay never: an empty replay buffer, filled by the policy"
     if not path.is_file():
         return None, "the source run kept no replay buffer: an empty one, filled by the policy"
+    if mode == "always":
+        return path, "finetune_replay always: the source's replay buffer comes along, whatever its rewards"
     meta = run.meta
     state_path = run.model_dir("latest") / "state.json"
     end = int(json.loads(state_path.read_text()).get("num_timesteps", 0)) if state_path.is_file() else 0

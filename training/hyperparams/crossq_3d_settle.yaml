@@ -2,10 +2,11 @@
 # policy that has learned the task stops jumping between evaluations, and judged on the bench's own switches
 # (20 targets, 3 s dwell, on a seed no bench run uses) so best/ is what the bench will see.
 #   pentabot train --scenario 3d --from runs/3d-crossq-<run>/best --config training/hyperparams/crossq_3d_settle.yaml
-#       --steps 300000 --seed 1
-# The fine-tune rewards the curriculum's last phase; a source run that stopped before it (this file's
-# was stopped at 577 k of crossq_3d.yaml's 1 M steps, in phase 2) leaves its buffer behind (train.py,
-# source_replay), so the actor is frozen while the critic learns the new reward from the policy's own data.
+#       --steps 100000 --seed 1
+# The source's replay buffer comes along although its rewards are the curriculum's earlier phases (the source
+# stopped at 577 k of crossq_3d.yaml's 1 M steps, in phase 2): with an empty one, filled by the good policy, the
+# critic had never seen a fall and the actor collapsed to the floor within 20 k steps of its release (tried with
+# a 30 k-step critic-only warm-up, sac3d.md). No warm-up: the actor learns from the first step.
 algo: crossq
 scenario: 3d
 n_envs: 16
@@ -15,7 +16,7 @@ obs_version: 2
 net_arch: [128, 128]
 activation: relu
 checkpoint_every_steps: 250000
-actor_warmup_steps: 30000   # critic only: 30 k env steps = 3,750 gradient steps at this UTD
+finetune_replay: always
 eval:
   every_steps: 25000
   n_targets: 20
