@@ -31,7 +31,7 @@ CARDS = sorted(POLICY_DIR.glob("*.md"))
 def test_every_card_gives_a_valid_config_and_its_command(card, tmp_path):
     path, argv = write_card_config(card.stem, tmp_path / f"{card.stem}.yaml")
     data = yaml.safe_load(path.read_text())
-    assert data["algo"] in ("ppo", "sac") and data["net_arch"]
+    assert data["algo"] in ("ppo", "sac", "tqc", "crossq") and data["net_arch"]
     recorded = card_train_command(card)
     assert argv[:2] == ["pentabot", "train"] and recorded[:2] == ["pentabot", "train"]
     if "--from" in recorded:

@@ -33,3 +33,20 @@ def test_a_fine_tune_at_the_same_period_keeps_its_discount(tmp_path):
     p = _prepare(TrainOptions(scenario="2d", from_run="pentabot2d_robust", runs_dir=tmp_path, finetune_steps=1000))
     assert p.cfg["ppo"]["gamma"] == 0.99 and p.cfg["ppo"]["gae_lambda"] == 0.95 and p.cfg["actor_warmup_steps"] == 0
     assert p.cfg["eval"]["extra_scenarios"] == ["transport"]
+
+
+def test_a_fine_tune_draws_with_its_own_seed_not_the_source_s(tmp_path):
+    """SB3's load reseeds with the seed saved in the model; two fine-tunes of one source with different
+    --seed must not draw the same episodes and exploration noise."""
+    import torch
+
+    draws = []
+    for seed in (5, 6, 5):
+        p = _prepare(TrainOptions(scenario="2d", from_run="pentabot2d_robust", runs_dir=tmp_path / str(seed),
+                                  finetune_steps=1000, seed=seed, n_envs=64))
+        assert p.source is not None
+        model = _load_model(p, p.source[0], _make_env(p), p.source[1], tb_dir=tmp_path / "tb")
+        assert model.seed == seed
+        draws.append((torch.rand(4), model.env.reset()))
+    assert not torch.equal(draws[0][0], draws[1][0]) and not (draws[0][1] == draws[1][1]).all()
+    assert torch.equal(draws[0][0], draws[2][0]) and (draws[0][1] == draws[2][1]).all()

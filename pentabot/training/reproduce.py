@@ -147,9 +147,11 @@ def reproduce_section(
         "",
     ]
     if "--from" in argv:
+        whose = ("the fine-tune's own (`--config`, on the source's network shapes)" if "--config" in argv
+                 else "the source's, which `--from` keeps")
         lines += [
             "  This policy is a fine-tune (`--from`): the source run must exist first (its own card or run folder); "
-            "its config above is the source's, which `--from` keeps.",
+            f"its config above is {whose}.",
             "",
         ]
     if wall_s is not None:

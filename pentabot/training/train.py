@@ -395,6 +395,10 @@ def _load_model(p: _Prepared, run: RunFolder, env: Any, kind: str = "latest", tb
         env.obs_rms, env.ret_rms = loaded.obs_rms, loaded.ret_rms
     kw: dict[str, Any] = dict(env=env, device="cpu", tensorboard_log=str(tb_dir or run.tb_dir))
     finetune = p.source is not None
+    if finetune:
+        # SB3's load reseeds the generators and the env with the seed saved in the model: a fine-tune's
+        # --seed would be ignored and every fine-tune of one source would draw the same episodes.
+        kw["seed"] = int(p.seed)
     replay: Path | None = latest / "replay_buffer.pkl"
     if finetune and p.algo != "ppo":
         # A saved model keeps its own schedule; a fine-tune runs with its config's (--config, or a copied
