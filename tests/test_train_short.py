@@ -245,6 +245,7 @@ def test_fine_tune_from_a_shipped_style_archive_on_an_identified_rig(tmp_path, c
     assert main(["train", "--scenario", str(rig), "--from", str(archive), "--config", str(slow), "--steps", "256",
                  "--runs-dir", str(runs), "--name", "slow", "--no-progress"]) == 0
     assert yaml.safe_load((runs / "rig-ppo-slow" / "config.yaml").read_text())["ppo"]["learning_rate"] == 1e-5
+    assert f"--config {slow}" in (runs / "rig-ppo-slow" / "command.txt").read_text()  # what reproduces it
     # ... and is refused, with one line, where its networks would not hold the source's weights.
     wide = tmp_path / "wide.yaml"
     wide.write_text(yaml.safe_dump({**data, "net_arch": [32, 32]}), encoding="utf-8")

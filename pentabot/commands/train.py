@@ -109,7 +109,7 @@ def _command_line(args: argparse.Namespace, algo: str | None) -> list[str]:
             "--steps",
             str(args.steps),
         ]
-        return argv + _optional_flags(args) + ["--seed", str(args.seed)]
+        return argv + _optional_flags(args, ("--config", args.config)) + ["--seed", str(args.seed)]
     argv = ["pentabot", "train", "--scenario", str(args.scenario), "--algo", str(algo)]
     argv += ["--steps-per-phase", str(args.steps_per_phase), "--seed", str(args.seed)]
     argv += _optional_flags(args, ("--config", args.config))
