@@ -19,6 +19,9 @@ from typing import Any
 from pentabot.model.controllers.onnx_policy import LOAD_ADAPT_KEY
 from pentabot.training.run_folder import open_run
 
+# How the algorithms are written in prose (their config names are lower case).
+ALGO_NAMES = {"ppo": "PPO", "sac": "SAC", "tqc": "TQC", "crossq": "CrossQ"}
+
 
 def bench_command(scenario: str, onnx_path: Path, extra: list[str] | None = None) -> list[str]:
     """The `pentabot bench control` command line for a policy (as a user types it)."""
@@ -68,8 +71,13 @@ def card_text(
     run = open_run(run_path, check_versions=False)
     meta = run.meta
     summary: dict[str, Any] = {}
+    state_path = run.model_dir("latest") / "state.json"
     if (run.path / "summary.json").is_file():
         summary = json.loads((run.path / "summary.json").read_text())
+    elif state_path.is_file():  # stopped (kill, Ctrl-C) before its summary: what latest/ recorded
+        state = json.loads(state_path.read_text())
+        steps, wall = int(state.get("num_timesteps", 0)), float(state.get("train_wall_s", 0.0))
+        summary = {"total_steps": steps, "train_wall_s": wall, "env_steps_per_s": steps / wall if wall > 0 else 0.0}
     best: dict[str, Any] = {}
     if (run.path / "best" / "best.json").is_file():
         best = json.loads((run.path / "best" / "best.json").read_text())
@@ -80,7 +88,7 @@ def card_text(
     library = "sb3-contrib" if meta["algo"] in ("tqc", "crossq") else "stable-baselines3"
     warm = _warm_start(run.config(), meta.get('finetuned_from')) if run.config_path.is_file() else 'unknown'
     lines = [
-        f"# {onnx_path.name}: {meta['algo'].upper()} policy for scenario `{meta['scenario']}`",
+        f"# {onnx_path.name}: {ALGO_NAMES.get(meta['algo'], meta['algo'])} policy for scenario `{meta['scenario']}`",
         "",
         f"Made {time.strftime('%Y-%m-%d')} by `pentabot train` + `pentabot export` from run `{run.path.name}`.",
         "",
@@ -89,7 +97,7 @@ def card_text(
         "| | |",
         "|---|---|",
         f"| scenario | `{meta['scenario']}` (obs layout version {meta['obs_layout_version']}) |",
-        f"| algorithm | {meta['algo'].upper()} ({library}) |",
+        f"| algorithm | {ALGO_NAMES.get(meta['algo'], meta['algo'])} ({library}) |",
         f"| warm start | {warm} |",
         f"| action remapping | {'on' if meta.get('remap', True) else 'off'} |",
         f"| observed through | {_estimator_line(meta.get('estimator'))} |",
