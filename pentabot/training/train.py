@@ -265,14 +265,7 @@ FINETUNE_SAME_ALGO_KEYS = {"crossq": ("critic_net_arch",), "tqc": ("n_quantiles"
 def _finetune_config(path: str | Path, algo: str, source_cfg: dict[str, Any], from_run: str) -> dict[str, Any]:
     """--from with --config: the fine-tune's hyperparameters from that file (e.g. a smaller step size to
     settle a policy), refused where they would not fit the source's networks."""
-    from pentabot.config import load_file
-
-    data = load_file(path)
-    file_algo = data.get("algo", algo) if isinstance(data, dict) else algo
-    if file_algo != algo:
-        raise UsageError(f"--config {path} is for {file_algo} but --from {from_run} is a {algo} run; "
-                         f"give a {algo} file")
-    cfg = validate_hyperparams(data, algo, where=str(path))
+    cfg = load_hyperparams(path, algo)  # refuses a file for another algorithm, naming both
     keys = [(k, cfg[k], source_cfg[k]) for k in FINETUNE_SAME_KEYS]
     keys += [(f"{algo}.{k}", cfg[algo][k], source_cfg[algo][k]) for k in FINETUNE_SAME_ALGO_KEYS.get(algo, ())]
     for key, mine, theirs in keys:
@@ -377,7 +370,7 @@ def _new_model(p: _Prepared, env: Any, tb_dir: Path) -> Any:
 
 
 # What a fine-tune (--from) of an off-policy run takes from its config rather than from the saved model.
-FINETUNE_OFF_POLICY_KEYS = ("learning_rate", "learning_starts", "batch_size", "gradient_steps", "train_freq")
+FINETUNE_OFF_POLICY_KEYS = ("learning_rate", "batch_size", "gradient_steps", "train_freq")
 
 
 def _load_model(p: _Prepared, run: RunFolder, env: Any, kind: str = "latest", tb_dir: Path | None = None) -> Any:
