@@ -20,3 +20,17 @@ def test_a_run_stopped_before_its_summary_reports_its_latest_state(tmp_path):
     assert "| algorithm | CrossQ (sb3-contrib) |" in text
     assert "| env steps trained | 90000 |" in text
     assert "| wall time | 1200 s (20.0 min) |" in text and "| training speed | 75 env steps/s" in text
+
+
+def test_a_best_model_that_is_the_weight_average_says_so(tmp_path):
+    import yaml
+
+    run, _ = open_source("pentabot3d_crossq", tmp_path / "unpacked")
+    onnx = find_shipped("pentabot3d_crossq")
+    assert onnx is not None
+    assert "weight average" not in card_text(run.path, onnx, benches=[])
+    best = run.path / "best" / "best.json"
+    best.write_text(json.dumps({**json.loads(best.read_text()), "weights": "average"}))
+    cfg = yaml.safe_load(run.config_path.read_text())
+    run.config_path.write_text(yaml.safe_dump({**cfg, "policy_average_steps": 20000}))
+    assert "the actor's weight average over the last 20,000 env steps" in card_text(run.path, onnx, benches=[])

@@ -4,7 +4,8 @@ The policy is scored as it ships: the PolicyGraph (normalization + actor + clipp
 ONNX export traces) plus the scenario's action remapping and the adaptive load gain the export
 will give it (`load_adapt`, with OnnxPolicy's bumpless handover), driven by `run_bench` on a short fixed
 target sequence. Score (lower is better) = mean over axes of the relative mean error
-- success_weight * the fraction of targets reached and held.
+- success_weight * the fraction of targets reached and held (+ contact_step_cost per control period of wall
+contact).
 """
 
 from __future__ import annotations
@@ -78,6 +79,7 @@ class EvalResult:
     success_rate: float
     mean_speed_mm_s: float
     wall_s: float
+    contact_steps: int = 0  # control periods with the ball touching a wall or keep-out (the first scenario)
 
     def as_row(self) -> dict[str, Any]:
         row: dict[str, Any] = {"score": self.score}
@@ -86,6 +88,7 @@ class EvalResult:
         row["success_rate"] = self.success_rate
         row["mean_speed_mm_s"] = self.mean_speed_mm_s
         row["eval_wall_s"] = self.wall_s
+        row["contact_steps"] = self.contact_steps
         return row
 
 
@@ -97,13 +100,15 @@ def _metrics_of(result: Any) -> Any:
     return result
 
 
-def bench_score(rel_error: np.ndarray, success_rate: float, success_weight: float) -> float:
-    """Lower is better: mean relative error minus a bonus for reached-and-held targets."""
+def bench_score(rel_error: np.ndarray, success_rate: float, success_weight: float, contact_steps: int = 0,
+                contact_step_cost: float = 0.0) -> float:
+    """Lower is better: mean relative error minus a bonus for reached-and-held targets, plus a cost per
+    control period of wall contact (a rig's ball that grazes the enclosure)."""
     err = float(np.mean(rel_error))
     if not math.isfinite(err):
         return float("inf")
     succ = 0.0 if not math.isfinite(success_rate) else float(success_rate)
-    return err - success_weight * succ
+    return err - success_weight * succ + contact_step_cost * int(contact_steps)
 
 
 def evaluate_on_bench(controller: Any, scenario: Any, eval_cfg: dict[str, Any]) -> EvalResult:
@@ -127,13 +132,15 @@ def evaluate_on_bench(controller: Any, scenario: Any, eval_cfg: dict[str, Any]) 
         m = _metrics_of(result)
         rel = np.asarray(m.rel_error, dtype=float)
         succ = float(m.success_rate) if math.isfinite(float(m.success_rate)) else 0.0
-        scores.append(bench_score(rel, succ, float(eval_cfg["success_weight"])))
+        contacts = int(np.count_nonzero(result.contact)) if hasattr(result, "contact") else 0
+        scores.append(bench_score(rel, succ, float(eval_cfg["success_weight"]), contacts,
+                                  float(eval_cfg.get("contact_step_cost", 0.0))))
         if first is None:
-            first = (rel, float(m.success_rate), float(m.mean_speed_m_s) * 1000.0)
+            first = (rel, float(m.success_rate), float(m.mean_speed_m_s) * 1000.0, contacts)
     wall = time.perf_counter() - t0
     assert first is not None, "evaluation needs at least one seed"
-    rel, succ, speed = first
-    return EvalResult(float(np.mean(scores)), [float(x) for x in rel], succ, speed, wall)
+    rel, succ, speed, contacts = first
+    return EvalResult(float(np.mean(scores)), [float(x) for x in rel], succ, speed, wall, contacts)
 
 
 class BenchEvalCallback(BaseCallback):
@@ -154,8 +161,10 @@ class BenchEvalCallback(BaseCallback):
         obs_version: int = 1,
         on_eval: Any = None,
         load_adapt: str | None = None,
+        average: Any = None,
     ) -> None:
         super().__init__(verbose)
+        self.average = average  # a PolicyAverage (policy_average.py) scored beside the actor, or None
         self.load_adapt = load_adapt  # the load gain the export gives the policy: evaluated with it
         self.on_eval = on_eval  # callable(step, EvalResult) -> True to stop training (a sweep's early stopping)
         self.stop_requested = False
@@ -181,32 +190,46 @@ class BenchEvalCallback(BaseCallback):
             self.next_eval = (self.num_timesteps // self.every + 1) * self.every
         return not self.stop_requested
 
-    def evaluate_now(self) -> EvalResult:
-        """Evaluate the model as it is now; keep it as best/ if its score is the lowest so far."""
+    def _score_current(self) -> EvalResult:
         from stable_baselines3.common.vec_env import VecNormalize
 
         vecnorm = self.model.get_vec_normalize_env() if self.model is not None else None
         graph = build_policy_graph(self.model, vecnorm if isinstance(vecnorm, VecNormalize) else None)
         ctrl = PolicyGraphController(graph, self.scenario, self.remap, obs_version=self.obs_version,
                                      load_adapt=self.load_adapt)
-        res = evaluate_on_bench(ctrl, self.scenario, self.eval_cfg)
+        return evaluate_on_bench(ctrl, self.scenario, self.eval_cfg)
+
+    def evaluate_now(self) -> EvalResult:
+        """Evaluate the model as it is now (and its weight average, if kept); keep the better of them as
+        best/ if its score is the lowest so far. Returns the actor's own result."""
+        res = self._score_current()
         self.last = res
         for k, v in res.as_row().items():
             self.logger.record(f"eval/{k}", v)
-        # best_from_steps: a warm start's early evaluations score the copied policy, not what training made
-        improved = res.score < self.best_score and self.num_timesteps > int(self.eval_cfg.get("best_from_steps", 0))
         wall = float(self.wall_clock()) if self.wall_clock is not None else float("nan")
+        # best_from_steps: a warm start's early evaluations score the copied policy, not what training made
+        eligible = self.num_timesteps > int(self.eval_cfg.get("best_from_steps", 0))
+        improved = eligible and res.score < self.best_score
+        if improved:
+            self._keep_best(res, wall, "actor")
         self.run.append_csv(
             "evals.csv", {"step": self.num_timesteps, "train_wall_s": wall, **res.as_row(), "best": int(improved)}
         )
-        if improved:
-            self.best_score = res.score
-            folder = self.run.model_dir("best")
-            self.save_model(folder)
-            (folder / "best.json").write_text(
-                json.dumps({"step": self.num_timesteps, "train_wall_s": wall, **res.as_row()}, indent=2) + "\n",
-                encoding="utf-8",
-            )
+        if self.average is not None:
+            with self.average.swapped_in():
+                avg = self._score_current()
+                avg_improved = eligible and avg.score < self.best_score
+                if avg_improved:
+                    self._keep_best(avg, wall, "average")
+            for k, v in avg.as_row().items():
+                self.logger.record(f"eval_average/{k}", v)
+            self.run.append_csv("evals_average.csv", {"step": self.num_timesteps, "train_wall_s": wall,
+                                                      **avg.as_row(), "best": int(avg_improved)})
+            improved = improved or avg_improved
+            if self.verbose:
+                print(f"eval @ {self.num_timesteps} (weight average): rel_error "
+                      f"{' '.join(f'{e:.4f}' for e in avg.rel_error)} success {avg.success_rate:.2f} "
+                      f"score {avg.score:.4f}{' (best)' if avg_improved else ''}")
         if self.verbose:
             rel = " ".join(f"{e:.4f}" for e in res.rel_error)
             print(
@@ -217,3 +240,14 @@ class BenchEvalCallback(BaseCallback):
         if self.on_eval is not None and not self.stop_requested and self.on_eval(int(self.num_timesteps), res):
             self.stop_requested = True
         return res
+
+    def _keep_best(self, res: EvalResult, wall: float, weights: str) -> None:
+        """Save the model as it is now (weights: 'actor', or 'average' while swapped in) to best/."""
+        self.best_score = res.score
+        folder = self.run.model_dir("best")
+        self.save_model(folder)
+        (folder / "best.json").write_text(
+            json.dumps({"step": self.num_timesteps, "train_wall_s": wall, **res.as_row(), "weights": weights},
+                       indent=2) + "\n",
+            encoding="utf-8",
+        )

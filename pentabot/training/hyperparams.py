@@ -110,6 +110,13 @@ COMMON_SCHEMA: dict[str, Any] = {
         doc="an off-policy fine-tune (--from) starts with the source's replay buffer: only if it was rewarded as "
         "the fine-tune rewards (matching), whatever its rewards (always: a critic that has seen the falls), or not",
     ),
+    "policy_average_steps": Field(
+        int,
+        default=0,
+        min=0,
+        doc="env steps an exponential moving average of the actor's weights spans (policy_average.py): each "
+        "evaluation also scores the average, best/ keeps whichever is better; 0 = off",
+    ),
     # Uniform domain randomization over the robustness bench's ranges (pentabot.sim.domain); defaults = off.
     "domain": {key: Field(float, default=d, min=lo, max=hi, doc=doc) for key, (d, lo, hi, doc) in DOMAIN_KEYS.items()},
     "randomize": {
@@ -129,6 +136,10 @@ COMMON_SCHEMA: dict[str, Any] = {
         ),
         "success_weight": Field(
             float, default=0.05, min=0.0, doc="score = mean relative error - success_weight * success fraction"
+        ),
+        "contact_step_cost": Field(
+            float, default=0.0, min=0.0,
+            doc="score + this per control period with the ball touching a wall (best/ avoids a policy that grazes)",
         ),
         "extra_scenarios": Field(
             list, default=[], doc="more scenarios (names or files) the score averages over, e.g. [transport]"

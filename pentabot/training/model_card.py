@@ -57,6 +57,13 @@ def _fmt_s(seconds: float | None) -> str:
     return f"{seconds:.0f} s ({seconds / 60:.1f} min)"
 
 
+def _average_words(best: dict[str, Any], config: dict[str, Any]) -> str:
+    """', the actor's weight average over N env steps' when best/ holds the average (policy_average.py)."""
+    if best.get("weights") != "average":
+        return ""
+    return f", the actor's weight average over the last {int(config.get('policy_average_steps', 0)):,} env steps"
+
+
 def card_text(
     run_path: Path,
     onnx_path: Path,
@@ -86,7 +93,8 @@ def card_text(
     onnx_meta = read_metadata(onnx_path)
     kind = onnx_meta.get("pentabot.run", "").rpartition("/")[2] or "best"   # which saved model was exported
     library = "sb3-contrib" if meta["algo"] in ("tqc", "crossq") else "stable-baselines3"
-    warm = _warm_start(run.config(), meta.get('finetuned_from')) if run.config_path.is_file() else 'unknown'
+    run_cfg = run.config() if run.config_path.is_file() else {}
+    warm = _warm_start(run_cfg, meta.get('finetuned_from')) if run_cfg else 'unknown'
     lines = [
         f"# {onnx_path.name}: {ALGO_NAMES.get(meta['algo'], meta['algo'])} policy for scenario `{meta['scenario']}`",
         "",
@@ -105,8 +113,8 @@ def card_text(
         f"| curriculum | (sigma_p, sigma_v) = {', '.join(str(tuple(p)) for p in meta.get('phases', []))}, "
         f"{meta.get('steps_per_phase')} steps per phase (sigma_p: error / workspace extent; sigma_v: mm/s) |",
         f"| env steps trained | {summary.get('total_steps', onnx_meta.get('pentabot.steps'))} |",
-        f"| best model | step {best.get('step')} (bench score {best.get('score', float('nan')):.4f} on the "
-        "training-time evaluation) |",
+        f"| best model | step {best.get('step')}{_average_words(best, run_cfg)} (bench score "
+        f"{best.get('score', float('nan')):.4f} on the training-time evaluation) |",
         *([f"| exported model | {kind} (step {onnx_meta.get('pentabot.steps')}), not the best |"]
           if kind != "best" else []),
         f"| wall time | {_fmt_s(summary.get('train_wall_s'))} |",

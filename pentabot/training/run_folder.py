@@ -140,13 +140,21 @@ class RunFolder:
             f.write(f"{stamp}  {line}\n")
 
     def append_csv(self, name: str, row: dict[str, Any]) -> None:
-        """Append one row to a CSV file of the run (header written on first use)."""
+        """Append one row to a CSV file of the run (header written on first use). A file begun by an older
+        version keeps its columns: the row is written in the header's order, a column the row lacks empty
+        and a key the header lacks left out, so a resumed run's file stays one table."""
         p = self.path / name
         new = not p.exists()
+        header = list(row)
+        if not new:
+            with open(p, encoding="utf-8") as f:
+                first = f.readline().rstrip("\n")
+            if first:
+                header = first.split(",")
         with open(p, "a", encoding="utf-8") as f:
             if new:
-                f.write(",".join(row) + "\n")
-            f.write(",".join(_fmt(v) for v in row.values()) + "\n")
+                f.write(",".join(header) + "\n")
+            f.write(",".join(_fmt(row[k]) if k in row else "" for k in header) + "\n")
 
     def find_model(self, kind: str) -> Path:
         """Path of model.zip of the best / final / latest model; clear error if it is missing."""

@@ -468,8 +468,9 @@ def _same_reward_terms(a: Any, b: Any) -> bool:
     return bool(rest(a) == rest(b))
 
 
-def _saver(model: Any) -> Callable[..., None]:
-    """A function saving the model (and VecNormalize statistics) into a folder."""
+def _saver(model: Any, average: Any = None) -> Callable[..., None]:
+    """A function saving the model (and VecNormalize statistics) into a folder; with replay (latest/) also
+    the replay buffer and the actor's weight average, what `--resume` needs."""
 
     def save(folder: Path, replay: bool = False) -> None:
         folder.mkdir(parents=True, exist_ok=True)
@@ -479,6 +480,8 @@ def _saver(model: Any) -> Callable[..., None]:
             vn.save(str(folder / "vecnormalize.pkl"))
         if replay and hasattr(model, "save_replay_buffer"):
             model.save_replay_buffer(str(folder / "replay_buffer.pkl"))
+        if replay and average is not None:
+            average.save(folder)
 
     return save
 
@@ -554,10 +557,22 @@ def train(opts: TrainOptions) -> TrainResult:
             state = json.loads(state_path.read_text()) if state_path.is_file() else {}
             prior_wall_s = float(state.get("train_wall_s", 0.0))
             prior_cpu_s = float(state.get("train_cpu_s", 0.0))
-        run.append_command(opts.argv)
-        save = _saver(model)
         start_steps = int(model.num_timesteps)
         remaining = max(total - start_steps, 0)
+        if remaining == 0 and p.run is not None:
+            raise UsageError(
+                f"{run.path} has already run its planned {total} env steps ({start_steps} done): nothing to resume. "
+                f"To train it further, fine-tune it: pentabot train --from {run.path} --steps N"
+            )
+        run.append_command(opts.argv)
+        average = None
+        if int(p.cfg["policy_average_steps"]) > 0:
+            from pentabot.training.policy_average import PolicyAverage
+
+            average = PolicyAverage(model.policy, int(p.cfg["policy_average_steps"]), int(p.cfg["n_envs"]))
+            if p.run is not None and not average.load(run.model_dir("latest")):
+                print("resume: latest/ holds no weight average of this actor; it starts from the current weights")
+        save = _saver(model, average)
 
         progress = ProgressCallback(
             run, total, p.steps_per_phase, prior_wall_s, enabled=opts.progress, n_phases=len(p.phases),
@@ -574,6 +589,7 @@ def train(opts: TrainOptions) -> TrainResult:
             obs_version=int(p.cfg["obs_version"]),
             on_eval=opts.on_eval,
             load_adapt=run.meta.get("load_adapt"),
+            average=average,
         )
         ckpt = CheckpointCallback(run, save, int(p.cfg["checkpoint_every_steps"]), progress)
         from pentabot.training.callbacks import WallBudgetCallback
@@ -589,6 +605,10 @@ def train(opts: TrainOptions) -> TrainResult:
             WallBudgetCallback(opts.max_wall_s, progress.train_wall_s, prior_wall_s, opts.max_cpu_s,
                                progress.train_cpu_s, prior_cpu_s),
         ]
+        if average is not None:
+            from pentabot.training.policy_average import PolicyAverageCallback
+
+            steps.insert(0, PolicyAverageCallback(average))  # before the evaluator: it scores this step's average
         if p.algo == "sac" and int(p.cfg["sac"]["q_report_every_steps"]) > 0:
             from pentabot.training.regularized_sac import QCheckCallback
 
