@@ -10,8 +10,8 @@ from pentabot import cli_args as ca
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--policy-2d", default="pentabot2d_ppo", type=ca.text("--policy-2d", 1000),
                         help="2D policy (default the shipped one)")
-    parser.add_argument("--policy-3d", default="pentabot3d_sac", type=ca.text("--policy-3d", 1000),
-                        help="3D policy (default the shipped one)")
+    parser.add_argument("--policy-3d", default="pentabot3d_crossq", type=ca.text("--policy-3d", 1000),
+                        help="3D policy (default the SAC-family one learned from scratch, as the paper's SAC)")
     parser.add_argument("--also-2d", nargs="*", default=[], type=ca.POLICY, metavar="POLICY",
                         help="more 2D policies to put beside the main one")
     parser.add_argument("--also-3d", nargs="*", default=[], type=ca.POLICY, metavar="POLICY",
