@@ -145,3 +145,20 @@ def test_resuming_a_finished_run_says_so(tmp_path, capsys):
     code = main(["train", "--resume", str(tmp_path / "runs" / "2d-ppo-done"), "--no-progress"])
     err = capsys.readouterr().err
     assert code != 0 and "nothing to resume" in err and "--from" in err and "Traceback" not in err
+
+
+def test_the_average_follows_the_actor_through_crossq_updates():
+    """update() reads the actor's tensors taken at construction: training must change those in place
+    (weights by the optimizer, batch-renormalization statistics by the forward pass)."""
+    from sb3_contrib import CrossQ
+
+    model = CrossQ("MlpPolicy", "Pendulum-v1", policy_kwargs={"net_arch": [16, 16]}, seed=0, device="cpu",
+                   learning_starts=50, batch_size=32)
+    avg = PolicyAverage(model.policy, horizon_steps=1, n_envs=1)  # rate 1: the average is the actor after update()
+    model.learn(200)
+    avg.update()
+    now = actor_state(model.policy)
+    moved = [k for k, v in now.items() if v.is_floating_point()]
+    assert any("ra_mean" in k for k in moved)
+    for k in moved:
+        assert torch.equal(avg.average[k], now[k]), k

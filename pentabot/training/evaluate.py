@@ -204,42 +204,36 @@ class BenchEvalCallback(BaseCallback):
         best/ if its score is the lowest so far. Returns the actor's own result."""
         res = self._score_current()
         self.last = res
-        for k, v in res.as_row().items():
-            self.logger.record(f"eval/{k}", v)
         wall = float(self.wall_clock()) if self.wall_clock is not None else float("nan")
         # best_from_steps: a warm start's early evaluations score the copied policy, not what training made
         eligible = self.num_timesteps > int(self.eval_cfg.get("best_from_steps", 0))
-        improved = eligible and res.score < self.best_score
-        if improved:
-            self._keep_best(res, wall, "actor")
-        self.run.append_csv(
-            "evals.csv", {"step": self.num_timesteps, "train_wall_s": wall, **res.as_row(), "best": int(improved)}
-        )
+        self._record(res, wall, eligible, "actor")
         if self.average is not None:
             with self.average.swapped_in():
-                avg = self._score_current()
-                avg_improved = eligible and avg.score < self.best_score
-                if avg_improved:
-                    self._keep_best(avg, wall, "average")
-            for k, v in avg.as_row().items():
-                self.logger.record(f"eval_average/{k}", v)
-            self.run.append_csv("evals_average.csv", {"step": self.num_timesteps, "train_wall_s": wall,
-                                                      **avg.as_row(), "best": int(avg_improved)})
-            improved = improved or avg_improved
-            if self.verbose:
-                print(f"eval @ {self.num_timesteps} (weight average): rel_error "
-                      f"{' '.join(f'{e:.4f}' for e in avg.rel_error)} success {avg.success_rate:.2f} "
-                      f"score {avg.score:.4f}{' (best)' if avg_improved else ''}")
-        if self.verbose:
-            rel = " ".join(f"{e:.4f}" for e in res.rel_error)
-            print(
-                f"eval @ {self.num_timesteps}: rel_error {rel} success {res.success_rate:.2f} score "
-                f"{res.score:.4f}{' (best)' if improved else ''}"
-            )
+                self._record(self._score_current(), wall, eligible, "average")
         # after a stop, the run's closing evaluation is not reported again
         if self.on_eval is not None and not self.stop_requested and self.on_eval(int(self.num_timesteps), res):
             self.stop_requested = True
         return res
+
+    def _record(self, res: EvalResult, wall: float, eligible: bool, weights: str) -> None:
+        """Log one evaluation of the actor (evals.csv, eval/*) or of its average (evals_average.csv,
+        eval_average/*), and keep the model as it is now as best/ if it improved."""
+        improved = eligible and res.score < self.best_score
+        if improved:
+            self._keep_best(res, wall, weights)
+        tag, csv_name = ("eval", "evals.csv") if weights == "actor" else ("eval_average", "evals_average.csv")
+        for k, v in res.as_row().items():
+            self.logger.record(f"{tag}/{k}", v)
+        self.run.append_csv(
+            csv_name, {"step": self.num_timesteps, "train_wall_s": wall, **res.as_row(), "best": int(improved)}
+        )
+        if self.verbose:
+            rel = " ".join(f"{e:.4f}" for e in res.rel_error)
+            print(
+                f"eval @ {self.num_timesteps}{'' if weights == 'actor' else ' (weight average)'}: rel_error {rel} "
+                f"success {res.success_rate:.2f} score {res.score:.4f}{' (best)' if improved else ''}"
+            )
 
     def _keep_best(self, res: EvalResult, wall: float, weights: str) -> None:
         """Save the model as it is now (weights: 'actor', or 'average' while swapped in) to best/."""

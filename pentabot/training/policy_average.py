@@ -44,22 +44,25 @@ class PolicyAverage:
         self.horizon_steps = int(horizon_steps)
         # per vectorized step: the weight of the newest weights, so the average spans ~horizon_steps env steps
         self.rate = min(1.0, float(n_envs) / float(horizon_steps))
-        self.average = {k: v.detach().clone() for k, v in actor_state(policy).items()}
+        # The actor's live tensors, taken once: the optimizer, batch renormalization and load_state_dict all
+        # change them in place, so update() (every vectorized step) need not rebuild the policy's state_dict.
+        self._live = actor_state(policy)
+        self.average = {k: v.detach().clone() for k, v in self._live.items()}
 
     @torch.no_grad()
     def update(self) -> None:
         """Move the average toward the actor's current state by `rate`."""
-        for k, v in actor_state(self.policy).items():
+        for k, v in self._live.items():
             avg = self.average[k]
             if avg.is_floating_point():
-                avg.lerp_(v.detach(), self.rate)
+                avg.lerp_(v, self.rate)
             else:
                 avg.copy_(v)
 
     @contextmanager
     def swapped_in(self) -> Iterator[None]:
         """The averaged weights in the policy for the block (to evaluate or save it), the actor's after."""
-        own = {k: v.detach().clone() for k, v in actor_state(self.policy).items()}
+        own = {k: v.clone() for k, v in self._live.items()}
         self.policy.load_state_dict(self.average, strict=False)
         try:
             yield
