@@ -132,7 +132,7 @@ def test_a_run_scores_the_average_beside_the_actor_and_resumes_it(tmp_path, caps
     assert "latest/ holds no weight average" in capsys.readouterr().out
 
 
-def test_resuming_a_finished_run_says_so(tmp_path, capsys):
+def test_resuming_a_finished_run_says_so(tmp_path, capsys, monkeypatch):
     data = yaml.safe_load((HYPERPARAMS_DIR / "ppo_2d.yaml").read_text())
     data.update({"n_envs": 8, "checkpoint_every_steps": 1000})
     data["ppo"].update({"n_steps": 64, "batch_size": 256, "n_epochs": 1})
@@ -142,6 +142,12 @@ def test_resuming_a_finished_run_says_so(tmp_path, capsys):
     assert main(["train", "--scenario", "2d", "--config", str(cfg), "--steps-per-phase", "512", "--runs-dir",
                  str(tmp_path / "runs"), "--name", "done", "--no-progress"]) == 0
     capsys.readouterr()
+    import pentabot.training.train as train_mod
+
+    def no_env(*_a, **_k):  # the refusal comes before the envs and the model are built
+        raise AssertionError("built the envs of a run it refuses to resume")
+
+    monkeypatch.setattr(train_mod, "_make_env", no_env)
     code = main(["train", "--resume", str(tmp_path / "runs" / "2d-ppo-done"), "--no-progress"])
     err = capsys.readouterr().err
     assert code != 0 and "nothing to resume" in err and "--from" in err and "Traceback" not in err

@@ -135,6 +135,26 @@ class _Prepared:
             self.phases = PAPER_PHASES
 
 
+def _latest_state(run: RunFolder) -> dict[str, Any]:
+    """latest/state.json of `run` (env steps, wall and CPU time so far), {} where it has none."""
+    path = run.model_dir("latest") / "state.json"
+    return json.loads(path.read_text()) if path.is_file() else {}
+
+
+def _latest_steps(run: RunFolder) -> int:
+    """The env steps `run`'s latest/ was saved at (0 where it does not say)."""
+    return int(_latest_state(run).get("num_timesteps", 0))
+
+
+def _refuse_finished(run: RunFolder, total: int, done: int) -> None:
+    """`--resume` of a run that has run its planned steps: nothing to do, and SB3 would fail on it."""
+    if done >= total > 0:
+        raise UsageError(
+            f"{run.path} has already run its planned {total} env steps ({done} done): nothing to resume. "
+            f"To train it further, fine-tune it: pentabot train --from {run.path} --steps N"
+        )
+
+
 def _prepare(opts: TrainOptions) -> _Prepared:
     from pentabot.model.scenario import load_scenario
 
@@ -149,7 +169,7 @@ def _prepare(opts: TrainOptions) -> _Prepared:
         scenario_arg = str(meta.get("scenario_source", meta["scenario"]))
         scenario = load_scenario(scenario_arg)
         phases: tuple[tuple[float, float], ...] = tuple((float(a), float(b)) for a, b in meta.get("phases", ()))
-        return _Prepared(
+        prepared = _Prepared(
             scenario,
             scenario_arg,
             algo,
@@ -161,6 +181,9 @@ def _prepare(opts: TrainOptions) -> _Prepared:
             run.path,
             phases=phases,
         )
+        # refused before the envs and the model are built (seconds, and a replay buffer of ~100 MB)
+        _refuse_finished(run, prepared.steps_per_phase * len(prepared.phases), _latest_steps(run))
+        return prepared
     if opts.from_run:
         return _prepare_finetune(opts)
     if opts.algo not in ALGOS:
@@ -434,8 +457,7 @@ def source_replay(run: RunFolder, scenario: Any, phase: tuple[float, float],
     if mode == "always":
         return path, "finetune_replay always: the source's replay buffer comes along, whatever its rewards"
     meta = run.meta
-    state_path = run.model_dir("latest") / "state.json"
-    end = int(json.loads(state_path.read_text()).get("num_timesteps", 0)) if state_path.is_file() else 0
+    end = _latest_steps(run)
     size = int(validate_hyperparams(run.config(), str(meta["algo"]), where=str(run.config_path))[
         str(meta["algo"])]["buffer_size"])
     phases = [tuple(float(v) for v in ph) for ph in meta.get("phases", [])]
@@ -553,17 +575,13 @@ def train(opts: TrainOptions) -> TrainResult:
         else:
             run = p.run
             model = _load_model(p, run, env)
-            state_path = run.model_dir("latest") / "state.json"
-            state = json.loads(state_path.read_text()) if state_path.is_file() else {}
+            state = _latest_state(run)
             prior_wall_s = float(state.get("train_wall_s", 0.0))
             prior_cpu_s = float(state.get("train_cpu_s", 0.0))
         start_steps = int(model.num_timesteps)
         remaining = max(total - start_steps, 0)
-        if remaining == 0 and p.run is not None:
-            raise UsageError(
-                f"{run.path} has already run its planned {total} env steps ({start_steps} done): nothing to resume. "
-                f"To train it further, fine-tune it: pentabot train --from {run.path} --steps N"
-            )
+        if p.run is not None:
+            _refuse_finished(run, total, start_steps)
         run.append_command(opts.argv)
         average = None
         if int(p.cfg["policy_average_steps"]) > 0:
