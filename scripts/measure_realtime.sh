@@ -2,9 +2,9 @@
 # The real-time figures of the README ("Holding a deadline", "Wall-clock hardware-in-the-loop"), in one go.
 # Run from the repository root on a quiet machine:  sh scripts/measure_realtime.sh [DURATION_S]   (default 60)
 
-# Expected run time at 60 s per HIL run: ~17 min (9 HIL runs of 60 s + start-up ~15-25 s each,
+# Expected run time at 60 s per HIL run: ~20 min (11 HIL runs of 60 s + start-up ~15-25 s each,
 # the benches ~4 min;
-# the shipped policies are trained at 10 ms: at 1 ms only pid and model run). Figures land in $OUT/summary.txt.
+# at 1 ms the 1 ms policy, pid and model run). Figures land in $OUT/summary.txt.
 set -u
 D=${1:-60}
 OUT=${OUT:-out/realtime}
@@ -33,6 +33,8 @@ run e10      # 10 ms, 100 fps, the shipped policy, emulator
 run s10      --board simavr
 run e10rob   --controller pentabot/policies/pentabot2d_robust.onnx
 run s10rob   --board simavr --controller pentabot/policies/pentabot2d_robust.onnx
+run e1pol    $fast                  # 1 ms, the 1 ms policy (pentabot2d_1ms, hil's default at 1 ms)
+run s1pol    --board simavr $fast
 run e1pid    $fast --controller pid
 run e1model  $fast --controller model
 run s1pid    --board simavr $fast --controller pid
