@@ -16,7 +16,7 @@ from pentabot.sim.closed_loop import run_bench
 from pentabot.model.controller import ControlInput
 from pentabot.model.controllers.factory import make_controller
 from pentabot.model.controllers.onnx_policy import OnnxPolicy
-from pentabot.model.observation import OBS_LAYOUT_VERSION, SUPPORTED_VERSIONS, ObservationBuilder
+from pentabot.model.observation import SUPPORTED_VERSIONS, ObservationBuilder
 from pentabot.model.remap import remap_weight
 from pentabot.model.scenario import load_scenario
 
@@ -92,7 +92,8 @@ def test_unknown_obs_layout_version_is_refused_naming_both(tmp_path):
     s = load_scenario("2d")
     newer = max(SUPPORTED_VERSIONS) + 1
     make_policy(tmp_path / "p.onnx", s, obs_layout_version=str(newer))
-    with pytest.raises(PentabotError, match=rf"version {newer}.*versions 1, 2 \(newest {OBS_LAYOUT_VERSION}\)"):
+    listed = ", ".join(map(str, SUPPORTED_VERSIONS))
+    with pytest.raises(PentabotError, match=rf"version {newer}.*versions {listed}: use a newer pentabot"):
         OnnxPolicy(tmp_path / "p.onnx", s)
 
 

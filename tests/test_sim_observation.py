@@ -209,6 +209,40 @@ def test_version_2_appends_the_error_integral_and_the_average_action(s2):
     assert o2[0, 23] == 0.0 and o2[1, 23] > 0.0
 
 
+def test_version_3_appends_the_position_and_action_history(s2):
+    """Version 3 = version 2 + f0.pos and f0.act of the observations 3 .. 2 + HISTORY_STEPS
+    steps ago, newest first; a (re)start fills the history with that first observation."""
+    from pentabot.model.observation import HISTORY_STEPS, N_FRAMES
+
+    b2, b3 = ObservationBuilder(s2, version=2), ObservationBuilder(s2, version=3)
+    per = s2.dim + s2.n_coils
+    assert b3.obs_dim == b2.obs_dim + HISTORY_STEPS * per == len(observation_layout(s2, 3))
+    assert observation_layout(s2, 3)[b2.obs_dim:b2.obs_dim + per] == ["h3.pos_x", "h3.pos_y", "h3.act_0", "h3.act_1"]
+    n = 3
+    b2.reset(n)
+    b3.reset(n)
+    rng = np.random.default_rng(4)
+    dt, seen = s2.control_period_s, []
+    for k in range(20):
+        pos = s2.workspace_center_m + rng.uniform(-0.01, 0.01, (n, 2))
+        act, tgt = rng.uniform(-1, 1, (n, 2)), s2.workspace_center_m[None].repeat(n, 0)
+        if k == 12:   # env 1 starts over: its history is its new first observation again
+            b2.reset_envs(np.array([1]))
+            b3.reset_envs(np.array([1]))
+        o2 = b2.push(pos, np.zeros((n, 2)), k * dt, act, tgt)
+        o3 = b3.push(pos, np.zeros((n, 2)), k * dt, act, tgt)
+        np.testing.assert_array_equal(o3[:, :b2.obs_dim], o2)   # version 3 starts with version 2
+        now = np.concatenate([o2[:, 0:2], o2[:, 5:7]], axis=1)   # f0.pos, f0.act
+        seen.append(now)
+        hist = o3[:, b2.obs_dim:].reshape(n, HISTORY_STEPS, per)
+        for j in range(HISTORY_STEPS):
+            lag = N_FRAMES + j
+            for e in range(n):
+                start = 12 if (e == 1 and k >= 12) else 0
+                want = seen[max(k - lag, start)][e]
+                np.testing.assert_array_equal(hist[e, j], want, err_msg=f"step {k} env {e} lag {lag}")
+
+
 def test_few_env_block_path_gives_the_same_bits_as_the_many_env_column_path() -> None:
     """ObservationBuilder.push computes few envs (the host's one) in blocks and many column by
     column: the same observations, bit for bit, through resets and pushes of a subset."""
@@ -335,14 +369,15 @@ def test_push_one_is_push_bit_for_bit(name):
         two.push_one(z, z, 0.0, np.zeros(s.n_coils), z)
 
 
-@pytest.mark.parametrize("name, n_envs", [("2d", 1), ("3d", 1), ("3d", 8)])
-def test_extension_of_all_envs_is_the_indexed_path_bit_for_bit(name, n_envs):
+@pytest.mark.parametrize("name, n_envs, version", [("2d", 1, 2), ("3d", 1, 2), ("3d", 8, 2), ("2d", 1, 3),
+                                                   ("3d", 8, 3)])
+def test_extension_of_all_envs_is_the_indexed_path_bit_for_bit(name, n_envs, version):
     """extend(obs) (all envs: the host's path, in place) equals extend(obs, idx=all) (the
     general path) bit for bit, through resets, per-env restarts, NaN and large values."""
     from pentabot.model.observation import ObservationExtension, observation_dim
 
     s = load_scenario(name)
-    fast, ref = ObservationExtension(s, n_envs), ObservationExtension(s, n_envs)
+    fast, ref = ObservationExtension(s, n_envs, version), ObservationExtension(s, n_envs, version)
     everyone = np.arange(n_envs)
     rng = np.random.default_rng(1)
     for k in range(600):
@@ -361,19 +396,20 @@ def test_extension_of_all_envs_is_the_indexed_path_bit_for_bit(name, n_envs):
         assert np.array_equal(got.view(np.uint32), want.view(np.uint32)), k
         assert np.array_equal(fast.integral.view(np.uint32), ref.integral.view(np.uint32))
         assert np.array_equal(fast.ema.view(np.uint32), ref.ema.view(np.uint32))
+        assert np.array_equal(fast.history.view(np.uint32), ref.history.view(np.uint32))
 
 
-@pytest.mark.parametrize("name", ["2d", "3d"])
-def test_extension_of_one_env_in_floats_is_the_array_path_bit_for_bit(name):
+@pytest.mark.parametrize("name, version", [("2d", 2), ("3d", 2), ("2d", 3), ("3d", 3)])
+def test_extension_of_one_env_in_floats_is_the_array_path_bit_for_bit(name, version):
     """extend_one (a policy on the host, every cycle: Python floats rounded to float32) equals
     extend (numpy float32) bit for bit, through resets, NaN, huge values (inf) and clipping, and
     PolicyObservation.into writes what PolicyObservation gives."""
     from pentabot.model.observation import ObservationExtension, PolicyObservation, observation_dim
 
     s = load_scenario(name)
-    fast, ref = ObservationExtension(s, 1), ObservationExtension(s, 1)
-    pol_fast, pol_ref = PolicyObservation(s, 2), PolicyObservation(s, 2)
-    row = np.zeros(observation_dim(s, 2), np.float32)
+    fast, ref = ObservationExtension(s, 1, version), ObservationExtension(s, 1, version)
+    pol_fast, pol_ref = PolicyObservation(s, version), PolicyObservation(s, version)
+    row = np.zeros(observation_dim(s, version), np.float32)
     rng = np.random.default_rng(2)
     for k in range(600):
         if k % 250 == 0:
@@ -393,6 +429,7 @@ def test_extension_of_one_env_in_floats_is_the_array_path_bit_for_bit(name):
         assert np.array_equal(got.view(np.uint32), want.view(np.uint32)), k
         assert np.array_equal(fast.integral.view(np.uint32), ref.integral.view(np.uint32))
         assert np.array_equal(fast.ema.view(np.uint32), ref.ema.view(np.uint32))
+        assert np.array_equal(fast.history.view(np.uint32), ref.history.view(np.uint32))
         pol_fast.into(base[0], row)
         assert np.array_equal(row.view(np.uint32), want_pol.view(np.uint32)), k
     with pytest.raises(ValueError, match="width"):

@@ -120,7 +120,9 @@ def _fake_run(tmp_path: Path, **meta_changes) -> Path:
 
 
 def test_run_folder_of_another_observation_layout_is_refused(capsys, tmp_path):
-    run = _fake_run(tmp_path, obs_layout_version=current_versions()["obs_layout_version"] + 1)
+    from pentabot.model.observation import SUPPORTED_VERSIONS
+
+    run = _fake_run(tmp_path, obs_layout_version=max(SUPPORTED_VERSIONS) + 1)
     with pytest.raises(UsageError, match="observation layout version"):
         open_run(run)
     code, err = _cli(capsys, "--resume", str(run))

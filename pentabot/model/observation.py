@@ -21,6 +21,17 @@ needs to adapt to a plant that differs from the nominal one (weaker field, heavi
 so obs_dim = v1 + D + C: 27 in 2D, 47 in 3D. Version 2's first entries ARE version 1's: the
 extension (ObservationExtension) is a function of the sequence of version-1 observations, so a
 controller can build it from the version-1 observation the bench and the host hand it.
+
+Version 3 appends, after version 2's entries, a longer history than the three stacked frames:
+the newest frame's position and the previous action of earlier control steps,
+    h{L}.pos  f0.pos of the observation L control steps ago                 per axis
+    h{L}.act  f0.act of the observation L control steps ago                 per coil
+for L = 3 .. 2 + HISTORY_STEPS (steps 0, 1, 2 are the stacked frames already), so 3 + HISTORY_STEPS
+steps in all. With a camera latency the policy does not know, the response of the ball to its own
+past actions over ~0.1 s is what shows the latency (three frames, 30 ms, are shorter than the
+bench's 3-frame latency plus the coils' lag). A fresh start fills the history with the first
+observation, as the builder fills its frames. obs_dim = v2 + HISTORY_STEPS (D + C): 59 in 2D,
+111 in 3D.
 """
 
 from __future__ import annotations
@@ -31,8 +42,8 @@ import numpy as np
 
 from pentabot.model.scenario import Scenario
 
-OBS_LAYOUT_VERSION: int = 2  # the newest layout (what training builds by default)
-SUPPORTED_VERSIONS: tuple[int, ...] = (1, 2)
+OBS_LAYOUT_VERSION: int = 2  # what training builds by default (version 3 is asked for: obs_version)
+SUPPORTED_VERSIONS: tuple[int, ...] = (1, 2, 3)
 BASE_VERSION = 1  # what ObservationBuilder builds unless told otherwise (bench, host): v2 extends it
 N_FRAMES = 3
 INT_GAIN_S = 0.5  # the integral gains err * dt / INT_GAIN_S per step: a steady error e settles at e * LEAK / GAIN
@@ -40,6 +51,7 @@ INT_LEAK_S = 5.0  # leak time constant: old errors (a transit between targets) a
 INT_ERR_CLIP = 0.25  # per-step error clip (relative to the half workspace): transits do not wind it up
 INT_MAX = 3.0
 EMA_TAU_S = 0.3
+HISTORY_STEPS = 8  # version 3: control steps of (position, action) history past the stacked frames
 VEL_SCALE_M_S = 0.25  # velocities are divided by this; the paper's ball moves at ~0.06-0.1 m/s on average
 AXES = ("x", "y", "z")
 OBS_ABS_MAX = 100.0  # the observation space bound: no entry reaches it with walls on (|v| < 25 m/s)
@@ -68,6 +80,10 @@ def observation_layout(scenario: Scenario, version: int = BASE_VERSION) -> list[
     if version >= 2:
         names += [f"int_{a}" for a in axes]
         names += [f"ema_act_{i}" for i in range(c)]
+    if version >= 3:
+        for lag in range(N_FRAMES, N_FRAMES + HISTORY_STEPS):
+            names += [f"h{lag}.pos_{a}" for a in axes]
+            names += [f"h{lag}.act_{i}" for i in range(c)]
     return names
 
 
@@ -82,6 +98,8 @@ def observation_metadata(scenario: Scenario, version: int = OBS_LAYOUT_VERSION) 
         "obs_age_unit_s": f"{scenario.control_period_s:g}",
         **({"obs_int": f"gain {INT_GAIN_S:g} s, leak {INT_LEAK_S:g} s, err clip {INT_ERR_CLIP:g}, max {INT_MAX:g}",
             "obs_ema_tau_s": f"{EMA_TAU_S:g}"} if version >= 2 else {}),
+        **({"obs_history": f"f0.pos and f0.act of control steps {N_FRAMES}..{N_FRAMES + HISTORY_STEPS - 1} ago"}
+           if version >= 3 else {}),
         "scenario": scenario.name,
     }
 
@@ -92,17 +110,24 @@ def observation_dim(scenario: Scenario, version: int = BASE_VERSION) -> int:
 
 
 class ObservationExtension:
-    """Version 2's extra entries (integral of the error, moving average of the action) for N envs,
+    """The entries a version-2 (or 3) layout appends to version 1's (integral of the error,
+    moving average of the action; in version 3 the position and action history) for N envs,
     computed from the version-1 observations alone, one `extend` per control step.
 
-    The first `extend` after `reset` (all envs) or `reset_envs(idx)` starts the integral at 0 and
-    the average at that observation's previous action.
+    The first `extend` after `reset` (all envs) or `reset_envs(idx)` starts the integral at 0,
+    the average at that observation's previous action and the history at that observation.
     """
 
-    def __init__(self, scenario: Scenario, n_envs: int = 1):
+    def __init__(self, scenario: Scenario, n_envs: int = 1, version: int = 2):
+        self.version = _check_version(version)
+        if self.version < 2:
+            raise ValueError("version 1 has no extension")
         self.dim, self.n_coils = scenario.dim, scenario.n_coils
         self.base_dim = observation_dim(scenario, 1)
-        self.extra_dim = self.dim + self.n_coils
+        # version 3's history: rows of (f0.pos, f0.act), newest first, steps 0 .. N_FRAMES + HISTORY_STEPS - 1
+        self.history_steps = HISTORY_STEPS if self.version >= 3 else 0
+        self._hist_len = N_FRAMES + self.history_steps if self.history_steps else 0
+        self.extra_dim = observation_dim(scenario, self.version) - self.base_dim
         self._err0 = self.base_dim - self.dim
         self._act0 = 2 * self.dim + 1
         dt = scenario.control_period_s
@@ -118,8 +143,17 @@ class ObservationExtension:
         self.n_envs = int(n_envs)
         self.integral = np.zeros((self.n_envs, self.dim), dtype=np.float32)
         self.ema = np.zeros((self.n_envs, self.n_coils), dtype=np.float32)
+        self.history = np.zeros((self.n_envs, self._hist_len, self.dim + self.n_coils), dtype=np.float32)
         self._fresh = np.ones(self.n_envs, dtype=bool)
         self._any_fresh = True
+
+    def _now(self, base: np.ndarray) -> np.ndarray:
+        """This step's history row per env (n, D + C): the newest frame's position and the previous action."""
+        return np.concatenate([base[:, 0:self.dim], base[:, self._act0:self._act0 + self.n_coils]], axis=1)
+
+    def _history_out(self, hist: np.ndarray) -> np.ndarray:
+        """The appended history entries (n, HISTORY_STEPS (D + C)) of history rows (n, steps, D + C)."""
+        return hist[:, N_FRAMES:].reshape(hist.shape[0], -1)
 
     def reset_envs(self, idx: np.ndarray) -> None:
         """Envs `idx` start over at their next `extend`."""
@@ -147,9 +181,18 @@ class ObservationExtension:
             integ[fresh] = 0.0
             ema[fresh] = act[fresh]
         self.integral[sel], self.ema[sel] = integ, ema
+        parts = [base, integ, ema]
+        if self.history_steps:
+            hist = self.history[sel]
+            hist[:, 1:] = hist[:, :-1].copy()
+            hist[:, 0] = now = self._now(base)
+            if fresh.any():
+                hist[fresh] = now[fresh][:, None, :]
+            self.history[sel] = hist
+            parts.append(self._history_out(hist))
         self._fresh[sel] = False
         self._any_fresh = bool(self._fresh.any())
-        return np.concatenate([base, integ, ema], axis=1)
+        return np.concatenate(parts, axis=1)
 
     def _extend_all(self, base: np.ndarray) -> np.ndarray:
         """`extend` of every env (a policy on the host, every cycle): the same float32 operations
@@ -166,12 +209,21 @@ class ObservationExtension:
         step = act - ema
         step *= self._alpha
         ema += step
+        hist = self.history
+        if self.history_steps:
+            hist[:, 1:] = hist[:, :-1].copy()
+            hist[:, 0, :self.dim] = base[:, 0:self.dim]
+            hist[:, 0, self.dim:] = act
         if self._any_fresh:
             fresh = self._fresh
             integ[fresh] = 0.0
             ema[fresh] = act[fresh]
+            if self.history_steps:
+                hist[fresh] = hist[fresh, 0:1]
             fresh[:] = False
             self._any_fresh = False
+        if self.history_steps:
+            return np.concatenate([base, integ, ema, self._history_out(hist)], axis=1)
         return np.concatenate([base, integ, ema], axis=1)
 
 
@@ -189,7 +241,8 @@ class ObservationExtension:
             raise ValueError(f"expected a version-1 observation of width {self.base_dim}, got {len(base)}")
         dim, e0 = self.dim, self._err0
         act = base[self._act0:self._act0 + self.n_coils]
-        if self._any_fresh:   # as _extend_all: the integral starts at 0, the average at this action
+        fresh = self._any_fresh
+        if fresh:   # as _extend_all: the integral starts at 0, the average at this action
             integ, ema = [0.0] * dim, act
             self._fresh[0] = False
             self._any_fresh = False
@@ -221,7 +274,15 @@ class ObservationExtension:
             ema = array("f", t).tolist()
         self.integral[0] = integ
         self.ema[0] = ema
-        return integ + ema
+        if not self.history_steps:
+            return integ + ema
+        hist = self.history[0]   # copies of float32 values: the array path's bits whatever the route
+        if fresh:
+            hist[:] = base[0:dim] + act
+        else:
+            hist[1:] = hist[:-1].copy()
+            hist[0] = base[0:dim] + act
+        return integ + ema + hist[N_FRAMES:].ravel().tolist()
 
 
 class PolicyObservation:
@@ -233,7 +294,7 @@ class PolicyObservation:
         self.version = _check_version(version)
         self.obs_dim = observation_dim(scenario, self.version)
         self.base_dim = observation_dim(scenario, 1)
-        self._extension = ObservationExtension(scenario) if self.version >= 2 else None
+        self._extension = ObservationExtension(scenario, 1, self.version) if self.version >= 2 else None
 
     def reset(self) -> None:
         """Forget the history (a new run)."""
@@ -282,7 +343,7 @@ class ObservationBuilder:
         self.base_dim = N_FRAMES * self.frame_dim + self.dim
         self.layout = observation_layout(scenario, self.version)
         self.obs_dim = len(self.layout)
-        self.extension = ObservationExtension(scenario) if self.version >= 2 else None
+        self.extension = ObservationExtension(scenario, 1, self.version) if self.version >= 2 else None
         self._center = scenario.workspace_center_m.astype(float)
         self._inv_half32 = (1.0 / scenario.workspace_half_m.astype(float)).astype(np.float32)
         self._inv_period32 = np.float32(1.0 / scenario.control_period_s)

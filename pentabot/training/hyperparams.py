@@ -83,7 +83,8 @@ COMMON_SCHEMA: dict[str, Any] = {
         int,
         default=1,
         choices=SUPPORTED_VERSIONS,
-        doc="observation layout version (pentabot.model.observation); 2 adds the error integral and average action",
+        doc="observation layout version (pentabot.model.observation); 2 adds the error integral and average action, "
+        "3 also the position and action of 8 earlier control steps",
     ),
     "load_adapt": Field(
         str, default="", check=_load_adapt_text,

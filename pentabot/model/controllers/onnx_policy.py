@@ -116,7 +116,7 @@ class OnnxPolicy:
         if version not in observation.SUPPORTED_VERSIONS:
             raise ConfigError(
                 f"{where} uses observation layout version {version}, this build reads versions "
-                f"{', '.join(map(str, observation.SUPPORTED_VERSIONS))} (newest {observation.OBS_LAYOUT_VERSION}): "
+                f"{', '.join(map(str, observation.SUPPORTED_VERSIONS))}: "
                 "use a newer pentabot or retrain the policy"
             )
         self.obs_version = version
