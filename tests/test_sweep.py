@@ -376,3 +376,15 @@ def test_latest_checkpoint_survives_a_kill_while_saving(tmp_path):
     ckpt.save_latest(300)
     assert json.loads((tmp_path / "latest" / "state.json").read_text())["num_timesteps"] == 300
     assert sorted(p.name for p in tmp_path.iterdir()) == ["latest"]
+
+
+def test_progress_line_names_a_scenario_given_as_a_file():
+    """A trial's progress line finds its figures when the bench scenario is a .toml path (dots in its name)."""
+    from pentabot.sweep.runner import _headline
+
+    scn = "training/scenarios/3d_band.toml"
+    record = {"metrics": {f"{scn}.rel_error_x": [0.01], f"{scn}.rel_error_y": [0.02], f"{scn}.success_rate": [1.0],
+                          "robust.latency 3.success": [0.5]}}
+    assert _headline(record) == f"{scn}: rel err 0.0100/0.0200, success 1.00"
+    assert _headline({"metrics": {"2d.rel_error_x": [0.03], "2d.success_rate": [0.5]}}) == \
+        "2d: rel err 0.0300, success 0.50"

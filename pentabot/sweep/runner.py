@@ -343,7 +343,7 @@ def _headline(record: dict[str, Any]) -> str:
     m = record.get("metrics") or {}
     if not m:
         return "not benched"
-    first = next(iter(m)).split(".")[0]
+    first = next(iter(m)).rpartition(".")[0]   # the scenario: a name, or a file path with its own dots
     errs = [k for k in m if k.startswith(f"{first}.rel_error_")]
     rel = "/".join(f"{_mean(m[k]):.4f}" for k in errs)
     succ = _mean(m.get(f"{first}.success_rate", []))
