@@ -388,3 +388,36 @@ def test_progress_line_names_a_scenario_given_as_a_file():
     assert _headline(record) == f"{scn}: rel err 0.0100/0.0200, success 1.00"
     assert _headline({"metrics": {"2d.rel_error_x": [0.03], "2d.success_rate": [0.5]}}) == \
         "2d: rel err 0.0300, success 0.50"
+
+
+def test_figure_has_a_panel_per_robust_condition(tmp_path, monkeypatch):
+    """The sweep figure shows each [robust] condition's time in band beside the nominal bench (where
+    configurations differ that the nominal bench hides), in rows of five panels."""
+    from pentabot.extras import pyplot
+    from pentabot.sweep import table
+
+    conds = ["nominal", "latency 3"]
+    sweep = load_sweep(_write(tmp_path, extra=f"[robust]\nconditions = {json.dumps(conds)}"))
+    sc = sweep.bench_scenarios[0]
+    records = []
+    for i, conf in enumerate(sweep.configurations):
+        for seed in sweep.seeds:
+            metrics = {f"{sc}.{m}": [0.02 + 0.01 * i] for m in ("rel_error_mean", "success_rate", "time_in_band",
+                                                                "contact_steps")}
+            metrics.update({f"robust.{c}.time_in_band": [0.5 + 0.1 * i + 0.01 * seed] for c in conds})
+            records.append({"key": conf.key, "seed": seed, "status": "finished", "metrics": metrics,
+                            "run": str(tmp_path / "none"), "train_wall_s": 1.0, "total_steps": 10, "best_score": 0.0})
+    rows = table.summarize(sweep, records, {})
+    plt = pyplot("test")
+    titles: list[str] = []
+    real_savefig = plt.Figure.savefig
+
+    def keep_titles(fig, *args, **kwargs):
+        titles.extend(ax.get_title() for ax in fig.axes if ax.get_visible())
+        return real_savefig(fig, *args, **kwargs)
+
+    monkeypatch.setattr(plt.Figure, "savefig", keep_titles)
+    table.plot(tmp_path / "figure.png", sweep, rows, records)
+    assert (tmp_path / "figure.png").is_file()
+    assert "nominal: in 5% band %" in titles and "latency 3: in 5% band %" in titles
+    assert len(titles) == 4 + len(conds) + 1   # the nominal bench's four, the cells', the training curves

@@ -146,10 +146,19 @@ def plot(path: Path, sweep: Sweep, rows: list[dict[str, Any]], records: list[dic
 
     plt = pyplot("the sweep figure")
     sc = sweep.bench_scenarios[0]
-    panels = [f"{sc}.rel_error_mean", f"{sc}.success_rate", f"{sc}.time_in_band", f"{sc}.contact_steps"]
-    fig, axes = plt.subplots(1, len(panels) + 1, figsize=(4.0 * (len(panels) + 1), 4.2))
+    panels = [(f"{sc}.{m}", sc) for m in ("rel_error_mean", "success_rate", "time_in_band", "contact_steps")]
+    # the robustness cells' time in band, one panel each: where configurations differ that the nominal bench hides
+    panels += [(f"robust.{c}.time_in_band", c) for c in sweep.robust["conditions"]]
+    n_axes = len(panels) + 1
+    ncols = min(n_axes, 5)
+    nrows = -(-n_axes // ncols)
+    fig, grid = plt.subplots(nrows, ncols, figsize=(4.0 * ncols, 4.2 * nrows), squeeze=False)
+    axes = list(grid.ravel())
+    for extra in axes[n_axes:]:
+        extra.set_visible(False)
+    axes = axes[:n_axes]
     labels = [r["label"] for r in rows]
-    for ax, metric in zip(axes[: len(panels)], panels, strict=True):
+    for ax, (metric, heading) in zip(axes[: len(panels)], panels, strict=True):
         title, _, scale = FORMATS[metric.rpartition(".")[2]]
         for i, row in enumerate(rows):
             iv = row["metrics"].get(metric)
@@ -162,7 +171,7 @@ def plot(path: Path, sweep: Sweep, rows: list[dict[str, Any]], records: list[dic
             ax.plot([i + 0.15] * len(seeds), [v * scale for v in seeds], ".", color=color, alpha=0.5)
         ax.set_xticks(range(len(labels)))
         ax.set_xticklabels(labels, rotation=30, ha="right", fontsize=8)
-        ax.set_title(f"{sc}: {title}", fontsize=10)
+        ax.set_title(f"{heading}: {title}", fontsize=10)
         ax.grid(alpha=0.3)
     ax = axes[-1]
     for i, conf in enumerate(sweep.configurations):
