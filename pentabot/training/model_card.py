@@ -78,11 +78,10 @@ def card_text(
     run = open_run(run_path, check_versions=False)
     meta = run.meta
     summary: dict[str, Any] = {}
-    state_path = run.model_dir("latest") / "state.json"
+    state = run.latest_state()
     if (run.path / "summary.json").is_file():
         summary = json.loads((run.path / "summary.json").read_text())
-    elif state_path.is_file():  # stopped (kill, Ctrl-C) before its summary: what latest/ recorded
-        state = json.loads(state_path.read_text())
+    elif state:  # stopped (kill, Ctrl-C) before its summary: what latest/ recorded
         steps, wall = int(state.get("num_timesteps", 0)), float(state.get("train_wall_s", 0.0))
         summary = {"total_steps": steps, "train_wall_s": wall, "env_steps_per_s": steps / wall if wall > 0 else 0.0}
     best: dict[str, Any] = {}

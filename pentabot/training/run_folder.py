@@ -115,6 +115,11 @@ class RunFolder:
         return self.path / "config.yaml"
 
     # ---- content -----------------------------------------------------------------------
+    def latest_state(self) -> dict[str, Any]:
+        """latest/state.json (env steps, wall and CPU time of training so far), {} where latest/ has none."""
+        path = self.path / "latest" / "state.json"
+        return json.loads(path.read_text(encoding="utf-8")) if path.is_file() else {}
+
     def config(self) -> dict[str, Any]:
         """The resolved hyperparameters saved with the run."""
         import yaml

@@ -135,15 +135,9 @@ class _Prepared:
             self.phases = PAPER_PHASES
 
 
-def _latest_state(run: RunFolder) -> dict[str, Any]:
-    """latest/state.json of `run` (env steps, wall and CPU time so far), {} where it has none."""
-    path = run.model_dir("latest") / "state.json"
-    return json.loads(path.read_text()) if path.is_file() else {}
-
-
 def _latest_steps(run: RunFolder) -> int:
     """The env steps `run`'s latest/ was saved at (0 where it does not say)."""
-    return int(_latest_state(run).get("num_timesteps", 0))
+    return int(run.latest_state().get("num_timesteps", 0))
 
 
 def _refuse_finished(run: RunFolder, total: int, done: int) -> None:
@@ -575,12 +569,12 @@ def train(opts: TrainOptions) -> TrainResult:
         else:
             run = p.run
             model = _load_model(p, run, env)
-            state = _latest_state(run)
+            state = run.latest_state()
             prior_wall_s = float(state.get("train_wall_s", 0.0))
             prior_cpu_s = float(state.get("train_cpu_s", 0.0))
         start_steps = int(model.num_timesteps)
         remaining = max(total - start_steps, 0)
-        if p.run is not None:
+        if p.run is not None:   # _prepare refused it already where latest/ has a state.json; this, where not
             _refuse_finished(run, total, start_steps)
         run.append_command(opts.argv)
         average = None
