@@ -142,7 +142,9 @@ def test_a_short_wall_clock_run_holds_the_ball_and_reports_its_figures(tmp_path)
                 if not r.get("event") and r.get("t_send") not in (None, "", "nan")][1:]
     gaps = [round((b - a) / 0.010) for a, b in zip(sent, sent[1:], strict=False)]
     assert rep.deadline_misses == sum(max(g - 1, 0) for g in gaps)
-    assert rep.deadline_misses < 0.1 * n + 5             # figures are the bench's; this only catches a broken loop
+    # figures are the bench's; this only catches a broken loop: misses whose gap the hypervisor took CPU time
+    # from (steal, measured in the run) are the machine's (63 % steal in one 3 s CI run: all 50 misses in it)
+    assert rep.deadline_misses - rep.misses_in_steal < 0.1 * n + 5
     # exposure -> PWM: at least the camera's 10 ms latency, at most that plus a period of phase, the work and the link
     assert rep.e2e_n >= 0.8 * (n - 1) and 10.0 < rep.e2e_p50_ms < 10.0 + 10.0 + 5.0
     assert rep.rtt_count >= 0.8 * n and np.isfinite(rep.rtt_p50_ms)
